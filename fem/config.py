@@ -1,0 +1,486 @@
+"""Run configuration: frozen, keyword-only dataclasses loaded from TOML.
+
+Every field carries its SI unit in a comment. Values are checked on construction:
+a bad value raises ``ValueError`` naming the key, the value and what is allowed,
+and the loader rejects unknown keys and wrong types the same way.
+
+The towing loop of the paper is described by the sections ``tank``,
+``towing_wheel``, ``guide_wheel``, ``vehicle``, ``cable`` and ``load``.
+Other cable systems (a bar with a tip mass, a span between fixed ends, an
+elevator) are described by explicit ``[[bodies]]`` and ``[[spans]]`` tables
+with ``system.kind = "custom"``; see ``docs/config.md``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+__all__ = [
+    "Body",
+    "Cable",
+    "Config",
+    "Load",
+    "Mesh",
+    "Output",
+    "Pulley",
+    "Solver",
+    "Span",
+    "System",
+    "Tank",
+    "Vehicle",
+    "apply_overrides",
+    "from_dict",
+    "load",
+    "to_dict",
+    "to_toml",
+]
+
+
+def _check(ok: bool, name: str, value: Any, allowed: str) -> None:
+    if not ok:
+        raise ValueError(f"{name} = {value!r}: must be {allowed}")
+
+
+def _positive(obj: Any, *names: str) -> None:
+    for n in names:
+        v = getattr(obj, n)
+        _check(math.isfinite(v) and v > 0, n, v, "> 0")
+
+
+def _non_negative(obj: Any, *names: str) -> None:
+    for n in names:
+        v = getattr(obj, n)
+        _check(math.isfinite(v) and v >= 0, n, v, ">= 0")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Cable:
+    """Axial properties of the cable (one cable for the whole loop)."""
+
+    youngs_modulus: float = 6.0e9  # Pa
+    area: float = 2.27e-4  # m^2, metallic cross-section
+    density: float = 970.0  # kg/m^3, mass per length = density * area
+    retardation_time: float = 1.0e-3  # s, Kelvin-Voigt eta / E
+    pretension: float = 3500.0  # N, tension T0 set by the tensioners
+    slack: bool = False  # True: tension-only (a slack element carries zero force)
+
+    def __post_init__(self) -> None:
+        _positive(self, "youngs_modulus", "area", "density")
+        _non_negative(self, "retardation_time", "pretension")
+
+    @property
+    def EA(self) -> float:  # N
+        return self.youngs_modulus * self.area
+
+    @property
+    def etaA(self) -> float:  # N s, viscous axial coefficient eta * A
+        return self.retardation_time * self.EA
+
+    @property
+    def mu(self) -> float:  # kg/m, mass per unit (pretensioned) length
+        return self.density * self.area
+
+
+@dataclass(frozen=True, kw_only=True)
+class Pulley:
+    """A wheel of the towing loop on its tensioning carriage."""
+
+    radius: float  # m
+    inertia: float  # kg m^2, about the axle
+    carriage_mass: float  # kg, equivalent mass of carriage and wheel
+    carriage_stiffness: float = 1.0e4  # N/m, tensioner spring about equilibrium
+    carriage_damping: float = 2.0e3  # N s/m, tensioner damper
+
+    def __post_init__(self) -> None:
+        _positive(self, "radius", "inertia", "carriage_mass")
+        _non_negative(self, "carriage_stiffness", "carriage_damping")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Vehicle:
+    mass: float = 1200.0  # kg
+    drag_coefficient: float = 15.4  # N s^2/m^2, drag f = c v|v| (0.5 rho Cd A)
+
+    def __post_init__(self) -> None:
+        _positive(self, "mass")
+        _non_negative(self, "drag_coefficient")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Tank:
+    length: float = 40.0  # m, distance between the tangent points of the wheels
+    vehicle_start: float = 1.0  # m, vehicle position measured from the guide wheel
+
+    def __post_init__(self) -> None:
+        _positive(self, "length")
+        _check(
+            math.isfinite(self.vehicle_start) and 0.0 < self.vehicle_start < self.length,
+            "vehicle_start",
+            self.vehicle_start,
+            f"inside the tank, 0 < vehicle_start < length = {self.length}",
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
+class Load:
+    """Target speed profile; the torque is its rigid-body feed-forward."""
+
+    speed: float = 2.0  # m/s, cruise speed V
+    ramp_time: float = 2.0  # s, cosine ramp 0 -> V (and V -> 0 at the end)
+    hold_time: float = 2.0  # s, cruise at V
+    torque: Literal["feedforward", "none"] = "feedforward"
+
+    def __post_init__(self) -> None:
+        _non_negative(self, "speed", "hold_time")
+        _positive(self, "ramp_time")
+        _check(self.torque in ("feedforward", "none"), "torque", self.torque,
+               "'feedforward' or 'none'")
+
+    @property
+    def duration(self) -> float:  # s, end of the profile
+        return 2.0 * self.ramp_time + self.hold_time
+
+
+@dataclass(frozen=True, kw_only=True)
+class Solver:
+    dt: float = 1.0e-3  # s
+    t_end: float = 6.0  # s
+    alpha: float = -0.05  # HHT alpha (Hilber's convention), in [-1/3, 0]
+    newton_tol: float = 1.0e-8  # relative residual tolerance of the Newton loop
+    max_iterations: int = 20
+
+    def __post_init__(self) -> None:
+        _positive(self, "dt", "t_end", "newton_tol")
+        _check(-1.0 / 3.0 - 1e-12 <= self.alpha <= 0.0, "alpha", self.alpha,
+               "in [-1/3, 0] (HHT, Hilber's convention)")
+        _check(self.max_iterations >= 1, "max_iterations", self.max_iterations, ">= 1")
+        _check(self.dt <= self.t_end, "dt", self.dt, f"<= t_end = {self.t_end}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Mesh:
+    """Discretisation of the spans (continuum model only)."""
+
+    elements_per_span: int = 16  # elements in every span (used if element_length == 0)
+    element_length: float = 0.0  # m, target element length; 0: use elements_per_span
+    mass_matrix: Literal["lumped", "consistent", "average", "paper"] = "lumped"
+    remesh_band: tuple[float, float] = (0.5, 1.5)  # allowed wheel-element length / h
+
+    def __post_init__(self) -> None:
+        _check(self.elements_per_span >= 2, "elements_per_span", self.elements_per_span, ">= 2")
+        _non_negative(self, "element_length")
+        _check(self.mass_matrix in ("lumped", "consistent", "average", "paper"), "mass_matrix",
+               self.mass_matrix, "'lumped', 'consistent', 'average' or 'paper'")
+        lo, hi = self.remesh_band
+        _check(0.0 < lo < 1.0 < hi, "remesh_band", self.remesh_band,
+               "(lo, hi) with 0 < lo < 1 < hi")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Output:
+    every: int = 10  # write every n-th step
+    energy_audit: bool = True  # integrate the work of every force each step
+
+    def __post_init__(self) -> None:
+        _check(self.every >= 1, "every", self.every, ">= 1")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Body:
+    """A body of a custom topology.
+
+    ``kind``: ``anchor`` (fixed point), ``mass`` (point mass moving along one axis,
+    optional quadratic drag and constant force) or ``pulley`` (rotation with radius and
+    inertia; on a carriage if ``mass > 0``, else on a fixed axle).
+    """
+
+    name: str
+    kind: Literal["anchor", "mass", "pulley"]
+    mass: float = 0.0  # kg, point mass or carriage mass
+    drag_coefficient: float = 0.0  # N s^2/m^2
+    force: float = 0.0  # N, constant force along the body's axis (carriage: outward)
+    stiffness: float = 0.0  # N/m, spring to ground about the start position
+    damping: float = 0.0  # N s/m, damper to ground
+    radius: float = 0.0  # m, pulley only
+    inertia: float = 0.0  # kg m^2, pulley only
+    torque: Literal["none", "feedforward"] = "none"  # pulley only
+
+    def __post_init__(self) -> None:
+        _check(self.kind in ("anchor", "mass", "pulley"), "kind", self.kind,
+               "'anchor', 'mass' or 'pulley'")
+        _non_negative(self, "mass", "drag_coefficient", "stiffness", "damping")
+        if self.kind == "mass":
+            _positive(self, "mass")
+        if self.kind == "pulley":
+            _positive(self, "radius", "inertia")
+        _check(self.torque in ("none", "feedforward"), "torque", self.torque,
+               "'none' or 'feedforward'")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Span:
+    """A free span of cable from body ``start`` to body ``end`` along its own axis.
+
+    ``start_sign``/``end_sign``: +1 if the body's positive displacement (a mass's
+    coordinate, a carriage's outward motion) points along the span axis (start -> end),
+    -1 if against it. ``start_wrap``/``end_wrap`` (pulleys): +1 if a positive wheel
+    rotation moves the cable at that end along the span axis, -1 if against.
+    """
+
+    name: str
+    start: str
+    end: str
+    length: float  # m, length under pretension
+    elements: int = 0  # 0: from the mesh section
+    start_sign: int = 1
+    end_sign: int = 1
+    start_wrap: int = 1
+    end_wrap: int = 1
+
+    def __post_init__(self) -> None:
+        _positive(self, "length")
+        _check(self.elements == 0 or self.elements >= 2, "elements", self.elements,
+               "0 (use mesh settings) or >= 2")
+        for n in ("start_sign", "end_sign", "start_wrap", "end_wrap"):
+            _check(getattr(self, n) in (-1, 1), n, getattr(self, n), "+1 or -1")
+
+
+@dataclass(frozen=True, kw_only=True)
+class System:
+    kind: Literal["towing_loop", "custom"] = "towing_loop"
+    model: Literal["paper", "fe"] = "fe"
+
+    def __post_init__(self) -> None:
+        _check(self.kind in ("towing_loop", "custom"), "kind", self.kind,
+               "'towing_loop' or 'custom'")
+        _check(self.model in ("paper", "fe"), "model", self.model, "'paper' or 'fe'")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Config:
+    """A whole run. ``data/paper.toml`` gives the paper's values."""
+
+    system: System = field(default_factory=System)
+    tank: Tank = field(default_factory=Tank)
+    towing_wheel: Pulley = field(
+        default_factory=lambda: Pulley(radius=0.4, inertia=39.2, carriage_mass=590.0)
+    )
+    guide_wheel: Pulley = field(
+        default_factory=lambda: Pulley(radius=0.35, inertia=17.368, carriage_mass=383.0)
+    )
+    vehicle: Vehicle = field(default_factory=Vehicle)
+    cable: Cable = field(default_factory=Cable)
+    load: Load = field(default_factory=Load)
+    solver: Solver = field(default_factory=Solver)
+    mesh: Mesh = field(default_factory=Mesh)
+    output: Output = field(default_factory=Output)
+    bodies: tuple[Body, ...] = ()
+    spans: tuple[Span, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.system.kind == "custom":
+            _check(len(self.bodies) >= 1 and len(self.spans) >= 1, "system.kind", "custom",
+                   "given with at least one [[bodies]] and one [[spans]] table")
+            _check(self.system.model == "fe", "system.model", self.system.model,
+                   "'fe' for a custom topology (the 8-DOF model is the towing loop only)")
+            names = [b.name for b in self.bodies]
+            _check(len(set(names)) == len(names), "bodies.name", names, "unique")
+            for i, s in enumerate(self.spans):
+                for end in ("start", "end"):
+                    _check(getattr(s, end) in names, f"spans[{i}].{end}", getattr(s, end),
+                           f"one of the body names {names}")
+        else:
+            _check(not self.bodies and not self.spans, "bodies/spans", "given",
+                   "absent unless system.kind = 'custom'")
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def _type_ok(value: Any, tp: Any) -> tuple[bool, Any]:
+    """Check ``value`` against annotation ``tp``; return (ok, converted value)."""
+    origin = typing.get_origin(tp)
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            return False, value
+        return True, float(value)
+    if tp is int:
+        return (isinstance(value, int) and not isinstance(value, bool)), value
+    if tp is bool:
+        return isinstance(value, bool), value
+    if tp is str:
+        return isinstance(value, str), value
+    if origin is Literal:
+        return value in typing.get_args(tp), value
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, list | tuple):
+            return False, value
+        if len(args) == 2 and args[1] is Ellipsis:
+            return True, tuple(value)
+        if len(value) != len(args):
+            return False, value
+        out = []
+        for v, a in zip(value, args, strict=True):
+            ok, cv = _type_ok(v, a)
+            if not ok:
+                return False, value
+            out.append(cv)
+        return True, tuple(out)
+    if origin in (types.UnionType, typing.Union):
+        for a in typing.get_args(tp):
+            ok, cv = _type_ok(value, a)
+            if ok:
+                return True, cv
+        return False, value
+    return True, value
+
+
+def _type_name(tp: Any) -> str:
+    if typing.get_origin(tp) is Literal:
+        return "one of " + ", ".join(repr(a) for a in typing.get_args(tp))
+    if typing.get_origin(tp) is tuple:
+        return "an array " + str(tp).replace("typing.", "")
+    return getattr(tp, "__name__", str(tp))
+
+
+def _build(cls: type, data: dict[str, Any], path: str) -> Any:
+    if not isinstance(data, dict):
+        raise ValueError(f"{path} = {data!r}: must be a table")
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ValueError(
+            f"{path + '.' if path else ''}{unknown[0]}: unknown key; allowed keys"
+            f"{' of ' + path if path else ''} are {sorted(names)}"
+        )
+    kwargs: dict[str, Any] = {}
+    for name, value in data.items():
+        tp = hints[name]
+        key = f"{path}.{name}" if path else name
+        if dataclasses.is_dataclass(tp):
+            base = dataclasses.asdict(_DEFAULT_SECTIONS[name]) if name in _DEFAULT_SECTIONS else {}
+            kwargs[name] = _build(tp, {**base, **value} if isinstance(value, dict) else value, key)
+        elif typing.get_origin(tp) is tuple and typing.get_args(tp)[0] in (Body, Span):
+            item = typing.get_args(tp)[0]
+            if not isinstance(value, list):
+                raise ValueError(f"{key} = {value!r}: must be an array of tables")
+            kwargs[name] = tuple(_build(item, v, f"{key}[{i}]") for i, v in enumerate(value))
+        else:
+            ok, cv = _type_ok(value, tp)
+            if not ok:
+                raise ValueError(f"{key} = {value!r}: must be {_type_name(tp)}")
+            kwargs[name] = cv
+    try:
+        return cls(**kwargs)
+    except ValueError as exc:
+        msg = str(exc)
+        raise ValueError(f"{path}.{msg}" if path and not msg.startswith(path) else msg) from None
+    except TypeError as exc:  # a required field is missing
+        raise ValueError(f"{path or 'config'}: {exc}") from None
+
+
+_DEFAULT_SECTIONS: dict[str, Any] = {}
+
+
+def from_dict(data: dict[str, Any]) -> Config:
+    """Build a validated :class:`Config` from a nested dict (as read from TOML).
+
+    Sections that are given only in part keep the defaults for the keys they omit.
+    """
+    return _build(Config, data, "")
+
+
+def load(path: str | Path, overrides: typing.Sequence[str] = ()) -> Config:
+    """Read a TOML config file and apply ``key.sub=value`` overrides."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"config file not found: {path}")
+    with path.open("rb") as fh:
+        try:
+            data = tomllib.load(fh)
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"{path}: not valid TOML: {exc}") from None
+    return from_dict(apply_overrides(data, overrides))
+
+
+def _parse_value(text: str) -> Any:
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text  # a bare word is a string
+
+
+def apply_overrides(data: dict[str, Any], overrides: typing.Sequence[str]) -> dict[str, Any]:
+    """Return a copy of ``data`` with each ``"a.b=value"`` set (value parsed as TOML)."""
+    import copy
+
+    out = copy.deepcopy(data)
+    for item in overrides:
+        if "=" not in item:
+            raise ValueError(f"--set {item!r}: expected KEY=VALUE, e.g. load.speed=3")
+        key, text = item.split("=", 1)
+        parts = key.strip().split(".")
+        node = out
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+            if not isinstance(node, dict):
+                raise ValueError(f"--set {item!r}: {p} is not a section")
+        node[parts[-1]] = _parse_value(text.strip())
+    return out
+
+
+def to_dict(cfg: Config) -> dict[str, Any]:
+    """The resolved config as a nested dict (tuples as lists), for TOML or HDF5 attributes."""
+
+    def conv(x: Any) -> Any:
+        if dataclasses.is_dataclass(x):
+            return {f.name: conv(getattr(x, f.name)) for f in dataclasses.fields(x)}
+        if isinstance(x, tuple):
+            return [conv(v) for v in x]
+        return x
+
+    return conv(cfg)
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return str(v)
+
+
+def to_toml(cfg: Config) -> str:
+    """Serialise the resolved config to TOML text (round-trips through :func:`from_dict`)."""
+    d = to_dict(cfg)
+    lines: list[str] = []
+    for section, body in d.items():
+        if isinstance(body, list):
+            for item in body:
+                lines.append(f"[[{section}]]")
+                lines += [f"{k} = {_toml_value(v)}" for k, v in item.items()]
+                lines.append("")
+            continue
+        lines.append(f"[{section}]")
+        lines += [f"{k} = {_toml_value(v)}" for k, v in body.items()]
+        lines.append("")
+    return "\n".join(lines)
+
+
+_DEFAULT_SECTIONS.update(
+    towing_wheel=Config().towing_wheel,
+    guide_wheel=Config().guide_wheel,
+)

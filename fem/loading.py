@@ -1,0 +1,81 @@
+"""Applied loads: the target speed profile, its feed-forward torque, and drag.
+
+The profile (docs/theory.md, section 1.3): the reference speed rises as
+``V/2 (1 - cos(pi t / t_r))`` over the ramp ``0 <= t <= t_r``, holds ``V`` for
+``t_h``, falls symmetrically, and is zero afterwards.  The torque on the towing
+wheel is the inverse dynamics of the rigid loop,
+
+    T(t) = r1 (M_eff a_ref(t) + c_d v_ref |v_ref|),
+    M_eff = m3 + mu L_loop + J1 / r1^2 + J2 / r2^2,
+
+so that a rigid cable would follow the profile exactly; the cable's compliance is
+what makes the vehicle deviate from it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["SpeedProfile", "FeedForwardTorque", "quadratic_drag"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class SpeedProfile:
+    """Cosine-ramp speed profile: up over ``ramp_time``, hold, down, then rest."""
+
+    speed: float  # m/s
+    ramp_time: float  # s
+    hold_time: float  # s
+
+    def __call__(self, t: float) -> tuple[float, float, float]:
+        """Reference (displacement, speed, acceleration) at time ``t`` (m, m/s, m/s^2)."""
+        V, tr, th = self.speed, self.ramp_time, self.hold_time
+        w = math.pi / tr
+        t1, t2 = tr, tr + th
+        t3 = t2 + tr
+        if t <= 0.0:
+            return 0.0, 0.0, 0.0
+        if t <= t1:
+            return (0.5 * V * (t - math.sin(w * t) / w), 0.5 * V * (1 - math.cos(w * t)),
+                    0.5 * V * w * math.sin(w * t))
+        x1 = 0.5 * V * t1
+        if t <= t2:
+            return x1 + V * (t - t1), V, 0.0
+        x2 = x1 + V * th
+        if t <= t3:
+            s = t - t2
+            return (x2 + 0.5 * V * (s + math.sin(w * s) / w), 0.5 * V * (1 + math.cos(w * s)),
+                    -0.5 * V * w * math.sin(w * s))
+        return x2 + 0.5 * V * tr, 0.0, 0.0
+
+    @property
+    def distance(self) -> float:  # m, total reference travel
+        return self.speed * (self.ramp_time + self.hold_time)
+
+
+@dataclass(frozen=True, kw_only=True)
+class FeedForwardTorque:
+    """Rigid-body inverse-dynamics torque for a :class:`SpeedProfile`."""
+
+    profile: SpeedProfile
+    radius: float  # m, radius of the driven wheel
+    effective_mass: float  # kg, all inertia reduced to the cable line
+    drag_coefficient: float  # N s^2/m^2
+
+    def __call__(self, t: float) -> float:
+        """Torque (N m) at time ``t``."""
+        _, v, a = self.profile(t)
+        return self.radius * (self.effective_mass * a + self.drag_coefficient * v * abs(v))
+
+    def peak(self, n: int = 20001) -> float:
+        """Largest torque over the profile (N m), sampled on ``n`` points."""
+        t = np.linspace(0.0, 2 * self.profile.ramp_time + self.profile.hold_time, n)
+        return float(max(abs(self(ti)) for ti in t))
+
+
+def quadratic_drag(c: float, v: float) -> tuple[float, float]:
+    """Drag force ``c v|v|`` (N, opposing motion when subtracted) and its derivative in v."""
+    return c * v * abs(v), 2.0 * c * abs(v)

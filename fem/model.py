@@ -1,0 +1,62 @@
+"""The interface between a mechanical model and the time integrator.
+
+A model describes ``M(q) a + f_int(q, v, t) = f_ext(q, v, t)``.  The integrator asks
+for the mass matrix, the two force vectors and the tangents of the residual
+``r = f_int - f_ext``: ``K = dr/dq`` and ``C = dr/dv``.  Both tangents are returned
+in a sparsity pattern fixed by the model's topology, so that a symbolic
+factorisation can be reused until the topology changes (``Model.topology``).
+
+The model also reports, outside the time-step loop, energies and powers for the
+energy audit and named output channels for the recorder.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = ["Evaluation", "Model", "Channel"]
+
+
+@dataclass(frozen=True, slots=True)
+class Evaluation:
+    """Forces and tangents at one (t, q, v).
+
+    Attributes
+    ----------
+    f_int, f_ext : ndarray, shape (ndof,)
+        Internal (cable, tensioner springs and dampers) and applied (torque, constant
+        tensioner force, drag) generalised forces, N or N m.
+    K, C : scipy.sparse.csc_matrix, shape (ndof, ndof)
+        Symmetric tangents of ``f_int - f_ext`` with respect to q and v.
+    """
+
+    f_int: np.ndarray
+    f_ext: np.ndarray
+    K: sp.csc_matrix
+    C: sp.csc_matrix
+
+
+@dataclass(frozen=True, slots=True)
+class Channel:
+    """A named output quantity: values at one instant, SI unit, and a description."""
+
+    value: np.ndarray | float
+    unit: str
+    description: str
+
+
+class Model(Protocol):
+    """What :mod:`solvers` needs of a mechanical model."""
+
+    ndof: int
+    topology: int  # changes whenever the sparsity pattern of M, K, C changes
+
+    def mass_matrix(self, q: np.ndarray) -> sp.csc_matrix: ...
+
+    def evaluate(self, t: float, q: np.ndarray, v: np.ndarray) -> Evaluation: ...
+
+    def initial_state(self) -> tuple[np.ndarray, np.ndarray]: ...

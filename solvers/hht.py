@@ -1,0 +1,154 @@
+"""HHT-alpha time integration (Hilber, Hughes & Taylor 1977) with Newton iterations.
+
+Convention: Hilber's alpha in [-1/3, 0] (OpenSees' ``alpha`` is this alpha + 1).
+With ``r(t, q, v) = f_int - f_ext`` the step from t_n to t_{n+1} = t_n + dt solves
+
+    M(q_{n+1}) a_{n+1} + (1 + alpha) r(t_{n+1}, q_{n+1}, v_{n+1}) - alpha r_n = 0,
+    q_{n+1} = q_n + dt v_n + dt^2 ((1/2 - beta) a_n + beta a_{n+1}),
+    v_{n+1} = v_n + dt ((1 - gamma) a_n + gamma a_{n+1}),
+
+gamma = (1 - 2 alpha)/2, beta = (1 - alpha)^2/4, for the unknown a_{n+1} by Newton's
+method with the iteration matrix ``S = M + (1 + alpha)(gamma dt C + beta dt^2 K)``.
+alpha = 0 is the trapezoidal rule; the spectral radius at infinite frequency is
+(1 + alpha)/(1 - alpha).  See docs/theory.md, section 4.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import scipy.sparse as sp
+
+from fem.model import Model
+from solvers.linear import make_solver
+
+__all__ = ["HHT", "State", "ConvergenceError"]
+
+
+class ConvergenceError(RuntimeError):
+    """Newton's method did not converge within the allowed iterations."""
+
+    def __init__(self, t: float, residual: float, iterations: int, tol: float) -> None:
+        self.t, self.residual, self.iterations = t, residual, iterations
+        super().__init__(
+            f"Newton did not converge at t = {t:.6g} s: relative residual {residual:.3e} "
+            f"> tol {tol:.1e} after {iterations} iterations (reduce solver.dt or raise "
+            f"solver.max_iterations)"
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class State:
+    """The complete state at one instant: the only place simulation time lives.
+
+    ``r`` is the force residual f_int - f_ext at (t, q, v), kept for the
+    alpha-weighting of the next step.
+    """
+
+    t: float
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    r: np.ndarray
+    step: int = 0
+    iterations: int = 0
+
+
+def _iteration_matrix(M: sp.csc_matrix, C: sp.csc_matrix, K: sp.csc_matrix,
+                      cc: float, ck: float) -> sp.csc_matrix:
+    """M + cc C + ck K; when the three share one pattern, combine the data arrays."""
+    if (M.indptr is C.indptr is K.indptr) and (M.indices is C.indices is K.indices):
+        return sp.csc_matrix((M.data + cc * C.data + ck * K.data, M.indices, M.indptr),
+                             shape=M.shape)
+    S = (M + cc * C + ck * K).tocsc()
+    S.sort_indices()
+    return S
+
+
+@dataclass
+class HHT:
+    """HHT-alpha stepper.
+
+    Parameters
+    ----------
+    alpha : float
+        Hilber's alpha in [-1/3, 0].
+    tol : float
+        Newton converges when ``|R| <= tol * scale``, R the alpha-weighted residual and
+        scale the largest of |M a|, |f_int|, |f_ext| (2-norms).
+    max_iterations : int
+    linear_solver : str
+        ``"auto"`` (CHOLMOD if available), ``"cholmod"`` or ``"superlu"``.
+    modified : bool
+        Modified Newton: factorise the iteration matrix once per step, not per iteration.
+    """
+
+    alpha: float = -0.05
+    tol: float = 1e-8
+    max_iterations: int = 20
+    linear_solver: str = "auto"
+    modified: bool = False
+    stats: dict = field(default_factory=lambda: {"steps": 0, "iterations": 0,
+                                                 "factorizations": 0})
+
+    def __post_init__(self) -> None:
+        if not -1.0 / 3.0 - 1e-12 <= self.alpha <= 0.0:
+            raise ValueError(f"alpha = {self.alpha!r}: must be in [-1/3, 0]")
+        self.solver = make_solver(self.linear_solver)
+
+    @property
+    def gamma(self) -> float:
+        return 0.5 - self.alpha
+
+    @property
+    def beta(self) -> float:
+        return 0.25 * (1.0 - self.alpha) ** 2
+
+    @property
+    def spectral_radius_infinity(self) -> float:
+        return (1.0 + self.alpha) / (1.0 - self.alpha)
+
+    def start(self, model: Model, t: float, q: np.ndarray, v: np.ndarray) -> State:
+        """Initial state with the consistent acceleration ``a0 = -M^{-1} r(t0, q0, v0)``."""
+        return self.restart(model, State(t=t, q=q.copy(), v=v.copy(), a=np.zeros_like(q),
+                                         r=np.zeros_like(q)))
+
+    def restart(self, model: Model, state: State) -> State:
+        """Recompute r and a consistent acceleration at ``state`` (after a remesh, say)."""
+        ev = model.evaluate(state.t, state.q, state.v)
+        r = ev.f_int - ev.f_ext
+        M = model.mass_matrix(state.q)
+        self.solver.factorize(M)
+        a = self.solver.solve(-r)
+        return replace(state, a=a, r=r)
+
+    def step(self, model: Model, state: State, dt: float) -> State:
+        """Advance ``state`` by ``dt``; raise :class:`ConvergenceError` if Newton fails."""
+        al, be, ga = self.alpha, self.beta, self.gamma
+        t1 = state.t + dt
+        q_pred = state.q + dt * state.v + dt * dt * (0.5 - be) * state.a
+        v_pred = state.v + dt * (1.0 - ga) * state.a
+        a = state.a.copy()  # predictor: constant acceleration
+        cc, ck = (1.0 + al) * ga * dt, (1.0 + al) * be * dt * dt
+        res = np.inf
+        for it in range(1, self.max_iterations + 1):
+            q = q_pred + be * dt * dt * a
+            v = v_pred + ga * dt * a
+            ev = model.evaluate(t1, q, v)
+            M = model.mass_matrix(q)
+            Ma = M @ a
+            r = ev.f_int - ev.f_ext
+            R = Ma + (1.0 + al) * r - al * state.r
+            scale = max(np.linalg.norm(Ma), np.linalg.norm(ev.f_int), np.linalg.norm(ev.f_ext),
+                        1e-30)
+            res = np.linalg.norm(R) / scale
+            if res <= self.tol and it > 1:
+                self.stats["steps"] += 1
+                self.stats["iterations"] += it - 1
+                return State(t=t1, q=q, v=v, a=a, r=r, step=state.step + 1, iterations=it - 1)
+            if it == 1 or not self.modified:
+                self.solver.factorize(_iteration_matrix(M, ev.C, ev.K, cc, ck))
+                self.stats["factorizations"] += 1
+            a = a - self.solver.solve(R)
+        raise ConvergenceError(t1, res, self.max_iterations, self.tol)
