@@ -359,7 +359,8 @@ def _build(cls: type, data: dict[str, Any], path: str) -> Any:
     unknown = sorted(set(data) - names)
     if unknown:
         raise ValueError(
-            f"{path + '.' if path else ''}{unknown[0]}: unknown key; allowed keys"
+            f"{path + '.' if path else ''}{unknown[0]} = {data[unknown[0]]!r}: unknown key;"
+            f" allowed keys"
             f"{' of ' + path if path else ''} are {sorted(names)}"
         )
     kwargs: dict[str, Any] = {}

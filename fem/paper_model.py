@@ -193,9 +193,10 @@ class PaperModel:
         }
 
     def channels(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> dict[str, Channel]:
-        """Named outputs at one instant for the recorder."""
+        """Named outputs at one instant for the recorder (layout: docs/hdf5.md)."""
         delta, _, _, N, taut = self.segment_forces(q, v)
-        return {
+        lengths = self.span_lengths(q)
+        out = {
             "vehicle/position": Channel(q[X3], "m", "vehicle displacement from its start"),
             "vehicle/velocity": Channel(v[X3], "m/s", "vehicle speed"),
             "vehicle/acceleration": Channel(a[X3], "m/s^2", "vehicle acceleration"),
@@ -204,11 +205,17 @@ class PaperModel:
             "carriages/displacement": Channel(q[[X1, X2]], "m",
                                               "carriage of W1, W2, positive outward"),
             "torque": Channel(self.applied_torque(t), "N m", "torque on W1"),
-            "segments/tension": Channel(N, "N", "tension of " + ", ".join(SEGMENT_NAMES)),
-            "segments/elongation": Channel(delta, "m",
-                                           "elongation beyond pretension of each segment"),
-            "spans/elongation": Channel(delta.reshape(3, 2).sum(axis=1), "m",
-                                        "elongation beyond pretension of spans b, a, upper"),
-            "spans/length": Channel(self.span_lengths(q), "m", "length of spans b, a, upper"),
-            "segments/slack": Channel((~taut).astype(np.int8), "1", "1 where slack"),
         }
+        for i, name in enumerate(SPAN_NAMES):
+            seg = slice(2 * i, 2 * i + 2)
+            out |= {
+                f"spans/{name}/tension": Channel(N[seg], "N", "tension of each segment"),
+                f"spans/{name}/segment_elongation": Channel(
+                    delta[seg], "m", "elongation beyond pretension of each segment"),
+                f"spans/{name}/elongation": Channel(
+                    delta[seg].sum(), "m", "elongation of the span beyond pretension"),
+                f"spans/{name}/length": Channel(lengths[i], "m", "span length"),
+                f"spans/{name}/slack": Channel((~taut[seg]).astype(np.int8), "1",
+                                               "1 where a segment is slack"),
+            }
+        return out

@@ -82,7 +82,12 @@ class CholmodSolver:
                 self._key = key
                 self.analyses += 1
             self._factor.cholesky_inplace(A)
+            # mode="auto" picks simplicial LDL' for small or very sparse matrices, which
+            # factors an indefinite matrix without complaint: test the pivots ourselves.
+            spd = bool(np.all(self._factor.D() > 0.0))
         except _cholmod.CholmodNotPositiveDefiniteError:
+            spd = False
+        if not spd:
             # Not SPD (a negative tangent, e.g. from a length-dependent term): keep going
             # with LU for this matrix, and say so once.
             _warn_once("iteration matrix is not positive definite; using SuperLU for it")

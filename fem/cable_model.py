@@ -1,0 +1,418 @@
+"""The continuum model: N-element axially moving Kelvin-Voigt spans between bodies.
+
+Formulation (docs/theory.md, section 3).  The reference configuration is the cable
+under uniform pretension T0; every node carries an axial displacement u from it.
+Interior nodes are material points with a fixed reference coordinate S.  A span's
+end at a point mass (the vehicle is clamped to the cable) is a material point too.
+A span's end at a pulley is the tangent point: it moves in space with the carriage,
+while the material there changes as the wheel turns, so its reference coordinate is
+``S = S0 - w r theta`` and its displacement ``u = s x_c + w r theta`` (s: carriage sign,
+w: wrap sign).  The element at a pulley therefore grows or shrinks; when it leaves
+the band ``remesh_band * h`` the span is remeshed into equal elements and the fields
+are transferred (linear interpolation plus a uniform velocity correction that keeps
+the span's momentum exact).  Matrices stay symmetric; the pattern never changes
+(a remesh keeps every node's DOF map), so the symbolic factorisation is done once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from fem import kernels
+from fem.config import Config
+from fem.loading import FeedForwardTorque, SpeedProfile, quadratic_drag
+from fem.model import Channel, Evaluation
+from fem.topology import elements_of, system_of
+
+__all__ = ["CableModel", "RemeshEvent", "MASS_WEIGHTS"]
+
+# (diagonal, off-diagonal) weights of the element mass matrix mu h [[w, o], [o, w]]
+MASS_WEIGHTS = {
+    "lumped": (0.5, 0.0),
+    "consistent": (1.0 / 3.0, 1.0 / 6.0),
+    "average": (5.0 / 12.0, 1.0 / 12.0),
+    "paper": (0.0, 0.0),  # all of a span's mass on its interior nodes, in equal parts
+}
+
+
+@dataclass(frozen=True, slots=True)
+class RemeshEvent:
+    span: str
+    before: np.ndarray  # element reference lengths before, m
+    after: np.ndarray  # and after, m
+    momentum_correction: float  # uniform velocity added to interior nodes, m/s
+
+
+@dataclass(frozen=True, slots=True)
+class _SpanMesh:
+    name: str
+    nodes: np.ndarray  # global node indices, (N + 1,)
+    elems: np.ndarray  # global element indices, (N,)
+    dofs: np.ndarray  # interior node DOFs, (N - 1,)
+    moving_start: bool  # start node is a tangent point (material flows)
+    moving_end: bool
+
+
+class CableModel:
+    """Assembled continuum cable system (implements :class:`fem.model.Model`).
+
+    Parameters
+    ----------
+    cfg : Config
+        A towing loop or a custom topology with ``system.model = "fe"``.
+    """
+
+    def __init__(self, cfg: Config) -> None:
+        self.cfg = cfg
+        c = cfg.cable
+        self.EA, self.etaA, self.T0, self.mu = c.EA, c.etaA, c.pretension, c.mu
+        self.slack = bool(c.slack)
+        self.mass_scheme = cfg.mesh.mass_matrix
+        self.band = cfg.mesh.remesh_band
+        self.topology = 0
+        bodies, spans = system_of(cfg)
+        self.bodies, self.span_cfgs = bodies, spans
+        names: list[str] = []
+        self.body_dof: dict[str, dict[str, int]] = {}
+        for b in bodies:
+            d: dict[str, int] = {}
+            if b.kind == "mass" or (b.kind == "pulley" and b.mass > 0.0):
+                d["x"] = len(names)
+                names.append(f"{b.name}.x")
+            if b.kind == "pulley":
+                d["theta"] = len(names)
+                names.append(f"{b.name}.theta")
+            self.body_dof[b.name] = d
+        by_name = {b.name: b for b in bodies}
+
+        n_nodes = sum(elements_of(s, cfg) + 1 for s in spans)
+        node_dof = -np.ones((n_nodes, 2), dtype=np.int64)
+        node_u = np.zeros((n_nodes, 2))
+        node_s = np.zeros((n_nodes, 2))
+        node_s0 = np.zeros(n_nodes)
+        elem = []
+        self.spans: list[_SpanMesh] = []
+        nid = 0
+        for s in spans:
+            N = elements_of(s, cfg)
+            nodes = np.arange(nid, nid + N + 1)
+            node_s0[nodes] = np.linspace(0.0, s.length, N + 1)
+            dofs = np.arange(len(names), len(names) + N - 1)
+            names += [f"{s.name}.{i}" for i in range(1, N)]
+            node_dof[nodes[1:-1], 0] = dofs
+            node_u[nodes[1:-1], 0] = 1.0
+            moving = []
+            for node, body_name, sign, wrap in ((nodes[0], s.start, s.start_sign, s.start_wrap),
+                                                (nodes[-1], s.end, s.end_sign, s.end_wrap)):
+                b, bd = by_name[body_name], self.body_dof[body_name]
+                if "x" in bd:
+                    node_dof[node, 0], node_u[node, 0] = bd["x"], float(sign)
+                if b.kind == "pulley":
+                    node_dof[node, 1] = bd["theta"]
+                    node_u[node, 1] = wrap * b.radius
+                    node_s[node, 1] = -wrap * b.radius
+                moving.append(b.kind == "pulley")
+            first = len(elem)
+            elem += [(nodes[k], nodes[k + 1]) for k in range(N)]
+            self.spans.append(_SpanMesh(s.name, nodes, np.arange(first, first + N), dofs,
+                                        moving[0], moving[1]))
+            nid += N + 1
+        self.dof_names = tuple(names)
+        self.ndof = len(names)
+        self.node_dof, self.node_u, self.node_s, self.node_s0 = node_dof, node_u, node_s, node_s0
+        self.elem = np.array(elem, dtype=np.int64)
+        self.n_elem = len(self.elem)
+        self._build_pattern()
+        self._body_arrays()
+        self.torque = self._torque_law()
+        self.total_length0 = float(self.element_lengths(np.zeros(self.ndof)).sum())
+
+    # -- set-up ----------------------------------------------------------------------
+    def _build_pattern(self) -> None:
+        """CSC pattern shared by M, K and C, and the element -> data scatter map."""
+        n = self.ndof
+        d = np.concatenate([self.node_dof[self.elem[:, 0]], self.node_dof[self.elem[:, 1]]],
+                           axis=1)  # (n_elem, 4)
+        rows = np.repeat(d, 4, axis=1)
+        cols = np.tile(d, (1, 4))
+        valid = (rows >= 0) & (cols >= 0)
+        keys = np.where(valid, cols * n + rows, -1)
+        diag = np.arange(n) * (n + 1)
+        ukeys = np.unique(np.concatenate([keys[valid], diag]))
+        self._keys = ukeys
+        indices = (ukeys % n).astype(np.int32)
+        counts = np.bincount(ukeys // n, minlength=n)
+        indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+        self.scatter = np.where(valid, np.searchsorted(ukeys, np.where(valid, keys, 0)), -1)
+        self.scatter = np.ascontiguousarray(self.scatter, dtype=np.int64)
+        self.diag_pos = np.searchsorted(ukeys, diag)
+        self.nnz = len(ukeys)
+        probe = sp.csc_matrix((np.zeros(self.nnz), indices, indptr), shape=(n, n))
+        self._indices, self._indptr = probe.indices, probe.indptr
+
+    def _csc(self, data: np.ndarray) -> sp.csc_matrix:
+        A = sp.csc_matrix((data, self._indices, self._indptr), shape=(self.ndof, self.ndof))
+        # share the index arrays so HHT combines M, C, K by their data arrays
+        A.indices, A.indptr = self._indices, self._indptr
+        return A
+
+    def _body_arrays(self) -> None:
+        n = self.ndof
+        self.m_diag = np.zeros(n)
+        self.k_diag = np.zeros(n)
+        self.c_diag = np.zeros(n)
+        self.f_const = np.zeros(n)
+        self.drag = np.zeros(n)
+        for b in self.bodies:
+            bd = self.body_dof[b.name]
+            if "x" in bd:
+                i = bd["x"]
+                self.m_diag[i] = b.mass
+                self.k_diag[i] = b.stiffness
+                self.c_diag[i] = b.damping
+                self.f_const[i] = b.force
+                self.drag[i] = b.drag_coefficient
+            if "theta" in bd:
+                self.m_diag[bd["theta"]] = b.inertia
+        self.drag_dofs = np.flatnonzero(self.drag)
+
+    def _torque_law(self) -> dict[int, FeedForwardTorque]:
+        """Feed-forward torque for each driven pulley (rigid-loop inverse dynamics)."""
+        driven = [b for b in self.bodies if b.kind == "pulley" and b.torque == "feedforward"]
+        if not driven:
+            return {}
+        ld = self.cfg.load
+        profile = SpeedProfile(speed=ld.speed, ramp_time=ld.ramp_time, hold_time=ld.hold_time)
+        m_eff = (sum(b.mass for b in self.bodies if b.kind == "mass")
+                 + self.mu * sum(s.length for s in self.span_cfgs)
+                 + sum(b.inertia / b.radius**2 for b in self.bodies if b.kind == "pulley"))
+        drag = sum(b.drag_coefficient for b in self.bodies)
+        return {self.body_dof[b.name]["theta"]: FeedForwardTorque(
+            profile=profile, radius=b.radius, effective_mass=m_eff, drag_coefficient=drag)
+            for b in driven}
+
+    # -- kinematics --------------------------------------------------------------------
+    def fields(self, q: np.ndarray, v: np.ndarray):
+        """Nodal (u, du, S, dS) and element (h, dh, delta, ddelta) arrays."""
+        u, du, S, dS = kernels.node_fields(self.node_dof, self.node_u, self.node_s,
+                                           self.node_s0, q, v)
+        return (u, du, S, dS), kernels.element_state(self.elem, u, du, S, dS)
+
+    def element_lengths(self, q: np.ndarray) -> np.ndarray:
+        """Reference (material) length of every element, m."""
+        _, (h, _, _, _) = self.fields(q, np.zeros_like(q))
+        return h
+
+    def _check_lengths(self, h: np.ndarray) -> None:
+        if h.min() <= 0.0:
+            e = int(np.argmin(h))
+            span = next(s.name for s in self.spans if e in s.elems)
+            raise ValueError(f"span {span!r}: element {e} reached reference length "
+                             f"{h[e]:.3g} m <= 0 (more cable hauled in than the span holds)")
+
+    # -- the Model protocol --------------------------------------------------------------
+    def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros(self.ndof), np.zeros(self.ndof)
+
+    def applied_torque(self, t: float) -> np.ndarray:
+        T = np.zeros(self.ndof)
+        for dof, law in self.torque.items():
+            T[dof] = law(t)
+        return T
+
+    def evaluate(self, t: float, q: np.ndarray, v: np.ndarray) -> Evaluation:
+        _, (h, dh, d, dd) = self.fields(q, v)
+        self._check_lengths(h)
+        f_int = np.zeros(self.ndof)
+        K = np.zeros(self.nnz)
+        C = np.zeros(self.nnz)
+        N = np.empty(self.n_elem)
+        kernels.assemble_cable(self.elem, self.node_dof, self.node_u, self.scatter, h, dh, d,
+                               dd, self.EA, self.etaA, self.T0, self.slack, f_int, K, C, N)
+        f_int += self.k_diag * q + self.c_diag * v
+        K[self.diag_pos] += self.k_diag
+        C[self.diag_pos] += self.c_diag
+        f_ext = self.f_const + self.applied_torque(t)
+        for i in self.drag_dofs:
+            f, df = quadratic_drag(self.drag[i], v[i])
+            f_ext[i] -= f
+            C[self.diag_pos[i]] += df
+        return Evaluation(f_int, f_ext, self._csc(K), self._csc(C))
+
+    def _mass_data(self, h: np.ndarray) -> np.ndarray:
+        w, o = MASS_WEIGHTS[self.mass_scheme]
+        M = np.zeros(self.nnz)
+        kernels.assemble_mass(self.elem, self.node_dof, self.node_u, self.scatter, h, self.mu,
+                              w, o, M)
+        M[self.diag_pos] += self.m_diag
+        if self.mass_scheme == "paper":
+            for s in self.spans:
+                M[self.diag_pos[s.dofs]] += self.mu * h[s.elems].sum() / len(s.dofs)
+        return M
+
+    def mass_matrix(self, q: np.ndarray) -> sp.csc_matrix:
+        return self._csc(self._mass_data(self.element_lengths(q)))
+
+    # -- remeshing -------------------------------------------------------------------------
+    def _span_momentum(self, s: _SpanMesh, h: np.ndarray, du: np.ndarray) -> tuple[float, np.ndarray]:
+        """Axial momentum of a span (kg m/s) and the momentum weight of its interior nodes."""
+        he = h[s.elems]
+        vn = du[s.nodes]
+        if self.mass_scheme == "paper":
+            m = self.mu * he.sum() / len(s.dofs)
+            return float(m * vn[1:-1].sum()), np.full(len(s.dofs), m)
+        # every consistent/lumped/average element mass has row sums mu h / 2
+        P = float(0.5 * self.mu * np.sum(he * (vn[:-1] + vn[1:])))
+        return P, 0.5 * self.mu * (he[:-1] + he[1:])
+
+    def after_step(self, state) -> tuple[np.ndarray, np.ndarray, list[RemeshEvent]] | None:
+        """Remesh every span whose wheel-side element left the band; None if none did."""
+        (u, du, S, _), (h, _, _, _) = self.fields(state.q, state.v)
+        lo, hi = self.band
+        events: list[RemeshEvent] = []
+        q, v = state.q, state.v
+        for s in self.spans:
+            he = h[s.elems]
+            h_nom = he.sum() / len(he)
+            ends = [he[0]] * s.moving_start + [he[-1]] * s.moving_end
+            if not any(x < lo * h_nom or x > hi * h_nom for x in ends):
+                continue
+            if not events:
+                q, v = q.copy(), v.copy()
+            Sn, un, vn = S[s.nodes], u[s.nodes], du[s.nodes]
+            P_old, _ = self._span_momentum(s, h, du)
+            S_new = np.linspace(Sn[0], Sn[-1], len(Sn))
+            u_new = np.interp(S_new[1:-1], Sn, un)
+            v_new = np.interp(S_new[1:-1], Sn, vn)
+            h_new = np.diff(S_new)
+            # momentum of the new mesh; fix it with a uniform interior velocity shift
+            vv = du.copy()
+            vv[s.nodes[1:-1]] = v_new
+            hh = h.copy()
+            hh[s.elems] = h_new
+            P_new, weight = self._span_momentum(s, hh, vv)
+            dv = (P_old - P_new) / weight.sum()
+            self.node_s0[s.nodes[1:-1]] = S_new[1:-1]
+            q[s.dofs] = u_new
+            v[s.dofs] = v_new + dv
+            events.append(RemeshEvent(s.name, he.copy(), h_new, dv))
+        return (q, v, events) if events else None
+
+    # -- energy audit and output ---------------------------------------------------------
+    def _element_energy(self, eps: np.ndarray) -> np.ndarray:
+        """Stored energy per unit reference length w(eps) = int_0^eps N_el (J/m)."""
+        w = self.T0 * eps + 0.5 * self.EA * eps**2
+        if self.slack:
+            w = np.where(self.T0 + self.EA * eps > 0.0, w, -0.5 * self.T0**2 / self.EA)
+        return w
+
+    def _tensions(self, h, dh, d, dd):
+        eps = d / h
+        deps = (dd - eps * dh) / h
+        N_el = self.T0 + self.EA * eps
+        N = N_el + self.etaA * deps
+        if self.slack:
+            taut = N > 0.0
+            N, N_el = np.where(taut, N, 0.0), np.where(taut, N_el, 0.0)
+        return eps, deps, N, N_el
+
+    def energies(self, q: np.ndarray, v: np.ndarray) -> dict[str, float]:
+        _, (h, _, d, _) = self.fields(q, v)
+        M = self._csc(self._mass_data(h))
+        return {
+            "kinetic": 0.5 * float(v @ (M @ v)),
+            "strain": float(np.sum(h * self._element_energy(d / h))),
+            "spring": 0.5 * float(np.sum(self.k_diag * q**2)),
+        }
+
+    def powers(self, t: float, q: np.ndarray, v: np.ndarray) -> dict[str, float]:
+        """Power of each source (W), positive into the system (docs/theory.md, 3.6).
+
+        ``flux`` is the energy carried by material that moves between spans over a
+        pulley (strain energy and the change of the lumped masses).
+        """
+        (_, du, _, _), (h, dh, d, dd) = self.fields(q, v)
+        eps, deps, N, N_el = self._tensions(h, dh, d, dd)
+        w, o = MASS_WEIGHTS[self.mass_scheme]
+        vi, vj = du[self.elem[:, 0]], du[self.elem[:, 1]]
+        mdot = 0.5 * self.mu * float(np.sum(dh * (w * (vi**2 + vj**2) + 2.0 * o * vi * vj)))
+        if self.mass_scheme == "paper":
+            for s in self.spans:
+                mdot += 0.5 * self.mu * dh[s.elems].sum() / len(s.dofs) * float(
+                    np.sum(du[s.nodes[1:-1]] ** 2))
+        drag = 0.0
+        for i in self.drag_dofs:
+            drag -= self.drag[i] * abs(v[i]) ** 3
+        return {
+            "torque": float(self.applied_torque(t) @ v),
+            "applied_force": float(self.f_const @ v),
+            "body_damping": -float(np.sum(self.c_diag * v**2)),
+            "drag": drag,
+            "cable_damping": -float(np.sum((N - N_el) * h * deps)),
+            "flux": float(np.sum((self._element_energy(eps) - N * eps) * dh)) + mdot,
+        }
+
+    def channels(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> dict[str, Channel]:
+        """Named outputs at one instant (layout: docs/hdf5.md)."""
+        (u, du, S, _), (h, dh, d, dd) = self.fields(q, v)
+        _, _, N, _ = self._tensions(h, dh, d, dd)
+        out: dict[str, Channel] = {}
+        T = self.applied_torque(t)
+        for b in self.bodies:
+            bd = self.body_dof[b.name]
+            if b.kind == "mass":
+                i = bd["x"]
+                out[f"{b.name}/position"] = Channel(q[i], "m", "displacement from start")
+                out[f"{b.name}/velocity"] = Channel(v[i], "m/s", "velocity")
+                out[f"{b.name}/acceleration"] = Channel(a[i], "m/s^2", "acceleration")
+            elif b.kind == "pulley":
+                i = bd["theta"]
+                out[f"{b.name}/angle"] = Channel(q[i], "rad", "wheel rotation")
+                out[f"{b.name}/rate"] = Channel(v[i], "rad/s", "wheel angular speed")
+                if i in self.torque:
+                    out[f"{b.name}/torque"] = Channel(T[i], "N m", "applied torque")
+                if "x" in bd:
+                    out[f"{b.name}/carriage"] = Channel(q[bd["x"]], "m",
+                                                        "carriage displacement, outward +")
+        for s in self.spans:
+            e, nd = s.elems, s.nodes
+            P, _ = self._span_momentum(s, h, du)
+            out |= {
+                f"spans/{s.name}/tension": Channel(N[e], "N", "tension of each element"),
+                f"spans/{s.name}/segment_elongation": Channel(
+                    d[e], "m", "elongation beyond pretension of each element"),
+                f"spans/{s.name}/elongation": Channel(
+                    u[nd[-1]] - u[nd[0]], "m", "elongation of the span beyond pretension"),
+                f"spans/{s.name}/length": Channel(S[nd[-1]] - S[nd[0]] + u[nd[-1]] - u[nd[0]],
+                                                  "m", "span length in space"),
+                f"spans/{s.name}/element_length": Channel(h[e], "m",
+                                                          "reference length of each element"),
+                f"spans/{s.name}/slack": Channel((N[e] <= 0.0).astype(np.int8), "1",
+                                                 "1 where an element is slack"),
+                f"spans/{s.name}/momentum": Channel(P, "kg m/s", "axial momentum of the span"),
+            }
+        L = float(h.sum())
+        out["conservation/cable_length"] = Channel(L, "m", "total reference cable length")
+        out["conservation/cable_mass"] = Channel(self.mu * L, "kg", "total cable mass")
+        return out
+
+    # -- analysis ------------------------------------------------------------------------------
+    def natural_frequencies(self, q: np.ndarray | None = None, k: int = 4) -> np.ndarray:
+        """Lowest ``k`` nonzero undamped natural frequencies (Hz) about state q."""
+        import scipy.linalg as sla
+        import scipy.sparse.linalg as spla
+
+        q = np.zeros(self.ndof) if q is None else q
+        ev = self.evaluate(0.0, q, np.zeros(self.ndof))
+        M = self.mass_matrix(q)
+        if self.ndof <= 400:
+            lam = sla.eigh(ev.K.toarray(), M.toarray(), eigvals_only=True)
+        else:
+            lam = spla.eigsh(ev.K, k=k + 3, M=M, sigma=-1.0, which="LM",
+                             return_eigenvectors=False)
+        lam = np.sort(lam)
+        lam = lam[lam > 1e-3]  # drop rigid modes (free loop rotation): omega < 0.03 rad/s
+        return np.sqrt(lam[:k]) / (2 * np.pi)

@@ -1,0 +1,139 @@
+"""Numba kernels of the axially moving Kelvin-Voigt string (docs/theory.md, section 3).
+
+Data layout (flat arrays, built by :class:`fem.cable_model.CableModel`):
+
+``node_dof`` (n_nodes, 2) int64
+    Generalised coordinates that move a node, -1 for none.
+``node_u`` (n_nodes, 2) float64
+    Coefficients of the nodal displacement: ``u_n = sum_k node_u[n, k] q[node_dof[n, k]]``.
+``node_s`` (n_nodes, 2) float64 and ``node_s0`` (n_nodes,)
+    Reference (material) coordinate of a node: ``S_n = node_s0[n] + sum_k node_s[n, k]
+    q[node_dof[n, k]]``; nonzero ``node_s`` only at a pulley's tangent point, where
+    material flows on or off the wheel.
+``elem`` (n_elem, 2) int64
+    Node indices of each two-node element.
+``scatter`` (n_elem, 16) int64
+    Position in the CSC data array of entry (a, b) of the element's 4 x 4 matrix
+    (local DOF order: node i's two slots, then node j's), -1 where a slot is empty.
+
+Element law: ``h = S_j - S_i``, ``delta = u_j - u_i``, ``eps = delta / h``, material
+strain rate ``deps = (d delta/dt - eps dh/dt) / h``, tension
+``N = T0 + EA eps + etaA deps`` (zero if ``slack`` and N < 0).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["node_fields", "element_state", "assemble_cable", "assemble_mass", "tension"]
+
+
+@njit(cache=True)
+def node_fields(node_dof, node_u, node_s, node_s0, q, v):
+    """Nodal displacement u, velocity du/dt, reference coordinate S and its rate, (n_nodes,)."""
+    n = node_dof.shape[0]
+    u = np.zeros(n)
+    du = np.zeros(n)
+    S = node_s0.copy()
+    dS = np.zeros(n)
+    for i in range(n):
+        for k in range(2):
+            d = node_dof[i, k]
+            if d >= 0:
+                u[i] += node_u[i, k] * q[d]
+                du[i] += node_u[i, k] * v[d]
+                S[i] += node_s[i, k] * q[d]
+                dS[i] += node_s[i, k] * v[d]
+    return u, du, S, dS
+
+
+@njit(cache=True)
+def tension(eps, deps, EA, etaA, T0, slack):
+    """Kelvin-Voigt tension (N) and the elastic part alone; both zero when slack."""
+    N_el = T0 + EA * eps
+    N = N_el + etaA * deps
+    if slack and N < 0.0:
+        return 0.0, 0.0
+    return N, N_el
+
+
+@njit(cache=True)
+def element_state(elem, u, du, S, dS):
+    """Reference length h, its rate, elongation delta beyond pretension and its rate."""
+    ne = elem.shape[0]
+    h = np.empty(ne)
+    dh = np.empty(ne)
+    d = np.empty(ne)
+    dd = np.empty(ne)
+    for e in range(ne):
+        i, j = elem[e, 0], elem[e, 1]
+        h[e] = S[j] - S[i]
+        dh[e] = dS[j] - dS[i]
+        d[e] = u[j] - u[i]
+        dd[e] = du[j] - du[i]
+    return h, dh, d, dd
+
+
+@njit(cache=True)
+def assemble_cable(elem, node_dof, node_u, scatter, h, dh, d, dd, EA, etaA, T0, slack,
+                   f_int, K_data, C_data, N_out):
+    """Add every element's force to f_int and its tangents to K_data, C_data.
+
+    The tangent is the symmetric part: ``EA/h b b^T`` and ``etaA/h b b^T`` with
+    ``b = d delta / dq``; the O(eps) terms from the dependence of h on the wheel
+    angle are left to the Newton iterations (docs/theory.md, section 3.4).
+    Returns nothing; N_out (n_elem,) receives the tensions.
+    """
+    ne = elem.shape[0]
+    dofs = np.empty(4, dtype=np.int64)
+    b = np.empty(4)
+    for e in range(ne):
+        i, j = elem[e, 0], elem[e, 1]
+        eps = d[e] / h[e]
+        deps = (dd[e] - eps * dh[e]) / h[e]
+        N, _ = tension(eps, deps, EA, etaA, T0, slack)
+        N_out[e] = N
+        taut = N > 0.0 or not slack
+        for k in range(2):
+            dofs[k] = node_dof[i, k]
+            b[k] = -node_u[i, k]
+            dofs[2 + k] = node_dof[j, k]
+            b[2 + k] = node_u[j, k]
+        for a in range(4):
+            if dofs[a] >= 0:
+                f_int[dofs[a]] += N * b[a]
+        if taut:
+            ke = EA / h[e]
+            ce = etaA / h[e]
+            for a in range(4):
+                for c in range(4):
+                    p = scatter[e, 4 * a + c]
+                    if p >= 0:
+                        K_data[p] += ke * b[a] * b[c]
+                        C_data[p] += ce * b[a] * b[c]
+
+
+@njit(cache=True)
+def assemble_mass(elem, node_dof, node_u, scatter, h, mu, diag_w, off_w, M_data):
+    """Add the element mass matrices ``mu h [[w, o], [o, w]]`` mapped to the DOFs.
+
+    (w, o) = (1/2, 0) lumped, (1/3, 1/6) consistent, (5/12, 1/12) their average.
+    """
+    ne = elem.shape[0]
+    dofs = np.empty(4, dtype=np.int64)
+    g = np.empty(4)
+    for e in range(ne):
+        i, j = elem[e, 0], elem[e, 1]
+        m = mu * h[e]
+        for k in range(2):
+            dofs[k] = node_dof[i, k]
+            g[k] = node_u[i, k]
+            dofs[2 + k] = node_dof[j, k]
+            g[2 + k] = node_u[j, k]
+        for a in range(4):
+            for c in range(4):
+                p = scatter[e, 4 * a + c]
+                if p >= 0:
+                    w = diag_w if (a < 2) == (c < 2) else off_w
+                    M_data[p] += m * w * g[a] * g[c]

@@ -1,0 +1,58 @@
+"""Bodies and spans of a cable system, and the towing loop expressed in them.
+
+A system is a list of :class:`fem.config.Body` (anchor, point mass, pulley) and
+:class:`fem.config.Span` (a free length of cable between two bodies, on its own
+axis).  :func:`towing_loop` builds the paper's loop; a ``custom`` config gives the
+lists directly (``data/examples/``).
+"""
+
+from __future__ import annotations
+
+from fem.config import Body, Config, Span
+
+__all__ = ["towing_loop", "system_of", "elements_of"]
+
+
+def towing_loop(cfg: Config) -> tuple[tuple[Body, ...], tuple[Span, ...]]:
+    """The cyclic towing loop: W2 -> vehicle -> W1 (lower run), W1 -> W2 (upper run).
+
+    Lower-run spans have their axis toward W1, the upper span along its travel toward
+    W2.  Carriages move outward (W1 toward +lower axis, W2 toward -lower axis), and a
+    positive wheel rotation hauls the lower run toward W1 (BRIEF section 2).  Each
+    carriage is pushed outward by 2 T0, which holds the pretension.
+    """
+    tw, gw, T0 = cfg.towing_wheel, cfg.guide_wheel, cfg.cable.pretension
+    bodies = (
+        Body(name="W1", kind="pulley", radius=tw.radius, inertia=tw.inertia,
+             mass=tw.carriage_mass, stiffness=tw.carriage_stiffness,
+             damping=tw.carriage_damping, force=2.0 * T0,
+             torque="none" if cfg.load.torque == "none" else "feedforward"),
+        Body(name="W2", kind="pulley", radius=gw.radius, inertia=gw.inertia,
+             mass=gw.carriage_mass, stiffness=gw.carriage_stiffness,
+             damping=gw.carriage_damping, force=2.0 * T0),
+        Body(name="vehicle", kind="mass", mass=cfg.vehicle.mass,
+             drag_coefficient=cfg.vehicle.drag_coefficient),
+    )
+    L, s0 = cfg.tank.length, cfg.tank.vehicle_start
+    spans = (
+        Span(name="b", start="W2", end="vehicle", length=s0, start_sign=-1, end_sign=1),
+        Span(name="a", start="vehicle", end="W1", length=L - s0, start_sign=1, end_sign=1),
+        Span(name="upper", start="W1", end="W2", length=L, start_sign=-1, end_sign=1),
+    )
+    return bodies, spans
+
+
+def system_of(cfg: Config) -> tuple[tuple[Body, ...], tuple[Span, ...]]:
+    """Bodies and spans of any config."""
+    if cfg.system.kind == "towing_loop":
+        return towing_loop(cfg)
+    return cfg.bodies, cfg.spans
+
+
+def elements_of(span: Span, cfg: Config) -> int:
+    """Number of elements of ``span``: its own count, a target length, or the default."""
+    if span.elements:
+        return span.elements
+    if cfg.mesh.element_length > 0.0:
+        return max(2, int(round(span.length / cfg.mesh.element_length)))
+    return cfg.mesh.elements_per_span

@@ -1,0 +1,64 @@
+"""Summary figures of a run, computed from its recorded histories.
+
+The quantities are those the paper reports: final vehicle displacement; cruise
+(constant-speed phase) minimum, maximum and mean speed and mean acceleration;
+and per span the cruise mean tension, the maximum and minimum tension and the
+maximum elongation beyond pretension.  Extrema are taken over the recorded
+steps, so record every step (``output.every = 1``) when they matter.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from fem.config import Config
+
+__all__ = ["summarize", "span_names"]
+
+
+def span_names(data: Mapping[str, np.ndarray]) -> list[str]:
+    """Spans present in a run's data, in the order they were recorded."""
+    names = []
+    for key in data:
+        parts = key.split("/")
+        if len(parts) == 3 and parts[0] == "spans" and parts[2] == "tension":
+            names.append(parts[1])
+    return names
+
+
+def summarize(time: np.ndarray, data: Mapping[str, np.ndarray], cfg: Config) -> dict[str, float]:
+    """Scalar summary of a run (SI units; keys documented in docs/hdf5.md)."""
+    t0, t1 = cfg.load.ramp_time, cfg.load.ramp_time + cfg.load.hold_time
+    cruise = (time >= t0 - 1e-9) & (time <= t1 + 1e-9)
+    out: dict[str, float] = {"final_time": float(time[-1])}
+    if "vehicle/position" in data:
+        x, v = data["vehicle/position"], data["vehicle/velocity"]
+        acc = data["vehicle/acceleration"]
+        out["final_displacement"] = float(x[-1])
+        if cruise.any():
+            out |= {
+                "cruise_speed_mean": float(v[cruise].mean()),
+                "cruise_speed_min": float(v[cruise].min()),
+                "cruise_speed_max": float(v[cruise].max()),
+                "cruise_acceleration_mean": float(acc[cruise].mean()),
+            }
+    if "torque" in data:
+        out["peak_torque"] = float(np.abs(data["torque"]).max())
+    for name in span_names(data):
+        N = data[f"spans/{name}/tension"]
+        N = N.reshape(len(time), -1)
+        out[f"max_tension_{name}"] = float(N.max())
+        out[f"min_tension_{name}"] = float(N.min())
+        if cruise.any():
+            out[f"cruise_mean_tension_{name}"] = float(N[cruise].mean())
+        key = f"spans/{name}/elongation"
+        if key in data:
+            out[f"max_elongation_{name}"] = float(data[key].max())
+            if cruise.any():
+                out[f"cruise_mean_elongation_{name}"] = float(data[key][cruise].mean())
+        key = f"spans/{name}/slack"
+        if key in data:
+            out[f"slack_fraction_{name}"] = float(np.asarray(data[key]).mean())
+    return out
