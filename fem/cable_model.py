@@ -24,7 +24,7 @@ import scipy.sparse as sp
 from fem import kernels
 from fem.config import Config
 from fem.loading import FeedForwardTorque, SpeedProfile, quadratic_drag
-from fem.model import Channel, Evaluation
+from fem.model import Channel, Evaluation, span_channels
 from fem.topology import elements_of, system_of
 
 __all__ = ["CableModel", "RemeshEvent", "MASS_WEIGHTS"]
@@ -268,12 +268,21 @@ class CableModel:
         P = float(0.5 * self.mu * np.sum(he * (vn[:-1] + vn[1:])))
         return P, 0.5 * self.mu * (he[:-1] + he[1:])
 
-    def after_step(self, state) -> tuple[np.ndarray, np.ndarray, list[RemeshEvent]] | None:
-        """Remesh every span whose wheel-side element left the band; None if none did."""
+    def after_step(self, state):
+        """Remesh every span whose wheel-side element left the band.
+
+        Returns None if no span did, else ``(q, v, a, events)``: displacement, velocity
+        and acceleration transferred to the new meshes, and the :class:`RemeshEvent` s.
+        The acceleration is transferred too (not recomputed from equilibrium): a fresh
+        consistent acceleration would put the interpolation error of the stiff element
+        modes, times (omega dt)^2, into the next step.
+        """
         (u, du, S, _), (h, _, _, _) = self.fields(state.q, state.v)
+        ua, _, _, _ = kernels.node_fields(self.node_dof, self.node_u, self.node_s,
+                                          self.node_s0, state.a, state.a)
         lo, hi = self.band
         events: list[RemeshEvent] = []
-        q, v = state.q, state.v
+        q, v, a = state.q, state.v, state.a
         for s in self.spans:
             he = h[s.elems]
             h_nom = he.sum() / len(he)
@@ -281,7 +290,7 @@ class CableModel:
             if not any(x < lo * h_nom or x > hi * h_nom for x in ends):
                 continue
             if not events:
-                q, v = q.copy(), v.copy()
+                q, v, a = q.copy(), v.copy(), a.copy()
             Sn, un, vn = S[s.nodes], u[s.nodes], du[s.nodes]
             P_old, _ = self._span_momentum(s, h, du)
             S_new = np.linspace(Sn[0], Sn[-1], len(Sn))
@@ -298,8 +307,9 @@ class CableModel:
             self.node_s0[s.nodes[1:-1]] = S_new[1:-1]
             q[s.dofs] = u_new
             v[s.dofs] = v_new + dv
+            a[s.dofs] = np.interp(S_new[1:-1], Sn, ua[s.nodes])
             events.append(RemeshEvent(s.name, he.copy(), h_new, dv))
-        return (q, v, events) if events else None
+        return (q, v, a, events) if events else None
 
     # -- energy audit and output ---------------------------------------------------------
     def _element_energy(self, eps: np.ndarray) -> np.ndarray:
@@ -377,23 +387,20 @@ class CableModel:
                 if "x" in bd:
                     out[f"{b.name}/carriage"] = Channel(q[bd["x"]], "m",
                                                         "carriage displacement, outward +")
+        full = self.cfg.output.fields == "full"
         for s in self.spans:
             e, nd = s.elems, s.nodes
             P, _ = self._span_momentum(s, h, du)
+            out |= span_channels(s.name, N[e], d[e], (N[e] <= 0.0) if self.slack else
+                                 np.zeros(len(e), bool), full)
             out |= {
-                f"spans/{s.name}/tension": Channel(N[e], "N", "tension of each element"),
-                f"spans/{s.name}/segment_elongation": Channel(
-                    d[e], "m", "elongation beyond pretension of each element"),
-                f"spans/{s.name}/elongation": Channel(
-                    u[nd[-1]] - u[nd[0]], "m", "elongation of the span beyond pretension"),
                 f"spans/{s.name}/length": Channel(S[nd[-1]] - S[nd[0]] + u[nd[-1]] - u[nd[0]],
                                                   "m", "span length in space"),
-                f"spans/{s.name}/element_length": Channel(h[e], "m",
-                                                          "reference length of each element"),
-                f"spans/{s.name}/slack": Channel((N[e] <= 0.0).astype(np.int8), "1",
-                                                 "1 where an element is slack"),
                 f"spans/{s.name}/momentum": Channel(P, "kg m/s", "axial momentum of the span"),
             }
+            if full:
+                out[f"spans/{s.name}/element_length"] = Channel(
+                    h[e], "m", "reference length of each element")
         L = float(h.sum())
         out["conservation/cable_length"] = Channel(L, "m", "total reference cable length")
         out["conservation/cable_mass"] = Channel(self.mu * L, "kg", "total cable mass")

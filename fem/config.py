@@ -187,9 +187,11 @@ class Mesh:
 class Output:
     every: int = 10  # write every n-th step
     energy_audit: bool = True  # integrate the work of every force each step
+    fields: Literal["full", "spans"] = "full"  # per-element arrays, or span extrema only
 
     def __post_init__(self) -> None:
         _check(self.every >= 1, "every", self.every, ">= 1")
+        _check(self.fields in ("full", "spans"), "fields", self.fields, "'full' or 'spans'")
 
 
 @dataclass(frozen=True, kw_only=True)

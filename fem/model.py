@@ -18,7 +18,7 @@ from typing import Protocol
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["Evaluation", "Model", "Channel"]
+__all__ = ["Evaluation", "Model", "Channel", "span_channels"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,3 +60,29 @@ class Model(Protocol):
     def evaluate(self, t: float, q: np.ndarray, v: np.ndarray) -> Evaluation: ...
 
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+def span_channels(name: str, tension: np.ndarray, elongation: np.ndarray, slack: np.ndarray,
+                  full: bool) -> dict[str, Channel]:
+    """Output channels of one span from its element tensions (N) and elongations (m).
+
+    Always the span's extrema and its total elongation; per-element arrays if ``full``.
+    """
+    out = {
+        f"spans/{name}/tension_max": Channel(tension.max(), "N", "largest element tension"),
+        f"spans/{name}/tension_min": Channel(tension.min(), "N", "smallest element tension"),
+        f"spans/{name}/tension_mean": Channel(tension.mean(), "N", "mean element tension"),
+        f"spans/{name}/elongation": Channel(elongation.sum(), "m",
+                                            "elongation of the span beyond pretension"),
+        f"spans/{name}/slack_count": Channel(int(np.count_nonzero(slack)), "1",
+                                             "number of slack elements"),
+    }
+    if full:
+        out |= {
+            f"spans/{name}/tension": Channel(tension, "N", "tension of each element"),
+            f"spans/{name}/segment_elongation": Channel(
+                elongation, "m", "elongation beyond pretension of each element"),
+            f"spans/{name}/slack": Channel(slack.astype(np.int8), "1",
+                                           "1 where an element is slack"),
+        }
+    return out

@@ -23,7 +23,7 @@ import scipy.sparse as sp
 
 from fem.config import Config
 from fem.loading import FeedForwardTorque, SpeedProfile, quadratic_drag
-from fem.model import Channel, Evaluation
+from fem.model import Channel, Evaluation, span_channels
 
 __all__ = ["PaperModel", "DOF_NAMES", "SEGMENT_NAMES", "effective_mass", "feedforward_torque"]
 
@@ -200,22 +200,17 @@ class PaperModel:
             "vehicle/position": Channel(q[X3], "m", "vehicle displacement from its start"),
             "vehicle/velocity": Channel(v[X3], "m/s", "vehicle speed"),
             "vehicle/acceleration": Channel(a[X3], "m/s^2", "vehicle acceleration"),
-            "wheels/angle": Channel(q[[TA, TB]], "rad", "rotation of W1, W2"),
-            "wheels/rate": Channel(v[[TA, TB]], "rad/s", "angular speed of W1, W2"),
-            "carriages/displacement": Channel(q[[X1, X2]], "m",
-                                              "carriage of W1, W2, positive outward"),
-            "torque": Channel(self.applied_torque(t), "N m", "torque on W1"),
+            "W1/angle": Channel(q[TA], "rad", "wheel rotation"),
+            "W1/rate": Channel(v[TA], "rad/s", "wheel angular speed"),
+            "W1/torque": Channel(self.applied_torque(t), "N m", "applied torque"),
+            "W1/carriage": Channel(q[X1], "m", "carriage displacement, outward +"),
+            "W2/angle": Channel(q[TB], "rad", "wheel rotation"),
+            "W2/rate": Channel(v[TB], "rad/s", "wheel angular speed"),
+            "W2/carriage": Channel(q[X2], "m", "carriage displacement, outward +"),
         }
         for i, name in enumerate(SPAN_NAMES):
             seg = slice(2 * i, 2 * i + 2)
-            out |= {
-                f"spans/{name}/tension": Channel(N[seg], "N", "tension of each segment"),
-                f"spans/{name}/segment_elongation": Channel(
-                    delta[seg], "m", "elongation beyond pretension of each segment"),
-                f"spans/{name}/elongation": Channel(
-                    delta[seg].sum(), "m", "elongation of the span beyond pretension"),
-                f"spans/{name}/length": Channel(lengths[i], "m", "span length"),
-                f"spans/{name}/slack": Channel((~taut[seg]).astype(np.int8), "1",
-                                               "1 where a segment is slack"),
-            }
+            out |= span_channels(name, N[seg], delta[seg], ~taut[seg],
+                                 self.cfg.output.fields == "full")
+            out[f"spans/{name}/length"] = Channel(lengths[i], "m", "span length")
         return out

@@ -114,10 +114,13 @@ class HHT:
         return self.restart(model, State(t=t, q=q.copy(), v=v.copy(), a=np.zeros_like(q),
                                          r=np.zeros_like(q)))
 
-    def restart(self, model: Model, state: State) -> State:
-        """Recompute r and a consistent acceleration at ``state`` (after a remesh, say)."""
+    def restart(self, model: Model, state: State, keep_acceleration: bool = False) -> State:
+        """Recompute r at ``state`` (after a remesh, say) and, unless
+        ``keep_acceleration``, the consistent acceleration ``-M^{-1} r``."""
         ev = model.evaluate(state.t, state.q, state.v)
         r = ev.f_int - ev.f_ext
+        if keep_acceleration:
+            return replace(state, r=r)
         M = model.mass_matrix(state.q)
         self.solver.factorize(M)
         a = self.solver.solve(-r)

@@ -64,7 +64,7 @@ def simulate(model, stepper: HHT, dt: float, t_end: float, *, audit: bool = True
     ----------
     model : Model
         Must also provide ``energies(q, v)`` and ``powers(t, q, v)`` if ``audit``; may
-        provide ``after_step(state) -> (q, v, events) | None`` to remesh.
+        provide ``after_step(state) -> (q, v, a, events) | None`` to remesh.
     stepper : HHT
     dt, t_end : float
         Time step and end time, s.  The number of steps is ``round((t_end - t0)/dt)``.
@@ -97,10 +97,10 @@ def simulate(model, stepper: HHT, dt: float, t_end: float, *, audit: bool = True
         if after_step is not None:
             out = after_step(state)
             if out is not None:
-                q, v, events = out
-                state = stepper.restart(model, State(t=state.t, q=q, v=v, a=state.a,
-                                                     r=state.r, step=n,
-                                                     iterations=state.iterations))
+                q, v, a, events = out
+                state = stepper.restart(model, State(t=state.t, q=q, v=v, a=a, r=state.r,
+                                                     step=n, iterations=state.iterations),
+                                        keep_acceleration=True)
                 if tracker is not None:
                     before = tracker.stored
                     tracker.energy = model.energies(state.q, state.v)

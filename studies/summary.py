@@ -23,7 +23,7 @@ def span_names(data: Mapping[str, np.ndarray]) -> list[str]:
     names = []
     for key in data:
         parts = key.split("/")
-        if len(parts) == 3 and parts[0] == "spans" and parts[2] == "tension":
+        if len(parts) == 3 and parts[0] == "spans" and parts[2] == "tension_max":
             names.append(parts[1])
     return names
 
@@ -44,21 +44,16 @@ def summarize(time: np.ndarray, data: Mapping[str, np.ndarray], cfg: Config) -> 
                 "cruise_speed_max": float(v[cruise].max()),
                 "cruise_acceleration_mean": float(acc[cruise].mean()),
             }
-    if "torque" in data:
-        out["peak_torque"] = float(np.abs(data["torque"]).max())
+    for key in data:
+        if key.endswith("/torque") and not key.startswith("audit/"):
+            out["peak_torque"] = max(out.get("peak_torque", 0.0), float(np.abs(data[key]).max()))
     for name in span_names(data):
-        N = data[f"spans/{name}/tension"]
-        N = N.reshape(len(time), -1)
-        out[f"max_tension_{name}"] = float(N.max())
-        out[f"min_tension_{name}"] = float(N.min())
+        p = f"spans/{name}/"
+        out[f"max_tension_{name}"] = float(data[p + "tension_max"].max())
+        out[f"min_tension_{name}"] = float(data[p + "tension_min"].min())
+        out[f"max_elongation_{name}"] = float(data[p + "elongation"].max())
         if cruise.any():
-            out[f"cruise_mean_tension_{name}"] = float(N[cruise].mean())
-        key = f"spans/{name}/elongation"
-        if key in data:
-            out[f"max_elongation_{name}"] = float(data[key].max())
-            if cruise.any():
-                out[f"cruise_mean_elongation_{name}"] = float(data[key][cruise].mean())
-        key = f"spans/{name}/slack"
-        if key in data:
-            out[f"slack_fraction_{name}"] = float(np.asarray(data[key]).mean())
+            out[f"cruise_mean_tension_{name}"] = float(data[p + "tension_mean"][cruise].mean())
+            out[f"cruise_mean_elongation_{name}"] = float(data[p + "elongation"][cruise].mean())
+        out[f"slack_steps_{name}"] = int(np.count_nonzero(data[p + "slack_count"]))
     return out

@@ -37,6 +37,11 @@ AUDIT_RTOL = 1e-4
 # the closed form: one exact Newton solve per basis state, round-off only.
 AMPLIFICATION_RTOL = 1e-8
 
+# Spectral radius of an amplification matrix fitted by least squares to one simulated
+# trajectory: near-coalescent roots (at alpha = -1/3, w dt = 1e4 three roots lie within
+# 5e-3 of each other) amplify the round-off of the fit; measured <= 6.4e-9.
+RADIUS_FIT_RTOL = 1e-7
+
 # Damping ratio of the trapezoidal rule (alpha = 0) is exactly zero: absolute round-off of
 # -log|lambda| / arg(lambda) with |lambda| = 1 to ~1e-15.
 ZERO_DAMPING_ATOL = 1e-12

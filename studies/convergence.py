@@ -1,0 +1,237 @@
+"""Mesh convergence of the continuum model on the validation case, with the 8-DOF model.
+
+    python -m studies.convergence            # N = 2, 4, ..., 512 elements per span
+    python -m studies.convergence --quick    # N = 2, ..., 32
+
+For each N the validation case (V = 2 m/s, T0 = 3500 N) is run with N elements in
+every span; the 8-DOF paper model is run alongside.  Printed per quantity: the value
+for each N, its difference to the finest mesh, and the observed order of convergence
+``p = log2(|Q_N - Q_fine| / |Q_2N - Q_fine|)`` with a least-squares fit over N.
+Writes ``data/results/convergence.h5`` (a group per N, ``paper`` for the 8-DOF model,
+``convergence`` with the table) and two figures beside it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from fem import config as config_mod
+
+__all__ = ["ConvergenceConfig", "QUANTITIES", "run", "observed_orders", "plot", "main"]
+
+# key in the run summary (or 'f1'), label, unit
+QUANTITIES = (
+    ("max_tension_a", "max tension, span a", "N"),
+    ("max_elongation_a", "max elongation, span a", "m"),
+    ("cruise_speed_min", "cruise speed min", "m/s"),
+    ("cruise_speed_max", "cruise speed max", "m/s"),
+    ("final_displacement", "final displacement", "m"),
+    ("f1", "lowest axial frequency at t = 0", "Hz"),
+)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ConvergenceConfig:
+    base: str = "data/paper.toml"  # validation-case config
+    n_max: int = 512  # finest elements per span (a power of 2)
+    overrides: tuple[str, ...] = ()  # --set KEY=VALUE applied to every run
+    out: str = "data/results/convergence.h5"
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        if self.n_max < 8 or self.n_max & (self.n_max - 1):
+            raise ValueError(f"n_max = {self.n_max!r}: must be a power of 2, >= 8")
+
+    @property
+    def meshes(self) -> list[int]:
+        return [2**k for k in range(1, int(np.log2(self.n_max)) + 1)]
+
+
+@dataclass
+class ConvergenceResult:
+    meshes: list[int]
+    values: dict[str, np.ndarray]  # quantity -> value per mesh
+    paper: dict[str, float]  # quantity -> value of the 8-DOF model
+    wall: list[float] = field(default_factory=list)
+
+
+def _case(cc: ConvergenceConfig, extra: Sequence[str]) -> config_mod.Config:
+    base = ["output.every=1", 'output.fields="spans"', *cc.overrides, *extra]
+    return config_mod.load(cc.base, base)
+
+
+def run(cc: ConvergenceConfig) -> ConvergenceResult:
+    """Run every mesh and the 8-DOF model; record each in ``cc.out``."""
+    from studies.run import build_model
+    from studies.run import run as run_one
+
+    out = Path(cc.out)
+    if out.exists():
+        out.unlink()  # a study file is rewritten whole, never appended to
+    values = {k: np.zeros(len(cc.meshes)) for k, _, _ in QUANTITIES}
+    wall = []
+    bar = None
+    if cc.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(cc.meshes) + 1, desc="convergence", unit="run", disable=None)
+    for i, N in enumerate(cc.meshes):
+        cfg = _case(cc, [f"mesh.elements_per_span={N}"])
+        res = run_one(cfg, out, name=f"N{N:04d}", progress=cc.progress)
+        f1 = float(build_model(cfg).natural_frequencies(k=1)[0])
+        for k, _, _ in QUANTITIES:
+            values[k][i] = f1 if k == "f1" else res.summary[k]
+        wall.append(res.stats["wall_time"])
+        if bar is not None:
+            bar.update(1)
+    cfg = _case(cc, ['system.model="paper"'])
+    res = run_one(cfg, out, name="paper", progress=cc.progress)
+    paper = {k: res.summary[k] for k, _, _ in QUANTITIES if k != "f1"}
+    paper["f1"] = _paper_frequency(cfg)
+    if bar is not None:
+        bar.update(1)
+        bar.close()
+    result = ConvergenceResult(cc.meshes, values, paper, wall)
+    _write_table(out, result)
+    return result
+
+
+def _paper_frequency(cfg: config_mod.Config) -> float:
+    """Lowest nonzero natural frequency (Hz) of the 8-DOF model at t = 0."""
+    import scipy.linalg as sla
+
+    from fem.paper_model import PaperModel
+
+    m = PaperModel(cfg)
+    q = np.zeros(8)
+    K = m.evaluate(0.0, q, q).K.toarray()
+    lam = sla.eigh(K, np.diag(m.mass_diagonal(q)), eigvals_only=True)
+    return float(np.sqrt(lam[lam > 1e-3].min()) / (2 * np.pi))
+
+
+def observed_orders(meshes: Sequence[int], q: np.ndarray) -> tuple[np.ndarray, float]:
+    """Errors to the finest mesh, pairwise orders and the fitted order.
+
+    Returns (pairwise orders for each N but the two finest, fitted order over the
+    meshes whose error is nonzero).  Orders are positive when the error falls.
+    """
+    err = np.abs(q[:-1] - q[-1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        pair = np.log2(err[:-1] / err[1:])
+    ok = err > 0
+    fit = -np.polyfit(np.log(np.asarray(meshes[:-1])[ok]), np.log(err[ok]), 1)[0] \
+        if ok.sum() >= 2 else float("nan")
+    return pair, float(fit)
+
+
+def _write_table(path: Path, res: ConvergenceResult) -> None:
+    import h5py
+
+    with h5py.File(path, "a") as f:
+        g = f.require_group("convergence")
+        g.attrs["description"] = "quantities of interest per mesh (elements per span)"
+        g.create_dataset("elements_per_span", data=np.array(res.meshes))
+        for k, _, unit in QUANTITIES:
+            ds = g.create_dataset(k, data=res.values[k])
+            ds.attrs["units"] = unit
+            ds.attrs["paper_model"] = res.paper[k]
+            _, fit = observed_orders(res.meshes, res.values[k])
+            ds.attrs["observed_order"] = fit
+        g.create_dataset("wall_time", data=np.array(res.wall)).attrs["units"] = "s"
+
+
+def table(res: ConvergenceResult) -> str:
+    """The printed convergence table."""
+    lines = []
+    for k, label, unit in QUANTITIES:
+        vals = res.values[k]
+        pair, fit = observed_orders(res.meshes, vals)
+        lines.append(f"\n{label} [{unit}]   (8-DOF paper model: {res.paper[k]:.7g}; "
+                     f"fitted order {fit:.2f})")
+        lines.append(f"  {'N':>5} {'value':>16} {'|Q_N - Q_fine|':>15} {'order':>7}")
+        for i, N in enumerate(res.meshes):
+            e = abs(vals[i] - vals[-1])
+            p = f"{pair[i]:7.2f}" if i < len(pair) and np.isfinite(pair[i]) else "      -"
+            lines.append(f"  {N:>5} {vals[i]:>16.9g} {e:>15.3e} {p}")
+    return "\n".join(lines)
+
+
+def plot(res: ConvergenceResult, path: str | Path) -> list[Path]:
+    """Each quantity vs N (8-DOF model marked), and the errors with fitted slopes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    N = np.array(res.meshes)
+    fig, axes = plt.subplots(2, 3, figsize=(12, 6.5), constrained_layout=True)
+    for ax, (k, label, unit) in zip(axes.flat, QUANTITIES, strict=True):
+        ax.semilogx(N, res.values[k], "o-", base=2, label="continuum, N per span")
+        ax.plot([2], [res.paper[k]], "s", ms=9, mfc="none", color="C3",
+                label="8-DOF paper model")
+        ax.axhline(res.paper[k], color="C3", lw=0.8, ls="--")
+        ax.set_title(label, fontsize=10)
+        ax.set_xlabel("elements per span N")
+        ax.set_ylabel(unit)
+        ax.ticklabel_format(axis="y", useOffset=False, style="plain")
+    axes.flat[0].legend(fontsize=8)
+    fig.suptitle("Validation case (V = 2 m/s, T0 = 3500 N): quantities vs mesh")
+    p1 = path.with_name(path.stem + "_values.png")
+    fig.savefig(p1, dpi=120)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(7, 5), constrained_layout=True)
+    for k, label, _ in QUANTITIES:
+        vals = res.values[k]
+        err = np.abs(vals[:-1] - vals[-1]) / max(abs(vals[-1]), 1e-30)
+        ok = err > 0
+        _, fit = observed_orders(res.meshes, vals)
+        ax.loglog(N[:-1][ok], err[ok], "o-", base=2, label=f"{label} (slope -{fit:.2f})")
+    ref = N[:-1].astype(float)
+    ax.loglog(ref, 0.5 * (ref / ref[0]) ** -2.0, "k:", base=2, label="slope -2")
+    ax.set_xlabel("elements per span N")
+    ax.set_ylabel("|Q_N - Q_finest| / |Q_finest|")
+    ax.set_title("Observed convergence (relative difference to the finest mesh)")
+    ax.legend(fontsize=7)
+    p2 = path.with_name(path.stem + "_errors.png")
+    fig.savefig(p2, dpi=120)
+    plt.close(fig)
+    return [p1, p2]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m studies.convergence",
+                                description="Mesh convergence study of the continuum model.")
+    p.add_argument("--config", default="data/paper.toml", help="base config (%(default)s)")
+    p.add_argument("--n-max", type=int, default=512,
+                   help="finest elements per span, a power of 2 (default %(default)s)")
+    p.add_argument("--quick", action="store_true", help="stop at 32 elements per span")
+    p.add_argument("--set", dest="overrides", action="append", default=[],
+                   metavar="KEY=VALUE", help="config override for every run (repeatable)")
+    p.add_argument("--out", default="data/results/convergence.h5", help="HDF5 file")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    a = p.parse_args(argv)
+    try:
+        cc = ConvergenceConfig(base=a.config, n_max=32 if a.quick else a.n_max,
+                               overrides=tuple(a.overrides), out=a.out, progress=not a.quiet)
+        res = run(cc)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(table(res))
+    figs = plot(res, Path(cc.out).with_suffix(".png"))
+    print(f"\nwrote {cc.out} and {', '.join(str(f) for f in figs)}")
+    print("wall time per run [s]: " + ", ".join(f"N={n}: {w:.1f}"
+                                               for n, w in zip(res.meshes, res.wall, strict=True)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
