@@ -153,8 +153,14 @@ def test_override_single():
 def test_override_several():
     cfg = config.load(
         PAPER_TOML,
-        ["load.speed=3", "cable.pretension=1500.0", "system.model=paper", "cable.slack=true",
-         "solver.max_iterations=7", "towing_wheel.radius=0.5"],
+        [
+            "load.speed=3",
+            "cable.pretension=1500.0",
+            "system.model=paper",
+            "cable.slack=true",
+            "solver.max_iterations=7",
+            "towing_wheel.radius=0.5",
+        ],
     )
     assert cfg.load.speed == 3.0
     assert cfg.cable.pretension == 1500.0

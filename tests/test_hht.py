@@ -65,8 +65,9 @@ class AtanSpring:
 
     def evaluate(self, t, q, v):
         K = sp.csc_matrix([[self.k / (1.0 + q[0] ** 2)]])
-        return Evaluation(np.array([self.k * math.atan(q[0])]), np.zeros(1), K,
-                          sp.csc_matrix((1, 1)))
+        return Evaluation(
+            np.array([self.k * math.atan(q[0])]), np.zeros(1), K, sp.csc_matrix((1, 1))
+        )
 
     def initial_state(self):
         return np.zeros(1), np.array([self.v0])
@@ -281,8 +282,15 @@ def reference_solution(model: PaperModel, t_end: float, method: str = "Radau") -
         return J
 
     kw = {"jac": jac} if method == "Radau" else {}
-    sol = solve_ivp(rhs, (0.0, t_end), np.zeros(2 * n), method=method, rtol=tol.REF_RTOL,
-                    atol=tol.REF_ATOL, **kw)
+    sol = solve_ivp(
+        rhs,
+        (0.0, t_end),
+        np.zeros(2 * n),
+        method=method,
+        rtol=tol.REF_RTOL,
+        atol=tol.REF_ATOL,
+        **kw,
+    )
     assert sol.status == 0, sol.message
     return sol.y[:, -1]
 
@@ -292,8 +300,7 @@ def observed_orders(model, ref, t_end, alpha, dts):
     errs = []
     for dt in dts:
         s = final_state(model, HHT(alpha=alpha, tol=tol.NEWTON_TOL_ORDER), dt, t_end)
-        errs.append([abs(s.q[2] - ref[2]), abs(s.v[2] - ref[n + 2]),
-                     np.abs(s.q - ref[:n]).max()])
+        errs.append([abs(s.q[2] - ref[2]), abs(s.v[2] - ref[n + 2]), np.abs(s.q - ref[:n]).max()])
     errs = np.array(errs)
     slopes = [np.polyfit(np.log(dts), np.log(errs[:, j]), 1)[0] for j in range(3)]
     return np.array(slopes), errs
@@ -316,15 +323,20 @@ def test_temporal_order_two_on_paper_model(order_case, alpha):
     assert errs[-1, 0] < 1e-7  # finest error in metres: the asymptote is reached
 
 
+@pytest.fixture(scope="module")
+def ramp_case():
+    model = paper_model()
+    t_end = 2.0  # the whole acceleration ramp
+    ref = reference_solution(model, t_end)
+    # the reference itself, by a second (explicit) method
+    assert np.abs(ref - reference_solution(model, t_end, method="DOP853")).max() < 1e-9
+    return model, t_end, ref
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("alpha", [0.0, -0.05, -0.3])
-def test_temporal_order_two_over_the_ramp_slow(alpha):
-    """The whole acceleration ramp (2 s), reference cross-checked by a second method."""
-    model = paper_model()
-    t_end = 2.0
-    ref = reference_solution(model, t_end)
-    ref2 = reference_solution(model, t_end, method="DOP853")
-    assert np.abs(ref - ref2).max() < 1e-9
+def test_temporal_order_two_over_the_ramp_slow(ramp_case, alpha):
+    model, t_end, ref = ramp_case
     dts = np.array([4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4])
     slopes, _ = observed_orders(model, ref, t_end, alpha, dts)
     np.testing.assert_allclose(slopes, 2.0, atol=tol.ORDER_TOL)

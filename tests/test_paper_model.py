@@ -40,14 +40,16 @@ def paper_cfg(*overrides: str) -> config.Config:
 
 def paper_deformations(p: np.ndarray, r1: float, r2: float) -> np.ndarray:
     x1, x2, x3, xa1, xa2, xa3, ta, tb = p
-    return np.array([
-        xa1 - x2 - r2 * tb,
-        x3 - xa1,
-        xa2 - x3,
-        -x1 - xa2 + r1 * ta,
-        -x1 - xa3 - r1 * ta,
-        -x2 + xa3 + r2 * tb,
-    ])
+    return np.array(
+        [
+            xa1 - x2 - r2 * tb,
+            x3 - xa1,
+            xa2 - x3,
+            -x1 - xa2 + r1 * ta,
+            -x1 - xa3 - r1 * ta,
+            -x2 + xa3 + r2 * tb,
+        ]
+    )
 
 
 def paper_energy(p, ka, k0, k7, r1, r2) -> float:
@@ -170,13 +172,14 @@ def test_rigid_loop_rotation_strains_nothing(s):
     ka, _ = segment_coefficients(cfg, s)
     K_paper = paper_matrix(ka, 1e4, 1e4, r1, r2)
     p = D @ q
-    assert np.abs(K_paper @ p).max() <= tol.RIGID_ROTATION_RTOL * np.abs(K_paper).max() * abs(
-        p
-    ).max()
+    assert (
+        np.abs(K_paper @ p).max() <= tol.RIGID_ROTATION_RTOL * np.abs(K_paper).max() * abs(p).max()
+    )
     # and the loop is in equilibrium there: the same forces as at rest
     ev0 = model.evaluate(0.0, np.zeros(8), np.zeros(8))
-    np.testing.assert_allclose(ev.f_int, ev0.f_int, rtol=0,
-                               atol=tol.RIGID_ROTATION_RTOL * 2 * cfg.cable.pretension)
+    np.testing.assert_allclose(
+        ev.f_int, ev0.f_int, rtol=0, atol=tol.RIGID_ROTATION_RTOL * 2 * cfg.cable.pretension
+    )
 
 
 def test_upper_run_sign_matters():
@@ -216,9 +219,12 @@ def test_feedforward_torque_vanishes_at_start():
 
 def effective_mass_by_hand(cfg: config.Config) -> float:
     mu = cfg.cable.density * cfg.cable.area
-    return (cfg.vehicle.mass + mu * 2 * cfg.tank.length
-            + cfg.towing_wheel.inertia / cfg.towing_wheel.radius**2
-            + cfg.guide_wheel.inertia / cfg.guide_wheel.radius**2)
+    return (
+        cfg.vehicle.mass
+        + mu * 2 * cfg.tank.length
+        + cfg.towing_wheel.inertia / cfg.towing_wheel.radius**2
+        + cfg.guide_wheel.inertia / cfg.guide_wheel.radius**2
+    )
 
 
 def exact_peak_torque(r1: float, M: float, c: float, V: float, t_r: float) -> float:
