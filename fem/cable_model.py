@@ -152,6 +152,8 @@ class CableModel:
         self.nnz = len(ukeys)
         probe = sp.csc_matrix((np.zeros(self.nnz), indices, indptr), shape=(n, n))
         self._indices, self._indptr = probe.indices, probe.indptr
+        self.pattern = (self._indptr, self._indices)
+        self._h_cache: tuple = (None, None)
 
     def _csc(self, data: np.ndarray) -> sp.csc_matrix:
         A = sp.csc_matrix((data, self._indices, self._indptr), shape=(self.ndof, self.ndof))
@@ -215,7 +217,17 @@ class CableModel:
 
     # -- the Model protocol --------------------------------------------------------------
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
-        return np.zeros(self.ndof), np.zeros(self.ndof)
+        """Undeformed (uniform pretension), cable at rest, bodies at their initial velocity.
+
+        A body started with a velocity while the cable is at rest is a velocity step at
+        its end of the span (the wave-transit problem of docs/validation.md).
+        """
+        v = np.zeros(self.ndof)
+        for b in self.bodies:
+            bd = self.body_dof[b.name]
+            if b.initial_velocity:
+                v[bd["theta" if b.kind == "pulley" else "x"]] = b.initial_velocity
+        return np.zeros(self.ndof), v
 
     def applied_torque(self, t: float) -> np.ndarray:
         T = np.zeros(self.ndof)
@@ -223,9 +235,11 @@ class CableModel:
             T[dof] = law(t)
         return T
 
-    def evaluate(self, t: float, q: np.ndarray, v: np.ndarray) -> Evaluation:
+    def evaluate_data(self, t: float, q: np.ndarray, v: np.ndarray):
+        """(f_int, f_ext, K_data, C_data) on :attr:`pattern` (the HHT fast path)."""
         _, (h, dh, d, dd) = self.fields(q, v)
         self._check_lengths(h)
+        self._h_cache = (q, h)
         f_int = np.zeros(self.ndof)
         K = np.zeros(self.nnz)
         C = np.zeros(self.nnz)
@@ -240,6 +254,10 @@ class CableModel:
             f, df = quadratic_drag(self.drag[i], v[i])
             f_ext[i] -= f
             C[self.diag_pos[i]] += df
+        return f_int, f_ext, K, C
+
+    def evaluate(self, t: float, q: np.ndarray, v: np.ndarray) -> Evaluation:
+        f_int, f_ext, K, C = self.evaluate_data(t, q, v)
         return Evaluation(f_int, f_ext, self._csc(K), self._csc(C))
 
     def _mass_data(self, h: np.ndarray) -> np.ndarray:
@@ -252,6 +270,13 @@ class CableModel:
             for s in self.spans:
                 M[self.diag_pos[s.dofs]] += self.mu * h[s.elems].sum() / len(s.dofs)
         return M
+
+    def mass_data(self, q: np.ndarray) -> np.ndarray:
+        """M's data array on :attr:`pattern` (reuses h from the last evaluate at this q)."""
+        cq, h = self._h_cache
+        if cq is not q:
+            h = self.element_lengths(q)
+        return self._mass_data(h)
 
     def mass_matrix(self, q: np.ndarray) -> sp.csc_matrix:
         return self._csc(self._mass_data(self.element_lengths(q)))

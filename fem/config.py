@@ -213,6 +213,7 @@ class Body:
     radius: float = 0.0  # m, pulley only
     inertia: float = 0.0  # kg m^2, pulley only
     torque: Literal["none", "feedforward"] = "none"  # pulley only
+    initial_velocity: float = 0.0  # m/s (mass) or rad/s (pulley) at t = 0
 
     def __post_init__(self) -> None:
         _check(self.kind in ("anchor", "mass", "pulley"), "kind", self.kind,
@@ -224,6 +225,9 @@ class Body:
             _positive(self, "radius", "inertia")
         _check(self.torque in ("none", "feedforward"), "torque", self.torque,
                "'none' or 'feedforward'")
+        _check(math.isfinite(self.initial_velocity) and (self.kind != "anchor"
+               or self.initial_velocity == 0.0), "initial_velocity", self.initial_velocity,
+               "finite, and 0 for an anchor")
 
 
 @dataclass(frozen=True, kw_only=True)

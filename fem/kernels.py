@@ -80,9 +80,11 @@ def assemble_cable(elem, node_dof, node_u, scatter, h, dh, d, dd, EA, etaA, T0, 
                    f_int, K_data, C_data, N_out):
     """Add every element's force to f_int and its tangents to K_data, C_data.
 
-    The tangent is the symmetric part: ``EA/h b b^T`` and ``etaA/h b b^T`` with
-    ``b = d delta / dq``; the O(eps) terms from the dependence of h on the wheel
-    angle are left to the Newton iterations (docs/theory.md, section 3.4).
+    The tangent is the symmetric part: ``(EA - etaA dh/h)/h b b^T`` and ``etaA/h b b^T``
+    with ``b = d delta / dq`` (the ``-etaA dh/h^2`` is d deps / d delta of a growing
+    element: not small when ``t_r dh/dt`` approaches h); the O(eps) terms from the
+    dependence of h on the wheel angle are left to the Newton iterations
+    (docs/theory.md, section 3.2).
     Returns nothing; N_out (n_elem,) receives the tensions.
     """
     ne = elem.shape[0]
@@ -104,8 +106,8 @@ def assemble_cable(elem, node_dof, node_u, scatter, h, dh, d, dd, EA, etaA, T0, 
             if dofs[a] >= 0:
                 f_int[dofs[a]] += N * b[a]
         if taut:
-            ke = EA / h[e]
             ce = etaA / h[e]
+            ke = EA / h[e] - ce * dh[e] / h[e]
             for a in range(4):
                 for c in range(4):
                     p = scatter[e, 4 * a + c]

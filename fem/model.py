@@ -18,7 +18,7 @@ from typing import Protocol
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["Evaluation", "Model", "Channel", "span_channels"]
+__all__ = ["Evaluation", "Model", "PatternModel", "Channel", "span_channels"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,6 +60,21 @@ class Model(Protocol):
     def evaluate(self, t: float, q: np.ndarray, v: np.ndarray) -> Evaluation: ...
 
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+class PatternModel(Model, Protocol):
+    """A model whose M, K, C share one fixed CSC pattern (the fast path of HHT).
+
+    ``pattern = (indptr, indices)``; the ``*_data`` methods return the CSC data arrays
+    on it, so the time-step loop builds no sparse-matrix objects.
+    """
+
+    pattern: tuple[np.ndarray, np.ndarray]
+
+    def mass_data(self, q: np.ndarray) -> np.ndarray: ...
+
+    def evaluate_data(self, t: float, q: np.ndarray, v: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]: ...
 
 
 def span_channels(name: str, tension: np.ndarray, elongation: np.ndarray, slack: np.ndarray,

@@ -136,7 +136,21 @@ class PaperModel:
     def applied_torque(self, t: float) -> float:
         return 0.0 if self.torque is None else self.torque(t)
 
+    # dense 8 x 8 pattern: the HHT fast path needs no sparse objects per step
+    pattern = (np.arange(0, 65, 8, dtype=np.int32), np.tile(np.arange(8, dtype=np.int32), 8))
+
+    def mass_data(self, q: np.ndarray) -> np.ndarray:
+        return np.diag(self.mass_diagonal(q)).ravel(order="F")
+
+    def evaluate_data(self, t: float, q: np.ndarray, v: np.ndarray):
+        ev = self._evaluate_dense(t, q, v)
+        return ev[0], ev[1], ev[2].ravel(order="F"), ev[3].ravel(order="F")
+
     def evaluate(self, t: float, q: np.ndarray, v: np.ndarray) -> Evaluation:
+        f_int, f_ext, K, C = self._evaluate_dense(t, q, v)
+        return Evaluation(f_int, f_ext, sp.csc_matrix(K), sp.csc_matrix(C))
+
+    def _evaluate_dense(self, t: float, q: np.ndarray, v: np.ndarray):
         k, c = self.segment_coefficients(q)
         _, _, _, N, taut = self.segment_forces(q, v)
         f_int = self.Bt @ N
@@ -152,7 +166,7 @@ class PaperModel:
         K[[X1, X2], [X1, X2]] += self.k_tension
         C[[X1, X2], [X1, X2]] += self.c_tension
         C[X3, X3] += ddrag
-        return Evaluation(f_int, f_ext, sp.csc_matrix(K), sp.csc_matrix(C))
+        return f_int, f_ext, K, C
 
     # -- energy audit and output -------------------------------------------------------
     def energies(self, q: np.ndarray, v: np.ndarray) -> dict[str, float]:

@@ -96,6 +96,7 @@ class HHT:
         if not -1.0 / 3.0 - 1e-12 <= self.alpha <= 0.0:
             raise ValueError(f"alpha = {self.alpha!r}: must be in [-1/3, 0]")
         self.solver = make_solver(self.linear_solver)
+        self._work: dict[str, sp.csc_matrix] = {}
 
     @property
     def gamma(self) -> float:
@@ -126,6 +127,19 @@ class HHT:
         a = self.solver.solve(-r)
         return replace(state, a=a, r=r)
 
+    def _matrix(self, slot: str, pattern: tuple, data: np.ndarray) -> sp.csc_matrix:
+        """A CSC matrix on ``pattern`` kept between steps, its data overwritten in place
+        (no sparse-object construction in the loop; CHOLMOD sees the same pattern)."""
+        A = self._work.get(slot)
+        if A is None or A.indptr is not pattern[0] or A.indices is not pattern[1]:
+            n = len(pattern[0]) - 1
+            A = sp.csc_matrix((data.copy(), pattern[1], pattern[0]), shape=(n, n))
+            A.indptr, A.indices = pattern  # keep the very same index arrays
+            self._work[slot] = A
+        else:
+            A.data[:] = data
+        return A
+
     def step(self, model: Model, state: State, dt: float) -> State:
         """Advance ``state`` by ``dt``; raise :class:`ConvergenceError` if Newton fails."""
         al, be, ga = self.alpha, self.beta, self.gamma
@@ -134,16 +148,23 @@ class HHT:
         v_pred = state.v + dt * (1.0 - ga) * state.a
         a = state.a.copy()  # predictor: constant acceleration
         cc, ck = (1.0 + al) * ga * dt, (1.0 + al) * be * dt * dt
+        pattern = getattr(model, "pattern", None)
         res = np.inf
         for it in range(1, self.max_iterations + 1):
             q = q_pred + be * dt * dt * a
             v = v_pred + ga * dt * a
-            ev = model.evaluate(t1, q, v)
-            M = model.mass_matrix(q)
-            Ma = M @ a
-            r = ev.f_int - ev.f_ext
+            if pattern is not None:
+                f_int, f_ext, Kd, Cd = model.evaluate_data(t1, q, v)
+                Md = model.mass_data(q)
+                Ma = self._matrix("M", pattern, Md) @ a
+            else:
+                ev = model.evaluate(t1, q, v)
+                f_int, f_ext = ev.f_int, ev.f_ext
+                M = model.mass_matrix(q)
+                Ma = M @ a
+            r = f_int - f_ext
             R = Ma + (1.0 + al) * r - al * state.r
-            scale = max(np.linalg.norm(Ma), np.linalg.norm(ev.f_int), np.linalg.norm(ev.f_ext),
+            scale = max(np.linalg.norm(Ma), np.linalg.norm(f_int), np.linalg.norm(f_ext),
                         1e-30)
             res = np.linalg.norm(R) / scale
             if res <= self.tol and it > 1:
@@ -151,7 +172,11 @@ class HHT:
                 self.stats["iterations"] += it - 1
                 return State(t=t1, q=q, v=v, a=a, r=r, step=state.step + 1, iterations=it - 1)
             if it == 1 or not self.modified:
-                self.solver.factorize(_iteration_matrix(M, ev.C, ev.K, cc, ck))
+                if pattern is not None:
+                    S = self._matrix("S", pattern, Md + cc * Cd + ck * Kd)
+                else:
+                    S = _iteration_matrix(M, ev.C, ev.K, cc, ck)
+                self.solver.factorize(S)
                 self.stats["factorizations"] += 1
             a = a - self.solver.solve(R)
         raise ConvergenceError(t1, res, self.max_iterations, self.tol)

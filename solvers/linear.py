@@ -63,6 +63,7 @@ class CholmodSolver:
         self.check_symmetry = check_symmetry
         self._factor = None
         self._key: tuple | None = None
+        self._indptr = self._indices = None
         self._lu: SuperLUSolver | None = None
         self.analyses = 0
         self.factorizations = 0
@@ -70,8 +71,12 @@ class CholmodSolver:
     def factorize(self, A: sp.csc_matrix) -> None:
         """Factorise ``A`` (symmetric positive definite, CSC with sorted indices)."""
         A = A.tocsc() if not sp.isspmatrix_csc(A) else A
-        key = _pattern_key(A)
-        new = key != self._key
+        if A.indptr is self._indptr and A.indices is self._indices:
+            new = False  # the same index arrays as last time: the same pattern, no hashing
+        else:
+            key = _pattern_key(A)
+            new = key != self._key
+            self._indptr, self._indices = A.indptr, A.indices
         if self.check_symmetry == "always" or (new and self.check_symmetry == "new-pattern"):
             check_symmetric(A)
         self.factorizations += 1

@@ -129,12 +129,16 @@ def run(cfg: Config, out: str | Path | None = None, *, name: str = "run",
     audit = None
     wall0 = _time.perf_counter()
     last = None
+    remesh: list[dict] = []  # kept here too: with a file writer there is no memory copy
     try:
         for snap in simulate(model, stepper, cfg.solver.dt, cfg.solver.t_end,
                              audit=cfg.output.energy_audit):
             s = snap.state
             for ev in snap.remeshed:
                 writer.remesh_event(s.t, ev.span, ev.before, ev.after)
+                remesh.append({"time": s.t, "span": ev.span,
+                               "lengths_before": np.copy(ev.before),
+                               "lengths_after": np.copy(ev.after)})
             if s.step % every == 0 or s.step == n_steps:
                 ch = model.channels(s.t, s.q, s.v, s.a)
                 ch["solver/iterations"] = Channel(s.iterations, "1", "Newton iterations")
@@ -167,7 +171,6 @@ def run(cfg: Config, out: str | Path | None = None, *, name: str = "run",
         summary["audit_input_work"] = audit.input_work
     summary["wall_time"] = wall
     stats = dict(stepper.stats) | {"wall_time": wall}
-    remesh = list(mem.remesh) if mem is not None else []
     writer.close(complete=True, summary=summary)
     return RunResult(summary=summary, time=t, data=data, audit=audit, stats=stats,
                      path=None if out is None else Path(out), name=name, remesh=remesh)
