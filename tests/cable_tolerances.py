@@ -39,8 +39,9 @@ CABLE_MASS_RTOL = 1e-12
 
 # Energy audit of the towing loop: residual (E - E0 - sum of work) over the input work.
 # The audit integrates the powers with the trapezoidal rule, HHT(alpha = -0.05) has its
-# own quadrature and dissipation, so the residual is O(dt^2) (measured 2e-6 at 8 elements
-# per span, 4e-5..2e-4 at 64); 0.5 % is the acceptance level of BRIEF section 3.
+# own quadrature and dissipation, so the residual is O(dt^2) of the work (measured 5e-7
+# at 8 elements per span over 1 s, 1.6e-7 at 64 over 1.5 s and 6 s; up to 2e-4 before the
+# remesh transferred the acceleration); 0.5 % is the acceptance level of BRIEF section 3.
 AUDIT_FRACTION = 5e-3
 
 # Span momentum across a remesh: the uniform velocity correction makes it exact; what is

@@ -52,9 +52,14 @@ class Element:
         return np.reshape(data, (self.n, self.n), order="F")
 
     def state(self, q, v):
-        u, du, S, dS = kernels.node_fields(self.node_dof, self.node_u, self.node_s,
-                                           self.node_s0, np.asarray(q, float),
-                                           np.asarray(v, float))
+        u, du, S, dS = kernels.node_fields(
+            self.node_dof,
+            self.node_u,
+            self.node_s,
+            self.node_s0,
+            np.asarray(q, float),
+            np.asarray(v, float),
+        )
         return kernels.element_state(self.elem, u, du, S, dS)
 
     def assemble(self, q, v, *, slack=False, EA=EA, etaA=ETAA, T0=T0):
@@ -63,8 +68,24 @@ class Element:
         K = np.zeros(self.n * self.n)
         C = np.zeros(self.n * self.n)
         N = np.zeros(1)
-        kernels.assemble_cable(self.elem, self.node_dof, self.node_u, self.scatter, h, dh, d,
-                               dd, EA, etaA, T0, slack, f, K, C, N)
+        kernels.assemble_cable(
+            self.elem,
+            self.node_dof,
+            self.node_u,
+            self.scatter,
+            h,
+            dh,
+            d,
+            dd,
+            EA,
+            etaA,
+            T0,
+            slack,
+            f,
+            K,
+            C,
+            N,
+        )
         return f, self.dense(K), self.dense(C), N[0]
 
     def mass(self, scheme, q=None, mu=MU):
@@ -72,8 +93,7 @@ class Element:
         h, _, _, _ = self.state(q, np.zeros(self.n))
         w, o = MASS_WEIGHTS[scheme]
         M = np.zeros(self.n * self.n)
-        kernels.assemble_mass(self.elem, self.node_dof, self.node_u, self.scatter, h, mu, w, o,
-                              M)
+        kernels.assemble_mass(self.elem, self.node_dof, self.node_u, self.scatter, h, mu, w, o, M)
         return self.dense(M)
 
 
@@ -85,8 +105,9 @@ def bar_element(h=2.5):
 def pulley_element(h=2.5, r=0.4):
     """Node 0 a material point (DOF 0); node 1 a tangent point on a fixed-axle pulley of
     radius r: u = q1 + r q2 (carriage, rotation), S = h - r q2 (material flows on)."""
-    return Element([[0, -1], [1, 2]], [[1.0, 0.0], [1.0, r]],
-                   node_s=[[0.0, 0.0], [0.0, -r]], node_s0=(0.0, h))
+    return Element(
+        [[0, -1], [1, 2]], [[1.0, 0.0], [1.0, r]], node_s=[[0.0, 0.0], [0.0, -r]], node_s0=(0.0, h)
+    )
 
 
 def close(a, b, rtol=tol.KERNEL_RTOL):
@@ -178,8 +199,7 @@ def test_pure_material_flow_thins_the_strain():
     v = np.array([0.0, -r * w, w])  # du_1 = v1 + r w = 0: elongation constant
     f, K, C, N = el.assemble(q, v)
     h, eps = 2.0, 4.0e-3 / 2.0
-    assert N == pytest.approx(T0 + EA * eps - ETAA * eps * (-r * w) / h,
-                              rel=tol.KERNEL_RTOL)
+    assert N == pytest.approx(T0 + EA * eps - ETAA * eps * (-r * w) / h, rel=tol.KERNEL_RTOL)
     assert N < T0 + EA * eps
 
 
@@ -200,8 +220,7 @@ def test_tension_only_element_is_slack_in_compression():
     assert np.all(Ks == 0.0)
     assert np.all(Cs == 0.0)
     # slack by the viscous part alone: taut elastically, but shortening fast
-    fs, Ks, Cs, Ns = el.assemble(np.zeros(2), np.array([0.0, -2.0 * T0 * h / ETAA]),
-                                 slack=True)
+    fs, Ks, Cs, Ns = el.assemble(np.zeros(2), np.array([0.0, -2.0 * T0 * h / ETAA]), slack=True)
     assert Ns == 0.0 and np.all(fs == 0.0) and np.all(Ks == 0.0)
     # in tension the option changes nothing
     q = np.array([0.0, -0.5 * T0 * h / EA])
@@ -303,8 +322,10 @@ def test_rigid_loop_rotation_strains_nothing():
 
 @pytest.mark.parametrize("scheme", ["lumped", "consistent", "average"])
 def test_two_element_tip_mass_bar_assembly(scheme):
-    cfg = config.load(TIP_MASS, ["mesh.elements_per_span=2", f'mesh.mass_matrix="{scheme}"',
-                                 "cable.retardation_time=1e-3"])
+    cfg = config.load(
+        TIP_MASS,
+        ["mesh.elements_per_span=2", f'mesh.mass_matrix="{scheme}"', "cable.retardation_time=1e-3"],
+    )
     m = CableModel(cfg)
     assert m.dof_names == ("tip.x", "bar.1")
     c = cfg.cable
