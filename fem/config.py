@@ -155,9 +155,12 @@ class Solver:
     alpha: float = -0.05  # HHT alpha (Hilber's convention), in [-1/3, 0]
     newton_tol: float = 1.0e-8  # relative residual tolerance of the Newton loop
     max_iterations: int = 20
+    newton: Literal["full", "modified"] = "modified"  # modified: one factorisation per step
 
     def __post_init__(self) -> None:
         _positive(self, "dt", "t_end", "newton_tol")
+        _check(self.newton in ("full", "modified"), "newton", self.newton,
+               "'full' or 'modified'")
         _check(-1.0 / 3.0 - 1e-12 <= self.alpha <= 0.0, "alpha", self.alpha,
                "in [-1/3, 0] (HHT, Hilber's convention)")
         _check(self.max_iterations >= 1, "max_iterations", self.max_iterations, ">= 1")

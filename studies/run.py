@@ -41,7 +41,8 @@ def build_model(cfg: Config):
 
 def make_stepper(cfg: Config, **overrides: Any) -> HHT:
     s = cfg.solver
-    kw = dict(alpha=s.alpha, tol=s.newton_tol, max_iterations=s.max_iterations) | overrides
+    kw = dict(alpha=s.alpha, tol=s.newton_tol, max_iterations=s.max_iterations,
+              modified=s.newton == "modified") | overrides
     return HHT(**kw)
 
 

@@ -183,9 +183,16 @@ def test_moving_reference_length_strain_rate():
     assert abs(etaA * d / h * dh / h) > 1e3 * tol.STRAIN_RATE_FD_RTOL * abs(N)
     # generalised force: tension times d(delta)/dq = (-1, 1, r)
     assert close(f, N * np.array([-1.0, 1.0, r]))
-    # symmetric tangent EA/h b b^T with b = (-1, 1, r)
+    # symmetric tangent k b b^T with b = (-1, 1, r) and k = dN/d(delta) at fixed h, dh:
+    # the carriage DOF q1 moves delta alone, so a difference in q1 measures it (N is
+    # linear in delta: exact up to round-off)
     b = np.array([-1.0, 1.0, r])
-    assert close(K, EA / h * np.outer(b, b))
+    dq = 1e-7
+    k_fd = (el.assemble(q + [0.0, dq, 0.0], v, etaA=etaA)[3] - N) / dq
+    # closed form: EA / h plus the growing-element term -etaA dh / h^2 of deps
+    assert k_fd == pytest.approx(EA / h - etaA * dh / h**2, rel=1e-6)
+    assert close(K, k_fd * np.outer(b, b), rtol=1e-6)
+    assert close(K, (EA / h - etaA * dh / h**2) * np.outer(b, b))
     assert close(C, etaA / h * np.outer(b, b))
 
 

@@ -1,0 +1,693 @@
+"""Parameter sweeps: every case of a grid of config values, run in parallel.
+
+    python -m studies.sweep --config data/paper.toml \\
+        --grid load.speed=1,2,3,4 --grid cable.pretension=1500,2500,3500,4500
+    python -m studies.sweep ... --workers 8                       # local processes
+    python -m studies.sweep ... --scheduler tcp://head-node:8786  # a Dask cluster
+
+The grid is the Cartesian product of the ``--grid`` axes; each case is the base
+config, then the ``--set`` overrides, then its grid values (values are parsed as
+``--set`` values are: TOML, bare words are strings).  Every case's config is
+validated before anything runs.  A case writes its own HDF5 file in the output
+folder, group ``run`` (layout in docs/hdf5.md), named from its grid values, e.g.
+``load.speed=2__cable.pretension=3500.h5``, so no two workers ever share a file.
+A rerun skips the cases whose file is complete and reruns the others.  At the end
+``sweep.h5`` in the same folder indexes the grid, the status of every case and its
+summary as arrays shaped like the grid.  See docs/sweeps.md.
+
+Importable: :class:`SweepConfig`, :func:`cases`, :func:`run`, :func:`table`,
+:func:`make_executor` and :func:`main`; nothing runs on import, and Dask is
+imported only when a scheduler address is given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import itertools
+import json
+import math
+import multiprocessing
+import os
+import re
+import sys
+import time as _time
+import tomllib
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, Protocol
+
+from fem import config as config_mod
+from fem.config import Config
+
+__all__ = [
+    "GROUP",
+    "INDEX_NAME",
+    "TABLE_KEYS",
+    "Case",
+    "CaseExecutor",
+    "CaseOutcome",
+    "SweepConfig",
+    "SweepResult",
+    "cases",
+    "main",
+    "make_executor",
+    "parse_grid",
+    "run",
+    "run_case",
+    "table",
+]
+
+GROUP = "run"  # run group in every case file
+INDEX_NAME = "sweep.h5"  # index of the sweep, beside the case files
+# summary keys shown in the printed table (those present in at least one case)
+TABLE_KEYS = ("final_displacement", "cruise_speed_min", "cruise_speed_max", "max_tension_a")
+
+GridValue = str | int | float | bool
+
+
+# --------------------------------------------------------------------------- the grid
+
+
+def _split_values(text: str) -> list[str]:
+    """Split ``1,2,[0.4,1.6],"a,b"`` at the commas outside brackets and quotes."""
+    items, depth, quote, cur = [], 0, "", []
+    for ch in text:
+        if quote:
+            quote = "" if ch == quote else quote
+        elif ch in "\"'":
+            quote = ch
+        elif ch in "[{":
+            depth += 1
+        elif ch in "]}":
+            depth -= 1
+        elif ch == "," and depth == 0:
+            items.append("".join(cur).strip())
+            cur = []
+            continue
+        cur.append(ch)
+    items.append("".join(cur).strip())
+    return items
+
+
+def parse_grid(spec: str) -> tuple[str, tuple[str, ...]]:
+    """Parse one ``--grid KEY=V1,V2,...`` into ``(key, (text of V1, text of V2, ...))``.
+
+    Commas inside TOML arrays or quoted strings do not separate values, so
+    ``mesh.remesh_band=[0.4,1.6],[0.5,1.5]`` is an axis of two arrays.
+    """
+    if "=" not in spec:
+        raise ValueError(f"--grid {spec!r}: expected KEY=V1,V2,..., e.g. load.speed=1,2,3")
+    key, text = spec.split("=", 1)
+    key = key.strip()
+    values = _split_values(text)
+    if not key or any(v == "" for v in values):
+        raise ValueError(f"--grid {spec!r}: expected KEY=V1,V2,... with no empty value")
+    return key, tuple(values)
+
+
+def _value_text(v: GridValue) -> str:
+    """A Python grid value as the TOML text ``--set`` would take."""
+    if isinstance(v, str):
+        return v
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | float):
+        return repr(v)
+    raise ValueError(f"grid value {v!r}: must be a str (TOML text), int, float or bool")
+
+
+def _parse_value(text: str) -> Any:
+    # the parsing of --set itself, so that a grid value means what it would mean there
+    return config_mod.apply_overrides({}, [f"v={text}"])["v"]
+
+
+def _label_value(v: Any) -> str:
+    """Canonical text of a parsed value for a file name: 2 and 2.0 both give ``2``."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float) and v.is_integer() and abs(v) < 1e15:
+        return str(int(v))
+    if isinstance(v, int | float):
+        return repr(v)
+    if isinstance(v, list):
+        return "[" + ",".join(_label_value(x) for x in v) + "]"
+    return str(v)
+
+
+_UNSAFE = re.compile(r"[^A-Za-z0-9._+\-=,\[\]]")
+
+
+def _file_label(pairs: Iterable[tuple[str, Any]]) -> str:
+    """``load.speed=2__cable.pretension=3500``: the case's file name without ``.h5``."""
+    return "__".join(_UNSAFE.sub("_", f"{k}={_label_value(v)}") for k, v in pairs)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SweepConfig:
+    """A sweep: base config, overrides for every case, the grid, where and how to run.
+
+    ``grid`` is a sequence of ``(key, values)`` pairs or a mapping ``key -> values``;
+    a value is TOML text as on the command line (``"2"``, ``"true"``, ``"[0.4, 1.6]"``)
+    or a Python int, float or bool.  It is stored normalised: a tuple of
+    ``(key, tuple of value texts)`` in axis order (the first axis varies slowest).
+    """
+
+    base: str = "data/paper.toml"  # base config file (TOML)
+    grid: tuple[tuple[str, tuple[str, ...]], ...] = ()  # axes: (key, value texts)
+    overrides: tuple[str, ...] = ()  # KEY=VALUE applied to every case, before the grid
+    out: str = "data/results/sweep"  # folder of the case files and the index
+    workers: int | None = None  # local processes; None: os.cpu_count()
+    scheduler: str | None = None  # Dask scheduler address (tcp://host:8786); None: local
+    progress: bool = True  # tqdm bar over the cases
+
+    def __post_init__(self) -> None:
+        raw = self.grid.items() if isinstance(self.grid, Mapping) else self.grid
+        axes: list[tuple[str, tuple[str, ...]]] = []
+        for item in raw:
+            if isinstance(item, str):  # "key=v1,v2" as on the command line
+                item = parse_grid(item)
+            key, values = item
+            if isinstance(values, str | int | float | bool):
+                values = (values,)
+            axes.append((str(key).strip(), tuple(_value_text(v) for v in values)))
+        object.__setattr__(self, "grid", tuple(axes))
+        object.__setattr__(self, "overrides", tuple(self.overrides))
+        if not self.grid:
+            raise ValueError("grid = (): must have at least one axis (--grid KEY=V1,V2,...)")
+        keys = [k for k, _ in self.grid]
+        for key, values in self.grid:
+            if not key or "=" in key:
+                raise ValueError(f"grid key {key!r}: must be a dotted config key, "
+                                 "e.g. load.speed")
+            if keys.count(key) > 1:
+                raise ValueError(f"grid key {key!r}: given as more than one axis")
+            if not values:
+                raise ValueError(f"grid {key} = (): must have at least one value")
+            seen: dict[str, str] = {}
+            for text in values:
+                canon = _label_value(_parse_value(text))
+                if canon in seen:
+                    raise ValueError(f"grid {key}: values {seen[canon]!r} and {text!r} are "
+                                     "the same value; give each value once")
+                seen[canon] = text
+        for item in self.overrides:
+            if "=" not in item:
+                raise ValueError(f"overrides {item!r}: expected KEY=VALUE, e.g. load.speed=3")
+            if item.split("=", 1)[0].strip() in keys:
+                raise ValueError(f"overrides {item!r}: this key is also a grid axis; "
+                                 "give it in one place")
+        if self.workers is not None and (isinstance(self.workers, bool)
+                                         or not isinstance(self.workers, int)
+                                         or self.workers < 1):
+            raise ValueError(f"workers = {self.workers!r}: must be an integer >= 1 "
+                             "(or None for os.cpu_count())")
+        if self.scheduler is not None and self.workers is not None:
+            raise ValueError(f"workers = {self.workers!r}: only for local processes; with "
+                             f"scheduler = {self.scheduler!r} the cluster's workers run "
+                             "the cases")
+        if self.scheduler is not None and not str(self.scheduler).strip():
+            raise ValueError("scheduler = '': must be an address such as tcp://host:8786")
+        if not str(self.out).strip():
+            raise ValueError("out = '': must be a folder")
+
+    @property
+    def keys(self) -> tuple[str, ...]:
+        return tuple(k for k, _ in self.grid)
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return tuple(len(v) for _, v in self.grid)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Case:
+    """One point of the grid, its validated config and its file."""
+
+    index: tuple[int, ...]  # position in the grid, one index per axis
+    values: tuple[tuple[str, Any], ...]  # (key, parsed value) per axis
+    label: str  # file name without .h5
+    path: Path  # absolute: workers may run in another directory
+    config: Config
+
+
+def cases(cfg: SweepConfig) -> list[Case]:
+    """Every case of the grid in row-major order (the last axis varies fastest).
+
+    Raises ``ValueError`` naming the case and the key if any case's config is
+    invalid, before anything runs; ``FileNotFoundError`` if the base config is missing.
+    """
+    out = Path(cfg.out).resolve()
+    result: list[Case] = []
+    axes = [[(k, t) for t in texts] for k, texts in cfg.grid]
+    ranges = [range(n) for n in cfg.shape]
+    for index, point in zip(itertools.product(*ranges), itertools.product(*axes),
+                            strict=True):
+        sets = [*cfg.overrides, *(f"{k}={t}" for k, t in point)]
+        values = tuple((k, _parse_value(t)) for k, t in point)
+        label = _file_label(values)
+        try:
+            c = config_mod.load(cfg.base, sets)
+        except ValueError as exc:
+            raise ValueError(f"case {label}: {exc}") from None
+        result.append(Case(index=index, values=values, label=label,
+                           path=out / f"{label}.h5", config=c))
+    labels = [c.label for c in result]
+    if len(set(labels)) != len(labels):  # only after sanitising unusual characters
+        dup = next(lab for lab in labels if labels.count(lab) > 1)
+        raise ValueError(f"two cases share the file name {dup}.h5; use distinct values")
+    return result
+
+
+# --------------------------------------------------------------------------- executors
+
+
+class CaseExecutor(Protocol):
+    """What the sweep needs of an executor: ``concurrent.futures`` semantics."""
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Any: ...
+
+    def as_completed(self, futures: Iterable[Any]) -> Iterator[Any]: ...
+
+    def shutdown(self, cancel: bool = False) -> None: ...
+
+    def __enter__(self) -> CaseExecutor: ...
+
+    def __exit__(self, *exc: object) -> None: ...
+
+
+class _Executor:
+    def __enter__(self) -> _Executor:
+        return self
+
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
+        self.shutdown(cancel=exc is not None)
+
+    def shutdown(self, cancel: bool = False) -> None:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+
+class _LocalExecutor(_Executor):
+    """A process pool on this machine."""
+
+    def __init__(self, workers: int) -> None:
+        # spawn, not fork: the parent may hold threads (tqdm's monitor, a Dask client,
+        # numba's threading layer), and a fork of a threaded process can deadlock.
+        self._pool = concurrent.futures.ProcessPoolExecutor(
+            max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+        self.workers = workers
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Any:
+        return self._pool.submit(fn, *args, **kwargs)
+
+    def as_completed(self, futures: Iterable[Any]) -> Iterator[Any]:
+        return concurrent.futures.as_completed(list(futures))
+
+    def shutdown(self, cancel: bool = False) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=cancel)
+
+
+class _DaskExecutor(_Executor):
+    """The workers of a running Dask distributed cluster."""
+
+    def __init__(self, address: str) -> None:
+        try:
+            import distributed
+        except ImportError as exc:
+            raise ImportError(
+                f"--scheduler {address}: needs dask.distributed, which is not installed; "
+                "pip install -e '.[dask]' (or pip install 'dask[distributed]'), or run "
+                "without --scheduler to use local processes"
+            ) from exc
+        self._distributed = distributed
+        self._client = distributed.Client(address)
+        self._futures: list[Any] = []
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Any:
+        # pure=False: two submissions of one case are two runs, never a cached result
+        fut = self._client.submit(fn, *args, pure=False, **kwargs)
+        self._futures.append(fut)
+        return fut
+
+    def as_completed(self, futures: Iterable[Any]) -> Iterator[Any]:
+        return iter(self._distributed.as_completed(list(futures)))
+
+    def shutdown(self, cancel: bool = False) -> None:
+        if cancel and self._futures:
+            self._client.cancel(self._futures)
+        self._client.close()
+
+
+def make_executor(workers: int | None = None, scheduler: str | None = None) -> CaseExecutor:
+    """An executor for the cases: local processes, or a Dask cluster if ``scheduler``.
+
+    Parameters
+    ----------
+    workers : int or None
+        Processes of the local pool; None: ``os.cpu_count()``.  Ignored with a scheduler.
+    scheduler : str or None
+        Address of a running Dask scheduler (``tcp://host:8786``).  Dask is imported
+        only here; ``ImportError`` with the install command if it is missing.
+
+    Returns
+    -------
+    An object with ``submit(fn, *args)`` returning a future (``.result()``),
+    ``as_completed(futures)``, ``shutdown(cancel=False)``, usable as a context manager.
+    """
+    if scheduler is not None:
+        return _DaskExecutor(scheduler)
+    return _LocalExecutor(workers or os.cpu_count() or 1)
+
+
+# --------------------------------------------------------------------------- one case
+
+
+@dataclass(frozen=True, kw_only=True)
+class CaseOutcome:
+    """What became of one case in this sweep.
+
+    ``state``: ``ran`` (run now, complete), ``skipped`` (already complete from an
+    earlier sweep) or ``failed`` (``status`` has the error; the file, if the run got
+    as far as creating it, is kept and marked incomplete).
+    """
+
+    label: str
+    state: Literal["ran", "skipped", "failed"]
+    status: str  # the run group's status attribute, or the error
+    summary: dict[str, float] = field(default_factory=dict)
+    wall_time: float = 0.0  # s, of this sweep's run of the case (0 if skipped)
+
+    @property
+    def complete(self) -> bool:
+        return self.state != "failed"
+
+
+def _file_state(path: Path) -> tuple[bool, str, dict[str, Any], str | None]:
+    """(complete, status, summary, stored config TOML) of a case file; incomplete if
+    the file is missing, unreadable or holds no run group."""
+    import h5py
+
+    if not path.is_file():
+        return False, "missing", {}, None
+    try:
+        with h5py.File(path, "r") as f:
+            if GROUP not in f:
+                return False, f"no group {GROUP!r}", {}, None
+            g = f[GROUP]
+            complete = bool(g.attrs.get("complete", False))
+            status = str(g.attrs.get("status", ""))
+            summary = {k: v.item() if hasattr(v, "item") else v
+                       for k, v in g["summary"].attrs.items()} if "summary" in g else {}
+            text = g.attrs.get("config")
+            return complete, status, summary, None if text is None else str(text)
+    except OSError as exc:  # truncated by a killed worker, or not HDF5
+        return False, f"unreadable: {exc}", {}, None
+
+
+def run_case(case: Case) -> CaseOutcome:
+    """Run one case into its own file (the function the workers execute).
+
+    Any earlier, incomplete file of the case is replaced.  An exception of the run
+    is returned as a ``failed`` outcome, not raised: it need not be picklable, and
+    one failed case must not stop the sweep.
+    """
+    from studies.run import run as run_one
+
+    path = Path(case.path)
+    # start afresh: a killed run may have left a file h5py cannot open, and HDF5
+    # never reclaims the space of a deleted group
+    path.unlink(missing_ok=True)
+    t0 = _time.perf_counter()
+    try:
+        res = run_one(case.config, path, name=GROUP, overwrite=True, progress=False, keep=True)
+    except Exception as exc:
+        _, status, _, _ = _file_state(path)
+        if not status.startswith("failed"):  # the run died before its file existed
+            status = f"failed: {type(exc).__name__}: {exc}"
+        return CaseOutcome(label=case.label, state="failed", status=status,
+                           wall_time=_time.perf_counter() - t0)
+    summary = {k: (v.item() if hasattr(v, "item") else v) for k, v in res.summary.items()}
+    return CaseOutcome(label=case.label, state="ran", status="complete", summary=summary,
+                       wall_time=_time.perf_counter() - t0)
+
+
+# --------------------------------------------------------------------------- the sweep
+
+
+@dataclass(frozen=True, kw_only=True)
+class SweepResult:
+    cfg: SweepConfig
+    cases: tuple[Case, ...]
+    outcomes: tuple[CaseOutcome, ...]  # one per case, in the order of ``cases``
+    index: Path  # the sweep.h5 written
+    wall_time: float  # s, of the whole sweep
+
+    @property
+    def failed(self) -> list[CaseOutcome]:
+        return [o for o in self.outcomes if o.state == "failed"]
+
+    def count(self, state: str) -> int:
+        return sum(o.state == state for o in self.outcomes)
+
+
+def _same_config(text: str, cfg: Config) -> bool:
+    """Does a stored config (TOML) describe ``cfg``?  Compared as configs, not as text,
+    so that a key added to the code later (with its default) does not count."""
+    try:
+        return config_mod.from_dict(tomllib.loads(text)) == cfg
+    except (ValueError, tomllib.TOMLDecodeError):
+        return False
+
+
+def run(cfg: SweepConfig) -> SweepResult:
+    """Run every case of the sweep that is not yet complete; write the index.
+
+    Raises ``ValueError`` before anything runs if a case's config is invalid, or if
+    a complete case file in ``cfg.out`` holds a different config (another sweep's
+    results: use another folder, or delete the file).  Failed cases do not raise:
+    they are in the result's ``failed`` list and marked in the index.
+    """
+    wall0 = _time.perf_counter()
+    all_cases = cases(cfg)
+    out = Path(cfg.out).resolve()
+    done: dict[str, CaseOutcome] = {}
+    todo: list[Case] = []
+    foreign: list[str] = []
+    for c in all_cases:
+        complete, status, summary, text = _file_state(c.path)
+        if complete:
+            if text is None or not _same_config(text, c.config):
+                foreign.append(c.path.name)
+            else:
+                done[c.label] = CaseOutcome(label=c.label, state="skipped", status=status,
+                                            summary=summary)
+        else:
+            todo.append(c)
+    if foreign:
+        raise ValueError(
+            f"{out} holds complete runs of a different config for {len(foreign)} case(s) "
+            f"(e.g. {foreign[0]}): use another --out, or delete those files to rerun them")
+    out.mkdir(parents=True, exist_ok=True)
+
+    if todo:
+        bar = None
+        if cfg.progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(todo), desc="sweep", unit="case", disable=None)
+        workers = None if cfg.scheduler else min(cfg.workers or os.cpu_count() or 1, len(todo))
+        try:
+            with make_executor(workers, cfg.scheduler) as ex:
+                futures = {ex.submit(run_case, c): c for c in todo}
+                for fut in ex.as_completed(futures):
+                    c = futures[fut]
+                    try:
+                        done[c.label] = fut.result()
+                    except Exception as exc:  # the worker died (run_case itself never raises)
+                        done[c.label] = CaseOutcome(
+                            label=c.label, state="failed",
+                            status=f"failed: worker lost: {type(exc).__name__}: {exc}")
+                    if bar is not None:
+                        bar.update(1)
+                        bar.set_postfix(failed=sum(o.state == "failed" for o in done.values()),
+                                        refresh=False)
+        finally:
+            if bar is not None:
+                bar.close()
+    outcomes = tuple(done[c.label] for c in all_cases)
+    wall = _time.perf_counter() - wall0
+    index = out / INDEX_NAME
+    _write_index(index, cfg, all_cases, outcomes, wall)
+    return SweepResult(cfg=cfg, cases=tuple(all_cases), outcomes=outcomes, index=index,
+                       wall_time=wall)
+
+
+# --------------------------------------------------------------------------- the index
+
+
+def _summary_unit(key: str) -> str:
+    if key.startswith("cruise_speed_"):
+        return "m/s"
+    if key == "cruise_acceleration_mean":
+        return "m/s^2"
+    if key == "peak_torque":
+        return "N m"
+    if "tension_" in key:
+        return "N"
+    if key == "final_displacement" or "elongation_" in key:
+        return "m"
+    if key.startswith("audit_"):
+        return "J"
+    if key in ("wall_time", "final_time"):
+        return "s"
+    return "1"
+
+
+def _axis_array(values: Sequence[Any]) -> Any:
+    import numpy as np
+
+    if all(isinstance(v, bool) for v in values):
+        return np.array(values, dtype=bool)
+    if all(isinstance(v, int | float) and not isinstance(v, bool) for v in values):
+        return np.array(values, dtype=float)
+    return np.array([_label_value(v) for v in values], dtype=object)
+
+
+def _write_index(path: Path, cfg: SweepConfig, all_cases: Sequence[Case],
+                 outcomes: Sequence[CaseOutcome], wall: float) -> None:
+    """``sweep.h5``: the grid, each case's file, status and summary as grid-shaped arrays.
+
+    Written to a temporary name and renamed, so a reader never sees half an index.
+    """
+    import h5py
+    import numpy as np
+
+    from studies.results import provenance
+
+    shape = cfg.shape
+    keys = sorted({k for o in outcomes for k in o.summary})
+    strs = h5py.string_dtype()
+    tmp = path.with_name(path.name + ".tmp")
+    with h5py.File(tmp, "w") as f:
+        f.attrs.update(provenance())
+        f.attrs["description"] = ("index of a parameter sweep (studies.sweep): arrays over "
+                                  "the grid, axis i = axes[i]")
+        f.attrs["axes"] = json.dumps(list(cfg.keys))
+        f.attrs["base_config_file"] = str(cfg.base)
+        f.attrs["base_config"] = Path(cfg.base).read_text()
+        f.attrs["overrides"] = json.dumps(list(cfg.overrides))
+        f.attrs["cases"] = len(all_cases)
+        f.attrs["failed"] = sum(o.state == "failed" for o in outcomes)
+        f.attrs["complete"] = all(o.complete for o in outcomes)
+        f.attrs["wall_time"] = wall
+        ga = f.create_group("axes")
+        for i, (key, texts) in enumerate(cfg.grid):
+            arr = _axis_array([_parse_value(t) for t in texts])
+            ds = ga.create_dataset(key, data=arr, dtype=strs if arr.dtype == object else None)
+            ds.attrs["axis"] = i
+            ds.attrs["text"] = json.dumps(list(texts))
+        gc = f.create_group("cases")
+        names = np.empty(shape, dtype=object)
+        status = np.empty(shape, dtype=object)
+        complete = np.zeros(shape, dtype=bool)
+        walls = np.zeros(shape)
+        for c, o in zip(all_cases, outcomes, strict=True):
+            names[c.index], status[c.index] = c.path.name, o.status
+            complete[c.index], walls[c.index] = o.complete, o.wall_time
+        gc.create_dataset("file", data=names, dtype=strs).attrs["description"] = \
+            f"case file in this folder (group {GROUP!r})"
+        gc.create_dataset("status", data=status, dtype=strs)
+        gc.create_dataset("complete", data=complete)
+        ds = gc.create_dataset("wall_time", data=walls)
+        ds.attrs["units"] = "s"
+        ds.attrs["description"] = "wall time of this sweep's run of the case (0: skipped)"
+        gs = f.create_group("summary")
+        for k in keys:
+            arr = np.full(shape, np.nan)
+            for c, o in zip(all_cases, outcomes, strict=True):
+                if k in o.summary:
+                    arr[c.index] = float(o.summary[k])
+            ds = gs.create_dataset(k, data=arr)
+            ds.attrs["units"] = _summary_unit(k)
+            ds.attrs["description"] = f"run summary {k} (docs/hdf5.md); NaN: case failed"
+    os.replace(tmp, path)
+
+
+# --------------------------------------------------------------------------- output
+
+
+def table(res: SweepResult) -> str:
+    """The printed table: one row per case with its grid values, status and key results."""
+    show = [k for k in TABLE_KEYS if any(k in o.summary for o in res.outcomes)]
+    head = [*res.cfg.keys, "status", *show]
+    rows = []
+    for c, o in zip(res.cases, res.outcomes, strict=True):
+        vals = [_label_value(v) for _, v in c.values]
+        st = {"ran": "complete", "skipped": "skipped", "failed": "FAILED"}[o.state]
+        nums = [f"{o.summary[k]:.6g}" if k in o.summary and math.isfinite(o.summary[k])
+                else "-" for k in show]
+        rows.append([*vals, st, *nums])
+    width = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
+    n_text = len(res.cfg.keys) + 1  # text columns left-aligned, numbers right-aligned
+
+    def fmt(r: Sequence[str]) -> str:
+        return "  ".join(s.ljust(w) if i < n_text else s.rjust(w)
+                         for i, (s, w) in enumerate(zip(r, width, strict=True)))
+
+    lines = [fmt(head), fmt(["-" * w for w in width]), *(fmt(r) for r in rows)]
+    failed = [(c, o) for c, o in zip(res.cases, res.outcomes, strict=True)
+              if o.state == "failed"]
+    if failed:
+        lines.append("\nfailed cases (files kept, marked incomplete; a rerun retries them):")
+        lines += [f"  {c.path.name}: {o.status}" for c, o in failed]
+    return "\n".join(lines)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m studies.sweep",
+        description="Run a grid of configs in parallel, one HDF5 file per case.",
+        epilog="Example: python -m studies.sweep --config data/paper.toml "
+               "--grid load.speed=1,2,3,4 --grid cable.pretension=1500,2500,3500,4500 "
+               "(docs/sweeps.md)",
+    )
+    p.add_argument("--config", default="data/paper.toml",
+                   help="base TOML config (default: %(default)s); keys in docs/config.md")
+    p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
+                   required=True,
+                   help="a grid axis: a config key and its values (parsed like --set "
+                        "values); repeat for more axes, the grid is their product")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override for every case, e.g. system.model=paper (repeatable)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local worker processes (default: the number of CPUs)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on a Dask cluster, e.g. tcp://head-node:8786 (needs the "
+                        "[dask] extra)")
+    p.add_argument("--out", default="data/results/sweep",
+                   help="folder of the case files and sweep.h5 (default: %(default)s)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command line; returns 0 if every case is complete, 1 if any failed, 2 on bad input."""
+    a = _parser().parse_args(argv)
+    try:
+        cfg = SweepConfig(base=a.config, grid=tuple(parse_grid(g) for g in a.grid),
+                          overrides=tuple(a.overrides), out=a.out, workers=a.workers,
+                          scheduler=a.scheduler, progress=not a.quiet)
+        res = run(cfg)
+    except (ValueError, ImportError, OSError) as exc:  # OSError: no such config file, or
+        print(f"error: {exc}", file=sys.stderr)       # no scheduler at the address
+        return 2
+    print(table(res))
+    print(f"\n{len(res.cases)} cases: {res.count('ran')} run, {res.count('skipped')} "
+          f"already complete, {res.count('failed')} failed  ({res.wall_time:.1f} s wall)")
+    print(f"wrote {res.index}")
+    return 1 if res.failed else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
