@@ -293,6 +293,16 @@ class CableModel:
         P = float(0.5 * self.mu * np.sum(he * (vn[:-1] + vn[1:])))
         return P, 0.5 * self.mu * (he[:-1] + he[1:])
 
+    def _out_of_band(self, s: _SpanMesh, h: np.ndarray) -> bool:
+        """Has the element at a moving end of span s left the remesh band?"""
+        if not (s.moving_start or s.moving_end):
+            return False
+        lo, hi = self.band
+        e0, e1 = s.elems[0], s.elems[-1]
+        h_nom = h[e0:e1 + 1].mean()  # a span's elements are contiguous
+        ends = [h[e0]] * s.moving_start + [h[e1]] * s.moving_end
+        return any(x < lo * h_nom or x > hi * h_nom for x in ends)
+
     def after_step(self, state):
         """Remesh every span whose wheel-side element left the band.
 
@@ -302,18 +312,21 @@ class CableModel:
         consistent acceleration would put the interpolation error of the stiff element
         modes, times (omega dt)^2, into the next step.
         """
+        lo, hi = self.band
+        cq, h = self._h_cache
+        if cq is not state.q:  # not the state HHT converged on: recompute
+            h = self.element_lengths(state.q)
+        if not any(self._out_of_band(s, h) for s in self.spans):
+            return None  # the common case: only the wheel-side lengths were looked at
         (u, du, S, _), (h, _, _, _) = self.fields(state.q, state.v)
         ua, _, _, _ = kernels.node_fields(self.node_dof, self.node_u, self.node_s,
                                           self.node_s0, state.a, state.a)
-        lo, hi = self.band
         events: list[RemeshEvent] = []
         q, v, a = state.q, state.v, state.a
         for s in self.spans:
-            he = h[s.elems]
-            h_nom = he.sum() / len(he)
-            ends = [he[0]] * s.moving_start + [he[-1]] * s.moving_end
-            if not any(x < lo * h_nom or x > hi * h_nom for x in ends):
+            if not self._out_of_band(s, h):
                 continue
+            he = h[s.elems]
             if not events:
                 q, v, a = q.copy(), v.copy(), a.copy()
             Sn, un, vn = S[s.nodes], u[s.nodes], du[s.nodes]
@@ -354,11 +367,21 @@ class CableModel:
             N, N_el = np.where(taut, N, 0.0), np.where(taut, N_el, 0.0)
         return eps, deps, N, N_el
 
+    def kinetic_energy(self, h: np.ndarray, du: np.ndarray, v: np.ndarray) -> float:
+        """1/2 v^T M v without assembling M: element masses in node space, plus bodies."""
+        w, o = MASS_WEIGHTS[self.mass_scheme]
+        vi, vj = du[self.elem[:, 0]], du[self.elem[:, 1]]
+        T = 0.5 * self.mu * float(np.sum(h * (w * (vi**2 + vj**2) + 2.0 * o * vi * vj)))
+        if self.mass_scheme == "paper":
+            for s in self.spans:
+                T += 0.5 * self.mu * h[s.elems].sum() / len(s.dofs) * float(
+                    np.sum(du[s.nodes[1:-1]] ** 2))
+        return T + 0.5 * float(np.sum(self.m_diag * v**2))
+
     def energies(self, q: np.ndarray, v: np.ndarray) -> dict[str, float]:
-        _, (h, _, d, _) = self.fields(q, v)
-        M = self._csc(self._mass_data(h))
+        (_, du, _, _), (h, _, d, _) = self.fields(q, v)
         return {
-            "kinetic": 0.5 * float(v @ (M @ v)),
+            "kinetic": self.kinetic_energy(h, du, v),
             "strain": float(np.sum(h * self._element_energy(d / h))),
             "spring": 0.5 * float(np.sum(self.k_diag * q**2)),
         }

@@ -87,6 +87,8 @@ def span_channels(name: str, tension: np.ndarray, elongation: np.ndarray, slack:
         f"spans/{name}/tension_max": Channel(tension.max(), "N", "largest element tension"),
         f"spans/{name}/tension_min": Channel(tension.min(), "N", "smallest element tension"),
         f"spans/{name}/tension_mean": Channel(tension.mean(), "N", "mean element tension"),
+        f"spans/{name}/tension_start": Channel(tension[0], "N", "tension at the span's start"),
+        f"spans/{name}/tension_end": Channel(tension[-1], "N", "tension at the span's end"),
         f"spans/{name}/elongation": Channel(elongation.sum(), "m",
                                             "elongation of the span beyond pretension"),
         f"spans/{name}/slack_count": Channel(int(np.count_nonzero(slack)), "1",

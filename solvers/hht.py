@@ -29,11 +29,13 @@ __all__ = ["HHT", "State", "ConvergenceError"]
 class ConvergenceError(RuntimeError):
     """Newton's method did not converge within the allowed iterations."""
 
-    def __init__(self, t: float, residual: float, iterations: int, tol: float) -> None:
+    def __init__(self, t: float, residual: float, iterations: int, tol: float,
+                 reason: str = "") -> None:
         self.t, self.residual, self.iterations = t, residual, iterations
+        why = f" ({reason})" if reason else ""
         super().__init__(
             f"Newton did not converge at t = {t:.6g} s: relative residual {residual:.3e} "
-            f"> tol {tol:.1e} after {iterations} iterations (reduce solver.dt or raise "
+            f"> tol {tol:.1e} after {iterations} iterations{why} (reduce solver.dt or raise "
             f"solver.max_iterations)"
         )
 
@@ -140,6 +142,31 @@ class HHT:
             A.data[:] = data
         return A
 
+    def advance(self, model: Model, state: State, dt: float, cutbacks: int = 4) -> State:
+        """Advance by ``dt``, robustly: if Newton fails, retry with full Newton, then
+        in two half steps (recursively, at most ``cutbacks`` halvings).
+
+        Non-smooth events (an element going slack) are what usually needs this.  Raises
+        :class:`ConvergenceError` when even ``dt / 2**cutbacks`` fails.
+        """
+        try:
+            return self.step(model, state, dt)
+        except ConvergenceError as first:
+            if self.modified:
+                self.modified = False
+                try:
+                    return self.step(model, state, dt)
+                except ConvergenceError:
+                    pass
+                finally:
+                    self.modified = True
+            if cutbacks == 0:
+                raise first from None
+            self.stats["cutbacks"] = self.stats.get("cutbacks", 0) + 1
+            half = self.advance(model, state, 0.5 * dt, cutbacks - 1)
+            out = self.advance(model, half, 0.5 * dt, cutbacks - 1)
+            return replace(out, step=state.step + 1)
+
     def step(self, model: Model, state: State, dt: float) -> State:
         """Advance ``state`` by ``dt``; raise :class:`ConvergenceError` if Newton fails."""
         al, be, ga = self.alpha, self.beta, self.gamma
@@ -153,15 +180,18 @@ class HHT:
         for it in range(1, self.max_iterations + 1):
             q = q_pred + be * dt * dt * a
             v = v_pred + ga * dt * a
-            if pattern is not None:
-                f_int, f_ext, Kd, Cd = model.evaluate_data(t1, q, v)
-                Md = model.mass_data(q)
-                Ma = self._matrix("M", pattern, Md) @ a
-            else:
-                ev = model.evaluate(t1, q, v)
-                f_int, f_ext = ev.f_int, ev.f_ext
-                M = model.mass_matrix(q)
-                Ma = M @ a
+            try:
+                if pattern is not None:
+                    f_int, f_ext, Kd, Cd = model.evaluate_data(t1, q, v)
+                    Md = model.mass_data(q)
+                    Ma = self._matrix("M", pattern, Md) @ a
+                else:
+                    ev = model.evaluate(t1, q, v)
+                    f_int, f_ext = ev.f_int, ev.f_ext
+                    M = model.mass_matrix(q)
+                    Ma = M @ a
+            except ValueError as exc:  # an iterate left the model's domain
+                raise ConvergenceError(t1, res, it, self.tol, reason=str(exc)) from None
             r = f_int - f_ext
             R = Ma + (1.0 + al) * r - al * state.r
             scale = max(np.linalg.norm(Ma), np.linalg.norm(f_int), np.linalg.norm(f_ext),

@@ -83,7 +83,7 @@ def simulate(model, stepper: HHT, dt: float, t_end: float, *, audit: bool = True
     n_steps = int(round((t_end - t0) / dt))
     after_step = getattr(model, "after_step", None)
     for n in range(1, n_steps + 1):
-        state = stepper.step(model, state, dt)
+        state = stepper.advance(model, state, dt)
         # pin time to the grid so that long runs do not drift
         state = State(t=t0 + n * dt, q=state.q, v=state.v, a=state.a, r=state.r, step=n,
                       iterations=state.iterations)

@@ -106,7 +106,8 @@ def run(cfg: Config, out: str | Path | None = None, *, name: str = "run",
     out : path or None
         HDF5 file to write (group ``name``); None keeps the records in memory only.
     keep : bool
-        Also return the histories as arrays (read back from memory or the file).
+        Also return the histories as arrays: all of them when in memory, the per-step
+        scalars (not the per-element arrays) when written to a file.
 
     A run that fails (Newton, a bad state, Ctrl-C) leaves its file readable with
     ``complete = False`` and ``status`` naming the error, and re-raises.
@@ -165,7 +166,9 @@ def run(cfg: Config, out: str | Path | None = None, *, name: str = "run",
         writer.flush()
         g = writer.group
         t = g["time"][()]
-        data = {k: ds[()] for k, ds in writer._dsets.items()} if keep else {}
+        # per-step scalars only: per-element arrays stay in the file, so memory does not
+        # grow with the run length
+        data = {k: ds[()] for k, ds in writer._dsets.items() if ds.ndim == 1} if keep else {}
     summary = summarize(t, data, cfg) if data else {}
     if audit is not None:
         summary["audit_residual"] = audit.residual

@@ -179,8 +179,7 @@ class SweepConfig:
         keys = [k for k, _ in self.grid]
         for key, values in self.grid:
             if not key or "=" in key:
-                raise ValueError(f"grid key {key!r}: must be a dotted config key, "
-                                 "e.g. load.speed")
+                raise ValueError(f"grid key {key!r}: must be a dotted config key, e.g. load.speed")
             if keys.count(key) > 1:
                 raise ValueError(f"grid key {key!r}: given as more than one axis")
             if not values:
@@ -189,24 +188,30 @@ class SweepConfig:
             for text in values:
                 canon = _label_value(_parse_value(text))
                 if canon in seen:
-                    raise ValueError(f"grid {key}: values {seen[canon]!r} and {text!r} are "
-                                     "the same value; give each value once")
+                    raise ValueError(
+                        f"grid {key}: values {seen[canon]!r} and {text!r} are "
+                        "the same value; give each value once"
+                    )
                 seen[canon] = text
         for item in self.overrides:
             if "=" not in item:
                 raise ValueError(f"overrides {item!r}: expected KEY=VALUE, e.g. load.speed=3")
             if item.split("=", 1)[0].strip() in keys:
-                raise ValueError(f"overrides {item!r}: this key is also a grid axis; "
-                                 "give it in one place")
-        if self.workers is not None and (isinstance(self.workers, bool)
-                                         or not isinstance(self.workers, int)
-                                         or self.workers < 1):
-            raise ValueError(f"workers = {self.workers!r}: must be an integer >= 1 "
-                             "(or None for os.cpu_count())")
+                raise ValueError(
+                    f"overrides {item!r}: this key is also a grid axis; give it in one place"
+                )
+        if self.workers is not None and (
+            isinstance(self.workers, bool) or not isinstance(self.workers, int) or self.workers < 1
+        ):
+            raise ValueError(
+                f"workers = {self.workers!r}: must be an integer >= 1 (or None for os.cpu_count())"
+            )
         if self.scheduler is not None and self.workers is not None:
-            raise ValueError(f"workers = {self.workers!r}: only for local processes; with "
-                             f"scheduler = {self.scheduler!r} the cluster's workers run "
-                             "the cases")
+            raise ValueError(
+                f"workers = {self.workers!r}: only for local processes; with "
+                f"scheduler = {self.scheduler!r} the cluster's workers run "
+                "the cases"
+            )
         if self.scheduler is not None and not str(self.scheduler).strip():
             raise ValueError("scheduler = '': must be an address such as tcp://host:8786")
         if not str(self.out).strip():
@@ -242,8 +247,7 @@ def cases(cfg: SweepConfig) -> list[Case]:
     result: list[Case] = []
     axes = [[(k, t) for t in texts] for k, texts in cfg.grid]
     ranges = [range(n) for n in cfg.shape]
-    for index, point in zip(itertools.product(*ranges), itertools.product(*axes),
-                            strict=True):
+    for index, point in zip(itertools.product(*ranges), itertools.product(*axes), strict=True):
         sets = [*cfg.overrides, *(f"{k}={t}" for k, t in point)]
         values = tuple((k, _parse_value(t)) for k, t in point)
         label = _file_label(values)
@@ -251,8 +255,9 @@ def cases(cfg: SweepConfig) -> list[Case]:
             c = config_mod.load(cfg.base, sets)
         except ValueError as exc:
             raise ValueError(f"case {label}: {exc}") from None
-        result.append(Case(index=index, values=values, label=label,
-                           path=out / f"{label}.h5", config=c))
+        result.append(
+            Case(index=index, values=values, label=label, path=out / f"{label}.h5", config=c)
+        )
     labels = [c.label for c in result]
     if len(set(labels)) != len(labels):  # only after sanitising unusual characters
         dup = next(lab for lab in labels if labels.count(lab) > 1)
@@ -295,7 +300,8 @@ class _LocalExecutor(_Executor):
         # spawn, not fork: the parent may hold threads (tqdm's monitor, a Dask client,
         # numba's threading layer), and a fork of a threaded process can deadlock.
         self._pool = concurrent.futures.ProcessPoolExecutor(
-            max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+            max_workers=workers, mp_context=multiprocessing.get_context("spawn")
+        )
         self.workers = workers
 
     def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Any:
@@ -321,7 +327,14 @@ class _DaskExecutor(_Executor):
                 "without --scheduler to use local processes"
             ) from exc
         self._distributed = distributed
-        self._client = distributed.Client(address)
+        try:
+            self._client = distributed.Client(address)
+        except OSError as exc:
+            raise OSError(
+                f"--scheduler {address}: no Dask scheduler reachable ({exc}); start "
+                "one with `dask scheduler` and its workers with `dask worker "
+                "ADDRESS` (docs/sweeps.md)"
+            ) from exc
         self._futures: list[Any] = []
 
     def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Any:
@@ -397,8 +410,11 @@ def _file_state(path: Path) -> tuple[bool, str, dict[str, Any], str | None]:
             g = f[GROUP]
             complete = bool(g.attrs.get("complete", False))
             status = str(g.attrs.get("status", ""))
-            summary = {k: v.item() if hasattr(v, "item") else v
-                       for k, v in g["summary"].attrs.items()} if "summary" in g else {}
+            summary = (
+                {k: v.item() if hasattr(v, "item") else v for k, v in g["summary"].attrs.items()}
+                if "summary" in g
+                else {}
+            )
             text = g.attrs.get("config")
             return complete, status, summary, None if text is None else str(text)
     except OSError as exc:  # truncated by a killed worker, or not HDF5
@@ -425,11 +441,17 @@ def run_case(case: Case) -> CaseOutcome:
         _, status, _, _ = _file_state(path)
         if not status.startswith("failed"):  # the run died before its file existed
             status = f"failed: {type(exc).__name__}: {exc}"
-        return CaseOutcome(label=case.label, state="failed", status=status,
-                           wall_time=_time.perf_counter() - t0)
+        return CaseOutcome(
+            label=case.label, state="failed", status=status, wall_time=_time.perf_counter() - t0
+        )
     summary = {k: (v.item() if hasattr(v, "item") else v) for k, v in res.summary.items()}
-    return CaseOutcome(label=case.label, state="ran", status="complete", summary=summary,
-                       wall_time=_time.perf_counter() - t0)
+    return CaseOutcome(
+        label=case.label,
+        state="ran",
+        status="complete",
+        summary=summary,
+        wall_time=_time.perf_counter() - t0,
+    )
 
 
 # --------------------------------------------------------------------------- the sweep
@@ -480,14 +502,16 @@ def run(cfg: SweepConfig) -> SweepResult:
             if text is None or not _same_config(text, c.config):
                 foreign.append(c.path.name)
             else:
-                done[c.label] = CaseOutcome(label=c.label, state="skipped", status=status,
-                                            summary=summary)
+                done[c.label] = CaseOutcome(
+                    label=c.label, state="skipped", status=status, summary=summary
+                )
         else:
             todo.append(c)
     if foreign:
         raise ValueError(
             f"{out} holds complete runs of a different config for {len(foreign)} case(s) "
-            f"(e.g. {foreign[0]}): use another --out, or delete those files to rerun them")
+            f"(e.g. {foreign[0]}): use another --out, or delete those files to rerun them"
+        )
     out.mkdir(parents=True, exist_ok=True)
 
     if todo:
@@ -506,12 +530,15 @@ def run(cfg: SweepConfig) -> SweepResult:
                         done[c.label] = fut.result()
                     except Exception as exc:  # the worker died (run_case itself never raises)
                         done[c.label] = CaseOutcome(
-                            label=c.label, state="failed",
-                            status=f"failed: worker lost: {type(exc).__name__}: {exc}")
+                            label=c.label,
+                            state="failed",
+                            status=f"failed: worker lost: {type(exc).__name__}: {exc}",
+                        )
                     if bar is not None:
                         bar.update(1)
-                        bar.set_postfix(failed=sum(o.state == "failed" for o in done.values()),
-                                        refresh=False)
+                        bar.set_postfix(
+                            failed=sum(o.state == "failed" for o in done.values()), refresh=False
+                        )
         finally:
             if bar is not None:
                 bar.close()
@@ -519,8 +546,9 @@ def run(cfg: SweepConfig) -> SweepResult:
     wall = _time.perf_counter() - wall0
     index = out / INDEX_NAME
     _write_index(index, cfg, all_cases, outcomes, wall)
-    return SweepResult(cfg=cfg, cases=tuple(all_cases), outcomes=outcomes, index=index,
-                       wall_time=wall)
+    return SweepResult(
+        cfg=cfg, cases=tuple(all_cases), outcomes=outcomes, index=index, wall_time=wall
+    )
 
 
 # --------------------------------------------------------------------------- the index
@@ -554,8 +582,13 @@ def _axis_array(values: Sequence[Any]) -> Any:
     return np.array([_label_value(v) for v in values], dtype=object)
 
 
-def _write_index(path: Path, cfg: SweepConfig, all_cases: Sequence[Case],
-                 outcomes: Sequence[CaseOutcome], wall: float) -> None:
+def _write_index(
+    path: Path,
+    cfg: SweepConfig,
+    all_cases: Sequence[Case],
+    outcomes: Sequence[CaseOutcome],
+    wall: float,
+) -> None:
     """``sweep.h5``: the grid, each case's file, status and summary as grid-shaped arrays.
 
     Written to a temporary name and renamed, so a reader never sees half an index.
@@ -571,8 +604,9 @@ def _write_index(path: Path, cfg: SweepConfig, all_cases: Sequence[Case],
     tmp = path.with_name(path.name + ".tmp")
     with h5py.File(tmp, "w") as f:
         f.attrs.update(provenance())
-        f.attrs["description"] = ("index of a parameter sweep (studies.sweep): arrays over "
-                                  "the grid, axis i = axes[i]")
+        f.attrs["description"] = (
+            "index of a parameter sweep (studies.sweep): arrays over the grid, axis i = axes[i]"
+        )
         f.attrs["axes"] = json.dumps(list(cfg.keys))
         f.attrs["base_config_file"] = str(cfg.base)
         f.attrs["base_config"] = Path(cfg.base).read_text()
@@ -595,8 +629,9 @@ def _write_index(path: Path, cfg: SweepConfig, all_cases: Sequence[Case],
         for c, o in zip(all_cases, outcomes, strict=True):
             names[c.index], status[c.index] = c.path.name, o.status
             complete[c.index], walls[c.index] = o.complete, o.wall_time
-        gc.create_dataset("file", data=names, dtype=strs).attrs["description"] = \
+        gc.create_dataset("file", data=names, dtype=strs).attrs["description"] = (
             f"case file in this folder (group {GROUP!r})"
+        )
         gc.create_dataset("status", data=status, dtype=strs)
         gc.create_dataset("complete", data=complete)
         ds = gc.create_dataset("wall_time", data=walls)
@@ -625,19 +660,22 @@ def table(res: SweepResult) -> str:
     for c, o in zip(res.cases, res.outcomes, strict=True):
         vals = [_label_value(v) for _, v in c.values]
         st = {"ran": "complete", "skipped": "skipped", "failed": "FAILED"}[o.state]
-        nums = [f"{o.summary[k]:.6g}" if k in o.summary and math.isfinite(o.summary[k])
-                else "-" for k in show]
+        nums = [
+            f"{o.summary[k]:.6g}" if k in o.summary and math.isfinite(o.summary[k]) else "-"
+            for k in show
+        ]
         rows.append([*vals, st, *nums])
     width = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
     n_text = len(res.cfg.keys) + 1  # text columns left-aligned, numbers right-aligned
 
     def fmt(r: Sequence[str]) -> str:
-        return "  ".join(s.ljust(w) if i < n_text else s.rjust(w)
-                         for i, (s, w) in enumerate(zip(r, width, strict=True)))
+        return "  ".join(
+            s.ljust(w) if i < n_text else s.rjust(w)
+            for i, (s, w) in enumerate(zip(r, width, strict=True))
+        )
 
     lines = [fmt(head), fmt(["-" * w for w in width]), *(fmt(r) for r in rows)]
-    failed = [(c, o) for c, o in zip(res.cases, res.outcomes, strict=True)
-              if o.state == "failed"]
+    failed = [(c, o) for c, o in zip(res.cases, res.outcomes, strict=True) if o.state == "failed"]
     if failed:
         lines.append("\nfailed cases (files kept, marked incomplete; a rerun retries them):")
         lines += [f"  {c.path.name}: {o.status}" for c, o in failed]
@@ -649,24 +687,49 @@ def _parser() -> argparse.ArgumentParser:
         prog="python -m studies.sweep",
         description="Run a grid of configs in parallel, one HDF5 file per case.",
         epilog="Example: python -m studies.sweep --config data/paper.toml "
-               "--grid load.speed=1,2,3,4 --grid cable.pretension=1500,2500,3500,4500 "
-               "(docs/sweeps.md)",
+        "--grid load.speed=1,2,3,4 --grid cable.pretension=1500,2500,3500,4500 "
+        "(docs/sweeps.md)",
     )
-    p.add_argument("--config", default="data/paper.toml",
-                   help="base TOML config (default: %(default)s); keys in docs/config.md")
-    p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
-                   required=True,
-                   help="a grid axis: a config key and its values (parsed like --set "
-                        "values); repeat for more axes, the grid is their product")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override for every case, e.g. system.model=paper (repeatable)")
-    p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="local worker processes (default: the number of CPUs)")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="run on a Dask cluster, e.g. tcp://head-node:8786 (needs the "
-                        "[dask] extra)")
-    p.add_argument("--out", default="data/results/sweep",
-                   help="folder of the case files and sweep.h5 (default: %(default)s)")
+    p.add_argument(
+        "--config",
+        default="data/paper.toml",
+        help="base TOML config (default: %(default)s); keys in docs/config.md",
+    )
+    p.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="KEY=V1,V2,...",
+        required=True,
+        help="a grid axis: a config key and its values (parsed like --set "
+        "values); repeat for more axes, the grid is their product",
+    )
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override for every case, e.g. system.model=paper (repeatable)",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="local worker processes (default: the number of CPUs)",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run on a Dask cluster, e.g. tcp://head-node:8786 (needs the [dask] extra)",
+    )
+    p.add_argument(
+        "--out",
+        default="data/results/sweep",
+        help="folder of the case files and sweep.h5 (default: %(default)s)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -675,16 +738,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Command line; returns 0 if every case is complete, 1 if any failed, 2 on bad input."""
     a = _parser().parse_args(argv)
     try:
-        cfg = SweepConfig(base=a.config, grid=tuple(parse_grid(g) for g in a.grid),
-                          overrides=tuple(a.overrides), out=a.out, workers=a.workers,
-                          scheduler=a.scheduler, progress=not a.quiet)
+        cfg = SweepConfig(
+            base=a.config,
+            grid=tuple(parse_grid(g) for g in a.grid),
+            overrides=tuple(a.overrides),
+            out=a.out,
+            workers=a.workers,
+            scheduler=a.scheduler,
+            progress=not a.quiet,
+        )
         res = run(cfg)
     except (ValueError, ImportError, OSError) as exc:  # OSError: no such config file, or
-        print(f"error: {exc}", file=sys.stderr)       # no scheduler at the address
+        print(f"error: {exc}", file=sys.stderr)  # no scheduler at the address
         return 2
     print(table(res))
-    print(f"\n{len(res.cases)} cases: {res.count('ran')} run, {res.count('skipped')} "
-          f"already complete, {res.count('failed')} failed  ({res.wall_time:.1f} s wall)")
+    print(
+        f"\n{len(res.cases)} cases: {res.count('ran')} run, {res.count('skipped')} "
+        f"already complete, {res.count('failed')} failed  ({res.wall_time:.1f} s wall)"
+    )
     print(f"wrote {res.index}")
     return 1 if res.failed else 0
 

@@ -1,0 +1,332 @@
+"""Operating envelope of the towing loop: slack margin, capstan (slip) margin, ripple.
+
+    python -m studies.envelope                 # V = 0.5 ... 4 m/s x T0 = 500 ... 5000 N
+    python -m studies.envelope --quick         # a 4 x 4 grid
+    python -m studies.envelope --sensitivity   # also the tornado chart of unknown parameters
+
+For each (V, T0) the continuum model with a tension-only cable runs the speed
+profile and reports
+
+* the minimum tension anywhere in the loop over the run (slack margin; 0 = slack);
+* the capstan ratio at the towing wheel, tight side over slack side: span a's tension
+  at W1 over the upper span's tension at W1 (and its inverse while braking), against
+  the no-slip limit ``exp(mu theta)`` (mu = 0.6 as in the paper's ADAMS contact model,
+  theta = pi; both options);
+* the cruise speed ripple (max - min over the cruise phase).
+
+A table gives, for each speed, the least pretension of the grid with neither slack
+nor slip.  ``--sensitivity`` varies the parameters the paper does not give
+(tensioner stiffness and damping, Kelvin-Voigt retardation time, start position)
+by a factor each way and charts the change of the main results.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import multiprocessing
+import sys
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from fem import config as config_mod
+
+__all__ = ["EnvelopeConfig", "case_metrics", "run", "least_pretension", "sensitivity", "main"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class EnvelopeConfig:
+    base: str = "data/paper.toml"
+    speeds: tuple[float, ...] = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)  # m/s
+    pretensions: tuple[float, ...] = tuple(float(x) for x in range(500, 5001, 500))  # N
+    friction: float = 0.6  # wheel-cable friction coefficient
+    wrap_angle: float = math.pi  # rad, wrap of the cable on the towing wheel
+    elements_per_span: int = 16
+    overrides: tuple[str, ...] = ()
+    workers: int = 2
+    out: str = "data/results/envelope.h5"
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("speeds", "pretensions"):
+            vals = getattr(self, name)
+            if not vals or min(vals) <= 0:
+                raise ValueError(f"{name} = {vals!r}: must be non-empty and > 0")
+        if not self.friction > 0 or not 0 < self.wrap_angle <= 2 * math.pi:
+            raise ValueError(f"friction = {self.friction!r}, wrap_angle = {self.wrap_angle!r}:"
+                             " need friction > 0 and 0 < wrap_angle <= 2 pi")
+        if self.workers < 1:
+            raise ValueError(f"workers = {self.workers!r}: must be >= 1")
+
+    @property
+    def capstan_limit(self) -> float:
+        return math.exp(self.friction * self.wrap_angle)
+
+
+def _case_config(ec: EnvelopeConfig, extra: Sequence[str]) -> config_mod.Config:
+    return config_mod.load(ec.base, [
+        'system.model="fe"', "cable.slack=true", f"mesh.elements_per_span={ec.elements_per_span}",
+        "output.every=1", 'output.fields="spans"', *ec.overrides, *extra])
+
+
+def case_metrics(cfg: config_mod.Config) -> dict[str, float]:
+    """Run one case and return its envelope metrics (pure function of the config)."""
+    from studies.run import run as run_one
+
+    res = run_one(cfg)
+    d, s = res.data, res.summary
+    spans = ("b", "a", "upper")
+    t_min = min(float(d[f"spans/{n}/tension_min"].min()) for n in spans)
+    tight, slack = d["spans/a/tension_end"], d["spans/upper/tension_start"]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(slack > 0, tight / slack, np.inf)
+        inv = np.where(tight > 0, slack / tight, np.inf)
+    return {
+        "min_tension": t_min,
+        "capstan_ratio": float(np.max(np.maximum(ratio, inv))),
+        "ripple": s["cruise_speed_max"] - s["cruise_speed_min"],
+        "max_tension_a": s["max_tension_a"],
+        "final_displacement": s["final_displacement"],
+        "slack_steps": float(sum(s[f"slack_steps_{n}"] for n in spans)),
+    }
+
+
+def _worker(args: tuple[str, tuple[str, ...]]) -> dict[str, float]:
+    base, sets = args
+    return case_metrics(config_mod.load(base, list(sets)))
+
+
+def _map(ec: EnvelopeConfig, jobs: dict, desc: str) -> dict:
+    """Run ``jobs`` (key -> override list) through a process pool; key -> metrics."""
+    out = {}
+    bar = None
+    if ec.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(jobs), desc=desc, unit="run", disable=None)
+    # validate every case before starting any
+    payload = {}
+    for key, extra in jobs.items():
+        sets = ('system.model="fe"', "cable.slack=true",
+                f"mesh.elements_per_span={ec.elements_per_span}", "output.every=1",
+                'output.fields="spans"', *ec.overrides, *extra)
+        config_mod.load(ec.base, list(sets))
+        payload[key] = (ec.base, sets)
+    # spawn, not fork: a forked child inherits the parent's Numba and CHOLMOD state
+    with ProcessPoolExecutor(max_workers=ec.workers,
+                             mp_context=multiprocessing.get_context("spawn")) as pool:
+        futs = {pool.submit(_worker, p): k for k, p in payload.items()}
+        for f in as_completed(futs):
+            k = futs[f]
+            try:
+                out[k] = f.result()
+            except Exception as exc:  # a failed case is reported, the others go on
+                print(f"case {k}: failed: {exc}", file=sys.stderr)
+                out[k] = None
+            if bar is not None:
+                bar.update(1)
+    if bar is not None:
+        bar.close()
+    return out
+
+
+METRICS = ("min_tension", "capstan_ratio", "ripple", "max_tension_a", "final_displacement",
+           "slack_steps")
+
+
+def run(ec: EnvelopeConfig) -> dict[str, np.ndarray]:
+    """The grid: arrays (n_speeds, n_pretensions) per metric; NaN where a case failed."""
+    jobs = {(V, T0): (f"load.speed={V}", f"cable.pretension={T0}")
+            for V in ec.speeds for T0 in ec.pretensions}
+    res = _map(ec, jobs, "envelope")
+    grid = {m: np.full((len(ec.speeds), len(ec.pretensions)), np.nan) for m in METRICS}
+    for i, V in enumerate(ec.speeds):
+        for j, T0 in enumerate(ec.pretensions):
+            r = res[(V, T0)]
+            if r is not None:
+                for m in METRICS:
+                    grid[m][i, j] = r[m]
+    _write(ec, grid)
+    return grid
+
+
+def _write(ec: EnvelopeConfig, grid: dict[str, np.ndarray]) -> None:
+    import h5py
+
+    from studies.results import provenance
+
+    path = Path(ec.out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    units = {"min_tension": "N", "capstan_ratio": "1", "ripple": "m/s", "max_tension_a": "N",
+             "final_displacement": "m", "slack_steps": "1"}
+    with h5py.File(path, "w") as f:
+        g = f.create_group("envelope")
+        g.attrs.update(provenance())
+        g.attrs["capstan_limit"] = ec.capstan_limit
+        g.attrs["friction"], g.attrs["wrap_angle"] = ec.friction, ec.wrap_angle
+        g.attrs["config"] = config_mod.to_toml(_case_config(ec, []))
+        g.create_dataset("speed", data=np.array(ec.speeds)).attrs["units"] = "m/s"
+        g.create_dataset("pretension", data=np.array(ec.pretensions)).attrs["units"] = "N"
+        for m, a in grid.items():
+            ds = g.create_dataset(m, data=a)
+            ds.attrs["units"] = units[m]
+            ds.attrs["axes"] = "speed, pretension"
+
+
+def least_pretension(ec: EnvelopeConfig, grid: dict[str, np.ndarray]) -> list[tuple]:
+    """Per speed: least grid pretension with no slack, with no slip, and with neither."""
+    rows = []
+    T = np.array(ec.pretensions)
+    for i, V in enumerate(ec.speeds):
+        no_slack = grid["min_tension"][i] > 0.0
+        no_slip = grid["capstan_ratio"][i] <= ec.capstan_limit
+        both = no_slack & no_slip
+        first = [float(T[m][0]) if m.any() else float("nan") for m in (no_slack, no_slip, both)]
+        rows.append((V, *first))
+    return rows
+
+
+def plot(ec: EnvelopeConfig, grid: dict[str, np.ndarray], path: str | Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    T, V = np.meshgrid(np.array(ec.pretensions), np.array(ec.speeds))
+    fig, ax = plt.subplots(1, 3, figsize=(15, 4.6), constrained_layout=True)
+    panels = (("min_tension", "minimum tension over the run [N]", [0.0]),
+              ("capstan_ratio", f"capstan ratio at W1 (no slip <= {ec.capstan_limit:.2f})",
+               [ec.capstan_limit]),
+              ("ripple", "cruise speed ripple [m/s]", None))
+    for a_, (m, title, lines) in zip(ax, panels, strict=True):
+        z = np.log10(grid[m]) if m == "capstan_ratio" else grid[m]
+        if m == "capstan_ratio":
+            z = np.where(np.isfinite(z), z, np.nan)
+            title += " (log10)"
+        cs = a_.contourf(T, V, z, levels=14, cmap="viridis")
+        fig.colorbar(cs, ax=a_)
+        if lines:
+            lv = [np.log10(x) for x in lines] if m == "capstan_ratio" else lines
+            a_.contour(T, V, z, levels=lv, colors="r", linewidths=2)
+        a_.set_title(title, fontsize=10)
+        a_.set_xlabel("pretension T0 [N]")
+        a_.set_ylabel("target speed V [m/s]")
+    fig.suptitle("Operating envelope (continuum model, tension-only cable); red: the limit")
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+SENSITIVITY = (
+    ("towing_wheel.carriage_stiffness,guide_wheel.carriage_stiffness", 1.0e4,
+     "tensioner stiffness [N/m]"),
+    ("towing_wheel.carriage_damping,guide_wheel.carriage_damping", 2.0e3,
+     "tensioner damping [N s/m]"),
+    ("cable.retardation_time", 1.0e-3, "Kelvin-Voigt retardation time [s]"),
+    ("tank.vehicle_start", 1.0, "start position s0 [m]"),
+)
+
+
+def sensitivity(ec: EnvelopeConfig, factor: float = 2.0) -> dict:
+    """Change of the main results when each unknown parameter is divided/multiplied."""
+    jobs = {"baseline": ()}
+    for keys, base, _ in SENSITIVITY:
+        for tag, f in (("low", 1.0 / factor), ("high", factor)):
+            jobs[(keys, tag)] = tuple(f"{k}={base * f}" for k in keys.split(","))
+    res = _map(ec, jobs, "sensitivity")
+    return {"factor": factor, "results": res}
+
+
+def plot_tornado(sens: dict, path: str | Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    res, f = sens["results"], sens["factor"]
+    base = res["baseline"]
+    outs = (("ripple", "cruise speed ripple"), ("max_tension_a", "max tension, span a"),
+            ("min_tension", "min tension"))
+    fig, ax = plt.subplots(1, 3, figsize=(15, 3.8), constrained_layout=True)
+    for a_, (m, title) in zip(ax, outs, strict=True):
+        labels = []
+        for i, (keys, _, label) in enumerate(SENSITIVITY):
+            lo, hi = res[(keys, "low")], res[(keys, "high")]
+            dl = 100 * (lo[m] / base[m] - 1) if lo else np.nan
+            dh = 100 * (hi[m] / base[m] - 1) if hi else np.nan
+            a_.barh(i, dl, color="C0", label=f"/ {f:g}" if i == 0 else None)
+            a_.barh(i, dh, color="C3", label=f"x {f:g}" if i == 0 else None)
+            labels.append(label)
+        a_.set_yticks(range(len(labels)), labels, fontsize=8)
+        a_.axvline(0, color="k", lw=0.8)
+        a_.set_xlabel("change from baseline [%]")
+        a_.set_title(title, fontsize=10)
+    ax[0].legend(fontsize=8)
+    fig.suptitle("Sensitivity to the parameters the paper does not give (V = 2 m/s, T0 = 3500 N)")
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m studies.envelope", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--config", default="data/paper.toml")
+    p.add_argument("--quick", action="store_true", help="a 4 x 4 grid")
+    p.add_argument("--sensitivity", action="store_true", help="also the tornado chart")
+    p.add_argument("--friction", type=float, default=0.6)
+    p.add_argument("--wrap-angle", type=float, default=math.pi, help="rad")
+    p.add_argument("--elements", type=int, default=16, help="elements per span")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--out", default="data/results/envelope.h5")
+    p.add_argument("--quiet", action="store_true")
+    a = p.parse_args(argv)
+    kw = {}
+    if a.quick:
+        kw = {"speeds": (1.0, 2.0, 3.0, 4.0), "pretensions": (500.0, 1500.0, 3000.0, 5000.0)}
+    try:
+        ec = EnvelopeConfig(base=a.config, friction=a.friction, wrap_angle=a.wrap_angle,
+                            elements_per_span=a.elements, workers=a.workers,
+                            overrides=tuple(a.overrides), out=a.out, progress=not a.quiet, **kw)
+        grid = run(ec)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"{'V [m/s]':>8} " + " ".join(f"{T:>8.0f}" for T in ec.pretensions) + "   (T0 [N])")
+    for m, fmt in (("min_tension", "{:>8.0f}"), ("capstan_ratio", "{:>8.2f}"),
+                   ("ripple", "{:>8.4f}")):
+        print(f"\n{m}:")
+        for i, V in enumerate(ec.speeds):
+            print(f"{V:>8.2f} " + " ".join(fmt.format(x) for x in grid[m][i]))
+    print(f"\nleast pretension of the grid (capstan limit exp({ec.friction:g} * "
+          f"{ec.wrap_angle:.3g}) = {ec.capstan_limit:.2f}):")
+    print(f"{'V [m/s]':>8} {'no slack':>9} {'no slip':>9} {'neither':>9}")
+    for V, a1, a2, a3 in least_pretension(ec, grid):
+        print(f"{V:>8.2f} {a1:>9.0f} {a2:>9.0f} {a3:>9.0f}")
+    figs = [plot(ec, grid, Path(ec.out).with_suffix(".png"))]
+    if a.sensitivity:
+        sens = sensitivity(ec)
+        base = sens["results"]["baseline"]
+        print(f"\nsensitivity (each parameter / and x {sens['factor']:g}; baseline V = 2 m/s, "
+              "T0 = 3500 N):")
+        print(f"{'parameter':<36} {'ripple -/+ [%]':>16} {'max T_a -/+ [%]':>17}")
+        for keys, _, label in SENSITIVITY:
+            lo, hi = sens["results"][(keys, "low")], sens["results"][(keys, "high")]
+            print(f"{label:<36} {100 * (lo['ripple'] / base['ripple'] - 1):>+7.1f}"
+                  f" {100 * (hi['ripple'] / base['ripple'] - 1):>+7.1f}"
+                  f" {100 * (lo['max_tension_a'] / base['max_tension_a'] - 1):>+8.2f}"
+                  f" {100 * (hi['max_tension_a'] / base['max_tension_a'] - 1):>+7.2f}")
+        figs.append(plot_tornado(sens, Path(ec.out).with_name("sensitivity.png")))
+    print(f"\nwrote {ec.out} and {', '.join(str(f) for f in figs)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
