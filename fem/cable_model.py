@@ -105,8 +105,10 @@ class CableModel:
             node_dof[nodes[1:-1], 0] = dofs
             node_u[nodes[1:-1], 0] = 1.0
             moving = []
-            for node, body_name, sign, wrap in ((nodes[0], s.start, s.start_sign, s.start_wrap),
-                                                (nodes[-1], s.end, s.end_sign, s.end_wrap)):
+            for node, body_name, sign, wrap in (
+                (nodes[0], s.start, s.start_sign, s.start_wrap),
+                (nodes[-1], s.end, s.end_sign, s.end_wrap),
+            ):
                 b, bd = by_name[body_name], self.body_dof[body_name]
                 if "x" in bd:
                     node_dof[node, 0], node_u[node, 0] = bd["x"], float(sign)
@@ -117,8 +119,9 @@ class CableModel:
                 moving.append(b.kind == "pulley")
             first = len(elem)
             elem += [(nodes[k], nodes[k + 1]) for k in range(N)]
-            self.spans.append(_SpanMesh(s.name, nodes, np.arange(first, first + N), dofs,
-                                        moving[0], moving[1]))
+            self.spans.append(
+                _SpanMesh(s.name, nodes, np.arange(first, first + N), dofs, moving[0], moving[1])
+            )
             nid += N + 1
         self.dof_names = tuple(names)
         self.ndof = len(names)
@@ -134,8 +137,9 @@ class CableModel:
     def _build_pattern(self) -> None:
         """CSC pattern shared by M, K and C, and the element -> data scatter map."""
         n = self.ndof
-        d = np.concatenate([self.node_dof[self.elem[:, 0]], self.node_dof[self.elem[:, 1]]],
-                           axis=1)  # (n_elem, 4)
+        d = np.concatenate(
+            [self.node_dof[self.elem[:, 0]], self.node_dof[self.elem[:, 1]]], axis=1
+        )  # (n_elem, 4)
         rows = np.repeat(d, 4, axis=1)
         cols = np.tile(d, (1, 4))
         valid = (rows >= 0) & (cols >= 0)
@@ -188,19 +192,25 @@ class CableModel:
             return {}
         ld = self.cfg.load
         profile = SpeedProfile(speed=ld.speed, ramp_time=ld.ramp_time, hold_time=ld.hold_time)
-        m_eff = (sum(b.mass for b in self.bodies if b.kind == "mass")
-                 + self.mu * sum(s.length for s in self.span_cfgs)
-                 + sum(b.inertia / b.radius**2 for b in self.bodies if b.kind == "pulley"))
+        m_eff = (
+            sum(b.mass for b in self.bodies if b.kind == "mass")
+            + self.mu * sum(s.length for s in self.span_cfgs)
+            + sum(b.inertia / b.radius**2 for b in self.bodies if b.kind == "pulley")
+        )
         drag = sum(b.drag_coefficient for b in self.bodies)
-        return {self.body_dof[b.name]["theta"]: FeedForwardTorque(
-            profile=profile, radius=b.radius, effective_mass=m_eff, drag_coefficient=drag)
-            for b in driven}
+        return {
+            self.body_dof[b.name]["theta"]: FeedForwardTorque(
+                profile=profile, radius=b.radius, effective_mass=m_eff, drag_coefficient=drag
+            )
+            for b in driven
+        }
 
     # -- kinematics --------------------------------------------------------------------
     def fields(self, q: np.ndarray, v: np.ndarray):
         """Nodal (u, du, S, dS) and element (h, dh, delta, ddelta) arrays."""
-        u, du, S, dS = kernels.node_fields(self.node_dof, self.node_u, self.node_s,
-                                           self.node_s0, q, v)
+        u, du, S, dS = kernels.node_fields(
+            self.node_dof, self.node_u, self.node_s, self.node_s0, q, v
+        )
         return (u, du, S, dS), kernels.element_state(self.elem, u, du, S, dS)
 
     def element_lengths(self, q: np.ndarray) -> np.ndarray:
@@ -212,8 +222,10 @@ class CableModel:
         if h.min() <= 0.0:
             e = int(np.argmin(h))
             span = next(s.name for s in self.spans if e in s.elems)
-            raise ValueError(f"span {span!r}: element {e} reached reference length "
-                             f"{h[e]:.3g} m <= 0 (more cable hauled in than the span holds)")
+            raise ValueError(
+                f"span {span!r}: element {e} reached reference length "
+                f"{h[e]:.3g} m <= 0 (more cable hauled in than the span holds)"
+            )
 
     # -- the Model protocol --------------------------------------------------------------
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -244,8 +256,24 @@ class CableModel:
         K = np.zeros(self.nnz)
         C = np.zeros(self.nnz)
         N = np.empty(self.n_elem)
-        kernels.assemble_cable(self.elem, self.node_dof, self.node_u, self.scatter, h, dh, d,
-                               dd, self.EA, self.etaA, self.T0, self.slack, f_int, K, C, N)
+        kernels.assemble_cable(
+            self.elem,
+            self.node_dof,
+            self.node_u,
+            self.scatter,
+            h,
+            dh,
+            d,
+            dd,
+            self.EA,
+            self.etaA,
+            self.T0,
+            self.slack,
+            f_int,
+            K,
+            C,
+            N,
+        )
         f_int += self.k_diag * q + self.c_diag * v
         K[self.diag_pos] += self.k_diag
         C[self.diag_pos] += self.c_diag
@@ -263,8 +291,9 @@ class CableModel:
     def _mass_data(self, h: np.ndarray) -> np.ndarray:
         w, o = MASS_WEIGHTS[self.mass_scheme]
         M = np.zeros(self.nnz)
-        kernels.assemble_mass(self.elem, self.node_dof, self.node_u, self.scatter, h, self.mu,
-                              w, o, M)
+        kernels.assemble_mass(
+            self.elem, self.node_dof, self.node_u, self.scatter, h, self.mu, w, o, M
+        )
         M[self.diag_pos] += self.m_diag
         if self.mass_scheme == "paper":
             for s in self.spans:
@@ -282,7 +311,9 @@ class CableModel:
         return self._csc(self._mass_data(self.element_lengths(q)))
 
     # -- remeshing -------------------------------------------------------------------------
-    def _span_momentum(self, s: _SpanMesh, h: np.ndarray, du: np.ndarray) -> tuple[float, np.ndarray]:
+    def _span_momentum(
+        self, s: _SpanMesh, h: np.ndarray, du: np.ndarray
+    ) -> tuple[float, np.ndarray]:
         """Axial momentum of a span (kg m/s) and the momentum weight of its interior nodes."""
         he = h[s.elems]
         vn = du[s.nodes]
@@ -299,7 +330,7 @@ class CableModel:
             return False
         lo, hi = self.band
         e0, e1 = s.elems[0], s.elems[-1]
-        h_nom = h[e0:e1 + 1].mean()  # a span's elements are contiguous
+        h_nom = h[e0 : e1 + 1].mean()  # a span's elements are contiguous
         ends = [h[e0]] * s.moving_start + [h[e1]] * s.moving_end
         return any(x < lo * h_nom or x > hi * h_nom for x in ends)
 
@@ -319,8 +350,9 @@ class CableModel:
         if not any(self._out_of_band(s, h) for s in self.spans):
             return None  # the common case: only the wheel-side lengths were looked at
         (u, du, S, _), (h, _, _, _) = self.fields(state.q, state.v)
-        ua, _, _, _ = kernels.node_fields(self.node_dof, self.node_u, self.node_s,
-                                          self.node_s0, state.a, state.a)
+        ua, _, _, _ = kernels.node_fields(
+            self.node_dof, self.node_u, self.node_s, self.node_s0, state.a, state.a
+        )
         events: list[RemeshEvent] = []
         q, v, a = state.q, state.v, state.a
         for s in self.spans:
@@ -374,8 +406,13 @@ class CableModel:
         T = 0.5 * self.mu * float(np.sum(h * (w * (vi**2 + vj**2) + 2.0 * o * vi * vj)))
         if self.mass_scheme == "paper":
             for s in self.spans:
-                T += 0.5 * self.mu * h[s.elems].sum() / len(s.dofs) * float(
-                    np.sum(du[s.nodes[1:-1]] ** 2))
+                T += (
+                    0.5
+                    * self.mu
+                    * h[s.elems].sum()
+                    / len(s.dofs)
+                    * float(np.sum(du[s.nodes[1:-1]] ** 2))
+                )
         return T + 0.5 * float(np.sum(self.m_diag * v**2))
 
     def energies(self, q: np.ndarray, v: np.ndarray) -> dict[str, float]:
@@ -399,8 +436,13 @@ class CableModel:
         mdot = 0.5 * self.mu * float(np.sum(dh * (w * (vi**2 + vj**2) + 2.0 * o * vi * vj)))
         if self.mass_scheme == "paper":
             for s in self.spans:
-                mdot += 0.5 * self.mu * dh[s.elems].sum() / len(s.dofs) * float(
-                    np.sum(du[s.nodes[1:-1]] ** 2))
+                mdot += (
+                    0.5
+                    * self.mu
+                    * dh[s.elems].sum()
+                    / len(s.dofs)
+                    * float(np.sum(du[s.nodes[1:-1]] ** 2))
+                )
         drag = 0.0
         for i in self.drag_dofs:
             drag -= self.drag[i] * abs(v[i]) ** 3
@@ -433,22 +475,26 @@ class CableModel:
                 if i in self.torque:
                     out[f"{b.name}/torque"] = Channel(T[i], "N m", "applied torque")
                 if "x" in bd:
-                    out[f"{b.name}/carriage"] = Channel(q[bd["x"]], "m",
-                                                        "carriage displacement, outward +")
+                    out[f"{b.name}/carriage"] = Channel(
+                        q[bd["x"]], "m", "carriage displacement, outward +"
+                    )
         full = self.cfg.output.fields == "full"
         for s in self.spans:
             e, nd = s.elems, s.nodes
             P, _ = self._span_momentum(s, h, du)
-            out |= span_channels(s.name, N[e], d[e], (N[e] <= 0.0) if self.slack else
-                                 np.zeros(len(e), bool), full)
+            out |= span_channels(
+                s.name, N[e], d[e], (N[e] <= 0.0) if self.slack else np.zeros(len(e), bool), full
+            )
             out |= {
-                f"spans/{s.name}/length": Channel(S[nd[-1]] - S[nd[0]] + u[nd[-1]] - u[nd[0]],
-                                                  "m", "span length in space"),
+                f"spans/{s.name}/length": Channel(
+                    S[nd[-1]] - S[nd[0]] + u[nd[-1]] - u[nd[0]], "m", "span length in space"
+                ),
                 f"spans/{s.name}/momentum": Channel(P, "kg m/s", "axial momentum of the span"),
             }
             if full:
                 out[f"spans/{s.name}/element_length"] = Channel(
-                    h[e], "m", "reference length of each element")
+                    h[e], "m", "reference length of each element"
+                )
         L = float(h.sum())
         out["conservation/cable_length"] = Channel(L, "m", "total reference cable length")
         out["conservation/cable_mass"] = Channel(self.mu * L, "kg", "total cable mass")
@@ -466,8 +512,7 @@ class CableModel:
         if self.ndof <= 400:
             lam = sla.eigh(ev.K.toarray(), M.toarray(), eigvals_only=True)
         else:
-            lam = spla.eigsh(ev.K, k=k + 3, M=M, sigma=-1.0, which="LM",
-                             return_eigenvectors=False)
+            lam = spla.eigsh(ev.K, k=k + 3, M=M, sigma=-1.0, which="LM", return_eigenvectors=False)
         lam = np.sort(lam)
         lam = lam[lam > 1e-3]  # drop rigid modes (free loop rotation): omega < 0.03 rad/s
         return np.sqrt(lam[:k]) / (2 * np.pi)

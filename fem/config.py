@@ -140,8 +140,9 @@ class Load:
     def __post_init__(self) -> None:
         _non_negative(self, "speed", "hold_time")
         _positive(self, "ramp_time")
-        _check(self.torque in ("feedforward", "none"), "torque", self.torque,
-               "'feedforward' or 'none'")
+        _check(
+            self.torque in ("feedforward", "none"), "torque", self.torque, "'feedforward' or 'none'"
+        )
 
     @property
     def duration(self) -> float:  # s, end of the profile
@@ -159,10 +160,13 @@ class Solver:
 
     def __post_init__(self) -> None:
         _positive(self, "dt", "t_end", "newton_tol")
-        _check(self.newton in ("full", "modified"), "newton", self.newton,
-               "'full' or 'modified'")
-        _check(-1.0 / 3.0 - 1e-12 <= self.alpha <= 0.0, "alpha", self.alpha,
-               "in [-1/3, 0] (HHT, Hilber's convention)")
+        _check(self.newton in ("full", "modified"), "newton", self.newton, "'full' or 'modified'")
+        _check(
+            -1.0 / 3.0 - 1e-12 <= self.alpha <= 0.0,
+            "alpha",
+            self.alpha,
+            "in [-1/3, 0] (HHT, Hilber's convention)",
+        )
         _check(self.max_iterations >= 1, "max_iterations", self.max_iterations, ">= 1")
         _check(self.dt <= self.t_end, "dt", self.dt, f"<= t_end = {self.t_end}")
 
@@ -179,11 +183,16 @@ class Mesh:
     def __post_init__(self) -> None:
         _check(self.elements_per_span >= 2, "elements_per_span", self.elements_per_span, ">= 2")
         _non_negative(self, "element_length")
-        _check(self.mass_matrix in ("lumped", "consistent", "average", "paper"), "mass_matrix",
-               self.mass_matrix, "'lumped', 'consistent', 'average' or 'paper'")
+        _check(
+            self.mass_matrix in ("lumped", "consistent", "average", "paper"),
+            "mass_matrix",
+            self.mass_matrix,
+            "'lumped', 'consistent', 'average' or 'paper'",
+        )
         lo, hi = self.remesh_band
-        _check(0.0 < lo < 1.0 < hi, "remesh_band", self.remesh_band,
-               "(lo, hi) with 0 < lo < 1 < hi")
+        _check(
+            0.0 < lo < 1.0 < hi, "remesh_band", self.remesh_band, "(lo, hi) with 0 < lo < 1 < hi"
+        )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -219,18 +228,27 @@ class Body:
     initial_velocity: float = 0.0  # m/s (mass) or rad/s (pulley) at t = 0
 
     def __post_init__(self) -> None:
-        _check(self.kind in ("anchor", "mass", "pulley"), "kind", self.kind,
-               "'anchor', 'mass' or 'pulley'")
+        _check(
+            self.kind in ("anchor", "mass", "pulley"),
+            "kind",
+            self.kind,
+            "'anchor', 'mass' or 'pulley'",
+        )
         _non_negative(self, "mass", "drag_coefficient", "stiffness", "damping")
         if self.kind == "mass":
             _positive(self, "mass")
         if self.kind == "pulley":
             _positive(self, "radius", "inertia")
-        _check(self.torque in ("none", "feedforward"), "torque", self.torque,
-               "'none' or 'feedforward'")
-        _check(math.isfinite(self.initial_velocity) and (self.kind != "anchor"
-               or self.initial_velocity == 0.0), "initial_velocity", self.initial_velocity,
-               "finite, and 0 for an anchor")
+        _check(
+            self.torque in ("none", "feedforward"), "torque", self.torque, "'none' or 'feedforward'"
+        )
+        _check(
+            math.isfinite(self.initial_velocity)
+            and (self.kind != "anchor" or self.initial_velocity == 0.0),
+            "initial_velocity",
+            self.initial_velocity,
+            "finite, and 0 for an anchor",
+        )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -255,8 +273,12 @@ class Span:
 
     def __post_init__(self) -> None:
         _positive(self, "length")
-        _check(self.elements == 0 or self.elements >= 2, "elements", self.elements,
-               "0 (use mesh settings) or >= 2")
+        _check(
+            self.elements == 0 or self.elements >= 2,
+            "elements",
+            self.elements,
+            "0 (use mesh settings) or >= 2",
+        )
         for n in ("start_sign", "end_sign", "start_wrap", "end_wrap"):
             _check(getattr(self, n) in (-1, 1), n, getattr(self, n), "+1 or -1")
 
@@ -267,8 +289,9 @@ class System:
     model: Literal["paper", "fe"] = "fe"
 
     def __post_init__(self) -> None:
-        _check(self.kind in ("towing_loop", "custom"), "kind", self.kind,
-               "'towing_loop' or 'custom'")
+        _check(
+            self.kind in ("towing_loop", "custom"), "kind", self.kind, "'towing_loop' or 'custom'"
+        )
         _check(self.model in ("paper", "fe"), "model", self.model, "'paper' or 'fe'")
 
 
@@ -295,19 +318,35 @@ class Config:
 
     def __post_init__(self) -> None:
         if self.system.kind == "custom":
-            _check(len(self.bodies) >= 1 and len(self.spans) >= 1, "system.kind", "custom",
-                   "given with at least one [[bodies]] and one [[spans]] table")
-            _check(self.system.model == "fe", "system.model", self.system.model,
-                   "'fe' for a custom topology (the 8-DOF model is the towing loop only)")
+            _check(
+                len(self.bodies) >= 1 and len(self.spans) >= 1,
+                "system.kind",
+                "custom",
+                "given with at least one [[bodies]] and one [[spans]] table",
+            )
+            _check(
+                self.system.model == "fe",
+                "system.model",
+                self.system.model,
+                "'fe' for a custom topology (the 8-DOF model is the towing loop only)",
+            )
             names = [b.name for b in self.bodies]
             _check(len(set(names)) == len(names), "bodies.name", names, "unique")
             for i, s in enumerate(self.spans):
                 for end in ("start", "end"):
-                    _check(getattr(s, end) in names, f"spans[{i}].{end}", getattr(s, end),
-                           f"one of the body names {names}")
+                    _check(
+                        getattr(s, end) in names,
+                        f"spans[{i}].{end}",
+                        getattr(s, end),
+                        f"one of the body names {names}",
+                    )
         else:
-            _check(not self.bodies and not self.spans, "bodies/spans", "given",
-                   "absent unless system.kind = 'custom'")
+            _check(
+                not self.bodies and not self.spans,
+                "bodies/spans",
+                "given",
+                "absent unless system.kind = 'custom'",
+            )
 
 
 # --------------------------------------------------------------------------- loading

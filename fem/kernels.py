@@ -76,8 +76,9 @@ def element_state(elem, u, du, S, dS):
 
 
 @njit(cache=True)
-def assemble_cable(elem, node_dof, node_u, scatter, h, dh, d, dd, EA, etaA, T0, slack,
-                   f_int, K_data, C_data, N_out):
+def assemble_cable(
+    elem, node_dof, node_u, scatter, h, dh, d, dd, EA, etaA, T0, slack, f_int, K_data, C_data, N_out
+):
     """Add every element's force to f_int and its tangents to K_data, C_data.
 
     The tangent is the symmetric part: ``(EA - etaA dh/h)/h b b^T`` and ``etaA/h b b^T``

@@ -39,16 +39,22 @@ class SpeedProfile:
         if t <= 0.0:
             return 0.0, 0.0, 0.0
         if t <= t1:
-            return (0.5 * V * (t - math.sin(w * t) / w), 0.5 * V * (1 - math.cos(w * t)),
-                    0.5 * V * w * math.sin(w * t))
+            return (
+                0.5 * V * (t - math.sin(w * t) / w),
+                0.5 * V * (1 - math.cos(w * t)),
+                0.5 * V * w * math.sin(w * t),
+            )
         x1 = 0.5 * V * t1
         if t <= t2:
             return x1 + V * (t - t1), V, 0.0
         x2 = x1 + V * th
         if t <= t3:
             s = t - t2
-            return (x2 + 0.5 * V * (s + math.sin(w * s) / w), 0.5 * V * (1 + math.cos(w * s)),
-                    -0.5 * V * w * math.sin(w * s))
+            return (
+                x2 + 0.5 * V * (s + math.sin(w * s) / w),
+                0.5 * V * (1 + math.cos(w * s)),
+                -0.5 * V * w * math.sin(w * s),
+            )
         return x2 + 0.5 * V * tr, 0.0, 0.0
 
     @property

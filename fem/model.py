@@ -73,12 +73,14 @@ class PatternModel(Model, Protocol):
 
     def mass_data(self, q: np.ndarray) -> np.ndarray: ...
 
-    def evaluate_data(self, t: float, q: np.ndarray, v: np.ndarray
-                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]: ...
+    def evaluate_data(
+        self, t: float, q: np.ndarray, v: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]: ...
 
 
-def span_channels(name: str, tension: np.ndarray, elongation: np.ndarray, slack: np.ndarray,
-                  full: bool) -> dict[str, Channel]:
+def span_channels(
+    name: str, tension: np.ndarray, elongation: np.ndarray, slack: np.ndarray, full: bool
+) -> dict[str, Channel]:
     """Output channels of one span from its element tensions (N) and elongations (m).
 
     Always the span's extrema and its total elongation; per-element arrays if ``full``.
@@ -89,17 +91,21 @@ def span_channels(name: str, tension: np.ndarray, elongation: np.ndarray, slack:
         f"spans/{name}/tension_mean": Channel(tension.mean(), "N", "mean element tension"),
         f"spans/{name}/tension_start": Channel(tension[0], "N", "tension at the span's start"),
         f"spans/{name}/tension_end": Channel(tension[-1], "N", "tension at the span's end"),
-        f"spans/{name}/elongation": Channel(elongation.sum(), "m",
-                                            "elongation of the span beyond pretension"),
-        f"spans/{name}/slack_count": Channel(int(np.count_nonzero(slack)), "1",
-                                             "number of slack elements"),
+        f"spans/{name}/elongation": Channel(
+            elongation.sum(), "m", "elongation of the span beyond pretension"
+        ),
+        f"spans/{name}/slack_count": Channel(
+            int(np.count_nonzero(slack)), "1", "number of slack elements"
+        ),
     }
     if full:
         out |= {
             f"spans/{name}/tension": Channel(tension, "N", "tension of each element"),
             f"spans/{name}/segment_elongation": Channel(
-                elongation, "m", "elongation beyond pretension of each element"),
-            f"spans/{name}/slack": Channel(slack.astype(np.int8), "1",
-                                           "1 where an element is slack"),
+                elongation, "m", "elongation beyond pretension of each element"
+            ),
+            f"spans/{name}/slack": Channel(
+                slack.astype(np.int8), "1", "1 where an element is slack"
+            ),
         }
     return out

@@ -50,19 +50,27 @@ def effective_mass(cfg: Config) -> float:
     """Inertia of the rigid loop reduced to the cable line (kg)."""
     L_loop = 2.0 * cfg.tank.length
     tw, gw = cfg.towing_wheel, cfg.guide_wheel
-    return (cfg.vehicle.mass + cfg.cable.mu * L_loop + tw.inertia / tw.radius**2
-            + gw.inertia / gw.radius**2)
+    return (
+        cfg.vehicle.mass
+        + cfg.cable.mu * L_loop
+        + tw.inertia / tw.radius**2
+        + gw.inertia / gw.radius**2
+    )
 
 
 def feedforward_torque(cfg: Config) -> FeedForwardTorque | None:
     """The torque law of ``cfg.load`` on the towing wheel (None when switched off)."""
     if cfg.load.torque == "none":
         return None
-    profile = SpeedProfile(speed=cfg.load.speed, ramp_time=cfg.load.ramp_time,
-                           hold_time=cfg.load.hold_time)
-    return FeedForwardTorque(profile=profile, radius=cfg.towing_wheel.radius,
-                             effective_mass=effective_mass(cfg),
-                             drag_coefficient=cfg.vehicle.drag_coefficient)
+    profile = SpeedProfile(
+        speed=cfg.load.speed, ramp_time=cfg.load.ramp_time, hold_time=cfg.load.hold_time
+    )
+    return FeedForwardTorque(
+        profile=profile,
+        radius=cfg.towing_wheel.radius,
+        effective_mass=effective_mass(cfg),
+        drag_coefficient=cfg.vehicle.drag_coefficient,
+    )
 
 
 class PaperModel:
@@ -80,8 +88,9 @@ class PaperModel:
 
     def __init__(self, cfg: Config) -> None:
         if cfg.system.kind != "towing_loop":
-            raise ValueError(f"system.kind = {cfg.system.kind!r}: the 8-DOF model needs "
-                             "'towing_loop'")
+            raise ValueError(
+                f"system.kind = {cfg.system.kind!r}: the 8-DOF model needs 'towing_loop'"
+            )
         self.cfg = cfg
         c, tw, gw = cfg.cable, cfg.towing_wheel, cfg.guide_wheel
         self.T0 = c.pretension
@@ -103,8 +112,10 @@ class PaperModel:
         x3 = q[X3]
         lb, la = self.s0 + x3, self.L - self.s0 - x3
         if lb <= 0.0 or la <= 0.0:
-            raise ValueError(f"vehicle position x3 = {x3:.4g} m left the tank "
-                             f"(span lengths b = {lb:.4g} m, a = {la:.4g} m)")
+            raise ValueError(
+                f"vehicle position x3 = {x3:.4g} m left the tank "
+                f"(span lengths b = {lb:.4g} m, a = {la:.4g} m)"
+            )
         return np.array([lb, la, self.L])
 
     def segment_coefficients(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -224,7 +235,8 @@ class PaperModel:
         }
         for i, name in enumerate(SPAN_NAMES):
             seg = slice(2 * i, 2 * i + 2)
-            out |= span_channels(name, N[seg], delta[seg], ~taut[seg],
-                                 self.cfg.output.fields == "full")
+            out |= span_channels(
+                name, N[seg], delta[seg], ~taut[seg], self.cfg.output.fields == "full"
+            )
             out[f"spans/{name}/length"] = Channel(lengths[i], "m", "span length")
         return out

@@ -23,15 +23,33 @@ def towing_loop(cfg: Config) -> tuple[tuple[Body, ...], tuple[Span, ...]]:
     """
     tw, gw, T0 = cfg.towing_wheel, cfg.guide_wheel, cfg.cable.pretension
     bodies = (
-        Body(name="W1", kind="pulley", radius=tw.radius, inertia=tw.inertia,
-             mass=tw.carriage_mass, stiffness=tw.carriage_stiffness,
-             damping=tw.carriage_damping, force=2.0 * T0,
-             torque="none" if cfg.load.torque == "none" else "feedforward"),
-        Body(name="W2", kind="pulley", radius=gw.radius, inertia=gw.inertia,
-             mass=gw.carriage_mass, stiffness=gw.carriage_stiffness,
-             damping=gw.carriage_damping, force=2.0 * T0),
-        Body(name="vehicle", kind="mass", mass=cfg.vehicle.mass,
-             drag_coefficient=cfg.vehicle.drag_coefficient),
+        Body(
+            name="W1",
+            kind="pulley",
+            radius=tw.radius,
+            inertia=tw.inertia,
+            mass=tw.carriage_mass,
+            stiffness=tw.carriage_stiffness,
+            damping=tw.carriage_damping,
+            force=2.0 * T0,
+            torque="none" if cfg.load.torque == "none" else "feedforward",
+        ),
+        Body(
+            name="W2",
+            kind="pulley",
+            radius=gw.radius,
+            inertia=gw.inertia,
+            mass=gw.carriage_mass,
+            stiffness=gw.carriage_stiffness,
+            damping=gw.carriage_damping,
+            force=2.0 * T0,
+        ),
+        Body(
+            name="vehicle",
+            kind="mass",
+            mass=cfg.vehicle.mass,
+            drag_coefficient=cfg.vehicle.drag_coefficient,
+        ),
     )
     L, s0 = cfg.tank.length, cfg.tank.vehicle_start
     spans = (

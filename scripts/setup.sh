@@ -26,5 +26,5 @@ fi
 export PIP_BREAK_SYSTEM_PACKAGES=1 PIP_ROOT_USER_ACTION=ignore PIP_DISABLE_PIP_VERSION_CHECK=1
 # scikit-sparse 0.5 needs SuiteSparse 7; Debian 12 ships 5.12, which 0.4.16 builds against.
 python -m pip install -q "scikit-sparse==0.4.16"
-python -m pip install -q -e ".[test]"
+python -m pip install -q -e ".[test,dask]"
 python -c "import sksparse.cholmod, numba, h5py; print('setup: ok (CHOLMOD, numba, h5py importable)')"

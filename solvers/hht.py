@@ -29,15 +29,20 @@ __all__ = ["HHT", "State", "ConvergenceError"]
 class ConvergenceError(RuntimeError):
     """Newton's method did not converge within the allowed iterations."""
 
-    def __init__(self, t: float, residual: float, iterations: int, tol: float,
-                 reason: str = "") -> None:
+    def __init__(
+        self, t: float, residual: float, iterations: int, tol: float, reason: str = ""
+    ) -> None:
         self.t, self.residual, self.iterations = t, residual, iterations
+        self.tol, self.reason = tol, reason
         why = f" ({reason})" if reason else ""
         super().__init__(
             f"Newton did not converge at t = {t:.6g} s: relative residual {residual:.3e} "
             f"> tol {tol:.1e} after {iterations} iterations{why} (reduce solver.dt or raise "
             f"solver.max_iterations)"
         )
+
+    def __reduce__(self):  # picklable, so that it crosses process boundaries (sweeps)
+        return type(self), (self.t, self.residual, self.iterations, self.tol, self.reason)
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,12 +62,14 @@ class State:
     iterations: int = 0
 
 
-def _iteration_matrix(M: sp.csc_matrix, C: sp.csc_matrix, K: sp.csc_matrix,
-                      cc: float, ck: float) -> sp.csc_matrix:
+def _iteration_matrix(
+    M: sp.csc_matrix, C: sp.csc_matrix, K: sp.csc_matrix, cc: float, ck: float
+) -> sp.csc_matrix:
     """M + cc C + ck K; when the three share one pattern, combine the data arrays."""
     if (M.indptr is C.indptr is K.indptr) and (M.indices is C.indices is K.indices):
-        return sp.csc_matrix((M.data + cc * C.data + ck * K.data, M.indices, M.indptr),
-                             shape=M.shape)
+        return sp.csc_matrix(
+            (M.data + cc * C.data + ck * K.data, M.indices, M.indptr), shape=M.shape
+        )
     S = (M + cc * C + ck * K).tocsc()
     S.sort_indices()
     return S
@@ -91,8 +98,7 @@ class HHT:
     max_iterations: int = 20
     linear_solver: str = "auto"
     modified: bool = False
-    stats: dict = field(default_factory=lambda: {"steps": 0, "iterations": 0,
-                                                 "factorizations": 0})
+    stats: dict = field(default_factory=lambda: {"steps": 0, "iterations": 0, "factorizations": 0})
 
     def __post_init__(self) -> None:
         if not -1.0 / 3.0 - 1e-12 <= self.alpha <= 0.0:
@@ -114,8 +120,9 @@ class HHT:
 
     def start(self, model: Model, t: float, q: np.ndarray, v: np.ndarray) -> State:
         """Initial state with the consistent acceleration ``a0 = -M^{-1} r(t0, q0, v0)``."""
-        return self.restart(model, State(t=t, q=q.copy(), v=v.copy(), a=np.zeros_like(q),
-                                         r=np.zeros_like(q)))
+        return self.restart(
+            model, State(t=t, q=q.copy(), v=v.copy(), a=np.zeros_like(q), r=np.zeros_like(q))
+        )
 
     def restart(self, model: Model, state: State, keep_acceleration: bool = False) -> State:
         """Recompute r at ``state`` (after a remesh, say) and, unless
@@ -194,8 +201,7 @@ class HHT:
                 raise ConvergenceError(t1, res, it, self.tol, reason=str(exc)) from None
             r = f_int - f_ext
             R = Ma + (1.0 + al) * r - al * state.r
-            scale = max(np.linalg.norm(Ma), np.linalg.norm(f_int), np.linalg.norm(f_ext),
-                        1e-30)
+            scale = max(np.linalg.norm(Ma), np.linalg.norm(f_int), np.linalg.norm(f_ext), 1e-30)
             res = np.linalg.norm(R) / scale
             if res <= self.tol and it > 1:
                 self.stats["steps"] += 1

@@ -56,8 +56,9 @@ class Snapshot:
     remeshed: tuple = ()  # remesh events of this step (model-defined records)
 
 
-def simulate(model, stepper: HHT, dt: float, t_end: float, *, audit: bool = True,
-             t0: float = 0.0) -> Iterator[Snapshot]:
+def simulate(
+    model, stepper: HHT, dt: float, t_end: float, *, audit: bool = True, t0: float = 0.0
+) -> Iterator[Snapshot]:
     """Yield a :class:`Snapshot` at t0 and after every step until ``t_end``.
 
     Parameters
@@ -85,8 +86,15 @@ def simulate(model, stepper: HHT, dt: float, t_end: float, *, audit: bool = True
     for n in range(1, n_steps + 1):
         state = stepper.advance(model, state, dt)
         # pin time to the grid so that long runs do not drift
-        state = State(t=t0 + n * dt, q=state.q, v=state.v, a=state.a, r=state.r, step=n,
-                      iterations=state.iterations)
+        state = State(
+            t=t0 + n * dt,
+            q=state.q,
+            v=state.v,
+            a=state.a,
+            r=state.r,
+            step=n,
+            iterations=state.iterations,
+        )
         if tracker is not None:
             p = model.powers(state.t, state.q, state.v)
             for k, pk in p.items():
@@ -98,9 +106,11 @@ def simulate(model, stepper: HHT, dt: float, t_end: float, *, audit: bool = True
             out = after_step(state)
             if out is not None:
                 q, v, a, events = out
-                state = stepper.restart(model, State(t=state.t, q=q, v=v, a=a, r=state.r,
-                                                     step=n, iterations=state.iterations),
-                                        keep_acceleration=True)
+                state = stepper.restart(
+                    model,
+                    State(t=state.t, q=q, v=v, a=a, r=state.r, step=n, iterations=state.iterations),
+                    keep_acceleration=True,
+                )
                 if tracker is not None:
                     before = tracker.stored
                     tracker.energy = model.energies(state.q, state.v)
@@ -117,8 +127,9 @@ def final_state(model, stepper: HHT, dt: float, t_end: float) -> State:
     return last
 
 
-def histories(model, stepper: HHT, dt: float, t_end: float) -> tuple[np.ndarray, np.ndarray,
-                                                                     np.ndarray]:
+def histories(
+    model, stepper: HHT, dt: float, t_end: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Times, q and v of every step, as arrays (for tests and small studies)."""
     ts, qs, vs = [], [], []
     for snap in simulate(model, stepper, dt, t_end, audit=False):

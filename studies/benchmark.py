@@ -58,15 +58,25 @@ class _Timers:
         stepper.solver.solve = timed(stepper.solver.solve, "solve")
 
 
-def measure_case(n_elem: int, t_end: float = 6.0, model_kind: str = "fe",
-                 fields: str = "spans", every: int = 10, out: str | None = None) -> dict:
+def measure_case(
+    n_elem: int,
+    t_end: float = 6.0,
+    model_kind: str = "fe",
+    fields: str = "spans",
+    every: int = 10,
+    out: str | None = None,
+) -> dict:
     """Run the validation case once (after a warm-up) and return timings."""
     from fem import config
     from studies.run import build_model, make_stepper, run
 
-    sets = [f"mesh.elements_per_span={n_elem}", f"solver.t_end={t_end}",
-            f'system.model="{model_kind}"', f'output.fields="{fields}"',
-            f"output.every={every}"]
+    sets = [
+        f"mesh.elements_per_span={n_elem}",
+        f"solver.t_end={t_end}",
+        f'system.model="{model_kind}"',
+        f'output.fields="{fields}"',
+        f"output.every={every}",
+    ]
     cfg = config.load(ROOT / "data/paper.toml", sets)
     warm = config.load(ROOT / "data/paper.toml", sets[:2] + sets[2:] + ["solver.t_end=0.01"])
     run(warm)  # compile / load the Numba cache outside the measurement
@@ -78,7 +88,10 @@ def measure_case(n_elem: int, t_end: float = 6.0, model_kind: str = "fe",
     steps = res.stats["steps"]
     rest = wall - sum(timers.t.values())
     return {
-        "elements_per_span": n_elem, "ndof": model.ndof, "steps": steps, "wall": wall,
+        "elements_per_span": n_elem,
+        "ndof": model.ndof,
+        "steps": steps,
+        "wall": wall,
         "wall_per_simulated_second": wall / t_end,
         "per_step_ms": {k: 1e3 * v / steps for k, v in (timers.t | {"rest": rest}).items()},
         "iterations_per_step": res.stats["iterations"] / steps,
@@ -89,8 +102,14 @@ def measure_case(n_elem: int, t_end: float = 6.0, model_kind: str = "fe",
 
 
 def _in_subprocess(args: list[str], env: dict | None = None) -> dict:
-    out = subprocess.run([sys.executable, "-m", "studies.benchmark", *args], cwd=ROOT,
-                         capture_output=True, text=True, env=env, check=False)
+    out = subprocess.run(
+        [sys.executable, "-m", "studies.benchmark", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        env=env,
+        check=False,
+    )
     if out.returncode != 0:
         raise RuntimeError(f"benchmark worker {args} failed:\n{out.stderr[-2000:]}")
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -123,17 +142,23 @@ def rk45_comparison() -> dict:
     x_ref = float(ref.y[2, -1])
     for rtol in (1e-5, 1e-7, 1e-9):
         t0 = time.perf_counter()
-        sol = solve_ivp(rhs, (0.0, 6.0), np.zeros(16), method="RK45", rtol=rtol,
-                        atol=rtol * 1e-3)
+        sol = solve_ivp(rhs, (0.0, 6.0), np.zeros(16), method="RK45", rtol=rtol, atol=rtol * 1e-3)
         t_rk = time.perf_counter() - t0
         x_rk = float(sol.y[2, -1])
         if abs(x_rk - x_hht) <= 1e-4 and abs(x_rk - x_ref) <= abs(x_hht - x_ref) + 1e-6:
             break
-    return {"hht_wall": t_hht, "hht_steps": stepper.stats["steps"],
-            "hht_final_displacement": x_hht, "rk45_wall": t_rk, "rk45_rtol": rtol,
-            "rk45_evaluations": int(sol.nfev), "rk45_final_displacement": x_rk,
-            "reference_final_displacement": x_ref, "speedup": t_rk / t_hht,
-            "displacement_difference": abs(x_rk - x_hht)}
+    return {
+        "hht_wall": t_hht,
+        "hht_steps": stepper.stats["steps"],
+        "hht_final_displacement": x_hht,
+        "rk45_wall": t_rk,
+        "rk45_rtol": rtol,
+        "rk45_evaluations": int(sol.nfev),
+        "rk45_final_displacement": x_rk,
+        "reference_final_displacement": x_ref,
+        "speedup": t_rk / t_hht,
+        "displacement_difference": abs(x_rk - x_hht),
+    }
 
 
 def scaling(sizes: Sequence[int], t_end: float = 0.05) -> dict:
@@ -149,70 +174,121 @@ def scaling(sizes: Sequence[int], t_end: float = 0.05) -> dict:
 def hdf5_overhead(n_elem: int = 512, t_end: float = 2.0) -> dict:
     """Run time with every step's per-element fields written vs no file."""
     with tempfile.TemporaryDirectory() as d:
-        base = _in_subprocess(["--worker", str(n_elem), "--t-end", str(t_end),
-                               "--every", "1"])
-        full = _in_subprocess(["--worker", str(n_elem), "--t-end", str(t_end), "--every", "1",
-                               "--fields", "full", "--out", str(Path(d) / "b.h5")])
-        short = _in_subprocess(["--worker", str(n_elem), "--t-end", str(t_end / 4),
-                                "--every", "1", "--fields", "full",
-                                "--out", str(Path(d) / "c.h5")])
-    return {"no_file_wall": base["wall"], "full_fields_wall": full["wall"],
-            "overhead": full["wall"] / base["wall"] - 1.0,
-            "peak_rss_mb": full["peak_rss_mb"], "peak_rss_mb_quarter_run": short["peak_rss_mb"]}
+        base = _in_subprocess(["--worker", str(n_elem), "--t-end", str(t_end), "--every", "1"])
+        full = _in_subprocess(
+            [
+                "--worker",
+                str(n_elem),
+                "--t-end",
+                str(t_end),
+                "--every",
+                "1",
+                "--fields",
+                "full",
+                "--out",
+                str(Path(d) / "b.h5"),
+            ]
+        )
+        short = _in_subprocess(
+            [
+                "--worker",
+                str(n_elem),
+                "--t-end",
+                str(t_end / 4),
+                "--every",
+                "1",
+                "--fields",
+                "full",
+                "--out",
+                str(Path(d) / "c.h5"),
+            ]
+        )
+    return {
+        "no_file_wall": base["wall"],
+        "full_fields_wall": full["wall"],
+        "overhead": full["wall"] / base["wall"] - 1.0,
+        "peak_rss_mb": full["peak_rss_mb"],
+        "peak_rss_mb_quarter_run": short["peak_rss_mb"],
+    }
 
 
 def compile_times() -> dict:
     """Numba: first import + first run with an empty cache, then with the cache."""
-    code = ("import time; t=time.perf_counter(); from fem import config; from studies.run import "
-            "run; run(config.load('data/paper.toml', ['solver.t_end=0.002', "
-            "'mesh.elements_per_span=4'])); print(time.perf_counter()-t)")
+    code = (
+        "import time; t=time.perf_counter(); from fem import config; from studies.run import "
+        "run; run(config.load('data/paper.toml', ['solver.t_end=0.002', "
+        "'mesh.elements_per_span=4'])); print(time.perf_counter()-t)"
+    )
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         out = []
         for _ in range(2):
-            r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env,
-                               capture_output=True, text=True, check=True)
+            r = subprocess.run(
+                [sys.executable, "-c", code],
+                cwd=ROOT,
+                env=env,
+                capture_output=True,
+                text=True,
+                check=True,
+            )
             out.append(float(r.stdout.strip().splitlines()[-1]))
     return {"cold_start_s": out[0], "warm_start_s": out[1]}
 
 
 def _table(res: dict) -> str:
-    L = ["validation case, 6 s at dt = 1e-3 (fresh process per size)",
-         f"{'N/span':>7} {'DOFs':>6} {'wall/sim s':>10} {'asm ms':>7} {'fact ms':>7} "
-         f"{'solve ms':>8} {'rest ms':>7} {'it/step':>7} {'fac/step':>8} {'RSS MB':>7}"]
+    L = [
+        "validation case, 6 s at dt = 1e-3 (fresh process per size)",
+        f"{'N/span':>7} {'DOFs':>6} {'wall/sim s':>10} {'asm ms':>7} {'fact ms':>7} "
+        f"{'solve ms':>8} {'rest ms':>7} {'it/step':>7} {'fac/step':>8} {'RSS MB':>7}",
+    ]
     for r in res["cases"]:
         p = r["per_step_ms"]
-        L.append(f"{r['elements_per_span']:>7} {r['ndof']:>6} {r['wall_per_simulated_second']:>10.3f}"
-                 f" {p['assembly']:>7.3f} {p['factorization']:>7.3f} {p['solve']:>8.3f}"
-                 f" {p['rest']:>7.3f} {r['iterations_per_step']:>7.2f}"
-                 f" {r['factorizations_per_step']:>8.2f} {r['peak_rss_mb']:>7.0f}")
+        L.append(
+            f"{r['elements_per_span']:>7} {r['ndof']:>6} {r['wall_per_simulated_second']:>10.3f}"
+            f" {p['assembly']:>7.3f} {p['factorization']:>7.3f} {p['solve']:>8.3f}"
+            f" {p['rest']:>7.3f} {r['iterations_per_step']:>7.2f}"
+            f" {r['factorizations_per_step']:>8.2f} {r['peak_rss_mb']:>7.0f}"
+        )
     if "rk45" in res:
         k = res["rk45"]
-        L.append(f"\n8-DOF model: HHT {k['hht_wall']:.3f} s ({k['hht_steps']} steps) vs RK45 "
-                 f"{k['rk45_wall']:.3f} s ({k['rk45_evaluations']} evaluations, rtol "
-                 f"{k['rk45_rtol']:g}): speed-up {k['speedup']:.2f} x (target >= 20); final "
-                 f"displacements differ by {k['displacement_difference']:.2e} m")
+        L.append(
+            f"\n8-DOF model: HHT {k['hht_wall']:.3f} s ({k['hht_steps']} steps) vs RK45 "
+            f"{k['rk45_wall']:.3f} s ({k['rk45_evaluations']} evaluations, rtol "
+            f"{k['rk45_rtol']:g}): speed-up {k['speedup']:.2f} x (target >= 20); final "
+            f"displacements differ by {k['displacement_difference']:.2e} m"
+        )
     if "scaling" in res:
         s = res["scaling"]
-        L.append("\ncost per step vs DOFs: " + ", ".join(
-            f"{int(n)}: {1e3 * t:.3f} ms" for n, t in zip(s["ndof"], s["seconds_per_step"],
-                                                          strict=True))
-            + f"; fitted exponent {s['exponent']:.2f} (target <= 1.1)")
+        L.append(
+            "\ncost per step vs DOFs: "
+            + ", ".join(
+                f"{int(n)}: {1e3 * t:.3f} ms"
+                for n, t in zip(s["ndof"], s["seconds_per_step"], strict=True)
+            )
+            + f"; fitted exponent {s['exponent']:.2f} (target <= 1.1)"
+        )
     if "hdf5" in res:
         h = res["hdf5"]
-        L.append(f"\nHDF5, every step, per-element fields at 512/span: +{100 * h['overhead']:.0f} % "
-                 f"run time (target <= 20 %); peak RSS {h['peak_rss_mb']:.0f} MB vs "
-                 f"{h['peak_rss_mb_quarter_run']:.0f} MB for a run 4 x shorter")
+        L.append(
+            f"\nHDF5, every step, per-element fields at 512/span: +{100 * h['overhead']:.0f} % "
+            f"run time (target <= 20 %); peak RSS {h['peak_rss_mb']:.0f} MB vs "
+            f"{h['peak_rss_mb_quarter_run']:.0f} MB for a run 4 x shorter"
+        )
     if "compile" in res:
         c = res["compile"]
-        L.append(f"\nstart-up with Numba cache empty {c['cold_start_s']:.1f} s (target < 20), "
-                 f"cached {c['warm_start_s']:.1f} s (target < 3)")
+        L.append(
+            f"\nstart-up with Numba cache empty {c['cold_start_s']:.1f} s (target < 20), "
+            f"cached {c['warm_start_s']:.1f} s (target < 3)"
+        )
     return "\n".join(L)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m studies.benchmark", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="python -m studies.benchmark",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--quick", action="store_true", help="sizes up to 128, fewer parts")
     p.add_argument("--out", default="data/results/benchmark.json")
     p.add_argument("--worker", type=int, help=argparse.SUPPRESS)
@@ -236,8 +312,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print("  8-DOF HHT vs RK45 ...", file=sys.stderr)
     res["rk45"] = rk45_comparison()
     print("  scaling ...", file=sys.stderr)
-    res["scaling"] = scaling([32, 128, 512, 2048] if a.quick else
-                             [32, 128, 512, 2048, 8192, 32768])
+    res["scaling"] = scaling([32, 128, 512, 2048] if a.quick else [32, 128, 512, 2048, 8192, 32768])
     if not a.quick:
         print("  HDF5 overhead ...", file=sys.stderr)
         res["hdf5"] = hdf5_overhead()

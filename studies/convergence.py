@@ -125,8 +125,11 @@ def observed_orders(meshes: Sequence[int], q: np.ndarray) -> tuple[np.ndarray, f
     with np.errstate(divide="ignore", invalid="ignore"):
         pair = np.log2(err[:-1] / err[1:])
     ok = err > 0
-    fit = -np.polyfit(np.log(np.asarray(meshes[:-1])[ok]), np.log(err[ok]), 1)[0] \
-        if ok.sum() >= 2 else float("nan")
+    fit = (
+        -np.polyfit(np.log(np.asarray(meshes[:-1])[ok]), np.log(err[ok]), 1)[0]
+        if ok.sum() >= 2
+        else float("nan")
+    )
     return pair, float(fit)
 
 
@@ -152,8 +155,9 @@ def table(res: ConvergenceResult) -> str:
     for k, label, unit in QUANTITIES:
         vals = res.values[k]
         pair, fit = observed_orders(res.meshes, vals)
-        lines.append(f"\n{label} [{unit}]   (8-DOF paper model: {res.paper[k]:.7g}; "
-                     f"fitted order {fit:.2f})")
+        lines.append(
+            f"\n{label} [{unit}]   (8-DOF paper model: {res.paper[k]:.7g}; fitted order {fit:.2f})"
+        )
         lines.append(f"  {'N':>5} {'value':>16} {'|Q_N - Q_fine|':>15} {'order':>7}")
         for i, N in enumerate(res.meshes):
             e = abs(vals[i] - vals[-1])
@@ -174,8 +178,7 @@ def plot(res: ConvergenceResult, path: str | Path) -> list[Path]:
     fig, axes = plt.subplots(2, 3, figsize=(12, 6.5), constrained_layout=True)
     for ax, (k, label, unit) in zip(axes.flat, QUANTITIES, strict=True):
         ax.semilogx(N, res.values[k], "o-", base=2, label="continuum, N per span")
-        ax.plot([2], [res.paper[k]], "s", ms=9, mfc="none", color="C3",
-                label="8-DOF paper model")
+        ax.plot([2], [res.paper[k]], "s", ms=9, mfc="none", color="C3", label="8-DOF paper model")
         ax.axhline(res.paper[k], color="C3", lw=0.8, ls="--")
         ax.set_title(label, fontsize=10)
         ax.set_xlabel("elements per span N")
@@ -207,20 +210,37 @@ def plot(res: ConvergenceResult, path: str | Path) -> list[Path]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m studies.convergence",
-                                description="Mesh convergence study of the continuum model.")
+    p = argparse.ArgumentParser(
+        prog="python -m studies.convergence",
+        description="Mesh convergence study of the continuum model.",
+    )
     p.add_argument("--config", default="data/paper.toml", help="base config (%(default)s)")
-    p.add_argument("--n-max", type=int, default=512,
-                   help="finest elements per span, a power of 2 (default %(default)s)")
+    p.add_argument(
+        "--n-max",
+        type=int,
+        default=512,
+        help="finest elements per span, a power of 2 (default %(default)s)",
+    )
     p.add_argument("--quick", action="store_true", help="stop at 32 elements per span")
-    p.add_argument("--set", dest="overrides", action="append", default=[],
-                   metavar="KEY=VALUE", help="config override for every run (repeatable)")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="config override for every run (repeatable)",
+    )
     p.add_argument("--out", default="data/results/convergence.h5", help="HDF5 file")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     a = p.parse_args(argv)
     try:
-        cc = ConvergenceConfig(base=a.config, n_max=32 if a.quick else a.n_max,
-                               overrides=tuple(a.overrides), out=a.out, progress=not a.quiet)
+        cc = ConvergenceConfig(
+            base=a.config,
+            n_max=32 if a.quick else a.n_max,
+            overrides=tuple(a.overrides),
+            out=a.out,
+            progress=not a.quiet,
+        )
         res = run(cc)
     except (ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -228,8 +248,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(table(res))
     figs = plot(res, Path(cc.out).with_suffix(".png"))
     print(f"\nwrote {cc.out} and {', '.join(str(f) for f in figs)}")
-    print("wall time per run [s]: " + ", ".join(f"N={n}: {w:.1f}"
-                                               for n, w in zip(res.meshes, res.wall, strict=True)))
+    print(
+        "wall time per run [s]: "
+        + ", ".join(f"N={n}: {w:.1f}" for n, w in zip(res.meshes, res.wall, strict=True))
+    )
     return 0
 
 

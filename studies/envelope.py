@@ -24,10 +24,8 @@ from __future__ import annotations
 
 import argparse
 import math
-import multiprocessing
 import sys
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -48,6 +46,7 @@ class EnvelopeConfig:
     elements_per_span: int = 16
     overrides: tuple[str, ...] = ()
     workers: int = 2
+    scheduler: str | None = None  # Dask scheduler address; None: local processes
     out: str = "data/results/envelope.h5"
     progress: bool = True
 
@@ -57,8 +56,10 @@ class EnvelopeConfig:
             if not vals or min(vals) <= 0:
                 raise ValueError(f"{name} = {vals!r}: must be non-empty and > 0")
         if not self.friction > 0 or not 0 < self.wrap_angle <= 2 * math.pi:
-            raise ValueError(f"friction = {self.friction!r}, wrap_angle = {self.wrap_angle!r}:"
-                             " need friction > 0 and 0 < wrap_angle <= 2 pi")
+            raise ValueError(
+                f"friction = {self.friction!r}, wrap_angle = {self.wrap_angle!r}:"
+                " need friction > 0 and 0 < wrap_angle <= 2 pi"
+            )
         if self.workers < 1:
             raise ValueError(f"workers = {self.workers!r}: must be >= 1")
 
@@ -68,9 +69,18 @@ class EnvelopeConfig:
 
 
 def _case_config(ec: EnvelopeConfig, extra: Sequence[str]) -> config_mod.Config:
-    return config_mod.load(ec.base, [
-        'system.model="fe"', "cable.slack=true", f"mesh.elements_per_span={ec.elements_per_span}",
-        "output.every=1", 'output.fields="spans"', *ec.overrides, *extra])
+    return config_mod.load(
+        ec.base,
+        [
+            'system.model="fe"',
+            "cable.slack=true",
+            f"mesh.elements_per_span={ec.elements_per_span}",
+            "output.every=1",
+            'output.fields="spans"',
+            *ec.overrides,
+            *extra,
+        ],
+    )
 
 
 def case_metrics(cfg: config_mod.Config) -> dict[str, float]:
@@ -111,16 +121,23 @@ def _map(ec: EnvelopeConfig, jobs: dict, desc: str) -> dict:
     # validate every case before starting any
     payload = {}
     for key, extra in jobs.items():
-        sets = ('system.model="fe"', "cable.slack=true",
-                f"mesh.elements_per_span={ec.elements_per_span}", "output.every=1",
-                'output.fields="spans"', *ec.overrides, *extra)
+        sets = (
+            'system.model="fe"',
+            "cable.slack=true",
+            f"mesh.elements_per_span={ec.elements_per_span}",
+            "output.every=1",
+            'output.fields="spans"',
+            *ec.overrides,
+            *extra,
+        )
         config_mod.load(ec.base, list(sets))
         payload[key] = (ec.base, sets)
-    # spawn, not fork: a forked child inherits the parent's Numba and CHOLMOD state
-    with ProcessPoolExecutor(max_workers=ec.workers,
-                             mp_context=multiprocessing.get_context("spawn")) as pool:
+    from studies.sweep import make_executor
+
+    # local processes (spawned) or a Dask cluster: the same submit/as_completed protocol
+    with make_executor(ec.workers, ec.scheduler) as pool:
         futs = {pool.submit(_worker, p): k for k, p in payload.items()}
-        for f in as_completed(futs):
+        for f in pool.as_completed(list(futs)):
             k = futs[f]
             try:
                 out[k] = f.result()
@@ -134,14 +151,23 @@ def _map(ec: EnvelopeConfig, jobs: dict, desc: str) -> dict:
     return out
 
 
-METRICS = ("min_tension", "capstan_ratio", "ripple", "max_tension_a", "final_displacement",
-           "slack_steps")
+METRICS = (
+    "min_tension",
+    "capstan_ratio",
+    "ripple",
+    "max_tension_a",
+    "final_displacement",
+    "slack_steps",
+)
 
 
 def run(ec: EnvelopeConfig) -> dict[str, np.ndarray]:
     """The grid: arrays (n_speeds, n_pretensions) per metric; NaN where a case failed."""
-    jobs = {(V, T0): (f"load.speed={V}", f"cable.pretension={T0}")
-            for V in ec.speeds for T0 in ec.pretensions}
+    jobs = {
+        (V, T0): (f"load.speed={V}", f"cable.pretension={T0}")
+        for V in ec.speeds
+        for T0 in ec.pretensions
+    }
     res = _map(ec, jobs, "envelope")
     grid = {m: np.full((len(ec.speeds), len(ec.pretensions)), np.nan) for m in METRICS}
     for i, V in enumerate(ec.speeds):
@@ -161,8 +187,14 @@ def _write(ec: EnvelopeConfig, grid: dict[str, np.ndarray]) -> None:
 
     path = Path(ec.out)
     path.parent.mkdir(parents=True, exist_ok=True)
-    units = {"min_tension": "N", "capstan_ratio": "1", "ripple": "m/s", "max_tension_a": "N",
-             "final_displacement": "m", "slack_steps": "1"}
+    units = {
+        "min_tension": "N",
+        "capstan_ratio": "1",
+        "ripple": "m/s",
+        "max_tension_a": "N",
+        "final_displacement": "m",
+        "slack_steps": "1",
+    }
     with h5py.File(path, "w") as f:
         g = f.create_group("envelope")
         g.attrs.update(provenance())
@@ -198,10 +230,15 @@ def plot(ec: EnvelopeConfig, grid: dict[str, np.ndarray], path: str | Path) -> P
 
     T, V = np.meshgrid(np.array(ec.pretensions), np.array(ec.speeds))
     fig, ax = plt.subplots(1, 3, figsize=(15, 4.6), constrained_layout=True)
-    panels = (("min_tension", "minimum tension over the run [N]", [0.0]),
-              ("capstan_ratio", f"capstan ratio at W1 (no slip <= {ec.capstan_limit:.2f})",
-               [ec.capstan_limit]),
-              ("ripple", "cruise speed ripple [m/s]", None))
+    panels = (
+        ("min_tension", "minimum tension over the run [N]", [0.0]),
+        (
+            "capstan_ratio",
+            f"capstan ratio at W1 (no slip <= {ec.capstan_limit:.2f})",
+            [ec.capstan_limit],
+        ),
+        ("ripple", "cruise speed ripple [m/s]", None),
+    )
     for a_, (m, title, lines) in zip(ax, panels, strict=True):
         z = np.log10(grid[m]) if m == "capstan_ratio" else grid[m]
         if m == "capstan_ratio":
@@ -223,10 +260,16 @@ def plot(ec: EnvelopeConfig, grid: dict[str, np.ndarray], path: str | Path) -> P
 
 
 SENSITIVITY = (
-    ("towing_wheel.carriage_stiffness,guide_wheel.carriage_stiffness", 1.0e4,
-     "tensioner stiffness [N/m]"),
-    ("towing_wheel.carriage_damping,guide_wheel.carriage_damping", 2.0e3,
-     "tensioner damping [N s/m]"),
+    (
+        "towing_wheel.carriage_stiffness,guide_wheel.carriage_stiffness",
+        1.0e4,
+        "tensioner stiffness [N/m]",
+    ),
+    (
+        "towing_wheel.carriage_damping,guide_wheel.carriage_damping",
+        2.0e3,
+        "tensioner damping [N s/m]",
+    ),
     ("cable.retardation_time", 1.0e-3, "Kelvin-Voigt retardation time [s]"),
     ("tank.vehicle_start", 1.0, "start position s0 [m]"),
 )
@@ -250,8 +293,11 @@ def plot_tornado(sens: dict, path: str | Path) -> Path:
 
     res, f = sens["results"], sens["factor"]
     base = res["baseline"]
-    outs = (("ripple", "cruise speed ripple"), ("max_tension_a", "max tension, span a"),
-            ("min_tension", "min tension"))
+    outs = (
+        ("ripple", "cruise speed ripple"),
+        ("max_tension_a", "max tension, span a"),
+        ("min_tension", "min tension"),
+    )
     fig, ax = plt.subplots(1, 3, figsize=(15, 3.8), constrained_layout=True)
     for a_, (m, title) in zip(ax, outs, strict=True):
         labels = []
@@ -275,15 +321,19 @@ def plot_tornado(sens: dict, path: str | Path) -> Path:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m studies.envelope", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="python -m studies.envelope",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--config", default="data/paper.toml")
     p.add_argument("--quick", action="store_true", help="a 4 x 4 grid")
     p.add_argument("--sensitivity", action="store_true", help="also the tornado chart")
     p.add_argument("--friction", type=float, default=0.6)
     p.add_argument("--wrap-angle", type=float, default=math.pi, help="rad")
     p.add_argument("--elements", type=int, default=16, help="elements per span")
-    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--workers", type=int, default=2, help="local processes")
+    p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:8786)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--out", default="data/results/envelope.h5")
     p.add_argument("--quiet", action="store_true")
@@ -292,21 +342,35 @@ def main(argv: Sequence[str] | None = None) -> int:
     if a.quick:
         kw = {"speeds": (1.0, 2.0, 3.0, 4.0), "pretensions": (500.0, 1500.0, 3000.0, 5000.0)}
     try:
-        ec = EnvelopeConfig(base=a.config, friction=a.friction, wrap_angle=a.wrap_angle,
-                            elements_per_span=a.elements, workers=a.workers,
-                            overrides=tuple(a.overrides), out=a.out, progress=not a.quiet, **kw)
+        ec = EnvelopeConfig(
+            base=a.config,
+            friction=a.friction,
+            wrap_angle=a.wrap_angle,
+            elements_per_span=a.elements,
+            workers=a.workers,
+            scheduler=a.scheduler,
+            overrides=tuple(a.overrides),
+            out=a.out,
+            progress=not a.quiet,
+            **kw,
+        )
         grid = run(ec)
     except (ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(f"{'V [m/s]':>8} " + " ".join(f"{T:>8.0f}" for T in ec.pretensions) + "   (T0 [N])")
-    for m, fmt in (("min_tension", "{:>8.0f}"), ("capstan_ratio", "{:>8.2f}"),
-                   ("ripple", "{:>8.4f}")):
+    for m, fmt in (
+        ("min_tension", "{:>8.0f}"),
+        ("capstan_ratio", "{:>8.2f}"),
+        ("ripple", "{:>8.4f}"),
+    ):
         print(f"\n{m}:")
         for i, V in enumerate(ec.speeds):
             print(f"{V:>8.2f} " + " ".join(fmt.format(x) for x in grid[m][i]))
-    print(f"\nleast pretension of the grid (capstan limit exp({ec.friction:g} * "
-          f"{ec.wrap_angle:.3g}) = {ec.capstan_limit:.2f}):")
+    print(
+        f"\nleast pretension of the grid (capstan limit exp({ec.friction:g} * "
+        f"{ec.wrap_angle:.3g}) = {ec.capstan_limit:.2f}):"
+    )
     print(f"{'V [m/s]':>8} {'no slack':>9} {'no slip':>9} {'neither':>9}")
     for V, a1, a2, a3 in least_pretension(ec, grid):
         print(f"{V:>8.2f} {a1:>9.0f} {a2:>9.0f} {a3:>9.0f}")
@@ -314,15 +378,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     if a.sensitivity:
         sens = sensitivity(ec)
         base = sens["results"]["baseline"]
-        print(f"\nsensitivity (each parameter / and x {sens['factor']:g}; baseline V = 2 m/s, "
-              "T0 = 3500 N):")
+        print(
+            f"\nsensitivity (each parameter / and x {sens['factor']:g}; baseline V = 2 m/s, "
+            "T0 = 3500 N):"
+        )
         print(f"{'parameter':<36} {'ripple -/+ [%]':>16} {'max T_a -/+ [%]':>17}")
         for keys, _, label in SENSITIVITY:
             lo, hi = sens["results"][(keys, "low")], sens["results"][(keys, "high")]
-            print(f"{label:<36} {100 * (lo['ripple'] / base['ripple'] - 1):>+7.1f}"
-                  f" {100 * (hi['ripple'] / base['ripple'] - 1):>+7.1f}"
-                  f" {100 * (lo['max_tension_a'] / base['max_tension_a'] - 1):>+8.2f}"
-                  f" {100 * (hi['max_tension_a'] / base['max_tension_a'] - 1):>+7.2f}")
+            print(
+                f"{label:<36} {100 * (lo['ripple'] / base['ripple'] - 1):>+7.1f}"
+                f" {100 * (hi['ripple'] / base['ripple'] - 1):>+7.1f}"
+                f" {100 * (lo['max_tension_a'] / base['max_tension_a'] - 1):>+8.2f}"
+                f" {100 * (hi['max_tension_a'] / base['max_tension_a'] - 1):>+7.2f}"
+            )
         figs.append(plot_tornado(sens, Path(ec.out).with_name("sensitivity.png")))
     print(f"\nwrote {ec.out} and {', '.join(str(f) for f in figs)}")
     return 0

@@ -28,8 +28,12 @@ PRETENSIONS = (1500.0, 2500.0, 3500.0, 4500.0)
 
 # The paper's reported figures (BRIEF section 5): case 1 per V, case 2 per T0.
 PAPER = {
-    "validation": {"final_displacement": 8.005, "cruise_speed_mean": 2.0235,
-                   "cruise_acceleration_mean": 0.0155, "cruise_mean_tension_a": 5001.0},
+    "validation": {
+        "final_displacement": 8.005,
+        "cruise_speed_mean": 2.0235,
+        "cruise_acceleration_mean": 0.0155,
+        "cruise_mean_tension_a": 5001.0,
+    },
     "case1": {
         "peak_torque": (504.0, 1026.0, 1538.0, 2078.0),
         "final_displacement": (3.973, 8.005, 11.889, 15.88),
@@ -99,10 +103,17 @@ def run(study: PaperStudy) -> dict[str, dict]:
 
         bar = tqdm(total=len(cases()), desc=f"paper ({study.model})", unit="run", disable=None)
     for V, T0 in cases():
-        cfg = config_mod.load(study.base, [
-            f'system.model="{study.model}"', f"load.speed={V}", f"cable.pretension={T0}",
-            f"mesh.elements_per_span={study.elements_per_span}", "output.every=1",
-            'output.fields="spans"'])
+        cfg = config_mod.load(
+            study.base,
+            [
+                f'system.model="{study.model}"',
+                f"load.speed={V}",
+                f"cable.pretension={T0}",
+                f"mesh.elements_per_span={study.elements_per_span}",
+                "output.every=1",
+                'output.fields="spans"',
+            ],
+        )
         res = run_one(cfg, out, name=_name(V, T0), progress=study.progress)
         s = dict(res.summary)
         s["max_deformation"] = deformation(s, cfg, "max_elongation_a")
@@ -129,10 +140,22 @@ def _rows(results: dict) -> list[tuple[str, str, float, float]]:
     return rows
 
 
-def table(results: dict) -> str:
-    lines = [f"{'case':<18} {'quantity':<26} {'paper':>10} {'ours':>11} {'rel. diff':>9}"]
-    for case, k, p, ours in _rows(results):
-        lines.append(f"{case:<18} {k:<26} {p:>10.5g} {ours:>11.6g} {(ours - p) / p:>+9.2%}")
+def table(results: dict, fe: dict | None = None) -> str:
+    """Paper vs ours; with ``fe`` (continuum results) three columns: paper, 8-DOF, FE."""
+    if fe is None:
+        lines = [f"{'case':<18} {'quantity':<26} {'paper':>10} {'ours':>11} {'rel. diff':>9}"]
+        for case, k, p, ours in _rows(results):
+            lines.append(f"{case:<18} {k:<26} {p:>10.5g} {ours:>11.6g} {(ours - p) / p:>+9.2%}")
+        return "\n".join(lines)
+    lines = [
+        f"{'case':<18} {'quantity':<26} {'paper':>9} {'8-DOF':>11} {'continuum':>11} "
+        f"{'8-DOF/paper':>11} {'FE/paper':>9} {'8-DOF/FE':>9}"
+    ]
+    for (case, k, p, a), (_, _, _, b) in zip(_rows(results), _rows(fe), strict=True):
+        lines.append(
+            f"{case:<18} {k:<26} {p:>9.5g} {a:>11.6g} {b:>11.6g} "
+            f"{(a - p) / p:>+11.2%} {(b - p) / p:>+9.2%} {(a - b) / b:>+9.3%}"
+        )
     return "\n".join(lines)
 
 
@@ -175,16 +198,21 @@ def plot(results: dict, folder: str | Path, model: str) -> list[Path]:
             ax[1, 0].plot(t, d["spans/a/tension_max"], label=label)
             ax[1, 1].plot(t, d["spans/a/elongation"] * 1e3, label=label)
             ax[1, 2].plot(t, d["W1/torque"], label=label)
-        titles = ("vehicle displacement [m]", "vehicle speed [m/s]",
-                  "vehicle acceleration [m/s^2]", "tension, span a (vehicle-W1) [N]",
-                  "elongation of span a beyond pretension [mm]", "torque on W1 [N m]")
+        titles = (
+            "vehicle displacement [m]",
+            "vehicle speed [m/s]",
+            "vehicle acceleration [m/s^2]",
+            "tension, span a (vehicle-W1) [N]",
+            "elongation of span a beyond pretension [mm]",
+            "torque on W1 [N m]",
+        )
         for a_, ttl in zip(ax.flat, titles, strict=True):
             a_.set_title(ttl, fontsize=10)
             a_.set_xlabel("t [s]")
             a_.grid(alpha=0.3)
         ax[0, 0].legend(fontsize=8)
-        fig.suptitle(f"{'Case study 1: target speed' if case == 'case1' else 'Case study 2: pretension'}"
-                     f" ({'8-DOF model' if model == 'paper' else 'continuum model'})")
+        what = "Case study 1: target speed" if case == "case1" else "Case study 2: pretension"
+        fig.suptitle(f"{what} ({'8-DOF model' if model == 'paper' else 'continuum model'})")
         p = folder / f"paper_{case}_{model}.png"
         fig.savefig(p, dpi=110)
         plt.close(fig)
@@ -193,30 +221,54 @@ def plot(results: dict, folder: str | Path, model: str) -> list[Path]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m studies.paper",
-                                description="Reproduce the paper's validation and case studies.")
-    p.add_argument("--model", choices=("paper", "fe"), default="paper",
-                   help="8-DOF paper model or continuum model (default %(default)s)")
+    p = argparse.ArgumentParser(
+        prog="python -m studies.paper",
+        description="Reproduce the paper's validation and case studies.",
+    )
+    p.add_argument(
+        "--model",
+        choices=("paper", "fe", "both"),
+        default="paper",
+        help="8-DOF paper model, continuum model, or both side by side (default %(default)s)",
+    )
     p.add_argument("--config", default="data/paper.toml")
     p.add_argument("--elements", type=int, default=64, help="elements per span (fe)")
-    p.add_argument("--out", default=None,
-                   help="HDF5 file (default data/results/paper.h5, paper_fe.h5 for fe)")
+    p.add_argument(
+        "--out", default=None, help="HDF5 file (default data/results/paper.h5, paper_fe.h5 for fe)"
+    )
     p.add_argument("--quiet", action="store_true")
     a = p.parse_args(argv)
-    out = a.out or ("data/results/paper.h5" if a.model == "paper" else "data/results/paper_fe.h5")
-    try:
-        study = PaperStudy(base=a.config, model=a.model, elements_per_span=a.elements, out=out,
-                           progress=not a.quiet)
-        results = run(study)
-    except (ValueError, FileNotFoundError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    print(table(results))
+    models = ("paper", "fe") if a.model == "both" else (a.model,)
+    all_results = {}
+    for model in models:
+        out = (
+            a.out
+            if a.out and len(models) == 1
+            else ("data/results/paper.h5" if model == "paper" else "data/results/paper_fe.h5")
+        )
+        try:
+            study = PaperStudy(
+                base=a.config,
+                model=model,
+                elements_per_span=a.elements,
+                out=out,
+                progress=not a.quiet,
+            )
+            all_results[model] = run(study)
+        except (ValueError, FileNotFoundError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        figs = plot(all_results[model], Path(out).parent, model)
+        print(f"wrote {out} and {', '.join(str(f) for f in figs)}")
+    if a.model == "both":
+        print(table(all_results["paper"], all_results["fe"]))
+    else:
+        print(table(all_results[a.model]))
     c, k, worst = tension_deformation_fit()
-    print(f"\nThe paper's 16 (deformation, tension) pairs fit T = {c:.0f} N + {k:.0f} N/m * d "
-          f"(largest residual {worst:.0f} N); EA / 80 m = {1.362e6 / 80:.0f} N/m.")
-    figs = plot(results, Path(out).parent, a.model)
-    print(f"wrote {out} and {', '.join(str(f) for f in figs)}")
+    print(
+        f"\nThe paper's 16 (deformation, tension) pairs fit T = {c:.0f} N + {k:.0f} N/m * d "
+        f"(largest residual {worst:.0f} N); EA / 80 m = {1.362e6 / 80:.0f} N/m."
+    )
     return 0
 
 

@@ -32,8 +32,14 @@ _PACKAGES = ("numpy", "scipy", "numba", "h5py", "scikit-sparse", "matplotlib")
 def _git_version() -> str:
     root = Path(__file__).resolve().parent.parent
     try:
-        out = subprocess.run(["git", "describe", "--always", "--dirty", "--tags"], cwd=root,
-                             capture_output=True, text=True, timeout=5, check=False)
+        out = subprocess.run(
+            ["git", "describe", "--always", "--dirty", "--tags"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=False,
+        )
         return out.stdout.strip() or "unknown"
     except (OSError, subprocess.SubprocessError):
         return "unknown"
@@ -71,9 +77,16 @@ class RunWriter:
         Records between flushes: what an interrupted run is guaranteed to keep.
     """
 
-    def __init__(self, path: str | Path, name: str, *, config_text: str,
-                 attrs: dict[str, Any] | None = None, overwrite: bool = False,
-                 flush_every: int = 50) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        name: str,
+        *,
+        config_text: str,
+        attrs: dict[str, Any] | None = None,
+        overwrite: bool = False,
+        flush_every: int = 50,
+    ) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.file = h5py.File(self.path, "a")
@@ -96,8 +109,9 @@ class RunWriter:
         self.n = 0
         self.flush_every = flush_every
         self._dsets: dict[str, h5py.Dataset] = {}
-        self._time = g.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8",
-                                      chunks=(1024,))
+        self._time = g.create_dataset(
+            "time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(1024,)
+        )
         self._time.attrs["units"] = "s"
         self._time.make_scale("time")
         self._remesh = g.create_group("remesh")
@@ -111,9 +125,13 @@ class RunWriter:
             value = np.asarray(value)
             shape = (0, *value.shape)
             chunk_rows = max(1, min(1024, 2**18 // max(1, value.size)))
-            ds = self.group.create_dataset(key, shape=shape, maxshape=(None, *value.shape),
-                                           dtype=value.dtype if value.dtype.kind in "iub"
-                                           else "f8", chunks=(chunk_rows, *value.shape))
+            ds = self.group.create_dataset(
+                key,
+                shape=shape,
+                maxshape=(None, *value.shape),
+                dtype=value.dtype if value.dtype.kind in "iub" else "f8",
+                chunks=(chunk_rows, *value.shape),
+            )
             ds.attrs["units"] = unit
             ds.attrs["description"] = description
             ds.dims[0].attach_scale(self._time)
@@ -163,8 +181,9 @@ class RunWriter:
         g.create_dataset("lengths_after", data=np.asarray(after, dtype="f8")).attrs["units"] = "m"
         self._n_remesh += 1
 
-    def close(self, *, complete: bool, status: str = "",
-              summary: dict[str, float] | None = None) -> None:
+    def close(
+        self, *, complete: bool, status: str = "", summary: dict[str, float] | None = None
+    ) -> None:
         """Mark the run complete (or not), attach the summary and close the file."""
         if not self.file.id.valid:
             return
@@ -235,9 +254,21 @@ def read_run(path: str | Path, name: str = "run") -> RunData:
         if "remesh" in g:
             for k in sorted(g["remesh"]):
                 e = g["remesh"][k]
-                remesh.append({"time": float(e.attrs["time"]), "span": str(e.attrs["span"]),
-                               "lengths_before": e["lengths_before"][()],
-                               "lengths_after": e["lengths_after"][()]})
+                remesh.append(
+                    {
+                        "time": float(e.attrs["time"]),
+                        "span": str(e.attrs["span"]),
+                        "lengths_before": e["lengths_before"][()],
+                        "lengths_after": e["lengths_after"][()],
+                    }
+                )
         summary = dict(g["summary"].attrs) if "summary" in g else {}
-        return RunData(name=name, time=g["time"][()], data=data, units=units,
-                       attrs=dict(g.attrs), summary=summary, remesh=remesh)
+        return RunData(
+            name=name,
+            time=g["time"][()],
+            data=data,
+            units=units,
+            attrs=dict(g.attrs),
+            summary=summary,
+            remesh=remesh,
+        )

@@ -41,8 +41,15 @@ def build_model(cfg: Config):
 
 def make_stepper(cfg: Config, **overrides: Any) -> HHT:
     s = cfg.solver
-    kw = dict(alpha=s.alpha, tol=s.newton_tol, max_iterations=s.max_iterations,
-              modified=s.newton == "modified") | overrides
+    kw = (
+        dict(
+            alpha=s.alpha,
+            tol=s.newton_tol,
+            max_iterations=s.max_iterations,
+            modified=s.newton == "modified",
+        )
+        | overrides
+    )
     return HHT(**kw)
 
 
@@ -64,8 +71,14 @@ class MemoryWriter:
             self.units[k] = ch.unit
 
     def remesh_event(self, t: float, span: str, before, after) -> None:
-        self.remesh.append({"time": t, "span": span, "lengths_before": np.copy(before),
-                            "lengths_after": np.copy(after)})
+        self.remesh.append(
+            {
+                "time": t,
+                "span": span,
+                "lengths_before": np.copy(before),
+                "lengths_after": np.copy(after),
+            }
+        )
 
     def close(self, *, complete: bool, status: str = "", summary=None) -> None:
         self.complete, self.status = complete, status or ("complete" if complete else "")
@@ -88,17 +101,26 @@ class RunResult:
 def _audit_channels(audit: Audit) -> dict:
     from fem.model import Channel
 
-    ch = {f"audit/work/{k}": Channel(v, "J", f"cumulative work of {k}")
-          for k, v in audit.work.items()}
+    ch = {
+        f"audit/work/{k}": Channel(v, "J", f"cumulative work of {k}") for k, v in audit.work.items()
+    }
     ch |= {f"audit/energy/{k}": Channel(v, "J", f"{k} energy") for k, v in audit.energy.items()}
     ch["audit/residual"] = Channel(audit.residual, "J", "(E - E0) - sum of work")
     ch["audit/input_work"] = Channel(audit.input_work, "J", "sum of positive work totals")
     return ch
 
 
-def run(cfg: Config, out: str | Path | None = None, *, name: str = "run",
-        overwrite: bool = False, progress: bool = False, model=None,
-        stepper: HHT | None = None, keep: bool = True) -> RunResult:
+def run(
+    cfg: Config,
+    out: str | Path | None = None,
+    *,
+    name: str = "run",
+    overwrite: bool = False,
+    progress: bool = False,
+    model=None,
+    stepper: HHT | None = None,
+    keep: bool = True,
+) -> RunResult:
     """Simulate ``cfg`` and record every ``cfg.output.every``-th step.
 
     Parameters
@@ -116,9 +138,17 @@ def run(cfg: Config, out: str | Path | None = None, *, name: str = "run",
 
     model = model if model is not None else build_model(cfg)
     stepper = stepper if stepper is not None else make_stepper(cfg)
-    writer = MemoryWriter() if out is None else RunWriter(
-        out, name, config_text=config_mod.to_toml(cfg), overwrite=overwrite,
-        attrs={"model": cfg.system.model, "ndof": model.ndof})
+    writer = (
+        MemoryWriter()
+        if out is None
+        else RunWriter(
+            out,
+            name,
+            config_text=config_mod.to_toml(cfg),
+            overwrite=overwrite,
+            attrs={"model": cfg.system.model, "ndof": model.ndof},
+        )
+    )
     mem = writer if isinstance(writer, MemoryWriter) else None
     every = cfg.output.every
     n_steps = int(round(cfg.solver.t_end / cfg.solver.dt))
@@ -126,21 +156,28 @@ def run(cfg: Config, out: str | Path | None = None, *, name: str = "run",
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=n_steps, desc=f"{name}", unit="step", leave=False,
-                   mininterval=0.5, disable=None)
+        bar = tqdm(
+            total=n_steps, desc=f"{name}", unit="step", leave=False, mininterval=0.5, disable=None
+        )
     audit = None
     wall0 = _time.perf_counter()
     last = None
     remesh: list[dict] = []  # kept here too: with a file writer there is no memory copy
     try:
-        for snap in simulate(model, stepper, cfg.solver.dt, cfg.solver.t_end,
-                             audit=cfg.output.energy_audit):
+        for snap in simulate(
+            model, stepper, cfg.solver.dt, cfg.solver.t_end, audit=cfg.output.energy_audit
+        ):
             s = snap.state
             for ev in snap.remeshed:
                 writer.remesh_event(s.t, ev.span, ev.before, ev.after)
-                remesh.append({"time": s.t, "span": ev.span,
-                               "lengths_before": np.copy(ev.before),
-                               "lengths_after": np.copy(ev.after)})
+                remesh.append(
+                    {
+                        "time": s.t,
+                        "span": ev.span,
+                        "lengths_before": np.copy(ev.before),
+                        "lengths_after": np.copy(ev.after),
+                    }
+                )
             if s.step % every == 0 or s.step == n_steps:
                 ch = model.channels(s.t, s.q, s.v, s.a)
                 ch["solver/iterations"] = Channel(s.iterations, "1", "Newton iterations")
@@ -152,8 +189,9 @@ def run(cfg: Config, out: str | Path | None = None, *, name: str = "run",
                 bar.update(1)
     except BaseException as exc:
         t_fail = last.t if last is not None else 0.0
-        writer.close(complete=False,
-                     status=f"failed at t = {t_fail:.6g} s: {type(exc).__name__}: {exc}")
+        writer.close(
+            complete=False, status=f"failed at t = {t_fail:.6g} s: {type(exc).__name__}: {exc}"
+        )
         raise
     finally:
         if bar is not None:
@@ -176,8 +214,16 @@ def run(cfg: Config, out: str | Path | None = None, *, name: str = "run",
     summary["wall_time"] = wall
     stats = dict(stepper.stats) | {"wall_time": wall}
     writer.close(complete=True, summary=summary)
-    return RunResult(summary=summary, time=t, data=data, audit=audit, stats=stats,
-                     path=None if out is None else Path(out), name=name, remesh=remesh)
+    return RunResult(
+        summary=summary,
+        time=t,
+        data=data,
+        audit=audit,
+        stats=stats,
+        path=None if out is None else Path(out),
+        name=name,
+        remesh=remesh,
+    )
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -185,17 +231,29 @@ def _parser() -> argparse.ArgumentParser:
         prog="python -m studies.run",
         description="Run one simulation of a cable system and record it in HDF5.",
         epilog="Example: python -m studies.run --config data/paper.toml "
-               "--set load.speed=3 --set system.model=paper --out run.h5",
+        "--set load.speed=3 --set system.model=paper --out run.h5",
     )
-    p.add_argument("--config", default="data/paper.toml",
-                   help="TOML config file (default: %(default)s); keys in docs/config.md")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a config value, e.g. load.speed=3 or cable.slack=true; "
-                        "may be given several times")
+    p.add_argument(
+        "--config",
+        default="data/paper.toml",
+        help="TOML config file (default: %(default)s); keys in docs/config.md",
+    )
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config value, e.g. load.speed=3 or cable.slack=true; "
+        "may be given several times",
+    )
     p.add_argument("--out", default="run.h5", help="HDF5 output file (default: %(default)s)")
     p.add_argument("--name", default="run", help="group name of the run in the file")
-    p.add_argument("--overwrite", action="store_true",
-                   help="replace an existing run of the same name in the file")
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an existing run of the same name in the file",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -208,17 +266,24 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     try:
-        res = run(cfg, args.out, name=args.name, overwrite=args.overwrite,
-                  progress=not args.quiet, keep=True)
+        res = run(
+            cfg,
+            args.out,
+            name=args.name,
+            overwrite=args.overwrite,
+            progress=not args.quiet,
+            keep=True,
+        )
     except FileExistsError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except Exception as exc:  # the file is kept, marked incomplete
-        print(f"error: {exc}\n(partial results in {args.out}, marked incomplete)",
-              file=sys.stderr)
+        print(f"error: {exc}\n(partial results in {args.out}, marked incomplete)", file=sys.stderr)
         return 1
-    print(f"wrote {args.out}:{args.name}  ({res.stats['steps']} steps, "
-          f"{res.stats['wall_time']:.2f} s wall)")
+    print(
+        f"wrote {args.out}:{args.name}  ({res.stats['steps']} steps, "
+        f"{res.stats['wall_time']:.2f} s wall)"
+    )
     width = max(len(k) for k in res.summary)
     for k, v in res.summary.items():
         print(f"  {k:<{width}}  {v:.6g}")
