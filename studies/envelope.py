@@ -231,7 +231,7 @@ def plot(ec: EnvelopeConfig, grid: dict[str, np.ndarray], path: str | Path) -> P
     T, V = np.meshgrid(np.array(ec.pretensions), np.array(ec.speeds))
     fig, ax = plt.subplots(1, 3, figsize=(15, 4.6), constrained_layout=True)
     panels = (
-        ("min_tension", "minimum tension over the run [N]", [0.0]),
+        ("min_tension", "minimum tension over the run [N] (red: 1 N)", [1.0]),
         (
             "capstan_ratio",
             f"capstan ratio at W1 (no slip <= {ec.capstan_limit:.2f})",

@@ -87,9 +87,10 @@ PAPER = ROOT / "data" / "paper.toml"
 # Newton tolerance of every time-domain run here: the default 1e-8 relative residual
 # leaves an error comparable to the smallest time-step errors measured (1e-7 relative).
 NEWTON_TOL = 1e-12
-# ... except at w dt up to 1e4 (problem 5), where the terms of the HHT residual cancel and
-# round-off leaves ~5e-10 of the largest; the fitted radii still agree to 1e-11.
-NEWTON_TOL_STIFF = 1e-9
+# ... except for the string at w dt up to 1e4 (problem 5): there the HHT residual's terms
+# (alpha K q_n among them, not part of the solver's residual scale) cancel and round-off
+# leaves 1e-9 .. 3e-9 of the scale; the project default 1e-8 still gives radii to 1e-8.
+NEWTON_TOL_STIFF = 1e-8
 
 
 # --------------------------------------------------------------------------- helpers
@@ -222,6 +223,27 @@ def airy_half_delay(x: float, h: float, c: float, a: float) -> float:
     return math.copysign(-z_half * s / c, a)
 
 
+def airy_front(x: np.ndarray, h: float, t: float, c: float, a: float) -> np.ndarray:
+    """Tension change over the step height near the front, Airy model, element averages.
+
+    ``int_z^inf Ai(s) ds`` with ``z = (x - c t) / s``, ``s = (3 a c t h^2)^(1/3)`` (mirrored,
+    ``z -> -z`` and ``1 - ...``, for a < 0), averaged over ``[x - h/2, x + h/2]`` by 8-point
+    Gauss-Legendre: what element tensions are to be compared with.
+    """
+    xg, wg = np.polynomial.legendre.leggauss(8)
+    s = (3.0 * abs(a) * c * t * h * h) ** (1.0 / 3.0)
+    pts = np.asarray(x, float)[:, None] + 0.5 * h * xg[None, :]
+    z = (pts - c * t) / s
+    tail = np.vectorize(_airy_tail)
+    F = tail(z) if a > 0 else 1.0 - tail(-z)
+    return (F * wg).sum(axis=1) / 2.0
+
+
+def front_width(h: float, t: float, c: float, a: float) -> float:
+    """Airy length ``(3 |a| c t h^2)^(1/3)`` (m) of the dispersed front at time t."""
+    return (3.0 * abs(a) * c * t * h * h) ** (1.0 / 3.0)
+
+
 @dataclass
 class WaveRun:
     """One wave-transit run, reduced to what is measured (SI units)."""
@@ -237,12 +259,15 @@ class WaveRun:
     profile: np.ndarray  # (N,) tension change at the last time, N
     t_end: float  # s
     time: np.ndarray  # (n,) s
-    stations: np.ndarray  # (3,) m, element centres near L/4, L/2, 3L/4
+    stations: np.ndarray  # (3,) m, element centres near 0.25 L, 0.5 L, 0.7 L
     history: np.ndarray  # (n, 3) tension change at the stations, N
     plateau: float  # N, mean tension change over 0.1 L .. 0.5 L at t_end
     arrival_mid: float  # s, at x = L/2
-    delay_predicted: float  # s, Airy-front delay at L/2 (alpha = 0 dispersion)
+    delay_predicted: float  # s, Airy-front delay at L/2
+    dispersion: float  # a in omega = c k (1 - a (k h)^2)
     l1: float  # m: int |T - T_exact| dx / |step| at t_end (an equivalent front width)
+    l1_front: float  # m, the same over the window c t_end -/+ 4 front widths
+    l1_front_airy: float  # m, the Airy model's over that window
     config_text: str
     wall: float
 
@@ -286,8 +311,12 @@ def wave_transit(elements: int, courant: float = 0.5, **kw) -> WaveRun:
     prof = T[-1]
     l1 = float(np.sum(np.abs(prof - exact)) * h / abs(dT))
     band = (x > 0.1 * L) & (x < 0.5 * L)
-    idx = np.array([int(round(f * N - 0.5)) for f in (0.25, 0.5, 0.75)])
+    idx = np.array([int(round(f * N - 0.5)) for f in (0.25, 0.5, 0.7)])
     a = front_dispersion(cfg.mesh.mass_matrix, courant, cfg.solver.alpha)
+    win = np.abs(x - c * t_end) <= 4.0 * front_width(h, t_end, c, a) + 0.5 * h
+    model = airy_front(x[win], h, t_end, c, a)
+    l1_front = float(np.sum(np.abs(prof[win] / dT - exact[win] / dT)) * h)
+    l1_front_airy = float(np.sum(np.abs(model - exact[win] / dT)) * h)
     return WaveRun(
         elements=N,
         courant=courant,
@@ -305,7 +334,10 @@ def wave_transit(elements: int, courant: float = 0.5, **kw) -> WaveRun:
         plateau=float(prof[band].mean()),
         arrival_mid=arrival_mid,
         delay_predicted=airy_half_delay(0.5 * L, h, c, a),
+        dispersion=a,
         l1=l1,
+        l1_front=l1_front,
+        l1_front_airy=l1_front_airy,
         config_text=config_mod.to_toml(cfg),
         wall=wall,
     )
@@ -603,8 +635,9 @@ class TipResult:
     time: np.ndarray  # (n,) s
     exact: np.ndarray  # (n,) m, modal series
     ours: np.ndarray  # (K, n) m, HHT runs
-    error: np.ndarray  # (K,) max_t |u - u_series| / static
-    error_semi: np.ndarray  # (J,) same for the semi-discrete solutions (space only)
+    error: np.ndarray  # (K,) rms_t |u - u_series| / static
+    error_max: np.ndarray  # (K,) max_t |u - u_series| / static
+    error_semi: np.ndarray  # (J,) rms error of the semi-discrete solutions (space only)
     checks: dict[str, float]
     mass_matrix: str
 
@@ -617,34 +650,46 @@ class TipResult:
         return fitted_order(1.0 / self.modal_meshes, self.error_semi)
 
 
+def _rms(e: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(e))))
+
+
 def tip_release(
     meshes: Sequence[int],
     modal_meshes: Sequence[int],
     *,
     dt: float = 2.5e-5,
     t_end: float = 0.1,
+    mass_matrix: str = "lumped",
     tick: Callable[[], None] | None = None,
 ) -> TipResult:
-    """Tip displacement after release against the modal series, for each mesh."""
+    """Tip displacement after release against the modal series, for each mesh.
+
+    The error measure is the rms over the time window, relative to ``T0 L / EA``.  The
+    maximum over time is recorded too but converges as ``h^2 log N`` (mode n's phase
+    error ~ n^3 h^2 times its amplitude ~ n^-4: the coherent sum over n grows like
+    log N), which blurs the observed order; the rms sums squares and has no log.
+    """
     from studies.run import run as run_one
 
-    cfg0 = tip_release_config(meshes[0], dt, t_end)
+    cfg0 = tip_release_config(meshes[0], dt, t_end, mass_matrix=mass_matrix)
     bar = TipMassBar(cfg0)
     T0 = cfg0.cable.pretension
     static = T0 * bar.L / (bar.E * bar.A)
-    ours, err, time = [], [], None
+    ours, time = [], None
     for n in meshes:
-        res = run_one(tip_release_config(n, dt, t_end))
+        res = run_one(tip_release_config(n, dt, t_end, mass_matrix=mass_matrix))
         time = res.time
         ours.append(res.data["tip/position"])
         if tick is not None:
             tick()
     exact = bar.tip_step_response(time, -T0)
-    err = [np.abs(u - exact).max() / static for u in ours]
+    err = [_rms(u - exact) / static for u in ours]
+    err_max = [np.abs(u - exact).max() / static for u in ours]
     err_semi = []
     for n in modal_meshes:
-        u = semi_discrete_tip(tip_release_config(n, dt, t_end), time)
-        err_semi.append(np.abs(u - exact).max() / static)
+        u = semi_discrete_tip(tip_release_config(n, dt, t_end, mass_matrix=mass_matrix), time)
+        err_semi.append(_rms(u - exact) / static)
     return TipResult(
         np.asarray(meshes),
         np.asarray(modal_meshes),
@@ -654,9 +699,10 @@ def tip_release(
         exact,
         np.array(ours),
         np.array(err),
+        np.array(err_max),
         np.array(err_semi),
         bar.self_check(),
-        cfg0.mesh.mass_matrix,
+        mass_matrix,
     )
 
 
@@ -697,7 +743,7 @@ def tip_temporal_order(
         cfg = tip_release_config(elements, dt, t_end, alpha=alpha)
         res = run_one(cfg)
         exact = semi_discrete_tip(cfg, res.time)
-        err.append(np.abs(res.data["tip/position"] - exact).max())
+        err.append(_rms(res.data["tip/position"] - exact))
         if tick is not None:
             tick()
     return OrderResult(
@@ -706,7 +752,7 @@ def tip_temporal_order(
         np.asarray(dts, float),
         np.array(err),
         np.zeros(0),
-        "max tip displacement error",
+        "rms tip displacement error",
         "m",
     )
 
@@ -787,7 +833,6 @@ class DampingResult:
     omega_dt: np.ndarray  # (n,) w_j dt of every mode and every dt
     measured: np.ndarray  # (n,) spectral radius fitted to the simulated modal trajectory
     closed: np.ndarray  # (n,) closed form at w_j dt
-    top_history: np.ndarray  # (steps + 1,) |(q, dt v, dt^2 a)| of the highest mode, largest dt
     dts: np.ndarray
     elements: int
 
@@ -840,7 +885,7 @@ def string_damping(
     w = np.sqrt(lam)
     P = Phi.T @ M  # modal projection
     q0 = np.random.default_rng(seed).standard_normal(model.ndof) * 1e-3
-    W, meas, top = [], [], None
+    W, meas = [], []
     for dt in dts:
         stepper = make_stepper(cfg)
         s = stepper.start(model, 0.0, q0, z)
@@ -851,11 +896,9 @@ def string_damping(
         X = np.stack(traj, axis=-1)  # (3, modes, steps + 1)
         W.append(w * dt)
         meas.append([_fit_radius(X[:, j, :]) for j in range(len(w))])
-        if dt == max(dts):
-            top = np.linalg.norm(X[:, -1, :], axis=0)
     W, meas = np.concatenate(W), np.concatenate(meas)
     return DampingResult(
-        alpha, W, meas, spectral_radius(alpha, W), top, np.asarray(dts, float), elements
+        alpha, W, meas, spectral_radius(alpha, W), np.asarray(dts, float), elements
     )
 
 
@@ -883,6 +926,7 @@ class VerificationConfig:
     tip_modal_meshes: tuple[int, ...] = (4, 8, 16, 32, 64, 128)  # exact in time
     tip_dt: float = 2.5e-5  # s
     tip_t_end: float = 0.1  # s, 2.4 periods of the lowest mode
+    tip_mass_matrices: tuple[str, ...] = ("lumped", "consistent")
     # 4. temporal order
     order_alphas: tuple[float, ...] = (0.0, -0.1)
     tip_order_dts: tuple[float, ...] = (4e-4, 2e-4, 1e-4, 5e-5, 2.5e-5)  # s
@@ -892,7 +936,7 @@ class VerificationConfig:
     loop_mesh: int = 8
     # 5. algorithmic damping
     damping_alphas: tuple[float, ...] = (0.0, -0.05, -0.1, -0.2, -0.3, -1.0 / 3.0)
-    damping_dts: tuple[float, ...] = (1e-4, 1e-2, 1.0)  # s: w dt from 0.04 to 1.6e4
+    damping_dts: tuple[float, ...] = (1e-4, 1e-2, 0.5)  # s: w dt from 0.04 to 1e4
     damping_mesh: int = 64
     damping_steps: int = 16
 
@@ -954,6 +998,7 @@ class VerificationConfig:
             tip_modal_meshes=(4, 8, 16, 32, 64),
             tip_dt=5e-5,
             tip_t_end=0.05,
+            tip_mass_matrices=("lumped",),
             tip_order_dts=(4e-4, 2e-4, 1e-4, 5e-5),
             loop_dts=(4e-3, 2e-3, 1e-3, 5e-4),
             loop_t_end=0.5,
@@ -969,7 +1014,7 @@ class VerificationConfig:
             + 1
             + len(self.vehicle_positions)
             + 1
-            + len(self.tip_meshes)
+            + len(self.tip_meshes) * len(self.tip_mass_matrices)
             + len(self.order_alphas) * (len(self.tip_order_dts) + len(self.loop_dts))
             + len(self.damping_alphas)
         )
@@ -998,7 +1043,7 @@ class VerificationResult:
     wave_payout: WaveRun | None = None
     vehicle: VehicleResult | None = None
     mass_limit: MassLimit | None = None
-    tip: TipResult | None = None
+    tips: list[TipResult] = field(default_factory=list)
     orders: list[OrderResult] = field(default_factory=list)
     damping: list[DampingResult] = field(default_factory=list)
     wall: dict[str, float] = field(default_factory=dict)
@@ -1077,6 +1122,18 @@ def _wave_rows(runs: list[WaveRun], cruns: list[WaveRun], payout: WaveRun) -> li
             unit="m",
         )
     )
+    rows.append(
+        Row(
+            "1 wave",
+            f"L1 error / step near the front vs Airy model [m], N={fine.elements}",
+            fine.l1_front_airy,
+            fine.l1_front,
+            _rel(fine.l1_front, fine.l1_front_airy),
+            order=fitted_order(h, [r.l1_front for r in runs]),
+            expected=2.0 / 3.0,
+            unit="m",
+        )
+    )
     return rows
 
 
@@ -1130,28 +1187,43 @@ def _vehicle_rows(v: VehicleResult, ml: MassLimit) -> list[Row]:
     return rows
 
 
-def _tip_rows(t: TipResult) -> list[Row]:
-    return [
-        Row(
-            "3 tip mass",
-            f"max |u_tip - series| / (T0 L/EA), N={t.meshes[-1]}, dt={t.dt:g}",
-            0.0,
-            t.error[-1],
-            t.error[-1],
-            relative=False,
-            order=t.order,
-            expected=2.0,
-        ),
-        Row(
-            "3 tip mass",
-            f"same, exact in time, N={t.modal_meshes[-1]}",
-            0.0,
-            t.error_semi[-1],
-            t.error_semi[-1],
-            relative=False,
-            order=t.order_semi,
-            expected=2.0,
-        ),
+def _tip_rows(tips: list[TipResult]) -> list[Row]:
+    rows = []
+    for t in tips:
+        rows += [
+            Row(
+                "3 tip mass",
+                f"rms |u_tip - series| / (T0 L/EA), {t.mass_matrix}, N={t.meshes[-1]}, dt={t.dt:g}",
+                0.0,
+                t.error[-1],
+                t.error[-1],
+                relative=False,
+                order=t.order,
+                expected=2.0,
+            ),
+            Row(
+                "3 tip mass",
+                f"  max over t, same runs, N={t.meshes[-1]}",
+                0.0,
+                t.error_max[-1],
+                t.error_max[-1],
+                relative=False,
+                order=fitted_order(1.0 / t.meshes, t.error_max),
+                expected=2.0,
+            ),
+            Row(
+                "3 tip mass",
+                f"  rms, exact in time (space error only), N={t.modal_meshes[-1]}",
+                0.0,
+                t.error_semi[-1],
+                t.error_semi[-1],
+                relative=False,
+                order=t.order_semi,
+                expected=2.0,
+            ),
+        ]
+    t = tips[0]
+    rows += [
         Row(
             "3 tip mass",
             "series: u_tip(0) / (T0 L/EA), 400 modes",
@@ -1168,7 +1240,16 @@ def _tip_rows(t: TipResult) -> list[Row]:
             t.checks["orthogonality"],
             relative=False,
         ),
+        Row(
+            "3 tip mass",
+            "series: <F x/EA, phi_n>/M_n vs F phi_n(L)/(w_n^2 M_n) (12 modes)",
+            0.0,
+            t.checks["projection"],
+            t.checks["projection"],
+            relative=False,
+        ),
     ]
+    return rows
 
 
 def _order_rows(results: list[OrderResult]) -> list[Row]:
@@ -1274,10 +1355,18 @@ def run(vc: VerificationConfig) -> VerificationResult:
 
         t1 = _time.perf_counter()
         stage("tip-mass release")
-        res.tip = tip_release(
-            vc.tip_meshes, vc.tip_modal_meshes, dt=vc.tip_dt, t_end=vc.tip_t_end, tick=tick
-        )
-        res.rows += _tip_rows(res.tip)
+        for mm in vc.tip_mass_matrices:
+            res.tips.append(
+                tip_release(
+                    vc.tip_meshes,
+                    vc.tip_modal_meshes,
+                    dt=vc.tip_dt,
+                    t_end=vc.tip_t_end,
+                    mass_matrix=mm,
+                    tick=tick,
+                )
+            )
+        res.rows += _tip_rows(res.tips)
         res.wall["tip"] = _time.perf_counter() - t1
 
         t1 = _time.perf_counter()
@@ -1362,6 +1451,9 @@ def _write(path: Path, vc: VerificationConfig, res: VerificationResult) -> None:
                     delay=r.delay,
                     delay_predicted=r.delay_predicted,
                     l1=r.l1,
+                    l1_front=r.l1_front,
+                    l1_front_airy=r.l1_front_airy,
+                    dispersion=r.dispersion,
                     t_end=r.t_end,
                     wall_time=r.wall,
                 )
@@ -1370,7 +1462,7 @@ def _write(path: Path, vc: VerificationConfig, res: VerificationResult) -> None:
                 _ds(s, "x", r.x, "m", "element centres (reference coordinate from the pulley)")
                 _ds(s, "arrival", r.arrival, "s", "half-step crossing time per element")
                 _ds(s, "profile", r.profile, "N", "tension change per element at t_end")
-                _ds(s, "stations", r.stations, "m", "element centres near L/4, L/2, 3L/4")
+                _ds(s, "stations", r.stations, "m", "element centres near 0.25 L, 0.5 L, 0.7 L")
                 h = _ds(s, "history", r.history, "N", "tension change at the stations")
                 h.dims[0].attach_scale(t)
 
@@ -1394,25 +1486,27 @@ def _write(path: Path, vc: VerificationConfig, res: VerificationResult) -> None:
         _ds(m, "exact", ml.exact, "1", "f0 / f_exact - 1")
         _ds(m, "ours", ml.ours, "1", "f0 / f_FE - 1")
 
-        t = res.tip
         g = f.create_group("tip_release")
-        g.attrs.update(
-            description="tip-mass bar released from pretension vs modal series",
-            dt=t.dt,
-            static=t.static,
-            mass_matrix=t.mass_matrix,
-            **{f"check_{k}": val for k, val in t.checks.items()},
-        )
-        ts = _ds(g, "time", t.time, "s", "output times")
-        ts.make_scale("time")
-        _ds(g, "exact", t.exact, "m", "tip displacement, modal series").dims[0].attach_scale(ts)
-        _ds(g, "ours", t.ours, "m", "tip displacement per mesh (mesh, time)").dims[1].attach_scale(
-            ts
-        )
-        _ds(g, "elements", t.meshes, "1", "meshes of the HHT runs")
-        _ds(g, "error", t.error, "1", "max |u - series| / (T0 L / EA)")
-        _ds(g, "modal_elements", t.modal_meshes, "1", "meshes of the exact-in-time solutions")
-        _ds(g, "error_semi_discrete", t.error_semi, "1", "max |u - series| / (T0 L / EA)")
+        g.attrs["description"] = "tip-mass bar released from pretension vs modal series"
+        for t in res.tips:
+            s = g.create_group(t.mass_matrix)
+            s.attrs.update(
+                dt=t.dt,
+                static=t.static,
+                mass_matrix=t.mass_matrix,
+                **{f"check_{k}": val for k, val in t.checks.items()},
+            )
+            ts = _ds(s, "time", t.time, "s", "output times")
+            ts.make_scale("time")
+            _ds(s, "exact", t.exact, "m", "tip displacement, modal series").dims[0].attach_scale(ts)
+            _ds(s, "ours", t.ours, "m", "tip displacement per mesh (mesh, time)").dims[
+                1
+            ].attach_scale(ts)
+            _ds(s, "elements", t.meshes, "1", "meshes of the HHT runs")
+            _ds(s, "error", t.error, "1", "rms_t |u - series| / (T0 L / EA)")
+            _ds(s, "error_max", t.error_max, "1", "max_t |u - series| / (T0 L / EA)")
+            _ds(s, "modal_elements", t.modal_meshes, "1", "meshes of the exact-in-time solutions")
+            _ds(s, "error_semi_discrete", t.error_semi, "1", "rms_t |u - series| / (T0 L / EA)")
 
         g = f.create_group("temporal_order")
         for o in res.orders:
@@ -1430,7 +1524,6 @@ def _write(path: Path, vc: VerificationConfig, res: VerificationResult) -> None:
             _ds(s, "omega_dt", d.omega_dt, "1", "w_j dt of every mode and dt")
             _ds(s, "measured", d.measured, "1", "spectral radius fitted to the trajectory")
             _ds(s, "closed_form", d.closed, "1", "spectral radius of the amplification matrix")
-            _ds(s, "top_history", d.top_history, "1", "|X_n| of the highest mode, largest dt")
 
         g = f.create_group("table")
         sdt = h5py.string_dtype()
@@ -1524,6 +1617,14 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
         L = s.attrs["elements"] * s.attrs["h"]
         xe = np.linspace(0, L, 2001)
         ax[0].plot(xe, np.where(xe < c * te, dT, 0.0), "k--", lw=1.2, label="d'Alembert")
+        xa = np.linspace(c * te - 6.0, c * te + 2.0, 400)
+        ax[0].plot(
+            xa,
+            dT * airy_front(xa, s.attrs["h"], te, c, s.attrs["dispersion"]),
+            "k:",
+            lw=1.5,
+            label=f"Airy model, N = {s.attrs['elements']}",
+        )
         ax[0].set_xlim(c * te - 6.0, c * te + 2.0)
         ax[0].set_xlabel("distance from the pulley x [m]")
         ax[0].set_ylabel("T - T0 [N]")
@@ -1545,22 +1646,41 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
         dl = np.array([g["mesh"][k].attrs["delay"] for k in mesh])
         pr = np.array([g["mesh"][k].attrs["delay_predicted"] for k in mesh])
         l1 = np.array([g["mesh"][k].attrs["l1"] for k in mesh])
+        lf = np.array([g["mesh"][k].attrs["l1_front"] for k in mesh])
+        lfa = np.array([g["mesh"][k].attrs["l1_front_airy"] for k in mesh])
         ax[2].loglog(
-            h, np.abs(dl) * c, "o-", label=f"arrival delay x c (slope {fitted_order(h, dl):.2f})"
+            h,
+            np.abs(dl) * c,
+            "o-",
+            label=f"arrival delay at L/2, x c (slope {fitted_order(h, dl):.2f})",
         )
-        ax[2].loglog(h, np.abs(pr) * c, "k--", lw=0.9, label="Airy-front prediction")
-        ax[2].loglog(
-            h, l1, "s-", label=f"L1 profile error / step (slope {fitted_order(h, l1):.2f})"
-        )
+        ax[2].loglog(h, np.abs(pr) * c, "k--", lw=0.9, label="  Airy-front prediction")
         cr = g["courant"]
         for k in cr:
             ss = cr[k]
             ax[2].plot(ss.attrs["h"], abs(ss.attrs["delay"]) * c, "^", color="C3", ms=5)
-        ax[2].plot([], [], "^", color="C3", label="delay, other Courant numbers")
+            ax[2].plot(ss.attrs["h"], abs(ss.attrs["delay_predicted"]) * c, "_", color="k", ms=9)
+        ax[2].plot(
+            [],
+            [],
+            "^",
+            color="C3",
+            label="  the same at C = " + ", ".join(f"{cr[k].attrs['courant']:g}" for k in cr),
+        )
+        ax[2].loglog(
+            h, l1, "s-", label=f"L1 error / step, whole span (slope {fitted_order(h, l1):.2f})"
+        )
+        ax[2].loglog(
+            h,
+            lf,
+            "d-",
+            label=f"L1 error / step, front +/- 4 widths (slope {fitted_order(h, lf):.2f})",
+        )
+        ax[2].loglog(h, lfa, "k:", lw=0.9, label="  Airy model")
         ax[2].set_xlabel("element length h [m]")
         ax[2].set_ylabel("m")
-        ax[2].set_title("front errors at L/2 vs h, C fixed", fontsize=10)
-        ax[2].legend(fontsize=8)
+        ax[2].set_title(f"front errors vs h at C = {s.attrs['courant']:g}", fontsize=10)
+        ax[2].legend(fontsize=7, loc="center left")
         p = fig_dir / "verification_wave.png"
         fig.savefig(p, dpi=110)
         plt.close(fig)
@@ -1611,31 +1731,47 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
 
         # 3. tip mass
         g = f["tip_release"]
-        t, ex, ours = g["time"][()], g["exact"][()], g["ours"][()]
-        N, err = g["elements"][()], g["error"][()]
         fig, ax = plt.subplots(1, 2, figsize=(12, 4.5), constrained_layout=True)
-        ax[0].plot(t * 1e3, ex * 1e3, "k-", lw=2.0, label="modal series (400 modes)")
-        for i in (0, len(N) - 1):
-            ax[0].plot(t * 1e3, ours[i] * 1e3, "--", lw=1.0, label=f"ours, N = {N[i]}")
+        first = True
+        for i, mm in enumerate(g):
+            s = g[mm]
+            t, ex, ours = s["time"][()], s["exact"][()], s["ours"][()]
+            N, err = s["elements"][()], s["error"][()]
+            if first:
+                ax[0].plot(t * 1e3, ex * 1e3, "k-", lw=2.5, label="modal series (400 modes)")
+                for j in (0, len(N) - 1):
+                    ax[0].plot(
+                        t * 1e3, ours[j] * 1e3, "--", lw=1.0, label=f"ours ({mm}), N = {N[j]}"
+                    )
+                first = False
+            Ns, es = s["modal_elements"][()], s["error_semi_discrete"][()]
+            col = f"C{i}"
+            ax[1].loglog(
+                N,
+                err,
+                "o-",
+                color=col,
+                label=f"{mm}, HHT dt = {s.attrs['dt']:g} s "
+                f"(slope {-fitted_order(1.0 / N, err):.2f})",
+            )
+            ax[1].loglog(
+                Ns,
+                es,
+                "s--",
+                color=col,
+                mfc="none",
+                label=f"{mm}, exact in time (slope {-fitted_order(1.0 / Ns, es):.2f})",
+            )
+            ax[1].loglog(N, s["error_max"][()], "x:", color=col, label=f"{mm}, HHT, max over t")
+        ax[1].loglog(Ns, es[0] * (Ns / Ns[0]) ** -2.0, "k:", label="slope -2")
         ax[0].set_xlabel("t [ms]")
         ax[0].set_ylabel("tip displacement [mm]")
         ax[0].set_title("tip-mass bar released from pretension", fontsize=10)
         ax[0].legend(fontsize=8)
-        Ns, es = g["modal_elements"][()], g["error_semi_discrete"][()]
-        ax[1].loglog(
-            N,
-            err,
-            "o-",
-            label=f"HHT, dt = {g.attrs['dt']:g} s (slope {-fitted_order(1.0 / N, err):.2f})",
-        )
-        ax[1].loglog(
-            Ns, es, "s--", label=f"exact in time (slope {-fitted_order(1.0 / Ns, es):.2f})"
-        )
-        ax[1].loglog(Ns, es[0] * (Ns / Ns[0]) ** -2.0, "k:", label="slope -2")
         ax[1].set_xlabel("elements N")
-        ax[1].set_ylabel("max |u - series| / (T0 L / EA)")
-        ax[1].set_title(f"error vs mesh ({g.attrs['mass_matrix']} mass)", fontsize=10)
-        ax[1].legend(fontsize=8)
+        ax[1].set_ylabel("rms |u - series| / (T0 L / EA)")
+        ax[1].set_title("error vs mesh", fontsize=10)
+        ax[1].legend(fontsize=7)
         p = fig_dir / "verification_tip_mass.png"
         fig.savefig(p, dpi=110)
         plt.close(fig)
@@ -1672,7 +1808,7 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
             a.set_xlabel("dt [s]")
             a.set_title(title, fontsize=10)
             a.legend(fontsize=8)
-        ax[0].set_ylabel("max tip displacement error [m]")
+        ax[0].set_ylabel("rms tip displacement error [m]")
         ax[1].set_ylabel("max vehicle speed error [m/s]")
         p = fig_dir / "verification_time_order.png"
         fig.savefig(p, dpi=110)
@@ -1697,10 +1833,15 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
                 label=f"alpha = {al:.3g}",
             )
             ax[0].axhline(s.attrs["rho_inf"], color=col, ls=":", lw=0.7)
-            hist = s["top_history"][()]
-            n = np.arange(len(hist))
-            ax[1].semilogy(n, hist / hist[0], "o", color=col, ms=3, label=f"alpha = {al:.3g}")
-            ax[1].semilogy(n, s.attrs["rho_inf"] ** n, "-", color=col, lw=0.8)
+            dev = np.abs(s["measured"][()] / s["closed_form"][()] - 1.0)
+            ax[1].loglog(
+                s["omega_dt"][()],
+                np.maximum(dev, 1e-16),
+                ".",
+                color=col,
+                ms=4,
+                label=f"alpha = {al:.3g}",
+            )
         ax[0].set_xlabel("omega dt")
         ax[0].set_ylabel("spectral radius")
         ax[0].set_title(
@@ -1708,9 +1849,9 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
             fontsize=9,
         )
         ax[0].legend(fontsize=8)
-        ax[1].set_xlabel("step n")
-        ax[1].set_ylabel("|X_n| / |X_0|, highest mode")
-        ax[1].set_title("decay of the highest mode (lines: ((1+alpha)/(1-alpha))^n)", fontsize=10)
+        ax[1].set_xlabel("omega dt")
+        ax[1].set_ylabel("|rho_fitted / rho_closed form - 1|")
+        ax[1].set_title("fitted against closed form, every mode (floor 1e-16)", fontsize=10)
         ax[1].legend(fontsize=8)
         p = fig_dir / "verification_damping.png"
         fig.savefig(p, dpi=110)
