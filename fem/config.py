@@ -157,10 +157,17 @@ class Solver:
     newton_tol: float = 1.0e-8  # relative residual tolerance of the Newton loop
     max_iterations: int = 20
     newton: Literal["full", "modified"] = "modified"  # modified: one factorisation per step
+    backend: Literal["python", "compiled"] = "python"  # compiled: 8-DOF model only, no audit
 
     def __post_init__(self) -> None:
         _positive(self, "dt", "t_end", "newton_tol")
         _check(self.newton in ("full", "modified"), "newton", self.newton, "'full' or 'modified'")
+        _check(
+            self.backend in ("python", "compiled"),
+            "backend",
+            self.backend,
+            "'python' or 'compiled'",
+        )
         _check(
             -1.0 / 3.0 - 1e-12 <= self.alpha <= 0.0,
             "alpha",
@@ -347,6 +354,12 @@ class Config:
                 "given",
                 "absent unless system.kind = 'custom'",
             )
+        _check(
+            self.solver.backend == "python" or self.system.model == "paper",
+            "solver.backend",
+            self.solver.backend,
+            "'python' for the continuum model ('compiled' exists for the 8-DOF model)",
+        )
 
 
 # --------------------------------------------------------------------------- loading

@@ -14,10 +14,11 @@ what makes the vehicle deviate from it.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from fem.paper_kernels import speed_profile
 
 __all__ = ["SpeedProfile", "FeedForwardTorque", "quadratic_drag"]
 
@@ -32,30 +33,7 @@ class SpeedProfile:
 
     def __call__(self, t: float) -> tuple[float, float, float]:
         """Reference (displacement, speed, acceleration) at time ``t`` (m, m/s, m/s^2)."""
-        V, tr, th = self.speed, self.ramp_time, self.hold_time
-        w = math.pi / tr
-        t1, t2 = tr, tr + th
-        t3 = t2 + tr
-        if t <= 0.0:
-            return 0.0, 0.0, 0.0
-        if t <= t1:
-            return (
-                0.5 * V * (t - math.sin(w * t) / w),
-                0.5 * V * (1 - math.cos(w * t)),
-                0.5 * V * w * math.sin(w * t),
-            )
-        x1 = 0.5 * V * t1
-        if t <= t2:
-            return x1 + V * (t - t1), V, 0.0
-        x2 = x1 + V * th
-        if t <= t3:
-            s = t - t2
-            return (
-                x2 + 0.5 * V * (s + math.sin(w * s) / w),
-                0.5 * V * (1 + math.cos(w * s)),
-                -0.5 * V * w * math.sin(w * s),
-            )
-        return x2 + 0.5 * V * tr, 0.0, 0.0
+        return speed_profile(float(t), self.speed, self.ramp_time, self.hold_time)
 
     @property
     def distance(self) -> float:  # m, total reference travel

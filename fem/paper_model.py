@@ -21,8 +21,9 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from fem import paper_kernels
 from fem.config import Config
-from fem.loading import FeedForwardTorque, SpeedProfile, quadratic_drag
+from fem.loading import FeedForwardTorque, SpeedProfile
 from fem.model import Channel, Evaluation, span_channels
 
 __all__ = ["PaperModel", "DOF_NAMES", "SEGMENT_NAMES", "effective_mass", "feedforward_torque"]
@@ -105,6 +106,7 @@ class PaperModel:
         self.drag = cfg.vehicle.drag_coefficient
         self.torque = feedforward_torque(cfg)
         self.slack = c.slack
+        self._p = self.parameters()
 
     # -- geometry ------------------------------------------------------------------
     def span_lengths(self, q: np.ndarray) -> np.ndarray:
@@ -161,23 +163,77 @@ class PaperModel:
         f_int, f_ext, K, C = self._evaluate_dense(t, q, v)
         return Evaluation(f_int, f_ext, sp.csc_matrix(K), sp.csc_matrix(C))
 
+    def parameters(self) -> np.ndarray:
+        """The parameter vector of :mod:`fem.paper_kernels` (layout in its docstring)."""
+        cfg, tw, gw = self.cfg, self.cfg.towing_wheel, self.cfg.guide_wheel
+        ld = cfg.load
+        p = np.array(
+            [
+                tw.carriage_mass,
+                gw.carriage_mass,
+                cfg.vehicle.mass,
+                tw.inertia,
+                gw.inertia,
+                tw.radius,
+                gw.radius,
+                self.EA,
+                self.etaA,
+                self.mu,
+                self.T0,
+                self.L,
+                self.s0,
+                self.k_tension[0],
+                self.k_tension[1],
+                self.c_tension[0],
+                self.c_tension[1],
+                self.drag,
+                ld.speed,
+                ld.ramp_time,
+                ld.hold_time,
+                effective_mass(cfg),
+                float(self.torque is not None),
+                float(self.slack),
+            ]
+        )
+        if p.size != paper_kernels.N_PARAMS:  # layout and kernel must agree
+            raise RuntimeError(
+                f"parameter vector has {p.size} entries, kernel expects {paper_kernels.N_PARAMS}"
+            )
+        return p
+
     def _evaluate_dense(self, t: float, q: np.ndarray, v: np.ndarray):
-        k, c = self.segment_coefficients(q)
-        _, _, _, N, taut = self.segment_forces(q, v)
-        f_int = self.Bt @ N
-        f_int[[X1, X2]] += self.k_tension * q[[X1, X2]] + self.c_tension * v[[X1, X2]]
-        f_ext = np.zeros(8)
-        f_ext[[X1, X2]] = 2.0 * self.T0
-        drag, ddrag = quadratic_drag(self.drag, v[X3])
-        f_ext[X3] = -drag
-        f_ext[TA] = self.applied_torque(t)
-        kt, ct = np.where(taut, k, 0.0), np.where(taut, c, 0.0)
-        K = self.Bt @ (kt[:, None] * self.B)
-        C = self.Bt @ (ct[:, None] * self.B)
-        K[[X1, X2], [X1, X2]] += self.k_tension
-        C[[X1, X2], [X1, X2]] += self.c_tension
-        C[X3, X3] += ddrag
+        self.span_lengths(q)  # raises a clear error if the vehicle left the tank
+        f_int, f_ext, m = np.empty(8), np.empty(8), np.empty(8)
+        K, C = np.empty((8, 8)), np.empty((8, 8))
+        paper_kernels.paper_forces(t, q, v, self._p, self.B, f_int, f_ext, K, C, m)
         return f_int, f_ext, K, C
+
+    def run_compiled(
+        self,
+        dt: float,
+        t_end: float,
+        alpha: float,
+        tol: float = 1e-8,
+        max_iterations: int = 20,
+        every: int = 1,
+    ):
+        """The whole run in compiled code (no energy audit, no remeshing needed).
+
+        Returns (t, q, v, a, iterations) at every ``every``-th step; raises
+        :class:`solvers.hht.ConvergenceError` or ``ValueError`` as the Python path does.
+        """
+        from solvers.hht import ConvergenceError
+
+        n_steps = int(round(t_end / dt))
+        q0, v0 = self.initial_state()
+        T, Q, V, A, its, status, k = paper_kernels.paper_hht_run(
+            self._p, self.B, q0, v0, dt, n_steps, alpha, tol, max_iterations, every
+        )
+        if status == 1:
+            raise ConvergenceError(k * dt, float("nan"), max_iterations, tol)
+        if status == 2:
+            raise ValueError(f"vehicle left the tank at t = {k * dt:.6g} s")
+        return T, Q, V, A, int(its)
 
     # -- energy audit and output -------------------------------------------------------
     def energies(self, q: np.ndarray, v: np.ndarray) -> dict[str, float]:

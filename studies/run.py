@@ -162,6 +162,8 @@ def run(
     audit = None
     wall0 = _time.perf_counter()
     last = None
+    if cfg.solver.backend == "compiled":
+        return _run_compiled(cfg, model, writer, mem, name, wall0)
     remesh: list[dict] = []  # kept here too: with a file writer there is no memory copy
     try:
         for snap in simulate(
@@ -223,6 +225,43 @@ def run(
         path=None if out is None else Path(out),
         name=name,
         remesh=remesh,
+    )
+
+
+def _run_compiled(cfg: Config, model, writer, mem, name: str, wall0: float) -> RunResult:
+    """The 8-DOF model's compiled run loop; records the same channels, no energy audit."""
+    from fem.model import Channel
+
+    s = cfg.solver
+    try:
+        T, Q, V, A, its = model.run_compiled(
+            s.dt, s.t_end, s.alpha, s.newton_tol, s.max_iterations, cfg.output.every
+        )
+    except BaseException as exc:
+        writer.close(complete=False, status=f"failed: {type(exc).__name__}: {exc}")
+        raise
+    for t, q, v, a in zip(T, Q, V, A, strict=True):
+        ch = model.channels(t, q, v, a)
+        ch["solver/iterations"] = Channel(np.nan, "1", "not recorded by the compiled loop")
+        writer.append(t, ch)
+    wall = _time.perf_counter() - wall0
+    if mem is not None:
+        data = {k: np.array(v) for k, v in mem.rows.items()}
+    else:
+        writer.flush()
+        data = {k: ds[()] for k, ds in writer._dsets.items() if ds.ndim == 1}
+    summary = summarize(T, data, cfg) | {"wall_time": wall}
+    writer.close(complete=True, summary=summary)
+    n = int(round(s.t_end / s.dt))
+    stats = {"steps": n, "iterations": its, "factorizations": its, "wall_time": wall}
+    return RunResult(
+        summary=summary,
+        time=T,
+        data=data,
+        audit=None,
+        stats=stats,
+        path=None if mem is not None else writer.path,
+        name=name,
     )
 
 
