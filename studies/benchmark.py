@@ -8,7 +8,8 @@ Parts:
 1. the validation case (6 s, dt = 1e-3) at each size, each in a fresh process: wall
    time per simulated second; time per step split into assembly, factorisation,
    solve and the rest; Newton iterations and factorisations per step; peak memory;
-2. the 8-DOF model: HHT-alpha (dt = 1e-3) against scipy's RK45 (the paper's method)
+2. the 8-DOF model: HHT-alpha (dt = 1e-3; compiled run loop, and the Python one) against
+   scipy's RK45 (the paper's method)
    in the same process, RK45 tolerance tightened until the final displacements agree
    to 1e-4 m;
 3. cost per step against the number of DOFs (short runs, 1e2 ... 1e5 DOFs), fitted
@@ -130,8 +131,19 @@ def rk45_comparison() -> dict:
     final_state(model, make_stepper(cfg), 1e-3, 0.01)  # warm-up
     t0 = time.perf_counter()
     s = final_state(model, stepper, cfg.solver.dt, cfg.solver.t_end)
+    t_python = time.perf_counter() - t0
+    x_python = float(s.q[2])
+    model.run_compiled(cfg.solver.dt, 0.01, cfg.solver.alpha)  # compile / load the cache
+    t0 = time.perf_counter()
+    _, Q, _, _, _ = model.run_compiled(
+        cfg.solver.dt,
+        cfg.solver.t_end,
+        cfg.solver.alpha,
+        cfg.solver.newton_tol,
+        cfg.solver.max_iterations,
+    )
     t_hht = time.perf_counter() - t0
-    x_hht = float(s.q[2])
+    x_hht = float(Q[-1, 2])
 
     def rhs(t, y):
         q, v = y[:8], y[8:]
@@ -149,6 +161,8 @@ def rk45_comparison() -> dict:
             break
     return {
         "hht_wall": t_hht,
+        "hht_python_wall": t_python,
+        "hht_python_final_displacement": x_python,
         "hht_steps": stepper.stats["steps"],
         "hht_final_displacement": x_hht,
         "rk45_wall": t_rk,
@@ -252,7 +266,8 @@ def _table(res: dict) -> str:
     if "rk45" in res:
         k = res["rk45"]
         L.append(
-            f"\n8-DOF model: HHT {k['hht_wall']:.3f} s ({k['hht_steps']} steps) vs RK45 "
+            f"\n8-DOF model: compiled HHT {k['hht_wall']:.4f} s (Python HHT "
+            f"{k['hht_python_wall']:.2f} s; {k['hht_steps']} steps) vs RK45 "
             f"{k['rk45_wall']:.3f} s ({k['rk45_evaluations']} evaluations, rtol "
             f"{k['rk45_rtol']:g}): speed-up {k['speedup']:.2f} x (target >= 20); final "
             f"displacements differ by {k['displacement_difference']:.2e} m"

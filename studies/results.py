@@ -16,6 +16,7 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import subprocess
+import time
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
@@ -73,8 +74,10 @@ class RunWriter:
         The resolved config as TOML.
     attrs : dict
         Further attributes of the run group (model kind, DOF count, ...).
-    flush_every : int
-        Records between flushes: what an interrupted run is guaranteed to keep.
+    flush_every, flush_seconds : int, float
+        Records are written and the file flushed every ``flush_every`` records or
+        ``flush_seconds`` of wall time, whichever comes first: what an interrupted run is
+        guaranteed to keep.
     """
 
     def __init__(
@@ -85,7 +88,8 @@ class RunWriter:
         config_text: str,
         attrs: dict[str, Any] | None = None,
         overwrite: bool = False,
-        flush_every: int = 50,
+        flush_every: int = 200,
+        flush_seconds: float = 2.0,
     ) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -108,6 +112,7 @@ class RunWriter:
             g.attrs[k] = v
         self.n = 0
         self.flush_every = flush_every
+        self.flush_seconds = flush_seconds
         self._dsets: dict[str, h5py.Dataset] = {}
         self._time = g.create_dataset(
             "time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(1024,)
@@ -116,6 +121,8 @@ class RunWriter:
         self._time.make_scale("time")
         self._remesh = g.create_group("remesh")
         self._n_remesh = 0
+        self._rbuf: dict[str, list] = {}
+        self._last_flush = time.monotonic()
         self._tbuf: list[float] = []
         self._buf: dict[str, list] = {}
 
@@ -150,7 +157,9 @@ class RunWriter:
                 self._dataset(key, ch.value, ch.unit, ch.description)
                 self._buf[key] = []
             self._buf[key].append(ch.value)
-        if len(self._tbuf) >= self.flush_every:
+        if len(self._tbuf) >= self.flush_every or (
+            time.monotonic() - self._last_flush > self.flush_seconds
+        ):
             self.flush()
 
     def flush(self) -> None:
@@ -170,16 +179,38 @@ class RunWriter:
             rows.clear()
         self._tbuf.clear()
         self.n = n + m
+        self._flush_remesh()
         self.file.flush()
+        self._last_flush = time.monotonic()
 
     def remesh_event(self, t: float, span: str, before: np.ndarray, after: np.ndarray) -> None:
-        """Record one remesh: time, span and element reference lengths before and after (m)."""
-        g = self._remesh.create_group(f"{self._n_remesh:06d}")
-        g.attrs["time"] = t
-        g.attrs["span"] = span
-        g.create_dataset("lengths_before", data=np.asarray(before, dtype="f8")).attrs["units"] = "m"
-        g.create_dataset("lengths_after", data=np.asarray(after, dtype="f8")).attrs["units"] = "m"
+        """Record one remesh: time, span and element reference lengths before and after (m).
+
+        Events go to ``remesh/<span>/{time, lengths_before, lengths_after}``, one row per
+        event (a span keeps its element count), buffered like the records.
+        """
+        self._rbuf.setdefault(span, []).append((t, np.asarray(before), np.asarray(after)))
         self._n_remesh += 1
+
+    def _flush_remesh(self) -> None:
+        for span, rows in self._rbuf.items():
+            if not rows:
+                continue
+            g = self._remesh.require_group(span)
+            n_el = len(rows[0][1])
+            if "time" not in g:
+                g.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8",
+                                 chunks=(256,)).attrs["units"] = "s"
+                for k in ("lengths_before", "lengths_after"):
+                    g.create_dataset(k, shape=(0, n_el), maxshape=(None, n_el), dtype="f8",
+                                     chunks=(64, n_el)).attrs["units"] = "m"
+            n = g["time"].shape[0]
+            m = len(rows)
+            for k, col in (("time", 0), ("lengths_before", 1), ("lengths_after", 2)):
+                ds = g[k]
+                ds.resize((n + m, *ds.shape[1:]))
+                ds[n:] = np.array([r[col] for r in rows])
+            rows.clear()
 
     def close(
         self, *, complete: bool, status: str = "", summary: dict[str, float] | None = None
@@ -188,6 +219,7 @@ class RunWriter:
         if not self.file.id.valid:
             return
         self.flush()
+        self._flush_remesh()
         g = self.group
         g.attrs["complete"] = bool(complete)
         g.attrs["status"] = status or ("complete" if complete else "incomplete")
@@ -251,17 +283,12 @@ def read_run(path: str | Path, name: str = "run") -> RunData:
 
         g.visititems(visit)
         remesh = []
-        if "remesh" in g:
-            for k in sorted(g["remesh"]):
-                e = g["remesh"][k]
-                remesh.append(
-                    {
-                        "time": float(e.attrs["time"]),
-                        "span": str(e.attrs["span"]),
-                        "lengths_before": e["lengths_before"][()],
-                        "lengths_after": e["lengths_after"][()],
-                    }
-                )
+        for span, e in (g["remesh"].items() if "remesh" in g else ()):
+            before, after = e["lengths_before"][()], e["lengths_after"][()]
+            for i, t in enumerate(e["time"][()]):
+                remesh.append({"time": float(t), "span": span, "lengths_before": before[i],
+                               "lengths_after": after[i]})
+        remesh.sort(key=lambda ev: ev["time"])  # stable: same-time events keep span order
         summary = dict(g["summary"].attrs) if "summary" in g else {}
         return RunData(
             name=name,
