@@ -44,6 +44,8 @@ class RemeshEvent:
     before: np.ndarray  # element reference lengths before, m
     after: np.ndarray  # and after, m
     momentum_correction: float  # uniform velocity added to interior nodes, m/s
+    momentum_before: float  # axial momentum of the span before the remesh, kg m/s
+    momentum_after: float  # and after the transfer, kg m/s
 
 
 @dataclass(frozen=True, slots=True)
@@ -378,7 +380,9 @@ class CableModel:
             q[s.dofs] = u_new
             v[s.dofs] = v_new + dv
             a[s.dofs] = np.interp(S_new[1:-1], Sn, ua[s.nodes])
-            events.append(RemeshEvent(s.name, he.copy(), h_new, dv))
+            vv[s.nodes[1:-1]] = v_new + dv
+            P_after, _ = self._span_momentum(s, hh, vv)
+            events.append(RemeshEvent(s.name, he.copy(), h_new, dv, P_old, P_after))
         return (q, v, a, events) if events else None
 
     # -- energy audit and output ---------------------------------------------------------

@@ -183,13 +183,23 @@ class RunWriter:
         self.file.flush()
         self._last_flush = time.monotonic()
 
-    def remesh_event(self, t: float, span: str, before: np.ndarray, after: np.ndarray) -> None:
+    def remesh_event(
+        self,
+        t: float,
+        span: str,
+        before: np.ndarray,
+        after: np.ndarray,
+        momentum: tuple[float, float] = (np.nan, np.nan),
+    ) -> None:
         """Record one remesh: time, span and element reference lengths before and after (m).
 
-        Events go to ``remesh/<span>/{time, lengths_before, lengths_after}``, one row per
-        event (a span keeps its element count), buffered like the records.
+        Events go to ``remesh/<span>/{time, lengths_before, lengths_after, momentum}``, one
+        row per event (a span keeps its element count), buffered like the records;
+        ``momentum`` is the span's axial momentum before and after the transfer (kg m/s).
         """
-        self._rbuf.setdefault(span, []).append((t, np.asarray(before), np.asarray(after)))
+        self._rbuf.setdefault(span, []).append(
+            (t, np.asarray(before), np.asarray(after), np.asarray(momentum, dtype="f8"))
+        )
         self._n_remesh += 1
 
     def _flush_remesh(self) -> None:
@@ -199,14 +209,20 @@ class RunWriter:
             g = self._remesh.require_group(span)
             n_el = len(rows[0][1])
             if "time" not in g:
-                g.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8",
-                                 chunks=(256,)).attrs["units"] = "s"
+                g.create_dataset(
+                    "time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,)
+                ).attrs["units"] = "s"
                 for k in ("lengths_before", "lengths_after"):
-                    g.create_dataset(k, shape=(0, n_el), maxshape=(None, n_el), dtype="f8",
-                                     chunks=(64, n_el)).attrs["units"] = "m"
+                    g.create_dataset(
+                        k, shape=(0, n_el), maxshape=(None, n_el), dtype="f8", chunks=(64, n_el)
+                    ).attrs["units"] = "m"
+                g.create_dataset(
+                    "momentum", shape=(0, 2), maxshape=(None, 2), dtype="f8", chunks=(256, 2)
+                ).attrs["units"] = "kg m/s"
             n = g["time"].shape[0]
             m = len(rows)
-            for k, col in (("time", 0), ("lengths_before", 1), ("lengths_after", 2)):
+            cols = (("time", 0), ("lengths_before", 1), ("lengths_after", 2), ("momentum", 3))
+            for k, col in cols:
                 ds = g[k]
                 ds.resize((n + m, *ds.shape[1:]))
                 ds[n:] = np.array([r[col] for r in rows])
@@ -283,11 +299,20 @@ def read_run(path: str | Path, name: str = "run") -> RunData:
 
         g.visititems(visit)
         remesh = []
-        for span, e in (g["remesh"].items() if "remesh" in g else ()):
+        for span, e in g["remesh"].items() if "remesh" in g else ():
             before, after = e["lengths_before"][()], e["lengths_after"][()]
+            P = e["momentum"][()]
             for i, t in enumerate(e["time"][()]):
-                remesh.append({"time": float(t), "span": span, "lengths_before": before[i],
-                               "lengths_after": after[i]})
+                remesh.append(
+                    {
+                        "time": float(t),
+                        "span": span,
+                        "lengths_before": before[i],
+                        "lengths_after": after[i],
+                        "momentum_before": P[i, 0],
+                        "momentum_after": P[i, 1],
+                    }
+                )
         remesh.sort(key=lambda ev: ev["time"])  # stable: same-time events keep span order
         summary = dict(g["summary"].attrs) if "summary" in g else {}
         return RunData(

@@ -70,7 +70,7 @@ class MemoryWriter:
             self.rows.setdefault(k, []).append(np.copy(ch.value))
             self.units[k] = ch.unit
 
-    def remesh_event(self, t: float, span: str, before, after) -> None:
+    def remesh_event(self, t: float, span: str, before, after, momentum=(np.nan, np.nan)) -> None:
         self.remesh.append(
             {
                 "time": t,
@@ -171,7 +171,9 @@ def run(
         ):
             s = snap.state
             for ev in snap.remeshed:
-                writer.remesh_event(s.t, ev.span, ev.before, ev.after)
+                writer.remesh_event(
+                    s.t, ev.span, ev.before, ev.after, (ev.momentum_before, ev.momentum_after)
+                )
                 remesh.append(
                     {
                         "time": s.t,
