@@ -183,6 +183,15 @@ class RunWriter:
         self.file.flush()
         self._last_flush = time.monotonic()
 
+    def histories(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Times and the per-step scalar channels written so far, read back.
+
+        Per-element arrays stay in the file, so memory does not grow with the run.
+        """
+        self.flush()
+        data = {k: ds[()] for k, ds in self._dsets.items() if ds.ndim == 1}
+        return self._time[()], data
+
     def remesh_event(
         self,
         t: float,

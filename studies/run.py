@@ -60,7 +60,6 @@ class MemoryWriter:
         self.time: list[float] = []
         self.rows: dict[str, list] = {}
         self.units: dict[str, str] = {}
-        self.remesh: list[dict] = []
         self.complete = False
         self.status = "running"
 
@@ -71,14 +70,11 @@ class MemoryWriter:
             self.units[k] = ch.unit
 
     def remesh_event(self, t: float, span: str, before, after, momentum=(np.nan, np.nan)) -> None:
-        self.remesh.append(
-            {
-                "time": t,
-                "span": span,
-                "lengths_before": np.copy(before),
-                "lengths_after": np.copy(after),
-            }
-        )
+        pass  # run() keeps the events in RunResult.remesh whichever writer it has
+
+    def histories(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Times and every recorded channel as arrays."""
+        return np.array(self.time), {k: np.array(v) for k, v in self.rows.items()}
 
     def close(self, *, complete: bool, status: str = "", summary=None) -> None:
         self.complete, self.status = complete, status or ("complete" if complete else "")
@@ -149,7 +145,6 @@ def run(
             attrs={"model": cfg.system.model, "ndof": model.ndof},
         )
     )
-    mem = writer if isinstance(writer, MemoryWriter) else None
     every = cfg.output.every
     n_steps = int(round(cfg.solver.t_end / cfg.solver.dt))
     bar = None
@@ -163,7 +158,7 @@ def run(
     wall0 = _time.perf_counter()
     last = None
     if cfg.solver.backend == "compiled":
-        return _run_compiled(cfg, model, writer, mem, name, wall0)
+        return _run_compiled(cfg, model, writer, name, wall0)
     remesh: list[dict] = []  # kept here too: with a file writer there is no memory copy
     try:
         for snap in simulate(
@@ -201,17 +196,10 @@ def run(
         if bar is not None:
             bar.close()
     wall = _time.perf_counter() - wall0
-    if mem is not None:
-        t = np.array(mem.time)
-        data = {k: np.array(v) for k, v in mem.rows.items()}
-    else:
-        writer.flush()
-        g = writer.group
-        t = g["time"][()]
-        # per-step scalars only: per-element arrays stay in the file, so memory does not
-        # grow with the run length
-        data = {k: ds[()] for k, ds in writer._dsets.items() if ds.ndim == 1} if keep else {}
-    summary = summarize(t, data, cfg) if data else {}
+    t, data = writer.histories()
+    summary = summarize(t, data, cfg)
+    if not keep:
+        data = {}
     if audit is not None:
         summary["audit_residual"] = audit.residual
         summary["audit_input_work"] = audit.input_work
@@ -230,7 +218,7 @@ def run(
     )
 
 
-def _run_compiled(cfg: Config, model, writer, mem, name: str, wall0: float) -> RunResult:
+def _run_compiled(cfg: Config, model, writer, name: str, wall0: float) -> RunResult:
     """The 8-DOF model's compiled run loop; records the same channels, no energy audit."""
     from fem.model import Channel
 
@@ -247,11 +235,7 @@ def _run_compiled(cfg: Config, model, writer, mem, name: str, wall0: float) -> R
         ch["solver/iterations"] = Channel(np.nan, "1", "not recorded by the compiled loop")
         writer.append(t, ch)
     wall = _time.perf_counter() - wall0
-    if mem is not None:
-        data = {k: np.array(v) for k, v in mem.rows.items()}
-    else:
-        writer.flush()
-        data = {k: ds[()] for k, ds in writer._dsets.items() if ds.ndim == 1}
+    _, data = writer.histories()
     summary = summarize(T, data, cfg) | {"wall_time": wall}
     writer.close(complete=True, summary=summary)
     n = int(round(s.t_end / s.dt))
@@ -262,7 +246,7 @@ def _run_compiled(cfg: Config, model, writer, mem, name: str, wall0: float) -> R
         data=data,
         audit=None,
         stats=stats,
-        path=None if mem is not None else writer.path,
+        path=getattr(writer, "path", None),
         name=name,
     )
 
