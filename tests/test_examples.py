@@ -1,0 +1,42 @@
+"""Every shipped example config loads and runs; the elevator moves as a rigid loop would."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fem import config
+from fem.loading import SpeedProfile
+from studies.run import run
+
+EXAMPLES = sorted(Path("data/examples").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=[p.stem for p in EXAMPLES])
+def test_example_runs(path):
+    cfg = config.load(path, ["solver.t_end=0.02"])
+    res = run(cfg)
+    assert res.time[-1] == pytest.approx(0.02)
+    # the energy audit closes on every example that keeps one (quadrature error only)
+    if cfg.output.energy_audit:
+        s = res.summary
+        assert abs(s["audit_residual"]) <= 1e-6 * max(1.0, s["audit_input_work"])
+
+
+def test_elevator_follows_the_profile():
+    cfg = config.load("data/examples/elevator.toml", ["solver.t_end=8.0"])
+    res = run(cfg)
+    d = res.data
+    ld = cfg.load
+    profile = SpeedProfile(speed=ld.speed, ramp_time=ld.ramp_time, hold_time=ld.hold_time)
+    ref = np.array([profile(t)[0] for t in res.time])
+    # rigid-loop feed-forward: the car tracks the reference to within the ropes' stretch
+    stretch = max(
+        np.abs(d["spans/car_rope/elongation"]).max(),
+        np.abs(d["spans/counterweight_rope/elongation"]).max(),
+    )
+    assert np.abs(d["car/position"] - ref).max() <= 2.0 * stretch + 1e-6
+    # the counterweight mirrors the car (the sheave does not stretch)
+    assert np.abs(d["car/position"] - d["counterweight/position"]).max() <= 2.0 * stretch
+    # static equilibrium at the start: nothing moves before the torque does
+    assert abs(d["car/acceleration"][0]) < 1e-9
