@@ -234,7 +234,7 @@ class CableModel:
         """Undeformed (uniform pretension), cable at rest, bodies at their initial velocity.
 
         A body started with a velocity while the cable is at rest is a velocity step at
-        its end of the span (the wave-transit problem of docs/validation.md).
+        its end of the span (the wave-transit problem of docs/verification.md).
         """
         v = np.zeros(self.ndof)
         for b in self.bodies:
@@ -403,61 +403,55 @@ class CableModel:
             N, N_el = np.where(taut, N, 0.0), np.where(taut, N_el, 0.0)
         return eps, deps, N, N_el
 
-    def kinetic_energy(self, h: np.ndarray, du: np.ndarray, v: np.ndarray) -> float:
-        """1/2 v^T M v without assembling M: element masses in node space, plus bodies."""
+    def _cable_quadratic(self, lengths: np.ndarray, du: np.ndarray) -> float:
+        """1/2 sum over elements of the element mass form mu L [[w, o], [o, w]] on du.
+
+        With ``lengths = h`` it is the cable's kinetic energy; with ``dh/dt`` it is
+        1/2 v^T (dM/dt) v, the rate at which the mass matrix changes as material flows.
+        """
         w, o = MASS_WEIGHTS[self.mass_scheme]
         vi, vj = du[self.elem[:, 0]], du[self.elem[:, 1]]
-        T = 0.5 * self.mu * float(np.sum(h * (w * (vi**2 + vj**2) + 2.0 * o * vi * vj)))
+        T = 0.5 * self.mu * float(np.sum(lengths * (w * (vi**2 + vj**2) + 2.0 * o * vi * vj)))
         if self.mass_scheme == "paper":
             for s in self.spans:
-                T += (
-                    0.5
-                    * self.mu
-                    * h[s.elems].sum()
-                    / len(s.dofs)
-                    * float(np.sum(du[s.nodes[1:-1]] ** 2))
-                )
-        return T + 0.5 * float(np.sum(self.m_diag * v**2))
+                m = self.mu * lengths[s.elems].sum() / len(s.dofs)
+                T += 0.5 * m * float(np.sum(du[s.nodes[1:-1]] ** 2))
+        return T
 
-    def energies(self, q: np.ndarray, v: np.ndarray) -> dict[str, float]:
-        (_, du, _, _), (h, _, d, _) = self.fields(q, v)
-        return {
-            "kinetic": self.kinetic_energy(h, du, v),
-            "strain": float(np.sum(h * self._element_energy(d / h))),
-            "spring": 0.5 * float(np.sum(self.k_diag * q**2)),
-        }
+    def kinetic_energy(self, h: np.ndarray, du: np.ndarray, v: np.ndarray) -> float:
+        """1/2 v^T M v without assembling M: element masses in node space, plus bodies."""
+        return self._cable_quadratic(h, du) + 0.5 * float(np.sum(self.m_diag * v**2))
 
-    def powers(self, t: float, q: np.ndarray, v: np.ndarray) -> dict[str, float]:
-        """Power of each source (W), positive into the system (docs/theory.md, 3.6).
+    def audit(self, t: float, q: np.ndarray, v: np.ndarray) -> tuple[dict, dict]:
+        """Stored energies (J) and the power of each source (W, positive into the system).
 
         ``flux`` is the energy carried by material that moves between spans over a
-        pulley (strain energy and the change of the lumped masses).
+        pulley: strain energy and the change of the lumped masses (docs/theory.md, 3.6).
         """
         (_, du, _, _), (h, dh, d, dd) = self.fields(q, v)
         eps, deps, N, N_el = self._tensions(h, dh, d, dd)
-        w, o = MASS_WEIGHTS[self.mass_scheme]
-        vi, vj = du[self.elem[:, 0]], du[self.elem[:, 1]]
-        mdot = 0.5 * self.mu * float(np.sum(dh * (w * (vi**2 + vj**2) + 2.0 * o * vi * vj)))
-        if self.mass_scheme == "paper":
-            for s in self.spans:
-                mdot += (
-                    0.5
-                    * self.mu
-                    * dh[s.elems].sum()
-                    / len(s.dofs)
-                    * float(np.sum(du[s.nodes[1:-1]] ** 2))
-                )
-        drag = 0.0
-        for i in self.drag_dofs:
-            drag -= self.drag[i] * abs(v[i]) ** 3
-        return {
+        energies = {
+            "kinetic": self.kinetic_energy(h, du, v),
+            "strain": float(np.sum(h * self._element_energy(eps))),
+            "spring": 0.5 * float(np.sum(self.k_diag * q**2)),
+        }
+        drag = -float(sum(self.drag[i] * abs(v[i]) ** 3 for i in self.drag_dofs))
+        powers = {
             "torque": float(self.applied_torque(t) @ v),
             "applied_force": float(self.f_const @ v),
             "body_damping": -float(np.sum(self.c_diag * v**2)),
             "drag": drag,
             "cable_damping": -float(np.sum((N - N_el) * h * deps)),
-            "flux": float(np.sum((self._element_energy(eps) - N * eps) * dh)) + mdot,
+            "flux": float(np.sum((self._element_energy(eps) - N * eps) * dh))
+            + self._cable_quadratic(dh, du),
         }
+        return energies, powers
+
+    def energies(self, q: np.ndarray, v: np.ndarray) -> dict[str, float]:
+        return self.audit(0.0, q, v)[0]
+
+    def powers(self, t: float, q: np.ndarray, v: np.ndarray) -> dict[str, float]:
+        return self.audit(t, q, v)[1]
 
     def channels(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> dict[str, Channel]:
         """Named outputs at one instant (layout: docs/hdf5.md)."""

@@ -153,7 +153,13 @@ def paper_hht_run(p, B, q0, v0, dt, n_steps, alpha, tol, max_it, every):
             r1 = f_int - f_ext
             Ma = m * a1
             R = Ma + (1.0 + alpha) * r1 - alpha * r
-            scale = max(np.linalg.norm(Ma), np.linalg.norm(f_int), np.linalg.norm(f_ext), 1e-30)
+            scale = max(
+                np.linalg.norm(Ma),
+                np.linalg.norm(f_int),
+                np.linalg.norm(f_ext),
+                abs(alpha) * np.linalg.norm(r),
+                1e-30,
+            )
             if np.linalg.norm(R) / scale <= tol and it > 1:
                 converged = True
                 iterations += it - 1

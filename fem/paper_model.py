@@ -236,6 +236,10 @@ class PaperModel:
         return T, Q, V, A, int(its)
 
     # -- energy audit and output -------------------------------------------------------
+    def audit(self, t: float, q: np.ndarray, v: np.ndarray) -> tuple[dict, dict]:
+        """Stored energies (J) and powers (W) for the energy audit of the run loop."""
+        return self.energies(q, v), self.powers(t, q, v)
+
     def energies(self, q: np.ndarray, v: np.ndarray) -> dict[str, float]:
         """Kinetic, cable strain and tensioner spring energy (J)."""
         k, _ = self.segment_coefficients(q)

@@ -85,7 +85,7 @@ class HHT:
         Hilber's alpha in [-1/3, 0].
     tol : float
         Newton converges when ``|R| <= tol * scale``, R the alpha-weighted residual and
-        scale the largest of |M a|, |f_int|, |f_ext| (2-norms).
+        scale the largest of |M a|, |f_int|, |f_ext|, |alpha r_n| (2-norms).
     max_iterations : int
     linear_solver : str
         ``"auto"`` (CHOLMOD if available), ``"cholmod"`` or ``"superlu"``.
@@ -127,8 +127,12 @@ class HHT:
     def restart(self, model: Model, state: State, keep_acceleration: bool = False) -> State:
         """Recompute r at ``state`` (after a remesh, say) and, unless
         ``keep_acceleration``, the consistent acceleration ``-M^{-1} r``."""
-        ev = model.evaluate(state.t, state.q, state.v)
-        r = ev.f_int - ev.f_ext
+        if getattr(model, "pattern", None) is not None:
+            f_int, f_ext, _, _ = model.evaluate_data(state.t, state.q, state.v)
+        else:
+            ev = model.evaluate(state.t, state.q, state.v)
+            f_int, f_ext = ev.f_int, ev.f_ext
+        r = f_int - f_ext
         if keep_acceleration:
             return replace(state, r=r)
         M = model.mass_matrix(state.q)
@@ -201,7 +205,15 @@ class HHT:
                 raise ConvergenceError(t1, res, it, self.tol, reason=str(exc)) from None
             r = f_int - f_ext
             R = Ma + (1.0 + al) * r - al * state.r
-            scale = max(np.linalg.norm(Ma), np.linalg.norm(f_int), np.linalg.norm(f_ext), 1e-30)
+            # scale: the largest force in the weighted balance, the alpha-term included
+            # (it dominates the stiff modes when omega dt >> 1)
+            scale = max(
+                np.linalg.norm(Ma),
+                np.linalg.norm(f_int),
+                np.linalg.norm(f_ext),
+                abs(al) * np.linalg.norm(state.r),
+                1e-30,
+            )
             res = np.linalg.norm(R) / scale
             if res <= self.tol and it > 1:
                 self.stats["steps"] += 1

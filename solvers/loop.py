@@ -2,8 +2,8 @@
 
 The loop does no I/O: a caller (``studies.run``) records what it yields at its own
 cadence.  The energy audit integrates, with the trapezoidal rule over every step,
-the power of each source the model reports (``Model.powers``) and compares the
-change of stored energy (``Model.energies``) with the cumulative work:
+the power of each source the model reports and compares the change of stored
+energy with the cumulative work (both from ``model.audit(t, q, v)``):
 
     residual(t) = [E(t) - E(0)] - sum_k W_k(t)
 
@@ -64,7 +64,7 @@ def simulate(
     Parameters
     ----------
     model : Model
-        Must also provide ``energies(q, v)`` and ``powers(t, q, v)`` if ``audit``; may
+        Must also provide ``audit(t, q, v) -> (energies, powers)`` if ``audit``; may
         provide ``after_step(state) -> (q, v, a, events) | None`` to remesh.
     stepper : HHT
     dt, t_end : float
@@ -75,9 +75,8 @@ def simulate(
     tracker = None
     if audit:
         tracker = Audit()
-        tracker.energy = model.energies(state.q, state.v)
+        tracker.energy, p_prev = model.audit(state.t, state.q, state.v)
         tracker.energy0 = tracker.stored
-        p_prev = model.powers(state.t, state.q, state.v)
         tracker.work = {k: 0.0 for k in p_prev}
         tracker.work["remesh"] = 0.0
     yield Snapshot(state, tracker)
@@ -96,10 +95,9 @@ def simulate(
             iterations=state.iterations,
         )
         if tracker is not None:
-            p = model.powers(state.t, state.q, state.v)
+            tracker.energy, p = model.audit(state.t, state.q, state.v)
             for k, pk in p.items():
                 tracker.work[k] += 0.5 * dt * (p_prev[k] + pk)
-            tracker.energy = model.energies(state.q, state.v)
             p_prev = p
         events: tuple = ()
         if after_step is not None:
@@ -113,9 +111,8 @@ def simulate(
                 )
                 if tracker is not None:
                     before = tracker.stored
-                    tracker.energy = model.energies(state.q, state.v)
+                    tracker.energy, p_prev = model.audit(state.t, state.q, state.v)
                     tracker.work["remesh"] += tracker.stored - before
-                    p_prev = model.powers(state.t, state.q, state.v)
         yield Snapshot(state, tracker, tuple(events))
 
 

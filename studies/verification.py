@@ -1,7 +1,7 @@
 """Verification of the continuum model against exact solutions (docs/verification.md).
 
-    python -m studies.verification            # the full study, about 2 minutes on 2 cores
-    python -m studies.verification --quick    # smaller meshes and fewer runs, ~30 s
+    python -m studies.verification            # the full study, about 25 s on 2 cores
+    python -m studies.verification --quick    # smaller meshes and fewer runs, about 7 s
 
 Five problems, each with a solution known in closed form or as a converged series:
 
@@ -48,6 +48,8 @@ from fem.config import Config
 
 __all__ = [
     "VerificationConfig",
+    "read_table",
+    "markdown_table",
     "VerificationResult",
     "Row",
     "run",
@@ -181,8 +183,8 @@ def _phase_coefficient(alpha: float) -> float:
     """b in ``omega_num / omega = 1 - b (omega dt)^2`` of HHT-alpha (1/12 for alpha = 0)."""
     W = 1e-2
     lam = np.linalg.eigvals(hht_amplification(alpha, W))
-    arg = float(np.abs(np.angle(lam)).max())
-    return (1.0 - arg / W) / W**2
+    principal = lam[np.argmax(np.abs(lam))]  # of the complex pair; the spurious root is ~0
+    return (1.0 - abs(float(np.angle(principal))) / W) / W**2
 
 
 def front_dispersion(mass_matrix: str, courant: float, alpha: float = 0.0) -> float:
@@ -199,11 +201,31 @@ def front_dispersion(mass_matrix: str, courant: float, alpha: float = 0.0) -> fl
     return space[mass_matrix] + _phase_coefficient(alpha) * courant**2
 
 
-def _airy_tail(z: float) -> float:
-    """int_z^inf Ai(s) ds."""
-    from scipy.special import itairy
+def _airy_tail(z: float | np.ndarray) -> float | np.ndarray:
+    """``int_z^inf Ai(s) ds`` for a scalar or an array z.
 
-    return 1.0 / 3.0 - itairy(z)[0] if z >= 0.0 else 1.0 / 3.0 + itairy(-z)[2]
+    Gauss-Legendre (10 points) on panels of width 0.05 from s = 20 down (the integral
+    beyond 20 is < 1e-27), summed from the right: accurate to ~1e-14 for |z| < 1e3.
+    (``scipy.special.itairy`` is not used: in scipy 1.17 it returns wrong values for
+    5 < x < 10, e.g. itairy(8)[0] = 0.238 where the integral is 0.3333333.)
+    """
+    from scipy.special import airy
+
+    shape = np.shape(z)
+    zz = np.atleast_1d(np.asarray(z, float)).ravel()
+    top, width = 20.0, 0.05
+    xg, wg = np.polynomial.legendre.leggauss(10)
+    n = int(np.ceil((top - min(zz.min(), 0.0)) / width)) + 1
+    edges = top - width * np.arange(n + 1)  # descending
+    mid = 0.5 * (edges[:-1] + edges[1:])
+    panel = (airy(mid[:, None] + 0.5 * width * xg[None, :])[0] @ wg) * 0.5 * width
+    tail = np.concatenate([[0.0], np.cumsum(panel)])  # int from edges[k] to top
+    k = np.clip(np.floor((top - zz) / width).astype(int), 0, n)
+    hi = edges[k]  # the panel edge at or above z
+    half = 0.5 * (hi - zz)
+    part = (airy(0.5 * (hi + zz)[:, None] + half[:, None] * xg[None, :])[0] @ wg) * half
+    out = np.where(zz >= top, 0.0, tail[k] + part)
+    return float(out[0]) if not shape else out.reshape(shape)
 
 
 def airy_half_delay(x: float, h: float, c: float, a: float) -> float:
@@ -234,8 +256,7 @@ def airy_front(x: np.ndarray, h: float, t: float, c: float, a: float) -> np.ndar
     s = (3.0 * abs(a) * c * t * h * h) ** (1.0 / 3.0)
     pts = np.asarray(x, float)[:, None] + 0.5 * h * xg[None, :]
     z = (pts - c * t) / s
-    tail = np.vectorize(_airy_tail)
-    F = tail(z) if a > 0 else 1.0 - tail(-z)
+    F = _airy_tail(z) if a > 0 else 1.0 - _airy_tail(-z)
     return (F * wg).sum(axis=1) / 2.0
 
 
@@ -250,6 +271,7 @@ class WaveRun:
 
     elements: int
     courant: float
+    alpha: float
     dt: float  # s
     h: float  # m, element length
     c: float  # m/s
@@ -320,6 +342,7 @@ def wave_transit(elements: int, courant: float = 0.5, **kw) -> WaveRun:
     return WaveRun(
         elements=N,
         courant=courant,
+        alpha=cfg.solver.alpha,
         dt=cfg.solver.dt,
         h=h,
         c=c,
@@ -916,6 +939,7 @@ class VerificationConfig:
     wave_courant: float = 0.5  # c dt / h of the mesh sweep
     wave_courants: tuple[float, ...] = (0.125, 0.25, 0.5, 1.0)  # at wave_courant_mesh
     wave_courant_mesh: int = 512
+    wave_alphas: tuple[float, ...] = (-0.05,)  # HHT runs at wave_courant_mesh, wave_courant
     wave_speed_step: float = 0.1  # m/s, surface speed of the pulley
     # 2. vehicle between two spans
     vehicle_positions: tuple[float, ...] = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
@@ -975,11 +999,12 @@ class VerificationConfig:
             "at least two meshes of >= 2 elements",
         )
         check(0.0 < self.tip_dt < self.tip_t_end, "tip_dt", "in (0, tip_t_end)")
-        check(
-            all(-1.0 / 3.0 - 1e-12 <= a <= 0.0 for a in self.order_alphas + self.damping_alphas),
-            "order_alphas",
-            "HHT alphas in [-1/3, 0]",
-        )
+        for name in ("wave_alphas", "order_alphas", "damping_alphas"):
+            check(
+                all(-1.0 / 3.0 - 1e-12 <= a <= 0.0 for a in getattr(self, name)),
+                name,
+                "HHT alphas in [-1/3, 0]",
+            )
         check(len(self.tip_order_dts) >= 2, "tip_order_dts", "at least two steps")
         check(len(self.loop_dts) >= 3, "loop_dts", "at least three halving steps")
         check(self.damping_steps >= 6, "damping_steps", ">= 6 (a 3 x 3 fit needs them)")
@@ -1011,6 +1036,7 @@ class VerificationConfig:
         return (
             len(self.wave_meshes)
             + len(self.wave_courants)
+            + len(self.wave_alphas)
             + 1
             + len(self.vehicle_positions)
             + 1
@@ -1040,6 +1066,7 @@ class VerificationResult:
     rows: list[Row]
     wave: list[WaveRun] = field(default_factory=list)
     wave_courant_runs: list[WaveRun] = field(default_factory=list)
+    wave_alpha_runs: list[WaveRun] = field(default_factory=list)
     wave_payout: WaveRun | None = None
     vehicle: VehicleResult | None = None
     mass_limit: MassLimit | None = None
@@ -1096,13 +1123,15 @@ def _wave_rows(runs: list[WaveRun], cruns: list[WaveRun], payout: WaveRun) -> li
                 unit="s",
             )
         )
+    seen = {(r.elements, r.courant, r.alpha) for r in runs}
     for r in cruns:
-        if r.courant == fine.courant and r.elements == fine.elements:
+        if (r.elements, r.courant, r.alpha) in seen:
             continue
+        tag = f", alpha={r.alpha:g}" if r.alpha else ""
         rows.append(
             Row(
                 "1 wave",
-                f"arrival delay vs Airy front [s], N={r.elements}, C={r.courant:g}",
+                f"arrival delay vs Airy front [s], N={r.elements}, C={r.courant:g}{tag}",
                 r.delay_predicted,
                 r.delay,
                 _rel(r.delay, r.delay_predicted),
@@ -1242,7 +1271,7 @@ def _tip_rows(tips: list[TipResult]) -> list[Row]:
         ),
         Row(
             "3 tip mass",
-            "series: <F x/EA, phi_n>/M_n vs F phi_n(L)/(w_n^2 M_n) (12 modes)",
+            "series: projection of F x/EA on phi_n vs F phi_n(L)/(w_n^2 M_n), 12 modes",
             0.0,
             t.checks["projection"],
             t.checks["projection"],
@@ -1338,11 +1367,20 @@ def run(vc: VerificationConfig) -> VerificationResult:
                     wave_transit(vc.wave_courant_mesh, cr, speed_step=vc.wave_speed_step)
                 )
             tick()
+        for a in vc.wave_alphas:
+            res.wave_alpha_runs.append(
+                wave_transit(
+                    vc.wave_courant_mesh, vc.wave_courant, alpha=a, speed_step=vc.wave_speed_step
+                )
+            )
+            tick()
         res.wave_payout = wave_transit(
             vc.wave_meshes[0], vc.wave_courant, wrap=+1, speed_step=vc.wave_speed_step
         )
         tick()
-        res.rows += _wave_rows(res.wave, res.wave_courant_runs, res.wave_payout)
+        res.rows += _wave_rows(
+            res.wave, res.wave_courant_runs + res.wave_alpha_runs, res.wave_payout
+        )
         res.wall["wave"] = _time.perf_counter() - t0
 
         t1 = _time.perf_counter()
@@ -1433,15 +1471,19 @@ def _write(path: Path, vc: VerificationConfig, res: VerificationResult) -> None:
         for label, runs in (
             ("mesh", res.wave),
             ("courant", res.wave_courant_runs),
+            ("alpha", res.wave_alpha_runs),
             ("payout", [res.wave_payout]),
         ):
             for r in runs:
                 name = f"{label}/N{r.elements:04d}_C{r.courant:g}"
+                if label == "alpha":
+                    name += f"_alpha{r.alpha:g}"
                 s = g.create_group(name)
                 s.attrs.update(
                     config=r.config_text,
                     elements=r.elements,
                     courant=r.courant,
+                    alpha=r.alpha,
                     dt=r.dt,
                     h=r.h,
                     c=r.c,
@@ -1532,6 +1574,7 @@ def _write(path: Path, vc: VerificationConfig, res: VerificationResult) -> None:
         for k in ("exact", "ours", "error", "order", "expected"):
             g.create_dataset(k, data=np.array([getattr(r, k) for r in res.rows], float))
         g.create_dataset("relative", data=np.array([r.relative for r in res.rows]))
+        g.create_dataset("unit", data=[r.unit for r in res.rows], dtype=sdt)
         g.attrs["description"] = (
             "error: relative where 'relative', else absolute in the "
             "quantity's unit; order: observed, expected beside it"
@@ -1568,6 +1611,29 @@ def table(rows: Sequence[Row]) -> str:
     return "\n".join(out)
 
 
+def read_table(path: str | Path) -> list[Row]:
+    """The table rows back from a study file (group ``table``)."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        g = f["table"]
+        cols = {k: g[k][()] for k in g}
+    return [
+        Row(
+            problem=cols["problem"][i].decode(),
+            quantity=cols["quantity"][i].decode(),
+            exact=float(cols["exact"][i]),
+            ours=float(cols["ours"][i]),
+            error=float(cols["error"][i]),
+            relative=bool(cols["relative"][i]),
+            order=float(cols["order"][i]),
+            expected=float(cols["expected"][i]),
+            unit=cols["unit"][i].decode(),
+        )
+        for i in range(len(cols["problem"]))
+    ]
+
+
 def markdown_table(rows: Sequence[Row]) -> str:
     """The table as Markdown (docs/verification.md)."""
     out = [
@@ -1583,9 +1649,8 @@ def markdown_table(rows: Sequence[Row]) -> str:
                 f"{r.order:.2f} ({r.expected:.3g})" if np.isfinite(r.expected) else f"{r.order:.2f}"
             )
         )
-        out.append(
-            f"| {r.problem} | {r.quantity} | {_fmt(r.exact)} | {_fmt(r.ours)} | {err} | {order} |"
-        )
+        q = r.quantity.replace("|", "\\|").strip()  # a bare | would split the cell
+        out.append(f"| {r.problem} | {q} | {_fmt(r.exact)} | {_fmt(r.ours)} | {err} | {order} |")
     return "\n".join(out)
 
 
@@ -1680,7 +1745,8 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
         ax[2].set_xlabel("element length h [m]")
         ax[2].set_ylabel("m")
         ax[2].set_title(f"front errors vs h at C = {s.attrs['courant']:g}", fontsize=10)
-        ax[2].legend(fontsize=7, loc="center left")
+        ax[2].set_ylim(top=ax[2].get_ylim()[1] * 40)  # room for the legend above the data
+        ax[2].legend(fontsize=7, loc="upper left", ncol=1)
         p = fig_dir / "verification_wave.png"
         fig.savefig(p, dpi=110)
         plt.close(fig)
@@ -1872,7 +1938,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument(
         "--quick",
         action="store_true",
-        help="smaller meshes and fewer runs (about 30 s instead of 2 min)",
+        help="smaller meshes and fewer runs (about 7 s instead of 25 s)",
     )
     p.add_argument(
         "--out",

@@ -23,8 +23,13 @@ def test_run_written_with_units_config_and_provenance(tmp_path):
         # the stored config is the resolved one: it rebuilds the same Config
         assert config.from_dict(__import__("tomllib").loads(g.attrs["config"])) == cfg
         missing = []
-        g.visititems(lambda k, o: missing.append(k) if isinstance(o, h5py.Dataset)
-                     and "units" not in o.attrs else None)
+        g.visititems(
+            lambda k, o: (
+                missing.append(k)
+                if isinstance(o, h5py.Dataset) and "units" not in o.attrs
+                else None
+            )
+        )
         assert not missing, f"datasets without units: {missing}"
         # 0.3 s at dt = 1e-3, every 5th step, plus t = 0
         assert g["time"].shape == (61,)
@@ -49,8 +54,15 @@ def test_failed_run_keeps_its_records_marked_incomplete(tmp_path):
     # the vehicle starts 0.5 m from W1 at 2 m/s: it reaches the wheel after about 1.4 s
     # and no time step can continue that run
     out = tmp_path / "fail.h5"
-    cfg = config.load("data/paper.toml", ["tank.vehicle_start=39.5", "mesh.elements_per_span=4",
-                                          "output.every=10", 'system.model="paper"'])
+    cfg = config.load(
+        "data/paper.toml",
+        [
+            "tank.vehicle_start=39.5",
+            "mesh.elements_per_span=4",
+            "output.every=10",
+            'system.model="paper"',
+        ],
+    )
     with pytest.raises(Exception, match="did not converge|left the tank"):
         run_mod.run(cfg, out)
     r = read_run(out)

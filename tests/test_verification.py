@@ -97,9 +97,20 @@ def test_airy_reference_values():
     # behind the front it oscillates about 1 with amplitude |z|^(-3/4) / sqrt(pi)
     for z in (-10.0, -40.0):
         assert abs(ver._airy_tail(z) - 1.0) <= 1.05 * abs(z) ** -0.75 / math.sqrt(math.pi)
-    assert ver._airy_tail(8.0) == pytest.approx(0.0, abs=1e-9)
-    # trapezoidal rule: omega_num / omega = 1 - (omega dt)^2 / 12
+    # against adaptive quadrature of Ai itself (an independent route), both sides of the front
+    from scipy.integrate import quad
+    from scipy.special import airy
+
+    for z in (-7.3, -0.5, 2.0, 8.0):
+        ref = quad(lambda x: airy(x)[0], z, 25.0, epsabs=1e-15, epsrel=1e-13, limit=200)[0]
+        assert ver._airy_tail(z) == pytest.approx(ref, rel=1e-11, abs=1e-15)
+    # the half height, and the arrays the front model passes
+    assert ver._airy_tail(-0.40960295693) == pytest.approx(0.5, abs=1e-10)
+    zs = np.array([[-1.0, 0.0], [1.0, 8.0]])
+    assert ver._airy_tail(zs) == pytest.approx(np.vectorize(ver._airy_tail)(zs), rel=1e-14)
+    # trapezoidal rule: omega_num / omega = 1 - (omega dt)^2 / 12; HHT lags more
     assert ver._phase_coefficient(0.0) == pytest.approx(1.0 / 12.0, rel=1e-4)
+    assert 1.0 / 12.0 < ver._phase_coefficient(-0.05) < ver._phase_coefficient(-0.3) < 0.2
 
 
 def test_wave_step_height_and_sign(wave128):
@@ -138,6 +149,14 @@ def test_wave_front_converges_as_h_to_two_thirds(wave128):
         assert r.delay == pytest.approx(r.delay_predicted, rel=AIRY_DELAY_RTOL)
 
 
+def test_hht_front_follows_its_own_dispersion():
+    """With alpha = -0.05 the phase lag of HHT's principal root sets the Airy width (its
+    dissipation smooths the front symmetrically and barely moves the half-height point)."""
+    r = ver.wave_transit(128, 0.5, alpha=-0.05)
+    assert r.delay == pytest.approx(r.delay_predicted, rel=AIRY_DELAY_RTOL)
+    assert r.plateau == pytest.approx(r.step_exact, rel=STEP_RTOL)
+
+
 def test_consistent_mass_front_leads():
     """A consistent mass disperses the other way (omega = c k (1 + (k h)^2/24)): at C = 0.5
     the net coefficient is -1/48 and the half-height arrives early."""
@@ -164,9 +183,9 @@ def test_vehicle_exact_is_bracketed_by_lumped_and_consistent_meshes():
     EA, mu, M, L = ver._props(ver.vehicle_config(0.5, 2))
     f = ver.vehicle_frequency_exact(EA, mu, M, 0.3 * L, 0.7 * L)
     lo = CableModel(ver.vehicle_config(0.3, 64, mass_matrix="lumped")).natural_frequencies(k=1)[0]
-    hi = CableModel(ver.vehicle_config(0.3, 64, mass_matrix="consistent")).natural_frequencies(
-        k=1
-    )[0]
+    hi = CableModel(ver.vehicle_config(0.3, 64, mass_matrix="consistent")).natural_frequencies(k=1)[
+        0
+    ]
     assert lo < f < hi
     # the symmetric case reduces to M w^2 = 2 EA k cot(k L / 2)
     fs = ver.vehicle_frequency_exact(EA, mu, M, 0.5 * L, 0.5 * L)
