@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from fem import kernels
+from fem import cable_loop, kernels
 from fem.config import Config
 from fem.loading import FeedForwardTorque, SpeedProfile, quadratic_drag
 from fem.model import Channel, Evaluation, span_channels
@@ -30,6 +30,9 @@ from fem.topology import elements_of, system_of
 __all__ = ["CableModel", "RemeshEvent", "MASS_WEIGHTS"]
 
 # (diagonal, off-diagonal) weights of the element mass matrix mu h [[w, o], [o, w]]
+ENERGY_NAMES = ("kinetic", "strain", "spring")
+WORK_NAMES = ("torque", "applied_force", "body_damping", "drag", "cable_damping", "flux", "remesh")
+
 MASS_WEIGHTS = {
     "lumped": (0.5, 0.0),
     "consistent": (1.0 / 3.0, 1.0 / 6.0),
@@ -134,6 +137,7 @@ class CableModel:
         self._body_arrays()
         self.torque = self._torque_law()
         self.total_length0 = float(self.element_lengths(np.zeros(self.ndof)).sum())
+        self._mesh = self.mesh_arrays()
 
     # -- set-up ----------------------------------------------------------------------
     def _build_pattern(self) -> None:
@@ -206,6 +210,75 @@ class CableModel:
             )
             for b in driven
         }
+
+    def mesh_arrays(self) -> cable_loop.Mesh:
+        """The model as flat arrays for the compiled kernels (node_s0 is shared, not copied)."""
+        w, o = MASS_WEIGHTS[self.mass_scheme]
+        dofs = list(self.torque)
+        tpar = np.array(
+            [
+                [
+                    law.radius,
+                    law.effective_mass,
+                    law.drag_coefficient,
+                    law.profile.speed,
+                    law.profile.ramp_time,
+                    law.profile.hold_time,
+                ]
+                for law in self.torque.values()
+            ]
+        ).reshape(len(dofs), 6)
+        first_interior = min((int(s.dofs[0]) for s in self.spans), default=self.ndof)
+        par = np.array(
+            [
+                self.EA,
+                self.etaA,
+                self.T0,
+                self.mu,
+                float(self.slack),
+                w,
+                o,
+                float(self.mass_scheme == "paper"),
+                *self.band,
+            ]
+        )
+        i64 = np.int64
+        span_d0 = np.array([s.dofs[0] for s in self.spans], dtype=i64)
+        span_N = np.array([len(s.elems) for s in self.spans], dtype=i64)
+        try:
+            split = cable_loop.bordered_split(self._indptr, self._indices, first_interior)
+            self.compiled_ok = True
+        except ValueError:  # a pattern the compiled solver does not handle: Python only
+            split = (np.zeros(0, i64),) * 8
+            self.compiled_ok = False
+        chains = cable_loop.chain_map(split[3], split[4], first_interior, span_d0, span_N)
+        return cable_loop.Mesh(
+            self.elem,
+            self.node_dof,
+            self.node_u,
+            self.node_s,
+            self.node_s0,
+            self.scatter,
+            self.diag_pos.astype(i64),
+            self._indptr.astype(i64),
+            self._indices.astype(i64),
+            self.m_diag,
+            self.k_diag,
+            self.c_diag,
+            self.f_const,
+            self.drag,
+            np.array(dofs, dtype=i64),
+            tpar,
+            np.array([s.elems[0] for s in self.spans], dtype=i64),
+            np.array([s.nodes[0] for s in self.spans], dtype=i64),
+            np.array([s.dofs[0] for s in self.spans], dtype=i64),
+            np.array([len(s.elems) for s in self.spans], dtype=i64),
+            np.array([[s.moving_start, s.moving_end] for s in self.spans], dtype=i64),
+            par,
+            first_interior,
+            *split,
+            chains,
+        )
 
     # -- kinematics --------------------------------------------------------------------
     def fields(self, q: np.ndarray, v: np.ndarray):
@@ -317,14 +390,15 @@ class CableModel:
         self, s: _SpanMesh, h: np.ndarray, du: np.ndarray
     ) -> tuple[float, np.ndarray]:
         """Axial momentum of a span (kg m/s) and the momentum weight of its interior nodes."""
-        he = h[s.elems]
-        vn = du[s.nodes]
-        if self.mass_scheme == "paper":
-            m = self.mu * he.sum() / len(s.dofs)
-            return float(m * vn[1:-1].sum()), np.full(len(s.dofs), m)
-        # every consistent/lumped/average element mass has row sums mu h / 2
-        P = float(0.5 * self.mu * np.sum(he * (vn[:-1] + vn[1:])))
-        return P, 0.5 * self.mu * (he[:-1] + he[1:])
+        return cable_loop.span_momentum(
+            h,
+            du,
+            int(s.elems[0]),
+            int(s.nodes[0]),
+            len(s.elems),
+            self.mu,
+            self.mass_scheme == "paper",
+        )
 
     def _out_of_band(self, s: _SpanMesh, h: np.ndarray) -> bool:
         """Has the element at a moving end of span s left the remesh band?"""
@@ -360,39 +434,28 @@ class CableModel:
         for s in self.spans:
             if not self._out_of_band(s, h):
                 continue
-            he = h[s.elems]
             if not events:
                 q, v, a = q.copy(), v.copy(), a.copy()
-            Sn, un, vn = S[s.nodes], u[s.nodes], du[s.nodes]
-            P_old, _ = self._span_momentum(s, h, du)
-            S_new = np.linspace(Sn[0], Sn[-1], len(Sn))
-            u_new = np.interp(S_new[1:-1], Sn, un)
-            v_new = np.interp(S_new[1:-1], Sn, vn)
-            h_new = np.diff(S_new)
-            # momentum of the new mesh; fix it with a uniform interior velocity shift
-            vv = du.copy()
-            vv[s.nodes[1:-1]] = v_new
-            hh = h.copy()
-            hh[s.elems] = h_new
-            P_new, weight = self._span_momentum(s, hh, vv)
-            dv = (P_old - P_new) / weight.sum()
-            self.node_s0[s.nodes[1:-1]] = S_new[1:-1]
-            q[s.dofs] = u_new
-            v[s.dofs] = v_new + dv
-            a[s.dofs] = np.interp(S_new[1:-1], Sn, ua[s.nodes])
-            vv[s.nodes[1:-1]] = v_new + dv
-            P_after, _ = self._span_momentum(s, hh, vv)
-            events.append(RemeshEvent(s.name, he.copy(), h_new, dv, P_old, P_after))
+            N = len(s.elems)
+            Si, un, vn, an, P0, P1, dv = cable_loop.remesh_span(
+                S,
+                u,
+                du,
+                ua,
+                h,
+                int(s.elems[0]),
+                int(s.nodes[0]),
+                N,
+                self.mu,
+                self.mass_scheme == "paper",
+            )
+            h_new = np.diff(np.concatenate([[S[s.nodes[0]]], Si, [S[s.nodes[-1]]]]))
+            events.append(RemeshEvent(s.name, h[s.elems].copy(), h_new, dv, P0, P1))
+            self.node_s0[s.nodes[1:-1]] = Si
+            q[s.dofs], v[s.dofs], a[s.dofs] = un, vn, an
         return (q, v, a, events) if events else None
 
     # -- energy audit and output ---------------------------------------------------------
-    def _element_energy(self, eps: np.ndarray) -> np.ndarray:
-        """Stored energy per unit reference length w(eps) = int_0^eps N_el (J/m)."""
-        w = self.T0 * eps + 0.5 * self.EA * eps**2
-        if self.slack:
-            w = np.where(self.T0 + self.EA * eps > 0.0, w, -0.5 * self.T0**2 / self.EA)
-        return w
-
     def _tensions(self, h, dh, d, dd):
         eps = d / h
         deps = (dd - eps * dh) / h
@@ -403,49 +466,17 @@ class CableModel:
             N, N_el = np.where(taut, N, 0.0), np.where(taut, N_el, 0.0)
         return eps, deps, N, N_el
 
-    def _cable_quadratic(self, lengths: np.ndarray, du: np.ndarray) -> float:
-        """1/2 sum over elements of the element mass form mu L [[w, o], [o, w]] on du.
-
-        With ``lengths = h`` it is the cable's kinetic energy; with ``dh/dt`` it is
-        1/2 v^T (dM/dt) v, the rate at which the mass matrix changes as material flows.
-        """
-        w, o = MASS_WEIGHTS[self.mass_scheme]
-        vi, vj = du[self.elem[:, 0]], du[self.elem[:, 1]]
-        T = 0.5 * self.mu * float(np.sum(lengths * (w * (vi**2 + vj**2) + 2.0 * o * vi * vj)))
-        if self.mass_scheme == "paper":
-            for s in self.spans:
-                m = self.mu * lengths[s.elems].sum() / len(s.dofs)
-                T += 0.5 * m * float(np.sum(du[s.nodes[1:-1]] ** 2))
-        return T
-
-    def kinetic_energy(self, h: np.ndarray, du: np.ndarray, v: np.ndarray) -> float:
-        """1/2 v^T M v without assembling M: element masses in node space, plus bodies."""
-        return self._cable_quadratic(h, du) + 0.5 * float(np.sum(self.m_diag * v**2))
-
     def audit(self, t: float, q: np.ndarray, v: np.ndarray) -> tuple[dict, dict]:
         """Stored energies (J) and the power of each source (W, positive into the system).
 
         ``flux`` is the energy carried by material that moves between spans over a
         pulley: strain energy and the change of the lumped masses (docs/theory.md, 3.6).
         """
-        (_, du, _, _), (h, dh, d, dd) = self.fields(q, v)
-        eps, deps, N, N_el = self._tensions(h, dh, d, dd)
-        energies = {
-            "kinetic": self.kinetic_energy(h, du, v),
-            "strain": float(np.sum(h * self._element_energy(eps))),
-            "spring": 0.5 * float(np.sum(self.k_diag * q**2)),
-        }
-        drag = -float(sum(self.drag[i] * abs(v[i]) ** 3 for i in self.drag_dofs))
-        powers = {
-            "torque": float(self.applied_torque(t) @ v),
-            "applied_force": float(self.f_const @ v),
-            "body_damping": -float(np.sum(self.c_diag * v**2)),
-            "drag": drag,
-            "cable_damping": -float(np.sum((N - N_el) * h * deps)),
-            "flux": float(np.sum((self._element_energy(eps) - N * eps) * dh))
-            + self._cable_quadratic(dh, du),
-        }
-        return energies, powers
+        e, p = np.empty(cable_loop.N_ENERGY), np.empty(6)
+        cable_loop.audit_terms(self._mesh, t, q, v, e, p)
+        return dict(zip(ENERGY_NAMES, e.tolist(), strict=True)), dict(
+            zip(WORK_NAMES[:6], p.tolist(), strict=True)
+        )
 
     def energies(self, q: np.ndarray, v: np.ndarray) -> dict[str, float]:
         return self.audit(0.0, q, v)[0]
@@ -497,6 +528,77 @@ class CableModel:
         out["conservation/cable_length"] = Channel(L, "m", "total reference cable length")
         out["conservation/cable_mass"] = Channel(self.mu * L, "kg", "total cable mass")
         return out
+
+    # -- compiled run ---------------------------------------------------------------------
+    work_names = WORK_NAMES
+    energy_names = ENERGY_NAMES
+
+    def set_reference(self, S0: np.ndarray) -> None:
+        """Put the mesh in the state of ``S0`` (node reference coordinates, as recorded
+        by :meth:`run_compiled` at an output time)."""
+        self.node_s0[:] = S0
+
+    def run_compiled(
+        self,
+        dt: float,
+        t_end: float,
+        alpha: float,
+        tol: float = 1e-8,
+        max_iterations: int = 20,
+        every: int = 1,
+        audit: bool = True,
+    ) -> dict:
+        """The whole run in compiled code (:func:`fem.cable_loop.run_loop`).
+
+        Returns a dict with the output times ``t``, states ``q, v, a``, the interior
+        nodes' reference coordinates ``S0`` at those times (the mesh moves), cumulative
+        ``works`` and ``energies`` (columns :data:`WORK_NAMES`, :data:`ENERGY_NAMES`),
+        ``events`` (RemeshEvent list) and ``iterations``.  The model's mesh is left as at
+        the end of the run.  Raises ConvergenceError or ValueError as the Python loop does.
+        """
+        from solvers.hht import ConvergenceError
+
+        if not self.compiled_ok:
+            raise ValueError(
+                "this topology's matrix is not bordered-tridiagonal: use solver.backend = 'python'"
+            )
+        n_steps = int(round(t_end / dt))
+        q0, v0 = self.initial_state()
+        max_events = n_steps * len(self.spans) + 1  # at most one remesh per span and step
+        status, k, T, Q, V, A, S0, works, energies, its, ev, n_ev = cable_loop.run_loop(
+            self._mesh, q0, v0, dt, n_steps, alpha, tol, max_iterations, every, audit, max_events
+        )
+        if status == 1:
+            raise ConvergenceError(
+                k * dt, float("nan"), max_iterations, tol, reason="compiled loop, no cutbacks"
+            )
+        if status == 2:
+            raise ValueError(f"an element reached zero reference length at t = {k * dt:.6g} s")
+        if status == 3:
+            raise ValueError(
+                f"iteration matrix not positive definite or not bordered-"
+                f"tridiagonal at t = {k * dt:.6g} s"
+            )
+        events = []
+        for row in ev[: min(n_ev, len(ev))]:
+            step, si, h0, hm, h1, hn, P0, P1 = row
+            s = self.spans[int(si)]
+            N = len(s.elems)
+            before = np.full(N, hm)
+            before[0], before[-1] = h0, h1
+            events.append((step * dt, RemeshEvent(s.name, before, np.full(N, hn), np.nan, P0, P1)))
+        return {
+            "t": T,
+            "q": Q,
+            "v": V,
+            "a": A,
+            "S0": S0,
+            "works": works,
+            "energies": energies,
+            "events": events,
+            "iterations": int(its),
+            "event_overflow": n_ev > len(ev),
+        }
 
     # -- analysis ------------------------------------------------------------------------------
     def natural_frequencies(self, q: np.ndarray | None = None, k: int = 4) -> np.ndarray:

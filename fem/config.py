@@ -157,7 +157,7 @@ class Solver:
     newton_tol: float = 1.0e-8  # relative residual tolerance of the Newton loop
     max_iterations: int = 20
     newton: Literal["full", "modified"] = "modified"  # modified: one factorisation per step
-    backend: Literal["python", "compiled"] = "python"  # compiled: 8-DOF model only, no audit
+    backend: Literal["python", "compiled"] = "python"  # compiled: the whole loop in Numba
 
     def __post_init__(self) -> None:
         _positive(self, "dt", "t_end", "newton_tol")
@@ -354,12 +354,6 @@ class Config:
                 "given",
                 "absent unless system.kind = 'custom'",
             )
-        _check(
-            self.solver.backend == "python" or self.system.model == "paper",
-            "solver.backend",
-            self.solver.backend,
-            "'python' for the continuum model ('compiled' exists for the 8-DOF model)",
-        )
 
 
 # --------------------------------------------------------------------------- loading

@@ -110,6 +110,8 @@ def assemble_cable(
             ce = etaA / h[e]
             ke = EA / h[e] - ce * dh[e] / h[e]
             for a in range(4):
+                if dofs[a] < 0:
+                    continue  # most elements touch 2 of their 4 slots
                 for c in range(4):
                     p = scatter[e, 4 * a + c]
                     if p >= 0:
@@ -135,6 +137,8 @@ def assemble_mass(elem, node_dof, node_u, scatter, h, mu, diag_w, off_w, M_data)
             dofs[2 + k] = node_dof[j, k]
             g[2 + k] = node_u[j, k]
         for a in range(4):
+            if dofs[a] < 0:
+                continue
             for c in range(4):
                 p = scatter[e, 4 * a + c]
                 if p >= 0:

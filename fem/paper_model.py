@@ -216,10 +216,12 @@ class PaperModel:
         tol: float = 1e-8,
         max_iterations: int = 20,
         every: int = 1,
-    ):
-        """The whole run in compiled code (no energy audit, no remeshing needed).
+        audit: bool = False,
+    ) -> dict:
+        """The whole run in compiled code (no energy audit: ``audit`` is ignored).
 
-        Returns (t, q, v, a, iterations) at every ``every``-th step; raises
+        Returns a dict with the output times ``t``, states ``q, v, a`` and ``iterations``
+        (the layout of :meth:`fem.cable_model.CableModel.run_compiled`); raises
         :class:`solvers.hht.ConvergenceError` or ``ValueError`` as the Python path does.
         """
         from solvers.hht import ConvergenceError
@@ -233,7 +235,17 @@ class PaperModel:
             raise ConvergenceError(k * dt, float("nan"), max_iterations, tol)
         if status == 2:
             raise ValueError(f"vehicle left the tank at t = {k * dt:.6g} s")
-        return T, Q, V, A, int(its)
+        return {
+            "t": T,
+            "q": Q,
+            "v": V,
+            "a": A,
+            "iterations": int(its),
+            "S0": None,
+            "works": None,
+            "energies": None,
+            "events": [],
+        }
 
     # -- energy audit and output -------------------------------------------------------
     def audit(self, t: float, q: np.ndarray, v: np.ndarray) -> tuple[dict, dict]:

@@ -135,13 +135,13 @@ def rk45_comparison() -> dict:
     x_python = float(s.q[2])
     model.run_compiled(cfg.solver.dt, 0.01, cfg.solver.alpha)  # compile / load the cache
     t0 = time.perf_counter()
-    _, Q, _, _, _ = model.run_compiled(
+    Q = model.run_compiled(
         cfg.solver.dt,
         cfg.solver.t_end,
         cfg.solver.alpha,
         cfg.solver.newton_tol,
         cfg.solver.max_iterations,
-    )
+    )["q"]
     t_hht = time.perf_counter() - t0
     x_hht = float(Q[-1, 2])
 

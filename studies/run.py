@@ -219,35 +219,72 @@ def run(
 
 
 def _run_compiled(cfg: Config, model, writer, name: str, wall0: float) -> RunResult:
-    """The 8-DOF model's compiled run loop; records the same channels, no energy audit."""
+    """A model's compiled run loop (``solver.backend = "compiled"``); records the same
+    channels as the Python loop, the energy audit where the model's loop keeps one."""
     from fem.model import Channel
 
     s = cfg.solver
     try:
-        T, Q, V, A, its = model.run_compiled(
-            s.dt, s.t_end, s.alpha, s.newton_tol, s.max_iterations, cfg.output.every
+        out = model.run_compiled(
+            s.dt,
+            s.t_end,
+            s.alpha,
+            s.newton_tol,
+            s.max_iterations,
+            cfg.output.every,
+            cfg.output.energy_audit,
         )
+        T = out["t"]
+        remesh = []
+        for t_ev, ev in out["events"]:
+            writer.remesh_event(
+                t_ev, ev.span, ev.before, ev.after, (ev.momentum_before, ev.momentum_after)
+            )
+            remesh.append(
+                {
+                    "time": t_ev,
+                    "span": ev.span,
+                    "lengths_before": ev.before,
+                    "lengths_after": ev.after,
+                }
+            )
+        audit = None
+        for i, t in enumerate(T):
+            if out["S0"] is not None:
+                model.set_reference(out["S0"][i])  # the mesh at that time
+            ch = model.channels(t, out["q"][i], out["v"][i], out["a"][i])
+            ch["solver/iterations"] = Channel(np.nan, "1", "not recorded by the compiled loop")
+            if out["works"] is not None and cfg.output.energy_audit:
+                audit = Audit(
+                    work=dict(zip(model.work_names, out["works"][i], strict=True)),
+                    energy=dict(zip(model.energy_names, out["energies"][i], strict=True)),
+                    energy0=float(out["energies"][0].sum()),
+                )
+                ch |= _audit_channels(audit)
+            writer.append(t, ch)
     except BaseException as exc:
         writer.close(complete=False, status=f"failed: {type(exc).__name__}: {exc}")
         raise
-    for t, q, v, a in zip(T, Q, V, A, strict=True):
-        ch = model.channels(t, q, v, a)
-        ch["solver/iterations"] = Channel(np.nan, "1", "not recorded by the compiled loop")
-        writer.append(t, ch)
     wall = _time.perf_counter() - wall0
     _, data = writer.histories()
-    summary = summarize(T, data, cfg) | {"wall_time": wall}
+    summary = summarize(T, data, cfg)
+    if audit is not None:
+        summary["audit_residual"] = audit.residual
+        summary["audit_input_work"] = audit.input_work
+    summary["wall_time"] = wall
     writer.close(complete=True, summary=summary)
     n = int(round(s.t_end / s.dt))
-    stats = {"steps": n, "iterations": its, "factorizations": its, "wall_time": wall}
+    its = out["iterations"]
+    stats = {"steps": n, "iterations": its, "factorizations": n, "wall_time": wall}
     return RunResult(
         summary=summary,
         time=T,
         data=data,
-        audit=None,
+        audit=audit,
         stats=stats,
         path=getattr(writer, "path", None),
         name=name,
+        remesh=remesh,
     )
 
 

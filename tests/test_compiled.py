@@ -40,8 +40,3 @@ def test_compiled_reports_newton_failure():
     )
     with pytest.raises(ConvergenceError, match="did not converge"):
         PaperModel(cfg).run_compiled(cfg.solver.dt, 0.1, -0.05, 1e-8, 1)
-
-
-def test_compiled_backend_is_for_the_paper_model_only():
-    with pytest.raises(ValueError, match="solver.backend"):
-        config.load("data/paper.toml", ['solver.backend="compiled"'])
