@@ -66,8 +66,13 @@ def measure_case(
     fields: str = "spans",
     every: int = 10,
     out: str | None = None,
+    backend: str = "python",
 ) -> dict:
-    """Run the validation case once (after a warm-up) and return timings."""
+    """Run the validation case once (after a warm-up) and return timings.
+
+    With ``backend = "compiled"`` the whole loop is one Numba call: only its wall time
+    is measured (no split).
+    """
     from fem import config
     from studies.run import build_model, make_stepper, run
 
@@ -77,24 +82,26 @@ def measure_case(
         f'system.model="{model_kind}"',
         f'output.fields="{fields}"',
         f"output.every={every}",
+        f'solver.backend="{backend}"',
     ]
     cfg = config.load(ROOT / "data/paper.toml", sets)
     warm = config.load(ROOT / "data/paper.toml", sets[:2] + sets[2:] + ["solver.t_end=0.01"])
     run(warm)  # compile / load the Numba cache outside the measurement
     model, stepper = build_model(cfg), make_stepper(cfg)
-    timers = _Timers(model, stepper)
+    timers = _Timers(model, stepper) if backend == "python" else None
     t0 = time.perf_counter()
     res = run(cfg, out, model=model, stepper=stepper, overwrite=True)
     wall = time.perf_counter() - t0
     steps = res.stats["steps"]
-    rest = wall - sum(timers.t.values())
+    split = {"rest": wall} if timers is None else timers.t | {"rest": wall - sum(timers.t.values())}
     return {
+        "backend": backend,
         "elements_per_span": n_elem,
         "ndof": model.ndof,
         "steps": steps,
         "wall": wall,
         "wall_per_simulated_second": wall / t_end,
-        "per_step_ms": {k: 1e3 * v / steps for k, v in (timers.t | {"rest": rest}).items()},
+        "per_step_ms": {k: 1e3 * v / steps for k, v in split.items()},
         "iterations_per_step": res.stats["iterations"] / steps,
         "factorizations_per_step": res.stats["factorizations"] / steps,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
@@ -175,9 +182,12 @@ def rk45_comparison() -> dict:
     }
 
 
-def scaling(sizes: Sequence[int], t_end: float = 0.05) -> dict:
+def scaling(sizes: Sequence[int], t_end: float = 0.1, backend: str = "python") -> dict:
     """Cost per step against DOFs (short runs); fitted exponent of time ~ ndof^p."""
-    rows = [_in_subprocess(["--worker", str(n), "--t-end", str(t_end)]) for n in sizes]
+    rows = [
+        _in_subprocess(["--worker", str(n), "--t-end", str(t_end), "--backend", backend])
+        for n in sizes
+    ]
     nd = np.array([r["ndof"] for r in rows], float)
     ts = np.array([r["wall"] / r["steps"] for r in rows])
     big = nd >= 100
@@ -185,44 +195,25 @@ def scaling(sizes: Sequence[int], t_end: float = 0.05) -> dict:
     return {"ndof": nd.tolist(), "seconds_per_step": ts.tolist(), "exponent": p}
 
 
-def hdf5_overhead(n_elem: int = 512, t_end: float = 2.0) -> dict:
-    """Run time with every step's per-element fields written vs no file."""
+def hdf5_overhead(n_elem: int = 512, t_end: float = 6.0) -> dict:
+    """Run time with every step's per-element fields written vs no file, and peak
+    memory of that run against one half as long (HDF5's caches fill in the first few
+    thousand records, then stay: what matters is that it stops growing)."""
+
+    def worker(t: float, fields: str, out: str | None) -> dict:
+        args = ["--worker", str(n_elem), "--t-end", str(t), "--every", "1", "--fields", fields]
+        return _in_subprocess(args + (["--out", out] if out else []))
+
     with tempfile.TemporaryDirectory() as d:
-        base = _in_subprocess(["--worker", str(n_elem), "--t-end", str(t_end), "--every", "1"])
-        full = _in_subprocess(
-            [
-                "--worker",
-                str(n_elem),
-                "--t-end",
-                str(t_end),
-                "--every",
-                "1",
-                "--fields",
-                "full",
-                "--out",
-                str(Path(d) / "b.h5"),
-            ]
-        )
-        short = _in_subprocess(
-            [
-                "--worker",
-                str(n_elem),
-                "--t-end",
-                str(t_end / 4),
-                "--every",
-                "1",
-                "--fields",
-                "full",
-                "--out",
-                str(Path(d) / "c.h5"),
-            ]
-        )
+        base = worker(t_end, "spans", None)
+        full = worker(t_end, "full", str(Path(d) / "b.h5"))
+        half = worker(t_end / 2, "full", str(Path(d) / "c.h5"))
     return {
         "no_file_wall": base["wall"],
         "full_fields_wall": full["wall"],
         "overhead": full["wall"] / base["wall"] - 1.0,
         "peak_rss_mb": full["peak_rss_mb"],
-        "peak_rss_mb_quarter_run": short["peak_rss_mb"],
+        "peak_rss_mb_half_run": half["peak_rss_mb"],
     }
 
 
@@ -251,17 +242,21 @@ def compile_times() -> dict:
 
 def _table(res: dict) -> str:
     L = [
-        "validation case, 6 s at dt = 1e-3 (fresh process per size)",
+        "validation case, 6 s at dt = 1e-3, output every 10th step (fresh process per size);"
+        " Python loop split per step, and the compiled loop's wall time",
         f"{'N/span':>7} {'DOFs':>6} {'wall/sim s':>10} {'asm ms':>7} {'fact ms':>7} "
-        f"{'solve ms':>8} {'rest ms':>7} {'it/step':>7} {'fac/step':>8} {'RSS MB':>7}",
+        f"{'solve ms':>8} {'rest ms':>7} {'it/step':>7} {'fac/step':>8} {'RSS MB':>7}"
+        f" {'compiled 6 s':>12}",
     ]
-    for r in res["cases"]:
+    compiled = res.get("compiled", [None] * len(res["cases"]))
+    for r, c in zip(res["cases"], compiled, strict=True):
         p = r["per_step_ms"]
+        cw = f"{c['wall']:>10.3f} s" if c else ""
         L.append(
             f"{r['elements_per_span']:>7} {r['ndof']:>6} {r['wall_per_simulated_second']:>10.3f}"
             f" {p['assembly']:>7.3f} {p['factorization']:>7.3f} {p['solve']:>8.3f}"
             f" {p['rest']:>7.3f} {r['iterations_per_step']:>7.2f}"
-            f" {r['factorizations_per_step']:>8.2f} {r['peak_rss_mb']:>7.0f}"
+            f" {r['factorizations_per_step']:>8.2f} {r['peak_rss_mb']:>7.0f} {cw:>12}"
         )
     if "rk45" in res:
         k = res["rk45"]
@@ -272,10 +267,12 @@ def _table(res: dict) -> str:
             f"{k['rk45_rtol']:g}): speed-up {k['speedup']:.2f} x (target >= 20); final "
             f"displacements differ by {k['displacement_difference']:.2e} m"
         )
-    if "scaling" in res:
-        s = res["scaling"]
+    for key, label in (("scaling", "Python loop"), ("scaling_compiled", "compiled loop")):
+        if key not in res:
+            continue
+        s = res[key]
         L.append(
-            "\ncost per step vs DOFs: "
+            f"\ncost per step vs DOFs ({label}): "
             + ", ".join(
                 f"{int(n)}: {1e3 * t:.3f} ms"
                 for n, t in zip(s["ndof"], s["seconds_per_step"], strict=True)
@@ -287,7 +284,7 @@ def _table(res: dict) -> str:
         L.append(
             f"\nHDF5, every step, per-element fields at 512/span: +{100 * h['overhead']:.0f} % "
             f"run time (target <= 20 %); peak RSS {h['peak_rss_mb']:.0f} MB vs "
-            f"{h['peak_rss_mb_quarter_run']:.0f} MB for a run 4 x shorter"
+            f"{h['peak_rss_mb_half_run']:.0f} MB for a run half as long"
         )
     if "compile" in res:
         c = res["compile"]
@@ -312,22 +309,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--fields", default="spans", help=argparse.SUPPRESS)
     p.add_argument("--model", default="fe", help=argparse.SUPPRESS)
     p.add_argument("--file", dest="file", default=None, help=argparse.SUPPRESS)
+    p.add_argument("--backend", default="python", help=argparse.SUPPRESS)
     a, rest = p.parse_known_args(argv)
     if a.worker is not None:
         out = None
         if "--out" in (argv or sys.argv):
             out = a.out
-        print(json.dumps(measure_case(a.worker, a.t_end, a.model, a.fields, a.every, out)))
+        print(
+            json.dumps(measure_case(a.worker, a.t_end, a.model, a.fields, a.every, out, a.backend))
+        )
         return 0
     sizes = [2, 8, 32, 128] if a.quick else [2, 8, 32, 128, 512, 2048]
     res: dict = {"cases": []}
     for n in sizes:
         print(f"  running {n} elements per span ...", file=sys.stderr)
         res["cases"].append(_in_subprocess(["--worker", str(n)]))
+        res.setdefault("compiled", []).append(
+            _in_subprocess(["--worker", str(n), "--backend", "compiled"])
+        )
     print("  8-DOF HHT vs RK45 ...", file=sys.stderr)
     res["rk45"] = rk45_comparison()
     print("  scaling ...", file=sys.stderr)
-    res["scaling"] = scaling([32, 128, 512, 2048] if a.quick else [32, 128, 512, 2048, 8192, 32768])
+    sizes = [32, 128, 512, 2048] if a.quick else [32, 128, 512, 2048, 8192, 32768]
+    res["scaling"] = scaling(sizes)
+    res["scaling_compiled"] = scaling(sizes, backend="compiled")
     if not a.quick:
         print("  HDF5 overhead ...", file=sys.stderr)
         res["hdf5"] = hdf5_overhead()

@@ -131,7 +131,11 @@ class RunWriter:
         if ds is None:
             value = np.asarray(value)
             shape = (0, *value.shape)
-            chunk_rows = max(1, min(1024, 2**18 // max(1, value.size)))
+            # array channels: one chunk per flush block, so a flush writes whole chunks
+            # (no read-modify-write of partial chunks through the chunk cache)
+            chunk_rows = (
+                1024 if value.size <= 64 else max(1, min(self.flush_every, 2**20 // value.size))
+            )
             ds = self.group.create_dataset(
                 key,
                 shape=shape,

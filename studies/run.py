@@ -94,6 +94,20 @@ class RunResult:
     remesh: list = field(default_factory=list)
 
 
+def _event_record(t: float, ev, with_lengths: bool) -> dict:
+    """A remesh event for RunResult.remesh: element lengths only for in-memory runs (a
+    file run keeps them in the file, so memory does not grow with the run)."""
+    rec = {
+        "time": t,
+        "span": ev.span,
+        "momentum_before": ev.momentum_before,
+        "momentum_after": ev.momentum_after,
+    }
+    if with_lengths:
+        rec |= {"lengths_before": np.copy(ev.before), "lengths_after": np.copy(ev.after)}
+    return rec
+
+
 def _audit_channels(audit: Audit) -> dict:
     from fem.model import Channel
 
@@ -160,6 +174,7 @@ def run(
     if cfg.solver.backend == "compiled":
         return _run_compiled(cfg, model, writer, name, wall0)
     remesh: list[dict] = []  # kept here too: with a file writer there is no memory copy
+    in_memory = isinstance(writer, MemoryWriter)
     try:
         for snap in simulate(
             model, stepper, cfg.solver.dt, cfg.solver.t_end, audit=cfg.output.energy_audit
@@ -169,14 +184,7 @@ def run(
                 writer.remesh_event(
                     s.t, ev.span, ev.before, ev.after, (ev.momentum_before, ev.momentum_after)
                 )
-                remesh.append(
-                    {
-                        "time": s.t,
-                        "span": ev.span,
-                        "lengths_before": np.copy(ev.before),
-                        "lengths_after": np.copy(ev.after),
-                    }
-                )
+                remesh.append(_event_record(s.t, ev, in_memory))
             if s.step % every == 0 or s.step == n_steps:
                 ch = model.channels(s.t, s.q, s.v, s.a)
                 ch["solver/iterations"] = Channel(s.iterations, "1", "Newton iterations")

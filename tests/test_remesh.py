@@ -213,8 +213,12 @@ def test_remesh_events_recorded_in_memory_and_in_hdf5(tmp_path):
         for a, b in zip(events, mem.remesh, strict=True):
             assert a["span"] == b["span"]
             assert a["time"] == pytest.approx(b["time"], abs=1e-12)
-            np.testing.assert_array_equal(a["lengths_before"], b["lengths_before"])
-            np.testing.assert_array_equal(a["lengths_after"], b["lengths_after"])
+    # the element lengths: in memory for an in-memory run, in the file for a file run
+    # (RunResult of a file run does not hold them: memory must not grow with the run)
+    assert "lengths_before" not in res.remesh[0]
+    for a, b in zip(disk.remesh, mem.remesh, strict=True):
+        np.testing.assert_array_equal(a["lengths_before"], b["lengths_before"])
+        np.testing.assert_array_equal(a["lengths_after"], b["lengths_after"])
     assert disk.units["conservation/cable_mass"] == "kg"
 
     d, t = mem.data, mem.time
