@@ -246,7 +246,7 @@ def _torque(m, k, t):
 # --------------------------------------------------------------- assembly and solver
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _node_kin(m, n, q, v):
     """Displacement, velocity, reference coordinate and its rate of node n."""
     u = 0.0
@@ -263,7 +263,7 @@ def _node_kin(m, n, q, v):
     return u, du, S, dS
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _element(m, e, q, v):
     """(i, j, h, dh, eps, deps, du_i, du_j) of element e: the element law's inputs."""
     i, j = m.elem[e, 0], m.elem[e, 1]
