@@ -23,6 +23,7 @@ from numba import njit
 
 from fem import kernels
 from fem.paper_kernels import speed_profile
+from solvers.hht_kernels import newmark_parameters, weighted_residual
 
 __all__ = ["Mesh", "remesh_span", "audit_terms", "run_loop", "N_WORK", "N_ENERGY"]
 
@@ -541,8 +542,7 @@ def run_loop(m, q0, v0, dt, n_steps, alpha, tol, max_it, every, do_audit, max_ev
     """
     n = q0.shape[0]
     nnz = m.indptr[n]
-    beta = 0.25 * (1.0 - alpha) ** 2
-    gamma = 0.5 - alpha
+    beta, gamma = newmark_parameters(alpha)
     cc = (1.0 + alpha) * gamma * dt
     ck = (1.0 + alpha) * beta * dt * dt
     n_out = n_steps // every + 1 + (1 if n_steps % every else 0)
@@ -601,16 +601,7 @@ def run_loop(m, q0, v0, dt, n_steps, alpha, tol, max_it, every, do_audit, max_ev
                 hmin, Ma = _forces_light(m, t1, q1, v1, a1, f_int, f_ext)
                 if hmin <= 0.0:
                     return 2, step, T, Q, V, A, S0, works, energies, iterations, events, n_ev
-            r1 = f_int - f_ext
-            R = Ma + (1.0 + alpha) * r1 - alpha * r
-            scale = max(
-                np.linalg.norm(Ma),
-                np.linalg.norm(f_int),
-                np.linalg.norm(f_ext),
-                abs(alpha) * np.linalg.norm(r),
-                1e-30,
-            )
-            res = np.linalg.norm(R) / scale
+            R, r1, res = weighted_residual(Ma, f_int, f_ext, r, alpha)
             if res <= tol and it > 1:
                 converged = True
                 iterations += it - 1

@@ -21,6 +21,8 @@ import math
 import numpy as np
 from numba import njit
 
+from solvers.hht_kernels import newmark_parameters, weighted_residual
+
 __all__ = ["speed_profile", "paper_forces", "paper_hht_run", "N_PARAMS"]
 
 N_PARAMS = 24
@@ -113,8 +115,7 @@ def paper_hht_run(p, B, q0, v0, dt, n_steps, alpha, tol, max_it, every):
     steps and at the last; status 0 ok, 1 Newton failed, 2 vehicle left the tank.
     """
     n = 8
-    beta = 0.25 * (1.0 - alpha) ** 2
-    gamma = 0.5 - alpha
+    beta, gamma = newmark_parameters(alpha)
     n_out = n_steps // every + 1 + (1 if n_steps % every else 0)
     T = np.zeros(n_out)
     Q = np.zeros((n_out, n))
@@ -150,17 +151,8 @@ def paper_hht_run(p, B, q0, v0, dt, n_steps, alpha, tol, max_it, every):
             v1 = v_pred + gamma * dt * a1
             if not paper_forces(t1, q1, v1, p, B, f_int, f_ext, K, C, m):
                 return T, Q, Vv, A, iterations, 2, step
-            r1 = f_int - f_ext
-            Ma = m * a1
-            R = Ma + (1.0 + alpha) * r1 - alpha * r
-            scale = max(
-                np.linalg.norm(Ma),
-                np.linalg.norm(f_int),
-                np.linalg.norm(f_ext),
-                abs(alpha) * np.linalg.norm(r),
-                1e-30,
-            )
-            if np.linalg.norm(R) / scale <= tol and it > 1:
+            R, r1, res = weighted_residual(m * a1, f_int, f_ext, r, alpha)
+            if res <= tol and it > 1:
                 converged = True
                 iterations += it - 1
                 break
