@@ -77,7 +77,6 @@ class CableModel:
         self.slack = bool(c.slack)
         self.mass_scheme = cfg.mesh.mass_matrix
         self.band = cfg.mesh.remesh_band
-        self.topology = 0
         bodies, spans = system_of(cfg)
         self.bodies, self.span_cfgs = bodies, spans
         names: list[str] = []
@@ -136,7 +135,6 @@ class CableModel:
         self._build_pattern()
         self._body_arrays()
         self.torque = self._torque_law()
-        self.total_length0 = float(self.element_lengths(np.zeros(self.ndof)).sum())
         self._mesh = self.mesh_arrays()
 
     # -- set-up ----------------------------------------------------------------------

@@ -144,9 +144,6 @@ class Load:
             self.torque in ("feedforward", "none"), "torque", self.torque, "'feedforward' or 'none'"
         )
 
-    @property
-    def duration(self) -> float:  # s, end of the profile
-        return 2.0 * self.ramp_time + self.hold_time
 
 
 @dataclass(frozen=True, kw_only=True)

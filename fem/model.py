@@ -3,8 +3,8 @@
 A model describes ``M(q) a + f_int(q, v, t) = f_ext(q, v, t)``.  The integrator asks
 for the mass matrix, the two force vectors and the tangents of the residual
 ``r = f_int - f_ext``: ``K = dr/dq`` and ``C = dr/dv``.  Both tangents are returned
-in a sparsity pattern fixed by the model's topology, so that a symbolic
-factorisation can be reused until the topology changes (``Model.topology``).
+in a sparsity pattern fixed by the model's topology, so that the linear solver can
+reuse its symbolic factorisation (it notices a changed pattern by itself).
 
 The model also reports, outside the time-step loop, energies and powers for the
 energy audit and named output channels for the recorder.
@@ -53,7 +53,6 @@ class Model(Protocol):
     """What :mod:`solvers` needs of a mechanical model."""
 
     ndof: int
-    topology: int  # changes whenever the sparsity pattern of M, K, C changes
 
     def mass_matrix(self, q: np.ndarray) -> sp.csc_matrix: ...
 

@@ -84,7 +84,6 @@ class PaperModel:
     """
 
     ndof = 8
-    topology = 0
     dof_names = DOF_NAMES
 
     def __init__(self, cfg: Config) -> None:
