@@ -607,9 +607,11 @@ class CableModel:
         q = np.zeros(self.ndof) if q is None else q
         ev = self.evaluate(0.0, q, np.zeros(self.ndof))
         M = self.mass_matrix(q)
-        if self.ndof <= 400:
+        if self.ndof <= k + 8:
             lam = sla.eigh(ev.K.toarray(), M.toarray(), eigvals_only=True)
         else:
+            # shift-invert near zero: accurate for the low modes whatever the mesh (a dense
+            # solver resolves them only to eps * lambda_max / lambda, 1e-7 at 64 el/span)
             lam = spla.eigsh(ev.K, k=k + 3, M=M, sigma=-1.0, which="LM", return_eigenvectors=False)
         lam = np.sort(lam)
         lam = lam[lam > 1e-3]  # drop rigid modes (free loop rotation): omega < 0.03 rad/s

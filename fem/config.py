@@ -145,7 +145,6 @@ class Load:
         )
 
 
-
 @dataclass(frozen=True, kw_only=True)
 class Solver:
     dt: float = 1.0e-3  # s

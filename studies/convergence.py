@@ -115,16 +115,32 @@ def _paper_frequency(cfg: config_mod.Config) -> float:
     return float(np.sqrt(lam[lam > 1e-3].min()) / (2 * np.pi))
 
 
-def observed_orders(meshes: Sequence[int], q: np.ndarray) -> tuple[np.ndarray, float]:
+# Differences to the finest mesh below this (relative) are not discretisation error: for
+# quantities of a time history the Newton tolerance (1e-8 of the force scale) and the
+# N-dependence of the time-step error put a floor there; for the eigenvalue it is the
+# shift-invert solve's round-off, about eps * lambda_max / lambda_min ~ 1e-10 at 512/span.
+# The fitted order uses the meshes above the floor.
+FLOOR = 2e-8
+FLOORS = {"f1": 1e-9}
+
+
+def floor_of(key: str) -> float:
+    return FLOORS.get(key, FLOOR)
+
+
+def observed_orders(
+    meshes: Sequence[int], q: np.ndarray, floor: float = FLOOR
+) -> tuple[np.ndarray, float]:
     """Errors to the finest mesh, pairwise orders and the fitted order.
 
-    Returns (pairwise orders for each N but the two finest, fitted order over the
-    meshes whose error is nonzero).  Orders are positive when the error falls.
+    Returns (pairwise orders log2(e_N / e_2N) for each N but the two finest, the
+    least-squares order over the meshes whose difference to the finest exceeds
+    ``floor`` relative).  Orders are positive when the error falls.
     """
     err = np.abs(q[:-1] - q[-1])
     with np.errstate(divide="ignore", invalid="ignore"):
         pair = np.log2(err[:-1] / err[1:])
-    ok = err > 0
+    ok = err > floor * max(abs(q[-1]), 1e-300)
     fit = (
         -np.polyfit(np.log(np.asarray(meshes[:-1])[ok]), np.log(err[ok]), 1)[0]
         if ok.sum() >= 2
@@ -144,7 +160,7 @@ def _write_table(path: Path, res: ConvergenceResult) -> None:
             ds = g.create_dataset(k, data=res.values[k])
             ds.attrs["units"] = unit
             ds.attrs["paper_model"] = res.paper[k]
-            _, fit = observed_orders(res.meshes, res.values[k])
+            _, fit = observed_orders(res.meshes, res.values[k], floor_of(k))
             ds.attrs["observed_order"] = fit
         g.create_dataset("wall_time", data=np.array(res.wall)).attrs["units"] = "s"
 
@@ -154,9 +170,11 @@ def table(res: ConvergenceResult) -> str:
     lines = []
     for k, label, unit in QUANTITIES:
         vals = res.values[k]
-        pair, fit = observed_orders(res.meshes, vals)
+        pair, fit = observed_orders(res.meshes, vals, floor_of(k))
+        n_fit = int(np.sum(np.abs(vals[:-1] - vals[-1]) > floor_of(k) * abs(vals[-1])))
         lines.append(
-            f"\n{label} [{unit}]   (8-DOF paper model: {res.paper[k]:.7g}; fitted order {fit:.2f})"
+            f"\n{label} [{unit}]   (8-DOF paper model: {res.paper[k]:.7g}; fitted order "
+            f"{fit:.2f} over the {n_fit} meshes above the {floor_of(k):g} floor)"
         )
         lines.append(f"  {'N':>5} {'value':>16} {'|Q_N - Q_fine|':>15} {'order':>7}")
         for i, N in enumerate(res.meshes):
@@ -195,7 +213,7 @@ def plot(res: ConvergenceResult, path: str | Path) -> list[Path]:
         vals = res.values[k]
         err = np.abs(vals[:-1] - vals[-1]) / max(abs(vals[-1]), 1e-30)
         ok = err > 0
-        _, fit = observed_orders(res.meshes, vals)
+        _, fit = observed_orders(res.meshes, vals, floor_of(k))
         ax.loglog(N[:-1][ok], err[ok], "o-", base=2, label=f"{label} (slope -{fit:.2f})")
     ref = N[:-1].astype(float)
     ax.loglog(ref, 0.5 * (ref / ref[0]) ** -2.0, "k:", base=2, label="slope -2")
