@@ -29,10 +29,11 @@ from fem.topology import elements_of, system_of
 
 __all__ = ["CableModel", "RemeshEvent", "MASS_WEIGHTS"]
 
-# (diagonal, off-diagonal) weights of the element mass matrix mu h [[w, o], [o, w]]
+# the energy audit's columns (fem.cable_loop.audit_terms fills them in this order)
 ENERGY_NAMES = ("kinetic", "strain", "spring")
 WORK_NAMES = ("torque", "applied_force", "body_damping", "drag", "cable_damping", "flux", "remesh")
 
+# (diagonal, off-diagonal) weights of the element mass matrix mu h [[w, o], [o, w]]
 MASS_WEIGHTS = {
     "lumped": (0.5, 0.0),
     "consistent": (1.0 / 3.0, 1.0 / 6.0),
@@ -150,7 +151,6 @@ class CableModel:
         keys = np.where(valid, cols * n + rows, -1)
         diag = np.arange(n) * (n + 1)
         ukeys = np.unique(np.concatenate([keys[valid], diag]))
-        self._keys = ukeys
         indices = (ukeys % n).astype(np.int32)
         counts = np.bincount(ukeys // n, minlength=n)
         indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
@@ -269,8 +269,8 @@ class CableModel:
             tpar,
             np.array([s.elems[0] for s in self.spans], dtype=i64),
             np.array([s.nodes[0] for s in self.spans], dtype=i64),
-            np.array([s.dofs[0] for s in self.spans], dtype=i64),
-            np.array([len(s.elems) for s in self.spans], dtype=i64),
+            span_d0,
+            span_N,
             np.array([[s.moving_start, s.moving_end] for s in self.spans], dtype=i64),
             par,
             first_interior,
@@ -417,7 +417,6 @@ class CableModel:
         consistent acceleration would put the interpolation error of the stiff element
         modes, times (omega dt)^2, into the next step.
         """
-        lo, hi = self.band
         cq, h = self._h_cache
         if cq is not state.q:  # not the state HHT converged on: recompute
             h = self.element_lengths(state.q)
