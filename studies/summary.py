@@ -55,5 +55,11 @@ def summarize(time: np.ndarray, data: Mapping[str, np.ndarray], cfg: Config) -> 
         if cruise.any():
             out[f"cruise_mean_tension_{name}"] = float(data[p + "tension_mean"][cruise].mean())
             out[f"cruise_mean_elongation_{name}"] = float(data[p + "elongation"][cruise].mean())
-        out[f"slack_steps_{name}"] = int(np.count_nonzero(data[p + "slack_count"]))
+        slack = np.asarray(data[p + "slack_count"]) > 0
+        out[f"slack_steps_{name}"] = int(np.count_nonzero(slack))
+        # when the span first went slack (NaN: never), and where, if per-element data exist
+        first = int(np.argmax(slack)) if slack.any() else -1
+        out[f"first_slack_time_{name}"] = float(time[first]) if first >= 0 else float("nan")
+        if first >= 0 and p + "slack" in data:
+            out[f"first_slack_element_{name}"] = int(np.argmax(data[p + "slack"][first]))
     return out

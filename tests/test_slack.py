@@ -124,3 +124,30 @@ def test_towing_loop_low_pretension_goes_slack():
     # the same run without the tension-only law compresses that cable
     lin = run(dataclasses.replace(cfg, cable=dataclasses.replace(cfg.cable, slack=False)))
     assert min(lin.data[f"spans/{s}/tension"].min() for s in ("b", "a", "upper")) < 0.0
+
+
+def test_summary_reports_when_and_where_slack_starts():
+    # tip-mass bar pushed toward its anchor: it goes slack after the push has started;
+    # the summary's first slack time and element agree with the per-element record
+    from fem import config as cfg_mod
+    from studies.run import run as run_one
+
+    cfg = cfg_mod.load(
+        "data/examples/tip_mass.toml",
+        ["cable.slack=true", "solver.t_end=0.05", "output.every=1"],
+    )
+    cfg = dataclasses.replace(
+        cfg,
+        bodies=tuple(
+            dataclasses.replace(b, force=-1000.0) if b.name == "tip" else b for b in cfg.bodies
+        ),
+    )
+    res = run_one(cfg)
+    s, slack, t = res.summary, res.data["spans/bar/slack"], res.time
+    assert 0.0 < s["first_slack_time_bar"] < 0.05
+    k = int(np.searchsorted(t, s["first_slack_time_bar"]))
+    assert not slack[:k].any()  # nothing slack before
+    assert slack[k, s["first_slack_element_bar"]] == 1
+    # a run that never goes slack says so
+    calm = run_one(cfg_mod.load("data/examples/tip_mass.toml", ["solver.t_end=0.01"])).summary
+    assert np.isnan(calm["first_slack_time_bar"])
