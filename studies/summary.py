@@ -57,9 +57,10 @@ def summarize(time: np.ndarray, data: Mapping[str, np.ndarray], cfg: Config) -> 
             out[f"cruise_mean_elongation_{name}"] = float(data[p + "elongation"][cruise].mean())
         slack = np.asarray(data[p + "slack_count"]) > 0
         out[f"slack_steps_{name}"] = int(np.count_nonzero(slack))
-        # when the span first went slack (NaN: never), and where, if per-element data exist
-        first = int(np.argmax(slack)) if slack.any() else -1
-        out[f"first_slack_time_{name}"] = float(time[first]) if first >= 0 else float("nan")
-        if first >= 0 and p + "slack" in data:
-            out[f"first_slack_element_{name}"] = int(np.argmax(data[p + "slack"][first]))
+        # when the span first went slack (absent: never), and where, with per-element data
+        if slack.any():
+            first = int(np.argmax(slack))
+            out[f"first_slack_time_{name}"] = float(time[first])
+            if p + "slack" in data:
+                out[f"first_slack_element_{name}"] = int(np.argmax(data[p + "slack"][first]))
     return out

@@ -150,4 +150,4 @@ def test_summary_reports_when_and_where_slack_starts():
     assert slack[k, s["first_slack_element_bar"]] == 1
     # a run that never goes slack says so
     calm = run_one(cfg_mod.load("data/examples/tip_mass.toml", ["solver.t_end=0.01"])).summary
-    assert np.isnan(calm["first_slack_time_bar"])
+    assert "first_slack_time_bar" not in calm
