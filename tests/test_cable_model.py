@@ -17,11 +17,11 @@ from pathlib import Path
 import cable_tolerances as tol
 import numpy as np
 import pytest
-from scipy.optimize import brentq
 
 from fem import config
 from fem.cable_model import CableModel
 from studies.run import run
+from studies.verification import TipMassBar
 
 ROOT = Path(__file__).resolve().parents[1]
 TIP_MASS = ROOT / "data" / "examples" / "tip_mass.toml"
@@ -45,51 +45,12 @@ def with_tip_force(cfg: config.Config, force: float) -> config.Config:
 # -- exact solutions of the bar with a tip mass ---------------------------------------------
 
 
-class TipMassBar:
-    """Fixed-free bar (E, rho, A, L) with a point mass m at the free end.
+# The exact solution is studies.verification.TipMassBar (its series is checked there by
+# quadrature: orthogonality with the tip mass, projections, the static part).
 
-    Modes ``phi_n = sin(beta_n x / L)`` with ``beta_n tan(beta_n) = rho A L / m``,
-    ``omega_n = beta_n c / L``, ``c = sqrt(E / rho)``; modal mass
-    ``M_n = rho A int_0^L phi_n^2 dx + m phi_n(L)^2``.
-    """
 
-    def __init__(self, cfg: config.Config) -> None:
-        c = cfg.cable
-        self.E, self.rho, self.A = c.youngs_modulus, c.density, c.area
-        self.L = cfg.spans[0].length
-        self.m = next(b.mass for b in cfg.bodies if b.kind == "mass")
-        self.c = math.sqrt(self.E / self.rho)
-        self.ratio = self.rho * self.A * self.L / self.m
-
-    def betas(self, n: int) -> np.ndarray:
-        """The n lowest roots, one in each interval (k pi, k pi + pi/2)."""
-        g = lambda b: b * math.tan(b) - self.ratio  # noqa: E731
-        return np.array(
-            [
-                brentq(
-                    g,
-                    k * math.pi + 1e-12,
-                    k * math.pi + math.pi / 2 - 1e-12,
-                    xtol=1e-15,
-                    rtol=1e-15,
-                )
-                for k in range(n)
-            ]
-        )
-
-    def frequency(self) -> float:  # Hz
-        return self.betas(1)[0] * self.c / self.L / (2 * math.pi)
-
-    def tip_step_response(self, t: np.ndarray, force: float, n_modes: int) -> np.ndarray:
-        """Tip displacement (m) of the bar at rest and unstrained, force applied at t = 0."""
-        b = self.betas(n_modes)
-        w = b * self.c / self.L
-        phi_L = np.sin(b)
-        M = self.rho * self.A * self.L * (0.5 - np.sin(2 * b) / (4 * b)) + self.m * phi_L**2
-        coef = force * phi_L**2 / (w**2 * M)
-        # the static part as the exact F L / EA rather than sum(coef): same to 1e-9 (the
-        # truncation), and it makes the mean exact
-        return force * self.L / (self.E * self.A) - np.cos(np.outer(t, w)) @ coef
+def _f1(bar: TipMassBar) -> float:  # Hz, the exact lowest frequency
+    return bar.frequencies(1)[0] / (2 * math.pi)
 
 
 def test_modal_series_reproduces_the_static_deflection():
@@ -118,7 +79,7 @@ def tip_mass_frequencies(scheme: str) -> np.ndarray:
 @pytest.mark.parametrize("scheme", ["lumped", "consistent"])
 def test_tip_mass_bar_lowest_frequency_converges_at_second_order(scheme):
     bar = TipMassBar(config.load(TIP_MASS))
-    f_exact = bar.frequency()
+    f_exact = _f1(bar)
     f = tip_mass_frequencies(scheme)
     err = (f - f_exact) / f_exact
     slope = observed_order(MESHES, err)
@@ -138,7 +99,7 @@ def test_average_mass_lies_between_lumped_and_consistent():
     bar = TipMassBar(config.load(TIP_MASS))
     lo, hi, av = (tip_mass_frequencies(s) for s in ("lumped", "consistent", "average"))
     assert np.all(lo < av) and np.all(av < hi)
-    assert abs(observed_order(MESHES, av / bar.frequency() - 1.0) + 2.0) <= 0.2
+    assert abs(observed_order(MESHES, av / _f1(bar) - 1.0) + 2.0) <= 0.2
 
 
 @pytest.mark.parametrize("scheme", ["lumped", "consistent"])
