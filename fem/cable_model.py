@@ -21,17 +21,17 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from fem import cable_loop, kernels
+from fem import cable_kernels, kernels
 from fem.config import Config
-from fem.loading import FeedForwardTorque, SpeedProfile, quadratic_drag
-from fem.model import Channel, Evaluation, span_channels
+from fem.loading import FeedForwardTorque, SpeedProfile
+from fem.model import Channel, Evaluation, Field, Layout, span_fields
 from fem.topology import elements_of, system_of
 
 __all__ = ["CableModel", "RemeshEvent", "MASS_WEIGHTS"]
 
-# the energy audit's columns (fem.cable_loop.audit_terms fills them in this order)
+# the energy audit's columns (fem.cable_kernels.audit_terms fills them in this order)
 ENERGY_NAMES = ("kinetic", "strain", "spring")
-WORK_NAMES = ("torque", "applied_force", "body_damping", "drag", "cable_damping", "flux", "remesh")
+POWER_NAMES = ("torque", "applied_force", "body_damping", "drag", "cable_damping", "flux")
 
 # (diagonal, off-diagonal) weights of the element mass matrix mu h [[w, o], [o, w]]
 MASS_WEIGHTS = {
@@ -136,7 +136,14 @@ class CableModel:
         self._build_pattern()
         self._body_arrays()
         self.torque = self._torque_law()
+        # the time loop's protocol (fem/model.py): body DOFs first, then one chain of
+        # interior DOFs per span
+        self.n_body = min((int(s.dofs[0]) for s in self.spans), default=self.ndof)
+        self.chains = [(int(s.dofs[0]), int(s.dofs[-1]) + 1) for s in self.spans]
         self._mesh = self.mesh_arrays()
+        self.data = self._mesh
+        self.layout = self._record_layout()
+        self.record_width = self.layout.width
 
     # -- set-up ----------------------------------------------------------------------
     def _build_pattern(self) -> None:
@@ -161,7 +168,6 @@ class CableModel:
         probe = sp.csc_matrix((np.zeros(self.nnz), indices, indptr), shape=(n, n))
         self._indices, self._indptr = probe.indices, probe.indptr
         self.pattern = (self._indptr, self._indices)
-        self._h_cache: tuple = (None, None)
 
     def _csc(self, data: np.ndarray) -> sp.csc_matrix:
         A = sp.csc_matrix((data, self._indices, self._indptr), shape=(self.ndof, self.ndof))
@@ -209,7 +215,7 @@ class CableModel:
             for b in driven
         }
 
-    def mesh_arrays(self) -> cable_loop.Mesh:
+    def mesh_arrays(self) -> cable_kernels.Mesh:
         """The model as flat arrays for the compiled kernels (node_s0 is shared, not copied)."""
         w, o = MASS_WEIGHTS[self.mass_scheme]
         dofs = list(self.torque)
@@ -226,7 +232,6 @@ class CableModel:
                 for law in self.torque.values()
             ]
         ).reshape(len(dofs), 6)
-        first_interior = min((int(s.dofs[0]) for s in self.spans), default=self.ndof)
         par = np.array(
             [
                 self.EA,
@@ -241,16 +246,11 @@ class CableModel:
             ]
         )
         i64 = np.int64
-        span_d0 = np.array([s.dofs[0] for s in self.spans], dtype=i64)
-        span_N = np.array([len(s.elems) for s in self.spans], dtype=i64)
-        try:
-            split = cable_loop.bordered_split(self._indptr, self._indices, first_interior)
-            self.compiled_ok = True
-        except ValueError:  # a pattern the compiled solver does not handle: Python only
-            split = (np.zeros(0, i64),) * 8
-            self.compiled_ok = False
-        chains = cable_loop.chain_map(split[3], split[4], first_interior, span_d0, span_N)
-        return cable_loop.Mesh(
+        kind = {"anchor": 0, "mass": 1, "pulley": 2}
+        body_x = [self.body_dof[b.name].get("x", -1) for b in self.bodies]
+        body_th = [self.body_dof[b.name].get("theta", -1) for b in self.bodies]
+        body_tq = [dofs.index(th) if th in self.torque else -1 for th in body_th]
+        return cable_kernels.Mesh(
             self.elem,
             self.node_dof,
             self.node_u,
@@ -269,14 +269,59 @@ class CableModel:
             tpar,
             np.array([s.elems[0] for s in self.spans], dtype=i64),
             np.array([s.nodes[0] for s in self.spans], dtype=i64),
-            span_d0,
-            span_N,
+            np.array([s.dofs[0] for s in self.spans], dtype=i64),
+            np.array([len(s.elems) for s in self.spans], dtype=i64),
             np.array([[s.moving_start, s.moving_end] for s in self.spans], dtype=i64),
             par,
-            first_interior,
-            *split,
-            chains,
+            self.n_body,
+            np.array([kind[b.kind] for b in self.bodies], dtype=i64),
+            np.array(body_x, dtype=i64),
+            np.array(body_th, dtype=i64),
+            np.array(body_tq, dtype=i64),
+            int(self.cfg.output.fields == "full"),
         )
+
+    def _record_layout(self) -> Layout:
+        """The channels :func:`fem.cable_kernels.record` writes, in its order."""
+        fields: list[Field] = []
+        for b in self.bodies:
+            bd = self.body_dof[b.name]
+            if b.kind == "mass":
+                fields += [
+                    Field(f"{b.name}/position", "m", "displacement from start"),
+                    Field(f"{b.name}/velocity", "m/s", "velocity"),
+                    Field(f"{b.name}/acceleration", "m/s^2", "acceleration"),
+                ]
+            elif b.kind == "pulley":
+                fields += [
+                    Field(f"{b.name}/angle", "rad", "wheel rotation"),
+                    Field(f"{b.name}/rate", "rad/s", "wheel angular speed"),
+                ]
+                if bd["theta"] in self.torque:
+                    fields.append(Field(f"{b.name}/torque", "N m", "applied torque"))
+                if "x" in bd:
+                    fields.append(
+                        Field(f"{b.name}/carriage", "m", "carriage displacement, outward +")
+                    )
+        full = self.cfg.output.fields == "full"
+        for s in self.spans:
+            N = len(s.elems)
+            fields += span_fields(s.name, N, full)
+            fields += [
+                Field(f"spans/{s.name}/length", "m", "span length in space"),
+                Field(f"spans/{s.name}/momentum", "kg m/s", "axial momentum of the span"),
+            ]
+            if full:
+                fields.append(
+                    Field(
+                        f"spans/{s.name}/element_length", "m", "reference length of each element", N
+                    )
+                )
+        fields += [
+            Field("conservation/cable_length", "m", "total reference cable length"),
+            Field("conservation/cable_mass", "kg", "total cable mass"),
+        ]
+        return Layout(fields)
 
     # -- kinematics --------------------------------------------------------------------
     def fields(self, q: np.ndarray, v: np.ndarray):
@@ -300,6 +345,14 @@ class CableModel:
                 f"{h[e]:.3g} m <= 0 (more cable hauled in than the span holds)"
             )
 
+    def domain_error(self, q: np.ndarray) -> str:
+        """Why ``q`` is outside the model's domain (the loop's DOMAIN status)."""
+        try:
+            self._check_lengths(self.element_lengths(q))
+        except ValueError as exc:
+            return str(exc)
+        return "an element length became zero or negative"
+
     # -- the Model protocol --------------------------------------------------------------
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Undeformed (uniform pretension), cable at rest, bodies at their initial velocity.
@@ -320,96 +373,37 @@ class CableModel:
             T[dof] = law(t)
         return T
 
+    def _evaluate(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray | None = None):
+        """The loop's ``evaluate`` kernel with matrices: (f_int, f_ext, Ma, K, C, M)."""
+        n, nnz = self.ndof, self.nnz
+        f_int, f_ext, Ma = np.zeros(n), np.zeros(n), np.zeros(n)
+        K, C, M = np.zeros(nnz), np.zeros(nnz), np.zeros(nnz)
+        a = np.zeros(n) if a is None else np.ascontiguousarray(a, dtype=float)
+        q, v = np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(v, dtype=float)
+        if cable_kernels.evaluate(self._mesh, float(t), q, v, a, f_int, f_ext, Ma, K, C, M, True):
+            self._check_lengths(self.element_lengths(q))
+        return f_int, f_ext, Ma, K, C, M
+
     def evaluate_data(self, t: float, q: np.ndarray, v: np.ndarray):
-        """(f_int, f_ext, K_data, C_data) on :attr:`pattern` (the HHT fast path)."""
-        _, (h, dh, d, dd) = self.fields(q, v)
-        self._check_lengths(h)
-        self._h_cache = (q, h)
-        f_int = np.zeros(self.ndof)
-        K = np.zeros(self.nnz)
-        C = np.zeros(self.nnz)
-        N = np.empty(self.n_elem)
-        kernels.assemble_cable(
-            self.elem,
-            self.node_dof,
-            self.node_u,
-            self.scatter,
-            h,
-            dh,
-            d,
-            dd,
-            self.EA,
-            self.etaA,
-            self.T0,
-            self.slack,
-            f_int,
-            K,
-            C,
-            N,
-        )
-        f_int += self.k_diag * q + self.c_diag * v
-        K[self.diag_pos] += self.k_diag
-        C[self.diag_pos] += self.c_diag
-        f_ext = self.f_const + self.applied_torque(t)
-        for i in self.drag_dofs:
-            f, df = quadratic_drag(self.drag[i], v[i])
-            f_ext[i] -= f
-            C[self.diag_pos[i]] += df
+        """(f_int, f_ext, K_data, C_data) on :attr:`pattern`."""
+        f_int, f_ext, _, K, C, _ = self._evaluate(t, q, v)
         return f_int, f_ext, K, C
 
     def evaluate(self, t: float, q: np.ndarray, v: np.ndarray) -> Evaluation:
         f_int, f_ext, K, C = self.evaluate_data(t, q, v)
         return Evaluation(f_int, f_ext, self._csc(K), self._csc(C))
 
-    def _mass_data(self, h: np.ndarray) -> np.ndarray:
-        w, o = MASS_WEIGHTS[self.mass_scheme]
-        M = np.zeros(self.nnz)
-        kernels.assemble_mass(
-            self.elem, self.node_dof, self.node_u, self.scatter, h, self.mu, w, o, M
-        )
-        M[self.diag_pos] += self.m_diag
-        if self.mass_scheme == "paper":
-            for s in self.spans:
-                M[self.diag_pos[s.dofs]] += self.mu * h[s.elems].sum() / len(s.dofs)
-        return M
-
     def mass_data(self, q: np.ndarray) -> np.ndarray:
-        """M's data array on :attr:`pattern` (reuses h from the last evaluate at this q)."""
-        cq, h = self._h_cache
-        if cq is not q:
-            h = self.element_lengths(q)
-        return self._mass_data(h)
+        """M's data array on :attr:`pattern` at q."""
+        return self._evaluate(0.0, q, np.zeros(self.ndof))[5]
 
     def mass_matrix(self, q: np.ndarray) -> sp.csc_matrix:
-        return self._csc(self._mass_data(self.element_lengths(q)))
+        return self._csc(self.mass_data(q))
 
     # -- remeshing -------------------------------------------------------------------------
-    def _span_momentum(
-        self, s: _SpanMesh, h: np.ndarray, du: np.ndarray
-    ) -> tuple[float, np.ndarray]:
-        """Axial momentum of a span (kg m/s) and the momentum weight of its interior nodes."""
-        return cable_loop.span_momentum(
-            h,
-            du,
-            int(s.elems[0]),
-            int(s.nodes[0]),
-            len(s.elems),
-            self.mu,
-            self.mass_scheme == "paper",
-        )
-
-    def _out_of_band(self, s: _SpanMesh, h: np.ndarray) -> bool:
-        """Has the element at a moving end of span s left the remesh band?"""
-        if not (s.moving_start or s.moving_end):
-            return False
-        lo, hi = self.band
-        e0, e1 = s.elems[0], s.elems[-1]
-        h_nom = h[e0 : e1 + 1].mean()  # a span's elements are contiguous
-        ends = [h[e0]] * s.moving_start + [h[e1]] * s.moving_end
-        return any(x < lo * h_nom or x > hi * h_nom for x in ends)
-
     def after_step(self, state):
-        """Remesh every span whose wheel-side element left the band.
+        """Remesh every span whose wheel-side element left the band (the loop's
+        ``after_step`` kernel, on copies of the state's arrays).
 
         Returns None if no span did, else ``(q, v, a, events)``: displacement, velocity
         and acceleration transferred to the new meshes, and the :class:`RemeshEvent` s.
@@ -417,62 +411,38 @@ class CableModel:
         consistent acceleration would put the interpolation error of the stiff element
         modes, times (omega dt)^2, into the next step.
         """
-        cq, h = self._h_cache
-        if cq is not state.q:  # not the state HHT converged on: recompute
-            h = self.element_lengths(state.q)
-        if not any(self._out_of_band(s, h) for s in self.spans):
-            return None  # the common case: only the wheel-side lengths were looked at
-        (u, du, S, _), (h, _, _, _) = self.fields(state.q, state.v)
-        ua, _, _, _ = kernels.node_fields(
-            self.node_dof, self.node_u, self.node_s, self.node_s0, state.a, state.a
-        )
-        events: list[RemeshEvent] = []
-        q, v, a = state.q, state.v, state.a
-        for s in self.spans:
-            if not self._out_of_band(s, h):
-                continue
-            if not events:
-                q, v, a = q.copy(), v.copy(), a.copy()
-            N = len(s.elems)
-            Si, un, vn, an, P0, P1, dv = cable_loop.remesh_span(
-                S,
-                u,
-                du,
-                ua,
-                h,
-                int(s.elems[0]),
-                int(s.nodes[0]),
-                N,
-                self.mu,
-                self.mass_scheme == "paper",
-            )
-            h_new = np.diff(np.concatenate([[S[s.nodes[0]]], Si, [S[s.nodes[-1]]]]))
-            events.append(RemeshEvent(s.name, h[s.elems].copy(), h_new, dv, P0, P1))
-            self.node_s0[s.nodes[1:-1]] = Si
-            q[s.dofs], v[s.dofs], a[s.dofs] = un, vn, an
-        return (q, v, a, events) if events else None
+        q, v, a = (np.array(x, dtype=float) for x in (state.q, state.v, state.a))
+        rows = np.zeros((self.events_per_step, self.event_width))
+        n_ev = cable_kernels.after_step(self._mesh, q, v, a, rows, 0, int(state.step))
+        if n_ev == 0:
+            return None
+        return q, v, a, [self.remesh_event(r)[1] for r in rows[:n_ev]]
+
+    def remesh_event(self, row: np.ndarray) -> tuple[int, RemeshEvent]:
+        """(step, event) of one event row of the ``after_step`` kernel.
+
+        Between remeshes only a span's end elements change length (its interior nodes
+        are material points), so the lengths before are the end elements' and, between
+        them, the uniform length of the last remesh.
+        """
+        step, si, h0, hm, h1, hn, P0, P1, dv = row
+        s = self.spans[int(si)]
+        N = len(s.elems)
+        before = np.full(N, hm)
+        before[0], before[-1] = h0, h1
+        return int(step), RemeshEvent(s.name, before, np.full(N, hn), dv, P0, P1)
 
     # -- energy audit and output ---------------------------------------------------------
-    def _tensions(self, h, dh, d, dd):
-        eps = d / h
-        deps = (dd - eps * dh) / h
-        N_el = self.T0 + self.EA * eps
-        N = N_el + self.etaA * deps
-        if self.slack:
-            taut = N > 0.0
-            N, N_el = np.where(taut, N, 0.0), np.where(taut, N_el, 0.0)
-        return eps, deps, N, N_el
-
     def audit(self, t: float, q: np.ndarray, v: np.ndarray) -> tuple[dict, dict]:
         """Stored energies (J) and the power of each source (W, positive into the system).
 
         ``flux`` is the energy carried by material that moves between spans over a
         pulley: strain energy and the change of the lumped masses (docs/theory.md, 3.6).
         """
-        e, p = np.empty(cable_loop.N_ENERGY), np.empty(6)
-        cable_loop.audit_terms(self._mesh, t, q, v, e, p)
+        e, p = np.empty(len(ENERGY_NAMES)), np.empty(len(POWER_NAMES))
+        cable_kernels.audit_terms(self._mesh, t, q, v, e, p)
         return dict(zip(ENERGY_NAMES, e.tolist(), strict=True)), dict(
-            zip(WORK_NAMES[:6], p.tolist(), strict=True)
+            zip(POWER_NAMES, p.tolist(), strict=True)
         )
 
     def energies(self, q: np.ndarray, v: np.ndarray) -> dict[str, float]:
@@ -482,120 +452,27 @@ class CableModel:
         return self.audit(t, q, v)[1]
 
     def channels(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> dict[str, Channel]:
-        """Named outputs at one instant (layout: docs/hdf5.md)."""
-        (u, du, S, _), (h, dh, d, dd) = self.fields(q, v)
-        _, _, N, _ = self._tensions(h, dh, d, dd)
-        out: dict[str, Channel] = {}
-        T = self.applied_torque(t)
-        for b in self.bodies:
-            bd = self.body_dof[b.name]
-            if b.kind == "mass":
-                i = bd["x"]
-                out[f"{b.name}/position"] = Channel(q[i], "m", "displacement from start")
-                out[f"{b.name}/velocity"] = Channel(v[i], "m/s", "velocity")
-                out[f"{b.name}/acceleration"] = Channel(a[i], "m/s^2", "acceleration")
-            elif b.kind == "pulley":
-                i = bd["theta"]
-                out[f"{b.name}/angle"] = Channel(q[i], "rad", "wheel rotation")
-                out[f"{b.name}/rate"] = Channel(v[i], "rad/s", "wheel angular speed")
-                if i in self.torque:
-                    out[f"{b.name}/torque"] = Channel(T[i], "N m", "applied torque")
-                if "x" in bd:
-                    out[f"{b.name}/carriage"] = Channel(
-                        q[bd["x"]], "m", "carriage displacement, outward +"
-                    )
-        full = self.cfg.output.fields == "full"
-        for s in self.spans:
-            e, nd = s.elems, s.nodes
-            P, _ = self._span_momentum(s, h, du)
-            out |= span_channels(
-                s.name, N[e], d[e], (N[e] <= 0.0) if self.slack else np.zeros(len(e), bool), full
-            )
-            out |= {
-                f"spans/{s.name}/length": Channel(
-                    S[nd[-1]] - S[nd[0]] + u[nd[-1]] - u[nd[0]], "m", "span length in space"
-                ),
-                f"spans/{s.name}/momentum": Channel(P, "kg m/s", "axial momentum of the span"),
-            }
-            if full:
-                out[f"spans/{s.name}/element_length"] = Channel(
-                    h[e], "m", "reference length of each element"
-                )
-        L = float(h.sum())
-        out["conservation/cable_length"] = Channel(L, "m", "total reference cable length")
-        out["conservation/cable_mass"] = Channel(self.mu * L, "kg", "total cable mass")
-        return out
-
-    # -- compiled run ---------------------------------------------------------------------
-    work_names = WORK_NAMES
-    energy_names = ENERGY_NAMES
-
-    def set_reference(self, S0: np.ndarray) -> None:
-        """Put the mesh in the state of ``S0`` (node reference coordinates, as recorded
-        by :meth:`run_compiled` at an output time)."""
-        self.node_s0[:] = S0
-
-    def run_compiled(
-        self,
-        dt: float,
-        t_end: float,
-        alpha: float,
-        tol: float = 1e-8,
-        max_iterations: int = 20,
-        every: int = 1,
-        audit: bool = True,
-    ) -> dict:
-        """The whole run in compiled code (:func:`fem.cable_loop.run_loop`).
-
-        Returns a dict with the output times ``t``, states ``q, v, a``, the interior
-        nodes' reference coordinates ``S0`` at those times (the mesh moves), cumulative
-        ``works`` and ``energies`` (columns :data:`WORK_NAMES`, :data:`ENERGY_NAMES`),
-        ``events`` (RemeshEvent list) and ``iterations``.  The model's mesh is left as at
-        the end of the run.  Raises ConvergenceError or ValueError as the Python loop does.
-        """
-        from solvers.hht import ConvergenceError
-
-        if not self.compiled_ok:
-            raise ValueError(
-                "this topology's matrix is not bordered-tridiagonal: use solver.backend = 'python'"
-            )
-        n_steps = int(round(t_end / dt))
-        q0, v0 = self.initial_state()
-        max_events = n_steps * len(self.spans) + 1  # at most one remesh per span and step
-        status, k, T, Q, V, A, S0, works, energies, its, ev, n_ev = cable_loop.run_loop(
-            self._mesh, q0, v0, dt, n_steps, alpha, tol, max_iterations, every, audit, max_events
+        """Named outputs at one instant (layout: docs/hdf5.md), from the ``record`` kernel."""
+        row = np.zeros(self.record_width)
+        cable_kernels.record(
+            self._mesh, float(t), *(np.asarray(x, dtype=float) for x in (q, v, a)), row
         )
-        if status == 1:
-            raise ConvergenceError(
-                k * dt, float("nan"), max_iterations, tol, reason="compiled loop, no cutbacks"
-            )
-        if status == 2:
-            raise ValueError(f"an element reached zero reference length at t = {k * dt:.6g} s")
-        if status == 3:
-            raise ValueError(
-                f"iteration matrix not positive definite or not bordered-"
-                f"tridiagonal at t = {k * dt:.6g} s"
-            )
-        events = []
-        for row in ev[: min(n_ev, len(ev))]:
-            step, si, h0, hm, h1, hn, P0, P1 = row
-            s = self.spans[int(si)]
-            N = len(s.elems)
-            before = np.full(N, hm)
-            before[0], before[-1] = h0, h1
-            events.append((step * dt, RemeshEvent(s.name, before, np.full(N, hn), np.nan, P0, P1)))
-        return {
-            "t": T,
-            "q": Q,
-            "v": V,
-            "a": A,
-            "S0": S0,
-            "works": works,
-            "energies": energies,
-            "events": events,
-            "iterations": int(its),
-            "event_overflow": n_ev > len(ev),
-        }
+        return self.layout.channels(row)
+
+    # -- the time loop's protocol -----------------------------------------------------------
+    kernels = (
+        cable_kernels.evaluate,
+        cable_kernels.audit,
+        cable_kernels.after_step,
+        cable_kernels.record,
+    )
+    energy_names = ENERGY_NAMES
+    power_names = POWER_NAMES
+    event_width = cable_kernels.EVENT_WIDTH
+
+    @property
+    def events_per_step(self) -> int:  # at most one remesh per span and step
+        return len(self.spans)
 
     # -- analysis ------------------------------------------------------------------------------
     def natural_frequencies(self, q: np.ndarray | None = None, k: int = 4) -> np.ndarray:

@@ -153,7 +153,7 @@ class Solver:
     newton_tol: float = 1.0e-8  # relative residual tolerance of the Newton loop
     max_iterations: int = 20
     newton: Literal["full", "modified"] = "modified"  # modified: one factorisation per step
-    backend: Literal["python", "compiled"] = "python"  # compiled: the whole loop in Numba
+    backend: Literal["compiled", "python"] = "compiled"  # python: the same loop, interpreted
 
     def __post_init__(self) -> None:
         _positive(self, "dt", "t_end", "newton_tol")

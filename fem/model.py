@@ -18,7 +18,7 @@ from typing import Protocol
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["Evaluation", "Model", "PatternModel", "Channel", "span_channels"]
+__all__ = ["Evaluation", "Model", "PatternModel", "Channel", "Field", "Layout", "span_fields"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,34 +77,73 @@ class PatternModel(Model, Protocol):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]: ...
 
 
-def span_channels(
-    name: str, tension: np.ndarray, elongation: np.ndarray, slack: np.ndarray, full: bool
-) -> dict[str, Channel]:
-    """Output channels of one span from its element tensions (N) and elongations (m).
+@dataclass(frozen=True, slots=True)
+class Field:
+    """One output channel in a model's record row: ``size`` values from ``offset``."""
 
-    Always the span's extrema and its total elongation; per-element arrays if ``full``.
+    key: str
+    unit: str
+    description: str
+    size: int = 1  # 1: a scalar per record; > 1: an array (per element, per node)
+    dtype: str = "f8"  # how it is stored: "f8", "i8" (counts) or "i1" (flags)
+    offset: int = 0
+
+
+class Layout:
+    """The record row of a model: where each channel's values sit.
+
+    The model's ``record`` kernel fills the row in this order; :meth:`channels` turns a
+    row back into named :class:`Channel` s.
     """
-    out = {
-        f"spans/{name}/tension_max": Channel(tension.max(), "N", "largest element tension"),
-        f"spans/{name}/tension_min": Channel(tension.min(), "N", "smallest element tension"),
-        f"spans/{name}/tension_mean": Channel(tension.mean(), "N", "mean element tension"),
-        f"spans/{name}/tension_start": Channel(tension[0], "N", "tension at the span's start"),
-        f"spans/{name}/tension_end": Channel(tension[-1], "N", "tension at the span's end"),
-        f"spans/{name}/elongation": Channel(
-            elongation.sum(), "m", "elongation of the span beyond pretension"
-        ),
-        f"spans/{name}/slack_count": Channel(
-            int(np.count_nonzero(slack)), "1", "number of slack elements"
-        ),
-    }
+
+    def __init__(self, fields: list[Field]) -> None:
+        out, k = [], 0
+        for f in fields:
+            out.append(Field(f.key, f.unit, f.description, f.size, f.dtype, k))
+            k += f.size
+        self.fields = tuple(out)
+        self.width = k
+
+    def channels(self, row: np.ndarray) -> dict[str, Channel]:
+        """Channels of one record row."""
+        out = {}
+        for f in self.fields:
+            if f.size == 1 and f.dtype == "f8":
+                val = float(row[f.offset])
+            elif f.size == 1:
+                val = int(row[f.offset])
+            else:
+                val = row[f.offset : f.offset + f.size].astype(f.dtype)
+            out[f.key] = Channel(val, f.unit, f.description)
+        return out
+
+    def columns(self, rows: np.ndarray) -> dict[str, np.ndarray]:
+        """Histories (records x values) of every channel, in its storage type."""
+        out = {}
+        for f in self.fields:
+            block = rows[:, f.offset : f.offset + f.size]
+            out[f.key] = (block[:, 0] if f.size == 1 else block).astype(f.dtype)
+        return out
+
+
+def span_fields(name: str, n: int, full: bool) -> list[Field]:
+    """Output channels of one span from its ``n`` element tensions (N) and elongations (m):
+    always the span's extrema and its total elongation; per-element arrays if ``full``.
+    The order is the one the models' record kernels write."""
+    p = f"spans/{name}/"
+    out = [
+        Field(p + "tension_max", "N", "largest element tension"),
+        Field(p + "tension_min", "N", "smallest element tension"),
+        Field(p + "tension_mean", "N", "mean element tension"),
+        Field(p + "tension_start", "N", "tension at the span's start"),
+        Field(p + "tension_end", "N", "tension at the span's end"),
+        Field(p + "elongation", "m", "elongation of the span beyond pretension"),
+        Field(p + "slack_count", "1", "number of slack elements", dtype="i8"),
+    ]
     if full:
-        out |= {
-            f"spans/{name}/tension": Channel(tension, "N", "tension of each element"),
-            f"spans/{name}/segment_elongation": Channel(
-                elongation, "m", "elongation beyond pretension of each element"
-            ),
-            f"spans/{name}/slack": Channel(
-                slack.astype(np.int8), "1", "1 where an element is slack"
-            ),
-        }
+        out += [
+            Field(p + "tension", "N", "tension of each element", n),
+            Field(p + "segment_elongation", "m", "elongation beyond pretension of each element", n),
+            Field(p + "slack", "1", "1 where an element is slack", n, "i1"),
+        ]
     return out

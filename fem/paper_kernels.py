@@ -1,11 +1,9 @@
-"""Numba kernels of the 8-DOF model: its forces, and a compiled HHT-alpha run loop.
+"""Numba kernels of the 8-DOF model: its forces, energy audit and records.
 
 ``paper_forces`` is the single implementation of the model's forces: the Python
-:class:`fem.paper_model.PaperModel` calls it too.  ``paper_hht_run`` is the same
-HHT-alpha step as :class:`solvers.hht.HHT` (docs/theory.md, section 4), compiled
-for this 8-DOF system with its diagonal mass matrix: the whole run without the
-interpreter, for sweeps and for the benchmark.  ``tests/test_compiled.py`` checks
-it against the Python integrator.
+:class:`fem.paper_model.PaperModel` calls it too.  :func:`evaluate`, :func:`audit`,
+:func:`after_step` and :func:`record` are the model's side of the time loop's
+protocol (docs/theory.md, section 4.1) on a :class:`PaperData`.
 
 Parameter vector ``p`` (see :func:`fem.paper_model.PaperModel.parameters`)::
 
@@ -17,13 +15,21 @@ Parameter vector ``p`` (see :func:`fem.paper_model.PaperModel.parameters`)::
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-from solvers.hht_kernels import newmark_parameters, weighted_residual
-
-__all__ = ["speed_profile", "paper_forces", "paper_hht_run", "N_PARAMS"]
+__all__ = [
+    "speed_profile",
+    "paper_forces",
+    "PaperData",
+    "evaluate",
+    "audit",
+    "after_step",
+    "record",
+    "N_PARAMS",
+]
 
 N_PARAMS = 24
 
@@ -107,66 +113,152 @@ def paper_forces(t, q, v, p, B, f_int, f_ext, K, C, m):
     return True
 
 
-@njit(cache=True)
-def paper_hht_run(p, B, q0, v0, dt, n_steps, alpha, tol, max_it, every):
-    """Run HHT-alpha for ``n_steps`` from rest state (q0, v0) at t = 0.
+# ------------------------------------------------------------- the loop's protocol
 
-    Returns (t, q, v, a, iterations, status, fail_step): the outputs every ``every``
-    steps and at the last; status 0 ok, 1 Newton failed, 2 vehicle left the tank.
+
+class PaperData(NamedTuple):
+    """The 8-DOF model for the kernels: parameters, segment matrix and scratch arrays."""
+
+    p: np.ndarray  # (N_PARAMS,) the parameter vector (module docstring)
+    B: np.ndarray  # (6, 8) segment elongations delta = B q
+    K: np.ndarray  # (8, 8) scratch
+    C: np.ndarray  # (8, 8) scratch
+    m: np.ndarray  # (8,) scratch: the mass diagonal
+    full: int  # 1: per-segment fields in the records
+
+
+DOMAIN = 2  # evaluate's status when the vehicle left the tank
+
+
+@njit(cache=True)
+def evaluate(d, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
+    """Forces, M a and the dense 8 x 8 K, C, M (column-major data of the full pattern)."""
+    if not paper_forces(t, q, v, d.p, d.B, f_int, f_ext, d.K, d.C, d.m):
+        return DOMAIN
+    for i in range(8):
+        Ma[i] = d.m[i] * a[i]
+    if matrices:
+        for j in range(8):
+            for i in range(8):
+                K[8 * j + i] = d.K[i, j]
+                C[8 * j + i] = d.C[i, j]
+                M[8 * j + i] = d.m[i] if i == j else 0.0
+    return 0
+
+
+@njit(cache=True)
+def _segments(d, q, v):
+    """Segment stiffness k, damping c (span lengths from x3), elongation and its rate."""
+    p = d.p
+    lb = p[12] + q[2]
+    la = p[11] - p[12] - q[2]
+    lengths = (lb, lb, la, la, p[11], p[11])
+    k, c = np.empty(6), np.empty(6)
+    delta, ddelta = np.zeros(6), np.zeros(6)
+    for s in range(6):
+        k[s] = p[7] / (lengths[s] / 2.0)
+        c[s] = p[8] / (lengths[s] / 2.0)
+        for j in range(8):
+            delta[s] += d.B[s, j] * q[j]
+            ddelta[s] += d.B[s, j] * v[j]
+    return k, c, delta, ddelta, lb, la
+
+
+@njit(cache=True)
+def audit(d, t, q, v, energy, power):
+    """Energies (kinetic, strain, spring; J) and powers (torque, tensioner_force,
+    tensioner_damping, drag, cable_damping, parametric; W).
+
+    ``parametric`` is the power of the variable coefficients: the span masses and
+    stiffnesses change with x3 while the equations keep the form M a = f.
     """
-    n = 8
-    beta, gamma = newmark_parameters(alpha)
-    n_out = n_steps // every + 1 + (1 if n_steps % every else 0)
-    T = np.zeros(n_out)
-    Q = np.zeros((n_out, n))
-    Vv = np.zeros((n_out, n))
-    A = np.zeros((n_out, n))
-    f_int = np.zeros(n)
-    f_ext = np.zeros(n)
-    K = np.zeros((n, n))
-    C = np.zeros((n, n))
-    m = np.zeros(n)
-    q = q0.copy()
-    v = v0.copy()
-    if not paper_forces(0.0, q, v, p, B, f_int, f_ext, K, C, m):
-        return T, Q, Vv, A, 0, 2, 0
-    r = f_int - f_ext
-    a = -r / m
-    T[0] = 0.0
-    Q[0] = q
-    Vv[0] = v
-    A[0] = a
-    k_out = 1
-    iterations = 0
-    cc = (1.0 + alpha) * gamma * dt
-    ck = (1.0 + alpha) * beta * dt * dt
-    for step in range(1, n_steps + 1):
-        t1 = step * dt
-        q_pred = q + dt * v + dt * dt * (0.5 - beta) * a
-        v_pred = v + dt * (1.0 - gamma) * a
-        a1 = a.copy()
-        converged = False
-        for it in range(1, max_it + 1):
-            q1 = q_pred + beta * dt * dt * a1
-            v1 = v_pred + gamma * dt * a1
-            if not paper_forces(t1, q1, v1, p, B, f_int, f_ext, K, C, m):
-                return T, Q, Vv, A, iterations, 2, step
-            R, r1, res = weighted_residual(m * a1, f_int, f_ext, r, alpha)
-            if res <= tol and it > 1:
-                converged = True
-                iterations += it - 1
-                break
-            S = ck * K + cc * C
-            for i in range(n):
-                S[i, i] += m[i]
-            a1 = a1 - np.linalg.solve(S, R)
-        if not converged:
-            return T, Q, Vv, A, iterations, 1, step
-        q, v, a, r = q1, v1, a1, r1
-        if step % every == 0 or step == n_steps:
-            T[k_out] = t1
-            Q[k_out] = q
-            Vv[k_out] = v
-            A[k_out] = a
-            k_out += 1
-    return T, Q, Vv, A, iterations, 0, n_steps
+    p = d.p
+    T0, slack = p[10], p[23] > 0.0
+    k, c, delta, ddelta, lb, la = _segments(d, q, v)
+    m = np.array([p[0], p[1], p[2], p[9] * lb, p[9] * la, p[9] * p[11], p[3], p[4]])
+    kin = 0.0
+    for i in range(8):
+        kin += v[i] * (m[i] * v[i])
+    strain = 0.0
+    damp = 0.0
+    dk_term = 0.0
+    vx3 = v[2]
+    span_len = (lb, lb, la, la, 1.0, 1.0)
+    dk_sign = (-1.0, -1.0, 1.0, 1.0, 0.0, 0.0)
+    for s in range(6):
+        N_el = T0 + k[s] * delta[s]
+        U = T0 * delta[s] + 0.5 * k[s] * delta[s] ** 2
+        if slack and not N_el > 0.0:  # tension-only: no energy below the slack elongation
+            U = -0.5 * T0**2 / k[s]
+        strain += U
+        taut = (N_el + c[s] * ddelta[s] > 0.0) or not slack
+        if taut:
+            damp -= c[s] * ddelta[s] * ddelta[s]
+            dk = dk_sign[s] * k[s] * vx3 / span_len[s]
+            dk_term += dk * delta[s] ** 2
+    dM_term = p[9] * vx3 * v[3] * v[3] - p[9] * vx3 * v[4] * v[4]
+    energy[0] = 0.5 * kin
+    energy[1] = strain
+    energy[2] = 0.5 * (p[13] * q[0] ** 2 + p[14] * q[1] ** 2)
+    torque = 0.0
+    if p[22] > 0.0:
+        _, vr, ar = speed_profile(t, p[18], p[19], p[20])
+        torque = p[5] * (p[21] * ar + p[17] * vr * abs(vr))
+    power[0] = torque * v[6]
+    power[1] = 2.0 * T0 * (v[0] + v[1])
+    power[2] = -(p[15] * v[0] ** 2 + p[16] * v[1] ** 2)
+    power[3] = -p[17] * abs(vx3) ** 3
+    power[4] = damp
+    power[5] = 0.5 * dM_term + 0.5 * dk_term
+    return 0
+
+
+@njit(cache=True)
+def after_step(d, q, v, a, events, n_ev, step):
+    """No remeshing in the 8-DOF model."""
+    return n_ev
+
+
+@njit(cache=True)
+def record(d, t, q, v, a, row):
+    """One output record in the layout of :meth:`fem.paper_model.PaperModel.record_layout`."""
+    p = d.p
+    T0, slack = p[10], p[23] > 0.0
+    k, c, delta, ddelta, lb, la = _segments(d, q, v)
+    torque = 0.0
+    if p[22] > 0.0:
+        _, vr, ar = speed_profile(t, p[18], p[19], p[20])
+        torque = p[5] * (p[21] * ar + p[17] * vr * abs(vr))
+    row[0], row[1], row[2] = q[2], v[2], a[2]
+    row[3], row[4], row[5], row[6] = q[6], v[6], torque, q[0]
+    row[7], row[8], row[9] = q[7], v[7], q[1]
+    kk = 10
+    lengths = (lb, la, p[11])
+    for sp in range(3):
+        N = np.empty(2)
+        n_slack = 0
+        for j in range(2):
+            s = 2 * sp + j
+            Nj = T0 + k[s] * delta[s] + c[s] * ddelta[s]
+            taut = Nj > 0.0 or not slack
+            N[j] = Nj if taut else 0.0
+            if not taut:
+                n_slack += 1
+        row[kk] = max(N[0], N[1])
+        row[kk + 1] = min(N[0], N[1])
+        row[kk + 2] = 0.5 * (N[0] + N[1])
+        row[kk + 3] = N[0]
+        row[kk + 4] = N[1]
+        row[kk + 5] = delta[2 * sp] + delta[2 * sp + 1]
+        row[kk + 6] = n_slack
+        kk += 7
+        if d.full:
+            for j in range(2):
+                s = 2 * sp + j
+                row[kk + j] = N[j]
+                row[kk + 2 + j] = delta[s]
+                row[kk + 4 + j] = 0.0 if (N[j] > 0.0 or not slack) else 1.0
+            kk += 6
+        row[kk] = lengths[sp]
+        kk += 1
+    return 0

@@ -24,7 +24,7 @@ import scipy.sparse as sp
 from fem import paper_kernels
 from fem.config import Config
 from fem.loading import FeedForwardTorque, SpeedProfile
-from fem.model import Channel, Evaluation, span_channels
+from fem.model import Channel, Evaluation, Field, Layout, span_fields
 
 __all__ = ["PaperModel", "DOF_NAMES", "SEGMENT_NAMES", "effective_mass", "feedforward_torque"]
 
@@ -106,6 +106,16 @@ class PaperModel:
         self.torque = feedforward_torque(cfg)
         self.slack = c.slack
         self._p = self.parameters()
+        self.data = paper_kernels.PaperData(
+            self._p,
+            self.B,
+            np.zeros((8, 8)),
+            np.zeros((8, 8)),
+            np.zeros(8),
+            int(cfg.output.fields == "full"),
+        )
+        self.layout = self._record_layout()
+        self.record_width = self.layout.width
 
     # -- geometry ------------------------------------------------------------------
     def span_lengths(self, q: np.ndarray) -> np.ndarray:
@@ -140,6 +150,14 @@ class PaperModel:
 
     def mass_matrix(self, q: np.ndarray) -> sp.csc_matrix:
         return sp.diags(self.mass_diagonal(q), format="csc")
+
+    def domain_error(self, q: np.ndarray) -> str:
+        """Why ``q`` is outside the model's domain (the loop's DOMAIN status)."""
+        try:
+            self.span_lengths(q)
+        except ValueError as exc:
+            return str(exc)
+        return "the model's domain was left"
 
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         """At rest in static equilibrium under the pretension: q = v = 0."""
@@ -207,107 +225,69 @@ class PaperModel:
         paper_kernels.paper_forces(t, q, v, self._p, self.B, f_int, f_ext, K, C, m)
         return f_int, f_ext, K, C
 
-    def run_compiled(
-        self,
-        dt: float,
-        t_end: float,
-        alpha: float,
-        tol: float = 1e-8,
-        max_iterations: int = 20,
-        every: int = 1,
-        audit: bool = False,
-    ) -> dict:
-        """The whole run in compiled code (no energy audit: ``audit`` is ignored).
-
-        Returns a dict with the output times ``t``, states ``q, v, a`` and ``iterations``
-        (the layout of :meth:`fem.cable_model.CableModel.run_compiled`); raises
-        :class:`solvers.hht.ConvergenceError` or ``ValueError`` as the Python path does.
-        """
-        from solvers.hht import ConvergenceError
-
-        n_steps = int(round(t_end / dt))
-        q0, v0 = self.initial_state()
-        T, Q, V, A, its, status, k = paper_kernels.paper_hht_run(
-            self._p, self.B, q0, v0, dt, n_steps, alpha, tol, max_iterations, every
-        )
-        if status == 1:
-            raise ConvergenceError(k * dt, float("nan"), max_iterations, tol)
-        if status == 2:
-            raise ValueError(f"vehicle left the tank at t = {k * dt:.6g} s")
-        return {
-            "t": T,
-            "q": Q,
-            "v": V,
-            "a": A,
-            "iterations": int(its),
-            "S0": None,
-            "works": None,
-            "energies": None,
-            "events": [],
-        }
-
     # -- energy audit and output -------------------------------------------------------
     def audit(self, t: float, q: np.ndarray, v: np.ndarray) -> tuple[dict, dict]:
-        """Stored energies (J) and powers (W) for the energy audit of the run loop."""
-        return self.energies(q, v), self.powers(t, q, v)
+        """Stored energies (J) and powers (W) of the ``audit`` kernel, by name."""
+        e, p = np.empty(3), np.empty(6)
+        paper_kernels.audit(
+            self.data, float(t), *(np.asarray(x, dtype=float) for x in (q, v)), e, p
+        )
+        return dict(zip(self.energy_names, e.tolist(), strict=True)), dict(
+            zip(self.power_names, p.tolist(), strict=True)
+        )
 
     def energies(self, q: np.ndarray, v: np.ndarray) -> dict[str, float]:
         """Kinetic, cable strain and tensioner spring energy (J)."""
-        k, _ = self.segment_coefficients(q)
-        delta = self.B @ q
-        U = self.T0 * delta + 0.5 * k * delta**2
-        if self.slack:  # tension-only: no energy below the slack elongation -T0/k
-            U = np.where(self.T0 + k * delta > 0.0, U, -0.5 * self.T0**2 / k)
-        return {
-            "kinetic": 0.5 * float(v @ (self.mass_diagonal(q) * v)),
-            "strain": float(U.sum()),
-            "spring": 0.5 * float(self.k_tension @ q[[X1, X2]] ** 2),
-        }
+        return self.audit(0.0, q, v)[0]
 
     def powers(self, t: float, q: np.ndarray, v: np.ndarray) -> dict[str, float]:
-        """Power (W) of each source, positive into the system.
+        """Power (W) of each source, positive into the system (see the ``audit`` kernel)."""
+        return self.audit(t, q, v)[1]
 
-        ``parametric`` is the power of the variable coefficients: the span masses and
-        stiffnesses change with x3 while the equations keep the form M a = f.
-        """
-        k, c = self.segment_coefficients(q)
-        delta, ddelta, N_el, N, taut = self.segment_forces(q, v)
-        lb, la, _ = self.span_lengths(q)
-        vx3 = v[X3]
-        # d k / dt for the segments of spans b and a (upper span has fixed length)
-        dk = np.array([-1, -1, 1, 1, 0, 0]) * k * vx3 / np.repeat([lb, la, 1.0], 2)
-        dM = np.zeros(8)
-        dM[XA1], dM[XA2] = self.mu * vx3, -self.mu * vx3
-        param = 0.5 * float(v @ (dM * v)) + 0.5 * float(np.sum(np.where(taut, dk, 0.0) * delta**2))
-        return {
-            "torque": self.applied_torque(t) * v[TA],
-            "tensioner_force": 2.0 * self.T0 * (v[X1] + v[X2]),
-            "tensioner_damping": -float(self.c_tension @ v[[X1, X2]] ** 2),
-            "drag": -self.drag * abs(vx3) ** 3,
-            "cable_damping": -float(np.sum(np.where(taut, c * ddelta, 0.0) * ddelta)),
-            "parametric": param,
-        }
+    def _record_layout(self) -> Layout:
+        """The channels :func:`fem.paper_kernels.record` writes, in its order."""
+        fields = [
+            Field("vehicle/position", "m", "vehicle displacement from its start"),
+            Field("vehicle/velocity", "m/s", "vehicle speed"),
+            Field("vehicle/acceleration", "m/s^2", "vehicle acceleration"),
+            Field("W1/angle", "rad", "wheel rotation"),
+            Field("W1/rate", "rad/s", "wheel angular speed"),
+            Field("W1/torque", "N m", "applied torque"),
+            Field("W1/carriage", "m", "carriage displacement, outward +"),
+            Field("W2/angle", "rad", "wheel rotation"),
+            Field("W2/rate", "rad/s", "wheel angular speed"),
+            Field("W2/carriage", "m", "carriage displacement, outward +"),
+        ]
+        for name in SPAN_NAMES:
+            fields += span_fields(name, 2, self.cfg.output.fields == "full")
+            fields.append(Field(f"spans/{name}/length", "m", "span length"))
+        return Layout(fields)
 
     def channels(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> dict[str, Channel]:
-        """Named outputs at one instant for the recorder (layout: docs/hdf5.md)."""
-        delta, _, _, N, taut = self.segment_forces(q, v)
-        lengths = self.span_lengths(q)
-        out = {
-            "vehicle/position": Channel(q[X3], "m", "vehicle displacement from its start"),
-            "vehicle/velocity": Channel(v[X3], "m/s", "vehicle speed"),
-            "vehicle/acceleration": Channel(a[X3], "m/s^2", "vehicle acceleration"),
-            "W1/angle": Channel(q[TA], "rad", "wheel rotation"),
-            "W1/rate": Channel(v[TA], "rad/s", "wheel angular speed"),
-            "W1/torque": Channel(self.applied_torque(t), "N m", "applied torque"),
-            "W1/carriage": Channel(q[X1], "m", "carriage displacement, outward +"),
-            "W2/angle": Channel(q[TB], "rad", "wheel rotation"),
-            "W2/rate": Channel(v[TB], "rad/s", "wheel angular speed"),
-            "W2/carriage": Channel(q[X2], "m", "carriage displacement, outward +"),
-        }
-        for i, name in enumerate(SPAN_NAMES):
-            seg = slice(2 * i, 2 * i + 2)
-            out |= span_channels(
-                name, N[seg], delta[seg], ~taut[seg], self.cfg.output.fields == "full"
-            )
-            out[f"spans/{name}/length"] = Channel(lengths[i], "m", "span length")
-        return out
+        """Named outputs at one instant (layout: docs/hdf5.md), from the ``record`` kernel."""
+        row = np.zeros(self.record_width)
+        paper_kernels.record(
+            self.data, float(t), *(np.asarray(x, dtype=float) for x in (q, v, a)), row
+        )
+        return self.layout.channels(row)
+
+    # -- the time loop's protocol -----------------------------------------------------------
+    kernels = (
+        paper_kernels.evaluate,
+        paper_kernels.audit,
+        paper_kernels.after_step,
+        paper_kernels.record,
+    )
+    energy_names = ("kinetic", "strain", "spring")
+    power_names = (
+        "torque",
+        "tensioner_force",
+        "tensioner_damping",
+        "drag",
+        "cable_damping",
+        "parametric",
+    )
+    n_body = 8  # all DOFs in the dense block: no chains
+    chains: list = []
+    event_width = 1
+    events_per_step = 0

@@ -11,19 +11,51 @@ gamma = (1 - 2 alpha)/2, beta = (1 - alpha)^2/4, for the unknown a_{n+1} by Newt
 method with the iteration matrix ``S = M + (1 + alpha)(gamma dt C + beta dt^2 K)``.
 alpha = 0 is the trapezoidal rule; the spectral radius at infinite frequency is
 (1 + alpha)/(1 - alpha).  See docs/theory.md, section 4.
+
+This module is the only place where a state is advanced by a step: :func:`step` (one
+HHT-alpha step), :func:`advance` (a step made robust by a full-Newton retry and step
+halving) and :func:`start` (the consistent initial acceleration).  They are Numba
+functions that take the model's ``evaluate`` kernel and the linear solver's
+``factor``/``solve`` kernels as arguments (docs/theory.md, section 4.1); the compiled
+run loop (:mod:`solvers.loop`) calls them, and so, interpreted, do :class:`HHT` (for
+models given as Python objects, e.g. the small systems of the tests) and the
+``python`` backend (debugging).  The interpreted twins run the very same code objects.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+import types as _types
+from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
+from numba import njit
 
-from fem.model import Model
 from solvers.linear import make_solver
 
-__all__ = ["HHT", "State", "ConvergenceError"]
+__all__ = [
+    "HHT",
+    "State",
+    "Work",
+    "ConvergenceError",
+    "STATUS",
+    "newmark_parameters",
+    "step",
+    "advance",
+    "start",
+    "interpreted",
+    "work_arrays",
+]
+
+# status codes of step/advance/start (and of the run loop)
+OK, NOT_CONVERGED, DOMAIN, SINGULAR = 0, 1, 2, 3
+STATUS = {
+    OK: "converged",
+    NOT_CONVERGED: "Newton did not converge",
+    DOMAIN: "an iterate left the model's domain",
+    SINGULAR: "the iteration matrix is singular",
+}
 
 
 class ConvergenceError(RuntimeError):
@@ -45,6 +77,193 @@ class ConvergenceError(RuntimeError):
         return type(self), (self.t, self.residual, self.iterations, self.tol, self.reason)
 
 
+class Work(NamedTuple):
+    """State and scratch arrays of a step (one allocation per run).
+
+    ``q, v, a, r`` are the state at the start of a step (r = f_int - f_ext there, kept
+    for the alpha-weighting); a step leaves its result in ``q1, v1, a1, r1`` and
+    :func:`advance` copies it into the state when the step is accepted.  ``K, C, M`` are
+    the data arrays of the tangents and the mass on the model's pattern.
+    """
+
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    r: np.ndarray
+    q1: np.ndarray
+    v1: np.ndarray
+    a1: np.ndarray
+    r1: np.ndarray
+    qp: np.ndarray  # predictors
+    vp: np.ndarray
+    f_int: np.ndarray
+    f_ext: np.ndarray
+    Ma: np.ndarray
+    R: np.ndarray  # the weighted residual
+    x: np.ndarray  # a Newton correction
+    K: np.ndarray
+    C: np.ndarray
+    M: np.ndarray
+
+
+def work_arrays(ndof: int, nnz: int) -> Work:
+    """A :class:`Work` of zeros for ``ndof`` DOFs and ``nnz`` pattern entries."""
+    vec = [np.zeros(ndof) for _ in range(15)]
+    return Work(*vec, np.zeros(nnz), np.zeros(nnz), np.zeros(nnz))
+
+
+@njit(cache=True)
+def newmark_parameters(alpha):
+    """(beta, gamma) of HHT-alpha in Hilber's convention."""
+    return 0.25 * (1.0 - alpha) ** 2, 0.5 - alpha
+
+
+@njit(cache=True)
+def step(kern, lin, m, ls, w, t0, dt, alpha, tol, max_it, modified):
+    """One HHT-alpha step of size ``dt`` from the state in ``w`` at ``t0``.
+
+    ``kern[0]`` is the model's ``evaluate`` kernel, ``lin = (factor, solve)`` the linear
+    solver's kernels on ``ls``.  Newton on a_{n+1} from the constant-acceleration
+    predictor; converged when ``|R| <= tol * scale`` after at least one correction,
+    scale the largest of |M a|, |f_int|, |f_ext|, |alpha r_n| (2-norms: the
+    alpha-term dominates the stiff modes when omega dt >> 1).  ``modified``: factorise
+    once, on the first iteration.  Returns (status, corrections, relative residual); on
+    status OK the result is in ``w.q1, w.v1, w.a1, w.r1``.
+    """
+    evaluate = kern[0]
+    factor, solve = lin[0], lin[1]
+    beta, gamma = newmark_parameters(alpha)
+    t1 = t0 + dt
+    n = w.q.shape[0]
+    bdt2, gdt = beta * dt * dt, gamma * dt
+    r_norm2 = 0.0
+    for i in range(n):
+        # the predictor (constant acceleration)
+        w.qp[i] = w.q[i] + dt * w.v[i] + dt * dt * (0.5 - beta) * w.a[i]
+        w.vp[i] = w.v[i] + dt * (1.0 - gamma) * w.a[i]
+        w.a1[i] = w.a[i]
+        r_norm2 += w.r[i] * w.r[i]
+    cc = (1.0 + alpha) * gdt
+    ck = (1.0 + alpha) * bdt2
+    res = np.inf
+    for it in range(1, max_it + 1):
+        for i in range(n):
+            w.q1[i] = w.qp[i] + bdt2 * w.a1[i]
+            w.v1[i] = w.vp[i] + gdt * w.a1[i]
+        matrices = it == 1 or not modified
+        if evaluate(m, t1, w.q1, w.v1, w.a1, w.f_int, w.f_ext, w.Ma, w.K, w.C, w.M, matrices):
+            return DOMAIN, it - 1, res
+        s_ma = s_int = s_ext = s_R = 0.0
+        for i in range(n):
+            r1 = w.f_int[i] - w.f_ext[i]
+            w.r1[i] = r1
+            R = w.Ma[i] + (1.0 + alpha) * r1 - alpha * w.r[i]
+            w.R[i] = R
+            s_ma += w.Ma[i] * w.Ma[i]
+            s_int += w.f_int[i] * w.f_int[i]
+            s_ext += w.f_ext[i] * w.f_ext[i]
+            s_R += R * R
+        scale = max(np.sqrt(s_ma), np.sqrt(s_int), np.sqrt(s_ext), abs(alpha) * np.sqrt(r_norm2))
+        res = np.sqrt(s_R) / max(scale, 1e-30)
+        if res <= tol and it > 1:
+            return OK, it - 1, res
+        if matrices and factor(ls, w.M, w.C, w.K, cc, ck):
+            return SINGULAR, it - 1, res
+        solve(ls, w.R, w.x)
+        for i in range(n):
+            w.a1[i] -= w.x[i]
+    return NOT_CONVERGED, max_it, res
+
+
+@njit(cache=True)
+def _accept(w):
+    w.q[:] = w.q1
+    w.v[:] = w.v1
+    w.a[:] = w.a1
+    w.r[:] = w.r1
+
+
+@njit(cache=True)
+def advance(kern, lin, m, ls, w, t0, dt, alpha, tol, max_it, modified, cutbacks):
+    """Advance the state in ``w`` from ``t0`` by ``dt``, robustly.
+
+    A step that fails is retried with full Newton (if it was modified), then split in
+    two halves, recursively, at most ``cutbacks`` times (non-smooth events such as an
+    element going slack are what usually needs it).  Written as a loop over positions
+    in units of ``dt / 2**cutbacks``: after an accepted piece the next one is as large as
+    the position allows (the second half of a halved step is tried whole).
+
+    Returns (status, corrections, pieces, residual, t_fail): corrections counts every
+    Newton correction made, failed attempts included; on failure the state in ``w`` is
+    that of the last accepted piece, at ``t_fail`` minus the failed piece.
+    """
+    total = 1 << cutbacks
+    pos = 0
+    level = 0
+    corrections = 0
+    pieces = 0
+    res = 0.0
+    while pos < total:
+        size = total >> level
+        t = t0 + dt * pos / total
+        h = dt * size / total
+        status, k, res = step(kern, lin, m, ls, w, t, h, alpha, tol, max_it, modified)
+        corrections += k
+        if status != OK and modified:
+            status, k, res = step(kern, lin, m, ls, w, t, h, alpha, tol, max_it, False)
+            corrections += k
+        if status == OK:
+            _accept(w)
+            pos += size
+            pieces += 1
+            level = 0
+            while pos < total and pos % (total >> level) != 0:
+                level += 1
+        elif level == cutbacks:
+            return status, corrections, pieces, res, t + h
+        else:
+            level += 1
+    return OK, corrections, pieces, res, t0 + dt
+
+
+@njit(cache=True)
+def start(kern, lin, m, ls, w, t0):
+    """Fill ``w.r`` and the consistent acceleration ``w.a = -M^{-1} r`` at (t0, w.q, w.v).
+
+    Returns a status (OK, DOMAIN or SINGULAR).
+    """
+    evaluate = kern[0]
+    factor, solve = lin[0], lin[1]
+    w.a[:] = 0.0
+    if evaluate(m, t0, w.q, w.v, w.a, w.f_int, w.f_ext, w.Ma, w.K, w.C, w.M, True):
+        return DOMAIN
+    w.r[:] = w.f_int - w.f_ext
+    if factor(ls, w.M, w.C, w.K, 0.0, 0.0):
+        return SINGULAR
+    w.R[:] = -w.r
+    solve(ls, w.R, w.a)
+    return OK
+
+
+def interpreted(fn, **replace):
+    """The interpreted twin of a Numba function: the same code object run by Python,
+    with the compiled functions named in ``replace`` swapped for their twins (so that a
+    twin can take Python callables as its kernels)."""
+    py = fn.py_func
+    g = dict(py.__globals__)
+    g.update(replace)
+    return _types.FunctionType(py.__code__, g, py.__name__, py.__defaults__, py.__closure__)
+
+
+_accept_py = interpreted(_accept)
+_step_py = interpreted(step)
+_advance_py = interpreted(advance, step=_step_py, _accept=_accept_py)
+_start_py = interpreted(start)
+
+
+# ---------------------------------------------------------------- Python models (tests)
+
+
 @dataclass(frozen=True, slots=True)
 class State:
     """The complete state at one instant: the only place simulation time lives.
@@ -62,30 +281,66 @@ class State:
     iterations: int = 0
 
 
-def _iteration_matrix(
-    M: sp.csc_matrix, C: sp.csc_matrix, K: sp.csc_matrix, cc: float, ck: float
-) -> sp.csc_matrix:
-    """M + cc C + ck K; when the three share one pattern, combine the data arrays."""
-    if (M.indptr is C.indptr is K.indptr) and (M.indices is C.indices is K.indices):
-        return sp.csc_matrix(
-            (M.data + cc * C.data + ck * K.data, M.indices, M.indptr), shape=M.shape
-        )
-    S = (M + cc * C + ck * K).tocsc()
-    S.sort_indices()
-    return S
+class _Box:
+    """A slot for a sparse matrix in an interpreted step's workspace."""
+
+    __slots__ = ("value",)
+
+    def __init__(self) -> None:
+        self.value = None
+
+
+def _python_evaluate(model, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
+    """The ``evaluate`` kernel of a model given as a :class:`fem.model.Model` object."""
+    try:
+        ev = model.evaluate(t, q, v)
+        Mq = model.mass_matrix(q)
+    except ValueError:  # an iterate left the model's domain
+        return DOMAIN
+    f_int[:] = ev.f_int
+    f_ext[:] = ev.f_ext
+    Ma[:] = Mq @ a
+    K.value, C.value, M.value = ev.K, ev.C, Mq
+    return 0
+
+
+def _sparse_factor(solver, M, C, K, cc, ck):
+    """The ``factor`` kernel on sparse matrices (CHOLMOD, or SuperLU)."""
+    from solvers.linear import LinearSolverError
+
+    M, C, K = M.value, C.value, K.value
+    if cc == 0.0 and ck == 0.0:
+        S = M
+    else:
+        S = (M + cc * C + ck * K).tocsc()
+        S.sort_indices()
+    try:
+        solver.factorize(sp.csc_matrix(S))
+    except LinearSolverError:
+        return SINGULAR
+    return 0
+
+
+def _sparse_solve(solver, r, x):
+    x[:] = solver.solve(r)
+    return 0
 
 
 @dataclass
 class HHT:
-    """HHT-alpha stepper.
+    """HHT-alpha for a model given as a Python object (:class:`fem.model.Model`).
+
+    The steps are :func:`step` and :func:`advance` run by the interpreter, with the
+    model's ``evaluate``/``mass_matrix`` and CHOLMOD (or SuperLU) as the kernels.  The
+    run loop of the project's models is :mod:`solvers.loop`; this class serves models
+    without kernels, such as the small analytical systems of the tests.
 
     Parameters
     ----------
     alpha : float
         Hilber's alpha in [-1/3, 0].
     tol : float
-        Newton converges when ``|R| <= tol * scale``, R the alpha-weighted residual and
-        scale the largest of |M a|, |f_int|, |f_ext|, |alpha r_n| (2-norms).
+        Newton converges when ``|R| <= tol * scale`` (see :func:`step`).
     max_iterations : int
     linear_solver : str
         ``"auto"`` (CHOLMOD if available), ``"cholmod"`` or ``"superlu"``.
@@ -104,7 +359,6 @@ class HHT:
         if not -1.0 / 3.0 - 1e-12 <= self.alpha <= 0.0:
             raise ValueError(f"alpha = {self.alpha!r}: must be in [-1/3, 0]")
         self.solver = make_solver(self.linear_solver)
-        self._work: dict[str, sp.csc_matrix] = {}
 
     @property
     def gamma(self) -> float:
@@ -118,113 +372,74 @@ class HHT:
     def spectral_radius_infinity(self) -> float:
         return (1.0 + self.alpha) / (1.0 - self.alpha)
 
-    def start(self, model: Model, t: float, q: np.ndarray, v: np.ndarray) -> State:
+    def _work(self, model, state: State) -> Work:
+        n = model.ndof
+        vec = [np.zeros(n) for _ in range(15)]
+        w = Work(*vec, _Box(), _Box(), _Box())
+        w.q[:], w.v[:], w.a[:], w.r[:] = state.q, state.v, state.a, state.r
+        return w
+
+    def _kernels(self, model):
+        def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
+            return _python_evaluate(model, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices)
+
+        def factor(ls, M, C, K, cc, ck):
+            self.stats["factorizations"] += 1
+            return _sparse_factor(ls, M, C, K, cc, ck)
+
+        return (evaluate,), (factor, _sparse_solve)
+
+    def start(self, model, t: float, q: np.ndarray, v: np.ndarray) -> State:
         """Initial state with the consistent acceleration ``a0 = -M^{-1} r(t0, q0, v0)``."""
-        return self.restart(
-            model, State(t=t, q=q.copy(), v=v.copy(), a=np.zeros_like(q), r=np.zeros_like(q))
+        z = np.zeros_like(q, dtype=float)
+        w = self._work(model, State(t=t, q=q, v=v, a=z, r=z))
+        kern, lin = self._kernels(model)
+        status = _start_py(kern, lin, None, self.solver, w, t)
+        if status != OK:
+            raise ConvergenceError(t, np.nan, 0, self.tol, reason=STATUS[status])
+        return State(t=t, q=w.q.copy(), v=w.v.copy(), a=w.a.copy(), r=w.r.copy())
+
+    def _result(self, state: State, w: Work, t: float, iterations: int) -> State:
+        return State(
+            t=t,
+            q=w.q.copy(),
+            v=w.v.copy(),
+            a=w.a.copy(),
+            r=w.r.copy(),
+            step=state.step + 1,
+            iterations=iterations,
         )
 
-    def restart(self, model: Model, state: State, keep_acceleration: bool = False) -> State:
-        """Recompute r at ``state`` (after a remesh, say) and, unless
-        ``keep_acceleration``, the consistent acceleration ``-M^{-1} r``."""
-        if getattr(model, "pattern", None) is not None:
-            f_int, f_ext, _, _ = model.evaluate_data(state.t, state.q, state.v)
-        else:
-            ev = model.evaluate(state.t, state.q, state.v)
-            f_int, f_ext = ev.f_int, ev.f_ext
-        r = f_int - f_ext
-        if keep_acceleration:
-            return replace(state, r=r)
-        M = model.mass_matrix(state.q)
-        self.solver.factorize(M)
-        a = self.solver.solve(-r)
-        return replace(state, a=a, r=r)
-
-    def _matrix(self, slot: str, pattern: tuple, data: np.ndarray) -> sp.csc_matrix:
-        """A CSC matrix on ``pattern`` kept between steps, its data overwritten in place
-        (no sparse-object construction in the loop; CHOLMOD sees the same pattern)."""
-        A = self._work.get(slot)
-        if A is None or A.indptr is not pattern[0] or A.indices is not pattern[1]:
-            n = len(pattern[0]) - 1
-            A = sp.csc_matrix((data.copy(), pattern[1], pattern[0]), shape=(n, n))
-            A.indptr, A.indices = pattern  # keep the very same index arrays
-            self._work[slot] = A
-        else:
-            A.data[:] = data
-        return A
-
-    def advance(self, model: Model, state: State, dt: float, cutbacks: int = 4) -> State:
-        """Advance by ``dt``, robustly: if Newton fails, retry with full Newton, then
-        in two half steps (recursively, at most ``cutbacks`` halvings).
-
-        Non-smooth events (an element going slack) are what usually needs this.  Raises
-        :class:`ConvergenceError` when even ``dt / 2**cutbacks`` fails.
-        """
-        try:
-            return self.step(model, state, dt)
-        except ConvergenceError as first:
-            if self.modified:
-                self.modified = False
-                try:
-                    return self.step(model, state, dt)
-                except ConvergenceError:
-                    pass
-                finally:
-                    self.modified = True
-            if cutbacks == 0:
-                raise first from None
-            self.stats["cutbacks"] = self.stats.get("cutbacks", 0) + 1
-            half = self.advance(model, state, 0.5 * dt, cutbacks - 1)
-            out = self.advance(model, half, 0.5 * dt, cutbacks - 1)
-            return replace(out, step=state.step + 1)
-
-    def step(self, model: Model, state: State, dt: float) -> State:
+    def step(self, model, state: State, dt: float) -> State:
         """Advance ``state`` by ``dt``; raise :class:`ConvergenceError` if Newton fails."""
-        al, be, ga = self.alpha, self.beta, self.gamma
-        t1 = state.t + dt
-        q_pred = state.q + dt * state.v + dt * dt * (0.5 - be) * state.a
-        v_pred = state.v + dt * (1.0 - ga) * state.a
-        a = state.a.copy()  # predictor: constant acceleration
-        cc, ck = (1.0 + al) * ga * dt, (1.0 + al) * be * dt * dt
-        pattern = getattr(model, "pattern", None)
-        res = np.inf
-        for it in range(1, self.max_iterations + 1):
-            q = q_pred + be * dt * dt * a
-            v = v_pred + ga * dt * a
-            try:
-                if pattern is not None:
-                    f_int, f_ext, Kd, Cd = model.evaluate_data(t1, q, v)
-                    Md = model.mass_data(q)
-                    Ma = self._matrix("M", pattern, Md) @ a
-                else:
-                    ev = model.evaluate(t1, q, v)
-                    f_int, f_ext = ev.f_int, ev.f_ext
-                    M = model.mass_matrix(q)
-                    Ma = M @ a
-            except ValueError as exc:  # an iterate left the model's domain
-                raise ConvergenceError(t1, res, it, self.tol, reason=str(exc)) from None
-            r = f_int - f_ext
-            R = Ma + (1.0 + al) * r - al * state.r
-            # scale: the largest force in the weighted balance, the alpha-term included
-            # (it dominates the stiff modes when omega dt >> 1)
-            scale = max(
-                np.linalg.norm(Ma),
-                np.linalg.norm(f_int),
-                np.linalg.norm(f_ext),
-                abs(al) * np.linalg.norm(state.r),
-                1e-30,
-            )
-            res = np.linalg.norm(R) / scale
-            if res <= self.tol and it > 1:
-                self.stats["steps"] += 1
-                self.stats["iterations"] += it - 1
-                return State(t=t1, q=q, v=v, a=a, r=r, step=state.step + 1, iterations=it - 1)
-            if it == 1 or not self.modified:
-                if pattern is not None:
-                    S = self._matrix("S", pattern, Md + cc * Cd + ck * Kd)
-                else:
-                    S = _iteration_matrix(M, ev.C, ev.K, cc, ck)
-                self.solver.factorize(S)
-                self.stats["factorizations"] += 1
-            a = a - self.solver.solve(R)
-        raise ConvergenceError(t1, res, self.max_iterations, self.tol)
+        w = self._work(model, state)
+        kern, lin = self._kernels(model)
+        status, k, res = _step_py(
+            kern, lin, None, self.solver, w, state.t, dt, self.alpha, self.tol,
+            self.max_iterations, self.modified,
+        )  # fmt: skip
+        if status != OK:
+            reason = "" if status == NOT_CONVERGED else STATUS[status]
+            raise ConvergenceError(state.t + dt, res, k, self.tol, reason=reason)
+        _accept_py(w)
+        self.stats["steps"] += 1
+        self.stats["iterations"] += k
+        return self._result(state, w, state.t + dt, k)
+
+    def advance(self, model, state: State, dt: float, cutbacks: int = 4) -> State:
+        """Advance by ``dt`` with the retries of :func:`advance`; raise
+        :class:`ConvergenceError` when even ``dt / 2**cutbacks`` fails."""
+        w = self._work(model, state)
+        kern, lin = self._kernels(model)
+        status, k, pieces, res, t_fail = _advance_py(
+            kern, lin, None, self.solver, w, state.t, dt, self.alpha, self.tol,
+            self.max_iterations, self.modified, cutbacks,
+        )  # fmt: skip
+        if status != OK:
+            reason = "" if status == NOT_CONVERGED else STATUS[status]
+            raise ConvergenceError(t_fail, res, k, self.tol, reason=reason)
+        self.stats["steps"] += pieces
+        self.stats["iterations"] += k
+        if pieces > 1:
+            self.stats["cutbacks"] = self.stats.get("cutbacks", 0) + pieces - 1
+        return self._result(state, w, state.t + dt, k)

@@ -1,27 +1,477 @@
-"""The run loop: step a model in time, yield states, keep the energy audit.
+"""The run loop: a model's kernels stepped in time, in compiled chunks.
 
-The loop does no I/O: a caller (``studies.run``) records what it yields at its own
-cadence.  The energy audit integrates, with the trapezoidal rule over every step,
-the power of each source the model reports and compares the change of stored
-energy with the cumulative work (both from ``model.audit(t, q, v)``):
+:func:`run_chunk` is the whole time loop, written once and compiled (Numba) for each
+model: it advances the state by :func:`solvers.hht.advance` step after step,
+integrates the energy audit, lets the model remesh after each step (and restarts the
+step history when it did) and records every ``every``-th step through the model's
+``record`` kernel, until the run ends or the chunk is full.  :class:`Integrator` is
+the Python side: it builds the work arrays once, specialises the loop for the
+model's types and runs it chunk by chunk; between chunks the caller writes the
+records, looks at signals and at the audit.  Memory is that of one chunk, whatever
+the run's length.
+
+The energy audit integrates, with the trapezoidal rule over every step, the power of
+each source the model reports and compares the change of stored energy with the
+cumulative work (both from the model's ``audit`` kernel):
 
     residual(t) = [E(t) - E(0)] - sum_k W_k(t)
 
 Energy changes at remeshes (the transfer of fields to a new mesh is conservative in
-mass and momentum, not exactly in energy) are counted as a work term ``remesh``
-of their own, so that the residual measures the time integration alone.
+mass and momentum, not exactly in energy) are counted as a work term ``remesh`` of
+their own, so that the residual measures the time integration alone.
+
+Kernels are handed to the loop as first-class functions with fixed signatures
+(docs/theory.md, section 4.1): the loop is compiled once per model type and kept in
+Numba's on-disk cache (a jitted function passed as an ordinary argument would make
+the cache miss and recompile the loop in every process).
 """
 
 from __future__ import annotations
 
+import time as _time
+import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
+from numba import njit, typeof
+from numba import types as nbt
+from numba.core.errors import NumbaExperimentalFeatureWarning
 
-from solvers.hht import HHT, State
+from solvers import banded
+from solvers.hht import (
+    DOMAIN,
+    OK,
+    SINGULAR,
+    STATUS,
+    ConvergenceError,
+    State,
+    _accept_py,
+    _start_py,
+    advance,
+    interpreted,
+    start,
+    step,
+    work_arrays,
+)
 
-__all__ = ["Audit", "Snapshot", "simulate"]
+__all__ = [
+    "Settings",
+    "Integrator",
+    "Chunk",
+    "Audit",
+    "Snapshot",
+    "run_chunk",
+    "simulate",
+    "final_state",
+    "histories",
+]
+
+# integer parameters and results of run_chunk (ipar); float ones (fpar)
+I_STEP, I_NSTEPS, I_NMAX, I_EVERY, I_MAXIT, I_MODIFIED, I_CUTBACKS, I_AUDIT = range(8)
+I_STARTED, I_NREC, I_NEV, I_STATUS, I_CORR, I_PIECES = range(8, 14)
+N_IPAR = 14
+F_DT, F_T0, F_ALPHA, F_TOL, F_RES, F_TFAIL = range(6)
+N_FPAR = 6
+
+
+class AuditArrays(NamedTuple):
+    energy: np.ndarray  # (n_energy,) J, at the last state
+    power: np.ndarray  # (n_power,) W, scratch
+    power_prev: np.ndarray  # (n_power,) W, at the last state
+    work: np.ndarray  # (n_power + 1,) J, cumulative; the last is the remesh term
+    energy0: np.ndarray  # (1,) J, stored energy at t0
+
+
+class Buffers(NamedTuple):
+    """One chunk's records and events."""
+
+    t: np.ndarray  # (cap,) s
+    corrections: np.ndarray  # (cap,) Newton corrections of the recorded step
+    rec: np.ndarray  # (cap, width) the model's record rows
+    work: np.ndarray  # (cap, n_power + 1) J
+    energy: np.ndarray  # (cap, n_energy) J
+    events: np.ndarray  # (cap_ev, event width)
+
+
+@njit(cache=True)
+def _record(kern, m, w, aud, out, ipar, t, corrections):
+    k = ipar[I_NREC]
+    out.t[k] = t
+    out.corrections[k] = corrections
+    kern[3](m, t, w.q, w.v, w.a, out.rec[k])
+    out.work[k, :] = aud.work
+    out.energy[k, :] = aud.energy
+    ipar[I_NREC] = k + 1
+
+
+@njit(cache=True)
+def run_chunk(kern, lin, m, ls, w, fpar, ipar, aud, out):
+    """Advance the run by at most ``ipar[I_NMAX]`` steps (see the module docstring).
+
+    ``kern = (evaluate, audit, after_step, record)``, the model's kernels on its data
+    ``m``; ``lin = (factor, solve)``, the linear solver's kernels on ``ls``; ``w`` the
+    state and work arrays; ``aud`` the audit accumulators; ``out`` the chunk's buffers.
+    The first call starts the run (consistent acceleration, audit at t0, the record at
+    t0).  On return ``ipar`` holds the step reached, the records and events written and
+    the status; on a failed step ``fpar`` holds its time and last residual, and the
+    state is that of the last accepted step.
+    """
+    dt, t_start, alpha, tol = fpar[F_DT], fpar[F_T0], fpar[F_ALPHA], fpar[F_TOL]
+    n_steps, every = ipar[I_NSTEPS], ipar[I_EVERY]
+    max_it, modified, cutbacks = ipar[I_MAXIT], ipar[I_MODIFIED] != 0, ipar[I_CUTBACKS]
+    do_audit = ipar[I_AUDIT] != 0
+    ipar[I_NREC] = 0
+    ipar[I_NEV] = 0
+    ipar[I_STATUS] = OK
+    if ipar[I_STARTED] == 0:
+        status = start(kern, lin, m, ls, w, t_start)
+        if status != OK:
+            ipar[I_STATUS] = status
+            fpar[F_TFAIL] = t_start
+            return
+        if do_audit:
+            kern[1](m, t_start, w.q, w.v, aud.energy, aud.power_prev)
+            aud.energy0[0] = aud.energy.sum()
+        ipar[I_STARTED] = 1
+        _record(kern, m, w, aud, out, ipar, t_start, 0)
+    n_ev = 0
+    for _ in range(ipar[I_NMAX]):
+        n = ipar[I_STEP]
+        if n >= n_steps:
+            break
+        t0 = t_start + n * dt
+        status, corr, pieces, res, t_fail = advance(
+            kern, lin, m, ls, w, t0, dt, alpha, tol, max_it, modified, cutbacks
+        )
+        ipar[I_CORR] += corr
+        ipar[I_PIECES] += pieces
+        if status != OK:
+            ipar[I_STATUS] = status
+            fpar[F_RES] = res
+            fpar[F_TFAIL] = t_fail
+            break
+        n += 1
+        ipar[I_STEP] = n
+        t1 = t_start + n * dt  # on the grid: long runs do not drift
+        if do_audit:
+            kern[1](m, t1, w.q, w.v, aud.energy, aud.power)
+            for k in range(aud.power.shape[0]):
+                aud.work[k] += 0.5 * dt * (aud.power_prev[k] + aud.power[k])
+            aud.power_prev[:] = aud.power
+        n_before = n_ev
+        n_ev = kern[2](m, w.q, w.v, w.a, out.events, n_ev, n)
+        if n_ev > n_before:  # remeshed: restart the step history from the new fields
+            kern[0](m, t1, w.q, w.v, w.a, w.f_int, w.f_ext, w.Ma, w.K, w.C, w.M, False)
+            w.r[:] = w.f_int - w.f_ext
+            if do_audit:
+                before = aud.energy.sum()
+                kern[1](m, t1, w.q, w.v, aud.energy, aud.power_prev)
+                aud.work[aud.work.shape[0] - 1] += aud.energy.sum() - before
+        if n % every == 0 or n == n_steps:
+            _record(kern, m, w, aud, out, ipar, t1, corr)
+    ipar[I_NEV] = n_ev
+
+
+_run_chunk_py = interpreted(
+    run_chunk,
+    start=_start_py,
+    advance=interpreted(advance, step=interpreted(step), _accept=_accept_py),
+    _record=interpreted(_record),
+)
+
+
+# ------------------------------------------------------------------------ Python side
+
+
+@dataclass(frozen=True, kw_only=True)
+class Settings:
+    """Time-integration settings of a run (from ``cfg.solver`` and ``cfg.output``)."""
+
+    dt: float  # s
+    t_end: float  # s
+    alpha: float = -0.05
+    tol: float = 1e-8
+    max_iterations: int = 20
+    modified: bool = True
+    cutbacks: int = 4  # at most dt / 2**cutbacks
+    audit: bool = True
+    every: int = 1
+    backend: str = "compiled"  # or "python": the same loop, interpreted (debugging)
+    t0: float = 0.0
+
+    @property
+    def n_steps(self) -> int:
+        return int(round((self.t_end - self.t0) / self.dt))
+
+    @classmethod
+    def from_config(cls, cfg, **overrides) -> Settings:
+        s = cfg.solver
+        kw = dict(
+            dt=s.dt,
+            t_end=s.t_end,
+            alpha=s.alpha,
+            tol=s.newton_tol,
+            max_iterations=s.max_iterations,
+            modified=s.newton == "modified",
+            audit=cfg.output.energy_audit,
+            every=cfg.output.every,
+            backend=s.backend,
+        )
+        return cls(**(kw | overrides))
+
+
+@dataclass
+class Chunk:
+    """What one call of the loop produced (arrays are copies, owned by the caller)."""
+
+    t: np.ndarray  # (k,) s, record times
+    corrections: np.ndarray  # (k,) Newton corrections of each recorded step
+    records: np.ndarray  # (k, width) the model's record rows
+    work: np.ndarray  # (k, n_power + 1) J
+    energy: np.ndarray  # (k, n_energy) J
+    events: np.ndarray  # (n_events, event width)
+    step: int  # steps done so far in the run
+    status: int  # OK or the failure (solvers.hht.STATUS)
+    t_fail: float = float("nan")
+    residual: float = float("nan")
+
+
+class _PatternCholmod:
+    """CHOLMOD (or SuperLU) on the data arrays of a fixed pattern: the linear solver of
+    the ``python`` backend, a second method beside the compiled bordered-banded one."""
+
+    def __init__(self, pattern) -> None:
+        import scipy.sparse as sp
+
+        from solvers.linear import make_solver
+
+        indptr, indices = pattern
+        n = len(indptr) - 1
+        self.A = sp.csc_matrix((np.zeros(len(indices)), indices, indptr), shape=(n, n))
+        self.A.indptr, self.A.indices = indptr, indices  # keep identity: no re-hashing
+        self.solver = make_solver("auto")
+        self.factorizations = 0
+
+
+def _cholmod_factor(ls, M, C, K, cc, ck):
+    from solvers.linear import LinearSolverError
+
+    ls.A.data[:] = M + cc * C + ck * K
+    ls.factorizations += 1
+    try:
+        ls.solver.factorize(ls.A)
+    except LinearSolverError:
+        return SINGULAR
+    return 0
+
+
+def _cholmod_solve(ls, r, x):
+    x[:] = ls.solver.solve(r)
+    return 0
+
+
+def _kernel_types(tm):
+    """Numba signatures of the model kernels (the protocol of docs/theory.md, 4.1)."""
+    f8, i8, b1 = nbt.float64, nbt.int64, nbt.boolean
+    A1, A2 = nbt.float64[::1], nbt.float64[:, ::1]
+    return (
+        i8(tm, f8, A1, A1, A1, A1, A1, A1, A1, A1, A1, b1),  # evaluate
+        i8(tm, f8, A1, A1, A1, A1),  # audit
+        i8(tm, A1, A1, A1, A2, i8, i8),  # after_step
+        i8(tm, f8, A1, A1, A1, A1),  # record
+    )
+
+
+_SPECIALISED: dict = {}
+
+
+def _specialise(kernels, m, ls, args):
+    """run_chunk compiled (or loaded from the cache) for these kernels' and data types,
+    as its entry point: called directly, so that the dispatcher does not compile a
+    second, uncacheable version typed on the kernels' identities."""
+    key = (tuple(id(k) for k in kernels), typeof(m), typeof(ls))
+    if key in _SPECIALISED:
+        return _SPECIALISED[key]
+    tm, tls = typeof(m), typeof(ls)
+    A1, f8, i8 = nbt.float64[::1], nbt.float64, nbt.int64
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NumbaExperimentalFeatureWarning)
+        sigs = _kernel_types(tm)
+        for k, sig in zip(kernels, sigs, strict=True):
+            k.compile(sig.args)
+        lin_sigs = (i8(tls, A1, A1, A1, f8, f8), i8(tls, A1, A1))
+        banded.factor.compile(lin_sigs[0].args)
+        banded.solve.compile(lin_sigs[1].args)
+        kern_t = nbt.Tuple(tuple(nbt.FunctionType(s) for s in sigs))
+        lin_t = nbt.Tuple(tuple(nbt.FunctionType(s) for s in lin_sigs))
+        sig = (kern_t, lin_t, tm, tls, *(typeof(a) for a in args))
+        run_chunk.compile(sig)
+    entry = run_chunk.overloads[sig].entry_point
+    _SPECIALISED[key] = entry
+    return entry
+
+
+class Integrator:
+    """Run a model (with kernels: see :mod:`fem.model`) chunk by chunk.
+
+    Parameters
+    ----------
+    model
+        Provides ``ndof``, ``pattern``, ``n_body``, ``chains``, ``data``, ``kernels``,
+        ``energy_names``, ``power_names``, ``event_width``, ``events_per_step``,
+        ``record_width`` and ``initial_state()``.
+    settings : Settings
+    """
+
+    def __init__(self, model, settings: Settings) -> None:
+        self.model, self.settings = model, settings
+        s = settings
+        if s.backend not in ("compiled", "python"):
+            raise ValueError(f"backend = {s.backend!r}: must be 'compiled' or 'python'")
+        indptr, indices = model.pattern
+        self.w = work_arrays(model.ndof, len(indices))
+        q0, v0 = model.initial_state()
+        self.w.q[:], self.w.v[:] = q0, v0
+        ne, npw = len(model.energy_names), len(model.power_names)
+        self.aud = AuditArrays(
+            np.zeros(ne), np.zeros(npw), np.zeros(npw), np.zeros(npw + 1), np.zeros(1)
+        )
+        self.fpar = np.zeros(N_FPAR)
+        self.fpar[[F_DT, F_T0, F_ALPHA, F_TOL]] = s.dt, s.t0, s.alpha, s.tol
+        self.ipar = np.zeros(N_IPAR, dtype=np.int64)
+        self.ipar[[I_NSTEPS, I_EVERY, I_MAXIT, I_MODIFIED, I_CUTBACKS, I_AUDIT]] = (
+            s.n_steps, s.every, s.max_iterations, int(s.modified), s.cutbacks, int(s.audit),
+        )  # fmt: skip
+        self._out: Buffers | None = None
+        if s.backend == "compiled":
+            self.ls = banded.structure(
+                np.asarray(indptr, np.int64),
+                np.asarray(indices, np.int64),
+                model.n_body,
+                model.chains,
+            )
+            self.lin = (banded.factor, banded.solve)
+        else:
+            self.ls = _PatternCholmod(model.pattern)
+            self.lin = (_cholmod_factor, _cholmod_solve)
+
+    # -- state ---------------------------------------------------------------------------
+    @property
+    def step(self) -> int:
+        return int(self.ipar[I_STEP])
+
+    @property
+    def n_steps(self) -> int:
+        return self.settings.n_steps
+
+    @property
+    def done(self) -> bool:
+        return self.ipar[I_STARTED] == 1 and self.step >= self.n_steps
+
+    @property
+    def t(self) -> float:
+        return self.settings.t0 + self.step * self.settings.dt
+
+    def state(self) -> State:
+        w = self.w
+        return State(
+            t=self.t, q=w.q.copy(), v=w.v.copy(), a=w.a.copy(), r=w.r.copy(), step=self.step
+        )
+
+    @property
+    def stats(self) -> dict:
+        fact = self.ls.info[1] if isinstance(self.ls, banded.Banded) else self.ls.factorizations
+        return {
+            "steps": self.step,
+            "pieces": int(self.ipar[I_PIECES]),
+            "iterations": int(self.ipar[I_CORR]),
+            "factorizations": int(fact),
+        }
+
+    def audit_residual(self) -> float:
+        """(E - E0) - sum of work at the last state, J."""
+        a = self.aud
+        return float(a.energy.sum() - a.energy0[0] - a.work.sum())
+
+    # -- running ----------------------------------------------------------------------------
+    def _buffers(self, n_max: int) -> Buffers:
+        cap = n_max // self.settings.every + 2
+        o = self._out
+        if o is None or o.t.shape[0] < cap:
+            m = self.model
+            ev_cap = n_max * m.events_per_step + 1
+            o = Buffers(
+                np.zeros(cap),
+                np.zeros(cap),
+                np.zeros((cap, m.record_width)),
+                np.zeros((cap, len(m.power_names) + 1)),
+                np.zeros((cap, len(m.energy_names))),
+                np.zeros((ev_cap, m.event_width)),
+            )
+            self._out = o
+        return o
+
+    def advance(self, n_max: int) -> Chunk:
+        """Run at most ``n_max`` steps (the first call also records t0)."""
+        n_max = max(0, int(n_max))
+        out = self._buffers(n_max)
+        self.ipar[I_NMAX] = n_max
+        m, kern = self.model.data, self.model.kernels
+        args = (self.w, self.fpar, self.ipar, self.aud, out)
+        if self.settings.backend == "compiled":
+            _specialise(kern, m, self.ls, args)(kern, self.lin, m, self.ls, *args)
+        else:
+            _run_chunk_py(kern, self.lin, m, self.ls, *args)
+        k, ne = int(self.ipar[I_NREC]), int(self.ipar[I_NEV])
+        if ne > out.events.shape[0]:
+            raise RuntimeError(f"{ne} events in one chunk overflowed the buffer")
+        return Chunk(
+            t=out.t[:k].copy(),
+            corrections=out.corrections[:k].copy(),
+            records=out.rec[:k].copy(),
+            work=out.work[:k].copy(),
+            energy=out.energy[:k].copy(),
+            events=out.events[:ne].copy(),
+            step=self.step,
+            status=int(self.ipar[I_STATUS]),
+            t_fail=float(self.fpar[F_TFAIL]),
+            residual=float(self.fpar[F_RES]),
+        )
+
+    def chunks(self, seconds: float = 0.2, first: int = 16) -> Iterator[Chunk]:
+        """Chunks of about ``seconds`` of wall time each until the run ends or fails.
+
+        The first chunk is short (it may include the loop's compilation or its load from
+        the cache); later ones are sized from the measured time per step.
+        """
+        n = first
+        while not self.done:
+            step0, t0 = self.step, _time.perf_counter()
+            chunk = self.advance(n)
+            wall = _time.perf_counter() - t0
+            yield chunk
+            if chunk.status != OK:
+                return
+            per_step = wall / max(1, self.step - step0)
+            n = int(min(max(seconds / max(per_step, 1e-9), 16), 200_000))
+
+    def error(self, chunk: Chunk) -> Exception:
+        """The exception that a failed chunk stands for."""
+        s = self.settings
+        if chunk.status == DOMAIN:
+            why = getattr(self.model, "domain_error", lambda q: STATUS[DOMAIN])(self.w.q1)
+            return ValueError(
+                f"at t = {chunk.t_fail:.6g} s, even with dt / {2**s.cutbacks:d}: {why}"
+            )
+        reason = "" if chunk.status == 1 else STATUS[chunk.status]
+        return ConvergenceError(
+            chunk.t_fail, chunk.residual, s.max_iterations, s.tol, reason=reason
+        )
+
+
+# ---------------------------------------------------------------- step-by-step API (tests)
 
 
 @dataclass
@@ -47,86 +497,81 @@ class Audit:
         return float(sum(w for w in self.work.values() if w > 0.0))
 
 
+def audit_of(model, work_row: np.ndarray, energy_row: np.ndarray, energy0: float) -> Audit:
+    """An :class:`Audit` from one record's work and energy columns."""
+    names = (*model.power_names, "remesh")
+    return Audit(
+        work=dict(zip(names, work_row.tolist(), strict=True)),
+        energy=dict(zip(model.energy_names, energy_row.tolist(), strict=True)),
+        energy0=energy0,
+    )
+
+
 @dataclass(frozen=True, slots=True)
 class Snapshot:
-    """What the loop yields each step."""
+    """One recorded step: the state, the audit, and the record row."""
 
     state: State
     audit: Audit | None
-    remeshed: tuple = ()  # remesh events of this step (model-defined records)
+    record: np.ndarray
 
 
 def simulate(
-    model, stepper: HHT, dt: float, t_end: float, *, audit: bool = True, t0: float = 0.0
+    model, stepper, dt: float, t_end: float, *, audit: bool = True, t0: float = 0.0
 ) -> Iterator[Snapshot]:
     """Yield a :class:`Snapshot` at t0 and after every step until ``t_end``.
 
-    Parameters
-    ----------
-    model : Model
-        Must also provide ``audit(t, q, v) -> (energies, powers)`` if ``audit``; may
-        provide ``after_step(state) -> (q, v, a, events) | None`` to remesh.
-    stepper : HHT
-    dt, t_end : float
-        Time step and end time, s.  The number of steps is ``round((t_end - t0)/dt)``.
+    ``stepper`` supplies alpha, tol, max_iterations and modified (an :class:`HHT`).
+    One chunk per step: for tests and small studies, not for speed.
     """
-    q0, v0 = model.initial_state()
-    state = stepper.start(model, t0, q0, v0)
-    tracker = None
-    if audit:
-        tracker = Audit()
-        tracker.energy, p_prev = model.audit(state.t, state.q, state.v)
-        tracker.energy0 = tracker.stored
-        tracker.work = {k: 0.0 for k in p_prev}
-        tracker.work["remesh"] = 0.0
-    yield Snapshot(state, tracker)
-    n_steps = int(round((t_end - t0) / dt))
-    after_step = getattr(model, "after_step", None)
-    for n in range(1, n_steps + 1):
-        state = stepper.advance(model, state, dt)
-        # pin time to the grid so that long runs do not drift
-        state = State(
-            t=t0 + n * dt,
-            q=state.q,
-            v=state.v,
-            a=state.a,
-            r=state.r,
-            step=n,
-            iterations=state.iterations,
-        )
-        if tracker is not None:
-            tracker.energy, p = model.audit(state.t, state.q, state.v)
-            for k, pk in p.items():
-                tracker.work[k] += 0.5 * dt * (p_prev[k] + pk)
-            p_prev = p
-        events: tuple = ()
-        if after_step is not None:
-            out = after_step(state)
-            if out is not None:
-                q, v, a, events = out
-                state = stepper.restart(
-                    model,
-                    State(t=state.t, q=q, v=v, a=a, r=state.r, step=n, iterations=state.iterations),
-                    keep_acceleration=True,
-                )
-                if tracker is not None:
-                    before = tracker.stored
-                    tracker.energy, p_prev = model.audit(state.t, state.q, state.v)
-                    tracker.work["remesh"] += tracker.stored - before
-        yield Snapshot(state, tracker, tuple(events))
+    s = Settings(
+        dt=dt, t_end=t_end, t0=t0, alpha=stepper.alpha, tol=stepper.tol,
+        max_iterations=stepper.max_iterations, modified=stepper.modified, audit=audit, every=1,
+    )  # fmt: skip
+    it = Integrator(model, s)
+    first = True
+    while first or not it.done:
+        ch = it.advance(0 if first else 1)  # the first call: the record at t0 alone
+        first = False
+        if ch.status != OK:
+            raise it.error(ch)
+        for k in range(len(ch.t)):
+            st = State(
+                t=float(ch.t[k]),
+                q=it.w.q.copy(),
+                v=it.w.v.copy(),
+                a=it.w.a.copy(),
+                r=it.w.r.copy(),
+                step=it.step,
+                iterations=int(ch.corrections[k]),
+            )
+            aud = (
+                audit_of(model, ch.work[k], ch.energy[k], float(it.aud.energy0[0]))
+                if audit
+                else None
+            )
+            yield Snapshot(st, aud, ch.records[k])
+    stepper.stats["steps"] = stepper.stats.get("steps", 0) + it.step
+    stepper.stats["iterations"] = stepper.stats.get("iterations", 0) + it.stats["iterations"]
 
 
-def final_state(model, stepper: HHT, dt: float, t_end: float) -> State:
+def final_state(model, stepper, dt: float, t_end: float) -> State:
     """Run to ``t_end`` without audit and return the last state (for tests)."""
-    last = None
-    for snap in simulate(model, stepper, dt, t_end, audit=False):
-        last = snap.state
-    return last
+    s = Settings(
+        dt=dt, t_end=t_end, alpha=stepper.alpha, tol=stepper.tol,
+        max_iterations=stepper.max_iterations, modified=stepper.modified, audit=False,
+        every=max(1, int(round(t_end / dt))),
+    )  # fmt: skip
+    it = Integrator(model, s)
+    for ch in it.chunks():
+        if ch.status != OK:
+            raise it.error(ch)
+    stepper.stats["steps"] = stepper.stats.get("steps", 0) + it.step
+    stepper.stats["iterations"] = stepper.stats.get("iterations", 0) + it.stats["iterations"]
+    return it.state()
 
 
-def histories(
-    model, stepper: HHT, dt: float, t_end: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def histories(model, stepper, dt: float, t_end: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Times, q and v of every step, as arrays (for tests and small studies)."""
     ts, qs, vs = [], [], []
     for snap in simulate(model, stepper, dt, t_end, audit=False):

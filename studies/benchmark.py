@@ -2,20 +2,25 @@
 
     python -m studies.benchmark            # sizes 2 ... 2048 elements per span, all parts
     python -m studies.benchmark --quick    # sizes 2 ... 128, shorter scaling runs
+    python -m studies.benchmark --against d51917b   # also time that commit's compiled loop
 
 Parts:
 
 1. the validation case (6 s, dt = 1e-3) at each size, each in a fresh process: wall
-   time per simulated second; time per step split into assembly, factorisation,
-   solve and the rest; Newton iterations and factorisations per step; peak memory;
-2. the 8-DOF model: HHT-alpha (dt = 1e-3; compiled run loop, and the Python one) against
-   scipy's RK45 (the paper's method)
+   time of the whole ``run()`` and of the loop alone, Newton corrections and
+   factorisations per step, peak memory;
+2. the cost of each kernel call at 512 elements per span (assembly with and without
+   matrices, factorisation, solve, audit, record), timed in compiled loops;
+3. the 8-DOF model: HHT-alpha (dt = 1e-3) against scipy's RK45 (the paper's method)
    in the same process, RK45 tolerance tightened until the final displacements agree
    to 1e-4 m;
-3. cost per step against the number of DOFs (short runs, 1e2 ... 1e5 DOFs), fitted
+4. cost per step against the number of DOFs (short runs, 1e2 ... 1e5 DOFs), fitted
    exponent;
-4. HDF5 overhead of writing every step's per-element fields at 512 elements per span;
-5. Numba compile time with an empty cache (cold) and with the cache (warm).
+5. HDF5 overhead of writing every step's per-element fields at 512 elements per span,
+   and peak memory of that run at three run lengths (it must not grow);
+6. Numba compile time with an empty cache (cold) and with the cache (warm);
+7. with ``--against REV``: the 512-per-span case on the code of git revision REV
+   (exported to a temporary folder, its ``solver.backend = "compiled"``) beside ours.
 """
 
 from __future__ import annotations
@@ -33,30 +38,18 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["measure_case", "rk45_comparison", "scaling", "hdf5_overhead", "compile_times", "main"]
+__all__ = [
+    "measure_case",
+    "kernel_costs",
+    "rk45_comparison",
+    "scaling",
+    "hdf5_overhead",
+    "compile_times",
+    "against_revision",
+    "main",
+]
 
 ROOT = Path(__file__).resolve().parent.parent
-
-
-class _Timers:
-    """Wraps a model's assembly and a solver's factorize/solve with wall-clock timers."""
-
-    def __init__(self, model, stepper) -> None:
-        self.t = {"assembly": 0.0, "factorization": 0.0, "solve": 0.0}
-
-        def timed(fn, key):
-            def wrapper(*a, **k):
-                t0 = time.perf_counter()
-                out = fn(*a, **k)
-                self.t[key] += time.perf_counter() - t0
-                return out
-
-            return wrapper
-
-        model.evaluate_data = timed(model.evaluate_data, "assembly")
-        model.mass_data = timed(model.mass_data, "assembly")
-        stepper.solver.factorize = timed(stepper.solver.factorize, "factorization")
-        stepper.solver.solve = timed(stepper.solver.solve, "solve")
 
 
 def measure_case(
@@ -66,15 +59,13 @@ def measure_case(
     fields: str = "spans",
     every: int = 10,
     out: str | None = None,
-    backend: str = "python",
+    backend: str = "compiled",
 ) -> dict:
-    """Run the validation case once (after a warm-up) and return timings.
-
-    With ``backend = "compiled"`` the whole loop is one Numba call: only its wall time
-    is measured (no split).
-    """
+    """Run the validation case once (after a warm-up) and return timings: the whole
+    ``run()`` (records included) and the loop alone (the same run without recording)."""
     from fem import config
-    from studies.run import build_model, make_stepper, run
+    from solvers.loop import Integrator, Settings
+    from studies.run import build_model, run
 
     sets = [
         f"mesh.elements_per_span={n_elem}",
@@ -85,28 +76,79 @@ def measure_case(
         f'solver.backend="{backend}"',
     ]
     cfg = config.load(ROOT / "data/paper.toml", sets)
-    warm = config.load(ROOT / "data/paper.toml", sets[:2] + sets[2:] + ["solver.t_end=0.01"])
-    run(warm)  # compile / load the Numba cache outside the measurement
-    model, stepper = build_model(cfg), make_stepper(cfg)
-    timers = _Timers(model, stepper) if backend == "python" else None
+    run(config.load(ROOT / "data/paper.toml", [*sets, "solver.t_end=0.01"]))  # warm-up
     t0 = time.perf_counter()
-    res = run(cfg, out, model=model, stepper=stepper, overwrite=True)
+    res = run(cfg, out, overwrite=True)
     wall = time.perf_counter() - t0
+    model = build_model(cfg)
+    integ = Integrator(model, Settings.from_config(cfg))
+    t0 = time.perf_counter()
+    while not integ.done:
+        integ.advance(integ.n_steps)
+    solve = time.perf_counter() - t0
     steps = res.stats["steps"]
-    split = {"rest": wall} if timers is None else timers.t | {"rest": wall - sum(timers.t.values())}
     return {
         "backend": backend,
         "elements_per_span": n_elem,
         "ndof": model.ndof,
         "steps": steps,
         "wall": wall,
+        "solve": solve,
         "wall_per_simulated_second": wall / t_end,
-        "per_step_ms": {k: 1e3 * v / steps for k, v in split.items()},
         "iterations_per_step": res.stats["iterations"] / steps,
         "factorizations_per_step": res.stats["factorizations"] / steps,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "final_displacement": res.summary["final_displacement"],
     }
+
+
+def kernel_costs(n_elem: int = 512, calls: int = 2000) -> dict:
+    """Microseconds per call of each kernel of the continuum model at a state 1 s into
+    the validation case, each called ``calls`` times in a compiled loop."""
+    from numba import njit
+
+    from fem import cable_kernels as ck
+    from fem import config
+    from solvers import banded
+    from solvers.loop import Integrator, Settings
+    from studies.run import build_model
+
+    cfg = config.load(ROOT / "data/paper.toml", [f"mesh.elements_per_span={n_elem}"])
+    model = build_model(cfg)
+    integ = Integrator(model, Settings.from_config(cfg))
+    integ.advance(1000)
+    w, ls, d = integ.w, integ.ls, model.data
+
+    @njit
+    def bench(which, n, d, ls, w, e, p, row, ev):
+        s = 0
+        for _ in range(n):
+            if which == 0:
+                s += ck.evaluate(d, 1.0, w.q, w.v, w.a, w.f_int, w.f_ext, w.Ma, w.K, w.C, w.M, True)
+            elif which == 1:
+                s += ck.evaluate(
+                    d, 1.0, w.q, w.v, w.a, w.f_int, w.f_ext, w.Ma, w.K, w.C, w.M, False
+                )
+            elif which == 2:
+                s += banded.factor(ls, w.M, w.C, w.K, 1e-3, 1e-7)
+            elif which == 3:
+                s += banded.solve(ls, w.R, w.x)
+            elif which == 4:
+                s += ck.audit(d, 1.0, w.q, w.v, e, p)
+            elif which == 5:
+                s += ck.record(d, 1.0, w.q, w.v, w.a, row)
+        return s
+
+    e, p = np.zeros(len(model.energy_names)), np.zeros(len(model.power_names))
+    row, ev = np.zeros(model.record_width), np.zeros((4, model.event_width))
+    names = ["assembly_with_matrices", "assembly_forces_only", "factor", "solve", "audit", "record"]
+    out = {"elements_per_span": n_elem, "ndof": model.ndof}
+    for k, name in enumerate(names):
+        bench(k, 1, d, ls, w, e, p, row, ev)
+        t0 = time.perf_counter()
+        bench(k, calls, d, ls, w, e, p, row, ev)
+        out[name + "_us"] = 1e6 * (time.perf_counter() - t0) / calls
+    return out
 
 
 def _in_subprocess(args: list[str], env: dict | None = None) -> dict:
@@ -129,28 +171,15 @@ def rk45_comparison() -> dict:
 
     from fem import config
     from fem.paper_model import PaperModel
-    from solvers.loop import final_state
-    from studies.run import make_stepper
+    from studies.run import run
 
-    cfg = config.load(ROOT / "data/paper.toml", ['system.model="paper"'])
+    cfg = config.load(ROOT / "data/paper.toml", ['system.model="paper"', "output.every=6000"])
     model = PaperModel(cfg)
-    stepper = make_stepper(cfg)
-    final_state(model, make_stepper(cfg), 1e-3, 0.01)  # warm-up
+    run(config.load(ROOT / "data/paper.toml", ['system.model="paper"', "solver.t_end=0.01"]))
     t0 = time.perf_counter()
-    s = final_state(model, stepper, cfg.solver.dt, cfg.solver.t_end)
-    t_python = time.perf_counter() - t0
-    x_python = float(s.q[2])
-    model.run_compiled(cfg.solver.dt, 0.01, cfg.solver.alpha)  # compile / load the cache
-    t0 = time.perf_counter()
-    Q = model.run_compiled(
-        cfg.solver.dt,
-        cfg.solver.t_end,
-        cfg.solver.alpha,
-        cfg.solver.newton_tol,
-        cfg.solver.max_iterations,
-    )["q"]
+    res = run(cfg)
     t_hht = time.perf_counter() - t0
-    x_hht = float(Q[-1, 2])
+    x_hht = float(res.data["vehicle/position"][-1])
 
     def rhs(t, y):
         q, v = y[:8], y[8:]
@@ -168,9 +197,7 @@ def rk45_comparison() -> dict:
             break
     return {
         "hht_wall": t_hht,
-        "hht_python_wall": t_python,
-        "hht_python_final_displacement": x_python,
-        "hht_steps": stepper.stats["steps"],
+        "hht_steps": res.stats["steps"],
         "hht_final_displacement": x_hht,
         "rk45_wall": t_rk,
         "rk45_rtol": rtol,
@@ -182,14 +209,14 @@ def rk45_comparison() -> dict:
     }
 
 
-def scaling(sizes: Sequence[int], t_end: float = 0.1, backend: str = "python") -> dict:
+def scaling(sizes: Sequence[int], t_end: float = 0.1, backend: str = "compiled") -> dict:
     """Cost per step against DOFs (short runs); fitted exponent of time ~ ndof^p."""
     rows = [
         _in_subprocess(["--worker", str(n), "--t-end", str(t_end), "--backend", backend])
         for n in sizes
     ]
     nd = np.array([r["ndof"] for r in rows], float)
-    ts = np.array([r["wall"] / r["steps"] for r in rows])
+    ts = np.array([r["solve"] / r["steps"] for r in rows])
     big = nd >= 100
     p = float(np.polyfit(np.log(nd[big]), np.log(ts[big]), 1)[0])
     return {"ndof": nd.tolist(), "seconds_per_step": ts.tolist(), "exponent": p}
@@ -197,23 +224,25 @@ def scaling(sizes: Sequence[int], t_end: float = 0.1, backend: str = "python") -
 
 def hdf5_overhead(n_elem: int = 512, t_end: float = 6.0) -> dict:
     """Run time with every step's per-element fields written vs no file, and peak
-    memory of that run against one half as long (HDF5's caches fill in the first few
-    thousand records, then stay: what matters is that it stops growing)."""
+    memory of that run against runs half and twice as long (HDF5's caches fill in the
+    first few thousand records, then stay: what matters is that it stops growing)."""
 
     def worker(t: float, fields: str, out: str | None) -> dict:
         args = ["--worker", str(n_elem), "--t-end", str(t), "--every", "1", "--fields", fields]
-        return _in_subprocess(args + (["--out", out] if out else []))
+        return _in_subprocess(args + (["--file", out] if out else []))
 
     with tempfile.TemporaryDirectory() as d:
         base = worker(t_end, "spans", None)
         full = worker(t_end, "full", str(Path(d) / "b.h5"))
         half = worker(t_end / 2, "full", str(Path(d) / "c.h5"))
+        double = worker(2 * t_end, "full", str(Path(d) / "e.h5"))
     return {
         "no_file_wall": base["wall"],
         "full_fields_wall": full["wall"],
         "overhead": full["wall"] / base["wall"] - 1.0,
         "peak_rss_mb": full["peak_rss_mb"],
         "peak_rss_mb_half_run": half["peak_rss_mb"],
+        "peak_rss_mb_double_run": double["peak_rss_mb"],
     }
 
 
@@ -240,39 +269,87 @@ def compile_times() -> dict:
     return {"cold_start_s": out[0], "warm_start_s": out[1]}
 
 
+_AGAINST = """
+import json, sys, time
+from fem import config
+from studies.run import run
+sets = [f"mesh.elements_per_span={n}", 'output.fields="spans"', "output.every=10"] + extra
+run(config.load("data/paper.toml", sets + ["solver.t_end=0.01"]))
+ts = []
+for _ in range(reps):
+    t = time.perf_counter()
+    r = run(config.load("data/paper.toml", sets))
+    ts.append(time.perf_counter() - t)
+print(json.dumps({"walls": ts, "final_displacement": r.summary["final_displacement"]}))
+"""
+
+
+def against_revision(rev: str, n_elem: int = 512, reps: int = 3) -> dict:
+    """The validation case at ``n_elem`` per span on git revision ``rev`` (its compiled
+    backend) and on this tree, alternately in fresh processes; best of ``reps`` each."""
+
+    def timed(root: Path, extra: list[str]) -> dict:
+        code = f"n = {n_elem}; reps = {reps}; extra = {extra!r}\n" + _AGAINST
+        env = dict(os.environ, PYTHONPATH=str(root))
+        out = subprocess.run(
+            [sys.executable, "-c", code], cwd=root, env=env, capture_output=True, text=True
+        )
+        if out.returncode != 0:
+            raise RuntimeError(f"revision run in {root} failed:\n{out.stderr[-2000:]}")
+        return json.loads(out.stdout.strip().splitlines()[-1])
+
+    with tempfile.TemporaryDirectory() as d:
+        archive = subprocess.run(
+            ["git", "archive", rev], cwd=ROOT, capture_output=True, check=True
+        ).stdout
+        subprocess.run(["tar", "-x", "-C", d], input=archive, check=True)
+        old, new = [], []
+        for _ in range(2):  # alternate, so that a busy machine affects both alike
+            old.append(timed(Path(d), ['solver.backend="compiled"']))
+            new.append(timed(ROOT, []))
+    best_old = min(min(r["walls"]) for r in old)
+    best_new = min(min(r["walls"]) for r in new)
+    return {
+        "revision": rev,
+        "elements_per_span": n_elem,
+        "old_wall": best_old,
+        "new_wall": best_new,
+        "ratio": best_new / best_old,
+        "old_final_displacement": old[0]["final_displacement"],
+        "new_final_displacement": new[0]["final_displacement"],
+    }
+
+
 def _table(res: dict) -> str:
     L = [
-        "validation case, 6 s at dt = 1e-3, output every 10th step (fresh process per size);"
-        " Python loop split per step, and the compiled loop's wall time",
-        f"{'N/span':>7} {'DOFs':>6} {'wall/sim s':>10} {'asm ms':>7} {'fact ms':>7} "
-        f"{'solve ms':>8} {'rest ms':>7} {'it/step':>7} {'fac/step':>8} {'RSS MB':>7}"
-        f" {'compiled 6 s':>12}",
+        "validation case, 6 s at dt = 1e-3, output every 10th step (fresh process per size)",
+        f"{'N/span':>7} {'DOFs':>6} {'run s':>8} {'loop s':>8} {'it/step':>7} "
+        f"{'fac/step':>8} {'RSS MB':>7}",
     ]
-    compiled = res.get("compiled", [None] * len(res["cases"]))
-    for r, c in zip(res["cases"], compiled, strict=True):
-        p = r["per_step_ms"]
-        cw = f"{c['wall']:>10.3f} s" if c else ""
+    for r in res["cases"]:
         L.append(
-            f"{r['elements_per_span']:>7} {r['ndof']:>6} {r['wall_per_simulated_second']:>10.3f}"
-            f" {p['assembly']:>7.3f} {p['factorization']:>7.3f} {p['solve']:>8.3f}"
-            f" {p['rest']:>7.3f} {r['iterations_per_step']:>7.2f}"
-            f" {r['factorizations_per_step']:>8.2f} {r['peak_rss_mb']:>7.0f} {cw:>12}"
+            f"{r['elements_per_span']:>7} {r['ndof']:>6} {r['wall']:>8.3f} {r['solve']:>8.3f}"
+            f" {r['iterations_per_step']:>7.2f} {r['factorizations_per_step']:>8.2f}"
+            f" {r['peak_rss_mb']:>7.0f}"
+        )
+    if "kernels" in res:
+        k = res["kernels"]
+        L.append(
+            f"\nkernel calls at {k['elements_per_span']} per span ({k['ndof']} DOFs), us: "
+            + ", ".join(f"{n[:-3]} {v:.1f}" for n, v in k.items() if n.endswith("_us"))
         )
     if "rk45" in res:
         k = res["rk45"]
         L.append(
-            f"\n8-DOF model: compiled HHT {k['hht_wall']:.4f} s (Python HHT "
-            f"{k['hht_python_wall']:.2f} s; {k['hht_steps']} steps) vs RK45 "
-            f"{k['rk45_wall']:.3f} s ({k['rk45_evaluations']} evaluations, rtol "
+            f"\n8-DOF model: HHT {k['hht_wall']:.4f} s ({k['hht_steps']} steps, whole run) vs"
+            f" RK45 {k['rk45_wall']:.3f} s ({k['rk45_evaluations']} evaluations, rtol "
             f"{k['rk45_rtol']:g}): speed-up {k['speedup']:.2f} x (target >= 20); final "
             f"displacements differ by {k['displacement_difference']:.2e} m"
         )
-    for key, label in (("scaling", "Python loop"), ("scaling_compiled", "compiled loop")):
-        if key not in res:
-            continue
-        s = res[key]
+    if "scaling" in res:
+        s = res["scaling"]
         L.append(
-            f"\ncost per step vs DOFs ({label}): "
+            "\ncost per step vs DOFs: "
             + ", ".join(
                 f"{int(n)}: {1e3 * t:.3f} ms"
                 for n, t in zip(s["ndof"], s["seconds_per_step"], strict=True)
@@ -283,14 +360,22 @@ def _table(res: dict) -> str:
         h = res["hdf5"]
         L.append(
             f"\nHDF5, every step, per-element fields at 512/span: +{100 * h['overhead']:.0f} % "
-            f"run time (target <= 20 %); peak RSS {h['peak_rss_mb']:.0f} MB vs "
-            f"{h['peak_rss_mb_half_run']:.0f} MB for a run half as long"
+            f"run time; peak RSS {h['peak_rss_mb_half_run']:.0f} / {h['peak_rss_mb']:.0f} / "
+            f"{h['peak_rss_mb_double_run']:.0f} MB for runs of 3 / 6 / 12 s"
         )
     if "compile" in res:
         c = res["compile"]
         L.append(
             f"\nstart-up with Numba cache empty {c['cold_start_s']:.1f} s (target < 20), "
             f"cached {c['warm_start_s']:.1f} s (target < 3)"
+        )
+    if "against" in res:
+        a = res["against"]
+        L.append(
+            f"\n{a['elements_per_span']} per span against revision {a['revision']}: "
+            f"{a['new_wall']:.3f} s vs {a['old_wall']:.3f} s (ratio {a['ratio']:.3f}); final "
+            f"displacements {a['new_final_displacement']:.9f} vs "
+            f"{a['old_final_displacement']:.9f} m"
         )
     return "\n".join(L)
 
@@ -300,23 +385,24 @@ def main(argv: Sequence[str] | None = None) -> int:
         prog="python -m studies.benchmark",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
+        allow_abbrev=False,
     )
     p.add_argument("--quick", action="store_true", help="sizes up to 128, fewer parts")
-    p.add_argument("--out", default="data/results/benchmark.json")
+    p.add_argument("--out", default="data/results/benchmark.json", help="JSON results file")
+    p.add_argument("--against", metavar="REV", help="also time git revision REV at 512 per span")
     p.add_argument("--worker", type=int, help=argparse.SUPPRESS)
     p.add_argument("--t-end", type=float, default=6.0, help=argparse.SUPPRESS)
     p.add_argument("--every", type=int, default=10, help=argparse.SUPPRESS)
     p.add_argument("--fields", default="spans", help=argparse.SUPPRESS)
     p.add_argument("--model", default="fe", help=argparse.SUPPRESS)
-    p.add_argument("--file", dest="file", default=None, help=argparse.SUPPRESS)
-    p.add_argument("--backend", default="python", help=argparse.SUPPRESS)
-    a, rest = p.parse_known_args(argv)
+    p.add_argument("--backend", default="compiled", help=argparse.SUPPRESS)
+    p.add_argument("--file", default=None, help=argparse.SUPPRESS)
+    a = p.parse_args(argv)
     if a.worker is not None:
-        out = None
-        if "--out" in (argv or sys.argv):
-            out = a.out
         print(
-            json.dumps(measure_case(a.worker, a.t_end, a.model, a.fields, a.every, out, a.backend))
+            json.dumps(
+                measure_case(a.worker, a.t_end, a.model, a.fields, a.every, a.file, a.backend)
+            )
         )
         return 0
     sizes = [2, 8, 32, 128] if a.quick else [2, 8, 32, 128, 512, 2048]
@@ -324,20 +410,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     for n in sizes:
         print(f"  running {n} elements per span ...", file=sys.stderr)
         res["cases"].append(_in_subprocess(["--worker", str(n)]))
-        res.setdefault("compiled", []).append(
-            _in_subprocess(["--worker", str(n), "--backend", "compiled"])
-        )
+    print("  kernel costs ...", file=sys.stderr)
+    res["kernels"] = kernel_costs(128 if a.quick else 512)
     print("  8-DOF HHT vs RK45 ...", file=sys.stderr)
     res["rk45"] = rk45_comparison()
     print("  scaling ...", file=sys.stderr)
     sizes = [32, 128, 512, 2048] if a.quick else [32, 128, 512, 2048, 8192, 32768]
     res["scaling"] = scaling(sizes)
-    res["scaling_compiled"] = scaling(sizes, backend="compiled")
     if not a.quick:
-        print("  HDF5 overhead ...", file=sys.stderr)
+        print("  HDF5 overhead and memory ...", file=sys.stderr)
         res["hdf5"] = hdf5_overhead()
     print("  Numba compile times ...", file=sys.stderr)
     res["compile"] = compile_times()
+    if a.against:
+        print(f"  against {a.against} ...", file=sys.stderr)
+        res["against"] = against_revision(a.against)
     print(_table(res))
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(res, indent=2))

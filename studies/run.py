@@ -20,8 +20,7 @@ import numpy as np
 
 from fem import config as config_mod
 from fem.config import Config
-from solvers.hht import HHT
-from solvers.loop import Audit, simulate
+from solvers.loop import Audit
 from studies.results import RunWriter
 from studies.summary import summarize
 
@@ -39,7 +38,11 @@ def build_model(cfg: Config):
     return CableModel(cfg)
 
 
-def make_stepper(cfg: Config, **overrides: Any) -> HHT:
+def make_stepper(cfg: Config, **overrides: Any):
+    """An :class:`solvers.hht.HHT` with the config's settings (for models given as Python
+    objects; the project's models run in :class:`solvers.loop.Integrator`)."""
+    from solvers.hht import HHT
+
     s = cfg.solver
     kw = (
         dict(
@@ -51,6 +54,45 @@ def make_stepper(cfg: Config, **overrides: Any) -> HHT:
         | overrides
     )
     return HHT(**kw)
+
+
+class Interrupted(KeyboardInterrupt):
+    """A run stopped by a signal (SIGINT or SIGTERM) between two chunks; its records up
+    to then are written and the run is marked interrupted."""
+
+    def __init__(self, signum: int, t: float) -> None:
+        import signal
+
+        self.signum, self.t = signum, t
+        when = f"at t = {t:.6g} s" if t == t else "before the run started"
+        super().__init__(f"interrupted by {signal.Signals(signum).name} {when}")
+
+
+class _Signals:
+    """While a run is in progress: SIGINT and SIGTERM set a flag that the run looks at
+    between chunks, instead of killing the process inside compiled code."""
+
+    def __init__(self) -> None:
+        self.received: int | None = None
+        self._old: dict = {}
+
+    def __enter__(self) -> _Signals:
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, self._handler)
+        return self
+
+    def _handler(self, signum, frame) -> None:
+        self.received = signum
+
+    def __exit__(self, *exc) -> None:
+        import signal
+
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
 
 
 class MemoryWriter:
@@ -71,6 +113,9 @@ class MemoryWriter:
 
     def remesh_event(self, t: float, span: str, before, after, momentum=(np.nan, np.nan)) -> None:
         pass  # run() keeps the events in RunResult.remesh whichever writer it has
+
+    def flush(self) -> None:
+        pass
 
     def histories(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Times and every recorded channel as arrays."""
@@ -108,15 +153,30 @@ def _event_record(t: float, ev, with_lengths: bool) -> dict:
     return rec
 
 
-def _audit_channels(audit: Audit) -> dict:
+def _record_channels(model, integ, chunk, k: int, audit: bool) -> dict:
+    """The channels of record k of a chunk: the model's, Newton's and the audit's."""
     from fem.model import Channel
 
-    ch = {
-        f"audit/work/{k}": Channel(v, "J", f"cumulative work of {k}") for k, v in audit.work.items()
-    }
-    ch |= {f"audit/energy/{k}": Channel(v, "J", f"{k} energy") for k, v in audit.energy.items()}
-    ch["audit/residual"] = Channel(audit.residual, "J", "(E - E0) - sum of work")
-    ch["audit/input_work"] = Channel(audit.input_work, "J", "sum of positive work totals")
+    ch = model.layout.channels(chunk.records[k])
+    ch["solver/iterations"] = Channel(int(chunk.corrections[k]), "1", "Newton corrections")
+    if audit:
+        names = (*model.power_names, "remesh")
+        work, energy = chunk.work[k], chunk.energy[k]
+        ch |= {
+            f"audit/work/{n}": Channel(float(w), "J", f"cumulative work of {n}")
+            for n, w in zip(names, work, strict=True)
+        }
+        ch |= {
+            f"audit/energy/{n}": Channel(float(e), "J", f"{n} energy")
+            for n, e in zip(model.energy_names, energy, strict=True)
+        }
+        E0 = float(integ.aud.energy0[0])
+        ch["audit/residual"] = Channel(
+            float(energy.sum() - E0 - work.sum()), "J", "(E - E0) - sum of work"
+        )
+        ch["audit/input_work"] = Channel(
+            float(work[work > 0.0].sum()), "J", "sum of positive work totals"
+        )
     return ch
 
 
@@ -128,10 +188,13 @@ def run(
     overwrite: bool = False,
     progress: bool = False,
     model=None,
-    stepper: HHT | None = None,
     keep: bool = True,
 ) -> RunResult:
     """Simulate ``cfg`` and record every ``cfg.output.every``-th step.
+
+    The model's kernels run in :class:`solvers.loop.Integrator`, chunk by chunk (about
+    0.2 s of wall time each); between chunks the records are written, and SIGINT or
+    SIGTERM stop the run there (:class:`Interrupted`).
 
     Parameters
     ----------
@@ -141,13 +204,16 @@ def run(
         Also return the histories as arrays: all of them when in memory, the per-step
         scalars (not the per-element arrays) when written to a file.
 
-    A run that fails (Newton, a bad state, Ctrl-C) leaves its file readable with
-    ``complete = False`` and ``status`` naming the error, and re-raises.
+    A run that fails (Newton even after step halving, a bad state, a signal) leaves its
+    file readable with ``complete = False``, every record up to the failure, and
+    ``status`` naming the cause; the exception is re-raised.
     """
-    from fem.model import Channel
+    from solvers.hht import OK
+    from solvers.loop import Integrator, Settings, audit_of
 
     model = model if model is not None else build_model(cfg)
-    stepper = stepper if stepper is not None else make_stepper(cfg)
+    settings = Settings.from_config(cfg)
+    integ = Integrator(model, settings)
     writer = (
         MemoryWriter()
         if out is None
@@ -159,45 +225,50 @@ def run(
             attrs={"model": cfg.system.model, "ndof": model.ndof},
         )
     )
-    every = cfg.output.every
-    n_steps = int(round(cfg.solver.t_end / cfg.solver.dt))
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(
-            total=n_steps, desc=f"{name}", unit="step", leave=False, mininterval=0.5, disable=None
-        )
-    audit = None
+            total=integ.n_steps, desc=f"{name}", unit="step", leave=False, mininterval=0.5,
+            disable=None,
+        )  # fmt: skip
     wall0 = _time.perf_counter()
-    last = None
-    if cfg.solver.backend == "compiled":
-        return _run_compiled(cfg, model, writer, name, wall0)
     remesh: list[dict] = []  # kept here too: with a file writer there is no memory copy
     in_memory = isinstance(writer, MemoryWriter)
+    do_audit = settings.audit
+    last = None
     try:
-        for snap in simulate(
-            model, stepper, cfg.solver.dt, cfg.solver.t_end, audit=cfg.output.energy_audit
-        ):
-            s = snap.state
-            for ev in snap.remeshed:
-                writer.remesh_event(
-                    s.t, ev.span, ev.before, ev.after, (ev.momentum_before, ev.momentum_after)
-                )
-                remesh.append(_event_record(s.t, ev, in_memory))
-            if s.step % every == 0 or s.step == n_steps:
-                ch = model.channels(s.t, s.q, s.v, s.a)
-                ch["solver/iterations"] = Channel(s.iterations, "1", "Newton iterations")
-                if snap.audit is not None:
-                    ch |= _audit_channels(snap.audit)
-                writer.append(s.t, ch)
-            audit, last = snap.audit, s
-            if bar is not None and s.step:
-                bar.update(1)
+        with _Signals() as signals:
+            for chunk in integ.chunks():
+                for row in chunk.events:
+                    step, ev = model.remesh_event(row)
+                    t_ev = settings.t0 + step * settings.dt
+                    writer.remesh_event(
+                        t_ev, ev.span, ev.before, ev.after, (ev.momentum_before, ev.momentum_after)
+                    )
+                    remesh.append(_event_record(t_ev, ev, in_memory))
+                for k in range(len(chunk.t)):
+                    writer.append(
+                        float(chunk.t[k]), _record_channels(model, integ, chunk, k, do_audit)
+                    )
+                if len(chunk.t):
+                    last = chunk, len(chunk.t) - 1
+                writer.flush()  # what a killed run keeps: every record up to this chunk
+                if bar is not None:
+                    bar.n = integ.step
+                    bar.refresh()
+                if chunk.status != OK:
+                    raise integ.error(chunk)
+                if signals.received is not None:
+                    raise Interrupted(signals.received, integ.t)
+    except Interrupted as exc:
+        writer.close(complete=False, status=f"interrupted at t = {exc.t:.6g} s")
+        raise
     except BaseException as exc:
-        t_fail = last.t if last is not None else 0.0
         writer.close(
-            complete=False, status=f"failed at t = {t_fail:.6g} s: {type(exc).__name__}: {exc}"
+            complete=False,
+            status=f"failed at t = {integ.t:.6g} s: {type(exc).__name__}: {exc}",
         )
         raise
     finally:
@@ -208,11 +279,14 @@ def run(
     summary = summarize(t, data, cfg)
     if not keep:
         data = {}
-    if audit is not None:
+    audit = None
+    if do_audit and last is not None:
+        chunk, k = last
+        audit = audit_of(model, chunk.work[k], chunk.energy[k], float(integ.aud.energy0[0]))
         summary["audit_residual"] = audit.residual
         summary["audit_input_work"] = audit.input_work
     summary["wall_time"] = wall
-    stats = dict(stepper.stats) | {"wall_time": wall}
+    stats = integ.stats | {"wall_time": wall}
     writer.close(complete=True, summary=summary)
     return RunResult(
         summary=summary,
@@ -221,76 +295,6 @@ def run(
         audit=audit,
         stats=stats,
         path=None if out is None else Path(out),
-        name=name,
-        remesh=remesh,
-    )
-
-
-def _run_compiled(cfg: Config, model, writer, name: str, wall0: float) -> RunResult:
-    """A model's compiled run loop (``solver.backend = "compiled"``); records the same
-    channels as the Python loop, the energy audit where the model's loop keeps one."""
-    from fem.model import Channel
-
-    s = cfg.solver
-    try:
-        out = model.run_compiled(
-            s.dt,
-            s.t_end,
-            s.alpha,
-            s.newton_tol,
-            s.max_iterations,
-            cfg.output.every,
-            cfg.output.energy_audit,
-        )
-        T = out["t"]
-        remesh = []
-        for t_ev, ev in out["events"]:
-            writer.remesh_event(
-                t_ev, ev.span, ev.before, ev.after, (ev.momentum_before, ev.momentum_after)
-            )
-            remesh.append(
-                {
-                    "time": t_ev,
-                    "span": ev.span,
-                    "lengths_before": ev.before,
-                    "lengths_after": ev.after,
-                }
-            )
-        audit = None
-        for i, t in enumerate(T):
-            if out["S0"] is not None:
-                model.set_reference(out["S0"][i])  # the mesh at that time
-            ch = model.channels(t, out["q"][i], out["v"][i], out["a"][i])
-            ch["solver/iterations"] = Channel(np.nan, "1", "not recorded by the compiled loop")
-            if out["works"] is not None and cfg.output.energy_audit:
-                audit = Audit(
-                    work=dict(zip(model.work_names, out["works"][i], strict=True)),
-                    energy=dict(zip(model.energy_names, out["energies"][i], strict=True)),
-                    energy0=float(out["energies"][0].sum()),
-                )
-                ch |= _audit_channels(audit)
-            writer.append(t, ch)
-    except BaseException as exc:
-        writer.close(complete=False, status=f"failed: {type(exc).__name__}: {exc}")
-        raise
-    wall = _time.perf_counter() - wall0
-    _, data = writer.histories()
-    summary = summarize(T, data, cfg)
-    if audit is not None:
-        summary["audit_residual"] = audit.residual
-        summary["audit_input_work"] = audit.input_work
-    summary["wall_time"] = wall
-    writer.close(complete=True, summary=summary)
-    n = int(round(s.t_end / s.dt))
-    its = out["iterations"]
-    stats = {"steps": n, "iterations": its, "factorizations": n, "wall_time": wall}
-    return RunResult(
-        summary=summary,
-        time=T,
-        data=data,
-        audit=audit,
-        stats=stats,
-        path=getattr(writer, "path", None),
         name=name,
         remesh=remesh,
     )
@@ -329,6 +333,27 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """The command line; exit codes: 0 done, 1 failed (results so far kept), 2 bad input,
+    128 + signal number when SIGINT (130) or SIGTERM (143) stopped it."""
+    import signal
+    import threading
+
+    def _terminate(signum, frame):
+        raise Interrupted(signum, float("nan"))
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _terminate)
+    try:
+        return _main(argv)
+    except Interrupted as exc:  # before or after the run (inside it, run() reports)
+        print(f"{exc}", file=sys.stderr)
+        return 128 + exc.signum
+    except KeyboardInterrupt:
+        print("interrupted by SIGINT", file=sys.stderr)
+        return 130
+
+
+def _main(argv: Sequence[str] | None) -> int:
     args = _parser().parse_args(argv)
     try:
         cfg = config_mod.load(args.config, args.overrides)
@@ -347,6 +372,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except FileExistsError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except Interrupted as exc:
+        if exc.t == exc.t:  # the run had started: its records are in the file
+            print(f"{exc}; records so far in {args.out}, marked interrupted", file=sys.stderr)
+        else:
+            print(f"{exc}", file=sys.stderr)
+        return 128 + exc.signum
     except Exception as exc:  # the file is kept, marked incomplete
         print(f"error: {exc}\n(partial results in {args.out}, marked incomplete)", file=sys.stderr)
         return 1

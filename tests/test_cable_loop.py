@@ -1,9 +1,9 @@
-"""The compiled run loop of the continuum model against the Python loop (a second method).
+"""The compiled run loop of the continuum model against the same loop interpreted.
 
 Both take the same HHT-alpha steps on the same element law to the same Newton
-tolerance; the compiled loop solves with its own bordered-tridiagonal LDL^T instead of
-CHOLMOD and refreshes its modified-Newton factorisation on its own schedule. Converged
-steps therefore agree to the Newton tolerance, far below any physical difference.
+tolerance; the compiled loop solves with the bordered-banded LDL^T of solvers/banded.py,
+the interpreted one (``solver.backend = "python"``) with CHOLMOD.  Converged steps
+therefore agree to round-off, far below any physical difference.
 """
 
 import numpy as np
@@ -18,8 +18,8 @@ AGREE = 1e-9
 
 
 def _pair(path, sets):
-    py = run(config.load(path, sets))
-    cc = run(config.load(path, [*sets, 'solver.backend="compiled"']))
+    py = run(config.load(path, [*sets, 'solver.backend="python"']))
+    cc = run(config.load(path, sets))
     return py, cc
 
 

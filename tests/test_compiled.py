@@ -1,15 +1,18 @@
-"""The compiled 8-DOF run loop against the Python HHT-alpha integrator (a second method)."""
+"""The compiled run loop against the same loop interpreted (a second method for the
+linear algebra): ``solver.backend = "python"`` runs the very same step and loop code in
+the interpreter with CHOLMOD, the default compiled backend with the bordered-banded
+LDL^T of solvers/banded.py."""
 
 import numpy as np
 import pytest
 
 from fem import config
-from fem.paper_model import PaperModel
 from solvers.hht import ConvergenceError
 from studies.run import run
 
-# Both loops take the same arithmetic steps to the same Newton tolerance; they differ
-# only in the order of floating-point operations (dense solve vs CHOLMOD): round-off.
+# Both backends take the same arithmetic steps to the same Newton tolerance; they differ
+# only in the order of floating-point operations of the solves (dense/banded vs CHOLMOD):
+# round-off, carried forward without growth (measured ~1e-13).
 AGREE = 1e-10
 
 
@@ -19,24 +22,22 @@ AGREE = 1e-10
 )
 def test_compiled_matches_python(sets):
     base = ['system.model="paper"', "output.every=5", "solver.t_end=5.0", *sets]
-    py = run(config.load("data/paper.toml", base))
-    cc = run(config.load("data/paper.toml", [*base, 'solver.backend="compiled"']))
+    py = run(config.load("data/paper.toml", [*base, 'solver.backend="python"']))
+    cc = run(config.load("data/paper.toml", base))
     np.testing.assert_allclose(cc.time, py.time, rtol=0, atol=1e-12)
     for key in ("vehicle/position", "vehicle/velocity", "spans/a/tension_max", "W1/angle"):
         scale = np.abs(py.data[key]).max()
         assert np.abs(cc.data[key] - py.data[key]).max() <= AGREE * scale, key
-    assert cc.audit is None
+    # the energy audit is kept on both paths and agrees
+    assert cc.audit is not None and py.audit is not None
+    w = py.summary["audit_input_work"]
+    assert abs(cc.summary["audit_residual"] - py.summary["audit_residual"]) <= AGREE * w
 
 
-def test_compiled_reports_newton_failure():
+def test_newton_failure_is_reported_with_the_records_so_far(tmp_path):
+    # one Newton iteration per attempt never converges (the test needs a correction)
     cfg = config.load(
-        "data/paper.toml",
-        [
-            'system.model="paper"',
-            "solver.max_iterations=1",
-            'solver.backend="compiled"',
-            "solver.t_end=0.1",
-        ],
+        "data/paper.toml", ['system.model="paper"', "solver.max_iterations=1", "solver.t_end=0.1"]
     )
     with pytest.raises(ConvergenceError, match="did not converge"):
-        PaperModel(cfg).run_compiled(cfg.solver.dt, 0.1, -0.05, 1e-8, 1)
+        run(cfg)

@@ -320,7 +320,8 @@ def test_rigid_loop_rotation_strains_nothing():
     assert np.abs(ev.f_int - ev0.f_int).max() <= tol.KERNEL_RTOL * T0
     # and those are pretension only: T0 on each carriage (twice: two spans per wheel)
     assert ev0.f_int[m.dof_names.index("W1.x")] == pytest.approx(2 * T0, rel=1e-12)
-    _, _, _, N = m._tensions(*m.fields(q, v)[1])
+    ch = m.channels(0.0, q, v, np.zeros(m.ndof))
+    N = np.concatenate([ch[f"spans/{s.name}/tension"].value for s in m.spans])
     assert np.abs(N - T0).max() <= tol.KERNEL_RTOL * T0
 
 

@@ -120,8 +120,8 @@ def test_remesh_is_conservative(scheme):
         P1, _ = span_momentum(m, s, after)
         assert abs(P1 - P0) <= tol.MOMENTUM_RTOL * scale, (s.name, P0, P1)
         # the model's own bookkeeping agrees with this one
-        (_, du, _, _), (h, _, _, _) = m.fields(q, v)
-        assert m._span_momentum(s, h, du)[0] == pytest.approx(P1, rel=1e-12, abs=1e-12)
+        P_model = m.channels(0.0, q, v, out[2])[f"spans/{s.name}/momentum"].value
+        assert P_model == pytest.approx(P1, rel=1e-12, abs=1e-12)
 
         ends = s.nodes[[0, -1]]
         X0 = before["S"] + before["u"]

@@ -1,17 +1,11 @@
-"""Compiled pieces of the continuum model: remesh transfer, energy audit, and a run loop.
+"""Numba kernels of the continuum model: assembly, remesh transfer, energy audit, records.
 
-``remesh_span`` and ``audit_terms`` are the only implementations of the remesh transfer
-and of the energy audit: :class:`fem.cable_model.CableModel` calls them from Python,
-and ``run_loop`` (``solver.backend = "compiled"``) calls them from compiled code.
-``run_loop`` is the HHT-alpha step of :class:`solvers.hht.HHT` (docs/theory.md,
-section 4) with modified Newton, compiled together with the assembly and a direct
-solver for the structure of these systems: every span is a chain of interior DOFs
-(a tridiagonal block), bordered by the few body DOFs (a dense block).  The solver
-eliminates the chains (tridiagonal LDL^T) and solves the Schur complement on the
-body DOFs: O(n) per factorisation, like CHOLMOD on this pattern, without leaving
-Numba.  ``tests/test_cable_loop.py`` checks the loop against the Python one.
-
-A model is handed over as a :class:`Mesh` named tuple of flat arrays.
+These are the model's side of the time loop's protocol (docs/theory.md, section 4.1):
+:func:`evaluate`, :func:`audit`, :func:`after_step` and :func:`record`, on the model's
+data, a :class:`Mesh` named tuple of flat arrays built by
+:class:`fem.cable_model.CableModel`.  ``remesh_span`` and ``audit_terms`` are the only
+implementations of the remesh transfer and of the energy audit; the Python methods of
+the model call them too.  Nothing here steps in time.
 """
 
 from __future__ import annotations
@@ -23,9 +17,19 @@ from numba import njit
 
 from fem import kernels
 from fem.paper_kernels import speed_profile
-from solvers.hht_kernels import newmark_parameters, weighted_residual
 
-__all__ = ["Mesh", "remesh_span", "audit_terms", "run_loop", "N_WORK", "N_ENERGY"]
+__all__ = [
+    "Mesh",
+    "remesh_span",
+    "audit_terms",
+    "evaluate",
+    "audit",
+    "after_step",
+    "record",
+    "N_WORK",
+    "N_ENERGY",
+    "EVENT_WIDTH",
+]
 
 N_WORK = 7  # torque, applied_force, body_damping, drag, cable_damping, flux, remesh
 N_ENERGY = 3  # kinetic, strain, spring
@@ -57,66 +61,13 @@ class Mesh(NamedTuple):
     span_moving: np.ndarray  # (n_spans, 2) start/end is a tangent point
     par: np.ndarray  # EA, etaA, T0, mu, slack, w, o, paper, band lo, band hi
     n_body: int  # body DOFs come first; interior DOFs after
-    # where the CSC entries go in the bordered-tridiagonal solver (from bordered_split)
-    tri_diag: np.ndarray  # (ni,) position of S[k, k], k interior
-    tri_off: np.ndarray  # (ni,) position of S[k, k+1] or -1
-    bor_pos: np.ndarray  # border entries S[interior row, body col]: position, row, col
-    bor_row: np.ndarray
-    bor_col: np.ndarray
-    body_pos: np.ndarray  # body block entries: position, i, j
-    body_i: np.ndarray
-    body_j: np.ndarray
-    col_chain: np.ndarray  # (n_body, n_spans): body DOF c couples to span s's chain
-
-
-def bordered_split(indptr: np.ndarray, indices: np.ndarray, nb: int) -> tuple:
-    """Classify the CSC entries of a bordered-tridiagonal pattern (once per model).
-
-    Raises ValueError if the pattern couples interior DOFs farther than neighbours.
-    """
-    n = len(indptr) - 1
-    ni = n - nb
-    tri_diag = -np.ones(ni, dtype=np.int64)
-    tri_off = -np.ones(ni, dtype=np.int64)
-    bor, body = [], []
-    for j in range(n):
-        for p in range(indptr[j], indptr[j + 1]):
-            i = int(indices[p])
-            if i < nb and j < nb:
-                body.append((p, i, j))
-            elif i >= nb and j < nb:
-                bor.append((p, i - nb, j))
-            elif i >= nb and j >= nb:
-                if i == j:
-                    tri_diag[i - nb] = p
-                elif j == i + 1:
-                    tri_off[i - nb] = p
-                elif i != j + 1:
-                    raise ValueError(f"entry ({i}, {j}) is not bordered-tridiagonal")
-    if (tri_diag < 0).any():
-        raise ValueError("a diagonal entry is missing from the pattern")
-    bor_a = np.array(bor, dtype=np.int64).reshape(-1, 3)
-    body_a = np.array(body, dtype=np.int64).reshape(-1, 3)
-    return (
-        tri_diag,
-        tri_off,
-        bor_a[:, 0].copy(),
-        bor_a[:, 1].copy(),
-        bor_a[:, 2].copy(),
-        body_a[:, 0].copy(),
-        body_a[:, 1].copy(),
-        body_a[:, 2].copy(),
-    )
-
-
-def chain_map(bor_row: np.ndarray, bor_col: np.ndarray, nb: int, span_d0, span_N) -> np.ndarray:
-    """(nb, n_spans) int mask: body DOF c has a border entry in span s's chain."""
-    out = np.zeros((nb, len(span_d0)), dtype=np.int64)
-    for r, c in zip(bor_row, bor_col, strict=True):
-        for s, (d0, N) in enumerate(zip(span_d0, span_N, strict=True)):
-            if d0 - nb <= r < d0 - nb + N - 1:
-                out[c, s] = 1
-    return out
+    # what record() writes: per body kind (0 anchor, 1 mass, 2 pulley), its x and theta
+    # DOFs (-1: none) and the index of its torque law (-1: not driven)
+    body_kind: np.ndarray
+    body_x: np.ndarray
+    body_theta: np.ndarray
+    body_torque: np.ndarray
+    full: int  # 1: per-element fields in the records
 
 
 # ----------------------------------------------------------------------- shared kernels
@@ -244,7 +195,7 @@ def _torque(m, k, t):
     return p[0] * (p[1] * ar + p[2] * vr * abs(vr))
 
 
-# --------------------------------------------------------------- assembly and solver
+# ------------------------------------------------------------------------- assembly
 
 
 @njit(cache=True)
@@ -381,92 +332,6 @@ def _forces_light(m, t, q, v, a, f_int, f_ext):
 
 
 @njit(cache=True)
-def _factor(m, S):
-    """Bordered-tridiagonal LDL^T of the iteration matrix (data S on the model's pattern).
-
-    Returns (ok, d, l, W, Zinv): chain pivots and multipliers, W = T^{-1} B and the
-    inverse Schur complement on the body DOFs.  ok is False if a pivot is not
-    positive.  Where each entry of S goes was worked out once (``bordered_split``);
-    a body column of B touches one or two chains, and T^{-1} acts chain by chain,
-    so W and B^T W are computed only there.
-    """
-    nb = m.n_body
-    ni = m.tri_diag.shape[0]
-    dpiv = np.empty(ni)
-    lmul = np.zeros(ni)
-    ok = True
-    for k in range(ni):
-        if k == 0:
-            dpiv[0] = S[m.tri_diag[0]]
-        else:
-            p = m.tri_off[k - 1]
-            b = S[p] if p >= 0 else 0.0
-            lmul[k] = b / dpiv[k - 1]
-            dpiv[k] = S[m.tri_diag[k]] - lmul[k] * b
-        if dpiv[k] <= 0.0:
-            ok = False
-    Z = np.zeros((nb, nb))
-    for k in range(m.body_pos.shape[0]):
-        Z[m.body_i[k], m.body_j[k]] = S[m.body_pos[k]]
-    Wt = np.zeros((nb, ni))  # W^T: one contiguous row per body DOF
-    for k in range(m.bor_pos.shape[0]):
-        Wt[m.bor_col[k], m.bor_row[k]] = S[m.bor_pos[k]]
-    for c in range(nb):
-        row = Wt[c]
-        for s in range(m.span_e0.shape[0]):
-            if m.col_chain[c, s]:
-                lo = m.span_d0[s] - nb
-                _tri_solve_range(dpiv, lmul, row, lo, lo + m.span_N[s] - 1)
-    for k in range(m.bor_pos.shape[0]):  # Z = D - B^T W, B sparse
-        val = S[m.bor_pos[k]]
-        for c2 in range(nb):
-            Z[m.bor_col[k], c2] -= val * Wt[c2, m.bor_row[k]]
-    Zinv = np.linalg.inv(Z)
-    return ok, dpiv, lmul, Wt, Zinv
-
-
-@njit(cache=True)
-def _tri_solve(dpiv, lmul, r):
-    """T^{-1} r over all chains (they decouple: the multiplier at a chain's start is 0)."""
-    y = r.copy()
-    _tri_solve_range(dpiv, lmul, y, 0, y.shape[0])
-    return y
-
-
-@njit(cache=True)
-def _tri_solve_range(dpiv, lmul, y, lo, hi):
-    """In place: y[lo:hi] <- T^{-1} y[lo:hi] for one chain (pivots from _factor)."""
-    for k in range(lo + 1, hi):
-        y[k] -= lmul[k] * y[k - 1]
-    for k in range(lo, hi):
-        y[k] /= dpiv[k]
-    for k in range(hi - 2, lo - 1, -1):
-        y[k] -= lmul[k + 1] * y[k + 1]
-
-
-@njit(cache=True)
-def _solve(m, fac, S, r):
-    """x = S^{-1} r with the factors of :func:`_factor` (S: the factorised data)."""
-    _, dpiv, lmul, Wt, Zinv = fac
-    nb = m.n_body
-    y = _tri_solve(dpiv, lmul, r[nb:])
-    x = np.empty_like(r)
-    if nb > 0:
-        z = r[:nb].copy()
-        for k in range(m.bor_pos.shape[0]):  # z = r_b - B^T y
-            z[m.bor_col[k]] -= S[m.bor_pos[k]] * y[m.bor_row[k]]
-        xb = Zinv @ z
-        x[:nb] = xb
-        for c in range(nb):  # x_i = y - W x_b, W nonzero only on the touched chains
-            if xb[c] != 0.0:
-                y -= xb[c] * Wt[c]
-        x[nb:] = y
-    else:
-        x[:] = y
-    return x
-
-
-@njit(cache=True)
 def _matvec(m, data, x):
     n = x.shape[0]
     y = np.zeros(n)
@@ -476,7 +341,7 @@ def _matvec(m, data, x):
     return y
 
 
-# ----------------------------------------------------------------------------- the loop
+# ------------------------------------------------------------------------ remeshing
 
 
 @njit(cache=True)
@@ -500,7 +365,7 @@ def _remesh(m, q, v, a, ev_rows, n_ev, step):
         h, _, _, _ = kernels.element_state(m.elem, u, du, S, dS)
         ua, _, _, _ = kernels.node_fields(m.node_dof, m.node_u, m.node_s, m.node_s0, a, a)
         h_mid = h[e0 + N // 2]
-        Si, un, vn, an, P0, P1, _ = remesh_span(S, u, du, ua, h, e0, n0, N, mu, paper)
+        Si, un, vn, an, P0, P1, dv = remesh_span(S, u, du, ua, h, e0, n0, N, mu, paper)
         m.node_s0[n0 + 1 : n0 + N] = Si
         q[d0 : d0 + N - 1] = un
         v[d0 : d0 + N - 1] = vn
@@ -514,6 +379,7 @@ def _remesh(m, q, v, a, ev_rows, n_ev, step):
             ev_rows[n_ev, 5] = h_nom
             ev_rows[n_ev, 6] = P0
             ev_rows[n_ev, 7] = P1
+            ev_rows[n_ev, 8] = dv
         n_ev += 1
     return n_ev
 
@@ -529,115 +395,99 @@ def _node_S(m, n, q):
     return S
 
 
-@njit(cache=True)
-def run_loop(m, q0, v0, dt, n_steps, alpha, tol, max_it, every, do_audit, max_events):
-    """The whole run; see the module docstring.
+# ------------------------------------------------------------- the loop's protocol
 
-    Returns (status, fail_step, T, Q, V, A, S0, works, energies, iterations, events,
-    n_events): outputs every ``every`` steps and at the last (S0: the interior nodes'
-    reference coordinates at those times), cumulative works (N_WORK) and energies
-    (N_ENERGY) per output, and remesh event rows (step, span, h_first, h_mid, h_last,
-    h_new, P_before, P_after).  status 0 ok, 1 Newton failed, 2 an element length
-    reached zero, 3 the iteration matrix is not SPD or not bordered-tridiagonal.
-    """
-    n = q0.shape[0]
-    nnz = m.indptr[n]
-    beta, gamma = newmark_parameters(alpha)
-    cc = (1.0 + alpha) * gamma * dt
-    ck = (1.0 + alpha) * beta * dt * dt
-    n_out = n_steps // every + 1 + (1 if n_steps % every else 0)
-    T = np.zeros(n_out)
-    Q = np.zeros((n_out, n))
-    V = np.zeros((n_out, n))
-    A = np.zeros((n_out, n))
-    S0 = np.zeros((n_out, m.node_s0.shape[0]))
-    works = np.zeros((n_out, N_WORK))
-    energies = np.zeros((n_out, N_ENERGY))
-    events = np.zeros((max_events, 8))
-    f_int = np.zeros(n)
-    f_ext = np.zeros(n)
-    K = np.zeros(nnz)
-    C = np.zeros(nnz)
-    M = np.zeros(nnz)
-    q = q0.copy()
-    v = v0.copy()
-    if _assemble(m, 0.0, q, v, f_int, f_ext, K, C, M) <= 0.0:
-        return 2, 0, T, Q, V, A, S0, works, energies, 0, events, 0
-    r = f_int - f_ext
-    fac = _factor(m, M)
-    if not fac[0]:
-        return 3, 0, T, Q, V, A, S0, works, energies, 0, events, 0
-    a = _solve(m, fac, M, -r)
-    work = np.zeros(N_WORK)
-    en = np.zeros(N_ENERGY)
-    pw = np.zeros(6)
-    pw_prev = np.zeros(6)
-    if do_audit:
-        audit_terms(m, 0.0, q, v, en, pw_prev)
-    Q[0] = q
-    V[0] = v
-    A[0] = a
-    S0[0] = m.node_s0
-    energies[0] = en
-    k_out = 1
-    iterations = 0
-    n_ev = 0
-    for step in range(1, n_steps + 1):
-        t1 = step * dt
-        q_pred = q + dt * v + dt * dt * (0.5 - beta) * a
-        v_pred = v + dt * (1.0 - gamma) * a
-        a1 = a.copy()
-        converged = False
-        refactor = True
-        for it in range(1, max_it + 1):
-            q1 = q_pred + beta * dt * dt * a1
-            v1 = v_pred + gamma * dt * a1
-            # matrices only when this iteration factorises (modified Newton)
-            if refactor or it % 5 == 0:
-                if _assemble(m, t1, q1, v1, f_int, f_ext, K, C, M) <= 0.0:
-                    return 2, step, T, Q, V, A, S0, works, energies, iterations, events, n_ev
-                Ma = _matvec(m, M, a1)
-            else:
-                hmin, Ma = _forces_light(m, t1, q1, v1, a1, f_int, f_ext)
-                if hmin <= 0.0:
-                    return 2, step, T, Q, V, A, S0, works, energies, iterations, events, n_ev
-            R, r1, res = weighted_residual(Ma, f_int, f_ext, r, alpha)
-            if res <= tol and it > 1:
-                converged = True
-                iterations += it - 1
-                break
-            # modified Newton: one factorisation per step, refreshed if it stalls
-            if refactor or it % 5 == 0:
-                S_it = M + cc * C + ck * K
-                fac = _factor(m, S_it)
-                if not fac[0]:
-                    return 3, step, T, Q, V, A, S0, works, energies, iterations, events, n_ev
-                refactor = False
-            a1 = a1 - _solve(m, fac, S_it, R)
-        if not converged:
-            return 1, step, T, Q, V, A, S0, works, energies, iterations, events, n_ev
-        q, v, a, r = q1, v1, a1, r1
-        if do_audit:
-            audit_terms(m, t1, q, v, en, pw)
-            for k in range(6):
-                work[k] += 0.5 * dt * (pw_prev[k] + pw[k])
-            pw_prev[:] = pw
-        n_before = n_ev
-        n_ev = _remesh(m, q, v, a, events, n_ev, step)
-        if n_ev > n_before:
-            _forces_light(m, t1, q, v, a, f_int, f_ext)
-            r = f_int - f_ext
-            if do_audit:
-                before = en.sum()
-                audit_terms(m, t1, q, v, en, pw_prev)
-                work[6] += en.sum() - before
-        if step % every == 0 or step == n_steps:
-            T[k_out] = t1
-            Q[k_out] = q
-            V[k_out] = v
-            A[k_out] = a
-            S0[k_out] = m.node_s0
-            works[k_out] = work
-            energies[k_out] = en
-            k_out += 1
-    return 0, n_steps, T, Q, V, A, S0, works, energies, iterations, events, n_ev
+EVENT_WIDTH = 9  # step, span, h_first, h_mid, h_last, h_new, P_before, P_after, dv
+DOMAIN = 2  # evaluate's status when an element reached zero reference length
+
+
+@njit(cache=True)
+def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
+    """Forces, M a and (if ``matrices``) K, C, M on the pattern; DOMAIN if some element
+    reached zero reference length (more cable hauled in than a span holds)."""
+    if matrices:
+        hmin = _assemble(m, t, q, v, f_int, f_ext, K, C, M)
+        Ma[:] = _matvec(m, M, a)
+    else:
+        hmin, Ma_ = _forces_light(m, t, q, v, a, f_int, f_ext)
+        Ma[:] = Ma_
+    return DOMAIN if hmin <= 0.0 else 0
+
+
+@njit(cache=True)
+def audit(m, t, q, v, energy, power):
+    """The energy audit's terms (:func:`audit_terms`)."""
+    audit_terms(m, t, q, v, energy, power)
+    return 0
+
+
+@njit(cache=True)
+def after_step(m, q, v, a, events, n_ev, step):
+    """Remesh the spans whose wheel-side element left the band (:func:`_remesh`)."""
+    return _remesh(m, q, v, a, events, n_ev, step)
+
+
+@njit(cache=True)
+def record(m, t, q, v, a, row):
+    """One output record in the layout of :meth:`fem.cable_model.CableModel.record_layout`:
+    bodies in order, then spans, then the conservation channels."""
+    EA, etaA, T0, mu = m.par[0], m.par[1], m.par[2], m.par[3]
+    slack, paper = m.par[4] > 0.0, m.par[7] > 0.0
+    u, du, S, dS = kernels.node_fields(m.node_dof, m.node_u, m.node_s, m.node_s0, q, v)
+    h, dh, d, dd = kernels.element_state(m.elem, u, du, S, dS)
+    k = 0
+    for b in range(m.body_kind.shape[0]):
+        kind = m.body_kind[b]
+        if kind == 1:
+            i = m.body_x[b]
+            row[k], row[k + 1], row[k + 2] = q[i], v[i], a[i]
+            k += 3
+        elif kind == 2:
+            i = m.body_theta[b]
+            row[k], row[k + 1] = q[i], v[i]
+            k += 2
+            if m.body_torque[b] >= 0:
+                row[k] = _torque(m, m.body_torque[b], t)
+                k += 1
+            if m.body_x[b] >= 0:
+                row[k] = q[m.body_x[b]]
+                k += 1
+    for s in range(m.span_e0.shape[0]):
+        e0, n0, N = m.span_e0[s], m.span_n0[s], m.span_N[s]
+        Nt = np.empty(N)
+        n_slack = 0
+        elong = 0.0
+        for j in range(N):
+            e = e0 + j
+            eps = d[e] / h[e]
+            Nt[j], _ = kernels.tension(eps, (dd[e] - eps * dh[e]) / h[e], EA, etaA, T0, slack)
+            elong += d[e]
+            if slack and Nt[j] <= 0.0:
+                n_slack += 1
+        row[k] = Nt.max()
+        row[k + 1] = Nt.min()
+        row[k + 2] = Nt.mean()
+        row[k + 3] = Nt[0]
+        row[k + 4] = Nt[N - 1]
+        row[k + 5] = elong
+        row[k + 6] = n_slack
+        k += 7
+        if m.full:
+            for j in range(N):
+                e = e0 + j
+                row[k + j] = Nt[j]
+                row[k + N + j] = d[e]
+                row[k + 2 * N + j] = 1.0 if (slack and Nt[j] <= 0.0) else 0.0
+            k += 3 * N
+        row[k] = S[n0 + N] - S[n0] + u[n0 + N] - u[n0]
+        P, _ = span_momentum(h, du, e0, n0, N, mu, paper)
+        row[k + 1] = P
+        k += 2
+        if m.full:
+            for j in range(N):
+                row[k + j] = h[e0 + j]
+            k += N
+    L = h.sum()
+    row[k] = L
+    row[k + 1] = mu * L
+    return 0

@@ -1,0 +1,83 @@
+"""The run loop (solvers/loop.py): chunks change nothing, failures keep their records,
+step halving rescues what a whole step cannot do."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from fem import config
+from solvers.hht import ConvergenceError
+from solvers.loop import Integrator, Settings
+from studies.results import read_run
+from studies.run import build_model, run
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "data" / "paper.toml"
+SHORT = ["mesh.elements_per_span=8", "solver.t_end=1.5", "output.every=7"]
+
+
+def _records(cfg, chunk: int) -> np.ndarray:
+    model = build_model(cfg)
+    integ = Integrator(model, Settings.from_config(cfg))
+    rows, works = [], []
+    while not integ.done:
+        ch = integ.advance(chunk)
+        assert ch.status == 0
+        rows.append(ch.records)
+        works.append(ch.work)
+    return np.concatenate(rows), np.concatenate(works)
+
+
+@pytest.mark.parametrize("model", ["fe", "paper"])
+def test_chunk_size_changes_nothing(model):
+    # the loop's state lives in its arrays between chunks: any cut gives the same run,
+    # bit for bit (remeshes, audit and records included)
+    cfg = config.load(PAPER, [*SHORT, f'system.model="{model}"'])
+    ref_rows, ref_work = _records(cfg, 1500)
+    for chunk in (1, 6, 97):
+        rows, work = _records(cfg, chunk)
+        np.testing.assert_array_equal(rows, ref_rows)
+        np.testing.assert_array_equal(work, ref_work)
+
+
+def test_newton_failure_keeps_every_record_up_to_it(tmp_path):
+    # a Newton tolerance below round-off cannot be met once the loop is moving: the run
+    # fails at about 0.48 s after halving the step four times
+    sets = ["mesh.elements_per_span=8", "solver.newton_tol=1e-14", "output.every=5"]
+    out = tmp_path / "fail.h5"
+    with pytest.raises(ConvergenceError) as err:
+        run(config.load(PAPER, sets), out)
+    t_fail = err.value.t
+    assert 0.1 < t_fail < 5.9
+    with h5py.File(out, "r") as f:
+        g = f["run"]
+        assert not g.attrs["complete"]
+        assert g.attrs["status"].startswith("failed at t = ")
+        n = g["time"].shape[0]
+        for key in ("vehicle/position", "spans/a/tension", "audit/residual"):
+            assert g[key].shape[0] == n
+    failed = read_run(out)
+    # every record up to the failure: those of a run that stops just before it
+    assert failed.time[-1] == pytest.approx(np.floor(t_fail / 5e-3) * 5e-3, abs=1e-9)
+    before = run(config.load(PAPER, [*sets, f"solver.t_end={failed.time[-1]:.6f}"]))
+    np.testing.assert_array_equal(failed.time, before.time)
+    np.testing.assert_array_equal(failed["vehicle/position"], before.data["vehicle/position"])
+
+
+def test_step_halving_rescues_slack_events():
+    # two Newton iterations per attempt are not enough where elements go slack and taut
+    # again; halved steps are, and the run matches one with ample iterations
+    sets = ["cable.slack=true", "cable.pretension=300", "mesh.elements_per_span=8"]
+    tight = run(config.load(PAPER, [*sets, "solver.max_iterations=2"]))
+    ample = run(config.load(PAPER, sets))
+    assert tight.stats["pieces"] > tight.stats["steps"]  # some steps were halved
+    assert ample.summary["slack_steps_a"] > 0
+    # the halved steps differ from whole ones by the time-discretisation error over the
+    # slack events only: measured 3.8e-5 m/s against a 2.07 m/s peak (1.8e-5); the bound
+    # is ten times that and still far below the 3 % cruise ripple the runs resolve
+    dv = np.abs(tight.data["vehicle/velocity"] - ample.data["vehicle/velocity"]).max()
+    assert dv <= 2e-4 * np.abs(ample.data["vehicle/velocity"]).max()
