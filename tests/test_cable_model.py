@@ -20,8 +20,8 @@ import pytest
 
 from fem import config
 from fem.cable_model import CableModel
+from studies.exact.axial import TipMassBar
 from studies.run import run
-from studies.verification import TipMassBar
 
 ROOT = Path(__file__).resolve().parents[1]
 TIP_MASS = ROOT / "data" / "examples" / "tip_mass.toml"
@@ -45,8 +45,17 @@ def with_tip_force(cfg: config.Config, force: float) -> config.Config:
 # -- exact solutions of the bar with a tip mass ---------------------------------------------
 
 
-# The exact solution is studies.verification.TipMassBar (its series is checked there by
-# quadrature: orthogonality with the tip mass, projections, the static part).
+# The exact solution is studies.exact.axial.TipMassBar (its series is checked by quadrature
+# in tests/test_verification.py: orthogonality with the tip mass, projections, the static part).
+
+
+def exact_bar(cfg: config.Config) -> TipMassBar:
+    """The modal-series solution for this config's cable, span and tip mass."""
+    c = cfg.cable
+    tip = next(b for b in cfg.bodies if b.name == "tip")
+    return TipMassBar(
+        E=c.youngs_modulus, rho=c.density, A=c.area, L=cfg.spans[0].length, m=tip.mass
+    )
 
 
 def _f1(bar: TipMassBar) -> float:  # Hz, the exact lowest frequency
@@ -55,7 +64,7 @@ def _f1(bar: TipMassBar) -> float:  # Hz, the exact lowest frequency
 
 def test_modal_series_reproduces_the_static_deflection():
     """Self-check of the reference: sum of modal static terms equals F L / EA."""
-    bar = TipMassBar(config.load(TIP_MASS))
+    bar = exact_bar(config.load(TIP_MASS))
     u0 = bar.tip_step_response(np.array([0.0]), -1.0, tol.TIP_RELEASE_MODES)
     assert abs(u0[0]) < 1e-9 * bar.L / (bar.E * bar.A)
 
@@ -78,7 +87,7 @@ def tip_mass_frequencies(scheme: str) -> np.ndarray:
 
 @pytest.mark.parametrize("scheme", ["lumped", "consistent"])
 def test_tip_mass_bar_lowest_frequency_converges_at_second_order(scheme):
-    bar = TipMassBar(config.load(TIP_MASS))
+    bar = exact_bar(config.load(TIP_MASS))
     f_exact = _f1(bar)
     f = tip_mass_frequencies(scheme)
     err = (f - f_exact) / f_exact
@@ -96,7 +105,7 @@ def test_tip_mass_bar_lowest_frequency_converges_at_second_order(scheme):
 
 
 def test_average_mass_lies_between_lumped_and_consistent():
-    bar = TipMassBar(config.load(TIP_MASS))
+    bar = exact_bar(config.load(TIP_MASS))
     lo, hi, av = (tip_mass_frequencies(s) for s in ("lumped", "consistent", "average"))
     assert np.all(lo < av) and np.all(av < hi)
     assert abs(observed_order(MESHES, av / _f1(bar) - 1.0) + 2.0) <= 0.2
@@ -150,7 +159,7 @@ def release_error(scheme: str, n: int) -> float:
     cfg = with_tip_force(cfg, 0.0)
     res = run(cfg)
     u = res.data["tip/position"]
-    ref = TipMassBar(cfg).tip_step_response(res.time, -cfg.cable.pretension, tol.TIP_RELEASE_MODES)
+    ref = exact_bar(cfg).tip_step_response(res.time, -cfg.cable.pretension, tol.TIP_RELEASE_MODES)
     return float(np.abs(u - ref).max() / np.abs(ref).max())
 
 
@@ -173,7 +182,7 @@ def test_released_bar_oscillates_about_the_unstrained_state():
     # every mode starts at its extreme, all in phase: u <= 0 (Newton leaves ~1e-8 relative)
     assert u.max() <= 1e-7 * static
     # the series solution's own extreme over this window (the modes are incommensurate)
-    ref = TipMassBar(cfg).tip_step_response(res.time, -cfg.cable.pretension, tol.TIP_RELEASE_MODES)
+    ref = exact_bar(cfg).tip_step_response(res.time, -cfg.cable.pretension, tol.TIP_RELEASE_MODES)
     assert u.min() == pytest.approx(ref.min(), rel=tol.TIP_RELEASE_FINEST_RTOL["consistent"])
     assert -2.1 * static < u.min() < -1.9 * static
     # energy is measured from the pretensioned state: the strain energy released as the

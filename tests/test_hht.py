@@ -2,8 +2,9 @@
 
 Reference: Hilber, Hughes & Taylor (1977); Hughes, The Finite Element Method (1987),
 section 9.3. In the variables x = (q, dt v, dt^2 a) of the undamped oscillator
-a + w^2 q = 0 one HHT step is x_{n+1} = A(W) x_n with W = w dt; A is derived below from the
-three defining equations, independently of solvers.hht.
+a + w^2 q = 0 one HHT step is x_{n+1} = A(W) x_n with W = w dt; the closed form of A is
+studies.exact.hht.amplification_matrix, derived there from the three defining equations of a
+step, independently of solvers.hht.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from fem.model import Evaluation
 from fem.paper_model import PaperModel
 from solvers.hht import HHT, ConvergenceError, State
 from solvers.loop import final_state
+from studies.exact import hht as exact_hht
 
 PAPER_TOML = Path(__file__).resolve().parents[1] / "data" / "paper.toml"
 ALPHAS = [0.0, -0.1, -0.2, -1.0 / 3.0]
@@ -76,23 +78,6 @@ class AtanSpring:
 # ----------------------------------------------------------------------- amplification
 
 
-def closed_form_amplification(alpha: float, W: float) -> np.ndarray:
-    """A with (q, dt v, dt^2 a)_{n+1} = A (q, dt v, dt^2 a)_n, undamped SDOF, W = w dt.
-
-    From a_{n+1} + (1 + alpha) w^2 q_{n+1} - alpha w^2 q_n = 0 and the Newmark updates
-    q_{n+1} = q_n + dt v_n + dt^2 ((1/2 - beta) a_n + beta a_{n+1}),
-    v_{n+1} = v_n + dt ((1 - gamma) a_n + gamma a_{n+1}):
-    dt^2 a_{n+1} = -W^2 [q_n + (1 + alpha)(dt v_n + (1/2 - beta) dt^2 a_n)] / Delta,
-    Delta = 1 + (1 + alpha) beta W^2.
-    """
-    beta = (1.0 - alpha) ** 2 / 4.0
-    gamma = 0.5 - alpha
-    Delta = 1.0 + (1.0 + alpha) * beta * W**2
-    row_a = -(W**2) * np.array([1.0, 1.0 + alpha, (1.0 + alpha) * (0.5 - beta)]) / Delta
-    explicit = np.array([[1.0, 1.0, 0.5 - beta], [0.0, 1.0, 1.0 - gamma], [0.0, 0.0, 0.0]])
-    return explicit + np.outer([beta, gamma, 1.0], row_a)
-
-
 def measured_amplification(alpha: float, W: float, dt: float = 0.1) -> np.ndarray:
     """A assembled column by column, one HHT.step from each basis state (q, dt v, dt^2 a).
 
@@ -132,9 +117,9 @@ def damping_and_period(lam: complex, W: float) -> tuple[float, float]:
 def test_spectral_radius_at_infinity(alpha):
     W = 1.0e4
     rho = float(np.abs(np.linalg.eigvals(measured_amplification(alpha, W))).max())
-    rho_closed = float(np.abs(np.linalg.eigvals(closed_form_amplification(alpha, W))).max())
+    rho_closed = float(np.abs(np.linalg.eigvals(exact_hht.amplification_matrix(alpha, W))).max())
     assert math.isclose(rho, rho_closed, rel_tol=tol.AMPLIFICATION_RTOL)
-    rho_inf = (1.0 + alpha) / (1.0 - alpha)
+    rho_inf = exact_hht.spectral_radius_infinity(alpha)
     rtol = tol.RHO_INF_RTOL_TRIPLE_ROOT if alpha == -1.0 / 3.0 else tol.RHO_INF_RTOL
     assert math.isclose(rho, rho_inf, rel_tol=rtol)
     assert math.isclose(HHT(alpha=alpha).spectral_radius_infinity, rho_inf)
@@ -156,7 +141,7 @@ def test_free_vibration_follows_amplification_matrix(alpha, W):
         state = stepper.step(model, state, dt)
         X.append(np.r_[state.q, state.v, state.a] * scale)
     X = np.array(X).T  # (3, n + 1)
-    A = closed_form_amplification(alpha, W)
+    A = exact_hht.amplification_matrix(alpha, W)
     predicted = np.array([np.linalg.matrix_power(A, k) @ X[:, 0] for k in range(n + 1)]).T
     size = np.abs(X).max(axis=0)
     assert np.all(np.abs(X - predicted).max(axis=0) <= tol.AMPLIFICATION_RTOL * size)
@@ -166,13 +151,13 @@ def test_free_vibration_follows_amplification_matrix(alpha, W):
     assert math.isclose(rho_fit, rho_closed, rel_tol=tol.RADIUS_FIT_RTOL)
     if W > 1e3:
         rtol = tol.RHO_INF_RTOL_TRIPLE_ROOT if alpha == -1.0 / 3.0 else tol.RHO_INF_RTOL
-        assert math.isclose(rho_fit, (1 + alpha) / (1 - alpha), rel_tol=rtol)
+        assert math.isclose(rho_fit, exact_hht.spectral_radius_infinity(alpha), rel_tol=rtol)
 
 
 @pytest.mark.parametrize("alpha", [0.0, -0.1, -1.0 / 3.0])
 @pytest.mark.parametrize("W", [0.1, 1.0, 3.0])
 def test_damping_ratio_and_period_elongation(alpha, W):
-    xi_c, T_c = damping_and_period(principal_pair(closed_form_amplification(alpha, W)), W)
+    xi_c, T_c = damping_and_period(principal_pair(exact_hht.amplification_matrix(alpha, W)), W)
     xi_m, T_m = damping_and_period(principal_pair(measured_amplification(alpha, W)), W)
     assert math.isclose(T_m, T_c, rel_tol=tol.AMPLIFICATION_RTOL)
     if alpha == 0.0:

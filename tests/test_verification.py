@@ -1,10 +1,11 @@
-"""Fast versions of the verification study (studies/verification.py, docs/verification.md).
+"""Fast versions of the verification study (studies/verification/, docs/verification.md).
 
 Each test calls the study's own functions on a small case and checks the continuum model
 against an exact solution: the tension step of a velocity step at a pulley (d'Alembert,
 and the Airy shape of the dispersed front), the lowest frequency of a vehicle between two
 held spans, the release of a tip-mass bar (modal series), the temporal order of HHT-alpha
-and its spectral radius.  The whole file runs in about 15 s on 2 cores.
+and its spectral radius.  The exact solutions come from studies.exact.  The whole file runs
+in about 6 s on 2 cores (the default selection).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 import pytest
 
 from studies import verification as ver
+from studies.exact import axial, hht
 
 # --------------------------------------------------------------------- tolerances
 # Every tolerance of this file, with the reason for its size.
@@ -93,24 +95,24 @@ def wave128() -> ver.WaveRun:
 
 def test_airy_reference_values():
     """z* solves int_z^inf Ai = 1/2; at the exact front (z = 0) the Airy integral is 1/3."""
-    assert ver._airy_tail(0.0) == pytest.approx(1.0 / 3.0, rel=1e-14)
+    assert axial.airy_tail(0.0) == pytest.approx(1.0 / 3.0, rel=1e-14)
     # behind the front it oscillates about 1 with amplitude |z|^(-3/4) / sqrt(pi)
     for z in (-10.0, -40.0):
-        assert abs(ver._airy_tail(z) - 1.0) <= 1.05 * abs(z) ** -0.75 / math.sqrt(math.pi)
+        assert abs(axial.airy_tail(z) - 1.0) <= 1.05 * abs(z) ** -0.75 / math.sqrt(math.pi)
     # against adaptive quadrature of Ai itself (an independent route), both sides of the front
     from scipy.integrate import quad
     from scipy.special import airy
 
     for z in (-7.3, -0.5, 2.0, 8.0):
         ref = quad(lambda x: airy(x)[0], z, 25.0, epsabs=1e-15, epsrel=1e-13, limit=200)[0]
-        assert ver._airy_tail(z) == pytest.approx(ref, rel=1e-11, abs=1e-15)
+        assert axial.airy_tail(z) == pytest.approx(ref, rel=1e-11, abs=1e-15)
     # the half height, and the arrays the front model passes
-    assert ver._airy_tail(-0.40960295693) == pytest.approx(0.5, abs=1e-10)
+    assert axial.airy_tail(-0.40960295693) == pytest.approx(0.5, abs=1e-10)
     zs = np.array([[-1.0, 0.0], [1.0, 8.0]])
-    assert ver._airy_tail(zs) == pytest.approx(np.vectorize(ver._airy_tail)(zs), rel=1e-14)
+    assert axial.airy_tail(zs) == pytest.approx(np.vectorize(axial.airy_tail)(zs), rel=1e-14)
     # trapezoidal rule: omega_num / omega = 1 - (omega dt)^2 / 12; HHT lags more
-    assert ver._phase_coefficient(0.0) == pytest.approx(1.0 / 12.0, rel=1e-4)
-    assert 1.0 / 12.0 < ver._phase_coefficient(-0.05) < ver._phase_coefficient(-0.3) < 0.2
+    assert hht.phase_coefficient(0.0) == pytest.approx(1.0 / 12.0, rel=1e-4)
+    assert 1.0 / 12.0 < hht.phase_coefficient(-0.05) < hht.phase_coefficient(-0.3) < 0.2
 
 
 def test_wave_step_height_and_sign(wave128):
@@ -127,8 +129,8 @@ def test_wave_step_height_and_sign(wave128):
 def test_wave_arrival_time(wave128):
     r = wave128
     x = 0.5 * r.length
-    a = ver.front_dispersion("lumped", r.courant)
-    width = (3.0 * a * x * r.h**2) ** (1.0 / 3.0)
+    a = axial.front_dispersion("lumped", r.courant)
+    width = axial.front_width(r.h, x / r.c, r.c, a)  # at the time the front reaches x
     tol = ARRIVAL_FRONT_FACTOR * 0.41 * width / r.c + r.dt
     assert abs(r.arrival_mid - x / r.c) <= tol
     assert r.delay > 0.0  # lumped mass and trapezoidal rule: short waves lag
@@ -160,7 +162,7 @@ def test_hht_front_follows_its_own_dispersion():
 def test_consistent_mass_front_leads():
     """A consistent mass disperses the other way (omega = c k (1 + (k h)^2/24)): at C = 0.5
     the net coefficient is -1/48 and the half-height arrives early."""
-    assert ver.front_dispersion("consistent", 0.5) == pytest.approx(-1.0 / 48.0, rel=1e-4)
+    assert axial.front_dispersion("consistent", 0.5) == pytest.approx(-1.0 / 48.0, rel=1e-4)
     r = ver.wave_transit(128, 0.5, mass_matrix="consistent")
     assert r.delay < 0.0 and r.delay_predicted < 0.0
 
@@ -181,14 +183,14 @@ def test_vehicle_exact_is_bracketed_by_lumped_and_consistent_meshes():
     from fem.cable_model import CableModel
 
     EA, mu, M, L = ver._props(ver.vehicle_config(0.5, 2))
-    f = ver.vehicle_frequency_exact(EA, mu, M, 0.3 * L, 0.7 * L)
+    f = axial.vehicle_frequency_exact(EA, mu, M, 0.3 * L, 0.7 * L)
     lo = CableModel(ver.vehicle_config(0.3, 64, mass_matrix="lumped")).natural_frequencies(k=1)[0]
     hi = CableModel(ver.vehicle_config(0.3, 64, mass_matrix="consistent")).natural_frequencies(k=1)[
         0
     ]
     assert lo < f < hi
     # the symmetric case reduces to M w^2 = 2 EA k cot(k L / 2)
-    fs = ver.vehicle_frequency_exact(EA, mu, M, 0.5 * L, 0.5 * L)
+    fs = axial.vehicle_frequency_exact(EA, mu, M, 0.5 * L, 0.5 * L)
     k = 2 * math.pi * fs / math.sqrt(EA / mu)
     assert M * (2 * math.pi * fs) ** 2 == pytest.approx(2 * EA * k / math.tan(k * L / 2), rel=1e-12)
 
@@ -205,7 +207,7 @@ def test_massless_formula_is_the_limit():
 
 
 def test_tip_mass_series_self_check():
-    checks = ver.TipMassBar(ver.tip_release_config(8, 1e-4, 0.01)).self_check()
+    checks = ver.tip_mass_bar(ver.tip_release_config(8, 1e-4, 0.01)).self_check()
     assert checks["orthogonality"] <= SERIES_ORTHOGONALITY_ATOL
     assert checks["projection"] <= SERIES_PROJECTION_RTOL
     assert checks["initial_tip"] <= SERIES_INITIAL_ATOL
@@ -244,11 +246,11 @@ def test_loop_order_needs_halving_steps():
 
 def test_closed_form_radius_limits():
     for alpha in (0.0, -0.05, -0.1, -0.2, -0.3):
-        rho = ver.spectral_radius(alpha, 1e6)[0]
-        assert rho == pytest.approx((1 + alpha) / (1 - alpha), rel=RHO_INF_RTOL)
-    assert ver.spectral_radius(-1 / 3, 1e6)[0] == pytest.approx(0.5, rel=RHO_INF_RTOL_TRIPLE)
+        rho = hht.spectral_radius(alpha, 1e6)[0]
+        assert rho == pytest.approx(hht.spectral_radius_infinity(alpha), rel=RHO_INF_RTOL)
+    assert hht.spectral_radius(-1 / 3, 1e6)[0] == pytest.approx(0.5, rel=RHO_INF_RTOL_TRIPLE)
     # trapezoidal rule: no damping at any w dt
-    assert np.allclose(ver.spectral_radius(0.0, np.logspace(-2, 4, 13)), 1.0, rtol=1e-12)
+    assert np.allclose(hht.spectral_radius(0.0, np.logspace(-2, 4, 13)), 1.0, rtol=1e-12)
 
 
 @pytest.mark.parametrize("alpha", [0.0, -0.1, -0.3, -1.0 / 3.0])
