@@ -1,13 +1,27 @@
 """The interface between a mechanical model and the time integrator.
 
-A model describes ``M(q) a + f_int(q, v, t) = f_ext(q, v, t)``.  The integrator asks
-for the mass matrix, the two force vectors and the tangents of the residual
-``r = f_int - f_ext``: ``K = dr/dq`` and ``C = dr/dv``.  Both tangents are returned
-in a sparsity pattern fixed by the model's topology, so that the linear solver can
-reuse its symbolic factorisation (it notices a changed pattern by itself).
+A model describes ``M(q) a + f_int(q, v, t) = f_ext(q, v, t)``.  The integrator needs
+the two force vectors, ``M a`` and the tangents of the residual ``r = f_int - f_ext``,
+``K = dr/dq`` and ``C = dr/dv``, with M, on a sparsity pattern fixed by the model's
+topology; the energy audit needs energies and powers; the recorder needs the output
+channels.
 
-The model also reports, outside the time-step loop, energies and powers for the
-energy audit and named output channels for the recorder.
+The project's models hand these to the compiled run loop (:mod:`solvers.loop`) as data
+(a named tuple of flat arrays) and four Numba kernels with fixed signatures (docs/
+theory.md, section 4.2)::
+
+    evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices) -> status
+    audit(m, t, q, v, energy, power) -> 0
+    after_step(m, q, v, a, events, n_ev, step) -> new event count
+    record(m, t, q, v, a, row) -> 0
+
+together with, in Python: ``ndof``, ``pattern`` (CSC indptr, indices), ``n_body`` (body
+DOFs first), ``chains`` (each span's interior DOF range), ``data``, ``kernels``,
+``energy_names``, ``power_names``, ``event_width``, ``events_per_step``, ``layout`` (a
+:class:`Layout` of the record row), ``record_width`` and ``initial_state()``.
+
+:class:`Model` is the smaller protocol of a model given as a Python object (sparse
+tangents from ``evaluate``), which :class:`solvers.hht.HHT` steps with the same step.
 """
 
 from __future__ import annotations
