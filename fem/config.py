@@ -203,10 +203,20 @@ class Output:
     every: int = 10  # write every n-th step
     energy_audit: bool = True  # integrate the work of every force each step
     fields: Literal["full", "spans"] = "full"  # per-element arrays, or span extrema only
+    # largest |audit residual| accepted, relative to the energy scale of the run (the
+    # larger of the input work and the peak kinetic energy); above it the run is marked
+    # "complete, audit failed" (docs/reliability.md)
+    audit_tolerance: float = 1.0e-3
 
     def __post_init__(self) -> None:
         _check(self.every >= 1, "every", self.every, ">= 1")
         _check(self.fields in ("full", "spans"), "fields", self.fields, "'full' or 'spans'")
+        _check(
+            math.isfinite(self.audit_tolerance) and 0.0 < self.audit_tolerance < 1.0,
+            "audit_tolerance",
+            self.audit_tolerance,
+            "in (0, 1): a fraction of the run's energy scale",
+        )
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -104,12 +104,17 @@ class Work(NamedTuple):
     K: np.ndarray
     C: np.ndarray
     M: np.ndarray
+    comp: np.ndarray  # (ndof,) int64: the connected subsystem of each DOF
+    norms: np.ndarray  # (n_comp, 5) scratch: squared norms per subsystem
 
 
-def work_arrays(ndof: int, nnz: int) -> Work:
-    """A :class:`Work` of zeros for ``ndof`` DOFs and ``nnz`` pattern entries."""
+def work_arrays(ndof: int, nnz: int, comp: np.ndarray | None = None) -> Work:
+    """A :class:`Work` of zeros for ``ndof`` DOFs and ``nnz`` pattern entries; ``comp``
+    labels the subsystems that Newton's test treats apart (default: one)."""
     vec = [np.zeros(ndof) for _ in range(15)]
-    return Work(*vec, np.zeros(nnz), np.zeros(nnz), np.zeros(nnz))
+    comp = np.zeros(ndof, dtype=np.int64) if comp is None else np.asarray(comp, dtype=np.int64)
+    n_comp = int(comp.max()) + 1 if ndof else 1
+    return Work(*vec, np.zeros(nnz), np.zeros(nnz), np.zeros(nnz), comp, np.zeros((n_comp, 5)))
 
 
 @njit(cache=True)
@@ -124,11 +129,14 @@ def step(kern, lin, m, ls, w, t0, dt, alpha, tol, max_it, modified):
 
     ``kern[0]`` is the model's ``evaluate`` kernel, ``lin = (factor, solve)`` the linear
     solver's kernels on ``ls``.  Newton on a_{n+1} from the constant-acceleration
-    predictor; converged when ``|R| <= tol * scale`` after at least one correction,
-    scale the largest of |M a|, |f_int|, |f_ext|, |alpha r_n| (2-norms: the
-    alpha-term dominates the stiff modes when omega dt >> 1).  ``modified``: factorise
-    once, on the first iteration.  Returns (status, corrections, relative residual); on
-    status OK the result is in ``w.q1, w.v1, w.a1, w.r1``.
+    predictor; converged when, in every subsystem (``w.comp``: the connected components
+    of the pattern), ``|R| <= tol * scale`` after at least one correction, scale the
+    largest of |M a|, |f_int|, |f_ext|, |alpha r_n| of that subsystem (2-norms: the
+    alpha-term dominates the stiff modes when omega dt >> 1).  A subsystem's answer thus
+    does not depend on the forces of another one it is not coupled to.  ``modified``:
+    factorise once, on the first iteration.  Returns (status, corrections, relative
+    residual: the largest over the subsystems); on status OK the result is in
+    ``w.q1, w.v1, w.a1, w.r1``.
     """
     evaluate = kern[0]
     factor, solve = lin[0], lin[1]
@@ -136,13 +144,14 @@ def step(kern, lin, m, ls, w, t0, dt, alpha, tol, max_it, modified):
     t1 = t0 + dt
     n = w.q.shape[0]
     bdt2, gdt = beta * dt * dt, gamma * dt
-    r_norm2 = 0.0
+    nrm = w.norms
+    nrm[:, 4] = 0.0
     for i in range(n):
         # the predictor (constant acceleration)
         w.qp[i] = w.q[i] + dt * w.v[i] + dt * dt * (0.5 - beta) * w.a[i]
         w.vp[i] = w.v[i] + dt * (1.0 - gamma) * w.a[i]
         w.a1[i] = w.a[i]
-        r_norm2 += w.r[i] * w.r[i]
+        nrm[w.comp[i], 4] += w.r[i] * w.r[i]
     cc = (1.0 + alpha) * gdt
     ck = (1.0 + alpha) * bdt2
     res = np.inf
@@ -153,18 +162,26 @@ def step(kern, lin, m, ls, w, t0, dt, alpha, tol, max_it, modified):
         matrices = it == 1 or not modified
         if evaluate(m, t1, w.q1, w.v1, w.a1, w.f_int, w.f_ext, w.Ma, w.K, w.C, w.M, matrices):
             return DOMAIN, it - 1, res
-        s_ma = s_int = s_ext = s_R = 0.0
+        nrm[:, :4] = 0.0
         for i in range(n):
             r1 = w.f_int[i] - w.f_ext[i]
             w.r1[i] = r1
             R = w.Ma[i] + (1.0 + alpha) * r1 - alpha * w.r[i]
             w.R[i] = R
-            s_ma += w.Ma[i] * w.Ma[i]
-            s_int += w.f_int[i] * w.f_int[i]
-            s_ext += w.f_ext[i] * w.f_ext[i]
-            s_R += R * R
-        scale = max(np.sqrt(s_ma), np.sqrt(s_int), np.sqrt(s_ext), abs(alpha) * np.sqrt(r_norm2))
-        res = np.sqrt(s_R) / max(scale, 1e-30)
+            c = w.comp[i]
+            nrm[c, 0] += w.Ma[i] * w.Ma[i]
+            nrm[c, 1] += w.f_int[i] * w.f_int[i]
+            nrm[c, 2] += w.f_ext[i] * w.f_ext[i]
+            nrm[c, 3] += R * R
+        res = 0.0
+        for c in range(nrm.shape[0]):
+            scale = max(
+                np.sqrt(nrm[c, 0]),
+                np.sqrt(nrm[c, 1]),
+                np.sqrt(nrm[c, 2]),
+                abs(alpha) * np.sqrt(nrm[c, 4]),
+            )
+            res = max(res, np.sqrt(nrm[c, 3]) / max(scale, 1e-30))
         if res <= tol and it > 1:
             return OK, it - 1, res
         if matrices and factor(ls, w.M, w.C, w.K, cc, ck):
@@ -375,7 +392,7 @@ class HHT:
     def _work(self, model, state: State) -> Work:
         n = model.ndof
         vec = [np.zeros(n) for _ in range(15)]
-        w = Work(*vec, _Box(), _Box(), _Box())
+        w = Work(*vec, _Box(), _Box(), _Box(), np.zeros(n, dtype=np.int64), np.zeros((1, 5)))
         w.q[:], w.v[:], w.a[:], w.r[:] = state.q, state.v, state.a, state.r
         return w
 

@@ -272,6 +272,18 @@ def _cholmod_solve(ls, r, x):
     return 0
 
 
+def subsystems(pattern) -> np.ndarray:
+    """Label of the connected subsystem of each DOF (components of the pattern's graph):
+    Newton's convergence test is applied to each on its own (solvers.hht.step)."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    indptr, indices = pattern
+    n = len(indptr) - 1
+    A = sp.csc_matrix((np.ones(len(indices)), indices, indptr), shape=(n, n))
+    return connected_components(A, directed=False)[1].astype(np.int64)
+
+
 def _kernel_types(tm):
     """Numba signatures of the model kernels (the protocol of docs/theory.md, 4.1)."""
     f8, i8, b1 = nbt.float64, nbt.int64, nbt.boolean
@@ -331,7 +343,7 @@ class Integrator:
         if s.backend not in ("compiled", "python"):
             raise ValueError(f"backend = {s.backend!r}: must be 'compiled' or 'python'")
         indptr, indices = model.pattern
-        self.w = work_arrays(model.ndof, len(indices))
+        self.w = work_arrays(model.ndof, len(indices), subsystems(model.pattern))
         q0, v0 = model.initial_state()
         self.w.q[:], self.w.v[:] = q0, v0
         ne, npw = len(model.energy_names), len(model.power_names)

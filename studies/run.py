@@ -180,6 +180,58 @@ def _record_channels(model, integ, chunk, k: int, audit: bool) -> dict:
     return ch
 
 
+class AuditWarning(UserWarning):
+    """A run ended, but its energy audit does not close within output.audit_tolerance."""
+
+
+class CompressionWarning(UserWarning):
+    """A cable modelled without slack (cable.slack = false) carried compression."""
+
+
+def _warn_compression(summary: dict, data: dict) -> None:
+    import warnings
+
+    for key, n in summary.items():
+        if key.startswith("compressive_steps_") and n > 0:
+            span = key.removeprefix("compressive_steps_")
+            t_min = float(np.min(data[f"spans/{span}/tension_min"]))
+            warnings.warn(
+                f"span {span!r} carried compression in {n} records (down to {t_min:.4g} N) "
+                f"with cable.slack = false: a cable cannot push; set cable.slack = true or "
+                f"raise cable.pretension",
+                CompressionWarning,
+                stacklevel=3,
+            )
+
+
+def _judge_audit(audit: Audit, data: dict, cfg: Config, summary: dict) -> str:
+    """The run's status from its energy audit; adds the audit's figures to ``summary``.
+
+    The residual is measured against the run's energy scale, the larger of the input
+    work and the peak kinetic energy (a run that only exchanges energy between its
+    parts, such as a release, puts none in).
+    """
+    ke = data.get("audit/energy/kinetic")
+    scale = max(audit.input_work, float(np.max(ke)) if ke is not None and len(ke) else 0.0)
+    rel = abs(audit.residual) / scale if scale > 0.0 else 0.0
+    tol = cfg.output.audit_tolerance
+    summary["audit_residual"] = audit.residual
+    summary["audit_input_work"] = audit.input_work
+    summary["audit_relative"] = rel
+    summary["audit_passed"] = int(rel <= tol)
+    if rel <= tol:
+        return "complete"
+    msg = (
+        f"audit failed: |residual| = {abs(audit.residual):.3g} J is {rel:.2g} of the run's "
+        f"energy scale {scale:.3g} J > output.audit_tolerance = {tol:g} (a time step too "
+        f"large for the dynamics? try a smaller solver.dt)"
+    )
+    import warnings
+
+    warnings.warn(msg, AuditWarning, stacklevel=3)
+    return "complete, " + msg
+
+
 def run(
     cfg: Config,
     out: str | Path | None = None,
@@ -277,17 +329,17 @@ def run(
     wall = _time.perf_counter() - wall0
     t, data = writer.histories()
     summary = summarize(t, data, cfg)
+    _warn_compression(summary, data)
     if not keep:
         data = {}
-    audit = None
+    audit, status = None, "complete"
     if do_audit and last is not None:
         chunk, k = last
         audit = audit_of(model, chunk.work[k], chunk.energy[k], float(integ.aud.energy0[0]))
-        summary["audit_residual"] = audit.residual
-        summary["audit_input_work"] = audit.input_work
+        status = _judge_audit(audit, data, cfg, summary)
     summary["wall_time"] = wall
     stats = integ.stats | {"wall_time": wall}
-    writer.close(complete=True, summary=summary)
+    writer.close(complete=True, summary=summary, status=status)
     return RunResult(
         summary=summary,
         time=t,
@@ -334,7 +386,8 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """The command line; exit codes: 0 done, 1 failed (results so far kept), 2 bad input,
-    128 + signal number when SIGINT (130) or SIGTERM (143) stopped it."""
+    3 done but the energy audit failed, 128 + signal number when SIGINT (130) or SIGTERM
+    (143) stopped it."""
     import signal
     import threading
 
@@ -360,15 +413,20 @@ def _main(argv: Sequence[str] | None) -> int:
     except (ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    import warnings
+
     try:
-        res = run(
-            cfg,
-            args.out,
-            name=args.name,
-            overwrite=args.overwrite,
-            progress=not args.quiet,
-            keep=True,
-        )
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", AuditWarning)
+            warnings.simplefilter("always", CompressionWarning)
+            res = run(
+                cfg,
+                args.out,
+                name=args.name,
+                overwrite=args.overwrite,
+                progress=not args.quiet,
+                keep=True,
+            )
     except FileExistsError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -388,7 +446,11 @@ def _main(argv: Sequence[str] | None) -> int:
     width = max(len(k) for k in res.summary)
     for k, v in res.summary.items():
         print(f"  {k:<{width}}  {v:.6g}")
-    return 0
+    for w in caught:
+        if issubclass(w.category, (AuditWarning, CompressionWarning)):
+            print(f"warning: {w.message}", file=sys.stderr)
+    audit_failed = [w for w in caught if issubclass(w.category, AuditWarning)]
+    return 3 if audit_failed else 0
 
 
 if __name__ == "__main__":

@@ -57,6 +57,8 @@ def summarize(time: np.ndarray, data: Mapping[str, np.ndarray], cfg: Config) -> 
             out[f"cruise_mean_elongation_{name}"] = float(data[p + "elongation"][cruise].mean())
         slack = np.asarray(data[p + "slack_count"]) > 0
         out[f"slack_steps_{name}"] = int(np.count_nonzero(slack))
+        if not cfg.cable.slack:  # a linear string may carry compression: count it
+            out[f"compressive_steps_{name}"] = int(np.count_nonzero(data[p + "tension_min"] < 0))
         # when the span first went slack (absent: never), and where, with per-element data
         if slack.any():
             first = int(np.argmax(slack))

@@ -81,3 +81,34 @@ def test_step_halving_rescues_slack_events():
     # is ten times that and still far below the 3 % cruise ripple the runs resolve
     dv = np.abs(tight.data["vehicle/velocity"] - ample.data["vehicle/velocity"]).max()
     assert dv <= 2e-4 * np.abs(ample.data["vehicle/velocity"]).max()
+
+
+def test_newton_test_is_per_subsystem():
+    # the tip-mass bar released to 1000 N (it goes slack and taut again: Newton has work
+    # to do), beside a second, unrelated bar whose tip is pushed with 1e12 N: the first
+    # bar's answer must not change.  Newton's test is applied to each connected
+    # subsystem with its own force scale (solvers.hht.step); with one scale for the
+    # whole system the bar's tension was off by up to 3483 N here.
+    import tomllib
+
+    text = (ROOT / "data" / "examples" / "tip_mass.toml").read_text()
+    text = text.replace("force = 3500.0 ", "force = 1000.0 ").replace(
+        "slack = false", "slack = true"
+    )
+    text = text.replace("retardation_time = 0.0 ", "retardation_time = 1.0e-3 ")
+    extra = (
+        '\n[[bodies]]\nname = "ground2"\nkind = "anchor"\n'
+        '\n[[bodies]]\nname = "heavy"\nkind = "mass"\nmass = 1.0e6\nforce = 1.0e12\n'
+        '\n[[spans]]\nname = "other"\nstart = "ground2"\nend = "heavy"\nlength = 10.0\n'
+    )
+    sets = ["solver.t_end=0.2", "solver.alpha=-0.1"]
+
+    def cfg(t):
+        return config.from_dict(config.apply_overrides(tomllib.loads(t), sets))
+
+    alone, both = run(cfg(text)), run(cfg(text + extra))
+    assert alone.summary["slack_steps_bar"] > 0
+    key = "spans/bar/tension_max"
+    scale = np.abs(alone.data[key]).max()
+    # the bound; measured 2e-15 relative (the bar's steps are the same)
+    assert np.abs(both.data[key] - alone.data[key]).max() <= 1e-6 * scale
