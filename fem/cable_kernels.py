@@ -422,7 +422,7 @@ def audit(m, t, q, v, energy, power):
 
 
 @njit(cache=True)
-def after_step(m, q, v, a, events, n_ev, step):
+def after_step(m, t, q, v, a, events, n_ev, step, restart):
     """Remesh the spans whose wheel-side element left the band (:func:`_remesh`)."""
     return _remesh(m, q, v, a, events, n_ev, step)
 

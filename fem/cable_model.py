@@ -413,7 +413,9 @@ class CableModel:
         """
         q, v, a = (np.array(x, dtype=float) for x in (state.q, state.v, state.a))
         rows = np.zeros((self.events_per_step, self.event_width))
-        n_ev = cable_kernels.after_step(self._mesh, q, v, a, rows, 0, int(state.step))
+        n_ev = cable_kernels.after_step(
+            self._mesh, float(state.t), q, v, a, rows, 0, int(state.step), np.zeros(1, np.int64)
+        )
         if n_ev == 0:
             return None
         return q, v, a, [self.remesh_event(r)[1] for r in rows[:n_ev]]

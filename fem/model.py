@@ -12,7 +12,7 @@ theory.md, section 4.2)::
 
     evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices) -> status
     audit(m, t, q, v, energy, power) -> 0
-    after_step(m, q, v, a, events, n_ev, step) -> new event count
+    after_step(m, t, q, v, a, events, n_ev, step, restart) -> new event count
     record(m, t, q, v, a, row) -> 0
 
 together with, in Python: ``ndof``, ``pattern`` (CSC indptr, indices), ``n_body`` (body

@@ -214,7 +214,7 @@ def audit(d, t, q, v, energy, power):
 
 
 @njit(cache=True)
-def after_step(d, q, v, a, events, n_ev, step):
+def after_step(d, t, q, v, a, events, n_ev, step, restart):
     """No remeshing in the 8-DOF model."""
     return n_ev
 

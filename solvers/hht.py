@@ -106,6 +106,7 @@ class Work(NamedTuple):
     M: np.ndarray
     comp: np.ndarray  # (ndof,) int64: the connected subsystem of each DOF
     norms: np.ndarray  # (n_comp, 5) scratch: squared norms per subsystem
+    restart: np.ndarray  # (1,) int64: set by a model's after_step to restart the history
 
 
 def work_arrays(ndof: int, nnz: int, comp: np.ndarray | None = None) -> Work:
@@ -114,7 +115,10 @@ def work_arrays(ndof: int, nnz: int, comp: np.ndarray | None = None) -> Work:
     vec = [np.zeros(ndof) for _ in range(15)]
     comp = np.zeros(ndof, dtype=np.int64) if comp is None else np.asarray(comp, dtype=np.int64)
     n_comp = int(comp.max()) + 1 if ndof else 1
-    return Work(*vec, np.zeros(nnz), np.zeros(nnz), np.zeros(nnz), comp, np.zeros((n_comp, 5)))
+    return Work(
+        *vec, np.zeros(nnz), np.zeros(nnz), np.zeros(nnz), comp, np.zeros((n_comp, 5)),
+        np.zeros(1, dtype=np.int64),
+    )  # fmt: skip
 
 
 @njit(cache=True)
@@ -392,7 +396,10 @@ class HHT:
     def _work(self, model, state: State) -> Work:
         n = model.ndof
         vec = [np.zeros(n) for _ in range(15)]
-        w = Work(*vec, _Box(), _Box(), _Box(), np.zeros(n, dtype=np.int64), np.zeros((1, 5)))
+        w = Work(
+            *vec, _Box(), _Box(), _Box(), np.zeros(n, dtype=np.int64), np.zeros((1, 5)),
+            np.zeros(1, dtype=np.int64),
+        )  # fmt: skip
         w.q[:], w.v[:], w.a[:], w.r[:] = state.q, state.v, state.a, state.r
         return w
 

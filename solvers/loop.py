@@ -161,8 +161,10 @@ def run_chunk(kern, lin, m, ls, w, fpar, ipar, aud, out):
                 aud.work[k] += 0.5 * dt * (aud.power_prev[k] + aud.power[k])
             aud.power_prev[:] = aud.power
         n_before = n_ev
-        n_ev = kern[2](m, w.q, w.v, w.a, out.events, n_ev, n)
-        if n_ev > n_before:  # remeshed: restart the step history from the new fields
+        w.restart[0] = 0
+        n_ev = kern[2](m, t1, w.q, w.v, w.a, out.events, n_ev, n, w.restart)
+        if n_ev > n_before or w.restart[0]:
+            # remeshed, or a sampled input changed: restart the step history (r_n) here
             kern[0](m, t1, w.q, w.v, w.a, w.f_int, w.f_ext, w.Ma, w.K, w.C, w.M, False)
             w.r[:] = w.f_int - w.f_ext
             if do_audit:
@@ -291,7 +293,7 @@ def _kernel_types(tm):
     return (
         i8(tm, f8, A1, A1, A1, A1, A1, A1, A1, A1, A1, b1),  # evaluate
         i8(tm, f8, A1, A1, A1, A1),  # audit
-        i8(tm, A1, A1, A1, A2, i8, i8),  # after_step
+        i8(tm, f8, A1, A1, A1, A2, i8, i8, nbt.int64[::1]),  # after_step
         i8(tm, f8, A1, A1, A1, A1),  # record
     )
 
