@@ -80,11 +80,12 @@ def measure_case(
     t0 = time.perf_counter()
     res = run(cfg, out, overwrite=True)
     wall = time.perf_counter() - t0
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # the run's peak
     model = build_model(cfg)
     integ = Integrator(model, Settings.from_config(cfg))
     t0 = time.perf_counter()
-    while not integ.done:
-        integ.advance(integ.n_steps)
+    for _ in integ.chunks():  # the same chunks as run(), nothing recorded
+        pass
     solve = time.perf_counter() - t0
     steps = res.stats["steps"]
     return {
@@ -97,7 +98,7 @@ def measure_case(
         "wall_per_simulated_second": wall / t_end,
         "iterations_per_step": res.stats["iterations"] / steps,
         "factorizations_per_step": res.stats["factorizations"] / steps,
-        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "peak_rss_mb": rss,
         "final_displacement": res.summary["final_displacement"],
     }
 
