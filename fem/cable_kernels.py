@@ -45,6 +45,8 @@ class Mesh(NamedTuple):
     node_s0: np.ndarray  # changed in place by remeshing
     scatter: np.ndarray
     diag_pos: np.ndarray
+    up_pos: np.ndarray  # (ndof,) CSC position of (d, d + 1), -1 if not in the pattern
+    low_pos: np.ndarray  # (ndof,) CSC position of (d + 1, d)
     indptr: np.ndarray
     indices: np.ndarray
     m_diag: np.ndarray
@@ -239,9 +241,45 @@ def _body_terms(m, t, q, v, f_int, f_ext):
 
 
 @njit(cache=True)
+def _assemble_element(m, e, q, v, f_int, K, C, M, dofs, g):
+    """One element's force and K, C, M entries, any node kinds; returns its h."""
+    EA, etaA, T0, mu = m.par[0], m.par[1], m.par[2], m.par[3]
+    slack, w, o = m.par[4] > 0.0, m.par[5], m.par[6]
+    i, j, h, dh, eps, deps, _, _ = _element(m, e, q, v)
+    if h <= 0.0:
+        return h
+    N, _ = kernels.tension(eps, deps, EA, etaA, T0, slack)
+    taut = N > 0.0 or not slack
+    for k in range(2):
+        dofs[k], g[k] = m.node_dof[i, k], m.node_u[i, k]
+        dofs[2 + k], g[2 + k] = m.node_dof[j, k], m.node_u[j, k]
+    ce = etaA / h
+    ke = EA / h - ce * dh / h
+    mh = mu * h
+    for a in range(4):
+        if dofs[a] < 0:
+            continue
+        ba = g[a] if a >= 2 else -g[a]
+        f_int[dofs[a]] += N * ba
+        for c in range(4):
+            p = m.scatter[e, 4 * a + c]
+            if p < 0:
+                continue
+            bc = g[c] if c >= 2 else -g[c]
+            if taut:
+                K[p] += ke * ba * bc
+                C[p] += ce * ba * bc
+            M[p] += mh * (w if (a < 2) == (c < 2) else o) * g[a] * g[c]
+    return h
+
+
+@njit(cache=True)
 def _assemble(m, t, q, v, f_int, f_ext, K, C, M):
     """Forces and the data arrays of K, C, M in one pass over the elements (the same
-    element law and tangent as fem.kernels.assemble_cable); returns the smallest h."""
+    element law and tangent as fem.kernels.assemble_cable); returns the smallest h.
+
+    Inside a span, elements between two interior nodes have constant reference length
+    and unit DOF maps: they take a short path (the same arithmetic, in the same order)."""
     EA, etaA, T0, mu = m.par[0], m.par[1], m.par[2], m.par[3]
     slack, w, o = m.par[4] > 0.0, m.par[5], m.par[6]
     f_int[:] = 0.0
@@ -251,33 +289,36 @@ def _assemble(m, t, q, v, f_int, f_ext, K, C, M):
     hmin = np.inf
     dofs = np.empty(4, dtype=np.int64)
     g = np.empty(4)
-    for e in range(m.elem.shape[0]):
-        i, j, h, dh, eps, deps, _, _ = _element(m, e, q, v)
-        hmin = min(hmin, h)
-        if h <= 0.0:
-            continue
-        N, _ = kernels.tension(eps, deps, EA, etaA, T0, slack)
-        taut = N > 0.0 or not slack
-        for k in range(2):
-            dofs[k], g[k] = m.node_dof[i, k], m.node_u[i, k]
-            dofs[2 + k], g[2 + k] = m.node_dof[j, k], m.node_u[j, k]
-        ce = etaA / h
-        ke = EA / h - ce * dh / h
-        mh = mu * h
-        for a in range(4):
-            if dofs[a] < 0:
-                continue
-            ba = g[a] if a >= 2 else -g[a]
-            f_int[dofs[a]] += N * ba
-            for c in range(4):
-                p = m.scatter[e, 4 * a + c]
-                if p < 0:
-                    continue
-                bc = g[c] if c >= 2 else -g[c]
-                if taut:
-                    K[p] += ke * ba * bc
-                    C[p] += ce * ba * bc
-                M[p] += mh * (w if (a < 2) == (c < 2) else o) * g[a] * g[c]
+    for s in range(m.span_e0.shape[0]):
+        e0, n0, d0, Ns = m.span_e0[s], m.span_n0[s], m.span_d0[s], m.span_N[s]
+        hmin = min(hmin, _assemble_element(m, e0, q, v, f_int, K, C, M, dofs, g))
+        for k in range(1, Ns - 1):  # element e0 + k between DOFs d0 + k - 1 and d0 + k
+            di, dj = d0 + k - 1, d0 + k
+            h = m.node_s0[n0 + k + 1] - m.node_s0[n0 + k]
+            hmin = min(hmin, h)
+            eps = (q[dj] - q[di]) / h
+            N, _ = kernels.tension(eps, (v[dj] - v[di]) / h, EA, etaA, T0, slack)
+            f_int[di] -= N
+            f_int[dj] += N
+            pii, pij, pji, pjj = m.diag_pos[di], m.up_pos[di], m.low_pos[di], m.diag_pos[dj]
+            if N > 0.0 or not slack:
+                ke = EA / h
+                ce = etaA / h
+                K[pii] += ke
+                K[pij] -= ke
+                K[pji] -= ke
+                K[pjj] += ke
+                C[pii] += ce
+                C[pij] -= ce
+                C[pji] -= ce
+                C[pjj] += ce
+            mh = mu * h
+            M[pii] += mh * w
+            M[pij] += mh * o
+            M[pji] += mh * o
+            M[pjj] += mh * w
+        if Ns > 1:
+            hmin = min(hmin, _assemble_element(m, e0 + Ns - 1, q, v, f_int, K, C, M, dofs, g))
     if m.par[7] > 0.0:  # paper lumping: the span mass on its interior nodes
         for s in range(m.span_e0.shape[0]):
             n0, d0, Ns = m.span_n0[s], m.span_d0[s], m.span_N[s]
@@ -294,31 +335,55 @@ def _assemble(m, t, q, v, f_int, f_ext, K, C, M):
 
 
 @njit(cache=True)
-def _forces_light(m, t, q, v, a, f_int, f_ext):
-    """Forces and M a without any matrix, in one pass over the elements (the Newton
-    iterations that reuse a factorisation need only these).  Returns (min h, M a)."""
+def _forces_element(m, e, q, v, a, f_int, Ma):
+    """One element's force and M a, any node kinds; returns its h."""
+    EA, etaA, T0, mu = m.par[0], m.par[1], m.par[2], m.par[3]
+    slack, w, o = m.par[4] > 0.0, m.par[5], m.par[6]
+    i, j, h, dh, eps, deps, _, _ = _element(m, e, q, v)
+    N, _ = kernels.tension(eps, deps, EA, etaA, T0, slack)
+    ai, _, _, _ = _node_kin(m, i, a, a)
+    aj, _, _, _ = _node_kin(m, j, a, a)
+    mi = mu * h * (w * ai + o * aj)  # node-space element mass times a
+    mj = mu * h * (o * ai + w * aj)
+    for k in range(2):
+        di, dj = m.node_dof[i, k], m.node_dof[j, k]
+        if di >= 0:
+            f_int[di] -= N * m.node_u[i, k]
+            Ma[di] += m.node_u[i, k] * mi
+        if dj >= 0:
+            f_int[dj] += N * m.node_u[j, k]
+            Ma[dj] += m.node_u[j, k] * mj
+    return h
+
+
+@njit(cache=True)
+def _forces_light(m, t, q, v, a, f_int, f_ext, Ma):
+    """Forces and M a (into ``Ma``) without any matrix, in one pass over the elements
+    (the Newton iterations that reuse a factorisation need only these); interior
+    elements take the short path of :func:`_assemble`.  Returns the smallest h."""
     EA, etaA, T0, mu = m.par[0], m.par[1], m.par[2], m.par[3]
     slack, w, o = m.par[4] > 0.0, m.par[5], m.par[6]
     n = q.shape[0]
-    Ma = np.zeros(n)
+    Ma[:] = 0.0
     f_int[:] = 0.0
     hmin = np.inf
-    for e in range(m.elem.shape[0]):
-        i, j, h, dh, eps, deps, _, _ = _element(m, e, q, v)
-        hmin = min(hmin, h)
-        N, _ = kernels.tension(eps, deps, EA, etaA, T0, slack)
-        ai, _, _, _ = _node_kin(m, i, a, a)
-        aj, _, _, _ = _node_kin(m, j, a, a)
-        mi = mu * h * (w * ai + o * aj)  # node-space element mass times a
-        mj = mu * h * (o * ai + w * aj)
-        for k in range(2):
-            di, dj = m.node_dof[i, k], m.node_dof[j, k]
-            if di >= 0:
-                f_int[di] -= N * m.node_u[i, k]
-                Ma[di] += m.node_u[i, k] * mi
-            if dj >= 0:
-                f_int[dj] += N * m.node_u[j, k]
-                Ma[dj] += m.node_u[j, k] * mj
+    for s in range(m.span_e0.shape[0]):
+        e0, n0, d0, Ns = m.span_e0[s], m.span_n0[s], m.span_d0[s], m.span_N[s]
+        hmin = min(hmin, _forces_element(m, e0, q, v, a, f_int, Ma))
+        for k in range(1, Ns - 1):
+            di, dj = d0 + k - 1, d0 + k
+            h = m.node_s0[n0 + k + 1] - m.node_s0[n0 + k]
+            hmin = min(hmin, h)
+            eps = (q[dj] - q[di]) / h
+            N, _ = kernels.tension(eps, (v[dj] - v[di]) / h, EA, etaA, T0, slack)
+            mi = mu * h * (w * a[di] + o * a[dj])
+            mj = mu * h * (o * a[di] + w * a[dj])
+            f_int[di] -= N
+            Ma[di] += mi
+            f_int[dj] += N
+            Ma[dj] += mj
+        if Ns > 1:
+            hmin = min(hmin, _forces_element(m, e0 + Ns - 1, q, v, a, f_int, Ma))
     if m.par[7] > 0.0:
         for s in range(m.span_e0.shape[0]):
             n0, d0, Ns = m.span_n0[s], m.span_d0[s], m.span_N[s]
@@ -328,7 +393,7 @@ def _forces_light(m, t, q, v, a, f_int, f_ext):
     _body_terms(m, t, q, v, f_int, f_ext)
     for i in range(n):
         Ma[i] += m.m_diag[i] * a[i]
-    return hmin, Ma
+    return hmin
 
 
 @njit(cache=True)
@@ -409,8 +474,7 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
         hmin = _assemble(m, t, q, v, f_int, f_ext, K, C, M)
         Ma[:] = _matvec(m, M, a)
     else:
-        hmin, Ma_ = _forces_light(m, t, q, v, a, f_int, f_ext)
-        Ma[:] = Ma_
+        hmin = _forces_light(m, t, q, v, a, f_int, f_ext, Ma)
     return DOMAIN if hmin <= 0.0 else 0
 
 

@@ -258,6 +258,7 @@ class CableModel:
             self.node_s0,
             self.scatter,
             self.diag_pos.astype(i64),
+            *self._neighbour_positions(),
             self._indptr.astype(i64),
             self._indices.astype(i64),
             self.m_diag,
@@ -280,6 +281,19 @@ class CableModel:
             np.array(body_tq, dtype=i64),
             int(self.cfg.output.fields == "full"),
         )
+
+    def _neighbour_positions(self) -> tuple[np.ndarray, np.ndarray]:
+        """CSC positions of (d, d + 1) and (d + 1, d) for every DOF d (-1: not stored)."""
+        n = self.ndof
+        up, low = -np.ones(n, dtype=np.int64), -np.ones(n, dtype=np.int64)
+        for j in range(n):
+            for p in range(self._indptr[j], self._indptr[j + 1]):
+                i = int(self._indices[p])
+                if i == j - 1:
+                    up[i] = p  # row d = j - 1, column d + 1
+                elif i == j + 1:
+                    low[j] = p  # row d + 1, column d = j
+        return up, low
 
     def _record_layout(self) -> Layout:
         """The channels :func:`fem.cable_kernels.record` writes, in its order."""

@@ -1,4 +1,4 @@
-"""Direct solver for bordered-banded symmetric systems, compiled (docs/theory.md, 4.2).
+"""Direct solver for bordered-banded symmetric systems, compiled (docs/theory.md, 4.3).
 
 The iteration matrices of the cable models have one structure: a few body DOFs
 (carriages, wheels, vehicle) first, then the interior DOFs of every span, ordered
@@ -7,16 +7,26 @@ neighbours within a half-bandwidth ``b`` (1 for the axial string, 3 for the plan
 one with (u, w) per node), and spans couple to each other only through the bodies:
 
     S = [[D, B^T],      D: body block (nb x nb, dense),
-         [B,  T ]],     T: banded (one independent band per span), B: border.
+         [B,  T ]],     T: banded (one independent band, a "chain", per span), B: border.
 
-``S x = r`` is solved by a banded LDL^T of T, ``W = T^{-1} B`` (only over the chains a
-body column touches), the Schur complement ``Z = D - B^T W`` on the body DOFs,
-``x_b = Z^{-1}(r_b - B^T T^{-1} r_i)`` and ``x_i = T^{-1} r_i - W x_b``: O(n b^2) per
-factorisation, exact.  With no interior DOFs (the 8-DOF model) it is a dense solve.
+``S x = r`` is solved by a banded LDL^T of T, the Schur complement
+``Z = D - B^T T^{-1} B`` on the body DOFs, ``x_b = Z^{-1}(r_b - B^T T^{-1} r_i)`` and
+``x_i = T^{-1}(r_i - B x_b)``: O(n b^2) per factorisation, exact.  With no interior
+DOFs (the 8-DOF model) it is a dense solve.
+
+Two ways to the Schur complement:
+
+* in general ``W = T^{-1} B`` is formed, one chain solve per body column and chain
+  it touches;
+* for a tridiagonal T whose border rows are chain ends (the axial string), ``T^{-1} B``
+  lies in the span of each chain's two end columns ``g_lo = T^{-1} e_lo`` and
+  ``g_hi = T^{-1} e_hi``, which the factors give in passes without divisions: with
+  L's subdiagonal l and ``p_k = prod_{j <= k} (-l_j)``, ``(L^{-1} e_lo)_k = p_k``, so
+  ``g_lo = L^{-T} D^{-1} p`` and ``g_hi = L^{-T} D^{-1} e_hi``.
 
 :func:`structure` analyses a CSC pattern once; :func:`factor` and :func:`solve` are the
 linear-solver kernels that the time loop (:mod:`solvers.loop`) calls.  The factors live
-in the structure's work arrays, overwritten in place.
+in the structure's arrays, overwritten in place.
 """
 
 from __future__ import annotations
@@ -48,16 +58,18 @@ class Banded(NamedTuple):
     chain_hi: np.ndarray
     col_chain: np.ndarray  # (nb, n_chains) 1 where body column c has border entries
     bor_chain: np.ndarray  # (n_bor,) chain of each border entry's row
-    bor_end: np.ndarray  # (n_bor,) 0: its row is the chain's first DOF, 1: its last
-    corners: int  # 1: tridiagonal with border rows at chain ends (the corner method)
+    bor_end: np.ndarray  # (n_bor,) 0: its row is its chain's first DOF, 1: its last
+    ends: int  # 1: tridiagonal with border rows at chain ends (the end-column method)
     # factor storage (overwritten by factor)
-    L: np.ndarray  # (ni, b + 1): L[k, d] = L(k, k - d), L[k, 0] = D(k) the pivot
-    Wt: np.ndarray  # (nb, ni): W^T, one contiguous row per body DOF
+    L: np.ndarray  # (ni, b + 1): L[k, d] = L(k, k - d) for d >= 1, L[k, 0] = 1 / D(k)
+    Wt: np.ndarray  # (nb, ni) W^T, one contiguous row per body DOF (general method)
+    g_lo: np.ndarray  # (ni,) T^{-1} e_lo of each chain, on its range (end-column method)
+    g_hi: np.ndarray  # (ni,) T^{-1} e_hi of each chain
     Z: np.ndarray  # (nb, nb): the Schur complement's inverse after factor
     Bd: np.ndarray  # (n_bor,) border values of the factorised matrix
-    G: np.ndarray  # (n_chains, 2, 2): corners of T^{-1} per chain (corner method)
-    t: np.ndarray  # (ni,) scratch of solve
-    info: np.ndarray  # (2,) int64: non-positive pivots of the last factorisation, count
+    y: np.ndarray  # (ni,) scratch of solve
+    z: np.ndarray  # (nb,) scratch of solve
+    info: np.ndarray  # (2,) int64: negative pivots of the last factorisation; count
 
 
 def structure(
@@ -106,10 +118,10 @@ def structure(
     bor_chain = chain_of[bor_a[:, 1]] if len(bor_a) else np.zeros(0, dtype=np.int64)
     at_start = bor_a[:, 1] == lo[bor_chain] if len(bor_a) else np.zeros(0, dtype=bool)
     at_end = bor_a[:, 1] == hi[bor_chain] - 1 if len(bor_a) else np.zeros(0, dtype=bool)
-    corners = int(band == 1 and bool(np.all(at_start | at_end)))
+    ends = int(band <= 1 and bool(np.all(at_start | at_end)))
     return Banded(
         nb,
-        band,
+        max(band, 1),
         diag,
         low_a[:, 0].copy(),
         low_a[:, 1].copy(),
@@ -125,13 +137,15 @@ def structure(
         col_chain,
         np.asarray(bor_chain, dtype=np.int64),
         np.where(at_start, 0, 1).astype(np.int64),
-        corners,
-        np.zeros((ni, band + 1)),
-        np.zeros((nb, 0 if corners else ni)),
+        ends,
+        np.zeros((ni, max(band, 1) + 1)),
+        np.zeros((nb, 0 if ends else ni)),
+        np.zeros(ni if ends else 0),
+        np.zeros(ni if ends else 0),
         np.zeros((nb, nb)),
         np.zeros(len(bor_a)),
-        np.zeros((len(chains), 2, 2)),
         np.zeros(ni),
+        np.zeros(nb),
         np.zeros(2, dtype=np.int64),
     )
 
@@ -139,13 +153,12 @@ def structure(
 @njit(cache=True)
 def _band_solve(L, y, lo, hi, b):
     """In place: y[lo:hi] <- T^{-1} y[lo:hi] for one chain (factors in L)."""
-    if b == 1:  # tridiagonal: the axial string
+    if b == 1:  # tridiagonal: forward, then backward with the pivots' inverses
         for k in range(lo + 1, hi):
             y[k] -= L[k, 1] * y[k - 1]
-        for k in range(lo, hi):
-            y[k] /= L[k, 0]
+        y[hi - 1] *= L[hi - 1, 0]
         for k in range(hi - 2, lo - 1, -1):
-            y[k] -= L[k + 1, 1] * y[k + 1]
+            y[k] = y[k] * L[k, 0] - L[k + 1, 1] * y[k + 1]
         return
     for k in range(lo + 1, hi):
         s = y[k]
@@ -153,7 +166,7 @@ def _band_solve(L, y, lo, hi, b):
             s -= L[k, d] * y[k - d]
         y[k] = s
     for k in range(lo, hi):
-        y[k] /= L[k, 0]
+        y[k] *= L[k, 0]
     for k in range(hi - 2, lo - 1, -1):
         s = y[k]
         for d in range(1, min(b, hi - 1 - k) + 1):
@@ -198,34 +211,85 @@ def _invert(Z):
 
 
 @njit(cache=True)
-def _corner_schur(ls, M, C, K, cc, ck):
-    """Z -= B^T T^{-1} B when every border row is a chain end of a tridiagonal T: only
-    the corners of each chain's inverse are needed.  With T = L D L^T (top-down) and the
-    bottom-up pivots E (T = U E U^T), for a chain lo..hi-1:
-    (T^-1)(lo, lo) = 1/E(lo), (T^-1)(hi-1, hi-1) = 1/D(hi-1) and
-    (T^-1)(lo, hi-1) = (-1)^(N-1) prod_k L(k, k-1) / D(hi-1)."""
-    L, G = ls.L, ls.G
-    # T's entries again from L (it holds the factor now): T(k, k-1) = L(k, k-1) D(k-1)
+def _ldl(ls, M, C, K, cc, ck):
+    """Banded LDL^T of T (data of M + cc C + ck K) into ls.L; returns (status, negative
+    pivots): status 1 if a pivot is zero or not finite."""
+    b = ls.band
+    L = ls.L
+    ni = L.shape[0]
+    L[:, :] = 0.0
+    for k in range(ni):
+        p = ls.diag[k]
+        L[k, 0] = M[p] + cc * C[p] + ck * K[p]
+    for e in range(ls.low_pos.shape[0]):
+        p = ls.low_pos[e]
+        L[ls.low_k[e], ls.low_d[e]] = M[p] + cc * C[p] + ck * K[p]
+    bad = 0
+    if b == 1:  # L(k, k-1) = T(k, k-1) / D(k-1), D(k) = T(k, k) - L(k, k-1) T(k, k-1)
+        for k in range(ni):
+            s = L[k, 0]
+            if k > 0:
+                off = L[k, 1]
+                lk = off * L[k - 1, 0]
+                L[k, 1] = lk
+                s -= lk * off
+            if not (s != 0.0 and np.isfinite(s)):
+                return 1, bad
+            if s < 0.0:
+                bad += 1
+            L[k, 0] = 1.0 / s
+        return 0, bad
+    # row by row: L(k, j) = (T(k, j) - sum_{p < j} L(k, p) D(p) L(j, p)) / D(j)
+    for k in range(ni):
+        for d in range(b, 0, -1):  # j = k - d, from the farthest
+            j = k - d
+            if j < 0:
+                continue
+            s = L[k, d]
+            for e in range(d + 1, b + 1):  # p = k - e < j; j - p = e - d <= b
+                p = k - e
+                if p < 0:
+                    continue
+                s -= L[k, e] * L[j, e - d] / L[p, 0]  # L(k, p) L(j, p) D(p)
+            L[k, d] = s * L[j, 0]
+        s = L[k, 0]
+        for d in range(1, min(b, k) + 1):
+            s -= L[k, d] * L[k, d] / L[k - d, 0]
+        if not (s != 0.0 and np.isfinite(s)):
+            return 1, bad
+        if s < 0.0:
+            bad += 1
+        L[k, 0] = 1.0 / s
+    return 0, bad
+
+
+@njit(cache=True)
+def _end_columns(ls):
+    """g_lo = T^{-1} e_lo and g_hi = T^{-1} e_hi of every chain (tridiagonal T), and the
+    Schur update Z -= B^T T^{-1} B from their end entries."""
+    L, glo, ghi = ls.L, ls.g_lo, ls.g_hi
     for c_ in range(ls.chain_lo.shape[0]):
         lo, hi = ls.chain_lo[c_], ls.chain_hi[c_]
-        p = ls.diag[hi - 1]
-        E = M[p] + cc * C[p] + ck * K[p]
         prod = 1.0
-        for k in range(hi - 1, lo, -1):
-            off = L[k, 1] * L[k - 1, 0]  # T(k, k-1)
-            p = ls.diag[k - 1]
-            E = M[p] + cc * C[p] + ck * K[p] - off * off / E
+        glo[lo] = 1.0  # forward: L^{-1} e_lo = p
+        for k in range(lo + 1, hi):
             prod *= -L[k, 1]
-        G[c_, 0, 0] = 1.0 / E
-        G[c_, 1, 1] = 1.0 / L[hi - 1, 0]
-        G[c_, 0, 1] = G[c_, 1, 0] = prod / L[hi - 1, 0]
+            glo[k] = prod
+        glo[hi - 1] *= L[hi - 1, 0]
+        ghi[hi - 1] = L[hi - 1, 0]
+        for k in range(hi - 2, lo - 1, -1):  # backward: L^{-T} D^{-1}
+            lk = L[k + 1, 1]
+            glo[k] = glo[k] * L[k, 0] - lk * glo[k + 1]
+            ghi[k] = -lk * ghi[k + 1]
     nbor = ls.bor_pos.shape[0]
     for e1 in range(nbor):
         c1, ch = ls.bor_col[e1], ls.bor_chain[e1]
+        lo, hi = ls.chain_lo[ch], ls.chain_hi[ch]
         for e2 in range(nbor):
             if ls.bor_chain[e2] == ch:
-                g = G[ch, ls.bor_end[e1], ls.bor_end[e2]]
-                ls.Z[c1, ls.bor_col[e2]] -= ls.Bd[e1] * g * ls.Bd[e2]
+                g = ls.g_lo if ls.bor_end[e2] == 0 else ls.g_hi
+                gv = g[lo] if ls.bor_end[e1] == 0 else g[hi - 1]
+                ls.Z[c1, ls.bor_col[e2]] -= ls.Bd[e1] * gv * ls.Bd[e2]
 
 
 @njit(cache=True)
@@ -237,49 +301,9 @@ def factor(ls, M, C, K, cc, ck):
     ``ls.info``: LDL^T without pivoting stays exact for them, but they are reported.
     """
     nb, b = ls.nb, ls.band
-    L = ls.L
-    ni = L.shape[0]
-    L[:, :] = 0.0
-    for k in range(ni):
-        p = ls.diag[k]
-        L[k, 0] = M[p] + cc * C[p] + ck * K[p]
-    for e in range(ls.low_pos.shape[0]):
-        p = ls.low_pos[e]
-        L[ls.low_k[e], ls.low_d[e]] = M[p] + cc * C[p] + ck * K[p]
-    # banded LDL^T, row by row: L(k, j) = (T(k, j) - sum_p L(k, p) D(p) L(j, p)) / D(j)
-    bad = 0
-    for k in range(ni if b != 1 else 0):
-        for d in range(b, 0, -1):  # j = k - d, from the farthest
-            j = k - d
-            if j < 0:
-                continue
-            s = L[k, d]
-            for e in range(d + 1, b + 1):  # p = k - e < j, within j's band: j - p <= b
-                p = k - e
-                if p < 0 or j - p > b:
-                    continue
-                s -= L[k, e] * L[p, 0] * L[j, j - p]
-            L[k, d] = s / L[j, 0]
-        s = L[k, 0]
-        for d in range(1, min(b, k) + 1):
-            s -= L[k, d] * L[k, d] * L[k - d, 0]
-        L[k, 0] = s
-        if not (s != 0.0 and np.isfinite(s)):
-            return 1
-        if s < 0.0:
-            bad += 1
-    if b == 1:  # tridiagonal: L(k, k-1) = T(k, k-1) / D(k-1), D(k) = T(k, k) - L^2 D(k-1)
-        for k in range(ni):
-            s = L[k, 0]
-            if k > 0:
-                lk = L[k, 1] / L[k - 1, 0]
-                L[k, 1] = lk
-                s -= lk * lk * L[k - 1, 0]
-            L[k, 0] = s
-            if not (s != 0.0 and np.isfinite(s)):
-                return 1
-            if s < 0.0:
-                bad += 1
+    status, bad = _ldl(ls, M, C, K, cc, ck)
+    if status:
+        return 1
     Z = ls.Z
     Z[:, :] = 0.0
     for e in range(ls.body_pos.shape[0]):
@@ -288,27 +312,23 @@ def factor(ls, M, C, K, cc, ck):
     for e in range(ls.bor_pos.shape[0]):
         p = ls.bor_pos[e]
         ls.Bd[e] = M[p] + cc * C[p] + ck * K[p]
-    if ls.corners:
-        _corner_schur(ls, M, C, K, cc, ck)
-        if nb > 0 and _invert(Z) != 0:
-            return 1
-        ls.info[0] = bad
-        ls.info[1] += 1
-        return 0
-    Wt = ls.Wt
-    Wt[:, :] = 0.0
-    for e in range(ls.bor_pos.shape[0]):
-        Wt[ls.bor_col[e], ls.bor_row[e]] = ls.Bd[e]
-    for c in range(nb):
-        row = Wt[c]
-        for s_ in range(ls.chain_lo.shape[0]):
-            if ls.col_chain[c, s_]:
-                _band_solve(L, row, ls.chain_lo[s_], ls.chain_hi[s_], b)
-    for e in range(ls.bor_pos.shape[0]):  # Z = D - B^T W, B sparse
-        val = ls.Bd[e]
-        r = ls.bor_row[e]
-        for c2 in range(nb):
-            Z[ls.bor_col[e], c2] -= val * Wt[c2, r]
+    if ls.ends:
+        _end_columns(ls)
+    else:
+        Wt = ls.Wt
+        Wt[:, :] = 0.0
+        for e in range(ls.bor_pos.shape[0]):
+            Wt[ls.bor_col[e], ls.bor_row[e]] = ls.Bd[e]
+        for c in range(nb):
+            row = Wt[c]
+            for s_ in range(ls.chain_lo.shape[0]):
+                if ls.col_chain[c, s_]:
+                    _band_solve(ls.L, row, ls.chain_lo[s_], ls.chain_hi[s_], b)
+        for e in range(ls.bor_pos.shape[0]):  # Z = D - B^T W, B sparse
+            val = ls.Bd[e]
+            r = ls.bor_row[e]
+            for c2 in range(nb):
+                Z[ls.bor_col[e], c2] -= val * Wt[c2, r]
     if nb > 0 and _invert(Z) != 0:
         return 1
     ls.info[0] = bad
@@ -320,31 +340,37 @@ def factor(ls, M, C, K, cc, ck):
 def solve(ls, r, x):
     """x = S^{-1} r with the factors of :func:`factor`. Returns 0."""
     nb, b = ls.nb, ls.band
-    y = r[nb:].copy()
+    ni = ls.y.shape[0]
+    y = ls.y
+    for k in range(ni):
+        y[k] = r[nb + k]
     for s_ in range(ls.chain_lo.shape[0]):
         _band_solve(ls.L, y, ls.chain_lo[s_], ls.chain_hi[s_], b)
-    if ls.corners:  # x_i = T^{-1} (r_i - B x_b): a second chain solve
-        z = r[:nb].copy()
+    z = ls.z
+    for c in range(nb):
+        z[c] = r[c]
+    for e in range(ls.bor_pos.shape[0]):  # z = r_b - B^T y
+        z[ls.bor_col[e]] -= ls.Bd[e] * y[ls.bor_row[e]]
+    for c in range(nb):  # x_b = Z^{-1} z
+        s = 0.0
+        for c2 in range(nb):
+            s += ls.Z[c, c2] * z[c2]
+        x[c] = s
+    for k in range(ni):
+        x[nb + k] = y[k]
+    if ls.ends:  # x_i = y - T^{-1} B x_b, B x_b only at chain ends
         for e in range(ls.bor_pos.shape[0]):
-            z[ls.bor_col[e]] -= ls.Bd[e] * y[ls.bor_row[e]]
-        xb = ls.Z @ z
-        x[:nb] = xb
-        t = ls.t
-        t[:] = 0.0
-        for e in range(ls.bor_pos.shape[0]):
-            t[ls.bor_row[e]] += ls.Bd[e] * xb[ls.bor_col[e]]
-        for s_ in range(ls.chain_lo.shape[0]):
-            _band_solve(ls.L, t, ls.chain_lo[s_], ls.chain_hi[s_], b)
-        x[nb:] = y - t
-        return 0
-    if nb > 0:
-        z = r[:nb].copy()
-        for e in range(ls.bor_pos.shape[0]):  # z = r_b - B^T y
-            z[ls.bor_col[e]] -= ls.Bd[e] * y[ls.bor_row[e]]
-        xb = ls.Z @ z
-        x[:nb] = xb
-        for c in range(nb):  # x_i = y - W x_b
-            if xb[c] != 0.0:
-                y -= xb[c] * ls.Wt[c]
-    x[nb:] = y
+            f = ls.Bd[e] * x[ls.bor_col[e]]
+            if f == 0.0:
+                continue
+            ch = ls.bor_chain[e]
+            g = ls.g_lo if ls.bor_end[e] == 0 else ls.g_hi
+            for k in range(ls.chain_lo[ch], ls.chain_hi[ch]):
+                x[nb + k] -= f * g[k]
+    else:  # x_i = y - W x_b
+        for c in range(nb):
+            xb = x[c]
+            if xb != 0.0:
+                for k in range(ni):
+                    x[nb + k] -= xb * ls.Wt[c, k]
     return 0

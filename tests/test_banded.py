@@ -1,0 +1,98 @@
+"""The bordered-banded direct solver (solvers/banded.py) against a dense solve."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from solvers import banded
+
+# Random diagonally dominant matrices of condition < 1e2: a direct solve is exact to a
+# few ulps of the solution's size.
+SOLVE_RTOL = 1e-13
+
+
+def bordered(nb, chain_lengths, b, seed=0, middle_border=False, shift=1.0):
+    """A symmetric bordered-banded matrix: nb body DOFs, then chains of half-band b;
+    each body couples to one or two chain ends (or to a middle row if asked)."""
+    rng = np.random.default_rng(seed)
+    n = nb + sum(chain_lengths)
+    A = np.zeros((n, n))
+    chains, s = [], nb
+    for L in chain_lengths:
+        for k in range(s, s + L):
+            for d in range(b + 1):
+                if k - d >= s:
+                    A[k, k - d] = A[k - d, k] = rng.standard_normal()
+        if nb:
+            rows = [s, s + L - 1] + ([s + L // 2] if middle_border and L > 2 else [])
+            for r in rows:
+                c = rng.integers(nb)
+                A[r, c] = A[c, r] = rng.standard_normal()
+        chains.append((s, s + L))
+        s += L
+    for i in range(nb):
+        for j in range(nb):
+            A[i, j] = A[j, i] = rng.standard_normal()
+    A += np.diag(shift * (np.abs(A).sum(1) + 1.0))
+    S = sp.csc_matrix(A)
+    S.sort_indices()
+    return A, S, chains
+
+
+def solve_with(A, S, nb, chains):
+    ls = banded.structure(S.indptr, S.indices, nb, chains)
+    z = np.zeros_like(S.data)
+    status = banded.factor(ls, S.data.copy(), z, z, 0.0, 0.0)
+    r = np.random.default_rng(1).standard_normal(A.shape[0])
+    x = np.zeros_like(r)
+    banded.solve(ls, r, x)
+    return ls, status, x, np.linalg.solve(A, r)
+
+
+@pytest.mark.parametrize(
+    "nb, lengths, b, middle",
+    [
+        (3, [5, 7], 1, False),  # the axial string: end-column method
+        (3, [1, 2, 30], 1, False),  # chains of one and two DOFs
+        (3, [6, 9], 1, True),  # a border row inside a chain: the general method
+        (4, [6, 9, 4], 3, False),  # the planar string's band
+        (2, [10], 2, False),
+        (0, [12], 3, False),  # no bodies
+        (8, [], 1, False),  # no chains: the dense 8-DOF model
+    ],
+)
+def test_solves_like_a_dense_solve(nb, lengths, b, middle):
+    A, S, chains = bordered(nb, lengths, b, middle_border=middle)
+    ls, status, x, ref = solve_with(A, S, nb, chains)
+    assert status == 0
+    assert ls.band == max(b, 1) and ls.ends == int(b == 1 and not middle)
+    assert np.abs(x - ref).max() <= SOLVE_RTOL * np.abs(ref).max()
+
+
+@pytest.mark.parametrize("b", [1, 3])
+def test_indefinite_matrix_is_solved_and_its_negative_pivots_counted(b):
+    A, S, chains = bordered(2, [8, 5], b, seed=3)
+    A2 = A - 1.05 * np.diag(np.diag(A)) * (np.arange(A.shape[0]) % 3 == 0)
+    S2 = sp.csc_matrix(A2)
+    S2.sort_indices()
+    ls, status, x, ref = solve_with(A2, S2, 2, chains)
+    assert status == 0 and ls.info[0] > 0
+    # no pivoting: exact while the pivots stay away from zero (condition ~1e3 here)
+    assert np.abs(x - ref).max() <= 1e-11 * np.abs(ref).max()
+
+
+def test_singular_matrix_is_reported():
+    A, S, chains = bordered(2, [6], 1)
+    ls = banded.structure(S.indptr, S.indices, 2, chains)
+    zero = np.zeros_like(S.data)
+    assert banded.factor(ls, zero, zero, zero, 1.0, 1.0) == 1
+
+
+def test_structure_rejects_coupled_chains():
+    A, S, chains = bordered(1, [4, 4], 1)
+    A[2, 6] = A[6, 2] = 1.0  # interior DOF of chain 0 with one of chain 1
+    S = sp.csc_matrix(A)
+    with pytest.raises(ValueError, match="couples two spans"):
+        banded.structure(S.indptr, S.indices, 1, chains)
