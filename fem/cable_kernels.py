@@ -145,17 +145,29 @@ def audit_terms(m, t, q, v, energy, power):
     damp = 0.0
     flux = 0.0
     kin = 0.0
-    for e in range(m.elem.shape[0]):
-        _, _, h, dh, eps, deps, vi, vj = _element(m, e, q, v)
-        N, N_el = kernels.tension(eps, deps, EA, etaA, T0, slack)
-        wd = _strain_density(eps, EA, T0, slack)
-        strain += h * wd
-        damp -= (N - N_el) * h * deps
-        # the element mass form on the nodal velocities: times h, the kinetic energy;
-        # times dh/dt, 1/2 v^T (dM/dt) v (material flowing over the wheels)
-        form = 0.5 * mu * (w * (vi * vi + vj * vj) + 2.0 * o * vi * vj)
-        kin += h * form
-        flux += (wd - N * eps) * dh + dh * form
+    for s in range(m.span_e0.shape[0]):
+        e0, n0, d0, Ns = m.span_e0[s], m.span_n0[s], m.span_d0[s], m.span_N[s]
+        for k in range(Ns):
+            e = e0 + k
+            if 0 < k < Ns - 1:  # between interior nodes: constant h, no flux
+                di, dj = d0 + k - 1, d0 + k
+                h = m.node_s0[n0 + k + 1] - m.node_s0[n0 + k]
+                eps = (q[dj] - q[di]) / h
+                deps = (v[dj] - v[di]) / h
+                vi, vj = v[di], v[dj]
+                dh = 0.0
+            else:
+                _, _, h, dh, eps, deps, vi, vj = _element(m, e, q, v)
+            N, N_el = kernels.tension(eps, deps, EA, etaA, T0, slack)
+            wd = _strain_density(eps, EA, T0, slack)
+            strain += h * wd
+            damp -= (N - N_el) * h * deps
+            # the element mass form on the nodal velocities: times h, the kinetic energy;
+            # times dh/dt, 1/2 v^T (dM/dt) v (material flowing over the wheels)
+            form = 0.5 * mu * (w * (vi * vi + vj * vj) + 2.0 * o * vi * vj)
+            kin += h * form
+            if dh != 0.0:
+                flux += (wd - N * eps) * dh + dh * form
     if m.par[7] > 0.0:  # paper lumping: the span masses on the interior nodes
         for s in range(m.span_e0.shape[0]):
             n0, d0, Ns = m.span_n0[s], m.span_d0[s], m.span_N[s]
