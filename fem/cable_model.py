@@ -17,9 +17,12 @@ the span's momentum exact).  Matrices stay symmetric; the pattern never changes
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 from fem import cable_kernels, kernels
 from fem.config import Config
@@ -165,11 +168,12 @@ class CableModel:
         self.scatter = np.ascontiguousarray(self.scatter, dtype=np.int64)
         self.diag_pos = np.searchsorted(ukeys, diag)
         self.nnz = len(ukeys)
-        probe = sp.csc_matrix((np.zeros(self.nnz), indices, indptr), shape=(n, n))
-        self._indices, self._indptr = probe.indices, probe.indptr
+        self._indices, self._indptr = indices, indptr
         self.pattern = (self._indptr, self._indices)
 
     def _csc(self, data: np.ndarray) -> sp.csc_matrix:
+        import scipy.sparse as sp
+
         A = sp.csc_matrix((data, self._indices, self._indptr), shape=(self.ndof, self.ndof))
         # share the index arrays so HHT combines M, C, K by their data arrays
         A.indices, A.indptr = self._indices, self._indptr

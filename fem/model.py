@@ -27,10 +27,12 @@ tangents from ``evaluate``), which :class:`solvers.hht.HHT` steps with the same 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
-import scipy.sparse as sp
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 __all__ = ["Evaluation", "Model", "PatternModel", "Channel", "Field", "Layout", "span_fields"]
 

@@ -18,8 +18,12 @@ for the current span length ``l`` (b: s0 + x3, a: L - s0 - x3, upper: L).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import scipy.sparse as sp
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 from fem import paper_kernels
 from fem.config import Config
@@ -149,6 +153,8 @@ class PaperModel:
         return np.concatenate([self.m_body, self.mu * spans, self.J])
 
     def mass_matrix(self, q: np.ndarray) -> sp.csc_matrix:
+        import scipy.sparse as sp
+
         return sp.diags(self.mass_diagonal(q), format="csc")
 
     def domain_error(self, q: np.ndarray) -> str:
@@ -178,6 +184,8 @@ class PaperModel:
 
     def evaluate(self, t: float, q: np.ndarray, v: np.ndarray) -> Evaluation:
         f_int, f_ext, K, C = self._evaluate_dense(t, q, v)
+        import scipy.sparse as sp
+
         return Evaluation(f_int, f_ext, sp.csc_matrix(K), sp.csc_matrix(C))
 
     def parameters(self) -> np.ndarray:

@@ -29,10 +29,7 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
-import scipy.sparse as sp
 from numba import njit
-
-from solvers.linear import make_solver
 
 __all__ = [
     "HHT",
@@ -327,6 +324,8 @@ def _python_evaluate(model, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
 
 def _sparse_factor(solver, M, C, K, cc, ck):
     """The ``factor`` kernel on sparse matrices (CHOLMOD, or SuperLU)."""
+    import scipy.sparse as sp
+
     from solvers.linear import LinearSolverError
 
     M, C, K = M.value, C.value, K.value
@@ -379,6 +378,8 @@ class HHT:
     def __post_init__(self) -> None:
         if not -1.0 / 3.0 - 1e-12 <= self.alpha <= 0.0:
             raise ValueError(f"alpha = {self.alpha!r}: must be in [-1/3, 0]")
+        from solvers.linear import make_solver
+
         self.solver = make_solver(self.linear_solver)
 
     @property

@@ -277,13 +277,31 @@ def _cholmod_solve(ls, r, x):
 def subsystems(pattern) -> np.ndarray:
     """Label of the connected subsystem of each DOF (components of the pattern's graph):
     Newton's convergence test is applied to each on its own (solvers.hht.step)."""
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import connected_components
-
     indptr, indices = pattern
-    n = len(indptr) - 1
-    A = sp.csc_matrix((np.ones(len(indices)), indices, indptr), shape=(n, n))
-    return connected_components(A, directed=False)[1].astype(np.int64)
+    roots = _components(np.asarray(indptr, np.int64), np.asarray(indices, np.int64))
+    return np.unique(roots, return_inverse=True)[1].astype(np.int64)
+
+
+@njit(cache=True)
+def _components(indptr, indices):
+    """Union-find over the stored entries: the smallest DOF of each one's component."""
+    n = indptr.shape[0] - 1
+    parent = np.arange(n)
+    for j in range(n):
+        for p in range(indptr[j], indptr[j + 1]):
+            a, b = indices[p], j
+            while parent[a] != a:
+                a = parent[a]
+            while parent[b] != b:
+                b = parent[b]
+            if a != b:
+                parent[max(a, b)] = min(a, b)
+    for i in range(n):
+        r = i
+        while parent[r] != r:
+            r = parent[r]
+        parent[i] = r
+    return parent
 
 
 def _kernel_types(tm):

@@ -14,15 +14,15 @@ import time as _time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from fem import config as config_mod
 from fem.config import Config
-from solvers.loop import Audit
-from studies.results import RunWriter
-from studies.summary import summarize
+
+if TYPE_CHECKING:  # numpy, Numba and h5py are imported where they are used: fast --help
+    import numpy as np
+
+    from solvers.loop import Audit
 
 __all__ = ["build_model", "make_stepper", "run", "RunResult", "main"]
 
@@ -106,12 +106,14 @@ class MemoryWriter:
         self.status = "running"
 
     def append(self, t: float, channels: dict) -> None:
+        import numpy as np
+
         self.time.append(t)
         for k, ch in channels.items():
             self.rows.setdefault(k, []).append(np.copy(ch.value))
             self.units[k] = ch.unit
 
-    def remesh_event(self, t: float, span: str, before, after, momentum=(np.nan, np.nan)) -> None:
+    def remesh_event(self, t: float, span: str, before, after, momentum=(None, None)) -> None:
         pass  # run() keeps the events in RunResult.remesh whichever writer it has
 
     def flush(self) -> None:
@@ -119,6 +121,8 @@ class MemoryWriter:
 
     def histories(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Times and every recorded channel as arrays."""
+        import numpy as np
+
         return np.array(self.time), {k: np.array(v) for k, v in self.rows.items()}
 
     def close(self, *, complete: bool, status: str = "", summary=None) -> None:
@@ -149,7 +153,7 @@ def _event_record(t: float, ev, with_lengths: bool) -> dict:
         "momentum_after": ev.momentum_after,
     }
     if with_lengths:
-        rec |= {"lengths_before": np.copy(ev.before), "lengths_after": np.copy(ev.after)}
+        rec |= {"lengths_before": ev.before.copy(), "lengths_after": ev.after.copy()}
     return rec
 
 
@@ -191,6 +195,8 @@ class CompressionWarning(UserWarning):
 def _warn_compression(summary: dict, data: dict) -> None:
     import warnings
 
+    import numpy as np
+
     for key, n in summary.items():
         if key.startswith("compressive_steps_") and n > 0:
             span = key.removeprefix("compressive_steps_")
@@ -211,6 +217,8 @@ def _judge_audit(audit: Audit, data: dict, cfg: Config, summary: dict) -> str:
     work and the peak kinetic energy (a run that only exchanges energy between its
     parts, such as a release, puts none in).
     """
+    import numpy as np
+
     ke = data.get("audit/energy/kinetic")
     scale = max(audit.input_work, float(np.max(ke)) if ke is not None and len(ke) else 0.0)
     rel = abs(audit.residual) / scale if scale > 0.0 else 0.0
@@ -262,6 +270,8 @@ def run(
     """
     from solvers.hht import OK
     from solvers.loop import Integrator, Settings, audit_of
+    from studies.results import RunWriter
+    from studies.summary import summarize
 
     model = model if model is not None else build_model(cfg)
     settings = Settings.from_config(cfg)
