@@ -145,6 +145,14 @@ class CableModel:
         self.chains = [(int(s.dofs[0]), int(s.dofs[-1]) + 1) for s in self.spans]
         self._mesh = self.mesh_arrays()
         self.data = self._mesh
+        # K, C, M constant in time: no tangent point (no element changes its length, no
+        # remesh), no slack, no drag, no paper lumping (its mass follows the span ends)
+        self.linear = (
+            not np.any(self.node_s)
+            and not self.slack
+            and not np.any(self.drag)
+            and self.mass_scheme != "paper"
+        )
         self.layout = self._record_layout()
         self.record_width = self.layout.width
 

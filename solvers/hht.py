@@ -104,17 +104,22 @@ class Work(NamedTuple):
     comp: np.ndarray  # (ndof,) int64: the connected subsystem of each DOF
     norms: np.ndarray  # (n_comp, 5) scratch: squared norms per subsystem
     restart: np.ndarray  # (1,) int64: set by a model's after_step to restart the history
+    # the factorisation held by the linear solver: (1 if valid, cc, ck) of S = M + cc C +
+    # ck K; ``linear[0] = 1`` (the model's K, C, M are constant) lets a step reuse it
+    fact: np.ndarray
+    linear: np.ndarray
 
 
-def work_arrays(ndof: int, nnz: int, comp: np.ndarray | None = None) -> Work:
+def work_arrays(ndof: int, nnz: int, comp: np.ndarray | None = None, linear: bool = False) -> Work:
     """A :class:`Work` of zeros for ``ndof`` DOFs and ``nnz`` pattern entries; ``comp``
-    labels the subsystems that Newton's test treats apart (default: one)."""
+    labels the subsystems that Newton's test treats apart (default: one); ``linear``:
+    the model's K, C and M are constant, so a factorisation is reused while dt is."""
     vec = [np.zeros(ndof) for _ in range(15)]
     comp = np.zeros(ndof, dtype=np.int64) if comp is None else np.asarray(comp, dtype=np.int64)
     n_comp = int(comp.max()) + 1 if ndof else 1
     return Work(
         *vec, np.zeros(nnz), np.zeros(nnz), np.zeros(nnz), comp, np.zeros((n_comp, 5)),
-        np.zeros(1, dtype=np.int64),
+        np.zeros(1, dtype=np.int64), np.zeros(3), np.full(1, int(linear), dtype=np.int64),
     )  # fmt: skip
 
 
@@ -155,12 +160,14 @@ def step(kern, lin, m, ls, w, t0, dt, alpha, tol, max_it, modified):
         nrm[w.comp[i], 4] += w.r[i] * w.r[i]
     cc = (1.0 + alpha) * gdt
     ck = (1.0 + alpha) * bdt2
+    # a linear model's factorisation of this very S is still held: no assembly, no factor
+    reuse = w.linear[0] != 0 and w.fact[0] == 1.0 and w.fact[1] == cc and w.fact[2] == ck
     res = np.inf
     for it in range(1, max_it + 1):
         for i in range(n):
             w.q1[i] = w.qp[i] + bdt2 * w.a1[i]
             w.v1[i] = w.vp[i] + gdt * w.a1[i]
-        matrices = it == 1 or not modified
+        matrices = (it == 1 or not modified) and not reuse
         if evaluate(m, t1, w.q1, w.v1, w.a1, w.f_int, w.f_ext, w.Ma, w.K, w.C, w.M, matrices):
             return DOMAIN, it - 1, res
         nrm[:, :4] = 0.0
@@ -185,8 +192,11 @@ def step(kern, lin, m, ls, w, t0, dt, alpha, tol, max_it, modified):
             res = max(res, np.sqrt(nrm[c, 3]) / max(scale, 1e-30))
         if res <= tol and it > 1:
             return OK, it - 1, res
-        if matrices and factor(ls, w.M, w.C, w.K, cc, ck):
-            return SINGULAR, it - 1, res
+        if matrices:
+            w.fact[0] = 0.0
+            if factor(ls, w.M, w.C, w.K, cc, ck):
+                return SINGULAR, it - 1, res
+            w.fact[0], w.fact[1], w.fact[2] = 1.0, cc, ck
         solve(ls, w.R, w.x)
         for i in range(n):
             w.a1[i] -= w.x[i]
@@ -256,8 +266,10 @@ def start(kern, lin, m, ls, w, t0):
     if evaluate(m, t0, w.q, w.v, w.a, w.f_int, w.f_ext, w.Ma, w.K, w.C, w.M, True):
         return DOMAIN
     w.r[:] = w.f_int - w.f_ext
+    w.fact[0] = 0.0
     if factor(ls, w.M, w.C, w.K, 0.0, 0.0):
         return SINGULAR
+    w.fact[0], w.fact[1], w.fact[2] = 1.0, 0.0, 0.0
     w.R[:] = -w.r
     solve(ls, w.R, w.a)
     return OK
@@ -399,7 +411,7 @@ class HHT:
         vec = [np.zeros(n) for _ in range(15)]
         w = Work(
             *vec, _Box(), _Box(), _Box(), np.zeros(n, dtype=np.int64), np.zeros((1, 5)),
-            np.zeros(1, dtype=np.int64),
+            np.zeros(1, dtype=np.int64), np.zeros(3), np.zeros(1, dtype=np.int64),
         )  # fmt: skip
         w.q[:], w.v[:], w.a[:], w.r[:] = state.q, state.v, state.a, state.r
         return w

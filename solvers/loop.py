@@ -363,7 +363,9 @@ class Integrator:
         if s.backend not in ("compiled", "python"):
             raise ValueError(f"backend = {s.backend!r}: must be 'compiled' or 'python'")
         indptr, indices = model.pattern
-        self.w = work_arrays(model.ndof, len(indices), subsystems(model.pattern))
+        self.w = work_arrays(
+            model.ndof, len(indices), subsystems(model.pattern), getattr(model, "linear", False)
+        )
         q0, v0 = model.initial_state()
         self.w.q[:], self.w.v[:] = q0, v0
         ne, npw = len(model.energy_names), len(model.power_names)

@@ -112,3 +112,32 @@ def test_newton_test_is_per_subsystem():
     scale = np.abs(alone.data[key]).max()
     # the bound; measured 2e-15 relative (the bar's steps are the same)
     assert np.abs(both.data[key] - alone.data[key]).max() <= 1e-6 * scale
+
+
+def test_linear_model_factorises_once_with_the_same_result(monkeypatch):
+    # the tip-mass bar: constant K, C, M. The first step's factorisation is reused for
+    # every later step (dt does not change), and the histories are those of a run that
+    # refactorises every step, bit for bit: the same matrix gives the same factors.
+    cfg = config.load(ROOT / "data" / "examples" / "tip_mass.toml", ["solver.t_end=0.05"])
+    assert build_model(cfg).linear
+    once = run(cfg)
+    assert once.stats["factorizations"] == 2  # M at t = 0, then S
+    from fem.cable_model import CableModel
+
+    monkeypatch.setattr(CableModel, "linear", False, raising=False)
+    original = CableModel.__init__
+
+    def not_linear(self, c):
+        original(self, c)
+        self.linear = False
+
+    monkeypatch.setattr(CableModel, "__init__", not_linear)
+    every = run(cfg)
+    assert every.stats["factorizations"] == every.stats["steps"] + 1
+    for key in ("tip/position", "spans/bar/tension", "audit/residual"):
+        np.testing.assert_array_equal(once.data[key], every.data[key])
+
+
+def test_loop_with_moving_ends_is_not_linear():
+    cfg = config.load(PAPER, SHORT)
+    assert not build_model(cfg).linear
