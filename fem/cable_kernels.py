@@ -506,11 +506,10 @@ def after_step(m, t, q, v, a, events, n_ev, step, restart):
 @njit(cache=True)
 def record(m, t, q, v, a, row):
     """One output record in the layout of :meth:`fem.cable_model.CableModel.record_layout`:
-    bodies in order, then spans, then the conservation channels."""
+    bodies in order, then spans, then the conservation channels.  One pass over the
+    elements, no allocation (it may run every step)."""
     EA, etaA, T0, mu = m.par[0], m.par[1], m.par[2], m.par[3]
     slack, paper = m.par[4] > 0.0, m.par[7] > 0.0
-    u, du, S, dS = kernels.node_fields(m.node_dof, m.node_u, m.node_s, m.node_s0, q, v)
-    h, dh, d, dd = kernels.element_state(m.elem, u, du, S, dS)
     k = 0
     for b in range(m.body_kind.shape[0]):
         kind = m.body_kind[b]
@@ -528,42 +527,74 @@ def record(m, t, q, v, a, row):
             if m.body_x[b] >= 0:
                 row[k] = q[m.body_x[b]]
                 k += 1
+    L_total = 0.0
     for s in range(m.span_e0.shape[0]):
-        e0, n0, N = m.span_e0[s], m.span_n0[s], m.span_N[s]
-        Nt = np.empty(N)
+        e0, n0, d0, N = m.span_e0[s], m.span_n0[s], m.span_d0[s], m.span_N[s]
+        full = m.full != 0
+        k_stats = k
+        k_fields = k + 7
+        k_tail = k_fields + (3 * N if full else 0)
+        k_len = k_tail + 2
         n_slack = 0
         elong = 0.0
+        t_max, t_min, t_sum, t_first, t_last = -np.inf, np.inf, 0.0, 0.0, 0.0
+        P = 0.0  # span momentum (non-paper lumping: element row sums mu h / 2)
+        v_interior = 0.0
+        L_span = 0.0
         for j in range(N):
             e = e0 + j
-            eps = d[e] / h[e]
-            Nt[j], _ = kernels.tension(eps, (dd[e] - eps * dh[e]) / h[e], EA, etaA, T0, slack)
-            elong += d[e]
-            if slack and Nt[j] <= 0.0:
+            if 0 < j < N - 1:
+                di, dj = d0 + j - 1, d0 + j
+                h = m.node_s0[n0 + j + 1] - m.node_s0[n0 + j]
+                d = q[dj] - q[di]
+                eps = d / h
+                deps = (v[dj] - v[di]) / h
+                vi, vj = v[di], v[dj]
+            else:
+                i_, j_ = m.elem[e, 0], m.elem[e, 1]
+                ui, vi, Si, dSi = _node_kin(m, i_, q, v)
+                uj, vj, Sj, dSj = _node_kin(m, j_, q, v)
+                h = Sj - Si
+                d = uj - ui
+                eps = d / h
+                deps = (vj - vi - eps * (dSj - dSi)) / h
+            Nt, _ = kernels.tension(eps, deps, EA, etaA, T0, slack)
+            elong += d
+            is_slack = slack and Nt <= 0.0
+            if is_slack:
                 n_slack += 1
-        row[k] = Nt.max()
-        row[k + 1] = Nt.min()
-        row[k + 2] = Nt.mean()
-        row[k + 3] = Nt[0]
-        row[k + 4] = Nt[N - 1]
-        row[k + 5] = elong
-        row[k + 6] = n_slack
-        k += 7
-        if m.full:
-            for j in range(N):
-                e = e0 + j
-                row[k + j] = Nt[j]
-                row[k + N + j] = d[e]
-                row[k + 2 * N + j] = 1.0 if (slack and Nt[j] <= 0.0) else 0.0
-            k += 3 * N
-        row[k] = S[n0 + N] - S[n0] + u[n0 + N] - u[n0]
-        P, _ = span_momentum(h, du, e0, n0, N, mu, paper)
-        row[k + 1] = P
-        k += 2
-        if m.full:
-            for j in range(N):
-                row[k + j] = h[e0 + j]
-            k += N
-    L = h.sum()
-    row[k] = L
-    row[k + 1] = mu * L
+            t_max = max(t_max, Nt)
+            t_min = min(t_min, Nt)
+            t_sum += Nt
+            if j == 0:
+                t_first = Nt
+            t_last = Nt
+            P += 0.5 * mu * h * (vi + vj)
+            if j < N - 1:
+                v_interior += vj
+            L_span += h
+            if full:
+                row[k_fields + j] = Nt
+                row[k_fields + N + j] = d
+                row[k_fields + 2 * N + j] = 1.0 if is_slack else 0.0
+                row[k_len + j] = h
+        row[k_stats] = t_max
+        row[k_stats + 1] = t_min
+        row[k_stats + 2] = t_sum / N
+        row[k_stats + 3] = t_first
+        row[k_stats + 4] = t_last
+        row[k_stats + 5] = elong
+        row[k_stats + 6] = n_slack
+        S_a = _node_S(m, n0, q)
+        S_b = _node_S(m, n0 + N, q)
+        ua, _, _, _ = _node_kin(m, n0, q, v)
+        ub, _, _, _ = _node_kin(m, n0 + N, q, v)
+        row[k_tail] = S_b - S_a + ub - ua
+        if paper:  # the span's mass in equal parts on its interior nodes
+            P = mu * L_span / (N - 1) * v_interior
+        row[k_tail + 1] = P
+        k = k_len + (N if full else 0)
+        L_total += L_span
+    row[k] = L_total
+    row[k + 1] = mu * L_total
     return 0

@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = [
+    "opensees_comparison",
     "measure_case",
     "kernel_costs",
     "rk45_comparison",
@@ -270,6 +271,153 @@ def compile_times() -> dict:
     return {"cold_start_s": out[0], "warm_start_s": out[1]}
 
 
+_OPENSEES = """
+import sys, time
+t0 = time.perf_counter()
+import numpy as np
+import openseespy.opensees as ops
+N, out = int(sys.argv[1]), sys.argv[2]
+E, A, rho, L, m, F, dt, T = {E!r}, {A!r}, {rho!r}, {L!r}, {m!r}, {F!r}, {dt!r}, {T!r}
+ops.wipe()
+ops.model("basic", "-ndm", 1, "-ndf", 1)
+for i in range(N + 1):
+    ops.node(i, L * i / N)
+ops.fix(0, 1)
+ops.uniaxialMaterial("Elastic", 1, E)
+for e in range(N):
+    ops.element("Truss", e + 1, e, e + 1, A, 1, "-rho", rho * A)  # lumped mass
+ops.mass(N, m)
+ops.timeSeries("Constant", 1)
+ops.pattern("Plain", 1, 1)
+ops.load(N, F)
+ops.recorder("Node", "-file", out, "-time", "-node", N, "-dof", 1, "-precision", 15, "disp")
+ops.constraints("Plain")
+ops.numberer("RCM")
+ops.system("BandSPD")
+ops.test("NormDispIncr", 1e-12, 10)
+ops.algorithm("Linear", "-factorOnce")
+ops.integrator("HHT", 1.0)  # OpenSees' alpha = Hilber's + 1: the trapezoidal rule
+ops.analysis("Transient")
+t1 = time.perf_counter()
+ops.analyze(int(round(T / dt)), dt)
+t2 = time.perf_counter()
+ops.wipe()
+print(t2 - t1)
+"""
+
+# the bar of the OpenSees comparison: the tip-mass example's cable, 20 m, a 1200 kg tip
+# mass, a 1000 N step on the tip at t = 0, 2 s at dt = 1e-3 (issue: speed, OpenSees)
+BAR = {"E": 6.0e9, "A": 2.27e-4, "rho": 970.0, "L": 20.0, "m": 1200.0, "F": 1000.0}
+BAR_DT, BAR_T = 1.0e-3, 2.0
+
+
+def _bar_config(n: int) -> str:
+    """The comparison bar as a config file (the pretension is held by the tip's force;
+    the step is the force beyond it)."""
+    T0 = 3500.0
+    return f"""
+[system]
+kind = "custom"
+[cable]
+youngs_modulus = {BAR["E"]!r}
+area = {BAR["A"]!r}
+density = {BAR["rho"]!r}
+retardation_time = 0.0
+pretension = {T0!r}
+[load]
+torque = "none"
+[solver]
+dt = {BAR_DT!r}
+t_end = {BAR_T!r}
+alpha = 0.0
+[mesh]
+elements_per_span = {n}
+mass_matrix = "lumped"
+[output]
+every = 1
+fields = "spans"
+[[bodies]]
+name = "ground"
+kind = "anchor"
+[[bodies]]
+name = "tip"
+kind = "mass"
+mass = {BAR["m"]!r}
+force = {T0 + BAR["F"]!r}
+[[spans]]
+name = "bar"
+start = "ground"
+end = "tip"
+length = {BAR["L"]!r}
+"""
+
+
+def opensees_comparison(sizes: Sequence[int] = (10, 40, 160, 640, 2560)) -> dict:
+    """The tip-mass bar in this code and in OpenSeesPy, side by side: solve time, whole
+    process time and the error of each against the exact modal series.  Skipped, with
+    the reason, when OpenSeesPy is not installed."""
+    import importlib.util
+
+    if importlib.util.find_spec("openseespy") is None:
+        return {"skipped": "openseespy is not installed (pip install openseespy)"}
+    from fem import config
+    from solvers.loop import Integrator, Settings
+    from studies.exact.axial import TipMassBar
+    from studies.run import build_model, run
+
+    exact = TipMassBar(E=BAR["E"], rho=BAR["rho"], A=BAR["A"], L=BAR["L"], m=BAR["m"])
+    t = np.arange(int(round(BAR_T / BAR_DT)) + 1) * BAR_DT
+    u_exact = exact.tip_step_response(t, BAR["F"])
+    rows = []
+    with tempfile.TemporaryDirectory() as d:
+        code = _OPENSEES.format(**BAR, dt=BAR_DT, T=BAR_T)
+        for n in sizes:
+            toml = Path(d) / f"bar{n}.toml"
+            toml.write_text(_bar_config(n))
+            cfg = config.load(toml)
+            run(config.load(toml, ["solver.t_end=0.01"]))  # warm the cache
+            res = run(cfg)
+            ours_err = float(np.abs(res.data["tip/position"] - u_exact).max())
+            integ = Integrator(build_model(cfg), Settings.from_config(cfg))
+            t0 = time.perf_counter()
+            for _ in integ.chunks():
+                pass
+            ours_solve = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            subprocess.run(
+                [sys.executable, "-m", "studies.run", "--config", str(toml), "--out",
+                 str(Path(d) / f"bar{n}.h5"), "--quiet"],
+                cwd=ROOT, check=True, capture_output=True,
+            )  # fmt: skip
+            ours_process = time.perf_counter() - t0
+            rec = Path(d) / f"os{n}.out"
+            t0 = time.perf_counter()
+            out = subprocess.run(
+                [sys.executable, "-c", code, str(n), str(rec)],
+                capture_output=True, text=True, check=True,
+            )  # fmt: skip
+            os_process = time.perf_counter() - t0
+            os_solve = float(out.stdout.strip().splitlines()[-1])
+            data = np.loadtxt(rec)
+            u_os = np.concatenate([[0.0], data[:, 1]])  # the recorder starts after step 1
+            os_err = float(np.abs(u_os[: len(u_exact)] - u_exact).max())
+            rows.append(
+                {
+                    "elements": n,
+                    "ours_solve": ours_solve,
+                    "opensees_solve": os_solve,
+                    "solve_speedup": os_solve / ours_solve,
+                    "ours_process": ours_process,
+                    "opensees_process": os_process,
+                    "process_ratio": ours_process / os_process,
+                    "ours_error": ours_err,
+                    "opensees_error": os_err,
+                    "static_displacement": BAR["F"] * BAR["L"] / (BAR["E"] * BAR["A"]),
+                }
+            )
+    return {"rows": rows}
+
+
 _AGAINST = """
 import json, sys, time
 from fem import config
@@ -370,6 +518,23 @@ def _table(res: dict) -> str:
             f"\nstart-up with Numba cache empty {c['cold_start_s']:.1f} s (target < 20), "
             f"cached {c['warm_start_s']:.1f} s (target < 3)"
         )
+    if "opensees" in res:
+        o = res["opensees"]
+        if "skipped" in o:
+            L.append(f"\nOpenSees comparison skipped: {o['skipped']}")
+        else:
+            L.append(
+                "\ntip-mass bar, 2 s at dt = 1e-3, against OpenSeesPy (truss, HHT, factor once):"
+                f"\n{'elements':>8} {'ours s':>8} {'OS s':>8} {'speed-up':>8} {'ours proc':>9}"
+                f" {'OS proc':>8} {'ratio':>6} {'ours err m':>11} {'OS err m':>10}"
+            )
+            for r in o["rows"]:
+                L.append(
+                    f"{r['elements']:>8} {r['ours_solve']:>8.4f} {r['opensees_solve']:>8.4f}"
+                    f" {r['solve_speedup']:>8.1f} {r['ours_process']:>9.3f}"
+                    f" {r['opensees_process']:>8.3f} {r['process_ratio']:>6.2f}"
+                    f" {r['ours_error']:>11.3e} {r['opensees_error']:>10.3e}"
+                )
     if "against" in res:
         a = res["against"]
         L.append(
@@ -421,6 +586,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not a.quick:
         print("  HDF5 overhead and memory ...", file=sys.stderr)
         res["hdf5"] = hdf5_overhead()
+    print("  OpenSees side by side ...", file=sys.stderr)
+    res["opensees"] = opensees_comparison((10, 40, 160) if a.quick else (10, 40, 160, 640, 2560))
     print("  Numba compile times ...", file=sys.stderr)
     res["compile"] = compile_times()
     if a.against:
