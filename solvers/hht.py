@@ -14,12 +14,12 @@ alpha = 0 is the trapezoidal rule; the spectral radius at infinite frequency is
 
 This module is the only place where a state is advanced by a step: :func:`step` (one
 HHT-alpha step), :func:`advance` (a step made robust by a full-Newton retry and step
-halving) and :func:`start` (the consistent initial acceleration).  They are Numba
-functions that take the model's ``evaluate`` kernel and the linear solver's
-``factor``/``solve`` kernels as arguments (docs/theory.md, section 4.1); the compiled
-run loop (:mod:`solvers.loop`) calls them, and so, interpreted, do :class:`HHT` (for
-models given as Python objects, e.g. the small systems of the tests) and the
-``python`` backend (debugging).  The interpreted twins run the very same code objects.
+halving) and :func:`start` (the consistent initial acceleration).  They are templates:
+:func:`instantiate` binds them to a model's ``evaluate`` kernel and a linear solver's
+``factor``/``solve`` and compiles them with Numba (docs/theory.md, section 4.2); the
+compiled run loop (:mod:`solvers.loop`) is made the same way.  Interpreted, the very same
+code objects serve :class:`HHT` (models given as Python objects, e.g. the small systems
+of the tests) and the ``python`` backend (debugging).
 """
 
 from __future__ import annotations
@@ -41,7 +41,8 @@ __all__ = [
     "step",
     "advance",
     "start",
-    "interpreted",
+    "instantiate",
+    "code_digest",
     "work_arrays",
 ]
 
@@ -123,18 +124,22 @@ def work_arrays(ndof: int, nnz: int, comp: np.ndarray | None = None, linear: boo
     )  # fmt: skip
 
 
+# the kernels a template calls, bound per model by instantiate()
+EVALUATE = FACTOR = SOLVE = None
+
+
 @njit(cache=True)
 def newmark_parameters(alpha):
     """(beta, gamma) of HHT-alpha in Hilber's convention."""
     return 0.25 * (1.0 - alpha) ** 2, 0.5 - alpha
 
 
-@njit(cache=True)
-def step(kern, lin, m, ls, w, t0, dt, alpha, tol, max_it, modified):
+def step(m, ls, w, t0, dt, alpha, tol, max_it, modified):
     """One HHT-alpha step of size ``dt`` from the state in ``w`` at ``t0``.
 
-    ``kern[0]`` is the model's ``evaluate`` kernel, ``lin = (factor, solve)`` the linear
-    solver's kernels on ``ls``.  Newton on a_{n+1} from the constant-acceleration
+    A template (see :func:`instantiate`): ``EVALUATE`` is the model's kernel on its data
+    ``m``, ``FACTOR``/``SOLVE`` the linear solver's on ``ls``.  Newton on a_{n+1} from the
+    constant-acceleration
     predictor; converged when, in every subsystem (``w.comp``: the connected components
     of the pattern), ``|R| <= tol * scale`` after at least one correction, scale the
     largest of |M a|, |f_int|, |f_ext|, |alpha r_n| of that subsystem (2-norms: the
@@ -144,8 +149,6 @@ def step(kern, lin, m, ls, w, t0, dt, alpha, tol, max_it, modified):
     residual: the largest over the subsystems); on status OK the result is in
     ``w.q1, w.v1, w.a1, w.r1``.
     """
-    evaluate = kern[0]
-    factor, solve = lin[0], lin[1]
     beta, gamma = newmark_parameters(alpha)
     t1 = t0 + dt
     n = w.q.shape[0]
@@ -168,7 +171,7 @@ def step(kern, lin, m, ls, w, t0, dt, alpha, tol, max_it, modified):
             w.q1[i] = w.qp[i] + bdt2 * w.a1[i]
             w.v1[i] = w.vp[i] + gdt * w.a1[i]
         matrices = (it == 1 or not modified) and not reuse
-        if evaluate(m, t1, w.q1, w.v1, w.a1, w.f_int, w.f_ext, w.Ma, w.K, w.C, w.M, matrices):
+        if EVALUATE(m, t1, w.q1, w.v1, w.a1, w.f_int, w.f_ext, w.Ma, w.K, w.C, w.M, matrices):
             return DOMAIN, it - 1, res
         nrm[:, :4] = 0.0
         for i in range(n):
@@ -194,16 +197,15 @@ def step(kern, lin, m, ls, w, t0, dt, alpha, tol, max_it, modified):
             return OK, it - 1, res
         if matrices:
             w.fact[0] = 0.0
-            if factor(ls, w.M, w.C, w.K, cc, ck):
+            if FACTOR(ls, w.M, w.C, w.K, cc, ck):
                 return SINGULAR, it - 1, res
             w.fact[0], w.fact[1], w.fact[2] = 1.0, cc, ck
-        solve(ls, w.R, w.x)
+        SOLVE(ls, w.R, w.x)
         for i in range(n):
             w.a1[i] -= w.x[i]
     return NOT_CONVERGED, max_it, res
 
 
-@njit(cache=True)
 def _accept(w):
     w.q[:] = w.q1
     w.v[:] = w.v1
@@ -211,8 +213,7 @@ def _accept(w):
     w.r[:] = w.r1
 
 
-@njit(cache=True)
-def advance(kern, lin, m, ls, w, t0, dt, alpha, tol, max_it, modified, cutbacks):
+def advance(m, ls, w, t0, dt, alpha, tol, max_it, modified, cutbacks):
     """Advance the state in ``w`` from ``t0`` by ``dt``, robustly.
 
     A step that fails is retried with full Newton (if it was modified), then split in
@@ -235,10 +236,10 @@ def advance(kern, lin, m, ls, w, t0, dt, alpha, tol, max_it, modified, cutbacks)
         size = total >> level
         t = t0 + dt * pos / total
         h = dt * size / total
-        status, k, res = step(kern, lin, m, ls, w, t, h, alpha, tol, max_it, modified)
+        status, k, res = step(m, ls, w, t, h, alpha, tol, max_it, modified)
         corrections += k
         if status != OK and modified:
-            status, k, res = step(kern, lin, m, ls, w, t, h, alpha, tol, max_it, False)
+            status, k, res = step(m, ls, w, t, h, alpha, tol, max_it, False)
             corrections += k
         if status == OK:
             _accept(w)
@@ -254,41 +255,64 @@ def advance(kern, lin, m, ls, w, t0, dt, alpha, tol, max_it, modified, cutbacks)
     return OK, corrections, pieces, res, t0 + dt
 
 
-@njit(cache=True)
-def start(kern, lin, m, ls, w, t0):
+def start(m, ls, w, t0):
     """Fill ``w.r`` and the consistent acceleration ``w.a = -M^{-1} r`` at (t0, w.q, w.v).
 
     Returns a status (OK, DOMAIN or SINGULAR).
     """
-    evaluate = kern[0]
-    factor, solve = lin[0], lin[1]
     w.a[:] = 0.0
-    if evaluate(m, t0, w.q, w.v, w.a, w.f_int, w.f_ext, w.Ma, w.K, w.C, w.M, True):
+    if EVALUATE(m, t0, w.q, w.v, w.a, w.f_int, w.f_ext, w.Ma, w.K, w.C, w.M, True):
         return DOMAIN
     w.r[:] = w.f_int - w.f_ext
     w.fact[0] = 0.0
-    if factor(ls, w.M, w.C, w.K, 0.0, 0.0):
+    if FACTOR(ls, w.M, w.C, w.K, 0.0, 0.0):
         return SINGULAR
     w.fact[0], w.fact[1], w.fact[2] = 1.0, 0.0, 0.0
     w.R[:] = -w.r
-    solve(ls, w.R, w.a)
+    SOLVE(ls, w.R, w.a)
     return OK
 
 
-def interpreted(fn, **replace):
-    """The interpreted twin of a Numba function: the same code object run by Python,
-    with the compiled functions named in ``replace`` swapped for their twins (so that a
-    twin can take Python callables as its kernels)."""
-    py = fn.py_func
-    g = dict(py.__globals__)
-    g.update(replace)
-    return _types.FunctionType(py.__code__, g, py.__name__, py.__defaults__, py.__closure__)
+TEMPLATES = (_accept, step, advance, start)
 
 
-_accept_py = interpreted(_accept)
-_step_py = interpreted(step)
-_advance_py = interpreted(advance, step=_step_py, _accept=_accept_py)
-_start_py = interpreted(start)
+def code_digest() -> str:
+    """A digest of the source of fem/ and solvers/: part of the compiled loops' names, so
+    that Numba's cache (which does not follow changes in the functions a cached one
+    calls) never hands out a loop compiled from other kernels."""
+    import hashlib
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    h = hashlib.sha1()
+    for folder in ("fem", "solvers"):
+        for path in sorted((root / folder).glob("*.py")):
+            h.update(path.name.encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()[:12]
+
+
+def instantiate(templates, bindings: dict, tag: str, compiled: bool) -> dict:
+    """Functions made from ``templates`` whose globals also hold ``bindings`` (the kernels:
+    EVALUATE, AUDIT, AFTER_STEP, RECORD, FACTOR, SOLVE) and each other.
+
+    Compiled, each is a Numba function named ``<name>__<tag>`` (its own entry in the
+    on-disk cache) that calls the kernels directly, so that they are compiled and
+    optimised together; interpreted, the same code objects run in Python (the ``python``
+    backend, and :class:`HHT` for models given as Python objects).
+    """
+    g: dict = {}
+    for f in templates:
+        g.update(f.__globals__)
+    g.update(bindings)
+    out = {}
+    for f in templates:
+        fn = _types.FunctionType(f.__code__, g, f.__name__, f.__defaults__, f.__closure__)
+        fn.__qualname__ = f"{f.__name__}__{tag}"
+        fn.__module__, fn.__doc__ = f.__module__, f.__doc__
+        out[f.__name__] = njit(cache=True)(fn) if compiled else fn
+    g.update(out)  # the templates call one another by these names
+    return out
 
 
 # ---------------------------------------------------------------- Python models (tests)
@@ -416,22 +440,31 @@ class HHT:
         w.q[:], w.v[:], w.a[:], w.r[:] = state.q, state.v, state.a, state.r
         return w
 
-    def _kernels(self, model):
-        def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
-            return _python_evaluate(model, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices)
+    def _functions(self, model) -> dict:
+        """The step functions bound to ``model`` (interpreted, with Python kernels)."""
+        if getattr(self, "_bound", (None,))[0] is not model:
 
-        def factor(ls, M, C, K, cc, ck):
-            self.stats["factorizations"] += 1
-            return _sparse_factor(ls, M, C, K, cc, ck)
+            def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
+                return _python_evaluate(model, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices)
 
-        return (evaluate,), (factor, _sparse_solve)
+            def factor(ls, M, C, K, cc, ck):
+                self.stats["factorizations"] += 1
+                return _sparse_factor(ls, M, C, K, cc, ck)
+
+            fns = instantiate(
+                TEMPLATES,
+                {"EVALUATE": evaluate, "FACTOR": factor, "SOLVE": _sparse_solve},
+                "python",
+                compiled=False,
+            )
+            self._bound = (model, fns)
+        return self._bound[1]
 
     def start(self, model, t: float, q: np.ndarray, v: np.ndarray) -> State:
         """Initial state with the consistent acceleration ``a0 = -M^{-1} r(t0, q0, v0)``."""
         z = np.zeros_like(q, dtype=float)
         w = self._work(model, State(t=t, q=q, v=v, a=z, r=z))
-        kern, lin = self._kernels(model)
-        status = _start_py(kern, lin, None, self.solver, w, t)
+        status = self._functions(model)["start"](None, self.solver, w, t)
         if status != OK:
             raise ConvergenceError(t, np.nan, 0, self.tol, reason=STATUS[status])
         return State(t=t, q=w.q.copy(), v=w.v.copy(), a=w.a.copy(), r=w.r.copy())
@@ -450,15 +483,15 @@ class HHT:
     def step(self, model, state: State, dt: float) -> State:
         """Advance ``state`` by ``dt``; raise :class:`ConvergenceError` if Newton fails."""
         w = self._work(model, state)
-        kern, lin = self._kernels(model)
-        status, k, res = _step_py(
-            kern, lin, None, self.solver, w, state.t, dt, self.alpha, self.tol,
-            self.max_iterations, self.modified,
+        fns = self._functions(model)
+        status, k, res = fns["step"](
+            None, self.solver, w, state.t, dt, self.alpha, self.tol, self.max_iterations,
+            self.modified,
         )  # fmt: skip
         if status != OK:
             reason = "" if status == NOT_CONVERGED else STATUS[status]
             raise ConvergenceError(state.t + dt, res, k, self.tol, reason=reason)
-        _accept_py(w)
+        fns["_accept"](w)
         self.stats["steps"] += 1
         self.stats["iterations"] += k
         return self._result(state, w, state.t + dt, k)
@@ -467,10 +500,9 @@ class HHT:
         """Advance by ``dt`` with the retries of :func:`advance`; raise
         :class:`ConvergenceError` when even ``dt / 2**cutbacks`` fails."""
         w = self._work(model, state)
-        kern, lin = self._kernels(model)
-        status, k, pieces, res, t_fail = _advance_py(
-            kern, lin, None, self.solver, w, state.t, dt, self.alpha, self.tol,
-            self.max_iterations, self.modified, cutbacks,
+        status, k, pieces, res, t_fail = self._functions(model)["advance"](
+            None, self.solver, w, state.t, dt, self.alpha, self.tol, self.max_iterations,
+            self.modified, cutbacks,
         )  # fmt: skip
         if status != OK:
             reason = "" if status == NOT_CONVERGED else STATUS[status]

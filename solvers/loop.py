@@ -20,26 +20,23 @@ Energy changes at remeshes (the transfer of fields to a new mesh is conservative
 mass and momentum, not exactly in energy) are counted as a work term ``remesh`` of
 their own, so that the residual measures the time integration alone.
 
-Kernels are handed to the loop as first-class functions with fixed signatures
-(docs/theory.md, section 4.1): the loop is compiled once per model type and kept in
-Numba's on-disk cache (a jitted function passed as an ordinary argument would make
-the cache miss and recompile the loop in every process).
+The loop and the step are templates bound to each model's kernels
+(:func:`solvers.hht.instantiate`, docs/theory.md, section 4.2): compiled once per model
+and code version, kept in Numba's on-disk cache, with the kernels called directly.
 """
 
 from __future__ import annotations
 
 import time as _time
-import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit, typeof
-from numba import types as nbt
-from numba.core.errors import NumbaExperimentalFeatureWarning
+from numba import njit
 
 from solvers import banded
+from solvers import hht as _hht
 from solvers.hht import (
     DOMAIN,
     OK,
@@ -47,12 +44,8 @@ from solvers.hht import (
     STATUS,
     ConvergenceError,
     State,
-    _accept_py,
-    _start_py,
-    advance,
-    interpreted,
-    start,
-    step,
+    code_digest,
+    instantiate,
     work_arrays,
 )
 
@@ -95,24 +88,27 @@ class Buffers(NamedTuple):
     events: np.ndarray  # (cap_ev, event width)
 
 
-@njit(cache=True)
-def _record(kern, m, w, aud, out, ipar, t, corrections):
+# the kernels and step functions a template calls, bound per model by instantiate()
+EVALUATE = AUDIT = AFTER_STEP = RECORD = start = advance = None
+
+
+def _record(m, w, aud, out, ipar, t, corrections):
     k = ipar[I_NREC]
     out.t[k] = t
     out.corrections[k] = corrections
-    kern[3](m, t, w.q, w.v, w.a, out.rec[k])
+    RECORD(m, t, w.q, w.v, w.a, out.rec[k])
     out.work[k, :] = aud.work
     out.energy[k, :] = aud.energy
     ipar[I_NREC] = k + 1
 
 
-@njit(cache=True)
-def run_chunk(kern, lin, m, ls, w, fpar, ipar, aud, out):
+def run_chunk(m, ls, w, fpar, ipar, aud, out):
     """Advance the run by at most ``ipar[I_NMAX]`` steps (see the module docstring).
 
-    ``kern = (evaluate, audit, after_step, record)``, the model's kernels on its data
-    ``m``; ``lin = (factor, solve)``, the linear solver's kernels on ``ls``; ``w`` the
-    state and work arrays; ``aud`` the audit accumulators; ``out`` the chunk's buffers.
+    A template (:func:`solvers.hht.instantiate`): EVALUATE, AUDIT, AFTER_STEP and RECORD
+    are the model's kernels on its data ``m``, FACTOR and SOLVE the linear solver's on
+    ``ls``; ``w`` the state and work arrays; ``aud`` the audit accumulators; ``out`` the
+    chunk's buffers.
     The first call starts the run (consistent acceleration, audit at t0, the record at
     t0).  On return ``ipar`` holds the step reached, the records and events written and
     the status; on a failed step ``fpar`` holds its time and last residual, and the
@@ -126,16 +122,16 @@ def run_chunk(kern, lin, m, ls, w, fpar, ipar, aud, out):
     ipar[I_NEV] = 0
     ipar[I_STATUS] = OK
     if ipar[I_STARTED] == 0:
-        status = start(kern, lin, m, ls, w, t_start)
+        status = start(m, ls, w, t_start)
         if status != OK:
             ipar[I_STATUS] = status
             fpar[F_TFAIL] = t_start
             return
         if do_audit:
-            kern[1](m, t_start, w.q, w.v, aud.energy, aud.power_prev)
+            AUDIT(m, t_start, w.q, w.v, aud.energy, aud.power_prev)
             aud.energy0[0] = aud.energy.sum()
         ipar[I_STARTED] = 1
-        _record(kern, m, w, aud, out, ipar, t_start, 0)
+        _record(m, w, aud, out, ipar, t_start, 0)
     n_ev = 0
     for _ in range(ipar[I_NMAX]):
         n = ipar[I_STEP]
@@ -143,7 +139,7 @@ def run_chunk(kern, lin, m, ls, w, fpar, ipar, aud, out):
             break
         t0 = t_start + n * dt
         status, corr, pieces, res, t_fail = advance(
-            kern, lin, m, ls, w, t0, dt, alpha, tol, max_it, modified, cutbacks
+            m, ls, w, t0, dt, alpha, tol, max_it, modified, cutbacks
         )
         ipar[I_CORR] += corr
         ipar[I_PIECES] += pieces
@@ -156,32 +152,24 @@ def run_chunk(kern, lin, m, ls, w, fpar, ipar, aud, out):
         ipar[I_STEP] = n
         t1 = t_start + n * dt  # on the grid: long runs do not drift
         if do_audit:
-            kern[1](m, t1, w.q, w.v, aud.energy, aud.power)
+            AUDIT(m, t1, w.q, w.v, aud.energy, aud.power)
             for k in range(aud.power.shape[0]):
                 aud.work[k] += 0.5 * dt * (aud.power_prev[k] + aud.power[k])
             aud.power_prev[:] = aud.power
         n_before = n_ev
         w.restart[0] = 0
-        n_ev = kern[2](m, t1, w.q, w.v, w.a, out.events, n_ev, n, w.restart)
+        n_ev = AFTER_STEP(m, t1, w.q, w.v, w.a, out.events, n_ev, n, w.restart)
         if n_ev > n_before or w.restart[0]:
             # remeshed, or a sampled input changed: restart the step history (r_n) here
-            kern[0](m, t1, w.q, w.v, w.a, w.f_int, w.f_ext, w.Ma, w.K, w.C, w.M, False)
+            EVALUATE(m, t1, w.q, w.v, w.a, w.f_int, w.f_ext, w.Ma, w.K, w.C, w.M, False)
             w.r[:] = w.f_int - w.f_ext
             if do_audit:
                 before = aud.energy.sum()
-                kern[1](m, t1, w.q, w.v, aud.energy, aud.power_prev)
+                AUDIT(m, t1, w.q, w.v, aud.energy, aud.power_prev)
                 aud.work[aud.work.shape[0] - 1] += aud.energy.sum() - before
         if n % every == 0 or n == n_steps:
-            _record(kern, m, w, aud, out, ipar, t1, corr)
+            _record(m, w, aud, out, ipar, t1, corr)
     ipar[I_NEV] = n_ev
-
-
-_run_chunk_py = interpreted(
-    run_chunk,
-    start=_start_py,
-    advance=interpreted(advance, step=interpreted(step), _accept=_accept_py),
-    _record=interpreted(_record),
-)
 
 
 # ------------------------------------------------------------------------ Python side
@@ -304,45 +292,31 @@ def _components(indptr, indices):
     return parent
 
 
-def _kernel_types(tm):
-    """Numba signatures of the model kernels (the protocol of docs/theory.md, 4.1)."""
-    f8, i8, b1 = nbt.float64, nbt.int64, nbt.boolean
-    A1, A2 = nbt.float64[::1], nbt.float64[:, ::1]
-    return (
-        i8(tm, f8, A1, A1, A1, A1, A1, A1, A1, A1, A1, b1),  # evaluate
-        i8(tm, f8, A1, A1, A1, A1),  # audit
-        i8(tm, f8, A1, A1, A1, A2, i8, i8, nbt.int64[::1]),  # after_step
-        i8(tm, f8, A1, A1, A1, A1),  # record
-    )
+_BOUND: dict = {}
 
 
-_SPECIALISED: dict = {}
-
-
-def _specialise(kernels, m, ls, args):
-    """run_chunk compiled (or loaded from the cache) for these kernels' and data types,
-    as its entry point: called directly, so that the dispatcher does not compile a
-    second, uncacheable version typed on the kernels' identities."""
-    key = (tuple(id(k) for k in kernels), typeof(m), typeof(ls))
-    if key in _SPECIALISED:
-        return _SPECIALISED[key]
-    tm, tls = typeof(m), typeof(ls)
-    A1, f8, i8 = nbt.float64[::1], nbt.float64, nbt.int64
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", NumbaExperimentalFeatureWarning)
-        sigs = _kernel_types(tm)
-        for k, sig in zip(kernels, sigs, strict=True):
-            k.compile(sig.args)
-        lin_sigs = (i8(tls, A1, A1, A1, f8, f8), i8(tls, A1, A1))
-        banded.factor.compile(lin_sigs[0].args)
-        banded.solve.compile(lin_sigs[1].args)
-        kern_t = nbt.Tuple(tuple(nbt.FunctionType(s) for s in sigs))
-        lin_t = nbt.Tuple(tuple(nbt.FunctionType(s) for s in lin_sigs))
-        sig = (kern_t, lin_t, tm, tls, *(typeof(a) for a in args))
-        run_chunk.compile(sig)
-    entry = run_chunk.overloads[sig].entry_point
-    _SPECIALISED[key] = entry
-    return entry
+def bound_loop(kernels, lin, compiled: bool) -> dict:
+    """The loop (``run_chunk``) and the step functions bound to a model's kernels and a
+    linear solver, compiled or interpreted; made once per process and kernel set."""
+    key = (tuple(kernels), tuple(lin), compiled)
+    if key not in _BOUND:
+        evaluate, audit, after_step, record = kernels
+        factor, solve = lin
+        tag = f"{evaluate.__module__.rsplit('.', 1)[-1]}_{code_digest()}" if compiled else "py"
+        _BOUND[key] = instantiate(
+            (*_hht.TEMPLATES, _record, run_chunk),
+            {
+                "EVALUATE": evaluate,
+                "AUDIT": audit,
+                "AFTER_STEP": after_step,
+                "RECORD": record,
+                "FACTOR": factor,
+                "SOLVE": solve,
+            },
+            tag,
+            compiled,
+        )
+    return _BOUND[key]
 
 
 class Integrator:
@@ -452,12 +426,8 @@ class Integrator:
         n_max = max(0, int(n_max))
         out = self._buffers(n_max)
         self.ipar[I_NMAX] = n_max
-        m, kern = self.model.data, self.model.kernels
-        args = (self.w, self.fpar, self.ipar, self.aud, out)
-        if self.settings.backend == "compiled":
-            _specialise(kern, m, self.ls, args)(kern, self.lin, m, self.ls, *args)
-        else:
-            _run_chunk_py(kern, self.lin, m, self.ls, *args)
+        fns = bound_loop(self.model.kernels, self.lin, self.settings.backend == "compiled")
+        fns["run_chunk"](self.model.data, self.ls, self.w, self.fpar, self.ipar, self.aud, out)
         k, ne = int(self.ipar[I_NREC]), int(self.ipar[I_NEV])
         if ne > out.events.shape[0]:
             raise RuntimeError(f"{ne} events in one chunk overflowed the buffer")
