@@ -14,6 +14,8 @@ elif ! command -v python >/dev/null 2>&1; then
   need_apt+=(python-is-python3)
 fi
 if ! python3 -m pip --version >/dev/null 2>&1; then need_apt+=(python3-pip python3-dev); fi
+# the plain-install check of .ci/run makes a virtual environment
+if ! python3 -c "import ensurepip, venv" >/dev/null 2>&1; then need_apt+=(python3-venv); fi
 if [ ${#need_apt[@]} -gt 0 ]; then
   echo "setup: apt-get install ${need_apt[*]}"
   export DEBIAN_FRONTEND=noninteractive
@@ -26,5 +28,5 @@ fi
 export PIP_BREAK_SYSTEM_PACKAGES=1 PIP_ROOT_USER_ACTION=ignore PIP_DISABLE_PIP_VERSION_CHECK=1
 # scikit-sparse 0.5 needs SuiteSparse 7; Debian 12 ships 5.12, which 0.4.16 builds against.
 python -m pip install -q "scikit-sparse==0.4.16"
-python -m pip install -q -e ".[test,dask]"
-python -c "import sksparse.cholmod, numba, h5py; print('setup: ok (CHOLMOD, numba, h5py importable)')"
+python -m pip install -q -e ".[test,dask,cholmod,xarray,opensees]"
+python -c "import sksparse.cholmod, numba, h5py, xarray; print('setup: ok (CHOLMOD, numba, h5py, xarray importable)')"
