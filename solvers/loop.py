@@ -214,7 +214,8 @@ class Settings:
 
 @dataclass
 class Chunk:
-    """What one call of the loop produced (arrays are copies, owned by the caller)."""
+    """What one call of the loop produced.  The arrays are views of the loop's buffers:
+    valid until the next call (copy what must outlive it)."""
 
     t: np.ndarray  # (k,) s, record times
     corrections: np.ndarray  # (k,) Newton corrections of each recorded step
@@ -432,25 +433,30 @@ class Integrator:
         if ne > out.events.shape[0]:
             raise RuntimeError(f"{ne} events in one chunk overflowed the buffer")
         return Chunk(
-            t=out.t[:k].copy(),
-            corrections=out.corrections[:k].copy(),
-            records=out.rec[:k].copy(),
-            work=out.work[:k].copy(),
-            energy=out.energy[:k].copy(),
-            events=out.events[:ne].copy(),
+            t=out.t[:k],
+            corrections=out.corrections[:k],
+            records=out.rec[:k],
+            work=out.work[:k],
+            energy=out.energy[:k],
+            events=out.events[:ne],
             step=self.step,
             status=int(self.ipar[I_STATUS]),
             t_fail=float(self.fpar[F_TFAIL]),
             residual=float(self.fpar[F_RES]),
         )
 
-    def chunks(self, seconds: float = 0.2, first: int = 16) -> Iterator[Chunk]:
+    def chunks(
+        self, seconds: float = 0.2, first: int = 16, buffer_bytes: float = 8e6
+    ) -> Iterator[Chunk]:
         """Chunks of about ``seconds`` of wall time each until the run ends or fails.
 
         The first chunk is short (it may include the loop's compilation or its load from
-        the cache); later ones are sized from the measured time per step.
+        the cache); later ones are sized from the measured time per step, and so that a
+        chunk's records take at most ``buffer_bytes``: memory stays flat in run length.
         """
-        n = first
+        row_bytes = 8.0 * (self.model.record_width + len(self.model.power_names) + 20)
+        n_mem = max(16, int(buffer_bytes / row_bytes) * self.settings.every)
+        n = min(first, n_mem)
         while not self.done:
             step0, t0 = self.step, _time.perf_counter()
             chunk = self.advance(n)
@@ -459,7 +465,7 @@ class Integrator:
             if chunk.status != OK:
                 return
             per_step = wall / max(1, self.step - step0)
-            n = int(min(max(seconds / max(per_step, 1e-9), 16), 200_000))
+            n = int(min(max(seconds / max(per_step, 1e-9), 16), 200_000, n_mem))
 
     def error(self, chunk: Chunk) -> Exception:
         """The exception that a failed chunk stands for."""
@@ -554,7 +560,7 @@ def simulate(
                 if audit
                 else None
             )
-            yield Snapshot(st, aud, ch.records[k])
+            yield Snapshot(st, aud, ch.records[k].copy())
     stepper.stats["steps"] = stepper.stats.get("steps", 0) + it.step
     stepper.stats["iterations"] = stepper.stats.get("iterations", 0) + it.stats["iterations"]
 

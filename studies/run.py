@@ -314,8 +314,8 @@ def run(
                     writer.append(
                         float(chunk.t[k]), _record_channels(model, integ, chunk, k, do_audit)
                     )
-                if len(chunk.t):
-                    last = chunk, len(chunk.t) - 1
+                if len(chunk.t):  # the audit at the last record (the buffers are reused)
+                    last = chunk.work[-1].copy(), chunk.energy[-1].copy()
                 writer.flush()  # what a killed run keeps: every record up to this chunk
                 if bar is not None:
                     bar.n = integ.step
@@ -344,8 +344,7 @@ def run(
         data = {}
     audit, status = None, "complete"
     if do_audit and last is not None:
-        chunk, k = last
-        audit = audit_of(model, chunk.work[k], chunk.energy[k], float(integ.aud.energy0[0]))
+        audit = audit_of(model, last[0], last[1], float(integ.aud.energy0[0]))
         status = _judge_audit(audit, data, cfg, summary)
     summary["wall_time"] = wall
     stats = integ.stats | {"wall_time": wall}

@@ -27,8 +27,8 @@ def _records(cfg, chunk: int) -> np.ndarray:
     while not integ.done:
         ch = integ.advance(chunk)
         assert ch.status == 0
-        rows.append(ch.records)
-        works.append(ch.work)
+        rows.append(ch.records.copy())  # views of the loop's buffers: copy
+        works.append(ch.work.copy())
     return np.concatenate(rows), np.concatenate(works)
 
 
