@@ -60,6 +60,33 @@ def _non_negative(obj: Any, *names: str) -> None:
         _check(math.isfinite(v) and v >= 0, n, v, ">= 0")
 
 
+def _finite(obj: Any) -> None:
+    """Every number of a section (arrays of numbers too) must be finite: TOML can spell
+    ``nan`` and ``inf``, and a non-finite value only shows up later, as a singular
+    iteration matrix or a NaN state, far from the key that caused it."""
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        items = v if isinstance(v, tuple) else (v,)
+        for x in items:
+            if isinstance(x, float) and not math.isfinite(x):
+                raise ValueError(f"{f.name} = {v!r}: must be finite (not nan or inf)")
+
+
+# Names become HDF5 group names (``spans/<name>/...``, ``<body>/position``) and parts of
+# file names, so they must be single path components.
+_RESERVED_BODY_NAMES = ("spans", "audit", "conservation", "solver", "remesh", "time", "summary")
+
+
+def _check_name(obj: Any) -> None:
+    n = obj.name
+    _check(
+        isinstance(n, str) and n.strip() == n and n not in ("", ".", "..") and "/" not in n,
+        "name",
+        n,
+        "a non-empty single name without '/', not '.' or '..', and no surrounding spaces",
+    )
+
+
 @dataclass(frozen=True, kw_only=True)
 class Cable:
     """Axial properties of the cable (one cable for the whole loop)."""
@@ -72,6 +99,7 @@ class Cable:
     slack: bool = False  # True: tension-only (a slack element carries zero force)
 
     def __post_init__(self) -> None:
+        _finite(self)
         _positive(self, "youngs_modulus", "area", "density")
         _non_negative(self, "retardation_time", "pretension")
 
@@ -99,6 +127,7 @@ class Pulley:
     carriage_damping: float = 2.0e3  # N s/m, tensioner damper
 
     def __post_init__(self) -> None:
+        _finite(self)
         _positive(self, "radius", "inertia", "carriage_mass")
         _non_negative(self, "carriage_stiffness", "carriage_damping")
 
@@ -109,6 +138,7 @@ class Vehicle:
     drag_coefficient: float = 15.4  # N s^2/m^2, drag f = c v|v| (0.5 rho Cd A)
 
     def __post_init__(self) -> None:
+        _finite(self)
         _positive(self, "mass")
         _non_negative(self, "drag_coefficient")
 
@@ -119,6 +149,7 @@ class Tank:
     vehicle_start: float = 1.0  # m, vehicle position measured from the guide wheel
 
     def __post_init__(self) -> None:
+        _finite(self)
         _positive(self, "length")
         _check(
             math.isfinite(self.vehicle_start) and 0.0 < self.vehicle_start < self.length,
@@ -126,6 +157,16 @@ class Tank:
             self.vehicle_start,
             f"inside the tank, 0 < vehicle_start < length = {self.length}",
         )
+
+
+# Fewest time steps a speed ramp may take.  The feed-forward torque follows the ramp's
+# acceleration, a half sine over ``ramp_time`` that is zero at both ends: a ramp of one
+# step is sampled only at its zeros and the wheel is never driven (a 2 m/s target gave
+# 0.077 m/s).  The velocity gained over the ramp is the integral of that half sine, which
+# the time integration resolves like the trapezoidal rule over n steps, with the relative
+# error 1 - (pi / 2n) cot(pi / 2n) ~ (pi / n)^2 / 12: 0.8 % at 10 steps, 0.21 % at 20,
+# 0.05 % at 40.  At least 20 steps keep the ramp's speed error below a quarter of a percent.
+MIN_RAMP_STEPS = 20
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -138,11 +179,18 @@ class Load:
     torque: Literal["feedforward", "none"] = "feedforward"
 
     def __post_init__(self) -> None:
+        _finite(self)
         _non_negative(self, "speed", "hold_time")
         _positive(self, "ramp_time")
         _check(
             self.torque in ("feedforward", "none"), "torque", self.torque, "'feedforward' or 'none'"
         )
+
+
+# t_end / dt may differ from a whole number by round-off only: 6.0 / 1e-3 evaluates to
+# 5999.999999999999 (a relative 1.5e-16).  1e-9 of the step count is far above that and
+# far below any real mismatch (the last step would be short by 1e-9 of the run or less).
+STEP_COUNT_RTOL = 1e-9
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -156,6 +204,7 @@ class Solver:
     backend: Literal["compiled", "python"] = "compiled"  # python: the same loop, interpreted
 
     def __post_init__(self) -> None:
+        _finite(self)
         _positive(self, "dt", "t_end", "newton_tol")
         _check(self.newton in ("full", "modified"), "newton", self.newton, "'full' or 'modified'")
         _check(
@@ -172,6 +221,21 @@ class Solver:
         )
         _check(self.max_iterations >= 1, "max_iterations", self.max_iterations, ">= 1")
         _check(self.dt <= self.t_end, "dt", self.dt, f"<= t_end = {self.t_end}")
+        n = self.t_end / self.dt
+        k = round(n)
+        if abs(n - k) > STEP_COUNT_RTOL * k:
+            lo, hi = max(1, math.floor(n)), math.ceil(n)
+            near = min((self.t_end / lo, self.t_end / hi), key=lambda d: abs(d - self.dt))
+            raise ValueError(
+                f"dt = {self.dt!r}: must divide t_end = {self.t_end!r} into a whole number of "
+                f"steps (it gives {n:.6g}); the nearest dt that does is {near!r} "
+                f"({round(self.t_end / near)} steps)"
+            )
+
+    @property
+    def steps(self) -> int:
+        """Number of time steps, t_end / dt (a whole number by construction)."""
+        return round(self.t_end / self.dt)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -184,6 +248,7 @@ class Mesh:
     remesh_band: tuple[float, float] = (0.5, 1.5)  # allowed wheel-element length / h
 
     def __post_init__(self) -> None:
+        _finite(self)
         _check(self.elements_per_span >= 2, "elements_per_span", self.elements_per_span, ">= 2")
         _non_negative(self, "element_length")
         _check(
@@ -209,6 +274,7 @@ class Output:
     audit_tolerance: float = 1.0e-3
 
     def __post_init__(self) -> None:
+        _finite(self)
         _check(self.every >= 1, "every", self.every, ">= 1")
         _check(self.fields in ("full", "spans"), "fields", self.fields, "'full' or 'spans'")
         _check(
@@ -241,6 +307,7 @@ class Body:
     initial_velocity: float = 0.0  # m/s (mass) or rad/s (pulley) at t = 0
 
     def __post_init__(self) -> None:
+        _finite(self)
         _check(
             self.kind in ("anchor", "mass", "pulley"),
             "kind",
@@ -261,6 +328,33 @@ class Body:
             "initial_velocity",
             self.initial_velocity,
             "finite, and 0 for an anchor",
+        )
+        _check_name(self)
+        # a value the model would silently ignore is an error: it was meant to do something
+        ignored = {
+            "anchor": (
+                ("mass", "drag_coefficient", "force", "stiffness", "damping", "radius", "inertia"),
+                "an anchor does not move",
+            ),
+            "mass": (("radius", "inertia"), "a point mass does not rotate"),
+            "pulley": (
+                ("drag_coefficient", "force", "stiffness", "damping") if self.mass == 0.0 else (),
+                "a pulley with mass = 0 sits on a fixed axle (give mass > 0 for a carriage)",
+            ),
+        }[self.kind]
+        for n in ignored[0]:
+            _check(getattr(self, n) == 0.0, n, getattr(self, n), f"0: {ignored[1]}")
+        _check(
+            self.kind == "pulley" or self.torque == "none",
+            "torque",
+            self.torque,
+            f"'none' for a {self.kind}: only a pulley is driven by a torque",
+        )
+        _check(
+            self.name not in _RESERVED_BODY_NAMES,
+            "name",
+            self.name,
+            f"not one of {list(_RESERVED_BODY_NAMES)} (group names of the results file)",
         )
 
 
@@ -285,6 +379,7 @@ class Span:
     end_wrap: int = 1
 
     def __post_init__(self) -> None:
+        _finite(self)
         _positive(self, "length")
         _check(
             self.elements == 0 or self.elements >= 2,
@@ -294,6 +389,13 @@ class Span:
         )
         for n in ("start_sign", "end_sign", "start_wrap", "end_wrap"):
             _check(getattr(self, n) in (-1, 1), n, getattr(self, n), "+1 or -1")
+        _check_name(self)
+        _check(
+            self.start != self.end,
+            "end",
+            self.end,
+            f"a body other than start = {self.start!r}: a span joins two bodies",
+        )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -302,6 +404,7 @@ class System:
     model: Literal["paper", "fe"] = "fe"
 
     def __post_init__(self) -> None:
+        _finite(self)
         _check(
             self.kind in ("towing_loop", "custom"), "kind", self.kind, "'towing_loop' or 'custom'"
         )
@@ -330,6 +433,7 @@ class Config:
     spans: tuple[Span, ...] = ()
 
     def __post_init__(self) -> None:
+        _finite(self)
         if self.system.kind == "custom":
             _check(
                 len(self.bodies) >= 1 and len(self.spans) >= 1,
@@ -344,7 +448,11 @@ class Config:
                 "'fe' for a custom topology (the 8-DOF model is the towing loop only)",
             )
             names = [b.name for b in self.bodies]
-            _check(len(set(names)) == len(names), "bodies.name", names, "unique")
+            for i, n in enumerate(names):
+                _check(n not in names[:i], f"bodies[{i}].name", n, "unique (given twice)")
+            span_names = [s.name for s in self.spans]
+            for i, n in enumerate(span_names):
+                _check(n not in span_names[:i], f"spans[{i}].name", n, "unique (given twice)")
             for i, s in enumerate(self.spans):
                 for end in ("start", "end"):
                     _check(
@@ -353,12 +461,35 @@ class Config:
                         getattr(s, end),
                         f"one of the body names {names}",
                     )
+            used = {s.start for s in self.spans} | {s.end for s in self.spans}
+            for i, b in enumerate(self.bodies):
+                _check(
+                    b.name in used,
+                    f"bodies[{i}].name",
+                    b.name,
+                    "the start or end of a span (this body is on no span: connect it or remove it)",
+                )
         else:
             _check(
                 not self.bodies and not self.spans,
                 "bodies/spans",
                 "given",
                 "absent unless system.kind = 'custom'",
+            )
+        driven = (
+            any(b.torque == "feedforward" for b in self.bodies)
+            if self.system.kind == "custom"
+            else self.load.torque == "feedforward"
+        )
+        if driven and self.load.speed > 0.0:
+            _check(
+                self.load.ramp_time >= MIN_RAMP_STEPS * self.solver.dt * (1.0 - 1e-9),
+                "load.ramp_time",
+                self.load.ramp_time,
+                f">= {MIN_RAMP_STEPS} time steps = {MIN_RAMP_STEPS * self.solver.dt:g} s "
+                f"(solver.dt = {self.solver.dt:g} s): the feed-forward torque follows the "
+                "ramp, and a ramp of fewer steps is not resolved (raise ramp_time or lower "
+                "solver.dt)",
             )
 
 
