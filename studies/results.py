@@ -9,12 +9,22 @@ attributes.  Every dataset carries its SI unit in the attribute ``units``.
 A run is written with ``complete = False`` and flushed every few records; only a
 run that reached its end time is marked ``complete = True``.  A failed run keeps
 what it wrote, with ``status`` giving the error.
+
+What a reader may trust (docs/reliability.md): the attribute ``records`` is advanced only
+after a block of records has been written and flushed, so the first ``records`` rows of
+every dataset are data; rows beyond it (a block cut off by a full disk or a killed
+process) are not, and :func:`read_run` never returns them.  A writer first takes the
+project's own lock on ``<file>.lock`` (:mod:`studies.filelock`), so a second writer of
+the same file stops before it opens it, whatever ``HDF5_USE_FILE_LOCKING`` says.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
+import errno
 import json
+import os
+import re
 import subprocess
 import time
 from dataclasses import dataclass
@@ -25,7 +35,20 @@ from typing import Any
 import h5py
 import numpy as np
 
-__all__ = ["RunWriter", "RunData", "read_run", "list_runs", "provenance"]
+from studies import filelock
+
+__all__ = [
+    "OutputError",
+    "OutputPathError",
+    "RunWriter",
+    "RunData",
+    "check_output_file",
+    "check_run_name",
+    "read_run",
+    "list_runs",
+    "provenance",
+    "run_state",
+]
 
 _PACKAGES = ("numpy", "scipy", "numba", "h5py", "scikit-sparse", "matplotlib")
 
@@ -61,6 +84,112 @@ def provenance() -> dict[str, str]:
     }
 
 
+class OutputPathError(ValueError):
+    """The output file cannot be used (a directory, not HDF5, a read-only folder): a
+    user error, raised before anything is written."""
+
+
+class OutputError(OSError):
+    """Writing a run failed part-way (a full disk, say): a fault.  The run is kept up to
+    its last complete block, marked ``failed: ...``, where the file could still be
+    written."""
+
+
+def check_run_name(name: str) -> None:
+    """A run name is one HDF5 group name: a single path component.
+
+    ``run/time`` would address a dataset inside another run (and ``--overwrite`` would
+    delete it), ``.`` is the file's root group and ``..`` its parent.
+    """
+    if (
+        not isinstance(name, str)
+        or name in ("", ".", "..")
+        or "/" in name
+        or name != name.strip()
+        or not name.isprintable()
+    ):
+        raise ValueError(
+            f"run name {name!r}: must be a single name (letters, digits, _-.), without '/', "
+            "not empty, '.' or '..' (--name)"
+        )
+
+
+def _existing_ancestor(path: Path) -> Path:
+    p = path.absolute().parent
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def check_output_file(path: str | Path, *, option: str = "--out") -> Path:
+    """Check, without touching anything, that ``path`` can be an HDF5 results file.
+
+    Raises :class:`OutputPathError` naming ``option`` if it is a directory, an existing
+    file that is not HDF5, or in a folder that cannot be written (a read-only
+    filesystem, no permission, a file where a folder should be).
+    """
+    import h5py
+
+    p = Path(path)
+    if p.is_dir():
+        raise OutputPathError(f"{option} {p} is a directory: give a file name, e.g. {p}/run.h5")
+    if p.exists():
+        if not p.is_file():
+            raise OutputPathError(f"{option} {p} is not a regular file: give another file name")
+        if not h5py.is_hdf5(p):
+            raise OutputPathError(
+                f"{option} {p} exists and is not an HDF5 file: give another file name "
+                "(it is left as it is)"
+            )
+    folder = _existing_ancestor(p)
+    if not folder.is_dir():
+        raise OutputPathError(f"{option} {p}: {folder} is a file, not a folder")
+    if not os.access(folder, os.W_OK | os.X_OK) or (p.exists() and not os.access(p, os.W_OK)):
+        reason = "read-only file system" if _read_only(folder) else "permission denied"
+        raise OutputPathError(f"{option} {p}: cannot write in {folder} ({reason})")
+    return p
+
+
+def _read_only(folder: Path) -> bool:
+    try:
+        return bool(os.statvfs(folder).f_flag & os.ST_RDONLY)
+    except OSError:
+        return False
+
+
+# Free disk space kept in the lock sidecar for the metadata HDF5 writes when a run is
+# closed: measured, a run with full fields at 16 elements per span closed cleanly on a
+# full disk with 1 MiB freed (and crashed with 0).  The reserve also holds one flush
+# block of records, the most raw data a failed flush can leave pending in HDF5's caches.
+RESERVE_METADATA = 1 << 20  # bytes
+# Most bytes of record values buffered before a flush: with per-element fields of a fine
+# mesh, 200 records would otherwise hold 200 x 25 B per element (5 GB at 1e6 elements).
+FLUSH_BYTES = 64 << 20
+
+_ERRNO_TEXT = {
+    errno.ENOSPC: "no space left on device",
+    errno.EDQUOT: "disk quota exceeded",
+    errno.EFBIG: "file too large",
+    errno.EIO: "input/output error",
+    errno.EROFS: "read-only file system",
+}
+
+
+def _errno_of(exc: BaseException) -> int | None:
+    """errno of an OSError, or the ``errno = N`` that HDF5 puts in its messages (h5py
+    reports a failed write as RuntimeError or OSError with the errno only in the text)."""
+    m = re.search(r"errno = (\d+)", str(exc))
+    if m:
+        return int(m.group(1))
+    return exc.errno if isinstance(exc, OSError) and exc.errno else None
+
+
+def _write_reason(exc: BaseException) -> tuple[int, str]:
+    code = _errno_of(exc) or errno.EIO
+    text = _ERRNO_TEXT.get(code) or os.strerror(code).lower()
+    return code, text
+
+
 class RunWriter:
     """Record one run into group ``name`` of an HDF5 file.
 
@@ -74,10 +203,11 @@ class RunWriter:
         The resolved config as TOML.
     attrs : dict
         Further attributes of the run group (model kind, DOF count, ...).
-    flush_every, flush_seconds : int, float
-        Records are written and the file flushed every ``flush_every`` records or
-        ``flush_seconds`` of wall time, whichever comes first: what an interrupted run is
-        guaranteed to keep.
+    flush_every, flush_seconds, flush_bytes : int, float, int
+        Records are written and the file flushed every ``flush_every`` records,
+        ``flush_seconds`` of wall time or ``flush_bytes`` of buffered values, whichever
+        comes first: what an interrupted run is guaranteed to keep, and a bound on the
+        memory the buffer takes (studies.resources counts on it).
     """
 
     def __init__(
@@ -90,13 +220,57 @@ class RunWriter:
         overwrite: bool = False,
         flush_every: int = 200,
         flush_seconds: float = 2.0,
+        flush_bytes: int = FLUSH_BYTES,
     ) -> None:
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.file = h5py.File(self.path, "a")
+        check_run_name(name)
+        self.path = check_output_file(path)
+        self.name = name
+        self._closed = False
+        self._failure: OutputError | None = None
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._lock = filelock.acquire(self.path)
+        except filelock.FileLockedError:
+            raise
+        except OSError as exc:
+            where = _existing_ancestor(self.path)
+            raise OutputPathError(
+                f"--out {self.path}: cannot write in {where} ({exc.strerror or exc})"
+            ) from None
+        try:
+            self._open(name, config_text, attrs, overwrite)
+        except BaseException:
+            f = getattr(self, "file", None)
+            if f is not None and f.id.valid:
+                f.close()
+            self._lock.release()
+            raise
+        self.flush_every = flush_every
+        self.flush_seconds = flush_seconds
+        self.flush_bytes = flush_bytes
+        self._record_bytes = 0
+        self._last_flush = time.monotonic()
+        self._tbuf: list[float] = []
+        self._buf: dict[str, list] = {}
+
+    def _open(
+        self, name: str, config_text: str, attrs: dict[str, Any] | None, overwrite: bool
+    ) -> None:
+        try:
+            self._lock.reserve(RESERVE_METADATA)
+        except OSError as exc:
+            code, reason = _write_reason(exc)
+            raise OutputError(
+                code, f"{reason}: cannot start writing {self.path}; nothing was written"
+            ) from None
+        try:
+            self.file = h5py.File(self.path, "a")
+        except OSError as exc:  # checked above, so: the file changed, or the disk is full
+            raise OutputPathError(
+                f"--out {self.path}: cannot open it as HDF5 ({str(exc).splitlines()[0]})"
+            ) from None
         if name in self.file:
             if not overwrite:
-                self.file.close()
                 raise FileExistsError(
                     f"{self.path} already holds run {name!r}; pass overwrite (--overwrite) "
                     "to replace it"
@@ -108,11 +282,10 @@ class RunWriter:
         g.attrs["config"] = config_text
         g.attrs["complete"] = False
         g.attrs["status"] = "running"
+        g.attrs["records"] = 0
         for k, v in (attrs or {}).items():
             g.attrs[k] = v
         self.n = 0
-        self.flush_every = flush_every
-        self.flush_seconds = flush_seconds
         self._dsets: dict[str, h5py.Dataset] = {}
         self._time = g.create_dataset(
             "time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(1024,)
@@ -120,11 +293,11 @@ class RunWriter:
         self._time.attrs["units"] = "s"
         self._time.make_scale("time")
         self._remesh = g.create_group("remesh")
+        self._remesh.attrs["count"] = 0
         self._n_remesh = 0
+        self._remesh_rows: dict[str, int] = {}
         self._rbuf: dict[str, list] = {}
-        self._last_flush = time.monotonic()
-        self._tbuf: list[float] = []
-        self._buf: dict[str, list] = {}
+        self.file.flush()
 
     def _dataset(self, key: str, value: np.ndarray, unit: str, description: str) -> h5py.Dataset:
         ds = self._dsets.get(key)
@@ -155,37 +328,114 @@ class RunWriter:
         Records are buffered and written in blocks of ``flush_every`` (one resize per
         dataset per block, not per record).
         """
+        if self._failure is not None:
+            raise self._failure
         self._tbuf.append(t)
         for key, ch in channels.items():
             if key not in self._dsets:
                 self._dataset(key, ch.value, ch.unit, ch.description)
                 self._buf[key] = []
+                self._record_bytes += np.asarray(ch.value).nbytes
             self._buf[key].append(ch.value)
-        if len(self._tbuf) >= self.flush_every or (
-            time.monotonic() - self._last_flush > self.flush_seconds
+        m = len(self._tbuf)
+        if (
+            m >= self.flush_every
+            or m * self._record_bytes >= self.flush_bytes
+            or time.monotonic() - self._last_flush > self.flush_seconds
         ):
             self.flush()
 
     def flush(self) -> None:
-        """Write the buffered records and flush the file."""
+        """Write the buffered records and flush the file.
+
+        ``records`` is advanced only after the block is in the file.  If the write fails
+        (a full disk), the run is closed with status ``failed: <reason>`` where that can
+        still be written, and :class:`OutputError` is raised.
+        """
+        if self._failure is not None:
+            raise self._failure
         m = len(self._tbuf)
         if m == 0:
             return
+        for key, rows in self._buf.items():
+            if len(rows) != m:
+                raise ValueError(f"channel {key!r} missing from some records")
+        try:
+            # room for this block in the reserve, so a failed write can still be closed
+            self._lock.reserve(RESERVE_METADATA + self._block_bytes(m))
+            self._write_block(m)
+            self.n += m
+            self.group.attrs["records"] = self.n
+            self._remesh.attrs["count"] = self._n_remesh
+            for span, rows in self._remesh_rows.items():
+                self._remesh[span].attrs["rows"] = rows
+            self.file.flush()
+        except (OSError, RuntimeError) as exc:  # h5py reports failed writes as either
+            self._write_failed(exc)
+        finally:
+            self._tbuf.clear()
+            for rows in self._buf.values():
+                rows.clear()
+        self._last_flush = time.monotonic()
+
+    def _block_bytes(self, m: int) -> int:
+        """Disk space the next block of ``m`` records takes: the chunks it starts, whole
+        (HDF5 allocates chunks, not rows; a chunk the last block started is already
+        allocated)."""
+        n, total = self.n, 0
+        for ds in (self._time, *self._dsets.values()):
+            rows = ds.chunks[0]
+            new = -(-(n + m) // rows) - -(-n // rows)
+            total += new * rows * int(np.prod(ds.chunks[1:])) * ds.dtype.itemsize
+        return total
+
+    def _write_block(self, m: int) -> None:
+        """Resize every dataset by the ``m`` buffered records, write them, flush."""
         n = self.n
         self._time.resize((n + m,))
         self._time[n:] = self._tbuf
         for key, rows in self._buf.items():
-            if len(rows) != m:
-                raise ValueError(f"channel {key!r} missing from some records")
             ds = self._dsets[key]
             ds.resize((n + m, *ds.shape[1:]))
             ds[n:] = np.asarray(rows)
-            rows.clear()
-        self._tbuf.clear()
-        self.n = n + m
         self._flush_remesh()
-        self.file.flush()
-        self._last_flush = time.monotonic()
+        self.file.flush()  # the data first, then (in flush) the attribute that counts it
+
+    def _write_failed(self, exc: BaseException) -> None:
+        """Close the file after a failed write, with a status that says so; raise."""
+        code, reason = _write_reason(exc)
+        t_last = float(self._time[self.n - 1]) if self.n else float("nan")
+        kept = f"kept {self.n} records, to t = {t_last:.6g} s" if self.n else "no records kept"
+        status = f"failed: {reason} ({kept})"
+        self._lock.free_reserve()  # the room HDF5 needs to write the metadata and close
+        written = True
+        try:
+            self.group.attrs["complete"] = False
+            self.group.attrs["status"] = status
+            self.group.attrs["records"] = self.n
+            self.file.flush()
+        except (OSError, RuntimeError):
+            written = False
+        self._close_file()
+        self._closed = True
+        note = f"marked '{status}'" if written else f"its status could not be written ({kept})"
+        self._failure = OutputError(code, f"{reason} writing {self.path}: run {self.name!r} {note}")
+        raise self._failure from None
+
+    def _close_file(self) -> None:
+        self._dsets, self._buf, self._rbuf = {}, {}, {}
+        self._time = self.group = self._remesh = None  # type: ignore[assignment]
+        try:
+            if self.file.id.valid:
+                self.file.close()
+        except (OSError, RuntimeError):
+            pass
+        self._lock.release()
+
+    @property
+    def failed(self) -> bool:
+        """True once a write has failed (the file is then closed)."""
+        return self._failure is not None
 
     def histories(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Times and the per-step scalar channels written so far, read back.
@@ -221,6 +471,7 @@ class RunWriter:
                 continue
             g = self._remesh.require_group(span)
             n_el = len(rows[0][1])
+            n = self._remesh_rows.get(span, 0)
             if "time" not in g:
                 g.create_dataset(
                     "time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,)
@@ -232,33 +483,41 @@ class RunWriter:
                 g.create_dataset(
                     "momentum", shape=(0, 2), maxshape=(None, 2), dtype="f8", chunks=(256, 2)
                 ).attrs["units"] = "kg m/s"
-            n = g["time"].shape[0]
             m = len(rows)
             cols = (("time", 0), ("lengths_before", 1), ("lengths_after", 2), ("momentum", 3))
             for k, col in cols:
                 ds = g[k]
                 ds.resize((n + m, *ds.shape[1:]))
                 ds[n:] = np.array([r[col] for r in rows])
+            self._remesh_rows[span] = n + m
             rows.clear()
 
     def close(
         self, *, complete: bool, status: str = "", summary: dict[str, float] | None = None
     ) -> None:
-        """Mark the run complete (or not), attach the summary and close the file."""
-        if not self.file.id.valid:
+        """Mark the run complete (or not), attach the summary and close the file.
+
+        After a failed write the file is already closed with the failure as its status
+        (the first cause); closing again does nothing.
+        """
+        if self._closed:
             return
         self.flush()
-        self._flush_remesh()
         g = self.group
-        g.attrs["complete"] = bool(complete)
-        g.attrs["status"] = status or ("complete" if complete else "incomplete")
-        g.attrs["records"] = self.n
-        self._remesh.attrs["count"] = self._n_remesh
-        if summary:
-            s = g.require_group("summary")
-            for k, v in summary.items():
-                s.attrs[k] = v
-        self.file.close()
+        try:
+            g.attrs["complete"] = bool(complete)
+            g.attrs["status"] = status or ("complete" if complete else "incomplete")
+            g.attrs["records"] = self.n
+            self._remesh.attrs["count"] = self._n_remesh
+            if summary:
+                s = g.require_group("summary")
+                for k, v in summary.items():
+                    s.attrs[k] = v
+            self.file.flush()
+        except (OSError, RuntimeError) as exc:
+            self._write_failed(exc)
+        self._close_file()
+        self._closed = True
 
     def __enter__(self) -> RunWriter:
         return self
@@ -286,6 +545,10 @@ class RunData:
     def complete(self) -> bool:
         return bool(self.attrs.get("complete", False))
 
+    @property
+    def status(self) -> str:
+        return str(self.attrs.get("status", ""))
+
     def __getitem__(self, key: str) -> np.ndarray:
         return self.data[key]
 
@@ -296,26 +559,79 @@ def list_runs(path: str | Path) -> list[str]:
         return sorted(k for k in f if isinstance(f[k], h5py.Group) and "time" in f[k])
 
 
+def _records(g: h5py.Group) -> int:
+    """How many records of a run group are data: its ``records`` attribute.
+
+    Files written before the attribute was kept at every flush have it only when they
+    were closed; for those the shortest dataset is the best bound there is.
+    """
+    if "records" in g.attrs:
+        return int(g.attrs["records"])
+    lengths = [g["time"].shape[0]]
+    g.visititems(
+        lambda k, o: (
+            lengths.append(o.shape[0])
+            if isinstance(o, h5py.Dataset) and o.ndim >= 1 and not k.startswith("remesh/")
+            else None
+        )
+    )
+    return min(lengths)
+
+
+def run_state(path: str | Path, name: str = "run") -> dict[str, Any] | None:
+    """Status of run ``name`` in ``path`` without reading its data, or None if the file
+    or the run is not there (or the file cannot be read).
+
+    Returns a dict with ``complete``, ``status``, ``records``, ``t_last`` (s, NaN if no
+    record) and ``created``.
+    """
+    p = Path(path)
+    if not p.is_file():
+        return None
+    try:
+        with h5py.File(p, "r") as f:
+            if name not in f or not isinstance(f[name], h5py.Group):
+                return None
+            g = f[name]
+            n = _records(g) if "time" in g else 0
+            t = g["time"][n - 1] if n else np.nan
+            return {
+                "complete": bool(g.attrs.get("complete", False)),
+                "status": str(g.attrs.get("status", "")),
+                "records": n,
+                "t_last": float(t),
+                "created": str(g.attrs.get("created", "")),
+            }
+    except (OSError, RuntimeError):
+        return None
+
+
 def read_run(path: str | Path, name: str = "run") -> RunData:
-    """Read run group ``name`` from ``path`` into memory."""
+    """Read run group ``name`` from ``path`` into memory.
+
+    Every per-record dataset is cut to the run's ``records`` attribute: rows beyond it
+    are not data (a block whose write was cut off), whatever the dataset's length.
+    """
     with h5py.File(path, "r") as f:
         if name not in f:
             raise KeyError(f"{path} holds no run {name!r}; it has {list_runs(path)}")
         g = f[name]
+        n = _records(g)
         data: dict[str, np.ndarray] = {}
         units: dict[str, str] = {}
 
         def visit(key: str, obj: Any) -> None:
             if isinstance(obj, h5py.Dataset) and not key.startswith("remesh/") and key != "time":
-                data[key] = obj[()]
+                data[key] = obj[:n]
                 units[key] = obj.attrs.get("units", "")
 
         g.visititems(visit)
         remesh = []
         for span, e in g["remesh"].items() if "remesh" in g else ():
-            before, after = e["lengths_before"][()], e["lengths_after"][()]
-            P = e["momentum"][()]
-            for i, t in enumerate(e["time"][()]):
+            k = int(e.attrs.get("rows", e["time"].shape[0]))
+            before, after = e["lengths_before"][:k], e["lengths_after"][:k]
+            P = e["momentum"][:k]
+            for i, t in enumerate(e["time"][:k]):
                 remesh.append(
                     {
                         "time": float(t),
@@ -330,7 +646,7 @@ def read_run(path: str | Path, name: str = "run") -> RunData:
         summary = dict(g["summary"].attrs) if "summary" in g else {}
         return RunData(
             name=name,
-            time=g["time"][()],
+            time=g["time"][:n],
             data=data,
             units=units,
             attrs=dict(g.attrs),

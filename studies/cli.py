@@ -1,0 +1,92 @@
+"""What every command line of the studies shares: strict parsing and one-line errors.
+
+Exit codes (docs/reliability.md): 0 done; 1 a fault or a failed run (results kept,
+marked); 2 a user error (bad option, bad config, an output that cannot be used, a file
+another process is writing, a run too large for this machine), reported in one line that
+names what to change, before anything is written; 130 / 143 interrupted by SIGINT /
+SIGTERM.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import NoReturn
+
+from studies.filelock import FileLockedError
+from studies.resources import MemoryEstimateError
+from studies.results import OutputPathError
+
+__all__ = [
+    "EXIT_FAILED",
+    "EXIT_INTERRUPTED",
+    "EXIT_TERMINATED",
+    "EXIT_USAGE",
+    "USER_ERRORS",
+    "ArgumentParser",
+    "check_new_output",
+    "error",
+    "one_line",
+]
+
+EXIT_FAILED = 1
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130  # 128 + SIGINT
+EXIT_TERMINATED = 143  # 128 + SIGTERM
+
+# exceptions that mean "change the input": exit 2 with their message
+USER_ERRORS: tuple[type[BaseException], ...] = (
+    ValueError,  # a config value, an option value, an output path (OutputPathError)
+    FileNotFoundError,  # a config file
+    FileExistsError,  # a run or study file that --overwrite would replace
+    FileLockedError,  # another process writes the output file
+    MemoryEstimateError,  # the run would not fit in this machine's memory
+    ImportError,  # an optional extra (dask) that is not installed
+)
+
+
+def one_line(text: object) -> str:
+    """The first line of a message (HDF5's messages run over several)."""
+    lines = [s.strip() for s in str(text).strip().splitlines() if s.strip()]
+    return lines[0] if lines else type(text).__name__
+
+
+def error(message: object, code: int = EXIT_USAGE) -> int:
+    """Print ``error: <message>`` as one line on stderr and return ``code``."""
+    print(f"error: {one_line(message)}", file=sys.stderr)
+    return code
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse with the project's rules: options are spelled in full (no prefix
+    matching, so ``--quik`` and ``--over`` are errors, not guesses) and a usage error is
+    one line and exit code 2."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f"error: {message} (see {self.prog} --help)\n")
+
+
+def check_new_output(path: str | Path, overwrite: bool, option: str = "--out") -> Path:
+    """A study's output file: usable (see :func:`studies.results.check_output_file`), and
+    replaced only with ``--overwrite``.  Touches nothing.
+
+    Raises ``FileExistsError`` or :class:`~studies.results.OutputPathError`.
+    """
+    from studies.results import check_output_file
+
+    p = Path(path)
+    if p.suffix in (".h5", ".hdf5") or p.exists():
+        check_output_file(p, option=option)
+    elif p.is_dir():
+        raise OutputPathError(f"{option} {p} is a directory: give a file name")
+    if p.exists() and not overwrite:
+        raise FileExistsError(
+            f"{option} {p} exists (earlier results): pass --overwrite to replace it, or "
+            "give another file"
+        )
+    return p

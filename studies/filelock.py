@@ -1,0 +1,231 @@
+"""A lock of the project's own on a results file, independent of HDF5's file locking.
+
+HDF5's locking can be switched off (``HDF5_USE_FILE_LOCKING=FALSE``, which network
+filesystems sometimes need), and then two processes can write one file and corrupt it.
+Every writer here first takes an exclusive lock on a sidecar file ``<file>.lock`` in the
+same folder, before the HDF5 file is opened; a second writer stops with
+:class:`FileLockedError`, having touched nothing.
+
+How: ``flock(LOCK_EX | LOCK_NB)`` on the sidecar.  The kernel drops the lock when the
+holder's process dies, however it dies, so a killed run never leaves a stale lock.  The
+holder deletes the sidecar while it still holds the lock, and a process that gets the lock
+on a sidecar that has meanwhile been deleted or replaced (its inode is no longer the path's)
+drops it and tries again: so no sidecar is left behind and no two holders can coexist.
+Where the filesystem has no ``flock`` (ENOLCK, ENOSYS, EOPNOTSUPP), the sidecar is created
+with ``O_EXCL`` instead and holds the holder's host and process id; a lock whose holder is a
+dead process of this host is taken over, any other is refused with the sidecar's name.
+
+The sidecar also keeps a *reserve* of disk space (:meth:`FileLock.reserve`): a writer that
+hits a full disk frees it (:meth:`FileLock.free_reserve`) so that the status of its run and
+the file's metadata can still be written.
+
+Within one process the lock is re-entrant: a study that holds the lock of its output file
+for all its runs lets each run's writer take it again.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import socket
+from pathlib import Path
+
+__all__ = ["FileLock", "FileLockedError", "acquire", "lock_path"]
+
+try:  # POSIX; elsewhere only the O_EXCL sidecar is used
+    import fcntl
+except ImportError:  # pragma: no cover - not on Linux
+    fcntl = None  # type: ignore[assignment]
+
+# errno values meaning "this filesystem does not do flock": fall back to O_EXCL
+_NO_FLOCK = {errno.ENOLCK, errno.ENOSYS, errno.EOPNOTSUPP, errno.EINVAL}
+
+
+class FileLockedError(BlockingIOError):
+    """Another process is writing the file (a user error: wait, or write elsewhere)."""
+
+
+def lock_path(path: str | Path) -> Path:
+    """The sidecar lock file of ``path``: ``<path>.lock`` beside it."""
+    p = Path(path)
+    return p.with_name(p.name + ".lock")
+
+
+def _holder_text(fd: int) -> str:
+    try:
+        return os.pread(fd, 200, 0).split(b"\n", 1)[0].decode(errors="replace").strip()
+    except OSError:
+        return ""
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _refuse(target: Path, sidecar: Path, holder: str, how: str) -> FileLockedError:
+    who = f" (held by process {holder})" if holder else ""
+    return FileLockedError(
+        errno.EWOULDBLOCK,
+        f"{target} is being written by another process{who}: wait for it to finish, or "
+        f"write to another file{how}",
+        str(sidecar),
+    )
+
+
+class FileLock:
+    """An exclusive lock on ``<target>.lock``; see the module docstring.
+
+    Use :func:`acquire` (re-entrant within a process) rather than the constructor.
+    """
+
+    def __init__(self, target: Path) -> None:
+        self.target = target
+        self.path = lock_path(target)
+        self.fd = -1
+        self.mode = ""  # "flock" or "excl"
+        self.count = 0
+        self._reserved = 0
+
+    # -- taking and dropping ------------------------------------------------------
+    def _acquire(self) -> None:
+        holder = f"{os.getpid()} on {socket.gethostname()}\n".encode()
+        if fcntl is not None:
+            for _ in range(100):  # retried only when the sidecar was replaced meanwhile
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except BlockingIOError:
+                    text = _holder_text(fd)
+                    os.close(fd)
+                    raise _refuse(self.target, self.path, text, "") from None
+                except OSError as exc:
+                    os.close(fd)
+                    if exc.errno in _NO_FLOCK:
+                        break  # no flock here: the O_EXCL sidecar below
+                    raise
+                try:
+                    same = os.path.samestat(os.fstat(fd), os.stat(self.path))
+                except FileNotFoundError:
+                    same = False
+                if not same:  # the holder before us deleted it after we opened it
+                    os.close(fd)
+                    continue
+                os.ftruncate(fd, 0)
+                os.pwrite(fd, holder, 0)
+                self.fd, self.mode = fd, "flock"
+                return
+            else:  # pragma: no cover - a sidecar replaced 100 times in a row
+                raise _refuse(self.target, self.path, "", "")
+        for attempt in range(2):
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o644)
+            except FileExistsError:
+                text = ""
+                try:
+                    text = self.path.read_text(errors="replace").split("\n", 1)[0].strip()
+                except OSError:
+                    pass
+                pid, _, host = text.partition(" on ")
+                stale = host == socket.gethostname() and pid.isdigit() and not _pid_alive(int(pid))
+                if stale and attempt == 0:
+                    self.path.unlink(missing_ok=True)
+                    continue
+                raise _refuse(
+                    self.target,
+                    self.path,
+                    text,
+                    f" (if no process is writing it, delete {self.path})",
+                ) from None
+            os.write(fd, holder)
+            self.fd, self.mode = fd, "excl"
+            return
+
+    def release(self) -> None:
+        """Drop one hold; the last one deletes the sidecar and frees the lock."""
+        if self.count <= 0:
+            return
+        self.count -= 1
+        if self.count:
+            return
+        _HELD.pop(_key(self.target), None)
+        try:
+            self.path.unlink(missing_ok=True)  # while still holding it (module docstring)
+        except OSError:
+            pass
+        try:
+            os.close(self.fd)
+        except OSError:
+            pass
+        self.fd, self._reserved = -1, 0
+
+    # -- the disk-space reserve ---------------------------------------------------
+    def reserve(self, nbytes: int) -> None:
+        """Grow the sidecar to hold ``nbytes`` of allocated disk space (after the holder
+        line, which has the first ``_HEAD`` bytes).
+
+        Raises ``OSError`` (ENOSPC) if the disk cannot give them: the disk is full.
+        """
+        if nbytes <= self._reserved or self.fd < 0:
+            return
+        size = _HEAD + nbytes
+        try:
+            os.posix_fallocate(self.fd, 0, size)
+        except OSError as exc:
+            if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL, errno.ENOSYS):
+                raise
+            self._write_zeros(size)
+        except AttributeError:  # pragma: no cover - no posix_fallocate on this platform
+            self._write_zeros(size)
+        self._reserved = nbytes
+
+    def _write_zeros(self, size: int) -> None:
+        pos = max(os.fstat(self.fd).st_size, _HEAD)
+        block = b"\0" * (1 << 20)
+        while pos < size:
+            pos += os.pwrite(self.fd, block[: size - pos], pos)
+
+    def free_reserve(self) -> None:
+        """Give the reserved space back to the filesystem (keeps the lock)."""
+        if self.fd >= 0 and self._reserved:
+            try:
+                os.ftruncate(self.fd, _HEAD)
+            except OSError:
+                pass
+            self._reserved = 0
+
+    def __enter__(self) -> FileLock:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+_HELD: dict[str, FileLock] = {}
+_HEAD = 256  # bytes of the sidecar kept for the holder line
+
+
+def _key(target: Path) -> str:
+    return os.path.realpath(target)
+
+
+def acquire(target: str | Path) -> FileLock:
+    """Lock ``target`` for writing (re-entrant in this process); release with
+    :meth:`FileLock.release` or use as a context manager.
+
+    Raises :class:`FileLockedError` if another process holds it, ``OSError`` if the
+    sidecar cannot be created (a read-only folder, say).
+    """
+    target = Path(target)
+    lock = _HELD.get(_key(target))
+    if lock is None or lock.count == 0:
+        lock = FileLock(target)
+        lock._acquire()
+        _HELD[_key(target)] = lock
+    lock.count += 1
+    return lock

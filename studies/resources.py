@@ -1,0 +1,195 @@
+"""Memory a run needs, estimated from its config before anything is built or written.
+
+``mesh.elements_per_span = 100000000`` asks for 3e8 degrees of freedom; building that
+model alone would take some 300 GiB, and the allocation fails (or the machine swaps)
+only after files have been opened.  :func:`check_memory` compares the estimate with the
+memory this machine has available and refuses a run that cannot fit, with the estimate,
+before it starts.
+
+The estimate (:func:`estimate_memory`) is a sum of terms, each with its own count:
+
+* ``base``: the interpreter with NumPy, SciPy, h5py, Numba and the compiled kernels, and
+  HDF5's chunk caches (at most 1 MiB per dataset);
+* ``model``: bytes per degree of freedom while the continuum model is built and run
+  (assembly pattern and scatter maps, the sparse matrices, the Cholesky factor, state
+  vectors); measured with ``python scripts/measure_memory.py`` and taken with a margin;
+* ``output``: the records the writer buffers before a flush (``flush_every`` of them, or
+  ``flush_bytes`` of values), twice (the list of rows and the block made of it when it
+  is written);
+* ``compiled``: the compiled loop keeps every output record of q, v, a and the node
+  coordinates in memory until the run ends.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from fem.config import Config
+
+__all__ = ["MemoryEstimate", "MemoryEstimateError", "available_memory", "check_memory"]
+
+GiB = 2**30
+MiB = 2**20
+
+# Interpreter and libraries after import, the Numba kernels loaded from the cache, and the
+# chunk caches of ~60 datasets: measured 200 MiB peak for the smallest runs (1024 elements
+# per span); taken as 256 MiB.
+BASE_BYTES = 256 * MiB
+# Peak bytes per degree of freedom of the continuum model, built and run: measured
+# 0.98-1.0 KiB per DOF from 1024 to 131072 elements per span (Python loop; the compiled
+# loop is below it).  The building of the assembly pattern dominates (int64 index arrays
+# of 16 entries per element, sorted).  Taken as 1.25 KiB: a quarter above the measurement.
+BYTES_PER_DOF = 1280
+# Records buffered by the writer before a flush, and the bytes of values it buffers at
+# most (studies.results.RunWriter's defaults).
+FLUSH_EVERY = 200
+FLUSH_BYTES = 64 * MiB
+# Python's own cost of one buffered value (a NumPy scalar or array object in a list).
+BYTES_PER_VALUE = 112
+
+
+class MemoryEstimateError(ValueError):
+    """The run would need more memory than this machine has available (a user error:
+    make the run smaller)."""
+
+
+@dataclass(frozen=True)
+class MemoryEstimate:
+    """Bytes a run is expected to need at its peak, by term (module docstring)."""
+
+    ndof: int
+    elements: int
+    base: int
+    model: int
+    output: int
+    compiled: int
+
+    @property
+    def total(self) -> int:
+        return self.base + self.model + self.output + self.compiled
+
+    def describe(self) -> str:
+        parts = [f"model {_size(self.model)}", f"output buffer {_size(self.output)}"]
+        if self.compiled:
+            parts.append(f"compiled loop's records {_size(self.compiled)}")
+        return f"about {_size(self.total)} ({self.ndof:.3g} DOFs: {', '.join(parts)})"
+
+
+def _size(n: float) -> str:
+    return f"{n / GiB:.3g} GiB" if n >= 0.1 * GiB else f"{n / MiB:.3g} MiB"
+
+
+def _counts(cfg: Config) -> tuple[int, int, int, list[int]]:
+    """(DOFs, elements, nodes, elements of each span) of the model of ``cfg``, counted
+    from the config alone (nothing is allocated)."""
+    if cfg.system.model == "paper":
+        return 8, 6, 0, []
+    from fem.topology import elements_of, system_of
+
+    bodies, spans = system_of(cfg)
+    per_span = [elements_of(s, cfg) for s in spans]
+    body_dofs = sum(
+        (b.kind == "mass") + (b.kind == "pulley") * (1 + (b.mass > 0.0)) for b in bodies
+    )
+    ndof = body_dofs + sum(n - 1 for n in per_span)
+    return ndof, sum(per_span), sum(n + 1 for n in per_span), per_span
+
+
+def estimate_memory(cfg: Config) -> MemoryEstimate:
+    """The memory a run of ``cfg`` needs at its peak (bytes, by term)."""
+    ndof, n_el, n_nodes, per_span = _counts(cfg)
+    # scalar channels: a handful per body and per span, and the audit; generous
+    n_scalars = 64 + 12 * len(per_span)
+    n_arrays = 4 * len(per_span) if cfg.output.fields == "full" else 0
+    values = n_scalars * 8 + (25 * n_el if n_arrays else 0)  # 8 B each, slack 1 B
+    rows = min(FLUSH_EVERY, max(1, FLUSH_BYTES // max(values, 1)))
+    output = rows * (2 * values + (n_scalars + n_arrays) * BYTES_PER_VALUE)
+    compiled = 0
+    if cfg.solver.backend == "compiled":
+        n_out = cfg.solver.steps // cfg.output.every + 2
+        compiled = n_out * (3 * ndof + n_nodes + 16) * 8
+    return MemoryEstimate(
+        ndof=ndof,
+        elements=n_el,
+        base=BASE_BYTES,
+        model=BYTES_PER_DOF * ndof,
+        output=output,
+        compiled=compiled,
+    )
+
+
+def _meminfo_available(path: str = "/proc/meminfo") -> int | None:
+    try:
+        with open(path) as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def _cgroup_room() -> int | None:
+    """Room left under this process's cgroup memory limit (v2, then v1), if any."""
+    for limit_file, usage_file in (
+        ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+        (
+            "/sys/fs/cgroup/memory/memory.limit_in_bytes",
+            "/sys/fs/cgroup/memory/memory.usage_in_bytes",
+        ),
+    ):
+        try:
+            limit = Path(limit_file).read_text().strip()
+            usage = int(Path(usage_file).read_text().strip())
+        except (OSError, ValueError):
+            continue
+        if limit == "max" or not limit.isdigit() or int(limit) >= 2**60:
+            return None
+        return max(0, int(limit) - usage)
+    return None
+
+
+def available_memory() -> int | None:
+    """Bytes this process can still allocate without swapping: MemAvailable of
+    /proc/meminfo (else the free pages of ``os.sysconf``), capped by the cgroup's limit
+    when there is one.  None if none of these can be read."""
+    avail = _meminfo_available()
+    if avail is None:
+        try:
+            avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        except (ValueError, OSError, AttributeError):
+            avail = None
+    room = _cgroup_room()
+    if room is not None:
+        avail = room if avail is None else min(avail, room)
+    return avail
+
+
+def check_memory(
+    cfg: Config, *, available: int | None = None, parallel: int = 1, what: str = "the run"
+) -> MemoryEstimate:
+    """Refuse a run that cannot fit: :class:`MemoryEstimateError` with the estimate if
+    ``parallel`` runs of ``cfg`` at once need more than ``available`` bytes (default:
+    :func:`available_memory`; no check if it cannot be read).  Returns the estimate."""
+    est = estimate_memory(cfg)
+    avail = available_memory() if available is None else available
+    if avail is not None and parallel * est.total > avail:
+        times = f"{parallel} at once x " if parallel > 1 else ""
+        fix = (
+            "use fewer elements (mesh.elements_per_span or mesh.element_length)"
+            if cfg.system.model == "fe"
+            else "make the run smaller"
+        )
+        if cfg.output.fields == "full" and est.output > est.model:
+            fix = 'set output.fields = "spans" (per-element fields take most of it), or ' + fix
+        if cfg.solver.backend == "compiled" and est.compiled > est.model:
+            fix = 'raise output.every or use solver.backend = "python", or ' + fix
+        if parallel > 1:
+            fix += ", or fewer --workers"
+        raise MemoryEstimateError(
+            f"{what} needs {times}{est.describe()}, but this machine has "
+            f"{_size(avail)} available: {fix}"
+        )
+    return est
