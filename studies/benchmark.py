@@ -547,7 +547,9 @@ def _table(res: dict) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
+    from studies.cli import ArgumentParser, check_new_output, error
+
+    p = ArgumentParser(
         prog="python -m studies.benchmark",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -555,6 +557,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     p.add_argument("--quick", action="store_true", help="sizes up to 128, fewer parts")
     p.add_argument("--out", default="data/results/benchmark.json", help="JSON results file")
+    p.add_argument("--overwrite", action="store_true", help="replace the --out file if it exists")
     p.add_argument("--against", metavar="REV", help="also time git revision REV at 512 per span")
     p.add_argument("--worker", type=int, help=argparse.SUPPRESS)
     p.add_argument("--t-end", type=float, default=6.0, help=argparse.SUPPRESS)
@@ -563,6 +566,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--model", default="fe", help=argparse.SUPPRESS)
     p.add_argument("--backend", default="compiled", help=argparse.SUPPRESS)
     p.add_argument("--file", default=None, help=argparse.SUPPRESS)
+    # parse_args, not parse_known_args: an unknown option (--quik) is an error, never
+    # silently dropped (it used to run the full benchmark)
     a = p.parse_args(argv)
     if a.worker is not None:
         print(
@@ -571,6 +576,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             )
         )
         return 0
+    try:
+        out = check_new_output(a.out, a.overwrite)
+    except (FileExistsError, ValueError) as exc:
+        return error(exc)
     sizes = [2, 8, 32, 128] if a.quick else [2, 8, 32, 128, 512, 2048]
     res: dict = {"cases": []}
     for n in sizes:
@@ -594,9 +603,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"  against {a.against} ...", file=sys.stderr)
         res["against"] = against_revision(a.against)
     print(_table(res))
-    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(a.out).write_text(json.dumps(res, indent=2))
-    print(f"\nwrote {a.out}")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp")
+    tmp.write_text(json.dumps(res, indent=2))
+    os.replace(tmp, out)  # the earlier file stays whole until the new one is
+    print(f"\nwrote {out}")
     return 0
 
 

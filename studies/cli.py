@@ -23,8 +23,11 @@ __all__ = [
     "EXIT_INTERRUPTED",
     "EXIT_TERMINATED",
     "EXIT_USAGE",
+    "REFUSED",
     "USER_ERRORS",
     "ArgumentParser",
+    "Terminated",
+    "raise_on_sigterm",
     "check_new_output",
     "error",
     "one_line",
@@ -44,6 +47,27 @@ USER_ERRORS: tuple[type[BaseException], ...] = (
     MemoryEstimateError,  # the run would not fit in this machine's memory
     ImportError,  # an optional extra (dask) that is not installed
 )
+
+
+# raised by a writer or a study before it has touched anything (another process holds the
+# file, the output cannot be used): exit 2 even when they come out of a run
+REFUSED: tuple[type[BaseException], ...] = (FileLockedError, OutputPathError, FileExistsError)
+
+
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread by :func:`raise_on_sigterm`'s handler (a
+    BaseException, like KeyboardInterrupt: no ``except Exception`` swallows it)."""
+
+
+def raise_on_sigterm() -> None:
+    """From now on SIGTERM raises :class:`Terminated` in the main thread (for a command
+    that cleans up on SIGTERM as on Ctrl-C)."""
+    import signal
+
+    def handler(signum: int, frame: object) -> None:
+        raise Terminated("SIGTERM")
+
+    signal.signal(signal.SIGTERM, handler)
 
 
 def one_line(text: object) -> str:
@@ -90,3 +114,24 @@ def check_new_output(path: str | Path, overwrite: bool, option: str = "--out") -
             "give another file"
         )
     return p
+
+
+def file_note(path: str | Path) -> str:
+    """What a results file holds, read from it: for the message of a failed study."""
+    import h5py
+
+    from studies.results import run_state
+
+    p = Path(path)
+    if not p.is_file():
+        return "(nothing was written)"
+    try:
+        with h5py.File(p, "r") as f:
+            names = [k for k in f if isinstance(f[k], h5py.Group) and "time" in f[k]]
+    except (OSError, RuntimeError):
+        return f"({p} cannot be read)"
+    states = {n: run_state(p, n) for n in names}
+    done = [n for n, s in states.items() if s and s["complete"]]
+    other = [f"{n!r} marked '{s['status']}'" for n, s in states.items() if s and not s["complete"]]
+    parts = [f"{len(done)} complete run{'s' if len(done) != 1 else ''}"] + other
+    return f"({p} holds {', '.join(parts)})"

@@ -13,8 +13,6 @@ Writes ``data/results/convergence.h5`` (a group per N, ``paper`` for the 8-DOF m
 
 from __future__ import annotations
 
-import argparse
-import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,11 +40,12 @@ class ConvergenceConfig:
     n_max: int = 512  # finest elements per span (a power of 2)
     overrides: tuple[str, ...] = ()  # --set KEY=VALUE applied to every run
     out: str = "data/results/convergence.h5"
+    overwrite: bool = False  # replace an existing ``out`` (else it is an error)
     progress: bool = True
 
     def __post_init__(self) -> None:
-        if self.n_max < 8 or self.n_max & (self.n_max - 1):
-            raise ValueError(f"n_max = {self.n_max!r}: must be a power of 2, >= 8")
+        if isinstance(self.n_max, bool) or self.n_max < 8 or self.n_max & (self.n_max - 1):
+            raise ValueError(f"n_max = {self.n_max!r}: must be a power of 2, >= 8 (--n-max)")
 
     @property
     def meshes(self) -> list[int]:
@@ -66,14 +65,46 @@ def _case(cc: ConvergenceConfig, extra: Sequence[str]) -> config_mod.Config:
     return config_mod.load(cc.base, base)
 
 
+def validate(cc: ConvergenceConfig) -> list[config_mod.Config]:
+    """Every run's config (one per mesh, then the 8-DOF model), the output file and the
+    memory, checked before anything runs or is touched.
+
+    Raises ``ValueError`` naming the key, ``FileExistsError`` if ``cc.out`` exists and
+    ``cc.overwrite`` is not set, :class:`~studies.results.OutputPathError` or
+    :class:`~studies.resources.MemoryEstimateError`.
+    """
+    from studies.cli import check_new_output
+    from studies.resources import check_memory
+
+    cfgs = [_case(cc, [f"mesh.elements_per_span={N}"]) for N in cc.meshes]
+    cfgs.append(_case(cc, ['system.model="paper"']))
+    check_new_output(cc.out, cc.overwrite)
+    for c in cfgs:
+        check_memory(c, what=f"the run with {c.mesh.elements_per_span} elements per span")
+    return cfgs
+
+
 def run(cc: ConvergenceConfig) -> ConvergenceResult:
-    """Run every mesh and the 8-DOF model; record each in ``cc.out``."""
+    """Run every mesh and the 8-DOF model; record each in ``cc.out``.
+
+    The whole input is validated first (:func:`validate`); an existing ``cc.out`` is
+    replaced (with ``cc.overwrite``) only when the first run starts.  The file is locked
+    for the whole study.
+    """
+    from studies import filelock
     from studies.run import build_model
     from studies.run import run as run_one
 
+    cfgs = validate(cc)
     out = Path(cc.out)
-    if out.exists():
-        out.unlink()  # a study file is rewritten whole, never appended to
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with filelock.acquire(out):
+        if out.exists():
+            out.unlink()  # a study file is rewritten whole, never appended to
+        return _run(cc, cfgs, out, run_one, build_model)
+
+
+def _run(cc: ConvergenceConfig, cfgs, out: Path, run_one, build_model) -> ConvergenceResult:
     values = {k: np.zeros(len(cc.meshes)) for k, _, _ in QUANTITIES}
     wall = []
     bar = None
@@ -82,7 +113,7 @@ def run(cc: ConvergenceConfig) -> ConvergenceResult:
 
         bar = tqdm(total=len(cc.meshes) + 1, desc="convergence", unit="run", disable=None)
     for i, N in enumerate(cc.meshes):
-        cfg = _case(cc, [f"mesh.elements_per_span={N}"])
+        cfg = cfgs[i]
         res = run_one(cfg, out, name=f"N{N:04d}", progress=cc.progress)
         f1 = float(build_model(cfg).natural_frequencies(k=1)[0])
         for k, _, _ in QUANTITIES:
@@ -90,7 +121,7 @@ def run(cc: ConvergenceConfig) -> ConvergenceResult:
         wall.append(res.stats["wall_time"])
         if bar is not None:
             bar.update(1)
-    cfg = _case(cc, ['system.model="paper"'])
+    cfg = cfgs[-1]
     res = run_one(cfg, out, name="paper", progress=cc.progress)
     paper = {k: res.summary[k] for k, _, _ in QUANTITIES if k != "f1"}
     paper["f1"] = _paper_frequency(cfg)
@@ -228,7 +259,17 @@ def plot(res: ConvergenceResult, path: str | Path) -> list[Path]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
+    from studies.cli import (
+        EXIT_FAILED,
+        REFUSED,
+        USER_ERRORS,
+        ArgumentParser,
+        error,
+        file_note,
+        one_line,
+    )
+
+    p = ArgumentParser(
         prog="python -m studies.convergence",
         description="Mesh convergence study of the continuum model.",
     )
@@ -249,6 +290,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="config override for every run (repeatable)",
     )
     p.add_argument("--out", default="data/results/convergence.h5", help="HDF5 file")
+    p.add_argument("--overwrite", action="store_true", help="replace the --out file if it exists")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     a = p.parse_args(argv)
     try:
@@ -257,12 +299,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             n_max=32 if a.quick else a.n_max,
             overrides=tuple(a.overrides),
             out=a.out,
+            overwrite=a.overwrite,
             progress=not a.quiet,
         )
+        validate(cc)
+    except USER_ERRORS as exc:
+        return error(exc)
+    try:
         res = run(cc)
-    except (ValueError, FileNotFoundError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    except REFUSED as exc:  # refused before the study started (a lock held)
+        return error(exc)
+    except Exception as exc:
+        return error(f"{one_line(exc)} {file_note(cc.out)}", EXIT_FAILED)
     print(table(res))
     figs = plot(res, Path(cc.out).with_suffix(".png"))
     print(f"\nwrote {cc.out} and {', '.join(str(f) for f in figs)}")

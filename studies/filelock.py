@@ -30,7 +30,7 @@ import os
 import socket
 from pathlib import Path
 
-__all__ = ["FileLock", "FileLockedError", "acquire", "lock_path"]
+__all__ = ["FileLock", "FileLockedError", "acquire", "is_locked", "lock_path"]
 
 try:  # POSIX; elsewhere only the O_EXCL sidecar is used
     import fcntl
@@ -43,6 +43,9 @@ _NO_FLOCK = {errno.ENOLCK, errno.ENOSYS, errno.EOPNOTSUPP, errno.EINVAL}
 
 class FileLockedError(BlockingIOError):
     """Another process is writing the file (a user error: wait, or write elsewhere)."""
+
+    def __str__(self) -> str:
+        return str(self.strerror)
 
 
 def lock_path(path: str | Path) -> Path:
@@ -229,3 +232,38 @@ def acquire(target: str | Path) -> FileLock:
         _HELD[_key(target)] = lock
     lock.count += 1
     return lock
+
+
+def is_locked(target: str | Path) -> bool:
+    """Does a process (this one or another) hold the lock of ``target`` now?
+
+    A run whose status says ``running`` but whose file nobody holds was abandoned: its
+    process was killed (SIGKILL, a lost node) before it could say so.
+    """
+    target = Path(target)
+    held = _HELD.get(_key(target))
+    if held is not None and held.count > 0:
+        return True
+    sidecar = lock_path(target)
+    try:
+        fd = os.open(sidecar, os.O_RDONLY)
+    except FileNotFoundError:
+        return False
+    try:
+        if fcntl is not None:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return True
+            except OSError as exc:
+                if exc.errno not in _NO_FLOCK:
+                    raise
+            else:
+                fcntl.flock(fd, fcntl.LOCK_UN)
+                return False
+        pid, _, host = _holder_text(fd).partition(" on ")
+        if host == socket.gethostname() and pid.isdigit():
+            return _pid_alive(int(pid))
+        return True  # an O_EXCL sidecar of another host: assume its holder lives
+    finally:
+        os.close(fd)

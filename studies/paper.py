@@ -11,8 +11,7 @@ section 5 beside ours with the relative difference.
 
 from __future__ import annotations
 
-import argparse
-import sys
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -62,11 +61,16 @@ class PaperStudy:
     model: str = "paper"  # "paper" (8-DOF) or "fe"
     elements_per_span: int = 64  # continuum mesh (converged: docs/validation.md)
     out: str = "data/results/paper.h5"
+    overwrite: bool = False  # replace an existing ``out`` (else it is an error)
     progress: bool = True
 
     def __post_init__(self) -> None:
         if self.model not in ("paper", "fe"):
             raise ValueError(f"model = {self.model!r}: must be 'paper' or 'fe'")
+        if isinstance(self.elements_per_span, bool) or self.elements_per_span < 2:
+            raise ValueError(
+                f"elements_per_span = {self.elements_per_span!r}: must be >= 2 (--elements)"
+            )
 
 
 def _name(V: float, T0: float) -> str:
@@ -89,21 +93,20 @@ def deformation(summary: dict, cfg: config_mod.Config, key: str) -> float:
     return summary[key] + cfg.cable.pretension * L_a / cfg.cable.EA
 
 
-def run(study: PaperStudy) -> dict[str, dict]:
-    """Run every case; return summaries by run name (plus the configs)."""
-    from studies.run import run as run_one
+def validate(study: PaperStudy) -> dict[tuple[float, float], config_mod.Config]:
+    """Every case's config, the output file and the memory, checked before anything
+    runs or is touched; the configs by (V, T0).
 
-    out = Path(study.out)
-    if out.exists():
-        out.unlink()
-    results = {}
-    bar = None
-    if study.progress:
-        from tqdm import tqdm
+    Raises ``ValueError`` naming the key, ``FileExistsError`` if ``study.out`` exists
+    and ``study.overwrite`` is not set, :class:`~studies.results.OutputPathError` or
+    :class:`~studies.resources.MemoryEstimateError`.
+    """
+    from studies.cli import check_new_output
+    from studies.resources import check_memory
 
-        bar = tqdm(total=len(cases()), desc=f"paper ({study.model})", unit="run", disable=None)
+    cfgs = {}
     for V, T0 in cases():
-        cfg = config_mod.load(
+        cfgs[(V, T0)] = config_mod.load(
             study.base,
             [
                 f'system.model="{study.model}"',
@@ -114,6 +117,40 @@ def run(study: PaperStudy) -> dict[str, dict]:
                 'output.fields="spans"',
             ],
         )
+    check_new_output(study.out, study.overwrite)
+    check_memory(next(iter(cfgs.values())))
+    return cfgs
+
+
+def run(study: PaperStudy) -> dict[str, dict]:
+    """Run every case; return summaries by run name (plus the configs).
+
+    The whole input is validated first (:func:`validate`); an existing ``study.out``
+    is replaced (with ``study.overwrite``) only when the first run starts, and the file
+    is locked for the whole study.
+    """
+    from studies import filelock
+
+    cfgs = validate(study)
+    out = Path(study.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with filelock.acquire(out):
+        if out.exists():
+            out.unlink()
+        return _run(study, cfgs, out)
+
+
+def _run(study: PaperStudy, cfgs: dict, out: Path) -> dict[str, dict]:
+    from studies.run import run as run_one
+
+    results = {}
+    bar = None
+    if study.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(cases()), desc=f"paper ({study.model})", unit="run", disable=None)
+    for V, T0 in cases():
+        cfg = cfgs[(V, T0)]
         res = run_one(cfg, out, name=_name(V, T0), progress=study.progress)
         s = dict(res.summary)
         s["max_deformation"] = deformation(s, cfg, "max_elongation_a")
@@ -220,8 +257,31 @@ def plot(results: dict, folder: str | Path, model: str) -> list[Path]:
     return paths
 
 
+def outputs(model: str, out: str | None) -> dict[str, str]:
+    """The HDF5 file of each model run by ``--model``: ``--out`` for one model; for
+    ``both``, ``--out`` for the 8-DOF model and ``<stem>_fe<suffix>`` beside it for the
+    continuum model (the defaults: data/results/paper.h5 and paper_fe.h5)."""
+    default = {"paper": "data/results/paper.h5", "fe": "data/results/paper_fe.h5"}
+    if model != "both":
+        return {model: out or default[model]}
+    if out is None:
+        return dict(default)
+    p = Path(out)
+    return {"paper": str(p), "fe": str(p.with_name(f"{p.stem}_fe{p.suffix or '.h5'}"))}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
+    from studies.cli import (
+        EXIT_FAILED,
+        REFUSED,
+        USER_ERRORS,
+        ArgumentParser,
+        error,
+        file_note,
+        one_line,
+    )
+
+    p = ArgumentParser(
         prog="python -m studies.paper",
         description="Reproduce the paper's validation and case studies.",
     )
@@ -234,32 +294,45 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--config", default="data/paper.toml")
     p.add_argument("--elements", type=int, default=64, help="elements per span (fe)")
     p.add_argument(
-        "--out", default=None, help="HDF5 file (default data/results/paper.h5, paper_fe.h5 for fe)"
+        "--out",
+        default=None,
+        help="HDF5 file (default data/results/paper.h5, paper_fe.h5 for fe; with --model "
+        "both: this file for the 8-DOF model and <name>_fe.h5 beside it for the continuum)",
+    )
+    p.add_argument(
+        "--overwrite", action="store_true", help="replace the output file(s) if they exist"
     )
     p.add_argument("--quiet", action="store_true")
     a = p.parse_args(argv)
-    models = ("paper", "fe") if a.model == "both" else (a.model,)
-    all_results = {}
-    for model in models:
-        out = (
-            a.out
-            if a.out and len(models) == 1
-            else ("data/results/paper.h5" if model == "paper" else "data/results/paper_fe.h5")
-        )
-        try:
-            study = PaperStudy(
+    outs = outputs(a.model, a.out)
+    try:  # every model's input and output before any run
+        studies = {
+            model: PaperStudy(
                 base=a.config,
                 model=model,
                 elements_per_span=a.elements,
                 out=out,
+                overwrite=a.overwrite,
                 progress=not a.quiet,
             )
+            for model, out in outs.items()
+        }
+        if len(set(map(os.path.realpath, outs.values()))) < len(outs):
+            raise ValueError(f"--out {a.out}: the two models need two different files")
+        for study in studies.values():
+            validate(study)
+    except USER_ERRORS as exc:
+        return error(exc)
+    all_results = {}
+    for model, study in studies.items():
+        try:
             all_results[model] = run(study)
-        except (ValueError, FileNotFoundError) as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-        figs = plot(all_results[model], Path(out).parent, model)
-        print(f"wrote {out} and {', '.join(str(f) for f in figs)}")
+        except REFUSED as exc:  # refused before the study started (a lock held)
+            return error(exc)
+        except Exception as exc:
+            return error(f"{one_line(exc)} {file_note(study.out)}", EXIT_FAILED)
+        figs = plot(all_results[model], Path(study.out).parent, model)
+        print(f"wrote {study.out} and {', '.join(str(f) for f in figs)}")
     if a.model == "both":
         print(table(all_results["paper"], all_results["fe"]))
     else:

@@ -46,6 +46,7 @@ __all__ = [
     "check_run_name",
     "read_run",
     "list_runs",
+    "mark_failed",
     "provenance",
     "run_state",
 ]
@@ -93,6 +94,9 @@ class OutputError(OSError):
     """Writing a run failed part-way (a full disk, say): a fault.  The run is kept up to
     its last complete block, marked ``failed: ...``, where the file could still be
     written."""
+
+    def __str__(self) -> str:
+        return str(self.strerror)
 
 
 def check_run_name(name: str) -> None:
@@ -583,7 +587,8 @@ def run_state(path: str | Path, name: str = "run") -> dict[str, Any] | None:
     or the run is not there (or the file cannot be read).
 
     Returns a dict with ``complete``, ``status``, ``records``, ``t_last`` (s, NaN if no
-    record) and ``created``.
+    record), ``created`` and ``abandoned`` (status ``running`` but no process is writing
+    it: the writer was killed before it could record why).
     """
     p = Path(path)
     if not p.is_file():
@@ -595,15 +600,37 @@ def run_state(path: str | Path, name: str = "run") -> dict[str, Any] | None:
             g = f[name]
             n = _records(g) if "time" in g else 0
             t = g["time"][n - 1] if n else np.nan
+            status = str(g.attrs.get("status", ""))
             return {
                 "complete": bool(g.attrs.get("complete", False)),
-                "status": str(g.attrs.get("status", "")),
+                "status": status,
                 "records": n,
                 "t_last": float(t),
                 "created": str(g.attrs.get("created", "")),
+                # 'running' with nobody holding the file: its process was killed
+                "abandoned": status == "running" and not filelock.is_locked(p),
             }
     except (OSError, RuntimeError):
         return None
+
+
+def mark_failed(path: str | Path, name: str, status: str) -> bool:
+    """Give an abandoned run (status ``running``, no process writing it) the status
+    ``status``: what a parent process does for a worker that was killed.  Returns True
+    if the run was marked; False if the file is missing, unreadable, being written, or
+    the run already has a final status."""
+    p = Path(path)
+    if not p.is_file() or filelock.is_locked(p):
+        return False
+    try:
+        with filelock.acquire(p), h5py.File(p, "a") as f:
+            if name not in f or str(f[name].attrs.get("status", "")) != "running":
+                return False
+            f[name].attrs["complete"] = False
+            f[name].attrs["status"] = status
+            return True
+    except (OSError, RuntimeError):  # a file cut short by the kill: nothing to mark
+        return False
 
 
 def read_run(path: str | Path, name: str = "run") -> RunData:

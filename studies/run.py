@@ -9,7 +9,6 @@ other studies use.
 from __future__ import annotations
 
 import argparse
-import sys
 import time as _time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -363,11 +362,16 @@ def run(
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    from studies.cli import ArgumentParser
+
+    p = ArgumentParser(
         prog="python -m studies.run",
         description="Run one simulation of a cable system and record it in HDF5.",
         epilog="Example: python -m studies.run --config data/paper.toml "
-        "--set load.speed=3 --set system.model=paper --out run.h5",
+        "--set load.speed=3 --set system.model=paper --out run.h5. Exit codes: 0 complete, "
+        "1 the run failed (what it wrote is kept, marked), 2 bad input (nothing written), "
+        "3 complete but the energy audit failed, 130/143 stopped by SIGINT/SIGTERM; "
+        "docs/reliability.md",
     )
     p.add_argument(
         "--config",
@@ -384,7 +388,9 @@ def _parser() -> argparse.ArgumentParser:
         "may be given several times",
     )
     p.add_argument("--out", default="run.h5", help="HDF5 output file (default: %(default)s)")
-    p.add_argument("--name", default="run", help="group name of the run in the file")
+    p.add_argument(
+        "--name", default="run", help="group name of the run in the file (one name, no '/')"
+    )
     p.add_argument(
         "--overwrite",
         action="store_true",
@@ -394,10 +400,28 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _what_was_written(out: str, name: str, before: dict | None) -> str:
+    """What a failed run left in its file, said truthfully (the file is read, not
+    assumed): partial results only if this run's group is there."""
+    from studies.results import run_state
+
+    after = run_state(out, name)
+    if after is None or after == before:
+        if before is not None:
+            return f"(nothing was written; the earlier run {name!r} in {out} is unchanged)"
+        return "(nothing was written)"
+    if after["records"]:
+        return (
+            f"(partial results in {out}:{name}, {after['records']} records to "
+            f"t = {after['t_last']:.6g} s, status '{after['status']}')"
+        )
+    return f"({out}:{name} holds no records, status '{after['status']}')"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """The command line; exit codes: 0 done, 1 failed (results so far kept), 2 bad input,
-    3 done but the energy audit failed, 128 + signal number when SIGINT (130) or SIGTERM
-    (143) stopped it."""
+    """The command line; exit codes: 0 done, 1 failed (results so far kept), 2 bad input
+    (nothing written), 3 done but the energy audit failed, 128 + signal number when SIGINT
+    (130) or SIGTERM (143) stopped it (docs/reliability.md)."""
     import signal
     import threading
 
@@ -417,14 +441,27 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _main(argv: Sequence[str] | None) -> int:
-    args = _parser().parse_args(argv)
-    try:
-        cfg = config_mod.load(args.config, args.overrides)
-    except (ValueError, FileNotFoundError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
     import warnings
 
+    from studies.cli import EXIT_FAILED, USER_ERRORS, error, one_line
+    from studies.resources import check_memory
+    from studies.results import check_output_file, check_run_name, run_state
+
+    args = _parser().parse_args(argv)
+    # the whole input first: nothing is built or written before it has passed
+    try:
+        check_run_name(args.name)
+        cfg = config_mod.load(args.config, args.overrides)
+        check_output_file(args.out)
+        before = run_state(args.out, args.name)
+        if before is not None and not args.overwrite:
+            raise FileExistsError(
+                f"{args.out} already holds run {args.name!r}; pass --overwrite to replace "
+                "it, or give another --name"
+            )
+        check_memory(cfg)
+    except USER_ERRORS as exc:
+        return error(exc)
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", AuditWarning)
@@ -437,18 +474,19 @@ def _main(argv: Sequence[str] | None) -> int:
                 progress=not args.quiet,
                 keep=True,
             )
-    except FileExistsError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
     except Interrupted as exc:
-        if exc.t == exc.t:  # the run had started: its records are in the file
-            print(f"{exc}; records so far in {args.out}, marked interrupted", file=sys.stderr)
+        if exc.t == exc.t:  # the run had started: say what its file holds
+            print(f"{exc} {_what_was_written(args.out, args.name, before)}", file=sys.stderr)
         else:
             print(f"{exc}", file=sys.stderr)
         return 128 + exc.signum
-    except Exception as exc:  # the file is kept, marked incomplete
-        print(f"error: {exc}\n(partial results in {args.out}, marked incomplete)", file=sys.stderr)
-        return 1
+    except Exception as exc:
+        after = run_state(args.out, args.name)
+        started = after is not None and after != before
+        if isinstance(exc, USER_ERRORS) and not started:
+            return error(exc)  # refused before the run began (a lock held, say)
+        what = "out of memory" if isinstance(exc, MemoryError) else one_line(exc)
+        return error(f"{what} {_what_was_written(args.out, args.name, before)}", EXIT_FAILED)
     print(
         f"wrote {args.out}:{args.name}  ({res.stats['steps']} steps, "
         f"{res.stats['wall_time']:.2f} s wall)"

@@ -23,13 +23,12 @@ imported only when a scheduler address is given.
 from __future__ import annotations
 
 import argparse
-import concurrent.futures
 import itertools
 import json
 import math
-import multiprocessing
 import os
 import re
+import signal
 import sys
 import time as _time
 import tomllib
@@ -48,7 +47,9 @@ __all__ = [
     "Case",
     "CaseExecutor",
     "CaseOutcome",
+    "NoWorkersError",
     "SweepConfig",
+    "SweepInterrupted",
     "SweepResult",
     "cases",
     "main",
@@ -160,6 +161,7 @@ class SweepConfig:
     out: str = "data/results/sweep"  # folder of the case files and the index
     workers: int | None = None  # local processes; None: os.cpu_count()
     scheduler: str | None = None  # Dask scheduler address (tcp://host:8786); None: local
+    worker_timeout: float = 60.0  # s a Dask cluster may have no worker before cases fail
     progress: bool = True  # tqdm bar over the cases
 
     def __post_init__(self) -> None:
@@ -214,6 +216,16 @@ class SweepConfig:
             )
         if self.scheduler is not None and not str(self.scheduler).strip():
             raise ValueError("scheduler = '': must be an address such as tcp://host:8786")
+        if (
+            isinstance(self.worker_timeout, bool)
+            or not isinstance(self.worker_timeout, int | float)
+            or not math.isfinite(self.worker_timeout)
+            or self.worker_timeout <= 0
+        ):
+            raise ValueError(
+                f"worker_timeout = {self.worker_timeout!r}: must be a number of seconds > 0 "
+                "(--worker-timeout)"
+            )
         if not str(self.out).strip():
             raise ValueError("out = '': must be a folder")
 
@@ -275,6 +287,8 @@ class CaseExecutor(Protocol):
 
     def as_completed(self, futures: Iterable[Any]) -> Iterator[Any]: ...
 
+    def running(self) -> list[Any]: ...
+
     def shutdown(self, cancel: bool = False) -> None: ...
 
     def __enter__(self) -> CaseExecutor: ...
@@ -294,30 +308,48 @@ class _Executor:
 
 
 class _LocalExecutor(_Executor):
-    """A process pool on this machine."""
+    """Worker processes on this machine (:class:`studies.pool.LocalPool`): a killed
+    worker fails only its case, and workers die with the sweep."""
 
     def __init__(self, workers: int) -> None:
-        # spawn, not fork: the parent may hold threads (tqdm's monitor, a Dask client,
-        # numba's threading layer), and a fork of a threaded process can deadlock.
-        self._pool = concurrent.futures.ProcessPoolExecutor(
-            max_workers=workers, mp_context=multiprocessing.get_context("spawn")
-        )
+        from studies.pool import LocalPool
+
+        self._pool = LocalPool(workers)
         self.workers = workers
 
     def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Any:
         return self._pool.submit(fn, *args, **kwargs)
 
     def as_completed(self, futures: Iterable[Any]) -> Iterator[Any]:
-        return concurrent.futures.as_completed(list(futures))
+        return self._pool.as_completed(list(futures))
+
+    def running(self) -> list[Any]:
+        """Futures of the cases a worker runs now."""
+        return self._pool.running()
 
     def shutdown(self, cancel: bool = False) -> None:
-        self._pool.shutdown(wait=True, cancel_futures=cancel)
+        self._pool.shutdown(cancel=cancel)
+
+
+class NoWorkersError(RuntimeError):
+    """The Dask cluster had no worker (or no scheduler) for longer than the timeout."""
+
+
+# Seconds to wait for a Dask scheduler to answer before --scheduler is an error.
+CONNECT_TIMEOUT = 10.0
+# Seconds between two looks at the Dask cluster while waiting for cases.
+POLL_SECONDS = 0.5
 
 
 class _DaskExecutor(_Executor):
-    """The workers of a running Dask distributed cluster."""
+    """The workers of a running Dask distributed cluster.
 
-    def __init__(self, address: str) -> None:
+    ``worker_timeout``: when the cluster has had no worker (all killed or gone) or the
+    scheduler cannot be reached for this many seconds, :meth:`as_completed` raises
+    :class:`NoWorkersError` instead of waiting forever.
+    """
+
+    def __init__(self, address: str, worker_timeout: float = 60.0) -> None:
         try:
             import distributed
         except ImportError as exc:
@@ -327,14 +359,15 @@ class _DaskExecutor(_Executor):
                 "without --scheduler to use local processes"
             ) from exc
         self._distributed = distributed
+        self.worker_timeout = worker_timeout
         try:
-            self._client = distributed.Client(address)
-        except OSError as exc:
+            self._client = distributed.Client(address, timeout=CONNECT_TIMEOUT)
+        except (OSError, TimeoutError, ValueError) as exc:
             raise OSError(
-                f"--scheduler {address}: no Dask scheduler reachable ({exc}); start "
-                "one with `dask scheduler` and its workers with `dask worker "
+                f"--scheduler {address}: no Dask scheduler reachable ({one_line_text(exc)}); "
+                "start one with `dask scheduler` and its workers with `dask worker "
                 "ADDRESS` (docs/sweeps.md)"
-            ) from exc
+            ) from None
         self._futures: list[Any] = []
 
     def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Any:
@@ -343,16 +376,60 @@ class _DaskExecutor(_Executor):
         self._futures.append(fut)
         return fut
 
+    def _workers(self) -> int | None:
+        """Workers the scheduler knows now; None if the scheduler does not answer."""
+        try:
+            return len(self._client.scheduler_info().get("workers", {}))
+        except Exception:  # noqa: BLE001 - a lost scheduler shows up as many kinds
+            return None
+
     def as_completed(self, futures: Iterable[Any]) -> Iterator[Any]:
-        return iter(self._distributed.as_completed(list(futures)))
+        pending = list(futures)
+        lonely_since: float | None = None
+        while pending:
+            done = [f for f in pending if f.done()]
+            for f in done:
+                pending.remove(f)
+                yield f
+            if done or not pending:
+                lonely_since = None
+                continue
+            n = self._workers()
+            if n:
+                lonely_since = None
+            else:
+                now = _time.monotonic()
+                lonely_since = now if lonely_since is None else lonely_since
+                if now - lonely_since > self.worker_timeout:
+                    what = "no Dask scheduler answering" if n is None else "no Dask worker"
+                    raise NoWorkersError(
+                        f"{what} for {self.worker_timeout:g} s (--worker-timeout) with "
+                        f"{len(pending)} case(s) left: start workers (`dask worker "
+                        "ADDRESS`) and rerun the sweep"
+                    )
+            _time.sleep(POLL_SECONDS)
+
+    def running(self) -> list[Any]:
+        """Futures not finished yet (Dask does not tell queued from running here)."""
+        return [f for f in self._futures if not f.done()]
 
     def shutdown(self, cancel: bool = False) -> None:
-        if cancel and self._futures:
-            self._client.cancel(self._futures)
-        self._client.close()
+        try:
+            if cancel and self._futures:
+                self._client.cancel(self._futures)
+            self._client.close(timeout=CONNECT_TIMEOUT)
+        except Exception:  # noqa: BLE001 - a cluster already gone cannot be told more
+            pass
 
 
-def make_executor(workers: int | None = None, scheduler: str | None = None) -> CaseExecutor:
+def one_line_text(exc: BaseException) -> str:
+    lines = [x.strip() for x in str(exc).splitlines() if x.strip()]
+    return lines[0] if lines else type(exc).__name__
+
+
+def make_executor(
+    workers: int | None = None, scheduler: str | None = None, worker_timeout: float = 60.0
+) -> CaseExecutor:
     """An executor for the cases: local processes, or a Dask cluster if ``scheduler``.
 
     Parameters
@@ -362,14 +439,18 @@ def make_executor(workers: int | None = None, scheduler: str | None = None) -> C
     scheduler : str or None
         Address of a running Dask scheduler (``tcp://host:8786``).  Dask is imported
         only here; ``ImportError`` with the install command if it is missing.
+    worker_timeout : float
+        Dask only: seconds without any worker after which waiting for the cases stops
+        with :class:`NoWorkersError`.
 
     Returns
     -------
     An object with ``submit(fn, *args)`` returning a future (``.result()``),
-    ``as_completed(futures)``, ``shutdown(cancel=False)``, usable as a context manager.
+    ``as_completed(futures)``, ``running()``, ``shutdown(cancel=False)``, usable as a
+    context manager.
     """
     if scheduler is not None:
-        return _DaskExecutor(scheduler)
+        return _DaskExecutor(scheduler, worker_timeout)
     return _LocalExecutor(workers or os.cpu_count() or 1)
 
 
@@ -381,19 +462,20 @@ class CaseOutcome:
     """What became of one case in this sweep.
 
     ``state``: ``ran`` (run now, complete), ``skipped`` (already complete from an
-    earlier sweep) or ``failed`` (``status`` has the error; the file, if the run got
-    as far as creating it, is kept and marked incomplete).
+    earlier sweep), ``failed`` (``status`` has the error; the file, if the run got
+    as far as creating it, is kept and marked incomplete), ``interrupted`` (running when
+    the sweep was stopped) or ``not run`` (the sweep was stopped before it started).
     """
 
     label: str
-    state: Literal["ran", "skipped", "failed"]
+    state: Literal["ran", "skipped", "failed", "interrupted", "not run"]
     status: str  # the run group's status attribute, or the error
     summary: dict[str, float] = field(default_factory=dict)
     wall_time: float = 0.0  # s, of this sweep's run of the case (0 if skipped)
 
     @property
     def complete(self) -> bool:
-        return self.state != "failed"
+        return self.state in ("ran", "skipped")
 
 
 def _file_state(path: Path) -> tuple[bool, str, dict[str, Any], str | None]:
@@ -428,14 +510,16 @@ def run_case(case: Case) -> CaseOutcome:
     is returned as a ``failed`` outcome, not raised: it need not be picklable, and
     one failed case must not stop the sweep.
     """
+    from studies.resources import check_memory
     from studies.run import run as run_one
 
     path = Path(case.path)
-    # start afresh: a killed run may have left a file h5py cannot open, and HDF5
-    # never reclaims the space of a deleted group
-    path.unlink(missing_ok=True)
     t0 = _time.perf_counter()
     try:
+        check_memory(case.config, what=f"case {case.label}")  # on the machine that runs it
+        # start afresh: a killed run may have left a file h5py cannot open, and HDF5
+        # never reclaims the space of a deleted group
+        path.unlink(missing_ok=True)
         res = run_one(case.config, path, name=GROUP, overwrite=True, progress=False, keep=True)
     except Exception as exc:
         _, status, _, _ = _file_state(path)
@@ -482,17 +566,45 @@ def _same_config(text: str, cfg: Config) -> bool:
         return False
 
 
+class SweepInterrupted(KeyboardInterrupt):
+    """The sweep was stopped by SIGINT or SIGTERM; the index of what finished is written.
+
+    ``result`` is the :class:`SweepResult` of the cases as they stood (running ones
+    ``interrupted``, the rest ``not run``); ``signal`` is ``"SIGINT"`` or ``"SIGTERM"``.
+    """
+
+    def __init__(self, result: SweepResult, signal_name: str) -> None:
+        super().__init__(signal_name)
+        self.result = result
+        self.signal = signal_name
+
+
+def _lost_status(exc: BaseException) -> str:
+    return f"failed: worker lost: {type(exc).__name__}: {one_line_text(exc)}"
+
+
 def run(cfg: SweepConfig) -> SweepResult:
     """Run every case of the sweep that is not yet complete; write the index.
 
     Raises ``ValueError`` before anything runs if a case's config is invalid, or if
     a complete case file in ``cfg.out`` holds a different config (another sweep's
-    results: use another folder, or delete the file).  Failed cases do not raise:
-    they are in the result's ``failed`` list and marked in the index.
+    results: use another folder, or delete the file), and
+    :class:`~studies.filelock.FileLockedError` if another sweep runs in the folder.
+    Failed cases do not raise: they are in the result's ``failed`` list and marked in
+    the index; a worker that dies fails only the case it ran.  On SIGINT (or
+    :class:`studies.cli.Terminated`) the running cases are stopped, the index of what
+    finished is written, and :class:`SweepInterrupted` is raised.
     """
+    from studies import filelock
+    from studies.cli import Terminated
+    from studies.resources import check_memory
+    from studies.results import mark_failed
+
     wall0 = _time.perf_counter()
     all_cases = cases(cfg)
     out = Path(cfg.out).resolve()
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"out = {str(out)!r}: is a file; a sweep writes into a folder (--out)")
     done: dict[str, CaseOutcome] = {}
     todo: list[Case] = []
     foreign: list[str] = []
@@ -512,43 +624,117 @@ def run(cfg: SweepConfig) -> SweepResult:
             f"{out} holds complete runs of a different config for {len(foreign)} case(s) "
             f"(e.g. {foreign[0]}): use another --out, or delete those files to rerun them"
         )
-    out.mkdir(parents=True, exist_ok=True)
-
-    if todo:
-        bar = None
-        if cfg.progress:
-            from tqdm import tqdm
-
-            bar = tqdm(total=len(todo), desc="sweep", unit="case", disable=None)
-        workers = None if cfg.scheduler else min(cfg.workers or os.cpu_count() or 1, len(todo))
-        try:
-            with make_executor(workers, cfg.scheduler) as ex:
-                futures = {ex.submit(run_case, c): c for c in todo}
-                for fut in ex.as_completed(futures):
-                    c = futures[fut]
-                    try:
-                        done[c.label] = fut.result()
-                    except Exception as exc:  # the worker died (run_case itself never raises)
-                        done[c.label] = CaseOutcome(
-                            label=c.label,
-                            state="failed",
-                            status=f"failed: worker lost: {type(exc).__name__}: {exc}",
-                        )
-                    if bar is not None:
-                        bar.update(1)
-                        bar.set_postfix(
-                            failed=sum(o.state == "failed" for o in done.values()), refresh=False
-                        )
-        finally:
-            if bar is not None:
-                bar.close()
-    outcomes = tuple(done[c.label] for c in all_cases)
-    wall = _time.perf_counter() - wall0
-    index = out / INDEX_NAME
-    _write_index(index, cfg, all_cases, outcomes, wall)
-    return SweepResult(
+    workers = None if cfg.scheduler else min(cfg.workers or os.cpu_count() or 1, len(todo) or 1)
+    if cfg.scheduler is None:  # the cases run here, `workers` at a time
+        for c in todo:
+            check_memory(c.config, parallel=workers or 1, what=f"case {c.label}")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"out = {str(out)!r}: cannot create the folder ({exc.strerror})") from None
+    # one sweep per folder at a time: two would pick up the same unfinished cases
+    try:
+        lock = filelock.acquire(out / INDEX_NAME)
+    except filelock.FileLockedError:
+        raise filelock.FileLockedError(
+            11, f"another sweep is running in {out}: wait for it, or use another --out"
+        ) from None
+    except OSError as exc:
+        raise ValueError(f"out = {str(out)!r}: cannot write there ({exc.strerror})") from None
+    interrupted = ""
+    with lock:
+        if todo:
+            interrupted = _run_cases(cfg, todo, done, workers, (KeyboardInterrupt, Terminated))
+        for c in todo:
+            o = done.get(c.label)
+            if o is None or o.state in ("failed", "interrupted"):
+                reason = o.status if o is not None else "not run"
+                # a worker that was killed could not record why: its parent does
+                if o is not None and mark_failed(c.path, GROUP, reason):
+                    done[c.label] = CaseOutcome(
+                        label=c.label, state=o.state, status=reason, wall_time=o.wall_time
+                    )
+            if o is None:
+                done[c.label] = CaseOutcome(
+                    label=c.label,
+                    state="not run",
+                    status=f"not run: the sweep was stopped by {interrupted}",
+                )
+        outcomes = tuple(done[c.label] for c in all_cases)
+        wall = _time.perf_counter() - wall0
+        index = out / INDEX_NAME
+        _write_index(index, cfg, all_cases, outcomes, wall, interrupted)
+    result = SweepResult(
         cfg=cfg, cases=tuple(all_cases), outcomes=outcomes, index=index, wall_time=wall
     )
+    if interrupted:
+        raise SweepInterrupted(result, interrupted)
+    return result
+
+
+def _run_cases(
+    cfg: SweepConfig,
+    todo: list[Case],
+    done: dict[str, CaseOutcome],
+    workers: int | None,
+    stops: tuple[type[BaseException], ...],
+) -> str:
+    """Run ``todo`` into ``done``; return the signal's name if the sweep was stopped."""
+    bar = None
+    if cfg.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(todo), desc="sweep", unit="case", disable=None)
+    interrupted = ""
+    ex = make_executor(workers, cfg.scheduler, cfg.worker_timeout)
+    futures: dict[Any, Case] = {}
+    try:
+        futures = {ex.submit(run_case, c): c for c in todo}
+        for fut in ex.as_completed(futures):
+            c = futures[fut]
+            try:
+                done[c.label] = fut.result()
+            except Exception as exc:  # the worker died (run_case itself never raises)
+                done[c.label] = CaseOutcome(label=c.label, state="failed", status=_lost_status(exc))
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(
+                    failed=sum(o.state == "failed" for o in done.values()), refresh=False
+                )
+    except NoWorkersError as exc:
+        for c in futures.values():
+            if c.label not in done:
+                done[c.label] = CaseOutcome(label=c.label, state="failed", status=f"failed: {exc}")
+        print(f"error: {exc}", file=sys.stderr)
+    except stops as exc:
+        interrupted = "SIGTERM" if type(exc).__name__ == "Terminated" else "SIGINT"
+    finally:
+        old = None
+        if interrupted and threading_main():
+            old = signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C: not now
+        try:
+            running = [futures[f] for f in ex.running() if f in futures]
+            ex.shutdown(cancel=bool(interrupted))
+        finally:
+            if old is not None:
+                signal.signal(signal.SIGINT, old)
+        if bar is not None:
+            bar.close()
+    if interrupted:
+        for c in running:
+            if c.label not in done:
+                done[c.label] = CaseOutcome(
+                    label=c.label,
+                    state="interrupted",
+                    status=f"interrupted: the sweep was stopped by {interrupted}",
+                )
+    return interrupted
+
+
+def threading_main() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
 
 
 # --------------------------------------------------------------------------- the index
@@ -588,6 +774,7 @@ def _write_index(
     all_cases: Sequence[Case],
     outcomes: Sequence[CaseOutcome],
     wall: float,
+    interrupted: str = "",
 ) -> None:
     """``sweep.h5``: the grid, each case's file, status and summary as grid-shaped arrays.
 
@@ -614,6 +801,8 @@ def _write_index(
         f.attrs["cases"] = len(all_cases)
         f.attrs["failed"] = sum(o.state == "failed" for o in outcomes)
         f.attrs["complete"] = all(o.complete for o in outcomes)
+        f.attrs["interrupted"] = interrupted  # "", or the signal that stopped the sweep
+        f.attrs["not_finished"] = sum(o.state in ("interrupted", "not run") for o in outcomes)
         f.attrs["wall_time"] = wall
         ga = f.create_group("axes")
         for i, (key, texts) in enumerate(cfg.grid):
@@ -659,7 +848,13 @@ def table(res: SweepResult) -> str:
     rows = []
     for c, o in zip(res.cases, res.outcomes, strict=True):
         vals = [_label_value(v) for _, v in c.values]
-        st = {"ran": "complete", "skipped": "skipped", "failed": "FAILED"}[o.state]
+        st = {
+            "ran": "complete",
+            "skipped": "skipped",
+            "failed": "FAILED",
+            "interrupted": "INTERRUPTED",
+            "not run": "not run",
+        }[o.state]
         nums = [
             f"{o.summary[k]:.6g}" if k in o.summary and math.isfinite(o.summary[k]) else "-"
             for k in show
@@ -683,7 +878,9 @@ def table(res: SweepResult) -> str:
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    from studies.cli import ArgumentParser
+
+    p = ArgumentParser(
         prog="python -m studies.sweep",
         description="Run a grid of configs in parallel, one HDF5 file per case.",
         epilog="Example: python -m studies.sweep --config data/paper.toml "
@@ -726,6 +923,14 @@ def _parser() -> argparse.ArgumentParser:
         help="run on a Dask cluster, e.g. tcp://head-node:8786 (needs the [dask] extra)",
     )
     p.add_argument(
+        "--worker-timeout",
+        type=float,
+        default=60.0,
+        metavar="SECONDS",
+        help="with --scheduler: fail the remaining cases when the cluster has had no "
+        "worker for this long (default: %(default)g s)",
+    )
+    p.add_argument(
         "--out",
         default="data/results/sweep",
         help="folder of the case files and sweep.h5 (default: %(default)s)",
@@ -735,7 +940,17 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Command line; returns 0 if every case is complete, 1 if any failed, 2 on bad input."""
+    """Command line; returns 0 if every case is complete, 1 if any failed, 2 on bad input,
+    130 (SIGINT) or 143 (SIGTERM) when stopped (the index of what finished is written)."""
+    from studies.cli import (
+        EXIT_FAILED,
+        EXIT_INTERRUPTED,
+        EXIT_TERMINATED,
+        USER_ERRORS,
+        error,
+        raise_on_sigterm,
+    )
+
     a = _parser().parse_args(argv)
     try:
         cfg = SweepConfig(
@@ -745,19 +960,33 @@ def main(argv: Sequence[str] | None = None) -> int:
             out=a.out,
             workers=a.workers,
             scheduler=a.scheduler,
+            worker_timeout=a.worker_timeout,
             progress=not a.quiet,
         )
+    except USER_ERRORS as exc:
+        return error(exc)
+    if threading_main():
+        raise_on_sigterm()
+    try:
         res = run(cfg)
-    except (ValueError, ImportError, OSError) as exc:  # OSError: no such config file, or
-        print(f"error: {exc}", file=sys.stderr)  # no scheduler at the address
-        return 2
+    except SweepInterrupted as stop:
+        r = stop.result
+        print(
+            f"interrupted by {stop.signal}: {r.count('ran')} case(s) run, "
+            f"{r.count('interrupted')} stopped, {r.count('not run')} not started; index "
+            f"written to {r.index}; rerun the same command to run the rest",
+            file=sys.stderr,
+        )
+        return EXIT_TERMINATED if stop.signal == "SIGTERM" else EXIT_INTERRUPTED
+    except (*USER_ERRORS, OSError) as exc:  # OSError: no config file, no scheduler
+        return error(exc)
     print(table(res))
     print(
         f"\n{len(res.cases)} cases: {res.count('ran')} run, {res.count('skipped')} "
         f"already complete, {res.count('failed')} failed  ({res.wall_time:.1f} s wall)"
     )
     print(f"wrote {res.index}")
-    return 1 if res.failed else 0
+    return EXIT_FAILED if res.failed else 0
 
 
 if __name__ == "__main__":

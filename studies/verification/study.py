@@ -8,10 +8,9 @@ draws the figures from the file and :func:`main` is the command line
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
-import sys
+import os
 import time as _time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -55,6 +54,7 @@ class VerificationConfig:
     """What the study runs (SI units); :meth:`quick` gives the short version."""
 
     out: str = "data/results/verification.h5"
+    overwrite: bool = False  # replace an existing ``out`` (else it is an error)
     progress: bool = True
     # 1. wave transit
     wave_meshes: tuple[int, ...] = (128, 256, 512, 1024)  # elements, at wave_courant
@@ -455,11 +455,17 @@ def _damping_rows(results: list[DampingResult]) -> list[Row]:
 
 
 def run(vc: VerificationConfig) -> VerificationResult:
-    """Run the five problems, write ``vc.out`` (rewritten whole) and return the results."""
-    out = Path(vc.out)
+    """Run the five problems, write ``vc.out`` (rewritten whole) and return the results.
+
+    An existing ``vc.out`` is an error (``FileExistsError``, before anything runs)
+    unless ``vc.overwrite``; it is then replaced only when the study has finished (the
+    new file is written under a temporary name and renamed), so a study that fails or
+    is interrupted leaves the earlier file as it was.
+    """
+    from studies.cli import check_new_output
+
+    out = check_new_output(vc.out, vc.overwrite)
     out.parent.mkdir(parents=True, exist_ok=True)
-    if out.exists():
-        out.unlink()  # a study file is rewritten whole, never appended to
     bar = None
     if vc.progress:
         from tqdm import tqdm
@@ -559,7 +565,12 @@ def run(vc: VerificationConfig) -> VerificationResult:
     finally:
         if bar is not None:
             bar.close()
-    _write(out, vc, res)
+    tmp = out.with_name(out.name + ".tmp")
+    try:
+        _write(tmp, vc, res)
+        os.replace(tmp, out)
+    finally:
+        tmp.unlink(missing_ok=True)
     return res
 
 
@@ -1052,7 +1063,16 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
+    from studies.cli import (
+        EXIT_FAILED,
+        USER_ERRORS,
+        ArgumentParser,
+        check_new_output,
+        error,
+        one_line,
+    )
+
+    p = ArgumentParser(
         prog="python -m studies.verification",
         description="Verification of the continuum model against exact solutions "
         "(docs/verification.md).",
@@ -1067,15 +1087,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         default="data/results/verification.h5",
         help="HDF5 file, rewritten whole (default %(default)s); figures beside it",
     )
+    p.add_argument("--overwrite", action="store_true", help="replace the --out file if it exists")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     a = p.parse_args(argv)
     try:
-        kw = dict(out=a.out, progress=not a.quiet)
+        kw = dict(out=a.out, overwrite=a.overwrite, progress=not a.quiet)
         vc = VerificationConfig.quick(**kw) if a.quick else VerificationConfig(**kw)
+        check_new_output(vc.out, vc.overwrite)
+    except USER_ERRORS as exc:
+        return error(exc)
+    try:
         res = run(vc)
-    except (ValueError, FileNotFoundError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    except Exception as exc:
+        return error(f"{one_line(exc)} (nothing was written; {vc.out} is as it was)", EXIT_FAILED)
     print(table(res.rows))
     figs = plot(vc.out)
     print(f"\nwrote {vc.out} and {', '.join(str(f) for f in figs)}")
