@@ -16,7 +16,7 @@ from typing import NoReturn
 
 from studies.filelock import FileLockedError
 from studies.resources import MemoryEstimateError
-from studies.results import OutputPathError
+from studies.results import OutputPathError  # noqa: F401 - re-exported for the studies
 
 __all__ = [
     "EXIT_FAILED",
@@ -104,10 +104,7 @@ def check_new_output(path: str | Path, overwrite: bool, option: str = "--out") -
     from studies.results import check_output_file
 
     p = Path(path)
-    if p.suffix in (".h5", ".hdf5") or p.exists():
-        check_output_file(p, option=option)
-    elif p.is_dir():
-        raise OutputPathError(f"{option} {p} is a directory: give a file name")
+    check_output_file(p, option=option, hdf5=p.suffix in (".h5", ".hdf5"))
     if p.exists() and not overwrite:
         raise FileExistsError(
             f"{option} {p} exists (earlier results): pass --overwrite to replace it, or "

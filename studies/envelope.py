@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -48,20 +49,30 @@ class EnvelopeConfig:
     workers: int = 2
     scheduler: str | None = None  # Dask scheduler address; None: local processes
     out: str = "data/results/envelope.h5"
+    overwrite: bool = False  # replace an existing ``out`` (else it is an error)
     progress: bool = True
 
     def __post_init__(self) -> None:
         for name in ("speeds", "pretensions"):
             vals = getattr(self, name)
-            if not vals or min(vals) <= 0:
-                raise ValueError(f"{name} = {vals!r}: must be non-empty and > 0")
-        if not self.friction > 0 or not 0 < self.wrap_angle <= 2 * math.pi:
+            if not vals or not all(math.isfinite(v) and v > 0 for v in vals):
+                raise ValueError(f"{name} = {vals!r}: must be non-empty, finite and > 0")
+        if not (math.isfinite(self.friction) and self.friction > 0):
+            raise ValueError(f"friction = {self.friction!r}: must be finite and > 0 (--friction)")
+        if not 0 < self.wrap_angle <= 2 * math.pi:
             raise ValueError(
-                f"friction = {self.friction!r}, wrap_angle = {self.wrap_angle!r}:"
-                " need friction > 0 and 0 < wrap_angle <= 2 pi"
+                f"wrap_angle = {self.wrap_angle!r}: must be in (0, 2 pi] rad (--wrap-angle)"
             )
-        if self.workers < 1:
-            raise ValueError(f"workers = {self.workers!r}: must be >= 1")
+        if isinstance(self.workers, bool) or self.workers < 1:
+            raise ValueError(f"workers = {self.workers!r}: must be >= 1 (--workers)")
+        if self.elements_per_span < 2:
+            raise ValueError(
+                f"elements_per_span = {self.elements_per_span!r}: must be >= 2 (--elements)"
+            )
+        if self.scheduler is not None and not str(self.scheduler).strip():
+            raise ValueError(
+                "scheduler = '': must be an address such as tcp://host:8786 (--scheduler)"
+            )
 
     @property
     def capstan_limit(self) -> float:
@@ -110,15 +121,11 @@ def _worker(args: tuple[str, tuple[str, ...]]) -> dict[str, float]:
     return case_metrics(config_mod.load(base, list(sets)))
 
 
-def _map(ec: EnvelopeConfig, jobs: dict, desc: str) -> dict:
-    """Run ``jobs`` (key -> override list) through a process pool; key -> metrics."""
-    out = {}
-    bar = None
-    if ec.progress:
-        from tqdm import tqdm
+def _payload(ec: EnvelopeConfig, jobs: dict) -> dict:
+    """Every case's (base, overrides), each config validated (and its memory checked)
+    before any case starts."""
+    from studies.resources import check_memory
 
-        bar = tqdm(total=len(jobs), desc=desc, unit="run", disable=None)
-    # validate every case before starting any
     payload = {}
     for key, extra in jobs.items():
         sets = (
@@ -130,24 +137,45 @@ def _map(ec: EnvelopeConfig, jobs: dict, desc: str) -> dict:
             *ec.overrides,
             *extra,
         )
-        config_mod.load(ec.base, list(sets))
+        cfg = config_mod.load(ec.base, list(sets))
+        if ec.scheduler is None:
+            check_memory(cfg, parallel=ec.workers, what=f"case {key}")
         payload[key] = (ec.base, sets)
+    return payload
+
+
+def _map(ec: EnvelopeConfig, jobs: dict, desc: str, failures: dict | None = None) -> dict:
+    """Run ``jobs`` (key -> override list) on local processes or a Dask cluster;
+    key -> metrics, or None for a case that failed (its error then in ``failures``)."""
+    out = {}
+    payload = _payload(ec, jobs)
+    bar = None
+    if ec.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(jobs), desc=desc, unit="run", disable=None)
     from studies.sweep import make_executor
 
     # local processes (spawned) or a Dask cluster: the same submit/as_completed protocol
-    with make_executor(ec.workers, ec.scheduler) as pool:
-        futs = {pool.submit(_worker, p): k for k, p in payload.items()}
-        for f in pool.as_completed(list(futs)):
-            k = futs[f]
-            try:
-                out[k] = f.result()
-            except Exception as exc:  # a failed case is reported, the others go on
-                print(f"case {k}: failed: {exc}", file=sys.stderr)
-                out[k] = None
-            if bar is not None:
-                bar.update(1)
-    if bar is not None:
-        bar.close()
+    try:
+        with make_executor(ec.workers, ec.scheduler) as pool:
+            futs = {pool.submit(_worker, p): k for k, p in payload.items()}
+            for f in pool.as_completed(list(futs)):
+                k = futs[f]
+                try:
+                    out[k] = f.result()
+                except Exception as exc:  # a failed case is reported, the others go on
+                    text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+                    msg = f"{type(exc).__name__}: {text}"
+                    print(f"case {k}: failed: {msg}", file=sys.stderr)
+                    out[k] = None
+                    if failures is not None:
+                        failures[k] = msg
+                if bar is not None:
+                    bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
     return out
 
 
@@ -161,30 +189,55 @@ METRICS = (
 )
 
 
-def run(ec: EnvelopeConfig) -> dict[str, np.ndarray]:
-    """The grid: arrays (n_speeds, n_pretensions) per metric; NaN where a case failed."""
-    jobs = {
+def _jobs(ec: EnvelopeConfig) -> dict:
+    return {
         (V, T0): (f"load.speed={V}", f"cable.pretension={T0}")
         for V in ec.speeds
         for T0 in ec.pretensions
     }
-    res = _map(ec, jobs, "envelope")
-    grid = {m: np.full((len(ec.speeds), len(ec.pretensions)), np.nan) for m in METRICS}
+
+
+def validate(ec: EnvelopeConfig) -> None:
+    """Every case's config, the memory and the output file, before anything runs.
+
+    Raises ``ValueError`` naming the case and key, ``FileExistsError`` if ``ec.out``
+    exists and ``ec.overwrite`` is not set, or
+    :class:`~studies.results.OutputPathError`.
+    """
+    from studies.cli import check_new_output
+
+    _payload(ec, _jobs(ec))
+    check_new_output(ec.out, ec.overwrite)
+
+
+def run(ec: EnvelopeConfig) -> dict[str, np.ndarray]:
+    """The grid: arrays (n_speeds, n_pretensions) per metric, NaN where a case failed;
+    ``failed`` (bool) marks those cases and ``status`` (str) gives each case's error.
+
+    ``ec.out`` is written when every case has run (under a temporary name, then
+    renamed: an envelope that fails part-way leaves the earlier file as it was).
+    """
+    validate(ec)
+    failures: dict = {}
+    res = _map(ec, _jobs(ec), "envelope", failures)
+    shape = (len(ec.speeds), len(ec.pretensions))
+    grid = {m: np.full(shape, np.nan) for m in METRICS}
+    grid["failed"] = np.zeros(shape, dtype=bool)
+    grid["status"] = np.full(shape, "complete", dtype=object)
     for i, V in enumerate(ec.speeds):
         for j, T0 in enumerate(ec.pretensions):
             r = res[(V, T0)]
             if r is not None:
                 for m in METRICS:
                     grid[m][i, j] = r[m]
+            else:
+                grid["failed"][i, j] = True
+                grid["status"][i, j] = f"failed: {failures.get((V, T0), 'unknown error')}"
     _write(ec, grid)
     return grid
 
 
 def _write(ec: EnvelopeConfig, grid: dict[str, np.ndarray]) -> None:
-    import h5py
-
-    from studies.results import provenance
-
     path = Path(ec.out)
     path.parent.mkdir(parents=True, exist_ok=True)
     units = {
@@ -195,6 +248,19 @@ def _write(ec: EnvelopeConfig, grid: dict[str, np.ndarray]) -> None:
         "final_displacement": "m",
         "slack_steps": "1",
     }
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        _write_file(tmp, ec, grid, units)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _write_file(path: Path, ec: EnvelopeConfig, grid: dict, units: dict) -> None:
+    import h5py
+
+    from studies.results import provenance
+
     with h5py.File(path, "w") as f:
         g = f.create_group("envelope")
         g.attrs.update(provenance())
@@ -203,10 +269,18 @@ def _write(ec: EnvelopeConfig, grid: dict[str, np.ndarray]) -> None:
         g.attrs["config"] = config_mod.to_toml(_case_config(ec, []))
         g.create_dataset("speed", data=np.array(ec.speeds)).attrs["units"] = "m/s"
         g.create_dataset("pretension", data=np.array(ec.pretensions)).attrs["units"] = "N"
-        for m, a in grid.items():
-            ds = g.create_dataset(m, data=a)
+        g.attrs["failed"] = int(grid["failed"].sum())
+        g.attrs["complete"] = not grid["failed"].any()
+        for m in METRICS:
+            ds = g.create_dataset(m, data=grid[m])
             ds.attrs["units"] = units[m]
             ds.attrs["axes"] = "speed, pretension"
+            ds.attrs["description"] = f"{m} per case; NaN where the case failed (see 'failed')"
+        ds = g.create_dataset("failed", data=grid["failed"])
+        ds.attrs["axes"] = "speed, pretension"
+        ds.attrs["description"] = "True where the case failed (its metrics are NaN)"
+        ds = g.create_dataset("status", data=grid["status"], dtype=h5py.string_dtype())
+        ds.attrs["axes"] = "speed, pretension"
 
 
 def least_pretension(ec: EnvelopeConfig, grid: dict[str, np.ndarray]) -> list[tuple]:
@@ -244,15 +318,27 @@ def plot(ec: EnvelopeConfig, grid: dict[str, np.ndarray], path: str | Path) -> P
         if m == "capstan_ratio":
             z = np.where(np.isfinite(z), z, np.nan)
             title += " (log10)"
-        cs = a_.contourf(T, V, z, levels=14, cmap="viridis")
-        fig.colorbar(cs, ax=a_)
-        if lines:
-            lv = [np.log10(x) for x in lines] if m == "capstan_ratio" else lines
-            a_.contour(T, V, z, levels=lv, colors="r", linewidths=2)
+        finite = np.isfinite(z)
+        if finite.sum() >= 4 and np.nanmax(z) > np.nanmin(z):
+            cs = a_.contourf(T, V, z, levels=14, cmap="viridis")
+            fig.colorbar(cs, ax=a_)
+            if lines:
+                lv = [np.log10(x) for x in lines] if m == "capstan_ratio" else lines
+                a_.contour(T, V, z, levels=lv, colors="r", linewidths=2)
+        else:  # too few cases to contour: the values as points
+            a_.scatter(T[finite], V[finite], c=z[finite], cmap="viridis")
+        failed = grid.get("failed")
+        if failed is not None and failed.any():
+            a_.plot(T[failed], V[failed], "x", color="r", ms=11, mew=2.5, label="case failed")
+            a_.legend(fontsize=8, loc="best")
+            a_.margins(0.06)
         a_.set_title(title, fontsize=10)
         a_.set_xlabel("pretension T0 [N]")
         a_.set_ylabel("target speed V [m/s]")
-    fig.suptitle("Operating envelope (continuum model, tension-only cable); red: the limit")
+    what = "Operating envelope (continuum model, tension-only cable); red: the limit"
+    if failed is not None and failed.any():
+        what += f"; x: {int(failed.sum())} failed case(s), no data"
+    fig.suptitle(what)
     path = Path(path)
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -320,8 +406,17 @@ def plot_tornado(sens: dict, path: str | Path) -> Path:
     return path
 
 
+def _cell(x: float, fmt: str, failed: bool) -> str:
+    width = len(fmt.format(0.0))
+    return f"{'FAILED':>{width}}" if failed else fmt.format(x)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
+    """Command line; 0 if every case ran, 1 if any failed (marked in the table, the
+    figure and the file), 2 on bad input."""
+    from studies.cli import EXIT_FAILED, USER_ERRORS, ArgumentParser, error
+
+    p = ArgumentParser(
         prog="python -m studies.envelope",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -336,6 +431,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:8786)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--out", default="data/results/envelope.h5")
+    p.add_argument("--overwrite", action="store_true", help="replace the --out file if it exists")
     p.add_argument("--quiet", action="store_true")
     a = p.parse_args(argv)
     kw = {}
@@ -351,13 +447,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             scheduler=a.scheduler,
             overrides=tuple(a.overrides),
             out=a.out,
+            overwrite=a.overwrite,
             progress=not a.quiet,
             **kw,
         )
+        validate(ec)
         grid = run(ec)
-    except (ValueError, FileNotFoundError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    except (*USER_ERRORS, OSError) as exc:  # OSError: no scheduler at the address
+        return error(exc)
+    failed = grid["failed"]
     print(f"{'V [m/s]':>8} " + " ".join(f"{T:>8.0f}" for T in ec.pretensions) + "   (T0 [N])")
     for m, fmt in (
         ("min_tension", "{:>8.0f}"),
@@ -366,33 +464,49 @@ def main(argv: Sequence[str] | None = None) -> int:
     ):
         print(f"\n{m}:")
         for i, V in enumerate(ec.speeds):
-            print(f"{V:>8.2f} " + " ".join(fmt.format(x) for x in grid[m][i]))
+            cells = (_cell(x, fmt, f) for x, f in zip(grid[m][i], failed[i], strict=True))
+            print(f"{V:>8.2f} " + " ".join(cells))
     print(
         f"\nleast pretension of the grid (capstan limit exp({ec.friction:g} * "
         f"{ec.wrap_angle:.3g}) = {ec.capstan_limit:.2f}):"
     )
     print(f"{'V [m/s]':>8} {'no slack':>9} {'no slip':>9} {'neither':>9}")
-    for V, a1, a2, a3 in least_pretension(ec, grid):
-        print(f"{V:>8.2f} {a1:>9.0f} {a2:>9.0f} {a3:>9.0f}")
+    for i, (V, a1, a2, a3) in enumerate(least_pretension(ec, grid)):
+        note = "   (a case of this speed failed)" if failed[i].any() else ""
+        print(f"{V:>8.2f} {a1:>9.0f} {a2:>9.0f} {a3:>9.0f}{note}")
     figs = [plot(ec, grid, Path(ec.out).with_suffix(".png"))]
+    n_failed = int(failed.sum())
     if a.sensitivity:
         sens = sensitivity(ec)
-        base = sens["results"]["baseline"]
+        res = sens["results"]
+        base = res["baseline"]
         print(
             f"\nsensitivity (each parameter / and x {sens['factor']:g}; baseline V = 2 m/s, "
             "T0 = 3500 N):"
         )
         print(f"{'parameter':<36} {'ripple -/+ [%]':>16} {'max T_a -/+ [%]':>17}")
+
+        def change(r: dict | None, m: str) -> str:
+            if r is None or base is None:
+                return "  FAILED"
+            return f"{100 * (r[m] / base[m] - 1):>+8.2f}"
+
         for keys, _, label in SENSITIVITY:
-            lo, hi = sens["results"][(keys, "low")], sens["results"][(keys, "high")]
+            lo, hi = res[(keys, "low")], res[(keys, "high")]
             print(
-                f"{label:<36} {100 * (lo['ripple'] / base['ripple'] - 1):>+7.1f}"
-                f" {100 * (hi['ripple'] / base['ripple'] - 1):>+7.1f}"
-                f" {100 * (lo['max_tension_a'] / base['max_tension_a'] - 1):>+8.2f}"
-                f" {100 * (hi['max_tension_a'] / base['max_tension_a'] - 1):>+7.2f}"
+                f"{label:<36} {change(lo, 'ripple')} {change(hi, 'ripple')}"
+                f" {change(lo, 'max_tension_a')} {change(hi, 'max_tension_a')}"
             )
-        figs.append(plot_tornado(sens, Path(ec.out).with_name("sensitivity.png")))
+        n_failed += sum(r is None for r in res.values())
+        if base is not None:
+            figs.append(plot_tornado(sens, Path(ec.out).with_name("sensitivity.png")))
     print(f"\nwrote {ec.out} and {', '.join(str(f) for f in figs)}")
+    if n_failed:
+        return error(
+            f"{n_failed} case(s) failed (FAILED in the table, x in the figure, 'failed' in "
+            f"{ec.out}; their errors above)",
+            EXIT_FAILED,
+        )
     return 0
 
 

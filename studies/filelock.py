@@ -28,6 +28,7 @@ from __future__ import annotations
 import errno
 import os
 import socket
+import time
 from pathlib import Path
 
 __all__ = ["FileLock", "FileLockedError", "acquire", "is_locked", "lock_path"]
@@ -100,7 +101,10 @@ class FileLock:
         holder = f"{os.getpid()} on {socket.gethostname()}\n".encode()
         if fcntl is not None:
             for _ in range(100):  # retried only when the sidecar was replaced meanwhile
-                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+                try:
+                    fd, created = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o644), 1
+                except FileExistsError:
+                    fd, created = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644), 0
                 try:
                     fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
                 except BlockingIOError:
@@ -110,7 +114,9 @@ class FileLock:
                 except OSError as exc:
                     os.close(fd)
                     if exc.errno in _NO_FLOCK:
-                        break  # no flock here: the O_EXCL sidecar below
+                        if created:  # ours, empty: the O_EXCL sidecar below takes its place
+                            self.path.unlink(missing_ok=True)
+                        break
                     raise
                 try:
                     same = os.path.samestat(os.fstat(fd), os.stat(self.path))
@@ -136,6 +142,11 @@ class FileLock:
                     pass
                 pid, _, host = text.partition(" on ")
                 stale = host == socket.gethostname() and pid.isdigit() and not _pid_alive(int(pid))
+                try:  # empty and old: a holder that died between creating and writing it
+                    age = time.time() - self.path.stat().st_mtime
+                    stale = stale or (not text and age > _EMPTY_STALE)
+                except FileNotFoundError:
+                    stale = True
                 if stale and attempt == 0:
                     self.path.unlink(missing_ok=True)
                     continue
@@ -211,6 +222,7 @@ class FileLock:
 
 _HELD: dict[str, FileLock] = {}
 _HEAD = 256  # bytes of the sidecar kept for the holder line
+_EMPTY_STALE = 10.0  # s: an O_EXCL sidecar still empty after this has no live holder
 
 
 def _key(target: Path) -> str:

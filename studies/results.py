@@ -125,8 +125,9 @@ def _existing_ancestor(path: Path) -> Path:
     return p
 
 
-def check_output_file(path: str | Path, *, option: str = "--out") -> Path:
-    """Check, without touching anything, that ``path`` can be an HDF5 results file.
+def check_output_file(path: str | Path, *, option: str = "--out", hdf5: bool = True) -> Path:
+    """Check, without touching anything, that ``path`` can be an HDF5 results file (or,
+    with ``hdf5 = False``, any output file).
 
     Raises :class:`OutputPathError` naming ``option`` if it is a directory, an existing
     file that is not HDF5, or in a folder that cannot be written (a read-only
@@ -140,7 +141,7 @@ def check_output_file(path: str | Path, *, option: str = "--out") -> Path:
     if p.exists():
         if not p.is_file():
             raise OutputPathError(f"{option} {p} is not a regular file: give another file name")
-        if not h5py.is_hdf5(p):
+        if hdf5 and not h5py.is_hdf5(p):
             raise OutputPathError(
                 f"{option} {p} exists and is not an HDF5 file: give another file name "
                 "(it is left as it is)"
