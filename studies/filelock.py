@@ -156,7 +156,7 @@ class FileLock:
                     text,
                     f" (if no process is writing it, delete {self.path})",
                 ) from None
-            os.write(fd, holder)
+            os.write(fd, holder + _EXCL_MARK)
             self.fd, self.mode = fd, "excl"
             return
 
@@ -223,6 +223,7 @@ class FileLock:
 _HELD: dict[str, FileLock] = {}
 _HEAD = 256  # bytes of the sidecar kept for the holder line
 _EMPTY_STALE = 10.0  # s: an O_EXCL sidecar still empty after this has no live holder
+_EXCL_MARK = b"excl\n"  # second line of an O_EXCL sidecar (no flock is held on it)
 
 
 def _key(target: Path) -> str:
@@ -246,11 +247,26 @@ def acquire(target: str | Path) -> FileLock:
     return lock
 
 
-def is_locked(target: str | Path) -> bool:
+def _proc_locks_hold(st: os.stat_result) -> bool | None:
+    """Does /proc/locks list a lock on the file of ``st``?  None if it cannot be read
+    (not Linux).  Reading it takes no lock, so it cannot get in a writer's way."""
+    key = f"{os.major(st.st_dev):02x}:{os.minor(st.st_dev):02x}:{st.st_ino}"
+    try:
+        with open("/proc/locks") as fh:
+            return any(key in line.split() and "->" not in line for line in fh)
+    except OSError:
+        return None
+
+
+def is_locked(target: str | Path, *, probe: bool = False) -> bool:
     """Does a process (this one or another) hold the lock of ``target`` now?
 
     A run whose status says ``running`` but whose file nobody holds was abandoned: its
-    process was killed (SIGKILL, a lost node) before it could say so.
+    process was killed (SIGKILL, a lost node) before it could say so.  On Linux the
+    locks of this host come from /proc/locks, which takes no lock and so cannot get in
+    the way of a writer that starts at that moment.  A sidecar of another host counts as
+    held unless ``probe``: then a shared ``flock`` is taken and dropped on it (for a file
+    no writer can be starting on, such as a lost worker's case).
     """
     target = Path(target)
     held = _HELD.get(_key(target))
@@ -262,20 +278,35 @@ def is_locked(target: str | Path) -> bool:
     except FileNotFoundError:
         return False
     try:
-        if fcntl is not None:
-            try:
-                fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
-            except BlockingIOError:
-                return True
-            except OSError as exc:
-                if exc.errno not in _NO_FLOCK:
-                    raise
-            else:
-                fcntl.flock(fd, fcntl.LOCK_UN)
-                return False
+        st = os.fstat(fd)
+        listed = _proc_locks_hold(st)
+        if listed:
+            return True
         pid, _, host = _holder_text(fd).partition(" on ")
-        if host == socket.gethostname() and pid.isdigit():
-            return _pid_alive(int(pid))
-        return True  # an O_EXCL sidecar of another host: assume its holder lives
+        if not pid:  # a writer between creating the sidecar and writing its line
+            return time.time() - st.st_mtime < _EMPTY_STALE
+        excl = _EXCL_MARK in os.pread(fd, 2 * _HEAD, 0)
+        if host != socket.gethostname() or not pid.isdigit():
+            # another host's holder: /proc/locks here does not show its lock
+            return excl or not probe or fcntl is None or _probe(fd)
+        if listed is None and fcntl is not None and _probe(fd):  # no /proc/locks
+            return True
+        # not flocked: the holder is gone, or holds an O_EXCL sidecar while it lives
+        return _pid_alive(int(pid))
     finally:
         os.close(fd)
+
+
+def _probe(fd: int) -> bool:
+    """True if another open file holds a flock on ``fd``'s file (takes and drops a
+    shared lock: a writer starting at that instant would be refused once)."""
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    except OSError as exc:
+        if exc.errno in _NO_FLOCK:
+            return False
+        raise
+    fcntl.flock(fd, fcntl.LOCK_UN)
+    return False

@@ -621,7 +621,7 @@ def mark_failed(path: str | Path, name: str, status: str) -> bool:
     if the run was marked; False if the file is missing, unreadable, being written, or
     the run already has a final status."""
     p = Path(path)
-    if not p.is_file() or filelock.is_locked(p):
+    if not p.is_file() or filelock.is_locked(p, probe=True):
         return False
     try:
         with filelock.acquire(p), h5py.File(p, "a") as f:

@@ -53,10 +53,16 @@ def _wait_for(predicate, what: str, deadline: float = ftol.START_DEADLINE):
 
 
 def _running_case(folder: Path) -> Path | None:
-    """A case file some worker is writing now (its lock is held)."""
+    """A case file some worker is writing now: its lock is held and its run group is
+    there (the lock is taken before the file is created)."""
     for lock in sorted(folder.glob("*=*.h5.lock")):
         case = lock.with_suffix("")
-        if filelock.is_locked(case):
+        try:
+            with h5py.File(case, "r", locking=False) as f:
+                running = f["run"].attrs["status"] == "running"
+        except (OSError, KeyError):
+            continue
+        if running and filelock.is_locked(case):
             return case
     return None
 
