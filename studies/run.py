@@ -9,6 +9,7 @@ other studies use.
 from __future__ import annotations
 
 import argparse
+import sys
 import time as _time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
