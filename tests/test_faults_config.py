@@ -230,6 +230,9 @@ def _displacement(ramp: float, n: int) -> float:
     return float(run(cfg).data["vehicle/position"][-1])
 
 
+# a 0.1 s ramp to 2 m/s compresses the upper span of the linear 8-DOF model; that is
+# real (and warned about), and it does not touch the comparison of two time steps
+@pytest.mark.filterwarnings("ignore::studies.run.CompressionWarning")
 def test_the_twenty_step_ramp_has_the_error_the_rule_states():
     # why 20 steps: the speed gained over the ramp is integrated like the trapezoidal
     # rule on a half sine, relative error (pi / n)^2 / 12 = 0.21 % at n = 20; measured

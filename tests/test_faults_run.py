@@ -29,16 +29,23 @@ def _cli(tmp_path, *sets):
 
 
 def test_time_step_too_large_fails_the_audit(tmp_path):
-    # dt = 1 s cannot follow a 2 s ramp on a 0.62 Hz loop: the displacement is 20 % off
-    # and the audit residual is 44 % of the energy scale; the run says so
-    p, out = _cli(tmp_path, *COARSE, "solver.dt=1.0")
+    # dt = 0.1 s puts the audit residual at 4.7e-4 of the energy scale: above a tolerance
+    # of 1e-4, the run says so (the issue's dt = 1 s is now refused before it runs: its
+    # 2 s ramp would be 2 steps, below fem.config.MIN_RAMP_STEPS)
+    p, out = _cli(tmp_path, *COARSE, "solver.dt=0.1", "output.audit_tolerance=1e-4")
     assert p.returncode == 3, p.stderr
     assert p.stderr.count("\n") == 1 and "audit failed" in p.stderr
     with h5py.File(out, "r") as f:
         g = f["run"]
         assert g.attrs["status"].startswith("complete, audit failed")
         assert g["summary"].attrs["audit_passed"] == 0
-        assert g["summary"].attrs["audit_relative"] > 0.1
+        assert g["summary"].attrs["audit_relative"] > 1e-4
+
+
+def test_the_issues_one_second_step_is_refused_before_it_runs(tmp_path):
+    p, out = _cli(tmp_path, *COARSE, "solver.dt=1.0")
+    assert p.returncode == 2 and "load.ramp_time = 2.0: must be >= 20 time steps" in p.stderr
+    assert not out.exists()
 
 
 def test_resolved_run_passes_the_audit():
