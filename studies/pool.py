@@ -107,15 +107,19 @@ def _worker(conn: multiprocessing.connection.Connection, parent: int) -> None:
         if task is None:
             return
         fn, args, kwargs = task
+        stop = False
         try:
             reply = (True, fn(*args, **kwargs))
         except BaseException as exc:  # noqa: BLE001 - any error goes back to the parent
             reply = (False, _portable(exc))
+            # a signal (a run's own SIGTERM handling raises a KeyboardInterrupt) ends the
+            # worker: the parent is stopping the pool
+            stop = isinstance(exc, KeyboardInterrupt | SystemExit)
         try:
             conn.send(reply)
         except (OSError, pickle.PicklingError, TypeError) as exc:
             conn.send((False, RuntimeError(f"result could not be sent back: {exc}")))
-        if not reply[0] and isinstance(reply[1], KeyboardInterrupt | SystemExit):
+        if stop:
             return
 
 
