@@ -13,11 +13,14 @@ The estimate (:func:`estimate_memory`) is a sum of terms, each with its own coun
 * ``model``: bytes per degree of freedom while the continuum model is built and run
   (assembly pattern and scatter maps, the sparse matrices, the Cholesky factor, state
   vectors); measured with ``python scripts/measure_memory.py`` and taken with a margin;
+* ``chunk``: the run loop (solvers.loop.Integrator) records a chunk of steps into a
+  buffer and hands the caller a copy: twice the chunk's records (the model's record
+  rows, 4 numbers per element with per-element fields) and remesh events.  A chunk is
+  16 steps at first, then about 0.2 s of wall time, so its records are bounded by the
+  fastest step rate measured (below);
 * ``output``: the records the writer buffers before a flush (``flush_every`` of them, or
-  ``flush_bytes`` of values), twice (the list of rows and the block made of it when it
-  is written);
-* ``compiled``: the compiled loop keeps every output record of q, v, a and the node
-  coordinates in memory until the run ends.
+  ``flush_bytes`` of values, or a chunk's), twice (the list of rows and the block made
+  of it when it is written).
 """
 
 from __future__ import annotations
@@ -42,6 +45,13 @@ BASE_BYTES = 256 * MiB
 # loop is below it).  The building of the assembly pattern dominates (int64 index arrays
 # of 16 entries per element, sorted).  Taken as 1.25 KiB: a quarter above the measurement.
 BYTES_PER_DOF = 1280
+# The run loop's chunks (solvers.loop.Integrator.chunks): the first has 16 steps, later
+# ones about 0.2 s of wall time.  The fastest step measured here was 0.175 us per DOF
+# (the compiled loop, 128 elements per span); a machine 3.5 times faster is allowed for.
+CHUNK_FIRST_STEPS = 16
+CHUNK_SECONDS = 0.2
+FASTEST_STEP_PER_DOF = 0.05e-6  # s
+EVENT_WIDTH = 9  # numbers per remesh event row (fem.cable_kernels.EVENT_WIDTH)
 # Records buffered by the writer before a flush, and the bytes of values it buffers at
 # most (studies.results.RunWriter's defaults).
 FLUSH_EVERY = 200
@@ -63,17 +73,19 @@ class MemoryEstimate:
     elements: int
     base: int
     model: int
+    chunk: int
     output: int
-    compiled: int
 
     @property
     def total(self) -> int:
-        return self.base + self.model + self.output + self.compiled
+        return self.base + self.model + self.chunk + self.output
 
     def describe(self) -> str:
-        parts = [f"model {_size(self.model)}", f"output buffer {_size(self.output)}"]
-        if self.compiled:
-            parts.append(f"compiled loop's records {_size(self.compiled)}")
+        parts = [
+            f"model {_size(self.model)}",
+            f"records of a chunk {_size(self.chunk)}",
+            f"output buffer {_size(self.output)}",
+        ]
         return f"about {_size(self.total)} ({self.ndof:.3g} DOFs: {', '.join(parts)})"
 
 
@@ -99,24 +111,30 @@ def _counts(cfg: Config) -> tuple[int, int, int, list[int]]:
 
 def estimate_memory(cfg: Config) -> MemoryEstimate:
     """The memory a run of ``cfg`` needs at its peak (bytes, by term)."""
-    ndof, n_el, n_nodes, per_span = _counts(cfg)
+    ndof, n_el, _, per_span = _counts(cfg)
+    every, steps = cfg.output.every, cfg.solver.steps
+    full = cfg.output.fields == "full"
     # scalar channels: a handful per body and per span, and the audit; generous
     n_scalars = 64 + 12 * len(per_span)
-    n_arrays = 4 * len(per_span) if cfg.output.fields == "full" else 0
+    n_arrays = 4 * len(per_span) if full else 0
+    width = n_scalars + (4 * n_el if full else 0)  # numbers in one record row
+    # steps in a chunk: the first 16, then 0.2 s at the fastest step rate
+    chunk_steps = min(
+        steps, max(CHUNK_FIRST_STEPS, int(CHUNK_SECONDS / (FASTEST_STEP_PER_DOF * ndof)))
+    )
+    chunk_rows = chunk_steps // every + 2
+    events = chunk_steps * len(per_span) * EVENT_WIDTH
+    chunk = 2 * 8 * (chunk_rows * width + events)
     values = n_scalars * 8 + (25 * n_el if n_arrays else 0)  # 8 B each, slack 1 B
-    rows = min(FLUSH_EVERY, max(1, FLUSH_BYTES // max(values, 1)))
+    rows = min(FLUSH_EVERY, chunk_rows, max(1, FLUSH_BYTES // max(values, 1)))
     output = rows * (2 * values + (n_scalars + n_arrays) * BYTES_PER_VALUE)
-    compiled = 0
-    if cfg.solver.backend == "compiled":
-        n_out = cfg.solver.steps // cfg.output.every + 2
-        compiled = n_out * (3 * ndof + n_nodes + 16) * 8
     return MemoryEstimate(
         ndof=ndof,
         elements=n_el,
         base=BASE_BYTES,
         model=BYTES_PER_DOF * ndof,
+        chunk=chunk,
         output=output,
-        compiled=compiled,
     )
 
 
@@ -182,10 +200,8 @@ def check_memory(
             if cfg.system.model == "fe"
             else "make the run smaller"
         )
-        if cfg.output.fields == "full" and est.output > est.model:
+        if cfg.output.fields == "full" and est.output + est.chunk > est.model:
             fix = 'set output.fields = "spans" (per-element fields take most of it), or ' + fix
-        if cfg.solver.backend == "compiled" and est.compiled > est.model:
-            fix = 'raise output.every or use solver.backend = "python", or ' + fix
         if parallel > 1:
             fix += ", or fewer --workers"
         raise MemoryEstimateError(
