@@ -58,11 +58,14 @@ class Evaluation:
 
 @dataclass(frozen=True, slots=True)
 class Channel:
-    """A named output quantity: values at one instant, SI unit, and a description."""
+    """A named output quantity: values at one instant (or, for a block of records, at
+    each of them along the first axis), SI unit, a description, and the name of its
+    array axis (``element``, ``node``; empty for a scalar)."""
 
     value: np.ndarray | float
     unit: str
     description: str
+    dim: str = ""
 
 
 class Model(Protocol):
@@ -103,6 +106,7 @@ class Field:
     size: int = 1  # 1: a scalar per record; > 1: an array (per element, per node)
     dtype: str = "f8"  # how it is stored: "f8", "i8" (counts) or "i1" (flags)
     offset: int = 0
+    dim: str = "element"  # the array axis' name (its length is size), for size > 1
 
 
 class Layout:
@@ -115,7 +119,7 @@ class Layout:
     def __init__(self, fields: list[Field]) -> None:
         out, k = [], 0
         for f in fields:
-            out.append(Field(f.key, f.unit, f.description, f.size, f.dtype, k))
+            out.append(Field(f.key, f.unit, f.description, f.size, f.dtype, k, f.dim))
             k += f.size
         self.fields = tuple(out)
         self.width = k
@@ -130,15 +134,17 @@ class Layout:
                 val = int(row[f.offset])
             else:
                 val = row[f.offset : f.offset + f.size].astype(f.dtype)
-            out[f.key] = Channel(val, f.unit, f.description)
+            out[f.key] = Channel(val, f.unit, f.description, f.dim if f.size > 1 else "")
         return out
 
-    def columns(self, rows: np.ndarray) -> dict[str, np.ndarray]:
-        """Histories (records x values) of every channel, in its storage type."""
+    def columns(self, rows: np.ndarray) -> dict[str, Channel]:
+        """Every channel over a block of record rows (records first), in its storage
+        type: what :meth:`studies.results.RunWriter.append_block` takes."""
         out = {}
         for f in self.fields:
             block = rows[:, f.offset : f.offset + f.size]
-            out[f.key] = (block[:, 0] if f.size == 1 else block).astype(f.dtype)
+            val = (block[:, 0] if f.size == 1 else block).astype(f.dtype)
+            out[f.key] = Channel(val, f.unit, f.description, f.dim if f.size > 1 else "")
         return out
 
 

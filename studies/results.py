@@ -27,7 +27,7 @@ import os
 import re
 import subprocess
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -304,7 +304,25 @@ class RunWriter:
         self._rbuf: dict[str, list] = {}
         self.file.flush()
 
-    def _dataset(self, key: str, value: np.ndarray, unit: str, description: str) -> h5py.Dataset:
+    def _scale(self, group: h5py.Group, dim: str, n: int) -> h5py.Dataset:
+        """The dimension scale ``dim`` (length n, the index 0..n-1) of ``group``."""
+        if dim in group:
+            sc = group[dim]
+            if sc.shape != (n,):
+                raise ValueError(
+                    f"{group.name}/{dim}: a second array axis named {dim!r} with {n} entries "
+                    f"instead of {sc.shape[0]}"
+                )
+            return sc
+        sc = group.create_dataset(dim, data=np.arange(n, dtype=np.int64))
+        sc.attrs["units"] = "1"
+        sc.attrs["description"] = f"{dim} index, from the span's start"
+        sc.make_scale(dim)
+        return sc
+
+    def _dataset(
+        self, key: str, value: np.ndarray, unit: str, description: str, dim: str = ""
+    ) -> h5py.Dataset:
         ds = self._dsets.get(key)
         if ds is None:
             value = np.asarray(value)
@@ -324,6 +342,10 @@ class RunWriter:
             ds.attrs["units"] = unit
             ds.attrs["description"] = description
             ds.dims[0].attach_scale(self._time)
+            if value.ndim == 1:  # an array per record: its axis is a named dimension
+                ds.dims[1].attach_scale(self._scale(ds.parent, dim or "element", value.shape[0]))
+            elif value.ndim > 1:
+                raise ValueError(f"channel {key!r}: at most one array axis per record")
             self._dsets[key] = ds
         return ds
 
@@ -333,16 +355,34 @@ class RunWriter:
         Records are buffered and written in blocks of ``flush_every`` (one resize per
         dataset per block, not per record).
         """
+        self.append_block(
+            np.array([t], dtype="f8"),
+            {
+                k: type(ch)(np.asarray(ch.value)[None], ch.unit, ch.description, ch.dim)
+                for k, ch in channels.items()
+            },
+        )
+
+    def append_block(self, t: np.ndarray, channels: dict[str, Any]) -> None:
+        """Add a block of records: times ``t`` (m,) and channels whose values have the m
+        records along their first axis (``fem.model.Layout.columns``).  The arrays are
+        copied; blocks are buffered and written together at a flush."""
         if self._failure is not None:
             raise self._failure
-        self._tbuf.append(t)
+        m_new = len(t)
+        if m_new == 0:
+            return
+        self._tbuf.append(np.array(t, dtype="f8"))
         for key, ch in channels.items():
+            value = np.asarray(ch.value)
+            if value.shape[0] != m_new:
+                raise ValueError(f"channel {key!r}: {value.shape[0]} records, times {m_new}")
             if key not in self._dsets:
-                self._dataset(key, ch.value, ch.unit, ch.description)
+                self._dataset(key, value[0], ch.unit, ch.description, getattr(ch, "dim", ""))
                 self._buf[key] = []
-                self._record_bytes += np.asarray(ch.value).nbytes
-            self._buf[key].append(ch.value)
-        m = len(self._tbuf)
+                self._record_bytes += value[0].nbytes
+            self._buf[key].append(value.copy())
+        m = sum(len(b) for b in self._tbuf)
         if (
             m >= self.flush_every
             or m * self._record_bytes >= self.flush_bytes
@@ -351,26 +391,37 @@ class RunWriter:
             self.flush()
 
     def flush(self) -> None:
-        """Write the buffered records and flush the file.
+        """Write the buffered records, in blocks of at most ``flush_every``, and flush the
+        file.
 
-        ``records`` is advanced only after the block is in the file.  If the write fails
-        (a full disk), the run is closed with status ``failed: <reason>`` where that can
-        still be written, and :class:`OutputError` is raised.
+        ``records`` is advanced only after a block is in the file.  If a write fails (a
+        full disk), the run is closed with status ``failed: <reason>`` where that can
+        still be written, and :class:`OutputError` is raised: the blocks written before
+        are kept.
         """
         if self._failure is not None:
             raise self._failure
-        m = len(self._tbuf)
+        m = sum(len(b) for b in self._tbuf)
         if m == 0:
             return
-        for key, rows in self._buf.items():
-            if len(rows) != m:
+        for key, blocks in self._buf.items():
+            if sum(len(b) for b in blocks) != m:
                 raise ValueError(f"channel {key!r} missing from some records")
+        # one array per channel, written block by block from the cursor self._pos
+        self._tbuf = [np.concatenate(self._tbuf)] if len(self._tbuf) > 1 else self._tbuf
+        for key, blocks in self._buf.items():
+            if len(blocks) > 1:
+                self._buf[key] = [np.concatenate(blocks)]
+        self._pos = 0
         try:
-            # room for this block in the reserve, so a failed write can still be closed
-            self._lock.reserve(RESERVE_METADATA + self._block_bytes(m))
-            self._write_block(m)
-            self.n += m
-            self.group.attrs["records"] = self.n
+            while self._pos < m:
+                k = min(self.flush_every, m - self._pos)
+                # room for this block in the reserve, so a failed write can still be closed
+                self._lock.reserve(RESERVE_METADATA + self._block_bytes(k))
+                self._write_block(k)
+                self._pos += k
+                self.n += k
+                self.group.attrs["records"] = self.n
             self._remesh.attrs["count"] = self._n_remesh
             for span, rows in self._remesh_rows.items():
                 self._remesh[span].attrs["rows"] = rows
@@ -395,14 +446,15 @@ class RunWriter:
         return total
 
     def _write_block(self, m: int) -> None:
-        """Resize every dataset by the ``m`` buffered records, write them, flush."""
-        n = self.n
+        """Resize every dataset by the next ``m`` buffered records (from the cursor) and
+        write them; the remesh events go with the first block."""
+        n, lo = self.n, self._pos
         self._time.resize((n + m,))
-        self._time[n:] = self._tbuf
-        for key, rows in self._buf.items():
+        self._time[n:] = self._tbuf[0][lo : lo + m]
+        for key, blocks in self._buf.items():
             ds = self._dsets[key]
             ds.resize((n + m, *ds.shape[1:]))
-            ds[n:] = np.asarray(rows)
+            ds[n:] = blocks[0][lo : lo + m]
         self._flush_remesh()
         self.file.flush()  # the data first, then (in flush) the attribute that counts it
 
@@ -461,9 +513,11 @@ class RunWriter:
     ) -> None:
         """Record one remesh: time, span and element reference lengths before and after (m).
 
-        Events go to ``remesh/<span>/{time, lengths_before, lengths_after, momentum}``, one
-        row per event (a span keeps its element count), buffered like the records;
-        ``momentum`` is the span's axial momentum before and after the transfer (kg m/s).
+        Events go to ``remesh/<span>/{event_time, lengths_before, lengths_after,
+        momentum_before, momentum_after}``, one row per event along the dimension
+        ``event`` (a span keeps its element count: the dimension ``element``), buffered
+        like the records; the momenta are the span's axial momentum before and after the
+        transfer (kg m/s).
         """
         self._rbuf.setdefault(span, []).append(
             (t, np.asarray(before), np.asarray(after), np.asarray(momentum, dtype="f8"))
@@ -477,23 +531,44 @@ class RunWriter:
             g = self._remesh.require_group(span)
             n_el = len(rows[0][1])
             n = self._remesh_rows.get(span, 0)
-            if "time" not in g:
-                g.create_dataset(
-                    "time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,)
-                ).attrs["units"] = "s"
-                for k in ("lengths_before", "lengths_after"):
-                    g.create_dataset(
-                        k, shape=(0, n_el), maxshape=(None, n_el), dtype="f8", chunks=(64, n_el)
-                    ).attrs["units"] = "m"
-                g.create_dataset(
-                    "momentum", shape=(0, 2), maxshape=(None, 2), dtype="f8", chunks=(256, 2)
-                ).attrs["units"] = "kg m/s"
+            if "event" not in g:
+                ev = g.create_dataset(
+                    "event", shape=(0,), maxshape=(None,), dtype="i8", chunks=(256,)
+                )
+                ev.attrs["units"] = "1"
+                ev.attrs["description"] = "remesh event index"
+                ev.make_scale("event")
+                el = self._scale(g, "element", n_el)
+                meta = (
+                    ("event_time", (), "s", "time of the remesh"),
+                    ("lengths_before", (n_el,), "m", "element reference lengths before"),
+                    ("lengths_after", (n_el,), "m", "element reference lengths after"),
+                    ("momentum_before", (), "kg m/s", "axial momentum of the span before"),
+                    ("momentum_after", (), "kg m/s", "axial momentum of the span after"),
+                )
+                for k, shape, unit, description in meta:
+                    ds = g.create_dataset(
+                        k, shape=(0, *shape), maxshape=(None, *shape), dtype="f8",
+                        chunks=(256 if not shape else 64, *shape),
+                    )  # fmt: skip
+                    ds.attrs["units"] = unit
+                    ds.attrs["description"] = description
+                    ds.dims[0].attach_scale(ev)
+                    if shape:
+                        ds.dims[1].attach_scale(el)
             m = len(rows)
-            cols = (("time", 0), ("lengths_before", 1), ("lengths_after", 2), ("momentum", 3))
-            for k, col in cols:
+            cols = (
+                ("event", np.arange(n, n + m)),
+                ("event_time", [r[0] for r in rows]),
+                ("lengths_before", [r[1] for r in rows]),
+                ("lengths_after", [r[2] for r in rows]),
+                ("momentum_before", [r[3][0] for r in rows]),
+                ("momentum_after", [r[3][1] for r in rows]),
+            )
+            for k, values in cols:
                 ds = g[k]
                 ds.resize((n + m, *ds.shape[1:]))
-                ds[n:] = np.array([r[col] for r in rows])
+                ds[n:] = np.asarray(values)
             self._remesh_rows[span] = n + m
             rows.clear()
 
@@ -545,6 +620,73 @@ class RunData:
     attrs: dict[str, Any]
     summary: dict[str, Any]
     remesh: list[dict[str, Any]]
+    descriptions: dict[str, str] = field(default_factory=dict)
+    dims: dict[str, str] = field(default_factory=dict)  # array axis of each 2-D channel
+
+    def to_xarray(self):
+        """The run as an ``xarray.DataTree`` (xarray is an optional extra): one node per
+        group of the file, ``time`` a coordinate of the root, array axes named
+        (``element``, ``node``), ``units`` and ``description`` kept as attributes; the
+        remesh events in ``remesh/<span>`` along ``event``; the summary as attributes."""
+        import xarray as xr
+
+        groups: dict[str, dict] = {}
+        for key, arr in self.data.items():
+            group, _, var = key.rpartition("/")
+            dims = ("time",) if arr.ndim == 1 else ("time", self.dims.get(key, "element"))
+            attrs = {
+                "units": self.units.get(key, ""),
+                "description": self.descriptions.get(key, ""),
+            }
+            groups.setdefault(group, {})[var] = xr.Variable(dims, arr, attrs=attrs)
+        scalar = (str, int, float, np.integer, np.floating)
+        root_attrs = {
+            k: (v.item() if isinstance(v, np.generic) else v) for k, v in self.attrs.items()
+        }
+        root_attrs = {k: (int(v) if isinstance(v, bool) else v) for k, v in root_attrs.items()}
+        root = xr.Dataset(
+            groups.pop("", {}),
+            coords={"time": ("time", self.time, {"units": "s", "description": "time"})},
+            attrs={k: v for k, v in root_attrs.items() if isinstance(v, scalar)},
+        )
+        tree = xr.DataTree(root)
+        for group, variables in sorted(groups.items()):
+            tree[group] = xr.DataTree(xr.Dataset(variables))
+        by_span: dict[str, list] = {}
+        for ev in self.remesh:
+            by_span.setdefault(ev["span"], []).append(ev)
+        for span, evs in by_span.items():
+            tree[f"remesh/{span}"] = xr.DataTree(
+                xr.Dataset(
+                    {
+                        "event_time": ("event", [e["time"] for e in evs], {"units": "s"}),
+                        "lengths_before": (
+                            ("event", "element"), np.array([e["lengths_before"] for e in evs]),
+                            {"units": "m"},
+                        ),
+                        "lengths_after": (
+                            ("event", "element"), np.array([e["lengths_after"] for e in evs]),
+                            {"units": "m"},
+                        ),
+                        "momentum_before": (
+                            "event", [e["momentum_before"] for e in evs], {"units": "kg m/s"},
+                        ),
+                        "momentum_after": (
+                            "event", [e["momentum_after"] for e in evs], {"units": "kg m/s"},
+                        ),
+                    }
+                )
+            )  # fmt: skip
+        if self.summary:
+            tree["summary"] = xr.DataTree(
+                xr.Dataset(
+                    attrs={
+                        k: (v.item() if isinstance(v, np.generic) else v)
+                        for k, v in self.summary.items()
+                    }
+                )
+            )
+        return tree
 
     @property
     def complete(self) -> bool:
@@ -647,27 +789,39 @@ def read_run(path: str | Path, name: str = "run") -> RunData:
         n = _records(g)
         data: dict[str, np.ndarray] = {}
         units: dict[str, str] = {}
+        descriptions: dict[str, str] = {}
+        dims: dict[str, str] = {}
 
         def visit(key: str, obj: Any) -> None:
-            if isinstance(obj, h5py.Dataset) and not key.startswith("remesh/") and key != "time":
+            if (
+                isinstance(obj, h5py.Dataset)
+                and not key.startswith(("remesh/", "summary"))
+                and key != "time"
+                and obj.attrs.get("CLASS", b"") != b"DIMENSION_SCALE"
+            ):
                 data[key] = obj[:n]
-                units[key] = obj.attrs.get("units", "")
+                units[key] = _text(obj.attrs.get("units", ""))
+                descriptions[key] = _text(obj.attrs.get("description", ""))
+                if obj.ndim == 2 and len(obj.dims[1]):
+                    dims[key] = obj.dims[1][0].name.rsplit("/", 1)[-1]
 
         g.visititems(visit)
         remesh = []
         for span, e in g["remesh"].items() if "remesh" in g else ():
-            k = int(e.attrs.get("rows", e["time"].shape[0]))
+            if "event_time" not in e:
+                continue
+            k = int(e.attrs.get("rows", e["event_time"].shape[0]))
             before, after = e["lengths_before"][:k], e["lengths_after"][:k]
-            P = e["momentum"][:k]
-            for i, t in enumerate(e["time"][:k]):
+            P0, P1 = e["momentum_before"][:k], e["momentum_after"][:k]
+            for i, t in enumerate(e["event_time"][:k]):
                 remesh.append(
                     {
                         "time": float(t),
                         "span": span,
                         "lengths_before": before[i],
                         "lengths_after": after[i],
-                        "momentum_before": P[i, 0],
-                        "momentum_after": P[i, 1],
+                        "momentum_before": P0[i],
+                        "momentum_after": P1[i],
                     }
                 )
         remesh.sort(key=lambda ev: ev["time"])  # stable: same-time events keep span order
@@ -680,4 +834,10 @@ def read_run(path: str | Path, name: str = "run") -> RunData:
             attrs=dict(g.attrs),
             summary=summary,
             remesh=remesh,
+            descriptions=descriptions,
+            dims=dims,
         )
+
+
+def _text(v: Any) -> str:
+    return v.decode() if isinstance(v, bytes) else str(v)

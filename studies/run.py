@@ -108,9 +108,17 @@ class MemoryWriter:
     def append(self, t: float, channels: dict) -> None:
         import numpy as np
 
-        self.time.append(t)
+        self.time.append(np.array([t]))
         for k, ch in channels.items():
-            self.rows.setdefault(k, []).append(np.copy(ch.value))
+            self.rows.setdefault(k, []).append(np.asarray(ch.value)[None].copy())
+            self.units[k] = ch.unit
+
+    def append_block(self, t, channels: dict) -> None:
+        import numpy as np
+
+        self.time.append(np.array(t, dtype=float))
+        for k, ch in channels.items():
+            self.rows.setdefault(k, []).append(np.array(ch.value))
             self.units[k] = ch.unit
 
     def remesh_event(self, t: float, span: str, before, after, momentum=(None, None)) -> None:
@@ -123,7 +131,9 @@ class MemoryWriter:
         """Times and every recorded channel as arrays."""
         import numpy as np
 
-        return np.array(self.time), {k: np.array(v) for k, v in self.rows.items()}
+        if not self.time:
+            return np.zeros(0), {}
+        return np.concatenate(self.time), {k: np.concatenate(v) for k, v in self.rows.items()}
 
     def close(self, *, complete: bool, status: str = "", summary=None) -> None:
         self.complete, self.status = complete, status or ("complete" if complete else "")
@@ -157,29 +167,34 @@ def _event_record(t: float, ev, with_lengths: bool) -> dict:
     return rec
 
 
-def _record_channels(model, integ, chunk, k: int, audit: bool) -> dict:
-    """The channels of record k of a chunk: the model's, Newton's and the audit's."""
+def _chunk_channels(model, integ, chunk, audit: bool) -> dict:
+    """The channels of a chunk's records, each over the records (first axis): the model's
+    (its layout), Newton's and the audit's."""
+    import numpy as np
+
     from fem.model import Channel
 
-    ch = model.layout.channels(chunk.records[k])
-    ch["solver/iterations"] = Channel(int(chunk.corrections[k]), "1", "Newton corrections")
+    ch = model.layout.columns(chunk.records)
+    ch["solver/iterations"] = Channel(
+        chunk.corrections.astype(np.int64), "1", "Newton corrections of the step"
+    )
     if audit:
         names = (*model.power_names, "remesh")
-        work, energy = chunk.work[k], chunk.energy[k]
+        work, energy = chunk.work, chunk.energy
         ch |= {
-            f"audit/work/{n}": Channel(float(w), "J", f"cumulative work of {n}")
-            for n, w in zip(names, work, strict=True)
+            f"audit/work/{n}": Channel(work[:, i], "J", f"cumulative work of {n}")
+            for i, n in enumerate(names)
         }
         ch |= {
-            f"audit/energy/{n}": Channel(float(e), "J", f"{n} energy")
-            for n, e in zip(model.energy_names, energy, strict=True)
+            f"audit/energy/{n}": Channel(energy[:, i], "J", f"{n} energy")
+            for i, n in enumerate(model.energy_names)
         }
         E0 = float(integ.aud.energy0[0])
         ch["audit/residual"] = Channel(
-            float(energy.sum() - E0 - work.sum()), "J", "(E - E0) - sum of work"
+            energy.sum(axis=1) - E0 - work.sum(axis=1), "J", "(E - E0) - sum of work"
         )
         ch["audit/input_work"] = Channel(
-            float(work[work > 0.0].sum()), "J", "sum of positive work totals"
+            np.where(work > 0.0, work, 0.0).sum(axis=1), "J", "sum of positive work totals"
         )
     return ch
 
@@ -310,10 +325,8 @@ def run(
                         t_ev, ev.span, ev.before, ev.after, (ev.momentum_before, ev.momentum_after)
                     )
                     remesh.append(_event_record(t_ev, ev, in_memory))
-                for k in range(len(chunk.t)):
-                    writer.append(
-                        float(chunk.t[k]), _record_channels(model, integ, chunk, k, do_audit)
-                    )
+                if len(chunk.t):
+                    writer.append_block(chunk.t, _chunk_channels(model, integ, chunk, do_audit))
                 if len(chunk.t):  # the audit at the last record (the buffers are reused)
                     last = chunk.work[-1].copy(), chunk.energy[-1].copy()
                 writer.flush()  # what a killed run keeps: every record up to this chunk

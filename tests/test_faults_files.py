@@ -65,6 +65,11 @@ def _fail_at(monkeypatch, nth: int, exc: BaseException) -> dict:
     """Make the writer's ``nth`` block write raise ``exc``; returns what it saw."""
     seen = {"calls": 0, "rows_before": None}
     orig = RunWriter._write_block
+    # chunks of 16 steps: a block written per chunk, so that there is an nth block
+    from solvers.loop import Integrator
+
+    chunks = Integrator.chunks
+    monkeypatch.setattr(Integrator, "chunks", lambda self: chunks(self, seconds=0.0))
 
     def write_block(self, m):
         seen["calls"] += 1

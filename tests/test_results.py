@@ -85,3 +85,23 @@ def test_cli_reports_bad_config_key(capsys, tmp_path):
     code = run_mod.main(["--set", "vehicle.mass=-5", "--out", str(tmp_path / "x.h5")])
     assert code == 2
     assert "vehicle.mass = -5" in capsys.readouterr().err
+
+
+def test_run_file_opens_in_xarray(tmp_path):
+    xr = pytest.importorskip("xarray")
+    pytest.importorskip("h5netcdf")
+    out = tmp_path / "r.h5"
+    cfg = config.load("data/paper.toml", [*SHORT, "mesh.remesh_band=[0.95,1.05]"])
+    res = run_mod.run(cfg, out)
+    tree = xr.open_datatree(out, engine="h5netcdf")  # every group aligned with its parents
+    a = tree["run/spans/a"].ds
+    assert a["tension"].dims == ("time", "element") and a["tension"].attrs["units"] == "N"
+    np.testing.assert_array_equal(a["tension_max"].values, res.data["spans/a/tension_max"])
+    b = tree["run/remesh/b"].ds
+    assert b["lengths_before"].dims == ("event", "element") and b.sizes["event"] > 0
+    # read_run(...).to_xarray(): the same, from the records the run counts
+    x = read_run(out).to_xarray()
+    np.testing.assert_array_equal(x["spans/a"].ds["tension"].values, a["tension"].values)
+    assert x["spans/a"].ds["tension"].attrs["description"] == "tension of each element"
+    assert x.ds["time"].attrs["units"] == "s"
+    assert x["remesh/b"].ds.sizes["event"] == b.sizes["event"]

@@ -57,10 +57,12 @@ def _check_file(out: Path) -> h5py.AttributeManager:
         n = g["time"].shape[0]
         assert n >= 2
         lengths = {}
-        g.visititems(
+        g.visititems(  # every per-record dataset (not the element axes' scales)
             lambda k, o: (
                 lengths.__setitem__(k, o.shape[0])
-                if isinstance(o, h5py.Dataset) and not k.startswith(("remesh/", "summary"))
+                if isinstance(o, h5py.Dataset)
+                and not k.startswith(("remesh/", "summary"))
+                and (k == "time" or o.attrs.get("CLASS", b"") != b"DIMENSION_SCALE")
                 else None
             )
         )
