@@ -26,6 +26,7 @@ __all__ = [
     "Body",
     "Cable",
     "Config",
+    "Environment",
     "Load",
     "Mesh",
     "Output",
@@ -97,11 +98,23 @@ class Cable:
     retardation_time: float = 1.0e-3  # s, Kelvin-Voigt eta / E
     pretension: float = 3500.0  # N, tension T0 set by the tensioners
     slack: bool = False  # True: tension-only (a slack element carries zero force)
+    # "axial": motion along the cable only; "planar": axial and transverse motion in the
+    # vertical plane of the loop, with gravity, buoyancy and drag (docs/theory.md, 5)
+    kinematics: Literal["axial", "planar"] = "axial"
+    diameter: float = 0.017  # m, hydrodynamic diameter (drag); buoyancy uses the area
+    drag_normal: float = 1.2  # normal drag coefficient (Morison, on the diameter)
+    drag_tangential: float = 0.01  # tangential drag coefficient (on the perimeter pi d)
 
     def __post_init__(self) -> None:
         _finite(self)
-        _positive(self, "youngs_modulus", "area", "density")
-        _non_negative(self, "retardation_time", "pretension")
+        _positive(self, "youngs_modulus", "area", "density", "diameter")
+        _non_negative(self, "retardation_time", "pretension", "drag_normal", "drag_tangential")
+        _check(
+            self.kinematics in ("axial", "planar"),
+            "kinematics",
+            self.kinematics,
+            "'axial' or 'planar'",
+        )
 
     @property
     def EA(self) -> float:  # N
@@ -114,6 +127,18 @@ class Cable:
     @property
     def mu(self) -> float:  # kg/m, mass per unit (pretensioned) length
         return self.density * self.area
+
+
+@dataclass(frozen=True, kw_only=True)
+class Environment:
+    """Gravity and the water (planar cable only; the axial model has no gravity)."""
+
+    gravity: float = 9.81  # m/s^2, acceleration of gravity, acting in -y; 0 turns it off
+    water_density: float = 1000.0  # kg/m^3, fresh water (buoyancy and drag)
+
+    def __post_init__(self) -> None:
+        _finite(self)
+        _non_negative(self, "gravity", "water_density")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -136,21 +161,37 @@ class Pulley:
 class Vehicle:
     mass: float = 1200.0  # kg
     drag_coefficient: float = 15.4  # N s^2/m^2, drag f = c v|v| (0.5 rho Cd A)
+    # planar cable: "guided" (held on its line by the guide ropes) or "free" (a transverse
+    # DOF with the vehicle's mass, weight and buoyancy)
+    transverse: Literal["guided", "free"] = "guided"
+    volume: float = 1.2  # m^3, displaced volume (buoyancy; 1.2 m^3 is neutral in fresh water)
 
     def __post_init__(self) -> None:
         _finite(self)
         _positive(self, "mass")
-        _non_negative(self, "drag_coefficient")
+        _non_negative(self, "drag_coefficient", "volume")
+        _check(
+            self.transverse in ("guided", "free"),
+            "transverse",
+            self.transverse,
+            "'guided' or 'free'",
+        )
 
 
 @dataclass(frozen=True, kw_only=True)
 class Tank:
     length: float = 40.0  # m, distance between the tangent points of the wheels
     vehicle_start: float = 1.0  # m, vehicle position measured from the guide wheel
+    # planar cable: fraction of each run under water (buoyancy and drag scale with it)
+    lower_submerged: float = 1.0  # the lower run carries the vehicle, in the water
+    upper_submerged: float = 0.0  # the upper run returns in air
 
     def __post_init__(self) -> None:
         _finite(self)
         _positive(self, "length")
+        for n in ("lower_submerged", "upper_submerged"):
+            v = getattr(self, n)
+            _check(math.isfinite(v) and 0.0 <= v <= 1.0, n, v, "a fraction in [0, 1]")
         _check(
             math.isfinite(self.vehicle_start) and 0.0 < self.vehicle_start < self.length,
             "vehicle_start",
@@ -246,9 +287,18 @@ class Mesh:
     element_length: float = 0.0  # m, target element length; 0: use elements_per_span
     mass_matrix: Literal["lumped", "consistent", "average", "paper"] = "lumped"
     remesh_band: tuple[float, float] = (0.5, 1.5)  # allowed wheel-element length / h
+    # planar cable: interpolation of the transverse field at a remesh ("cubic": 4-point
+    # Lagrange in S; "linear": as the axial field). The axial field is always linear.
+    transverse_transfer: Literal["cubic", "linear"] = "cubic"
 
     def __post_init__(self) -> None:
         _finite(self)
+        _check(
+            self.transverse_transfer in ("cubic", "linear"),
+            "transverse_transfer",
+            self.transverse_transfer,
+            "'cubic' or 'linear'",
+        )
         _check(self.elements_per_span >= 2, "elements_per_span", self.elements_per_span, ">= 2")
         _non_negative(self, "element_length")
         _check(
@@ -305,9 +355,24 @@ class Body:
     inertia: float = 0.0  # kg m^2, pulley only
     torque: Literal["none", "feedforward"] = "none"  # pulley only
     initial_velocity: float = 0.0  # m/s (mass) or rad/s (pulley) at t = 0
+    transverse: Literal["guided", "free"] = "guided"  # mass, planar cable only
+    volume: float = 0.0  # m^3, displaced volume of a free mass (buoyancy)
 
     def __post_init__(self) -> None:
         _finite(self)
+        _check(
+            self.transverse in ("guided", "free"),
+            "transverse",
+            self.transverse,
+            "'guided' or 'free'",
+        )
+        _non_negative(self, "volume")
+        _check(
+            self.transverse == "guided" or self.kind == "mass",
+            "transverse",
+            self.transverse,
+            "'guided' unless kind = 'mass'",
+        )
         _check(
             self.kind in ("anchor", "mass", "pulley"),
             "kind",
@@ -377,10 +442,19 @@ class Span:
     end_sign: int = 1
     start_wrap: int = 1
     end_wrap: int = 1
+    angle: float = 0.0  # rad, planar cable: direction start -> end, counterclockwise from +x
+    submerged: float = 0.0  # planar cable: fraction of the span under water
 
     def __post_init__(self) -> None:
         _finite(self)
         _positive(self, "length")
+        _check(math.isfinite(self.angle), "angle", self.angle, "finite")
+        _check(
+            math.isfinite(self.submerged) and 0.0 <= self.submerged <= 1.0,
+            "submerged",
+            self.submerged,
+            "a fraction in [0, 1]",
+        )
         _check(
             self.elements == 0 or self.elements >= 2,
             "elements",
@@ -425,6 +499,7 @@ class Config:
     )
     vehicle: Vehicle = field(default_factory=Vehicle)
     cable: Cable = field(default_factory=Cable)
+    environment: Environment = field(default_factory=Environment)
     load: Load = field(default_factory=Load)
     solver: Solver = field(default_factory=Solver)
     mesh: Mesh = field(default_factory=Mesh)
@@ -434,6 +509,19 @@ class Config:
 
     def __post_init__(self) -> None:
         _finite(self)
+        if self.cable.kinematics == "planar":
+            _check(
+                self.system.model == "fe",
+                "cable.kinematics",
+                "planar",
+                "used with system.model = 'fe' (the 8-DOF model is axial)",
+            )
+            _check(
+                self.mesh.mass_matrix != "paper",
+                "mesh.mass_matrix",
+                "paper",
+                "'lumped', 'consistent' or 'average' with cable.kinematics = 'planar'",
+            )
         if self.system.kind == "custom":
             _check(
                 len(self.bodies) >= 1 and len(self.spans) >= 1,

@@ -1,0 +1,674 @@
+"""Numba kernels of the planar cable (docs/theory.md, section 5), to the loop protocol.
+
+The model is handed over as a :class:`PlanarData` named tuple of flat arrays; the four
+protocol kernels are :func:`evaluate`, :func:`audit`, :func:`after_step` and
+:func:`record` (their argument lists are those of ``/work/notes/protocol.md``).
+
+Node layout.  Every span has its own axis (unit vector ``e``, normal ``n = (-e_y, e_x)``,
+start point ``P0``); a node has an axial displacement u along the axis and a transverse
+displacement w along n, in three slots:
+
+``node_dof`` (n_nodes, 3) int64, ``node_c`` (n_nodes, 3) float64
+    ``u = node_c[., 0] q[node_dof[., 0]] + node_c[., 1] q[node_dof[., 1]]`` and
+    ``w = node_c[., 2] q[node_dof[., 2]]`` (-1: no DOF).  Interior node: its own u and w
+    DOFs.  Tangent point at a pulley: carriage x (sign s) and wheel angle (w r) in the
+    axial slots, no transverse DOF (w = 0, the wheel's transverse position).  Point mass:
+    its axial DOF (sign s) and, if free, its transverse DOF.
+``node_s`` (n_nodes, 2), ``node_s0`` (n_nodes,)
+    Reference coordinate ``S = node_s0 + node_s[., 0] q[dof0] + node_s[., 1] q[dof1]``,
+    nonzero ``node_s`` only at tangent points (material flows over the wheel).
+
+Element law (exact geometry): chord ``c = (h + delta, omega)`` with ``h = S_j - S_i``,
+``delta = u_j - u_i``, ``omega = w_j - w_i``; ``l = |c|``; strain beyond pretension
+``eps = l/h - 1``; material strain rate ``deps = (dl/dt - (l/h) dh/dt)/h``; tension
+``N = T0 + EA eps + etaA deps`` (zero when slack).  The force on the nodes is ``N g``
+with ``g = e_c . d(delta, omega)/dq`` at fixed h, ``e_c = c/l`` (the chord direction).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from fem.paper_kernels import speed_profile
+
+__all__ = [
+    "PlanarData",
+    "evaluate",
+    "audit",
+    "after_step",
+    "record",
+    "N_ENERGY",
+    "N_POWER",
+    "N_EVENT",
+    "N_SPAN_CHANNELS",
+    "SPAN_CHANNELS",
+]
+
+N_ENERGY = 4  # kinetic, strain, spring, gravity
+N_POWER = 7  # torque, applied_force, body_damping, drag, cable_damping, flux, hydrodynamic_drag
+# event row: step, span, h_first, h_mid, h_last, h_new, P_before, P_after, Pw_before, Pw_after
+N_EVENT = 10
+
+# per-span scalar channels written by ``record`` in this order: (name, unit, description)
+SPAN_CHANNELS = (
+    ("tension_max", "N", "largest element tension"),
+    ("tension_min", "N", "smallest element tension"),
+    ("tension_mean", "N", "mean element tension"),
+    ("tension_start", "N", "tension at the span's start (end-node force balance)"),
+    ("tension_end", "N", "tension at the span's end (end-node force balance)"),
+    ("elongation", "m", "stretched length minus reference length (beyond pretension)"),
+    ("slack_count", "1", "number of slack elements"),
+    ("length", "m", "chord length between the span's end points in space"),
+    ("arc_length", "m", "stretched length of the cable in the span"),
+    ("momentum", "kg m/s", "axial momentum of the span (along its axis)"),
+    ("transverse_momentum", "kg m/s", "transverse momentum of the span (along its normal)"),
+    ("transverse_max", "m", "largest |w| over the nodes (from the span's axis)"),
+    ("transverse_mid", "m", "w at mid-span (S halfway between the ends)"),
+    ("sag", "m", "largest distance from the chord, + toward gravity (- bowed up)"),
+    ("angle_start", "rad", "cable angle at the start, from the span axis toward n"),
+    ("angle_end", "rad", "cable angle at the end, from the span axis toward n"),
+)
+N_SPAN_CHANNELS = len(SPAN_CHANNELS)
+
+
+class PlanarData(NamedTuple):
+    """Flat arrays of a :class:`fem.planar_model.PlanarModel` (layout: module docstring)."""
+
+    elem: np.ndarray  # (n_elem, 2) node indices
+    node_dof: np.ndarray  # (n_nodes, 3)
+    node_c: np.ndarray  # (n_nodes, 3)
+    node_s: np.ndarray  # (n_nodes, 2)
+    node_s0: np.ndarray  # (n_nodes,) changed in place by remeshing
+    scatter: np.ndarray  # (n_elem, 36): CSC position of local entry (a, b), -1 if none
+    diag_pos: np.ndarray  # (ndof,) CSC position of each diagonal entry
+    elem_span: np.ndarray  # (n_elem,) span of each element
+    span_e0: np.ndarray  # first element of each span
+    span_n0: np.ndarray  # first node
+    span_d0: np.ndarray  # first interior DOF (u of the first interior node)
+    span_N: np.ndarray  # elements
+    span_moving: np.ndarray  # (n_spans, 2) start/end is a tangent point
+    span_geom: np.ndarray  # (n_spans, 4): P0x, P0y (m), ex, ey (axis unit vector)
+    span_wnet: np.ndarray  # (n_spans,) weight minus buoyancy per reference length, N/m
+    span_drag: np.ndarray  # (n_spans, 2) normal, tangential drag factors, N s^2/m^3
+    m_diag: np.ndarray  # (ndof,) body masses and inertias
+    k_diag: np.ndarray  # (ndof,) body springs
+    c_diag: np.ndarray  # (ndof,) body dampers
+    f_const: np.ndarray  # (ndof,) constant applied body forces (tensioners)
+    f_grav: np.ndarray  # (ndof,) constant gravity + buoyancy on body DOFs (free mass)
+    drag: np.ndarray  # (ndof,) quadratic drag coefficient on body DOFs
+    torque_dof: np.ndarray  # (n_driven,) theta DOFs with a feed-forward torque
+    torque_par: np.ndarray  # (n_driven, 6): r, M_eff, c_d, V, t_ramp, t_hold
+    # EA, etaA, T0, mu, slack, mass w, mass o, band lo, band hi, cubic transfer, full
+    par: np.ndarray
+    n_body: int
+
+
+# ------------------------------------------------------------------- element pieces
+
+
+@njit(cache=True)
+def _node(m, n, q, v):
+    """(u, du, w, dw, S, dS) of node n."""
+    u = 0.0
+    du = 0.0
+    S = m.node_s0[n]
+    dS = 0.0
+    for k in range(2):
+        d = m.node_dof[n, k]
+        if d >= 0:
+            c = m.node_c[n, k]
+            u += c * q[d]
+            du += c * v[d]
+            S += m.node_s[n, k] * q[d]
+            dS += m.node_s[n, k] * v[d]
+    w = 0.0
+    dw = 0.0
+    d = m.node_dof[n, 2]
+    if d >= 0:
+        w = m.node_c[n, 2] * q[d]
+        dw = m.node_c[n, 2] * v[d]
+    return u, du, w, dw, S, dS
+
+
+@njit(cache=True)
+def _node_S(m, n, q):
+    S = m.node_s0[n]
+    for k in range(2):
+        d = m.node_dof[n, k]
+        if d >= 0:
+            S += m.node_s[n, k] * q[d]
+    return S
+
+
+@njit(cache=True)
+def tension(eps, deps, EA, etaA, T0, slack):
+    """Kelvin-Voigt tension (N) and its elastic part; both zero when slack."""
+    N_el = T0 + EA * eps
+    N = N_el + etaA * deps
+    if slack and N < 0.0:
+        return 0.0, 0.0
+    return N, N_el
+
+
+@njit(cache=True)
+def chord(h, dh, delta, ddelta, omega, domega):
+    """Chord length l, strain eps = l/h - 1 and material strain rate deps of an element.
+
+    Written without cancellation: ``l - h = (delta (2h + delta) + omega^2) / (l + h)``,
+    and ``dl/dt - dh/dt = (c_x ddelta + c_y domega - c_y^2 dh / (c_x + l)) / l``; with
+    omega = 0 they reduce to the axial model's delta/h and (ddelta - eps dh)/h.
+    """
+    cx = h + delta
+    l = math.hypot(cx, omega)
+    eps = (delta * (2.0 * h + delta) + omega * omega) / ((l + h) * h)
+    rel = (cx * ddelta + omega * domega - omega * omega * dh / (cx + l)) / l
+    deps = (rel - eps * dh) / h
+    return cx, l, eps, deps
+
+
+@njit(cache=True)
+def _strain_density(eps, EA, T0, slack):
+    """W(eps) = int_0^eps N_el: stored energy per unit reference length (J/m)."""
+    if slack and T0 + EA * eps <= 0.0:
+        return -0.5 * T0 * T0 / EA
+    return T0 * eps + 0.5 * EA * eps * eps
+
+
+@njit(cache=True)
+def _drag_force(cn, ct, l, e1, e2, Vx, Vy):
+    """Morison drag on an element (N, local axes) at mean velocity (Vx, Vy) relative to
+    still water: normal ``-cn |Vn| Vn`` and tangential ``-ct |Vt| Vt`` per current length."""
+    Vt = Vx * e1 + Vy * e2
+    Vn = -Vx * e2 + Vy * e1
+    fn = -cn * abs(Vn) * Vn * l
+    ft = -ct * abs(Vt) * Vt * l
+    return ft * e1 - fn * e2, ft * e2 + fn * e1, Vt, Vn
+
+
+@njit(cache=True)
+def _torque(m, k, t):
+    p = m.torque_par[k]
+    _, vr, ar = speed_profile(t, p[3], p[4], p[5])
+    return p[0] * (p[1] * ar + p[2] * vr * abs(vr))
+
+
+# ----------------------------------------------------------------------- evaluate
+
+
+@njit(cache=True)
+def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
+    """Forces, M a and (if ``matrices``) the data of K, C, M on the fixed pattern.
+
+    Returns 0, 1 if an element's reference length h <= 0, 2 if a chord length is 0.
+    The tangents are the symmetric parts (docs/theory.md, 5.3): material stiffness
+    ``(EA - etaA dh/h)/h g g^T``, geometric ``N/l B^T (I - e e^T) B``, viscous ``etaA/h
+    g g^T``, drag ``dF/dV``; left to the Newton iterations are the O(eps) terms of the
+    wheel angle in h, the viscous rotation term and the q-derivatives of the loads.
+    """
+    EA, etaA, T0, mu = m.par[0], m.par[1], m.par[2], m.par[3]
+    slack, mw, mo = m.par[4] > 0.0, m.par[5], m.par[6]
+    n = q.shape[0]
+    f_int[:] = 0.0
+    f_ext[:] = 0.0
+    Ma[:] = 0.0
+    if matrices:
+        K[:] = 0.0
+        C[:] = 0.0
+        M[:] = 0.0
+    dofs = np.empty(6, dtype=np.int64)
+    cf = np.empty(6)  # signed coefficients of B (node i negative)
+    g = np.empty(6)
+    Dd = np.zeros((2, 2))
+    for e in range(m.elem.shape[0]):
+        i, j = m.elem[e, 0], m.elem[e, 1]
+        s = m.elem_span[e]
+        ui, dui, wi, dwi, Si, dSi = _node(m, i, q, v)
+        uj, duj, wj, dwj, Sj, dSj = _node(m, j, q, v)
+        h = Sj - Si
+        if h <= 0.0:
+            return 1
+        dh = dSj - dSi
+        cx, l, eps, deps = chord(h, dh, uj - ui, duj - dui, wj - wi, dwj - dwi)
+        if l <= 0.0:
+            return 2
+        e1 = cx / l
+        e2 = (wj - wi) / l
+        N, _ = tension(eps, deps, EA, etaA, T0, slack)
+        taut = N > 0.0 or not slack
+        for k in range(3):
+            dofs[k] = m.node_dof[i, k]
+            dofs[3 + k] = m.node_dof[j, k]
+            cf[k] = -m.node_c[i, k]
+            cf[3 + k] = m.node_c[j, k]
+        for b in range(6):
+            g[b] = cf[b] * (e1 if b % 3 < 2 else e2)
+        # distributed load (weight - buoyancy), half an element's on each node
+        wnet = m.span_wnet[s]
+        ex, ey = m.span_geom[s, 2], m.span_geom[s, 3]
+        qu = -wnet * ey * 0.5 * h
+        qw = -wnet * ex * 0.5 * h
+        # drag on the element's mean material velocity
+        cn, ct = m.span_drag[s, 0], m.span_drag[s, 1]
+        wet = cn > 0.0 or ct > 0.0
+        Fx = 0.0
+        Fy = 0.0
+        if wet:
+            Vx = 0.5 * (dui + duj)
+            Vy = 0.5 * (dwi + dwj)
+            Fx, Fy, Vt, Vn = _drag_force(cn, ct, l, e1, e2, Vx, Vy)
+            if matrices:
+                an = 2.0 * cn * abs(Vn) * l
+                at = 2.0 * ct * abs(Vt) * l
+                Dd[0, 0] = an * e2 * e2 + at * e1 * e1
+                Dd[1, 1] = an * e1 * e1 + at * e2 * e2
+                Dd[0, 1] = (at - an) * e1 * e2
+                Dd[1, 0] = Dd[0, 1]
+        # node accelerations (for M a)
+        aui, _, awi, _, _, _ = _node(m, i, a, a)
+        auj, _, awj, _, _, _ = _node(m, j, a, a)
+        mh = mu * h
+        for b in range(6):
+            d = dofs[b]
+            if d < 0:
+                continue
+            c_node = m.node_c[i, b] if b < 3 else m.node_c[j, b - 3]
+            f_int[d] += N * g[b]
+            if b % 3 < 2:
+                f_ext[d] += c_node * (qu + 0.5 * Fx)
+                acc = mw * aui + mo * auj if b < 3 else mo * aui + mw * auj
+            else:
+                f_ext[d] += c_node * (qw + 0.5 * Fy)
+                acc = mw * awi + mo * awj if b < 3 else mo * awi + mw * awj
+            Ma[d] += c_node * mh * acc
+            if not matrices:
+                continue
+            for c in range(6):
+                p = m.scatter[e, 6 * b + c]
+                if p < 0:
+                    continue
+                ra, rc = b % 3 < 2, c % 3 < 2  # axial directions
+                c_node2 = m.node_c[i, c] if c < 3 else m.node_c[j, c - 3]
+                if ra == rc:
+                    M[p] += mh * (mw if (b < 3) == (c < 3) else mo) * c_node * c_node2
+                if taut:
+                    gg = g[b] * g[c]
+                    ce = etaA / h
+                    ke = (EA - etaA * dh / h) / h
+                    if ra and rc:
+                        P = e2 * e2
+                    elif not ra and not rc:
+                        P = e1 * e1
+                    else:
+                        P = -e1 * e2
+                    K[p] += ke * gg + N / l * cf[b] * cf[c] * P
+                    C[p] += ce * gg
+                if wet:
+                    C[p] += 0.25 * c_node * c_node2 * Dd[0 if ra else 1, 0 if rc else 1]
+    for k in range(n):
+        f_int[k] += m.k_diag[k] * q[k] + m.c_diag[k] * v[k]
+        f_ext[k] += m.f_const[k] + m.f_grav[k]
+        if m.drag[k] != 0.0:
+            f_ext[k] -= m.drag[k] * v[k] * abs(v[k])
+        Ma[k] += m.m_diag[k] * a[k]
+        if matrices:
+            p = m.diag_pos[k]
+            K[p] += m.k_diag[k]
+            C[p] += m.c_diag[k] + 2.0 * m.drag[k] * abs(v[k])
+            M[p] += m.m_diag[k]
+    for k in range(m.torque_dof.shape[0]):
+        f_ext[m.torque_dof[k]] += _torque(m, k, t)
+    return 0
+
+
+# -------------------------------------------------------------------------- audit
+
+
+@njit(cache=True)
+def audit(m, t, q, v, energy, power):
+    """Stored energies (J) and source powers (W, + into the system); returns 0.
+
+    energy: kinetic, strain, spring, gravity (weight minus buoyancy, heights from the
+    span geometry).  power: torque, applied_force, body_damping, drag (bodies),
+    cable_damping, flux (energy carried with material over the wheels: strain, kinetic
+    and potential), hydrodynamic_drag (cable).  docs/theory.md, 5.6.
+    """
+    EA, etaA, T0, mu = m.par[0], m.par[1], m.par[2], m.par[3]
+    slack, mw, mo = m.par[4] > 0.0, m.par[5], m.par[6]
+    strain = 0.0
+    damp = 0.0
+    flux = 0.0
+    kin = 0.0
+    grav = 0.0
+    hydro = 0.0
+    for e in range(m.elem.shape[0]):
+        i, j = m.elem[e, 0], m.elem[e, 1]
+        s = m.elem_span[e]
+        ui, dui, wi, dwi, Si, dSi = _node(m, i, q, v)
+        uj, duj, wj, dwj, Sj, dSj = _node(m, j, q, v)
+        h = Sj - Si
+        dh = dSj - dSi
+        delta = uj - ui
+        omega = wj - wi
+        cx, l, eps, deps = chord(h, dh, delta, duj - dui, omega, dwj - dwi)
+        N, N_el = tension(eps, deps, EA, etaA, T0, slack)
+        Wd = _strain_density(eps, EA, T0, slack)
+        strain += h * Wd
+        damp -= (N - N_el) * h * deps
+        X = (cx * delta + omega * omega) / (h * l)  # l/h - e_1: the flux of the chord
+        form = 0.5 * mu * (mw * (dui * dui + duj * duj + dwi * dwi + dwj * dwj))
+        form += mu * mo * (dui * duj + dwi * dwj)
+        kin += h * form
+        flux += (Wd - N * X) * dh + dh * form
+        P0y, ex, ey = m.span_geom[s, 1], m.span_geom[s, 2], m.span_geom[s, 3]
+        ybar = P0y + 0.5 * ((Si + ui + Sj + uj) * ey + (wi + wj) * ex)
+        wnet = m.span_wnet[s]
+        grav += wnet * h * ybar
+        flux += wnet * (dh * ybar + 0.5 * h * (dSi + dSj) * ey)
+        cn, ct = m.span_drag[s, 0], m.span_drag[s, 1]
+        if cn > 0.0 or ct > 0.0:
+            Vx = 0.5 * (dui + duj)
+            Vy = 0.5 * (dwi + dwj)
+            Fx, Fy, _, _ = _drag_force(cn, ct, l, cx / l, omega / l, Vx, Vy)
+            hydro += Fx * Vx + Fy * Vy
+    spring = 0.0
+    body_damp = 0.0
+    applied = 0.0
+    drag = 0.0
+    for k in range(q.shape[0]):
+        spring += 0.5 * m.k_diag[k] * q[k] ** 2
+        kin += 0.5 * m.m_diag[k] * v[k] ** 2
+        body_damp -= m.c_diag[k] * v[k] ** 2
+        applied += m.f_const[k] * v[k]
+        drag -= m.drag[k] * abs(v[k]) ** 3
+        grav -= m.f_grav[k] * q[k]
+    torque = 0.0
+    for k in range(m.torque_dof.shape[0]):
+        torque += _torque(m, k, t) * v[m.torque_dof[k]]
+    energy[0], energy[1], energy[2], energy[3] = kin, strain, spring, grav
+    power[0], power[1], power[2], power[3] = torque, applied, body_damp, drag
+    power[4], power[5], power[6] = damp, flux, hydro
+    return 0
+
+
+# ------------------------------------------------------------------------- remesh
+
+
+@njit(cache=True)
+def _span_momenta(m, s, q, v):
+    """Axial and transverse momentum of span s (kg m/s): every lumped / consistent /
+    average element mass has row sums mu h / 2."""
+    mu = m.par[3]
+    e0, N = m.span_e0[s], m.span_N[s]
+    Pu = 0.0
+    Pw = 0.0
+    for k in range(N):
+        i, j = m.elem[e0 + k, 0], m.elem[e0 + k, 1]
+        _, dui, _, dwi, Si, _ = _node(m, i, q, v)
+        _, duj, _, dwj, Sj, _ = _node(m, j, q, v)
+        Pu += 0.5 * mu * (Sj - Si) * (dui + duj)
+        Pw += 0.5 * mu * (Sj - Si) * (dwi + dwj)
+    return Pu, Pw
+
+
+@njit(cache=True)
+def _lagrange4(S, f, x, k0):
+    """Cubic Lagrange interpolation of f at x through the nodes k0 .. k0 + 3."""
+    r = 0.0
+    for a in range(4):
+        la = 1.0
+        for b in range(4):
+            if b != a:
+                la *= (x - S[k0 + b]) / (S[k0 + a] - S[k0 + b])
+        r += la * f[k0 + a]
+    return r
+
+
+@njit(cache=True)
+def transfer(S_old, f, S_new, cubic):
+    """Interpolate the nodal field f on S_old (increasing, n + 1 nodes) at S_new.
+
+    Linear (``np.interp``) or 4-point Lagrange on the interval's neighbours (stencils
+    shifted inward at the ends), error O(h^2) or O(h^4).
+    """
+    if not cubic or S_old.shape[0] < 4:
+        return np.interp(S_new, S_old, f)
+    out = np.empty(S_new.shape[0])
+    nn = S_old.shape[0]
+    k = 0
+    for p in range(S_new.shape[0]):
+        x = S_new[p]
+        while k < nn - 2 and S_old[k + 1] <= x:
+            k += 1
+        k0 = min(max(k - 1, 0), nn - 4)
+        out[p] = _lagrange4(S_old, f, x, k0)
+    return out
+
+
+@njit(cache=True)
+def remesh_span(m, s, q, v, a):
+    """Remesh span s into equal elements between its end coordinates, in place.
+
+    Axial u, du, a: linear interpolation in S plus a uniform velocity that keeps the
+    axial momentum (as the axial model); transverse w, dw, a: linear or cubic
+    (``par[9]``) plus a uniform velocity that keeps the transverse momentum.  Returns
+    (Pu_before, Pu_after, Pw_before, Pw_after).
+    """
+    cubic = m.par[9] > 0.0
+    mu = m.par[3]
+    n0, d0, N = m.span_n0[s], m.span_d0[s], m.span_N[s]
+    Sn = np.empty(N + 1)
+    un = np.empty(N + 1)
+    vu = np.empty(N + 1)
+    au = np.empty(N + 1)
+    wn = np.empty(N + 1)
+    vw = np.empty(N + 1)
+    aw = np.empty(N + 1)
+    for k in range(N + 1):
+        u, du, w, dw, S, _ = _node(m, n0 + k, q, v)
+        ua, _, wa, _, _, _ = _node(m, n0 + k, a, a)
+        Sn[k], un[k], vu[k], au[k], wn[k], vw[k], aw[k] = S, u, du, ua, w, dw, wa
+    Pu0, Pw0 = _span_momenta(m, s, q, v)
+    S_new = np.linspace(Sn[0], Sn[N], N + 1)
+    Si = S_new[1:N]
+    u_new = np.interp(Si, Sn, un)
+    vu_new = np.interp(Si, Sn, vu)
+    au_new = np.interp(Si, Sn, au)
+    w_new = transfer(Sn, wn, Si, cubic)
+    vw_new = transfer(Sn, vw, Si, cubic)
+    aw_new = transfer(Sn, aw, Si, cubic)
+    m.node_s0[n0 + 1 : n0 + N] = Si
+    for k in range(N - 1):
+        q[d0 + 2 * k] = u_new[k]
+        v[d0 + 2 * k] = vu_new[k]
+        a[d0 + 2 * k] = au_new[k]
+        q[d0 + 2 * k + 1] = w_new[k]
+        v[d0 + 2 * k + 1] = vw_new[k]
+        a[d0 + 2 * k + 1] = aw_new[k]
+    Pu1, Pw1 = _span_momenta(m, s, q, v)
+    # interior nodal masses of equal elements: mu h each
+    m_int = mu * (Sn[N] - Sn[0]) / N * (N - 1)
+    du = (Pu0 - Pu1) / m_int
+    dw = (Pw0 - Pw1) / m_int
+    for k in range(N - 1):
+        v[d0 + 2 * k] += du
+        v[d0 + 2 * k + 1] += dw
+    Pu2, Pw2 = _span_momenta(m, s, q, v)
+    return Pu0, Pu2, Pw0, Pw2
+
+
+@njit(cache=True)
+def after_step(m, q, v, a, events, n_ev, step):
+    """Remesh every span whose wheel-side element left the band (protocol kernel).
+
+    Appends one row per remesh (columns: step, span, h_first, h_mid, h_last, h_new,
+    Pu_before, Pu_after, Pw_before, Pw_after) if there is room; returns the new count.
+    """
+    lo, hi = m.par[7], m.par[8]
+    for s in range(m.span_e0.shape[0]):
+        if m.span_moving[s, 0] == 0 and m.span_moving[s, 1] == 0:
+            continue
+        n0, N = m.span_n0[s], m.span_N[s]
+        S_a, S_b = _node_S(m, n0, q), _node_S(m, n0 + 1, q)
+        S_y, S_z = _node_S(m, n0 + N - 1, q), _node_S(m, n0 + N, q)
+        h_nom = (S_z - S_a) / N
+        h_first, h_last = S_b - S_a, S_z - S_y
+        out = (m.span_moving[s, 0] != 0 and (h_first < lo * h_nom or h_first > hi * h_nom)) or (
+            m.span_moving[s, 1] != 0 and (h_last < lo * h_nom or h_last > hi * h_nom)
+        )
+        if not out:
+            continue
+        h_mid = _node_S(m, n0 + N // 2 + 1, q) - _node_S(m, n0 + N // 2, q)
+        Pu0, Pu1, Pw0, Pw1 = remesh_span(m, s, q, v, a)
+        if n_ev < events.shape[0]:
+            row = events[n_ev]
+            row[0], row[1], row[2], row[3], row[4] = step, s, h_first, h_mid, h_last
+            row[5], row[6], row[7], row[8], row[9] = h_nom, Pu0, Pu1, Pw0, Pw1
+        n_ev += 1
+    return n_ev
+
+
+# ------------------------------------------------------------------------- record
+
+
+@njit(cache=True)
+def _position(m, s, S, u, w):
+    """Global position of a point of span s with local (S + u, w)."""
+    P0x, P0y, ex, ey = m.span_geom[s, 0], m.span_geom[s, 1], m.span_geom[s, 2], m.span_geom[s, 3]
+    x = S + u
+    return P0x + x * ex - w * ey, P0y + x * ey + w * ex
+
+
+@njit(cache=True)
+def record(m, t, q, v, a, row):
+    """Fill one output record (layout: PlanarModel.record_layout); returns 0.
+
+    Bodies (q, v, a of every body DOF), applied torques, 16 channels per span
+    (:data:`SPAN_CHANNELS`), cable length and mass, and with full fields per span:
+    element tension, elongation, slack flag, reference length; node x, y, w, S.
+    """
+    EA, etaA, T0, mu = m.par[0], m.par[1], m.par[2], m.par[3]
+    slack = m.par[4] > 0.0
+    full = m.par[10] > 0.0
+    nb = m.n_body
+    for k in range(nb):
+        row[3 * k] = q[k]
+        row[3 * k + 1] = v[k]
+        row[3 * k + 2] = a[k]
+    p = 3 * nb
+    for k in range(m.torque_dof.shape[0]):
+        row[p] = _torque(m, k, t)
+        p += 1
+    ns = m.span_e0.shape[0]
+    p_full = p + N_SPAN_CHANNELS * ns + 2
+    total = 0.0
+    for s in range(ns):
+        e0, n0, N = m.span_e0[s], m.span_n0[s], m.span_N[s]
+        P0x, P0y, ex, ey = (
+            m.span_geom[s, 0],
+            m.span_geom[s, 1],
+            m.span_geom[s, 2],
+            m.span_geom[s, 3],
+        )
+        wnet = m.span_wnet[s]
+        cn, ct = m.span_drag[s, 0], m.span_drag[s, 1]
+        tmax = -np.inf
+        tmin = np.inf
+        tsum = 0.0
+        elong = 0.0
+        n_slack = 0
+        arc = 0.0
+        Pu = 0.0
+        Pw = 0.0
+        t_start = 0.0
+        t_end = 0.0
+        ang0 = 0.0
+        ang1 = 0.0
+        for k in range(N):
+            i, j = m.elem[e0 + k, 0], m.elem[e0 + k, 1]
+            ui, dui, wi, dwi, Si, dSi = _node(m, i, q, v)
+            uj, duj, wj, dwj, Sj, dSj = _node(m, j, q, v)
+            h = Sj - Si
+            dh = dSj - dSi
+            cx, l, eps, deps = chord(h, dh, uj - ui, duj - dui, wj - wi, dwj - dwi)
+            N_t, _ = tension(eps, deps, EA, etaA, T0, slack)
+            e1, e2 = cx / l, (wj - wi) / l
+            tmax = max(tmax, N_t)
+            tmin = min(tmin, N_t)
+            tsum += N_t
+            elong += l - h
+            is_slack = slack and N_t <= 0.0
+            if is_slack:
+                n_slack += 1
+            arc += l
+            total += h
+            Pu += 0.5 * mu * h * (dui + duj)
+            Pw += 0.5 * mu * h * (dwi + dwj)
+            if k == 0 or k == N - 1:
+                # force balance of the end node: the element's pull and the loads
+                # lumped there (half the element's weight and drag)
+                Fx, Fy = 0.0, 0.0
+                if cn > 0.0 or ct > 0.0:
+                    Fx, Fy, _, _ = _drag_force(
+                        cn, ct, l, e1, e2, 0.5 * (dui + duj), 0.5 * (dwi + dwj)
+                    )
+                lx = -wnet * ey * 0.5 * h + 0.5 * Fx
+                ly = -wnet * ex * 0.5 * h + 0.5 * Fy
+                if k == 0:
+                    t_start = math.copysign(math.hypot(N_t * e1 + lx, N_t * e2 + ly), N_t)
+                    ang0 = math.atan2(e2, e1)
+                if k == N - 1:
+                    t_end = math.copysign(math.hypot(N_t * e1 - lx, N_t * e2 - ly), N_t)
+                    ang1 = math.atan2(e2, e1)
+            if full:
+                row[p_full + k] = N_t
+                row[p_full + N + k] = l - h
+                row[p_full + 2 * N + k] = 1.0 if is_slack else 0.0
+                row[p_full + 3 * N + k] = h
+        # nodes: transverse extremes, mid-span, sag relative to the chord
+        ua, _, wa, _, Sa, _ = _node(m, n0, q, v)
+        ub, _, wb, _, Sb, _ = _node(m, n0 + N, q, v)
+        xa, ya = _position(m, s, Sa, ua, wa)
+        xb, yb = _position(m, s, Sb, ub, wb)
+        dx, dy = xb - xa, yb - ya
+        Lc = math.hypot(dx, dy)
+        # chord normal on gravity's side (-y); for a vertical chord the one to -x
+        nx, ny = dy / Lc, -dx / Lc
+        if ny > 0.0 or (ny == 0.0 and nx > 0.0):
+            nx, ny = -nx, -ny
+        wmax = 0.0
+        sag = 0.0
+        S_mid = 0.5 * (Sa + Sb)
+        w_mid = 0.0
+        S_prev = Sa
+        w_prev = wa
+        for k in range(N + 1):
+            u, _, w, _, S, _ = _node(m, n0 + k, q, v)
+            wmax = max(wmax, abs(w))
+            x, y = _position(m, s, S, u, w)
+            dist = (x - xa) * nx + (y - ya) * ny
+            if abs(dist) > abs(sag):
+                sag = dist
+            if k > 0 and S_prev <= S_mid <= S:
+                w_mid = w_prev + (w - w_prev) * (S_mid - S_prev) / (S - S_prev)
+            S_prev = S
+            w_prev = w
+            if full:
+                row[p_full + 4 * N + k] = x
+                row[p_full + 5 * N + 1 + k] = y
+                row[p_full + 6 * N + 2 + k] = w
+                row[p_full + 7 * N + 3 + k] = S
+        _ = P0x + P0y
+        r = row[p : p + N_SPAN_CHANNELS]
+        r[0], r[1], r[2], r[3], r[4] = tmax, tmin, tsum / N, t_start, t_end
+        r[5], r[6], r[7], r[8], r[9] = elong, n_slack, Lc, arc, Pu
+        r[10], r[11], r[12], r[13], r[14], r[15] = Pw, wmax, w_mid, sag, ang0, ang1
+        p += N_SPAN_CHANNELS
+        if full:
+            p_full += 8 * N + 4
+    row[p] = total
+    row[p + 1] = mu * total
+    return 0

@@ -1,0 +1,567 @@
+"""The planar cable model: axially moving spans that also sag and vibrate transversely.
+
+Formulation in docs/theory.md, section 5.  Each span keeps its own straight axis (the
+reference configuration under the pretension T0, as in the axial model) and every node
+has an axial displacement u along it and a transverse displacement w normal to it.
+Interior nodes are material points; a span's end at a pulley is the tangent point
+(material coordinate ``S = S0 - w r theta``, transverse position the wheel's, w = 0); a
+point mass (the vehicle) is a material point, guided (w = 0) or free (a transverse
+DOF).  The element is a geometrically exact two-node string.  Loads: gravity,
+buoyancy of the submerged fraction of a span, Morison drag on the material velocity.
+Spans are remeshed as in the axial model; the transverse field is carried over by
+cubic (or linear) interpolation.  Runs start from the static equilibrium
+(:mod:`fem.planar_static`).
+
+The class provides what the time loop's protocol asks for (``/work/notes/protocol.md``):
+``ndof, dof_names, pattern, n_body, chains, data, kernels, energy_names, power_names,
+event_columns, record_layout, initial_state()``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from fem import planar_kernels as pk
+from fem.cable_model import MASS_WEIGHTS
+from fem.config import Body, Config, Span
+from fem.loading import FeedForwardTorque, SpeedProfile
+from fem.topology import elements_of, system_of
+
+__all__ = [
+    "PlanarModel",
+    "SpanGeometry",
+    "RecordChannel",
+    "span_geometry",
+    "towing_loop_geometry",
+    "ENERGY_NAMES",
+    "POWER_NAMES",
+    "EVENT_COLUMNS",
+]
+
+ENERGY_NAMES = ("kinetic", "strain", "spring", "gravity")
+POWER_NAMES = (
+    "torque",
+    "applied_force",
+    "body_damping",
+    "drag",
+    "cable_damping",
+    "flux",
+    "hydrodynamic_drag",
+)
+EVENT_COLUMNS = (
+    "step",
+    "span",
+    "h_first",
+    "h_mid",
+    "h_last",
+    "h_new",
+    "momentum_before",
+    "momentum_after",
+    "transverse_momentum_before",
+    "transverse_momentum_after",
+)
+
+
+@dataclass(frozen=True, slots=True)
+class SpanGeometry:
+    """Where a span lies in the vertical plane (x along the tank, y up), m and rad."""
+
+    origin: tuple[float, float]  # reference position of the start node
+    angle: float  # direction of the axis start -> end, counterclockwise from +x
+    submerged: float  # fraction under water
+
+    @property
+    def axis(self) -> tuple[float, float]:
+        return math.cos(self.angle), math.sin(self.angle)
+
+
+@dataclass(frozen=True, slots=True)
+class RecordChannel:
+    """One channel of the record row: ``row[offset : offset + prod(shape)]``."""
+
+    name: str
+    unit: str
+    description: str
+    shape: tuple[int, ...]
+    offset: int
+
+
+def towing_loop_geometry(cfg: Config) -> dict[str, object]:
+    """Wheel centres and tangent points of the towing loop in its vertical plane.
+
+    The lower run is horizontal (y = 0) from W2's tangent point (x = 0) to W1's (x = L);
+    each wheel's centre is one radius above it, so the runs are one wheel diameter apart
+    at each wheel.  The upper run is the wheels' common tangent over the top: its length
+    is exactly L, and it slopes by (r1 - r2)/(L/2) toward the smaller wheel.
+    """
+    L = cfg.tank.length
+    r1, r2 = cfg.towing_wheel.radius, cfg.guide_wheel.radius
+    C1 = np.array([L, r1])
+    C2 = np.array([0.0, r2])
+    d = C2 - C1
+    D = float(np.hypot(*d))
+    gamma = math.acos((r1 - r2) / D)  # angle between d and the tangent line's normal
+    beta = math.atan2(d[1], d[0])
+    cands = [beta + gamma, beta - gamma]
+    n = max(
+        (np.array([math.cos(b), math.sin(b)]) for b in cands), key=lambda x: x[1]
+    )  # the upper side
+    T1 = C1 + r1 * n
+    T2 = C2 + r2 * n
+    return {"W1_centre": C1, "W2_centre": C2, "upper_start": T1, "upper_end": T2}
+
+
+def span_geometry(cfg: Config, spans: tuple[Span, ...]) -> dict[str, SpanGeometry]:
+    """Geometry of every span: the towing loop's from its wheels, a custom system's
+    from each span's ``angle``, with spans chained end to start through their bodies
+    (wrap arcs of zero length)."""
+    if cfg.system.kind == "towing_loop":
+        g = towing_loop_geometry(cfg)
+        T1, T2 = g["upper_start"], g["upper_end"]
+        lo, up = cfg.tank.lower_submerged, cfg.tank.upper_submerged
+        ang_up = math.atan2(T2[1] - T1[1], T2[0] - T1[0])
+        return {
+            "b": SpanGeometry((0.0, 0.0), 0.0, lo),
+            "a": SpanGeometry((cfg.tank.vehicle_start, 0.0), 0.0, lo),
+            "upper": SpanGeometry((float(T1[0]), float(T1[1])), ang_up, up),
+        }
+    pos: dict[str, tuple[float, float]] = {}
+    out: dict[str, SpanGeometry] = {}
+    for s in spans:
+        ex, ey = math.cos(s.angle), math.sin(s.angle)
+        if s.start in pos:
+            o = pos[s.start]
+        elif s.end in pos:
+            o = (pos[s.end][0] - s.length * ex, pos[s.end][1] - s.length * ey)
+        else:
+            o = (0.0, 0.0)
+        pos.setdefault(s.start, o)
+        pos.setdefault(s.end, (o[0] + s.length * ex, o[1] + s.length * ey))
+        out[s.name] = SpanGeometry(o, s.angle, s.submerged)
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class _SpanMesh:
+    name: str
+    nodes: np.ndarray  # global node indices (N + 1,)
+    elems: np.ndarray  # global element indices (N,)
+    dofs: np.ndarray  # interior DOFs (2 (N - 1),): u1, w1, u2, w2, ...
+    moving_start: bool
+    moving_end: bool
+
+
+class PlanarModel:
+    """Assembled planar cable system (``cable.kinematics = "planar"``).
+
+    Parameters
+    ----------
+    cfg : Config
+        A towing loop or a custom topology with ``system.model = "fe"``.
+    """
+
+    energy_names = ENERGY_NAMES
+    power_names = POWER_NAMES
+    event_columns = EVENT_COLUMNS
+
+    def __init__(self, cfg: Config) -> None:
+        self.cfg = cfg
+        c, env = cfg.cable, cfg.environment
+        self.EA, self.etaA, self.T0, self.mu = c.EA, c.etaA, c.pretension, c.mu
+        self.g, self.rho_w = env.gravity, env.water_density
+        self.slack = bool(c.slack)
+        self.mass_scheme = cfg.mesh.mass_matrix
+        if self.mass_scheme not in ("lumped", "consistent", "average"):
+            raise ValueError(
+                f"mesh.mass_matrix = {self.mass_scheme!r}: must be 'lumped', 'consistent' "
+                "or 'average' for the planar cable"
+            )
+        bodies, spans = system_of(cfg)
+        self.bodies, self.span_cfgs = bodies, spans
+        self.geometry = span_geometry(cfg, spans)
+        by_name = {b.name: b for b in bodies}
+
+        # ---- body DOFs first: carriage/point-mass x, wheel theta, free-mass w
+        names: list[str] = []
+        self.body_dof: dict[str, dict[str, int]] = {}
+        self._free_axis: dict[str, tuple[float, float]] = {}
+        for b in bodies:
+            d: dict[str, int] = {}
+            if b.kind == "mass" or (b.kind == "pulley" and b.mass > 0.0):
+                d["x"] = len(names)
+                names.append(f"{b.name}.x")
+            if b.kind == "pulley":
+                d["theta"] = len(names)
+                names.append(f"{b.name}.theta")
+            if b.kind == "mass" and self._transverse(b) == "free":
+                d["w"] = len(names)
+                names.append(f"{b.name}.w")
+                first = next(s for s in spans if b.name in (s.start, s.end))
+                ax = self.geometry[first.name].axis
+                self._free_axis[b.name] = (-ax[1], ax[0])  # the first span's normal
+            self.body_dof[b.name] = d
+        self.n_body = len(names)
+
+        # ---- nodes and span-interior DOFs, interleaved (u, w) node by node
+        n_nodes = sum(elements_of(s, cfg) + 1 for s in spans)
+        node_dof = -np.ones((n_nodes, 3), dtype=np.int64)
+        node_c = np.zeros((n_nodes, 3))
+        node_s = np.zeros((n_nodes, 2))
+        node_s0 = np.zeros(n_nodes)
+        elem: list[tuple[int, int]] = []
+        elem_span: list[int] = []
+        self.spans: list[_SpanMesh] = []
+        nid = 0
+        for si, s in enumerate(spans):
+            N = elements_of(s, cfg)
+            nodes = np.arange(nid, nid + N + 1)
+            node_s0[nodes] = np.linspace(0.0, s.length, N + 1)
+            d0 = len(names)
+            dofs = np.arange(d0, d0 + 2 * (N - 1))
+            for k in range(1, N):
+                names += [f"{s.name}.{k}.u", f"{s.name}.{k}.w"]
+                node_dof[nodes[k]] = (d0 + 2 * (k - 1), -1, d0 + 2 * (k - 1) + 1)
+                node_c[nodes[k]] = (1.0, 0.0, 1.0)
+            moving = []
+            normal = self._normal(s.name)
+            for node, body_name, sign, wrap in (
+                (nodes[0], s.start, s.start_sign, s.start_wrap),
+                (nodes[-1], s.end, s.end_sign, s.end_wrap),
+            ):
+                b, bd = by_name[body_name], self.body_dof[body_name]
+                if "x" in bd:
+                    node_dof[node, 0], node_c[node, 0] = bd["x"], float(sign)
+                if b.kind == "pulley":
+                    node_dof[node, 1] = bd["theta"]
+                    node_c[node, 1] = wrap * b.radius
+                    node_s[node, 1] = -wrap * b.radius
+                if "w" in bd:
+                    fa = self._free_axis[body_name]
+                    dot = fa[0] * normal[0] + fa[1] * normal[1]
+                    if abs(abs(dot) - 1.0) > 1e-9:
+                        raise ValueError(
+                            f"spans[{s.name!r}]: a free mass ({body_name!r}) needs all its "
+                            f"spans on one line (angle differs from its first span's)"
+                        )
+                    node_dof[node, 2], node_c[node, 2] = bd["w"], float(np.sign(dot))
+                moving.append(b.kind == "pulley")
+            first = len(elem)
+            elem += [(int(nodes[k]), int(nodes[k + 1])) for k in range(N)]
+            elem_span += [si] * N
+            self.spans.append(
+                _SpanMesh(s.name, nodes, np.arange(first, first + N), dofs, moving[0], moving[1])
+            )
+            nid += N + 1
+        self.dof_names = tuple(names)
+        self.ndof = len(names)
+        self.node_dof, self.node_c, self.node_s, self.node_s0 = node_dof, node_c, node_s, node_s0
+        self.elem = np.array(elem, dtype=np.int64)
+        self.elem_span = np.array(elem_span, dtype=np.int64)
+        self.n_elem = len(self.elem)
+        self.chains = tuple((int(s.dofs[0]), int(s.dofs[-1]) + 1) for s in self.spans)
+        self._build_pattern()
+        self._body_arrays()
+        self.torque = self._torque_law()
+        self.data = self._data()
+        self.kernels = (pk.evaluate, pk.audit, pk.after_step, pk.record)
+        self.record_layout = self._record_layout()
+        self.record_size = self.record_layout[-1].offset + int(
+            np.prod(self.record_layout[-1].shape)
+        )
+        self._static = None
+
+    # -- set-up --------------------------------------------------------------------------
+    def _transverse(self, b: Body) -> str:
+        if self.cfg.system.kind == "towing_loop" and b.name == "vehicle":
+            return self.cfg.vehicle.transverse
+        return b.transverse
+
+    def _volume(self, b: Body) -> float:
+        if self.cfg.system.kind == "towing_loop" and b.name == "vehicle":
+            return self.cfg.vehicle.volume
+        return b.volume
+
+    def _normal(self, span: str) -> tuple[float, float]:
+        ex, ey = self.geometry[span].axis
+        return -ey, ex
+
+    def _build_pattern(self) -> None:
+        """CSC pattern shared by K, C and M and the element scatter map (6 slots)."""
+        n = self.ndof
+        d = np.concatenate([self.node_dof[self.elem[:, 0]], self.node_dof[self.elem[:, 1]]], axis=1)
+        rows = np.repeat(d, 6, axis=1)
+        cols = np.tile(d, (1, 6))
+        valid = (rows >= 0) & (cols >= 0)
+        keys = np.where(valid, cols * n + rows, -1)
+        diag = np.arange(n) * (n + 1)
+        ukeys = np.unique(np.concatenate([keys[valid], diag]))
+        indices = (ukeys % n).astype(np.int32)
+        counts = np.bincount(ukeys // n, minlength=n)
+        indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+        scatter = np.where(valid, np.searchsorted(ukeys, np.where(valid, keys, 0)), -1)
+        self.scatter = np.ascontiguousarray(scatter, dtype=np.int64)
+        self.diag_pos = np.searchsorted(ukeys, diag).astype(np.int64)
+        self.nnz = len(ukeys)
+        self.pattern = (indptr, indices)
+
+    def _body_arrays(self) -> None:
+        n = self.ndof
+        self.m_diag = np.zeros(n)
+        self.k_diag = np.zeros(n)
+        self.c_diag = np.zeros(n)
+        self.f_const = np.zeros(n)
+        self.f_grav = np.zeros(n)
+        self.drag = np.zeros(n)
+        for b in self.bodies:
+            bd = self.body_dof[b.name]
+            if "x" in bd:
+                i = bd["x"]
+                self.m_diag[i] = b.mass
+                self.k_diag[i] = b.stiffness
+                self.c_diag[i] = b.damping
+                self.f_const[i] = b.force
+                self.drag[i] = b.drag_coefficient
+            if "theta" in bd:
+                self.m_diag[bd["theta"]] = b.inertia
+            if "w" in bd:
+                i = bd["w"]
+                self.m_diag[i] = b.mass
+                up = self._free_axis[b.name][1]  # the DOF's direction . y
+                self.f_grav[i] = (self.rho_w * self._volume(b) - b.mass) * self.g * up
+
+    def _torque_law(self) -> dict[int, FeedForwardTorque]:
+        """Feed-forward torque of each driven pulley (as the axial model's)."""
+        driven = [b for b in self.bodies if b.kind == "pulley" and b.torque == "feedforward"]
+        if not driven:
+            return {}
+        ld = self.cfg.load
+        profile = SpeedProfile(speed=ld.speed, ramp_time=ld.ramp_time, hold_time=ld.hold_time)
+        m_eff = (
+            sum(b.mass for b in self.bodies if b.kind == "mass")
+            + self.mu * sum(s.length for s in self.span_cfgs)
+            + sum(b.inertia / b.radius**2 for b in self.bodies if b.kind == "pulley")
+        )
+        drag = sum(b.drag_coefficient for b in self.bodies)
+        return {
+            self.body_dof[b.name]["theta"]: FeedForwardTorque(
+                profile=profile, radius=b.radius, effective_mass=m_eff, drag_coefficient=drag
+            )
+            for b in driven
+        }
+
+    def _data(self) -> pk.PlanarData:
+        c = self.cfg.cable
+        w, o = MASS_WEIGHTS[self.mass_scheme]
+        i64 = np.int64
+        ns = len(self.spans)
+        geom = np.zeros((ns, 4))
+        wnet = np.zeros(ns)
+        dragf = np.zeros((ns, 2))
+        for k, s in enumerate(self.spans):
+            G = self.geometry[s.name]
+            geom[k] = (*G.origin, *G.axis)
+            f = G.submerged
+            wnet[k] = (self.mu - self.rho_w * c.area * f) * self.g
+            dragf[k] = (
+                0.5 * self.rho_w * c.drag_normal * c.diameter * f,
+                0.5 * self.rho_w * c.drag_tangential * math.pi * c.diameter * f,
+            )
+        tpar = np.array(
+            [
+                [
+                    law.radius,
+                    law.effective_mass,
+                    law.drag_coefficient,
+                    law.profile.speed,
+                    law.profile.ramp_time,
+                    law.profile.hold_time,
+                ]
+                for law in self.torque.values()
+            ]
+        ).reshape(len(self.torque), 6)
+        par = np.array(
+            [
+                self.EA,
+                self.etaA,
+                self.T0,
+                self.mu,
+                float(self.slack),
+                w,
+                o,
+                *self.cfg.mesh.remesh_band,
+                float(self.cfg.mesh.transverse_transfer == "cubic"),
+                float(self.cfg.output.fields == "full"),
+            ]
+        )
+        return pk.PlanarData(
+            self.elem,
+            self.node_dof,
+            self.node_c,
+            self.node_s,
+            self.node_s0,
+            self.scatter,
+            self.diag_pos,
+            self.elem_span,
+            np.array([s.elems[0] for s in self.spans], dtype=i64),
+            np.array([s.nodes[0] for s in self.spans], dtype=i64),
+            np.array([s.dofs[0] for s in self.spans], dtype=i64),
+            np.array([len(s.elems) for s in self.spans], dtype=i64),
+            np.array([[s.moving_start, s.moving_end] for s in self.spans], dtype=i64),
+            geom,
+            wnet,
+            dragf,
+            self.m_diag,
+            self.k_diag,
+            self.c_diag,
+            self.f_const,
+            self.f_grav,
+            self.drag,
+            np.array(list(self.torque), dtype=i64),
+            tpar,
+            par,
+            self.n_body,
+        )
+
+    def _record_layout(self) -> tuple[RecordChannel, ...]:
+        out: list[RecordChannel] = []
+        off = 0
+
+        def add(name: str, unit: str, desc: str, shape: tuple[int, ...] = ()) -> None:
+            nonlocal off
+            out.append(RecordChannel(name, unit, desc, shape, off))
+            off += int(np.prod(shape)) if shape else 1
+
+        kinds = {
+            "x_mass": (("position", "m"), ("velocity", "m/s"), ("acceleration", "m/s^2")),
+            "x_pulley": (
+                ("carriage", "m"),
+                ("carriage_velocity", "m/s"),
+                ("carriage_acceleration", "m/s^2"),
+            ),
+            "theta": (("angle", "rad"), ("rate", "rad/s"), ("angular_acceleration", "rad/s^2")),
+            "w": (
+                ("transverse_position", "m"),
+                ("transverse_velocity", "m/s"),
+                ("transverse_acceleration", "m/s^2"),
+            ),
+        }
+        kind_of = {b.name: b.kind for b in self.bodies}
+        for i in range(self.n_body):
+            body, slot = self.dof_names[i].rsplit(".", 1)
+            key = slot if slot != "x" else ("x_mass" if kind_of[body] == "mass" else "x_pulley")
+            for what, unit in kinds[key]:
+                add(f"{body}/{what}", unit, f"{what.replace('_', ' ')} ({self.dof_names[i]})")
+        for dof in self.torque:
+            add(f"{self.dof_names[dof].rsplit('.', 1)[0]}/torque", "N m", "applied torque")
+        for s in self.spans:
+            for name, unit, desc in pk.SPAN_CHANNELS:
+                add(f"spans/{s.name}/{name}", unit, desc)
+        add("conservation/cable_length", "m", "total reference cable length")
+        add("conservation/cable_mass", "kg", "total cable mass")
+        if self.cfg.output.fields == "full":
+            for s in self.spans:
+                N = len(s.elems)
+                add(f"spans/{s.name}/tension", "N", "tension of each element", (N,))
+                add(
+                    f"spans/{s.name}/segment_elongation",
+                    "m",
+                    "stretched minus reference length of each element",
+                    (N,),
+                )
+                add(f"spans/{s.name}/slack", "1", "1 where an element is slack", (N,))
+                add(f"spans/{s.name}/element_length", "m", "reference length of each element", (N,))
+                add(f"spans/{s.name}/x", "m", "node positions along the tank", (N + 1,))
+                add(f"spans/{s.name}/y", "m", "node heights (y up)", (N + 1,))
+                add(
+                    f"spans/{s.name}/w", "m", "node displacements normal to the span axis", (N + 1,)
+                )
+                add(f"spans/{s.name}/S", "m", "node reference coordinates", (N + 1,))
+        return tuple(out)
+
+    # -- protocol ----------------------------------------------------------------------
+    def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The static equilibrium under pretension and gravity (fem.planar_static), the
+        cable at rest, bodies at their configured initial velocities."""
+        from fem.planar_static import static_equilibrium
+
+        if self._static is None:
+            self._static = static_equilibrium(self)
+        v = np.zeros(self.ndof)
+        for b in self.bodies:
+            bd = self.body_dof[b.name]
+            if b.initial_velocity:
+                v[bd["theta" if b.kind == "pulley" else "x"]] = b.initial_velocity
+        return self._static.q.copy(), v
+
+    # -- Python-side helpers (tests, analysis) -------------------------------------------
+    def csc(self, data: np.ndarray) -> sp.csc_matrix:
+        indptr, indices = self.pattern
+        return sp.csc_matrix((data, indices, indptr), shape=(self.ndof, self.ndof))
+
+    def evaluate_all(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray | None = None):
+        """(f_int, f_ext, Ma, K, C, M) with the matrices as CSC; raises on a bad state."""
+        n = self.ndof
+        a = np.zeros(n) if a is None else a
+        f_int, f_ext, Ma = np.zeros(n), np.zeros(n), np.zeros(n)
+        K, C, M = np.zeros(self.nnz), np.zeros(self.nnz), np.zeros(self.nnz)
+        code = pk.evaluate(self.data, t, q, v, a, f_int, f_ext, Ma, K, C, M, True)
+        if code:
+            raise ValueError(
+                "an element reached reference length <= 0"
+                if code == 1
+                else "an element's chord length reached 0"
+            )
+        return f_int, f_ext, Ma, self.csc(K), self.csc(C), self.csc(M)
+
+    def audit_dicts(self, t: float, q: np.ndarray, v: np.ndarray) -> tuple[dict, dict]:
+        e, p = np.zeros(pk.N_ENERGY), np.zeros(pk.N_POWER)
+        pk.audit(self.data, t, q, v, e, p)
+        return dict(zip(ENERGY_NAMES, e.tolist(), strict=True)), dict(
+            zip(POWER_NAMES, p.tolist(), strict=True)
+        )
+
+    def record_dict(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> dict:
+        """The record row split into named channels (scalars or arrays)."""
+        row = np.zeros(self.record_size)
+        pk.record(self.data, t, q, v, a, row)
+        out = {}
+        for ch in self.record_layout:
+            if ch.shape:
+                out[ch.name] = row[ch.offset : ch.offset + int(np.prod(ch.shape))].copy()
+            else:
+                out[ch.name] = float(row[ch.offset])
+        return out
+
+    def nodal(self, q: np.ndarray, v: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """Per node: S, u, w, their rates, and global x, y (Python, from the maps)."""
+        v = np.zeros_like(q) if v is None else v
+        nn = len(self.node_s0)
+        out = {k: np.zeros(nn) for k in ("S", "u", "w", "dS", "du", "dw", "x", "y")}
+        out["S"][:] = self.node_s0
+        for n in range(nn):
+            for k in range(2):
+                d = self.node_dof[n, k]
+                if d >= 0:
+                    out["u"][n] += self.node_c[n, k] * q[d]
+                    out["du"][n] += self.node_c[n, k] * v[d]
+                    out["S"][n] += self.node_s[n, k] * q[d]
+                    out["dS"][n] += self.node_s[n, k] * v[d]
+            d = self.node_dof[n, 2]
+            if d >= 0:
+                out["w"][n] = self.node_c[n, 2] * q[d]
+                out["dw"][n] = self.node_c[n, 2] * v[d]
+        for s in self.spans:
+            G = self.geometry[s.name]
+            (ox, oy), (ex, ey) = G.origin, G.axis
+            nd = s.nodes
+            X = out["S"][nd] + out["u"][nd]
+            out["x"][nd] = ox + X * ex - out["w"][nd] * ey
+            out["y"][nd] = oy + X * ey + out["w"][nd] * ex
+        return out
+
+    def span_index(self, name: str) -> int:
+        return next(k for k, s in enumerate(self.spans) if s.name == name)
