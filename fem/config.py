@@ -290,6 +290,10 @@ class Mesh:
     # planar cable: interpolation of the transverse field at a remesh ("cubic": 4-point
     # Lagrange in S; "linear": as the axial field). The axial field is always linear.
     transverse_transfer: Literal["cubic", "linear"] = "cubic"
+    # planar cable: add a uniform transverse velocity after a remesh so that the span's
+    # transverse momentum is exact (off: the cubic transfer keeps it to O(h^4) and the
+    # uniform correction adds a damping error that does not converge, docs/verification.md)
+    transverse_momentum: bool = False
 
     def __post_init__(self) -> None:
         _finite(self)

@@ -68,7 +68,7 @@ SPAN_CHANNELS = (
     ("transverse_momentum", "kg m/s", "transverse momentum of the span (along its normal)"),
     ("transverse_max", "m", "largest |w| over the nodes (from the span's axis)"),
     ("transverse_mid", "m", "w at mid-span (S halfway between the ends)"),
-    ("sag", "m", "largest distance from the chord, + toward gravity (- bowed up)"),
+    ("sag", "m", "largest distance from the chord (+ toward gravity, - bowed up), parabolic"),
     ("angle_start", "rad", "cable angle at the start, from the span axis toward n"),
     ("angle_end", "rad", "cable angle at the end, from the span axis toward n"),
 )
@@ -86,6 +86,7 @@ class PlanarData(NamedTuple):
     scatter: np.ndarray  # (n_elem, 36): CSC position of local entry (a, b), -1 if none
     diag_pos: np.ndarray  # (ndof,) CSC position of each diagonal entry
     elem_span: np.ndarray  # (n_elem,) span of each element
+    elem_flow: np.ndarray  # (n_elem,) 1 / 2 if node i / j is a tangent point, else 0
     span_e0: np.ndarray  # first element of each span
     span_n0: np.ndarray  # first node
     span_d0: np.ndarray  # first interior DOF (u of the first interior node)
@@ -102,7 +103,8 @@ class PlanarData(NamedTuple):
     drag: np.ndarray  # (ndof,) quadratic drag coefficient on body DOFs
     torque_dof: np.ndarray  # (n_driven,) theta DOFs with a feed-forward torque
     torque_par: np.ndarray  # (n_driven, 6): r, M_eff, c_d, V, t_ramp, t_hold
-    # EA, etaA, T0, mu, slack, mass w, mass o, band lo, band hi, cubic transfer, full
+    # EA, etaA, T0, mu, slack, mass w, mass o, band lo, band hi, cubic transfer, full,
+    # transverse momentum correction
     par: np.ndarray
     n_body: int
 
@@ -359,6 +361,8 @@ def audit(m, t, q, v, energy, power):
         strain += h * Wd
         damp -= (N - N_el) * h * deps
         X = (cx * delta + omega * omega) / (h * l)  # l/h - e_1: the flux of the chord
+        # the element mass form on the nodal velocities: times h, the kinetic energy;
+        # times dh/dt, 1/2 v^T (dM/dt) v (material flowing over the wheels)
         form = 0.5 * mu * (mw * (dui * dui + duj * duj + dwi * dwi + dwj * dwj))
         form += mu * mo * (dui * duj + dwi * dwj)
         kin += h * form
@@ -400,17 +404,24 @@ def audit(m, t, q, v, energy, power):
 @njit(cache=True)
 def _span_momenta(m, s, q, v):
     """Axial and transverse momentum of span s (kg m/s): every lumped / consistent /
-    average element mass has row sums mu h / 2."""
+    average element mass has row sums mu h / 2; the transverse material velocity at a
+    tangent point is (dh/h) w of its neighbour."""
     mu = m.par[3]
     e0, N = m.span_e0[s], m.span_N[s]
     Pu = 0.0
     Pw = 0.0
     for k in range(N):
-        i, j = m.elem[e0 + k, 0], m.elem[e0 + k, 1]
-        _, dui, _, dwi, Si, _ = _node(m, i, q, v)
-        _, duj, _, dwj, Sj, _ = _node(m, j, q, v)
-        Pu += 0.5 * mu * (Sj - Si) * (dui + duj)
-        Pw += 0.5 * mu * (Sj - Si) * (dwi + dwj)
+        e = e0 + k
+        i, j = m.elem[e, 0], m.elem[e, 1]
+        _, dui, wi, dwi, Si, dSi = _node(m, i, q, v)
+        _, duj, wj, dwj, Sj, dSj = _node(m, j, q, v)
+        h = Sj - Si
+        if m.elem_flow[e] == 1:
+            dwi = (dSj - dSi) * (wj - wi) / h
+        elif m.elem_flow[e] == 2:
+            dwj = (dSj - dSi) * (wi - wj) / h
+        Pu += 0.5 * mu * h * (dui + duj)
+        Pw += 0.5 * mu * h * (dwi + dwj)
     return Pu, Pw
 
 
@@ -454,8 +465,10 @@ def remesh_span(m, s, q, v, a):
 
     Axial u, du, a: linear interpolation in S plus a uniform velocity that keeps the
     axial momentum (as the axial model); transverse w, dw, a: linear or cubic
-    (``par[9]``) plus a uniform velocity that keeps the transverse momentum.  Returns
-    (Pu_before, Pu_after, Pw_before, Pw_after).
+    (``par[9]``) of the material's fields (at a tangent point the material velocity
+    and acceleration, not the node's zero slot), with a uniform velocity that keeps the
+    transverse momentum only if ``par[11]``.  Returns (Pu_before, Pu_after, Pw_before,
+    Pw_after).
     """
     cubic = m.par[9] > 0.0
     mu = m.par[3]
@@ -471,6 +484,21 @@ def remesh_span(m, s, q, v, a):
         u, du, w, dw, S, _ = _node(m, n0 + k, q, v)
         ua, _, wa, _, _, _ = _node(m, n0 + k, a, a)
         Sn[k], un[k], vu[k], au[k], wn[k], vw[k], aw[k] = S, u, du, ua, w, dw, wa
+    # at a tangent point the node's transverse slot is 0, but the material there slides
+    # along the sloped end element: interpolate the material's velocity and acceleration
+    e0 = m.span_e0[s]
+    for e, kT, kP in ((e0, 0, 1), (e0 + N - 1, N, N - 1)):
+        if m.elem_flow[e] == 0:
+            continue
+        _, _, _, _, ST, dST = _node(m, n0 + kT, q, v)
+        _, _, _, _, ST_a, dST_a = _node(m, n0 + kT, a, a)  # d2S/dt2 from the accelerations
+        sgn = 1.0 if kT == N else -1.0
+        h = sgn * (ST - Sn[kP])
+        dh = sgn * dST
+        d2h = sgn * (ST_a - m.node_s0[n0 + kT])
+        WP, VP, AP = wn[kP], vw[kP], aw[kP]
+        vw[kT] = dh * WP / h
+        aw[kT] = (d2h * WP + 2.0 * dh * VP) / h - 2.0 * dh * dh * WP / (h * h)
     Pu0, Pw0 = _span_momenta(m, s, q, v)
     S_new = np.linspace(Sn[0], Sn[N], N + 1)
     Si = S_new[1:N]
@@ -492,7 +520,7 @@ def remesh_span(m, s, q, v, a):
     # interior nodal masses of equal elements: mu h each
     m_int = mu * (Sn[N] - Sn[0]) / N * (N - 1)
     du = (Pu0 - Pu1) / m_int
-    dw = (Pw0 - Pw1) / m_int
+    dw = (Pw0 - Pw1) / m_int if m.par[11] > 0.0 else 0.0
     for k in range(N - 1):
         v[d0 + 2 * k] += du
         v[d0 + 2 * k + 1] += dw
@@ -543,6 +571,29 @@ def _position(m, s, S, u, w):
 
 
 @njit(cache=True)
+def _vertex(m, s, nd, q, xa, ya, nx, ny, d_node):
+    """Extremum of the parabola in S through the chord distances of nodes nd - 1, nd,
+    nd + 1: the sag between nodes to O(h^3), where the largest nodal distance is off by
+    O(h^2) unless a node sits at the extremum."""
+    z = np.zeros(q.shape[0])
+    Ss = np.empty(3)
+    ds = np.empty(3)
+    for k in range(3):
+        u, _, w, _, S, _ = _node(m, nd - 1 + k, q, z)
+        x, y = _position(m, s, S, u, w)
+        Ss[k] = S
+        ds[k] = (x - xa) * nx + (y - ya) * ny
+    b = (ds[1] - ds[0]) / (Ss[1] - Ss[0])
+    a2 = ((ds[2] - ds[1]) / (Ss[2] - Ss[1]) - b) / (Ss[2] - Ss[0])
+    if a2 == 0.0:
+        return d_node
+    x = 0.5 * (Ss[0] + Ss[1]) - 0.5 * b / a2
+    if x < Ss[0] or x > Ss[2]:
+        return d_node
+    return ds[0] + b * (x - Ss[0]) + a2 * (x - Ss[0]) * (x - Ss[1])
+
+
+@njit(cache=True)
 def record(m, t, q, v, a, row):
     """Fill one output record (layout: PlanarModel.record_layout); returns 0.
 
@@ -581,8 +632,6 @@ def record(m, t, q, v, a, row):
         elong = 0.0
         n_slack = 0
         arc = 0.0
-        Pu = 0.0
-        Pw = 0.0
         t_start = 0.0
         t_end = 0.0
         ang0 = 0.0
@@ -605,8 +654,6 @@ def record(m, t, q, v, a, row):
                 n_slack += 1
             arc += l
             total += h
-            Pu += 0.5 * mu * h * (dui + duj)
-            Pw += 0.5 * mu * h * (dwi + dwj)
             if k == 0 or k == N - 1:
                 # force balance of the end node: the element's pull and the loads
                 # lumped there (half the element's weight and drag)
@@ -641,6 +688,7 @@ def record(m, t, q, v, a, row):
             nx, ny = -nx, -ny
         wmax = 0.0
         sag = 0.0
+        k_sag = 0
         S_mid = 0.5 * (Sa + Sb)
         w_mid = 0.0
         S_prev = Sa
@@ -652,6 +700,7 @@ def record(m, t, q, v, a, row):
             dist = (x - xa) * nx + (y - ya) * ny
             if abs(dist) > abs(sag):
                 sag = dist
+                k_sag = k
             if k > 0 and S_prev <= S_mid <= S:
                 w_mid = w_prev + (w - w_prev) * (S_mid - S_prev) / (S - S_prev)
             S_prev = S
@@ -661,6 +710,9 @@ def record(m, t, q, v, a, row):
                 row[p_full + 5 * N + 1 + k] = y
                 row[p_full + 6 * N + 2 + k] = w
                 row[p_full + 7 * N + 3 + k] = S
+        Pu, Pw = _span_momenta(m, s, q, v)
+        if 0 < k_sag < N:
+            sag = _vertex(m, s, n0 + k_sag, q, xa, ya, nx, ny, sag)
         _ = P0x + P0y
         r = row[p : p + N_SPAN_CHANNELS]
         r[0], r[1], r[2], r[3], r[4] = tmax, tmin, tsum / N, t_start, t_end

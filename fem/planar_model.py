@@ -395,6 +395,7 @@ class PlanarModel:
                 *self.cfg.mesh.remesh_band,
                 float(self.cfg.mesh.transverse_transfer == "cubic"),
                 float(self.cfg.output.fields == "full"),
+                float(self.cfg.mesh.transverse_momentum),
             ]
         )
         return pk.PlanarData(
@@ -406,6 +407,7 @@ class PlanarModel:
             self.scatter,
             self.diag_pos,
             self.elem_span,
+            self._elem_flow(),
             np.array([s.elems[0] for s in self.spans], dtype=i64),
             np.array([s.nodes[0] for s in self.spans], dtype=i64),
             np.array([s.dofs[0] for s in self.spans], dtype=i64),
@@ -425,6 +427,14 @@ class PlanarModel:
             par,
             self.n_body,
         )
+
+    def _elem_flow(self) -> np.ndarray:
+        """1 / 2 where an element's node i / j is a tangent point (material flows)."""
+        moving = np.abs(self.node_s).sum(axis=1) > 0.0
+        flow = np.zeros(self.n_elem, dtype=np.int64)
+        flow[moving[self.elem[:, 0]]] = 1
+        flow[moving[self.elem[:, 1]]] = 2
+        return flow
 
     def _record_layout(self) -> tuple[RecordChannel, ...]:
         out: list[RecordChannel] = []

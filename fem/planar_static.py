@@ -47,7 +47,7 @@ class StaticState:
     q: np.ndarray  # (ndof,) generalised coordinates
     iterations: int
     residual: float  # max |f_int - f_ext| over the free DOFs / force scale
-    reactions: dict[str, float]  # force (N) or torque (N m) needed on each held DOF
+    reactions: dict[str, float]  # force (N) or torque (N m) the support applies, per held DOF
     spans: dict[str, SpanStatic]
 
 
@@ -125,7 +125,10 @@ def static_equilibrium(
         raise ValueError("static_equilibrium: the starting state is outside the model's domain")
     res, r = norm(f_int, f_ext)
     it = 0
-    while res > tol:
+    prev = np.inf
+    # converged at tol, or at the round-off floor: the residual stops falling (rate
+    # worse than 1/2) once it is below sqrt(tol) (it grows with the number of nodes)
+    while res > tol and not (res > 0.5 * prev and res < np.sqrt(tol)):
         if it >= max_iterations:
             raise ValueError(
                 f"static_equilibrium: Newton did not converge in {max_iterations} iterations "
@@ -149,8 +152,9 @@ def static_equilibrium(
             raise ValueError(
                 "static_equilibrium: every step along the Newton direction leaves the domain"
             )
+        prev = res
         q, f_int, f_ext, K, res, r = trial, fi, fe, Kt, res_t, r_t
-    reactions = {model.dof_names[i]: float(-r[i]) for i in held}
+    reactions = {model.dof_names[i]: float(r[i]) for i in held}  # R = f_int - f_ext
     return StaticState(q, it, res, reactions, _span_results(model, q))
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 from fem import config
@@ -66,23 +67,24 @@ def fixed_span(
     return PlanarModel(custom(bodies, spans, cable_kw=cable_kw, env=env, mesh=mesh))
 
 
-def moving_span(length=40.0, n=32, *, radius=0.4, inertia=1e9, cable_kw=None, env=None, mesh=None):
-    """One span between two pulleys on fixed axles: material flows in at the start
-    (wheel 'in' pays out) and out at the end (wheel 'out' hauls in) as they turn."""
+def moving_span(length=40.0, n=32, *, radius=0.4, inertia=10.0, cable_kw=None, env=None, mesh=None):
+    """A belt over two pulleys on fixed axles: span 's' from 'in' to 'out' and the return
+    span 'back'.  Material flows into 's' at 'in' and out at 'out' as the wheels turn;
+    the two spans' tensions balance on each wheel, so the belt runs at constant speed."""
     bodies = [
         {"name": "in", "kind": "pulley", "radius": radius, "inertia": inertia},
         {"name": "out", "kind": "pulley", "radius": radius, "inertia": inertia},
     ]
     spans = [
+        {"name": "s", "start": "in", "end": "out", "length": length, "elements": n},
         {
-            "name": "s",
-            "start": "in",
-            "end": "out",
+            "name": "back",
+            "start": "out",
+            "end": "in",
             "length": length,
             "elements": n,
-            "start_wrap": 1,
-            "end_wrap": 1,
-        }
+            "angle": math.pi,
+        },
     ]
     return PlanarModel(custom(bodies, spans, cable_kw=cable_kw, env=env, mesh=mesh))
 

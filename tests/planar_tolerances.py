@@ -25,3 +25,56 @@ AXIAL_EQUIVALENCE_RTOL = 1e-13
 # a uniform correction: round-off of sums of O(10..100) terms.
 REMESH_MASS_RTOL = 1e-12
 REMESH_MOMENTUM_RTOL = 1e-10
+
+# Fitted orders of the static errors and of the taut-string frequencies in h: two-node
+# elements with lumped loads converge as O(h^2); measured 1.9992 .. 2.0005 over 16..256.
+STATIC_ORDER_TOL = 0.1
+
+# The lumped chain's error in H (docs/verification.md, planar section): the links' chords
+# integrate the catenary's slope by the midpoint rule, which with Ernst's compliance gives
+# |dH/H| ~ lambda^2 / (24 + 2 lambda^2) (h/L)^2. Measured against that estimate: 0.97 of
+# it at 3500 N (lambda^2 = 0.24), 0.79 at 1500 N (lambda^2 = 3.0), 0.67 inclined; margin
+# 1.2 for the sag, whose extremum is interpolated between nodes.
+CATENARY_CONSTANT_MARGIN = 1.2
+
+# Issue 10's target at 256 elements (measured 1.4e-7 at 3500 N; 1.2e-6 at 1500 N, where
+# lambda^2 = 3 makes the mesh constant 8x larger: see the bound above).
+CATENARY_RTOL_256 = 1e-6
+
+# Horizontal reaction at the held end against the H the exact catenary was built for:
+# the O(h^2) error of H, measured <= 1.4e-5 at 128 elements over 1000..5000 N.
+HELD_TENSION_RTOL = 1e-4
+
+# Condensed static stiffness against a central difference (dx = 1e-5 m) of the model's
+# own static reactions: the static solves converge to ~1e-12 of the force, 1e-9 N / 2e-5
+# m = 5e-5 N/m against slopes of 2e4 N/m; measured <= 2e-9 relative.
+SLOPE_FD_RTOL = 1e-6
+
+# Force-extension slope at 128 elements against the exact catenary's: O(h^2), measured
+# 8.7e-6 at 1000 N, 4e-7 at 5000 N.
+SLOPE_RTOL_128 = 2e-5
+
+# Ernst's formula against the exact slope: the next term of the small-sag expansion is
+# c (d/L)^2 with c measured -5.4 (5000 N) .. -7.0 (1000 N, where (d/L) = 0.011 and the
+# term after it shows); the bound c = 10 keeps a margin, the fitted order (2.2 over the
+# range) must be 2 +- 0.3.
+ERNST_SAG_COEFFICIENT = 10.0
+ERNST_ORDER_TOL = 0.3
+
+# Lowest taut-string frequency at 64 elements: lumped mass (n pi / N)^2 / 24 = 1.0e-4,
+# consistent twice that with the opposite sign.
+TAUT_STRING_RTOL_64 = 3e-4
+
+# Issue 10's target for Irvine's modes (measured <= 4.9e-4 at 128 elements over
+# lambda^2 = 0.5 .. 400 for the first two symmetric modes: the lumped mass's O(h^2)
+# dispersion, (3 pi / 128)^2 / 24 = 2.3e-4 for the second, dominates).
+IRVINE_RTOL = 1e-3
+
+# Upper-run sag in the loop's static state against w L^2 / (8 T0): the static tension
+# exceeds T0 by ~1.5 N (the sag's stretch, shared with the carriages) and the catenary
+# differs from the parabola at O((d/L)^2); measured -0.36 % at 1500 N, -0.03 % at 3500 N.
+RIG_SAG_RTOL = 1e-2
+
+# The upper span's first transverse mode in the sagged loop against the taut c/(2L):
+# coupled to the loop's axial modes through the sag, measured -0.23 %.
+RIG_SAGGED_MODE_RTOL = 5e-3

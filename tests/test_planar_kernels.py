@@ -247,7 +247,12 @@ def test_record_row():
         nrm = np.array([d[1], -d[0]]) / np.hypot(*d)
         nrm = -nrm if nrm[1] > 0 else nrm
         dist = (x - x[0]) * nrm[0] + (y - y[0]) * nrm[1]
-        assert rec[f"spans/{s.name}/sag"] == pytest.approx(dist[np.argmax(np.abs(dist))], abs=1e-14)
+        k = int(np.argmax(np.abs(dist)))
+        sag = dist[k]
+        if 0 < k < len(x) - 1:  # the extremum of the parabola through three nodes
+            c = np.polyfit(f["S"][nd][k - 1 : k + 2], dist[k - 1 : k + 2], 2)
+            sag = np.polyval(c, -c[1] / (2 * c[0]))
+        assert rec[f"spans/{s.name}/sag"] == pytest.approx(sag, abs=1e-12)
         w = f["w"][nd]
         assert rec[f"spans/{s.name}/transverse_max"] == np.abs(w).max()
         ang0 = np.arctan2(w[1] - w[0], h[0] + f["u"][nd][1] - f["u"][nd][0])
