@@ -107,7 +107,9 @@ def modal_amplitude(x, w, dw, c: float, V: float, L: float, n_modes: int = 4) ->
     for k in range(1, n_modes + 1):
         psi = ex.moving_string_mode(x, k, c, V, L)
         kap = k * math.pi * V / (c * L)
-        dpsi = (k * math.pi / L) * np.cos(k * math.pi * x / L) * np.exp(1j * kap * x) + 1j * kap * psi
+        dpsi = (k * math.pi / L) * np.cos(k * math.pi * x / L) * np.exp(
+            1j * kap * x
+        ) + 1j * kap * psi
         om = float(ex.moving_string_frequency(k, c, V, L))
         g = (1j * om * psi + V * dpsi) / w1
         rows_w += [psi.real, -psi.imag]  # Re(z psi) = Re z Re psi - Im z Im psi
@@ -199,3 +201,32 @@ def transport_damping(
     rate = np.polyfit(t, np.log(np.abs(z)), 1)[0]
     omega = np.polyfit(t, np.unwrap(np.angle(z)), 1)[0]
     return TransportResult(-rate / omega, float(omega), w1, n_ev, periods)
+
+
+def ale_string_frequencies(N: int, c: float, V: float, L: float, mass: str = "lumped"):
+    """The ALE road on paper, measured: a fixed mesh of N linear elements on the span
+    and the convective terms of the axially moving string,
+    ``M w'' + 2 mu V G w' + (T - mu V^2) K' w = 0`` (G skew: the gyroscopic matrix).
+
+    Returns the eigenvalues' circular frequencies (sorted, rad/s) and the largest
+    |real part| (1/s): the semi-discrete ALE system is exactly conservative.
+    """
+    mu = 1.0
+    T = mu * c * c
+    h = L / N
+    n = N - 1
+    D = np.diag(np.ones(n - 1), 1)
+    Kp = (2 * np.eye(n) - D - D.T) / h  # int w_x v_x
+    if mass == "lumped":
+        M = mu * h * np.eye(n)
+    else:
+        M = mu * h / 6 * (4 * np.eye(n) + D + D.T)
+    G = 0.5 * (D - D.T)  # int phi_i phi_j'
+    A = np.block(
+        [
+            [np.zeros((n, n)), np.eye(n)],
+            [-np.linalg.solve(M, (T - mu * V * V) * Kp), -np.linalg.solve(M, 2 * mu * V * G)],
+        ]
+    )
+    lam = np.linalg.eigvals(A)
+    return np.sort(lam.imag[lam.imag > 0]), float(np.abs(lam.real).max())

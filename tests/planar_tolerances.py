@@ -78,3 +78,18 @@ RIG_SAG_RTOL = 1e-2
 # The upper span's first transverse mode in the sagged loop against the taut c/(2L):
 # coupled to the loop's axial modes through the sag, measured -0.23 %.
 RIG_SAGGED_MODE_RTOL = 5e-3
+
+# Transverse momentum across a remesh without the uniform correction: the interior is
+# transferred to O(h^4), but the material velocity at a tangent point, (dh/dt) times the
+# end element's chord slope, is O(h) off the slope wherever w'' != 0 there, so the
+# span's momentum changes by O(h^2) of itself (measured order 2.9, 2.6, 2.4 over 16..128).
+CUBIC_MOMENTUM_ORDER_MIN = 2.0
+
+# Issue 10's bound for the transport damping at 64 elements (measured 4.2e-7 with the
+# cubic transfer; 1.2e-3 linear; -1.6e-6 with the uniform momentum correction).
+TRANSPORT_DAMPING_64 = 1e-5
+
+# First-mode frequency of the moving string at 64 elements and 100 steps per period:
+# the trapezoidal rule's (omega dt)^2 / 12 = 3.3e-4 plus the mesh's O(h^2) dispersion
+# (1.1e-4); measured -4.7e-4.
+TRANSPORT_FREQUENCY_RTOL = 7e-4
