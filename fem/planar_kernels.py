@@ -496,7 +496,7 @@ def remesh_span(m, s, q, v, a):
         h = sgn * (ST - Sn[kP])
         dh = sgn * dST
         d2h = sgn * (ST_a - m.node_s0[n0 + kT])
-        WP, VP, AP = wn[kP], vw[kP], aw[kP]
+        WP, VP = wn[kP], vw[kP]
         vw[kT] = dh * WP / h
         aw[kT] = (d2h * WP + 2.0 * dh * VP) / h - 2.0 * dh * dh * WP / (h * h)
     Pu0, Pw0 = _span_momenta(m, s, q, v)
