@@ -87,6 +87,7 @@ class PlanarData(NamedTuple):
     diag_pos: np.ndarray  # (ndof,) CSC position of each diagonal entry
     elem_span: np.ndarray  # (n_elem,) span of each element
     elem_flow: np.ndarray  # (n_elem,) 1 / 2 if node i / j is a tangent point, else 0
+    elem_plain: np.ndarray  # (n_elem,) 1 if both nodes are span-interior (the fast path)
     span_e0: np.ndarray  # first element of each span
     span_n0: np.ndarray  # first node
     span_d0: np.ndarray  # first interior DOF (u of the first interior node)
@@ -112,41 +113,42 @@ class PlanarData(NamedTuple):
 # ------------------------------------------------------------------- element pieces
 
 
-@njit(cache=True)
-def _node(m, n, q, v):
-    """(u, du, w, dw, S, dS) of node n."""
+@njit(cache=True, inline="always")
+def _node(nd, nc, ns, ns0, n, q, v):
+    """(u, du, w, dw, S, dS) of node n (the node arrays of PlanarData: passing them,
+    not the whole named tuple, keeps this call cheap when it is not inlined)."""
     u = 0.0
     du = 0.0
-    S = m.node_s0[n]
+    S = ns0[n]
     dS = 0.0
     for k in range(2):
-        d = m.node_dof[n, k]
+        d = nd[n, k]
         if d >= 0:
-            c = m.node_c[n, k]
+            c = nc[n, k]
             u += c * q[d]
             du += c * v[d]
-            S += m.node_s[n, k] * q[d]
-            dS += m.node_s[n, k] * v[d]
+            S += ns[n, k] * q[d]
+            dS += ns[n, k] * v[d]
     w = 0.0
     dw = 0.0
-    d = m.node_dof[n, 2]
+    d = nd[n, 2]
     if d >= 0:
-        w = m.node_c[n, 2] * q[d]
-        dw = m.node_c[n, 2] * v[d]
+        w = nc[n, 2] * q[d]
+        dw = nc[n, 2] * v[d]
     return u, du, w, dw, S, dS
 
 
 @njit(cache=True)
-def _node_S(m, n, q):
-    S = m.node_s0[n]
+def _node_S(nd, ns, ns0, n, q):
+    S = ns0[n]
     for k in range(2):
-        d = m.node_dof[n, k]
+        d = nd[n, k]
         if d >= 0:
-            S += m.node_s[n, k] * q[d]
+            S += ns[n, k] * q[d]
     return S
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def tension(eps, deps, EA, etaA, T0, slack):
     """Kelvin-Voigt tension (N) and its elastic part; both zero when slack."""
     N_el = T0 + EA * eps
@@ -156,7 +158,7 @@ def tension(eps, deps, EA, etaA, T0, slack):
     return N, N_el
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def chord(h, dh, delta, ddelta, omega, domega):
     """Chord length l, strain eps = l/h - 1 and material strain rate deps of an element.
 
@@ -172,7 +174,7 @@ def chord(h, dh, delta, ddelta, omega, domega):
     return cx, l, eps, deps
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _strain_density(eps, EA, T0, slack):
     """W(eps) = int_0^eps N_el: stored energy per unit reference length (J/m)."""
     if slack and T0 + EA * eps <= 0.0:
@@ -180,7 +182,7 @@ def _strain_density(eps, EA, T0, slack):
     return T0 * eps + 0.5 * EA * eps * eps
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _drag_force(cn, ct, l, e1, e2, Vx, Vy):
     """Morison drag on an element (N, local axes) at mean velocity (Vx, Vy) relative to
     still water: normal ``-cn |Vn| Vn`` and tangential ``-ct |Vt| Vt`` per current length."""
@@ -211,6 +213,7 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
     g g^T``, drag ``dF/dV``; left to the Newton iterations are the O(eps) terms of the
     wheel angle in h, the viscous rotation term and the q-derivatives of the loads.
     """
+    nd, nc, ns, ns0 = m.node_dof, m.node_c, m.node_s, m.node_s0
     EA, etaA, T0, mu = m.par[0], m.par[1], m.par[2], m.par[3]
     slack, mw, mo = m.par[4] > 0.0, m.par[5], m.par[6]
     n = q.shape[0]
@@ -226,10 +229,93 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
     g = np.empty(6)
     Dd = np.zeros((2, 2))
     for e in range(m.elem.shape[0]):
+        if m.elem_plain[e]:
+            # the fast path for an element between two span-interior nodes (most of them):
+            # DOFs (u_i, w_i, u_j, w_j) = (d_i, d_i + 1, d_j, d_j + 1), h fixed; the same
+            # law and tangents as the general path below, written out (kept in this loop:
+            # a call that passes the named tuple costs more than the element itself)
+            i, j = m.elem[e, 0], m.elem[e, 1]
+            di, dj = m.node_dof[i, 0], m.node_dof[j, 0]
+            h = m.node_s0[j] - m.node_s0[i]
+            if h <= 0.0:
+                return 1
+            s = m.elem_span[e]
+            dl, om = q[dj] - q[di], q[dj + 1] - q[di + 1]
+            ddl, dom = v[dj] - v[di], v[dj + 1] - v[di + 1]
+            cx, l, eps, deps = chord(h, 0.0, dl, ddl, om, dom)
+            if l <= 0.0:
+                return 2
+            e1, e2 = cx / l, om / l
+            N, _ = tension(eps, deps, EA, etaA, T0, slack)
+            taut = N > 0.0 or not slack
+            wnet = m.span_wnet[s]
+            qu = -wnet * m.span_geom[s, 3] * 0.5 * h
+            qw = -wnet * m.span_geom[s, 2] * 0.5 * h
+            cn, ct = m.span_drag[s, 0], m.span_drag[s, 1]
+            wet = cn > 0.0 or ct > 0.0
+            Fx = 0.0
+            Fy = 0.0
+            D00 = 0.0
+            D01 = 0.0
+            D11 = 0.0
+            if wet:
+                Vx = 0.5 * (v[di] + v[dj])
+                Vy = 0.5 * (v[di + 1] + v[dj + 1])
+                Fx, Fy, Vt, Vn = _drag_force(cn, ct, l, e1, e2, Vx, Vy)
+                # 2 c |V| l / 4: each node carries half, V is the mean of the two
+                an = 0.5 * cn * abs(Vn) * l
+                at = 0.5 * ct * abs(Vt) * l
+                D00 = an * e2 * e2 + at * e1 * e1
+                D11 = an * e1 * e1 + at * e2 * e2
+                D01 = (at - an) * e1 * e2
+            fu, fw = N * e1, N * e2
+            f_int[di] -= fu
+            f_int[di + 1] -= fw
+            f_int[dj] += fu
+            f_int[dj + 1] += fw
+            lu, lw = qu + 0.5 * Fx, qw + 0.5 * Fy
+            f_ext[di] += lu
+            f_ext[di + 1] += lw
+            f_ext[dj] += lu
+            f_ext[dj + 1] += lw
+            mh = mu * h
+            Ma[di] += mh * (mw * a[di] + mo * a[dj])
+            Ma[di + 1] += mh * (mw * a[di + 1] + mo * a[dj + 1])
+            Ma[dj] += mh * (mo * a[di] + mw * a[dj])
+            Ma[dj + 1] += mh * (mo * a[di + 1] + mw * a[dj + 1])
+            if not matrices:
+                continue
+            # local (u_i, w_i, u_j, w_j) = element slots (0, 2, 3, 5), B signs (-, -, +, +)
+            ke, ce, geo = 0.0, 0.0, 0.0
+            if taut:
+                ke, ce, geo = EA / h, etaA / h, N / l
+            kuu = ke * e1 * e1 + geo * e2 * e2
+            kww = ke * e2 * e2 + geo * e1 * e1
+            kuw = (ke - geo) * e1 * e2
+            cuu, cww, cuw = ce * e1 * e1, ce * e2 * e2, ce * e1 * e2
+            for b in range(4):
+                sb = 1.0 if b >= 2 else -1.0
+                bu = b % 2 == 0
+                for c in range(4):
+                    p = m.scatter[e, 18 * (b // 2) + 12 * (b % 2) + 3 * (c // 2) + 2 * (c % 2)]
+                    sc = 1.0 if c >= 2 else -1.0
+                    cu = c % 2 == 0
+                    if bu and cu:
+                        kk, cc, dd = kuu, cuu, D00
+                    elif not bu and not cu:
+                        kk, cc, dd = kww, cww, D11
+                    else:
+                        kk, cc, dd = kuw, cuw, D01
+                    K[p] += sb * sc * kk
+                    # drag acts on the mean velocity: one unsigned block for all node pairs
+                    C[p] += sb * sc * cc + dd
+                    if bu == cu:
+                        M[p] += mh * (mw if (b >= 2) == (c >= 2) else mo)
+            continue
         i, j = m.elem[e, 0], m.elem[e, 1]
         s = m.elem_span[e]
-        ui, dui, wi, dwi, Si, dSi = _node(m, i, q, v)
-        uj, duj, wj, dwj, Sj, dSj = _node(m, j, q, v)
+        ui, dui, wi, dwi, Si, dSi = _node(nd, nc, ns, ns0, i, q, v)
+        uj, duj, wj, dwj, Sj, dSj = _node(nd, nc, ns, ns0, j, q, v)
         h = Sj - Si
         if h <= 0.0:
             return 1
@@ -270,8 +356,8 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
                 Dd[0, 1] = (at - an) * e1 * e2
                 Dd[1, 0] = Dd[0, 1]
         # node accelerations (for M a)
-        aui, _, awi, _, _, _ = _node(m, i, a, a)
-        auj, _, awj, _, _, _ = _node(m, j, a, a)
+        aui, _, awi, _, _, _ = _node(nd, nc, ns, ns0, i, a, a)
+        auj, _, awj, _, _, _ = _node(nd, nc, ns, ns0, j, a, a)
         mh = mu * h
         for b in range(6):
             d = dofs[b]
@@ -338,6 +424,7 @@ def audit(m, t, q, v, energy, power):
     cable_damping, flux (energy carried with material over the wheels: strain, kinetic
     and potential), hydrodynamic_drag (cable).  docs/theory.md, 5.6.
     """
+    nd, nc, ns, ns0 = m.node_dof, m.node_c, m.node_s, m.node_s0
     EA, etaA, T0, mu = m.par[0], m.par[1], m.par[2], m.par[3]
     slack, mw, mo = m.par[4] > 0.0, m.par[5], m.par[6]
     strain = 0.0
@@ -349,8 +436,8 @@ def audit(m, t, q, v, energy, power):
     for e in range(m.elem.shape[0]):
         i, j = m.elem[e, 0], m.elem[e, 1]
         s = m.elem_span[e]
-        ui, dui, wi, dwi, Si, dSi = _node(m, i, q, v)
-        uj, duj, wj, dwj, Sj, dSj = _node(m, j, q, v)
+        ui, dui, wi, dwi, Si, dSi = _node(nd, nc, ns, ns0, i, q, v)
+        uj, duj, wj, dwj, Sj, dSj = _node(nd, nc, ns, ns0, j, q, v)
         h = Sj - Si
         dh = dSj - dSi
         delta = uj - ui
@@ -387,7 +474,8 @@ def audit(m, t, q, v, energy, power):
         kin += 0.5 * m.m_diag[k] * v[k] ** 2
         body_damp -= m.c_diag[k] * v[k] ** 2
         applied += m.f_const[k] * v[k]
-        drag -= m.drag[k] * abs(v[k]) ** 3
+        av = abs(v[k])
+        drag -= m.drag[k] * av * av * av
         grav -= m.f_grav[k] * q[k]
     torque = 0.0
     for k in range(m.torque_dof.shape[0]):
@@ -406,6 +494,7 @@ def _span_momenta(m, s, q, v):
     """Axial and transverse momentum of span s (kg m/s): every lumped / consistent /
     average element mass has row sums mu h / 2; the transverse material velocity at a
     tangent point is (dh/h) w of its neighbour."""
+    nd, nc, ns, ns0 = m.node_dof, m.node_c, m.node_s, m.node_s0
     mu = m.par[3]
     e0, N = m.span_e0[s], m.span_N[s]
     Pu = 0.0
@@ -413,8 +502,8 @@ def _span_momenta(m, s, q, v):
     for k in range(N):
         e = e0 + k
         i, j = m.elem[e, 0], m.elem[e, 1]
-        _, dui, wi, dwi, Si, dSi = _node(m, i, q, v)
-        _, duj, wj, dwj, Sj, dSj = _node(m, j, q, v)
+        _, dui, wi, dwi, Si, dSi = _node(nd, nc, ns, ns0, i, q, v)
+        _, duj, wj, dwj, Sj, dSj = _node(nd, nc, ns, ns0, j, q, v)
         h = Sj - Si
         if m.elem_flow[e] == 1:
             dwi = (dSj - dSi) * (wj - wi) / h
@@ -470,6 +559,7 @@ def remesh_span(m, s, q, v, a):
     transverse momentum only if ``par[11]``.  Returns (Pu_before, Pu_after, Pw_before,
     Pw_after).
     """
+    nd, nc, ns, ns0 = m.node_dof, m.node_c, m.node_s, m.node_s0
     cubic = m.par[9] > 0.0
     mu = m.par[3]
     n0, d0, N = m.span_n0[s], m.span_d0[s], m.span_N[s]
@@ -481,8 +571,8 @@ def remesh_span(m, s, q, v, a):
     vw = np.empty(N + 1)
     aw = np.empty(N + 1)
     for k in range(N + 1):
-        u, du, w, dw, S, _ = _node(m, n0 + k, q, v)
-        ua, _, wa, _, _, _ = _node(m, n0 + k, a, a)
+        u, du, w, dw, S, _ = _node(nd, nc, ns, ns0, n0 + k, q, v)
+        ua, _, wa, _, _, _ = _node(nd, nc, ns, ns0, n0 + k, a, a)
         Sn[k], un[k], vu[k], au[k], wn[k], vw[k], aw[k] = S, u, du, ua, w, dw, wa
     # at a tangent point the node's transverse slot is 0, but the material there slides
     # along the sloped end element: interpolate the material's velocity and acceleration
@@ -490,8 +580,9 @@ def remesh_span(m, s, q, v, a):
     for e, kT, kP in ((e0, 0, 1), (e0 + N - 1, N, N - 1)):
         if m.elem_flow[e] == 0:
             continue
-        _, _, _, _, ST, dST = _node(m, n0 + kT, q, v)
-        _, _, _, _, ST_a, dST_a = _node(m, n0 + kT, a, a)  # d2S/dt2 from the accelerations
+        _, _, _, _, ST, dST = _node(nd, nc, ns, ns0, n0 + kT, q, v)
+        # d2S/dt2 of the tangent point from the accelerations
+        _, _, _, _, ST_a, _ = _node(nd, nc, ns, ns0, n0 + kT, a, a)
         sgn = 1.0 if kT == N else -1.0
         h = sgn * (ST - Sn[kP])
         dh = sgn * dST
@@ -535,13 +626,14 @@ def after_step(m, q, v, a, events, n_ev, step):
     Appends one row per remesh (columns: step, span, h_first, h_mid, h_last, h_new,
     Pu_before, Pu_after, Pw_before, Pw_after) if there is room; returns the new count.
     """
+    nd, ns, ns0 = m.node_dof, m.node_s, m.node_s0
     lo, hi = m.par[7], m.par[8]
     for s in range(m.span_e0.shape[0]):
         if m.span_moving[s, 0] == 0 and m.span_moving[s, 1] == 0:
             continue
         n0, N = m.span_n0[s], m.span_N[s]
-        S_a, S_b = _node_S(m, n0, q), _node_S(m, n0 + 1, q)
-        S_y, S_z = _node_S(m, n0 + N - 1, q), _node_S(m, n0 + N, q)
+        S_a, S_b = _node_S(nd, ns, ns0, n0, q), _node_S(nd, ns, ns0, n0 + 1, q)
+        S_y, S_z = _node_S(nd, ns, ns0, n0 + N - 1, q), _node_S(nd, ns, ns0, n0 + N, q)
         h_nom = (S_z - S_a) / N
         h_first, h_last = S_b - S_a, S_z - S_y
         out = (m.span_moving[s, 0] != 0 and (h_first < lo * h_nom or h_first > hi * h_nom)) or (
@@ -549,7 +641,7 @@ def after_step(m, q, v, a, events, n_ev, step):
         )
         if not out:
             continue
-        h_mid = _node_S(m, n0 + N // 2 + 1, q) - _node_S(m, n0 + N // 2, q)
+        h_mid = _node_S(nd, ns, ns0, n0 + N // 2 + 1, q) - _node_S(nd, ns, ns0, n0 + N // 2, q)
         Pu0, Pu1, Pw0, Pw1 = remesh_span(m, s, q, v, a)
         if n_ev < events.shape[0]:
             row = events[n_ev]
@@ -571,15 +663,16 @@ def _position(m, s, S, u, w):
 
 
 @njit(cache=True)
-def _vertex(m, s, nd, q, xa, ya, nx, ny, d_node):
+def _vertex(m, s, nk, q, xa, ya, nx, ny, d_node):
     """Extremum of the parabola in S through the chord distances of nodes nd - 1, nd,
-    nd + 1: the sag between nodes to O(h^3), where the largest nodal distance is off by
+    nk + 1: the sag between nodes to O(h^3), where the largest nodal distance is off by
     O(h^2) unless a node sits at the extremum."""
+    nd, nc, ns, ns0 = m.node_dof, m.node_c, m.node_s, m.node_s0
     z = np.zeros(q.shape[0])
     Ss = np.empty(3)
     ds = np.empty(3)
     for k in range(3):
-        u, _, w, _, S, _ = _node(m, nd - 1 + k, q, z)
+        u, _, w, _, S, _ = _node(nd, nc, ns, ns0, nk - 1 + k, q, z)
         x, y = _position(m, s, S, u, w)
         Ss[k] = S
         ds[k] = (x - xa) * nx + (y - ya) * ny
@@ -601,6 +694,7 @@ def record(m, t, q, v, a, row):
     (:data:`SPAN_CHANNELS`), cable length and mass, and with full fields per span:
     element tension, elongation, slack flag, reference length; node x, y, w, S.
     """
+    nd, nc, ns, ns0 = m.node_dof, m.node_c, m.node_s, m.node_s0
     EA, etaA, T0, mu = m.par[0], m.par[1], m.par[2], m.par[3]
     slack = m.par[4] > 0.0
     full = m.par[10] > 0.0
@@ -613,10 +707,10 @@ def record(m, t, q, v, a, row):
     for k in range(m.torque_dof.shape[0]):
         row[p] = _torque(m, k, t)
         p += 1
-    ns = m.span_e0.shape[0]
-    p_full = p + N_SPAN_CHANNELS * ns + 2
+    n_spans = m.span_e0.shape[0]
+    p_full = p + N_SPAN_CHANNELS * n_spans + 2
     total = 0.0
-    for s in range(ns):
+    for s in range(n_spans):
         e0, n0, N = m.span_e0[s], m.span_n0[s], m.span_N[s]
         P0x, P0y, ex, ey = (
             m.span_geom[s, 0],
@@ -638,8 +732,8 @@ def record(m, t, q, v, a, row):
         ang1 = 0.0
         for k in range(N):
             i, j = m.elem[e0 + k, 0], m.elem[e0 + k, 1]
-            ui, dui, wi, dwi, Si, dSi = _node(m, i, q, v)
-            uj, duj, wj, dwj, Sj, dSj = _node(m, j, q, v)
+            ui, dui, wi, dwi, Si, dSi = _node(nd, nc, ns, ns0, i, q, v)
+            uj, duj, wj, dwj, Sj, dSj = _node(nd, nc, ns, ns0, j, q, v)
             h = Sj - Si
             dh = dSj - dSi
             cx, l, eps, deps = chord(h, dh, uj - ui, duj - dui, wj - wi, dwj - dwi)
@@ -676,8 +770,8 @@ def record(m, t, q, v, a, row):
                 row[p_full + 2 * N + k] = 1.0 if is_slack else 0.0
                 row[p_full + 3 * N + k] = h
         # nodes: transverse extremes, mid-span, sag relative to the chord
-        ua, _, wa, _, Sa, _ = _node(m, n0, q, v)
-        ub, _, wb, _, Sb, _ = _node(m, n0 + N, q, v)
+        ua, _, wa, _, Sa, _ = _node(nd, nc, ns, ns0, n0, q, v)
+        ub, _, wb, _, Sb, _ = _node(nd, nc, ns, ns0, n0 + N, q, v)
         xa, ya = _position(m, s, Sa, ua, wa)
         xb, yb = _position(m, s, Sb, ub, wb)
         dx, dy = xb - xa, yb - ya
@@ -694,7 +788,7 @@ def record(m, t, q, v, a, row):
         S_prev = Sa
         w_prev = wa
         for k in range(N + 1):
-            u, _, w, _, S, _ = _node(m, n0 + k, q, v)
+            u, _, w, _, S, _ = _node(nd, nc, ns, ns0, n0 + k, q, v)
             wmax = max(wmax, abs(w))
             x, y = _position(m, s, S, u, w)
             dist = (x - xa) * nx + (y - ya) * ny

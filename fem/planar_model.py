@@ -408,6 +408,7 @@ class PlanarModel:
             self.diag_pos,
             self.elem_span,
             self._elem_flow(),
+            self._elem_plain(),
             np.array([s.elems[0] for s in self.spans], dtype=i64),
             np.array([s.nodes[0] for s in self.spans], dtype=i64),
             np.array([s.dofs[0] for s in self.spans], dtype=i64),
@@ -435,6 +436,20 @@ class PlanarModel:
         flow[moving[self.elem[:, 0]]] = 1
         flow[moving[self.elem[:, 1]]] = 2
         return flow
+
+    def _elem_plain(self) -> np.ndarray:
+        """1 where both nodes are span-interior: DOFs (d, d + 1), coefficients 1, S fixed."""
+        nd, nc = self.node_dof, self.node_c
+        interior = (
+            (nd[:, 0] >= 0)
+            & (nd[:, 1] < 0)
+            & (nd[:, 2] == nd[:, 0] + 1)
+            & (nc[:, 0] == 1.0)
+            & (nc[:, 2] == 1.0)
+            & (np.abs(self.node_s).sum(axis=1) == 0.0)
+        )
+        interior &= np.isin(nd[:, 0], np.concatenate([s.dofs for s in self.spans]))
+        return (interior[self.elem[:, 0]] & interior[self.elem[:, 1]]).astype(np.int64)
 
     def _record_layout(self) -> tuple[RecordChannel, ...]:
         out: list[RecordChannel] = []
