@@ -75,6 +75,11 @@ class CableModel:
     """
 
     def __init__(self, cfg: Config) -> None:
+        if cfg.cable.kinematics != "axial":
+            raise ValueError(
+                f"cable.kinematics = {cfg.cable.kinematics!r}: CableModel is the axial cable; "
+                "the planar one is fem.planar_model.PlanarModel"
+            )
         self.cfg = cfg
         c = cfg.cable
         self.EA, self.etaA, self.T0, self.mu = c.EA, c.etaA, c.pretension, c.mu

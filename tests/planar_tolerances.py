@@ -93,3 +93,8 @@ TRANSPORT_DAMPING_64 = 1e-5
 # the trapezoidal rule's (omega dt)^2 / 12 = 3.3e-4 plus the mesh's O(h^2) dispersion
 # (1.1e-4); measured -4.7e-4.
 TRANSPORT_FREQUENCY_RTOL = 7e-4
+
+# Deflection of the free vehicle under its net weight against F L1 L2 / (T L): the string
+# formula is linear (small slopes, 0.027 rad: second-order terms ~7e-4) and uses one
+# tension for both spans (they differ by 0.2 N in 3500 N).
+POINT_LOAD_RTOL = 2e-3

@@ -233,3 +233,18 @@ def test_rig_first_transverse_mode():
     assert out[0.0] == pytest.approx(1.58, abs=0.005)
     assert out[0.0] == pytest.approx(taut, rel=tol.TAUT_STRING_RTOL_64)
     assert out[9.81] == pytest.approx(taut, rel=tol.RIG_SAGGED_MODE_RTOL)
+
+
+def test_free_vehicle_sinks_as_a_point_load_on_a_string():
+    """A free vehicle 10 kg heavier than the water it displaces, 1 m from W2: a point load F
+    on a taut string of spans L1 = 1 m and L2 = 39 m deflects it by F L1 L2 / (T L)."""
+    m = towing_loop("vehicle.transverse=free", "vehicle.volume=1.19", "mesh.elements_per_span=32")
+    st = static_equilibrium(m)
+    F = (1200.0 - 1000.0 * 1.19) * G
+    T = st.spans["a"].tension_start
+    w = st.q[m.dof_names.index("vehicle.w")]
+    # the floating lower run lifts it by its own (small) sag at the vehicle: removed by
+    # comparing with the neutral vehicle
+    m0 = towing_loop("vehicle.transverse=free", "mesh.elements_per_span=32")
+    w0 = static_equilibrium(m0).q[m0.dof_names.index("vehicle.w")]
+    assert w - w0 == pytest.approx(-F * 1.0 * 39.0 / (T * 40.0), rel=tol.POINT_LOAD_RTOL)
