@@ -242,10 +242,15 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
             s = m.elem_span[e]
             dl, om = q[dj] - q[di], q[dj + 1] - q[di + 1]
             ddl, dom = v[dj] - v[di], v[dj + 1] - v[di + 1]
-            cx, l, eps, deps = chord(h, 0.0, dl, ddl, om, dom)
+            # chord() with dh = 0, with one division per length
+            cx = h + dl
+            l = math.sqrt(cx * cx + om * om)
             if l <= 0.0:
                 return 2
-            e1, e2 = cx / l, om / l
+            il, ih = 1.0 / l, 1.0 / h
+            eps = (dl * (2.0 * h + dl) + om * om) * ih / (l + h)
+            e1, e2 = cx * il, om * il
+            deps = (e1 * ddl + e2 * dom) * ih
             N, _ = tension(eps, deps, EA, etaA, T0, slack)
             taut = N > 0.0 or not slack
             wnet = m.span_wnet[s]
@@ -285,7 +290,9 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
             Ma[dj + 1] += mh * (mo * a[di + 1] + mw * a[dj + 1])
             if not matrices:
                 continue
-            # local (u_i, w_i, u_j, w_j) = element slots (0, 2, 3, 5), B signs (-, -, +, +)
+            # local (u_i, w_i, u_j, w_j) = element slots (0, 2, 3, 5), B signs (-, -, +, +):
+            # K = [[k, -k], [-k, k]] with k the 2 x 2 (u, w) block, the same for C's
+            # element part; the drag block is unsigned (it acts on the mean velocity)
             ke, ce, geo = 0.0, 0.0, 0.0
             if taut:
                 ke, ce, geo = EA / h, etaA / h, N / l
@@ -293,24 +300,35 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
             kww = ke * e2 * e2 + geo * e1 * e1
             kuw = (ke - geo) * e1 * e2
             cuu, cww, cuw = ce * e1 * e1, ce * e2 * e2, ce * e1 * e2
-            for b in range(4):
-                sb = 1.0 if b >= 2 else -1.0
-                bu = b % 2 == 0
-                for c in range(4):
-                    p = m.scatter[e, 18 * (b // 2) + 12 * (b % 2) + 3 * (c // 2) + 2 * (c % 2)]
-                    sc = 1.0 if c >= 2 else -1.0
-                    cu = c % 2 == 0
-                    if bu and cu:
-                        kk, cc, dd = kuu, cuu, D00
-                    elif not bu and not cu:
-                        kk, cc, dd = kww, cww, D11
-                    else:
-                        kk, cc, dd = kuw, cuw, D01
-                    K[p] += sb * sc * kk
-                    # drag acts on the mean velocity: one unsigned block for all node pairs
-                    C[p] += sb * sc * cc + dd
-                    if bu == cu:
-                        M[p] += mh * (mw if (b >= 2) == (c >= 2) else mo)
+            sc = m.scatter[e]
+            mdi, moi = mh * mw, mh * mo
+            # same node (i, i) and (j, j): slots (0, 2) and (3, 5)
+            for o in (0, 3):
+                p_uu, p_uw, p_wu, p_ww = sc[7 * o], sc[7 * o + 2], sc[7 * o + 12], sc[7 * o + 14]
+                K[p_uu] += kuu
+                K[p_ww] += kww
+                K[p_uw] += kuw
+                K[p_wu] += kuw
+                C[p_uu] += cuu + D00
+                C[p_ww] += cww + D11
+                C[p_uw] += cuw + D01
+                C[p_wu] += cuw + D01
+                M[p_uu] += mdi
+                M[p_ww] += mdi
+            # node pairs (i, j) and (j, i)
+            for r0, c0 in ((0, 3), (3, 0)):
+                b0 = 6 * r0 + c0
+                p_uu, p_uw, p_wu, p_ww = sc[b0], sc[b0 + 2], sc[b0 + 12], sc[b0 + 14]
+                K[p_uu] -= kuu
+                K[p_ww] -= kww
+                K[p_uw] -= kuw
+                K[p_wu] -= kuw
+                C[p_uu] += D00 - cuu
+                C[p_ww] += D11 - cww
+                C[p_uw] += D01 - cuw
+                C[p_wu] += D01 - cuw
+                M[p_uu] += moi
+                M[p_ww] += moi
             continue
         i, j = m.elem[e, 0], m.elem[e, 1]
         s = m.elem_span[e]
@@ -434,8 +452,39 @@ def audit(m, t, q, v, energy, power):
     grav = 0.0
     hydro = 0.0
     for e in range(m.elem.shape[0]):
-        i, j = m.elem[e, 0], m.elem[e, 1]
         s = m.elem_span[e]
+        i, j = m.elem[e, 0], m.elem[e, 1]
+        if m.elem_plain[e]:
+            # span-interior element (as in evaluate): h fixed, no flux
+            di, dj = nd[i, 0], nd[j, 0]
+            h = ns0[j] - ns0[i]
+            delta, omega = q[dj] - q[di], q[dj + 1] - q[di + 1]
+            dui, duj, dwi, dwj = v[di], v[dj], v[di + 1], v[dj + 1]
+            cx = h + delta
+            l = math.sqrt(cx * cx + omega * omega)
+            il, ih = 1.0 / l, 1.0 / h
+            eps = (delta * (2.0 * h + delta) + omega * omega) * ih / (l + h)
+            e1, e2 = cx * il, omega * il
+            deps = (e1 * (duj - dui) + e2 * (dwj - dwi)) * ih
+            N, N_el = tension(eps, deps, EA, etaA, T0, slack)
+            strain += h * _strain_density(eps, EA, T0, slack)
+            damp -= (N - N_el) * h * deps
+            kin += h * (
+                0.5 * mu * mw * (dui * dui + duj * duj + dwi * dwi + dwj * dwj)
+                + mu * mo * (dui * duj + dwi * dwj)
+            )
+            P0y, ex, ey = m.span_geom[s, 1], m.span_geom[s, 2], m.span_geom[s, 3]
+            ybar = P0y + 0.5 * (
+                (ns0[i] + q[di] + ns0[j] + q[dj]) * ey + (q[di + 1] + q[dj + 1]) * ex
+            )
+            grav += m.span_wnet[s] * h * ybar
+            cn, ct = m.span_drag[s, 0], m.span_drag[s, 1]
+            if cn > 0.0 or ct > 0.0:
+                Vx = 0.5 * (dui + duj)
+                Vy = 0.5 * (dwi + dwj)
+                Fx, Fy, _, _ = _drag_force(cn, ct, l, e1, e2, Vx, Vy)
+                hydro += Fx * Vx + Fy * Vy
+            continue
         ui, dui, wi, dwi, Si, dSi = _node(nd, nc, ns, ns0, i, q, v)
         uj, duj, wj, dwj, Sj, dSj = _node(nd, nc, ns, ns0, j, q, v)
         h = Sj - Si
@@ -620,8 +669,9 @@ def remesh_span(m, s, q, v, a):
 
 
 @njit(cache=True)
-def after_step(m, q, v, a, events, n_ev, step):
-    """Remesh every span whose wheel-side element left the band (protocol kernel).
+def after_step(m, t, q, v, a, events, n_ev, step, restart):
+    """Remesh every span whose wheel-side element left the band (protocol kernel; the
+    loop restarts the step history after an event, so ``restart`` is left alone).
 
     Appends one row per remesh (columns: step, span, h_first, h_mid, h_last, h_new,
     Pu_before, Pu_after, Pw_before, Pw_after) if there is room; returns the new count.
@@ -688,7 +738,7 @@ def _vertex(m, s, nk, q, xa, ya, nx, ny, d_node):
 
 @njit(cache=True)
 def record(m, t, q, v, a, row):
-    """Fill one output record (layout: PlanarModel.record_layout); returns 0.
+    """Fill one output record (layout: PlanarModel.layout); returns 0.
 
     Bodies (q, v, a of every body DOF), applied torques, 16 channels per span
     (:data:`SPAN_CHANNELS`), cable length and mass, and with full fields per span:

@@ -12,9 +12,10 @@ Spans are remeshed as in the axial model; the transverse field is carried over b
 cubic (or linear) interpolation.  Runs start from the static equilibrium
 (:mod:`fem.planar_static`).
 
-The class provides what the time loop's protocol asks for (``/work/notes/protocol.md``):
-``ndof, dof_names, pattern, n_body, chains, data, kernels, energy_names, power_names,
-event_columns, record_layout, initial_state()``.
+The class provides what the time loop's protocol asks for (fem/model.py, docs/theory.md
+4.2): ``ndof, dof_names, pattern, n_body, chains, data, kernels, energy_names,
+power_names, event_width, events_per_step, layout, record_width, linear,
+initial_state()``, and ``remesh_event(row)``, ``domain_error(q)`` for the run's writer.
 """
 
 from __future__ import annotations
@@ -26,15 +27,15 @@ import numpy as np
 import scipy.sparse as sp
 
 from fem import planar_kernels as pk
-from fem.cable_model import MASS_WEIGHTS
+from fem.cable_model import MASS_WEIGHTS, RemeshEvent
 from fem.config import Body, Config, Span
 from fem.loading import FeedForwardTorque, SpeedProfile
+from fem.model import Field, Layout
 from fem.topology import elements_of, system_of
 
 __all__ = [
     "PlanarModel",
     "SpanGeometry",
-    "RecordChannel",
     "span_geometry",
     "towing_loop_geometry",
     "ENERGY_NAMES",
@@ -77,17 +78,6 @@ class SpanGeometry:
     @property
     def axis(self) -> tuple[float, float]:
         return math.cos(self.angle), math.sin(self.angle)
-
-
-@dataclass(frozen=True, slots=True)
-class RecordChannel:
-    """One channel of the record row: ``row[offset : offset + prod(shape)]``."""
-
-    name: str
-    unit: str
-    description: str
-    shape: tuple[int, ...]
-    offset: int
 
 
 def towing_loop_geometry(cfg: Config) -> dict[str, object]:
@@ -268,10 +258,9 @@ class PlanarModel:
         self.torque = self._torque_law()
         self.data = self._data()
         self.kernels = (pk.evaluate, pk.audit, pk.after_step, pk.record)
-        self.record_layout = self._record_layout()
-        self.record_size = self.record_layout[-1].offset + int(
-            np.prod(self.record_layout[-1].shape)
-        )
+        self.layout = self._record_layout()
+        self.record_width = self.layout.width
+        self.linear = False  # geometrically nonlinear: K, M change with the state
         self._static = None
 
     # -- set-up --------------------------------------------------------------------------
@@ -451,15 +440,9 @@ class PlanarModel:
         interior &= np.isin(nd[:, 0], np.concatenate([s.dofs for s in self.spans]))
         return (interior[self.elem[:, 0]] & interior[self.elem[:, 1]]).astype(np.int64)
 
-    def _record_layout(self) -> tuple[RecordChannel, ...]:
-        out: list[RecordChannel] = []
-        off = 0
-
-        def add(name: str, unit: str, desc: str, shape: tuple[int, ...] = ()) -> None:
-            nonlocal off
-            out.append(RecordChannel(name, unit, desc, shape, off))
-            off += int(np.prod(shape)) if shape else 1
-
+    def _record_layout(self) -> Layout:
+        """The channels :func:`fem.planar_kernels.record` writes, in its order."""
+        out: list[Field] = []
         kinds = {
             "x_mass": (("position", "m"), ("velocity", "m/s"), ("acceleration", "m/s^2")),
             "x_pulley": (
@@ -479,33 +462,74 @@ class PlanarModel:
             body, slot = self.dof_names[i].rsplit(".", 1)
             key = slot if slot != "x" else ("x_mass" if kind_of[body] == "mass" else "x_pulley")
             for what, unit in kinds[key]:
-                add(f"{body}/{what}", unit, f"{what.replace('_', ' ')} ({self.dof_names[i]})")
+                desc = f"{what.replace('_', ' ')} ({self.dof_names[i]})"
+                out.append(Field(f"{body}/{what}", unit, desc))
         for dof in self.torque:
-            add(f"{self.dof_names[dof].rsplit('.', 1)[0]}/torque", "N m", "applied torque")
+            out.append(
+                Field(f"{self.dof_names[dof].rsplit('.', 1)[0]}/torque", "N m", "applied torque")
+            )
         for s in self.spans:
             for name, unit, desc in pk.SPAN_CHANNELS:
-                add(f"spans/{s.name}/{name}", unit, desc)
-        add("conservation/cable_length", "m", "total reference cable length")
-        add("conservation/cable_mass", "kg", "total cable mass")
+                out.append(
+                    Field(
+                        f"spans/{s.name}/{name}",
+                        unit,
+                        desc,
+                        1,
+                        "i8" if name == "slack_count" else "f8",
+                    )
+                )
+        out.append(Field("conservation/cable_length", "m", "total reference cable length"))
+        out.append(Field("conservation/cable_mass", "kg", "total cable mass"))
         if self.cfg.output.fields == "full":
             for s in self.spans:
                 N = len(s.elems)
-                add(f"spans/{s.name}/tension", "N", "tension of each element", (N,))
-                add(
-                    f"spans/{s.name}/segment_elongation",
-                    "m",
-                    "stretched minus reference length of each element",
-                    (N,),
+                p = f"spans/{s.name}/"
+                out += [
+                    Field(p + "tension", "N", "tension of each element", N),
+                    Field(
+                        p + "segment_elongation",
+                        "m",
+                        "stretched minus reference length of each element",
+                        N,
+                    ),
+                    Field(p + "slack", "1", "1 where an element is slack", N, "i1"),
+                    Field(p + "element_length", "m", "reference length of each element", N),
+                    Field(p + "x", "m", "node positions along the tank", N + 1),
+                    Field(p + "y", "m", "node heights (y up)", N + 1),
+                    Field(p + "w", "m", "node displacements normal to the span axis", N + 1),
+                    Field(p + "S", "m", "node reference coordinates", N + 1),
+                ]
+        return Layout(out)
+
+    # -- the run loop's protocol (fem/model.py) ------------------------------------------
+    event_width = pk.N_EVENT
+
+    @property
+    def events_per_step(self) -> int:  # at most one remesh per span and step
+        return len(self.spans)
+
+    def remesh_event(self, row: np.ndarray) -> tuple[int, RemeshEvent]:
+        """(step, event) of one event row of :func:`fem.planar_kernels.after_step` (the
+        axial momentum before and after; the transverse ones are columns 8 and 9)."""
+        step, si, h0, hm, h1, hn, P0, P1 = row[:8]
+        s = self.spans[int(si)]
+        N = len(s.elems)
+        before = np.full(N, hm)
+        before[0], before[-1] = h0, h1
+        return int(step), RemeshEvent(s.name, before, np.full(N, hn), np.nan, P0, P1)
+
+    def domain_error(self, q: np.ndarray) -> str:
+        """Why q is outside the model's domain (the loop's DOMAIN status)."""
+        f = self.nodal(q)
+        for s in self.spans:
+            h = np.diff(f["S"][s.nodes])
+            if h.min() <= 0.0:
+                return (
+                    f"span {s.name!r}: an element reached reference length {h.min():.3g} m "
+                    "<= 0 (more cable hauled in than the span holds)"
                 )
-                add(f"spans/{s.name}/slack", "1", "1 where an element is slack", (N,))
-                add(f"spans/{s.name}/element_length", "m", "reference length of each element", (N,))
-                add(f"spans/{s.name}/x", "m", "node positions along the tank", (N + 1,))
-                add(f"spans/{s.name}/y", "m", "node heights (y up)", (N + 1,))
-                add(
-                    f"spans/{s.name}/w", "m", "node displacements normal to the span axis", (N + 1,)
-                )
-                add(f"spans/{s.name}/S", "m", "node reference coordinates", (N + 1,))
-        return tuple(out)
+        return "an element's chord length reached zero"
 
     # -- protocol ----------------------------------------------------------------------
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -550,16 +574,10 @@ class PlanarModel:
         )
 
     def record_dict(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> dict:
-        """The record row split into named channels (scalars or arrays)."""
-        row = np.zeros(self.record_size)
+        """The record row as {channel: value} (scalars or arrays)."""
+        row = np.zeros(self.record_width)
         pk.record(self.data, t, q, v, a, row)
-        out = {}
-        for ch in self.record_layout:
-            if ch.shape:
-                out[ch.name] = row[ch.offset : ch.offset + int(np.prod(ch.shape))].copy()
-            else:
-                out[ch.name] = float(row[ch.offset])
-        return out
+        return {k: ch.value for k, ch in self.layout.channels(row).items()}
 
     def nodal(self, q: np.ndarray, v: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """Per node: S, u, w, their rates, and global x, y (Python, from the maps)."""

@@ -83,7 +83,7 @@ def hht_run(
         else:
             raise RuntimeError(f"Newton did not converge at t = {t1}")
         q, v, a, r0 = q1, v1, a1, r1
-        k = pk.after_step(m, q, v, a, events, 0, step)
+        k = pk.after_step(m, t1, q, v, a, events, 0, step, np.zeros(1, np.int64))
         if k:
             n_ev += k
             pk.evaluate(m, t1, q, v, a, f_int, f_ext, Ma, K, C, M, False)

@@ -98,3 +98,13 @@ TRANSPORT_FREQUENCY_RTOL = 7e-4
 # formula is linear (small slopes, 0.027 rad: second-order terms ~7e-4) and uses one
 # tension for both spans (they differ by 0.2 N in 3500 N).
 POINT_LOAD_RTOL = 2e-3
+
+# Planar (g = 0, no drag) against axial histories in the same compiled loop: the models'
+# forces agree to a few ulps (see above), so Newton takes the same iterations and the
+# histories drift apart only by round-off over the steps; measured 2.6e-12 relative
+# over 1 s at 16 elements per span.
+HISTORY_RTOL = 1e-10
+
+# Energy audit of a planar towing-loop run (HHT alpha = -0.05, dt = 1e-3 s) against the
+# work done: O(dt^2) as for the axial model (measured 5.4e-7 of the work over 1 s).
+LOOP_AUDIT_FRACTION = 1e-4

@@ -229,9 +229,7 @@ def test_record_row():
     a = RNG.normal(size=m.ndof)
     rec = m.record_dict(0.0, q, v, a)
     f = m.nodal(q, v)
-    assert len(np.zeros(m.record_size)) == sum(
-        int(np.prod(c.shape)) if c.shape else 1 for c in m.record_layout
-    )
+    assert m.record_width == sum(f.size for f in m.layout.fields)
     assert rec["M/position"] == q[0] and rec["M/transverse_velocity"] == v[1]
     assert rec["P/angular_acceleration"] == a[3]
     for s in m.spans:

@@ -61,7 +61,7 @@ def test_remesh_conserves_mass_and_axial_momentum_and_keeps_the_ends():
     P0 = pk._span_momenta(m.data, 0, q, v)
     ends = {k: f0[k][s.nodes[[0, -1]]].copy() for k in ("x", "y", "S")}
     events = np.zeros((4, pk.N_EVENT))
-    n_ev = pk.after_step(m.data, q, v, a, events, 0, 7)
+    n_ev = pk.after_step(m.data, 0.0, q, v, a, events, 0, 7, np.zeros(1, np.int64))
     assert n_ev >= 1 and events[0, 0] == 7 and events[0, 1] == 0
     f1 = m.nodal(q, v)
     S1 = f1["S"][s.nodes]
@@ -84,7 +84,7 @@ def test_transverse_momentum_across_a_remesh(momentum):
     for n in meshes:
         m, q, v, a = turned_belt(n, momentum=momentum)
         Pw0 = pk._span_momenta(m.data, 0, q, v)[1]
-        pk.after_step(m.data, q, v, a, np.zeros((4, pk.N_EVENT)), 0, 1)
+        pk.after_step(m.data, 0.0, q, v, a, np.zeros((4, pk.N_EVENT)), 0, 1, np.zeros(1, np.int64))
         errs.append(pk._span_momenta(m.data, 0, q, v)[1] / Pw0 - 1)
     if momentum:
         assert np.abs(errs).max() <= tol.REMESH_MOMENTUM_RTOL
@@ -103,7 +103,7 @@ def test_transverse_transfer_order(transfer, order):
         m, q, v, a = turned_belt(n, transfer=transfer)
         s = m.spans[0]
         shift = 0.51 * L / n
-        pk.after_step(m.data, q, v, a, np.zeros((4, pk.N_EVENT)), 0, 1)
+        pk.after_step(m.data, 0.0, q, v, a, np.zeros((4, pk.N_EVENT)), 0, 1, np.zeros(1, np.int64))
         f = m.nodal(q, v)
         x = m.node_s0[s.nodes][1:-1] + shift  # the new nodes' material, in space at rest
         exact = 0.01 * np.sin(np.pi * x / L) * (1 + 0.3 * np.cos(x / 7))
@@ -127,7 +127,7 @@ def test_remesh_uses_the_material_velocity_at_tangent_points():
     dw[-1] = dh1 * w[-2] / (S[-1] - S[-2])
     S_new = np.linspace(S[0], S[-1], 17)[1:-1]
     expect = pk.transfer(S, dw, S_new, True)
-    pk.after_step(m.data, q, v, a, np.zeros((4, pk.N_EVENT)), 0, 1)
+    pk.after_step(m.data, 0.0, q, v, a, np.zeros((4, pk.N_EVENT)), 0, 1, np.zeros(1, np.int64))
     assert np.allclose(v[s.dofs[1::2]], expect, rtol=0, atol=1e-14)
     assert abs(dw[0]) > 1e-3  # the material at the wheel does move transversely
 

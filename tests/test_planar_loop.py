@@ -1,0 +1,54 @@
+"""The planar model in the project's time loop (solvers.loop.Integrator, compiled).
+
+With gravity and drag off and no transverse disturbance the planar model's histories are
+the axial model's to round-off (issue 10); with them on, the energy audit closes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import planar_tolerances as tol
+from planar_systems import PAPER
+
+from fem import config
+from fem.cable_model import CableModel
+from fem.planar_model import PlanarModel
+from solvers.loop import Integrator, Settings
+
+
+def run(model, cfg):
+    integ = Integrator(model, Settings.from_config(cfg))
+    rows = []
+    for chunk in integ.chunks():
+        if chunk.status:
+            raise integ.error(chunk)
+        rows.append(chunk.records)
+    return model.layout.columns(np.concatenate(rows)), integ
+
+
+OVER = ["mesh.elements_per_span=8", "solver.t_end=0.6", "output.every=5"]
+FLAT = ["environment.gravity=0", "cable.drag_normal=0", "cable.drag_tangential=0"]
+
+
+def test_planar_reproduces_the_axial_histories():
+    cfg_ax = config.load(PAPER, OVER)
+    cfg_pl = config.load(PAPER, [*OVER, "cable.kinematics=planar", *FLAT])
+    ax, i_ax = run(CableModel(cfg_ax), cfg_ax)
+    pl, i_pl = run(PlanarModel(cfg_pl), cfg_pl)
+    common = [k for k in ax if k in pl]
+    assert len(common) >= 45
+    for k in common:
+        scale = max(np.abs(ax[k]).max(), 1e-30)
+        assert np.abs(pl[k] - ax[k]).max() <= tol.HISTORY_RTOL * scale, k
+    assert i_pl.stats["iterations"] == i_ax.stats["iterations"]
+    for s in ("a", "b", "upper"):
+        assert np.abs(pl[f"spans/{s}/transverse_max"]).max() == 0.0
+
+
+def test_planar_run_with_gravity_and_drag_closes_its_audit():
+    cfg = config.load(PAPER, [*OVER, "cable.kinematics=planar"])
+    out, integ = run(PlanarModel(cfg), cfg)
+    assert out["spans/upper/sag"][0] > 0.1  # started from the sagged static state
+    work = np.abs(integ.aud.work).sum()
+    assert abs(integ.audit_residual()) <= tol.LOOP_AUDIT_FRACTION * work
+    assert integ.aud.work[-2] < 0.0  # the cable's hydrodynamic drag takes energy out
