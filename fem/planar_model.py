@@ -495,10 +495,16 @@ class PlanarModel:
                     ),
                     Field(p + "slack", "1", "1 where an element is slack", N, "i1"),
                     Field(p + "element_length", "m", "reference length of each element", N),
-                    Field(p + "x", "m", "node positions along the tank", N + 1),
-                    Field(p + "y", "m", "node heights (y up)", N + 1),
-                    Field(p + "w", "m", "node displacements normal to the span axis", N + 1),
-                    Field(p + "S", "m", "node reference coordinates", N + 1),
+                    Field(p + "x", "m", "node positions along the tank", N + 1, dim="node"),
+                    Field(p + "y", "m", "node heights (y up)", N + 1, dim="node"),
+                    Field(
+                        p + "w",
+                        "m",
+                        "node displacements normal to the span axis",
+                        N + 1,
+                        dim="node",
+                    ),
+                    Field(p + "S", "m", "node reference coordinates", N + 1, dim="node"),
                 ]
         return Layout(out)
 

@@ -28,11 +28,16 @@ __all__ = ["build_model", "make_stepper", "run", "RunResult", "main"]
 
 
 def build_model(cfg: Config):
-    """The model of ``cfg.system.model``: the 8-DOF paper model or the continuum cable."""
+    """The model of ``cfg``: the 8-DOF paper model (``system.model = "paper"``), or the
+    continuum cable, axial or planar (``cable.kinematics``)."""
     if cfg.system.model == "paper":
         from fem.paper_model import PaperModel
 
         return PaperModel(cfg)
+    if cfg.cable.kinematics == "planar":
+        from fem.planar_model import PlanarModel
+
+        return PlanarModel(cfg)
     from fem.cable_model import CableModel
 
     return CableModel(cfg)

@@ -22,8 +22,9 @@ def run(model, cfg):
     for chunk in integ.chunks():
         if chunk.status:
             raise integ.error(chunk)
-        rows.append(chunk.records)
-    return model.layout.columns(np.concatenate(rows)), integ
+        rows.append(chunk.records.copy())  # views of the loop's buffers
+    cols = model.layout.columns(np.concatenate(rows))
+    return {k: ch.value for k, ch in cols.items()}, integ
 
 
 OVER = ["mesh.elements_per_span=8", "solver.t_end=0.6", "output.every=5"]
