@@ -38,6 +38,7 @@ import numpy as np
 from studies import filelock
 
 __all__ = [
+    "write_array",
     "OutputError",
     "OutputPathError",
     "RunWriter",
@@ -193,6 +194,57 @@ def _write_reason(exc: BaseException) -> tuple[int, str]:
     code = _errno_of(exc) or errno.EIO
     text = _ERRNO_TEXT.get(code) or os.strerror(code).lower()
     return code, text
+
+
+def write_array(
+    group: h5py.Group,
+    name: str,
+    data: Any,
+    units: str,
+    description: str,
+    dims: tuple[str, ...] = (),
+    coords: dict[str, Any] | None = None,
+) -> h5py.Dataset:
+    """Write ``data`` as dataset ``name`` of ``group`` with SI ``units``, a
+    ``description`` and named axes, so that the file opens with plain h5py and in
+    ``xarray.open_datatree(path, engine="h5netcdf")``.
+
+    Each axis k is the dimension ``dims[k]`` of ``group``: a dimension-scale dataset of
+    that name, made on first use from ``coords[dims[k]]`` (values and units as
+    ``(values, units)`` or just values) or, without one, the index 0..n-1.  A scalar
+    takes no dims.  A dimension already in the group must have the same length.
+    """
+    data = np.asarray(data)
+    if len(dims) != data.ndim:
+        raise ValueError(f"{group.name}/{name}: {data.ndim} axes but dims {dims}")
+    if data.dtype.kind == "U":
+        data = data.astype(h5py.string_dtype())
+    ds = group.create_dataset(name, data=data)
+    ds.attrs["units"] = units
+    ds.attrs["description"] = description
+    for k, dim in enumerate(dims):
+        n = data.shape[k]
+        if dim in group:
+            sc = group[dim]
+            if sc.shape != (n,):
+                raise ValueError(
+                    f"{group.name}/{name}: axis {dim!r} has {n} entries, the group's "
+                    f"dimension {dim!r} has {sc.shape[0]}"
+                )
+        else:
+            value = (coords or {}).get(dim)
+            unit = "1"
+            if isinstance(value, tuple):
+                value, unit = value
+            values = np.arange(n) if value is None else np.asarray(value)
+            if values.dtype.kind == "U":
+                values = values.astype(h5py.string_dtype())
+            sc = group.create_dataset(dim, data=values)
+            sc.attrs["units"] = unit
+            sc.attrs["description"] = f"the {dim} axis"
+            sc.make_scale(dim)
+        ds.dims[k].attach_scale(sc)
+    return ds
 
 
 class RunWriter:
