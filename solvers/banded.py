@@ -14,15 +14,10 @@ one with (u, w) per node), and spans couple to each other only through the bodie
 ``x_i = T^{-1}(r_i - B x_b)``: O(n b^2) per factorisation, exact.  With no interior
 DOFs (the 8-DOF model) it is a dense solve.
 
-Two ways to the Schur complement:
-
-* in general ``W = T^{-1} B`` is formed, one chain solve per body column and chain
-  it touches;
-* for a tridiagonal T whose border rows are chain ends (the axial string), ``T^{-1} B``
-  lies in the span of each chain's two end columns ``g_lo = T^{-1} e_lo`` and
-  ``g_hi = T^{-1} e_hi``, which the factors give in passes without divisions: with
-  L's subdiagonal l and ``p_k = prod_{j <= k} (-l_j)``, ``(L^{-1} e_lo)_k = p_k``, so
-  ``g_lo = L^{-T} D^{-1} p`` and ``g_hi = L^{-T} D^{-1} e_hi``.
+``T^{-1} B`` is formed from the columns ``g_r = T^{-1} e_r`` of the border rows r (the
+few rows of each chain that couple to a body: its first and last node's): the forward
+substitution of ``e_r`` starts at r, so a column near a chain's end costs one pass.  Then
+``Z = D - sum B(r1, c1) g_r2[r1] B(r2, c2)`` and ``x_i = y - sum_e g_r(e) B_e x_b[c_e]``.
 
 :func:`structure` analyses a CSC pattern once; :func:`factor` and :func:`solve` are the
 linear-solver kernels that the time loop (:mod:`solvers.loop`) calls.  The factors live
@@ -51,24 +46,32 @@ class Banded(NamedTuple):
     bor_pos: np.ndarray  # border entries S[interior row, body col]: position, row, col
     bor_row: np.ndarray
     bor_col: np.ndarray
+    bor_g: np.ndarray  # (n_bor,) index of the border entry's row among the border rows
     body_pos: np.ndarray  # body block entries: position, i, j
     body_i: np.ndarray
     body_j: np.ndarray
     chain_lo: np.ndarray  # (n_chains,) interior index range of each chain
     chain_hi: np.ndarray
-    col_chain: np.ndarray  # (nb, n_chains) 1 where body column c has border entries
-    bor_chain: np.ndarray  # (n_bor,) chain of each border entry's row
-    bor_end: np.ndarray  # (n_bor,) 0: its row is its chain's first DOF, 1: its last
-    ends: int  # 1: tridiagonal with border rows at chain ends (the end-column method)
+    g_row: np.ndarray  # (n_g,) the distinct border rows
+    g_lo: np.ndarray  # (n_g,) their chain's range
+    g_hi: np.ndarray
+    # the corner method (block tridiagonal T, border rows in each chain's end blocks)
+    blocks: int  # block size s (1: the axial string, 2: the planar one); 0: not used
+    bor_end: np.ndarray  # (n_bor,) 0: the entry's row is in its chain's first block, 1: last
+    bor_off: np.ndarray  # (n_bor,) the row's place in its block
+    bor_chain: np.ndarray  # (n_bor,) its chain
     # factor storage (overwritten by factor)
     L: np.ndarray  # (ni, b + 1): L[k, d] = L(k, k - d) for d >= 1, L[k, 0] = 1 / D(k)
-    Wt: np.ndarray  # (nb, ni) W^T, one contiguous row per body DOF (general method)
-    g_lo: np.ndarray  # (ni,) T^{-1} e_lo of each chain, on its range (end-column method)
-    g_hi: np.ndarray  # (ni,) T^{-1} e_hi of each chain
+    G: np.ndarray  # (n_g, ni): g_r = T^{-1} e_r on its chain's range
     Z: np.ndarray  # (nb, nb): the Schur complement's inverse after factor
     Bd: np.ndarray  # (n_bor,) border values of the factorised matrix
+    lb: np.ndarray  # (n_blk, s, s): block L(k, k-1) (corner method)
+    dinv: np.ndarray  # (n_blk, s, s): block D(k)^{-1}
+    corner: np.ndarray  # (n_chains, 2, 2, s, s): the end blocks of each chain's T^{-1}
+    work: np.ndarray  # (4, s, s) scratch of factor
     y: np.ndarray  # (ni,) scratch of solve
     z: np.ndarray  # (nb,) scratch of solve
+    u: np.ndarray  # (b + 1,) scratch of factor
     info: np.ndarray  # (2,) int64: negative pivots of the last factorisation; count
 
 
@@ -109,19 +112,34 @@ def structure(
                     band = max(band, ki - kj)
     if (diag < 0).any():
         raise ValueError("a diagonal entry is missing from the pattern")
+    band = max(band, 1)
     low_a = np.array(low, dtype=np.int64).reshape(-1, 3)
     bor_a = np.array(bor, dtype=np.int64).reshape(-1, 3)
     body_a = np.array(body, dtype=np.int64).reshape(-1, 3)
-    col_chain = np.zeros((nb, len(chains)), dtype=np.int64)
-    for r, c in zip(bor_a[:, 1], bor_a[:, 2], strict=True):
-        col_chain[c, chain_of[r]] = 1
-    bor_chain = chain_of[bor_a[:, 1]] if len(bor_a) else np.zeros(0, dtype=np.int64)
-    at_start = bor_a[:, 1] == lo[bor_chain] if len(bor_a) else np.zeros(0, dtype=bool)
-    at_end = bor_a[:, 1] == hi[bor_chain] - 1 if len(bor_a) else np.zeros(0, dtype=bool)
-    ends = int(band <= 1 and bool(np.all(at_start | at_end)))
+    g_row, bor_g = np.unique(bor_a[:, 1], return_inverse=True)
+    g_chain = chain_of[g_row] if len(g_row) else np.zeros(0, dtype=np.int64)
+    # block tridiagonal with blocks of s = (b + 1) / 2 DOFs, border rows in end blocks?
+    s = (band + 1) // 2
+    blocks = 0
+    if 2 * s - 1 == band and np.all((hi - lo) % s == 0):
+        blk = (np.arange(ni) - lo[chain_of]) // s if ni else np.zeros(0, dtype=np.int64)
+        nblk = ((hi - lo) // s)[chain_of] if ni else np.zeros(0, dtype=np.int64)
+        ok = all(abs(blk[ki] - blk[ki - d]) <= 1 for _, ki, d in low_a)
+        rows = bor_a[:, 1]
+        ends = (blk[rows] == 0) | (blk[rows] == nblk[rows] - 1) if len(rows) else np.ones(0, bool)
+        if ok and np.all(ends):
+            blocks = s
+    if blocks and len(bor_a):
+        rows = bor_a[:, 1]
+        bor_end = np.where(blk[rows] == 0, 0, 1).astype(np.int64)
+        bor_off = ((rows - lo[chain_of[rows]]) % s).astype(np.int64)
+        bor_chain = chain_of[rows].astype(np.int64)
+    else:
+        bor_end = bor_off = bor_chain = np.zeros(len(bor_a), dtype=np.int64)
+    sb = max(blocks, 1)
     return Banded(
         nb,
-        max(band, 1),
+        band,
         diag,
         low_a[:, 0].copy(),
         low_a[:, 1].copy(),
@@ -129,23 +147,30 @@ def structure(
         bor_a[:, 0].copy(),
         bor_a[:, 1].copy(),
         bor_a[:, 2].copy(),
+        bor_g.astype(np.int64).reshape(-1),
         body_a[:, 0].copy(),
         body_a[:, 1].copy(),
         body_a[:, 2].copy(),
         lo,
         hi,
-        col_chain,
-        np.asarray(bor_chain, dtype=np.int64),
-        np.where(at_start, 0, 1).astype(np.int64),
-        ends,
-        np.zeros((ni, max(band, 1) + 1)),
-        np.zeros((nb, 0 if ends else ni)),
-        np.zeros(ni if ends else 0),
-        np.zeros(ni if ends else 0),
+        g_row.astype(np.int64),
+        lo[g_chain].astype(np.int64),
+        hi[g_chain].astype(np.int64),
+        blocks,
+        bor_end,
+        bor_off,
+        bor_chain,
+        np.zeros((ni, band + 1)),
+        np.zeros((0 if blocks else len(g_row), ni)),
         np.zeros((nb, nb)),
         np.zeros(len(bor_a)),
+        np.zeros((ni // sb if blocks else 0, sb, sb)),
+        np.zeros((ni // sb if blocks else 0, sb, sb)),
+        np.zeros((len(chains), 2, 2, sb, sb)),
+        np.zeros((4, sb, sb)),
         np.zeros(ni),
         np.zeros(nb),
+        np.zeros(band + 1),
         np.zeros(2, dtype=np.int64),
     )
 
@@ -213,7 +238,9 @@ def _invert(Z):
 @njit(cache=True)
 def _ldl(ls, M, C, K, cc, ck):
     """Banded LDL^T of T (data of M + cc C + ck K) into ls.L; returns (status, negative
-    pivots): status 1 if a pivot is zero or not finite."""
+    pivots): status 1 if a pivot is zero or not finite.  One division per row: with
+    U(k, j) = L(k, j) D(j), ``U(k, j) = T(k, j) - sum_{p < j} U(k, p) L(j, p)`` and
+    ``D(k) = T(k, k) - sum_j U(k, j) L(k, j)``."""
     b = ls.band
     L = ls.L
     ni = L.shape[0]
@@ -239,22 +266,24 @@ def _ldl(ls, M, C, K, cc, ck):
                 bad += 1
             L[k, 0] = 1.0 / s
         return 0, bad
-    # row by row: L(k, j) = (T(k, j) - sum_{p < j} L(k, p) D(p) L(j, p)) / D(j)
+    u = ls.u
     for k in range(ni):
-        for d in range(b, 0, -1):  # j = k - d, from the farthest
+        for d in range(b, 0, -1):  # j = k - d, from the farthest: U(k, j) into u[d]
             j = k - d
             if j < 0:
+                u[d] = 0.0
                 continue
             s = L[k, d]
-            for e in range(d + 1, b + 1):  # p = k - e < j; j - p = e - d <= b
-                p = k - e
-                if p < 0:
-                    continue
-                s -= L[k, e] * L[j, e - d] / L[p, 0]  # L(k, p) L(j, p) D(p)
-            L[k, d] = s * L[j, 0]
+            for e in range(d + 1, b + 1):  # p = k - e < j
+                s -= u[e] * L[j, e - d]
+            u[d] = s
         s = L[k, 0]
-        for d in range(1, min(b, k) + 1):
-            s -= L[k, d] * L[k, d] / L[k - d, 0]
+        for d in range(1, b + 1):
+            if k - d < 0:
+                break
+            lk = u[d] * L[k - d, 0]
+            L[k, d] = lk
+            s -= u[d] * lk
         if not (s != 0.0 and np.isfinite(s)):
             return 1, bad
         if s < 0.0:
@@ -264,32 +293,276 @@ def _ldl(ls, M, C, K, cc, ck):
 
 
 @njit(cache=True)
-def _end_columns(ls):
-    """g_lo = T^{-1} e_lo and g_hi = T^{-1} e_hi of every chain (tridiagonal T), and the
-    Schur update Z -= B^T T^{-1} B from their end entries."""
-    L, glo, ghi = ls.L, ls.g_lo, ls.g_hi
-    for c_ in range(ls.chain_lo.shape[0]):
-        lo, hi = ls.chain_lo[c_], ls.chain_hi[c_]
-        prod = 1.0
-        glo[lo] = 1.0  # forward: L^{-1} e_lo = p
-        for k in range(lo + 1, hi):
-            prod *= -L[k, 1]
-            glo[k] = prod
-        glo[hi - 1] *= L[hi - 1, 0]
-        ghi[hi - 1] = L[hi - 1, 0]
-        for k in range(hi - 2, lo - 1, -1):  # backward: L^{-T} D^{-1}
-            lk = L[k + 1, 1]
-            glo[k] = glo[k] * L[k, 0] - lk * glo[k + 1]
-            ghi[k] = -lk * ghi[k + 1]
-    nbor = ls.bor_pos.shape[0]
-    for e1 in range(nbor):
-        c1, ch = ls.bor_col[e1], ls.bor_chain[e1]
-        lo, hi = ls.chain_lo[ch], ls.chain_hi[ch]
-        for e2 in range(nbor):
-            if ls.bor_chain[e2] == ch:
-                g = ls.g_lo if ls.bor_end[e2] == 0 else ls.g_hi
-                gv = g[lo] if ls.bor_end[e1] == 0 else g[hi - 1]
-                ls.Z[c1, ls.bor_col[e2]] -= ls.Bd[e1] * gv * ls.Bd[e2]
+def _border_columns(ls):
+    """g_r = T^{-1} e_r for every border row r, on its chain's range."""
+    L, G, b = ls.L, ls.G, ls.band
+    for c in range(ls.g_row.shape[0]):
+        r, lo, hi = ls.g_row[c], ls.g_lo[c], ls.g_hi[c]
+        g = G[c]
+        for k in range(lo, hi):
+            g[k] = 0.0
+        g[r] = 1.0
+        for k in range(r + 1, hi):  # forward: L^{-1} e_r is zero above r
+            s = 0.0
+            for d in range(1, min(b, k - r) + 1):
+                s -= L[k, d] * g[k - d]
+            g[k] = s
+        for k in range(r, hi):
+            g[k] *= L[k, 0]
+        for k in range(hi - 2, lo - 1, -1):  # backward: L^{-T}
+            s = g[k]
+            for d in range(1, min(b, hi - 1 - k) + 1):
+                s -= L[k + d, d] * g[k + d]
+            g[k] = s
+
+
+@njit(cache=True)
+def _small_inv(A, out):
+    """out = A^{-1} for a 1 x 1 or 2 x 2 block; returns False if A is singular."""
+    s = A.shape[0]
+    if s == 1:
+        if not (A[0, 0] != 0.0 and np.isfinite(A[0, 0])):
+            return False
+        out[0, 0] = 1.0 / A[0, 0]
+        return True
+    det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+    if not (det != 0.0 and np.isfinite(det)):
+        return False
+    r = 1.0 / det
+    a00, a01, a10, a11 = A[0, 0], A[0, 1], A[1, 0], A[1, 1]
+    out[0, 0], out[0, 1], out[1, 0], out[1, 1] = a11 * r, -a01 * r, -a10 * r, a00 * r
+    return True
+
+
+@njit(cache=True)
+def _mm(A, B, out, transpose_b):
+    """out = A B (or A B^T) for small square blocks."""
+    s = A.shape[0]
+    for i in range(s):
+        for j in range(s):
+            acc = 0.0
+            for k in range(s):
+                acc += A[i, k] * (B[j, k] if transpose_b else B[k, j])
+            out[i, j] = acc
+
+
+@njit(cache=True)
+def _top_down(ls, b0, nbk):
+    """The top-down block pivots of one chain for 1 x 1 and 2 x 2 blocks, written out:
+    l(k) = T(k, k-1) D(k-1)^-1, D(k) = T(k, k) - l(k) T(k, k-1)^T, into ls.lb, ls.dinv."""
+    L, lb, dinv = ls.L, ls.lb, ls.dinv
+    bad = 0
+    if ls.blocks == 1:
+        lb[b0, 0, 0] = 0.0
+        for kb in range(b0, b0 + nbk):
+            d = L[kb, 0]
+            if kb > b0:
+                off = L[kb, 1]
+                lk = off * dinv[kb - 1, 0, 0]
+                lb[kb, 0, 0] = lk
+                d -= lk * off
+            if not (d != 0.0 and np.isfinite(d)):
+                return 1, bad
+            if d < 0.0:
+                bad += 1
+            dinv[kb, 0, 0] = 1.0 / d
+        return 0, bad
+    lb[b0, :, :] = 0.0
+    for kb in range(b0, b0 + nbk):
+        r = 2 * kb
+        t00, t10, t11 = L[r, 0], L[r + 1, 1], L[r + 1, 0]
+        t01 = t10
+        if kb > b0:
+            # T(k, k-1) entries: (r, r-2), (r, r-1), (r+1, r-2), (r+1, r-1)
+            a00, a01, a10, a11 = L[r, 2], L[r, 1], L[r + 1, 3], L[r + 1, 2]
+            e00, e01, e10, e11 = (
+                dinv[kb - 1, 0, 0],
+                dinv[kb - 1, 0, 1],
+                dinv[kb - 1, 1, 0],
+                dinv[kb - 1, 1, 1],
+            )
+            l00 = a00 * e00 + a01 * e10
+            l01 = a00 * e01 + a01 * e11
+            l10 = a10 * e00 + a11 * e10
+            l11 = a10 * e01 + a11 * e11
+            lb[kb, 0, 0], lb[kb, 0, 1], lb[kb, 1, 0], lb[kb, 1, 1] = l00, l01, l10, l11
+            t00 -= l00 * a00 + l01 * a01
+            t01 -= l00 * a10 + l01 * a11
+            t10 -= l10 * a00 + l11 * a01
+            t11 -= l10 * a10 + l11 * a11
+        if t00 < 0.0:
+            bad += 1
+        if t11 < 0.0:
+            bad += 1
+        det = t00 * t11 - t01 * t10
+        if not (det != 0.0 and np.isfinite(det)):
+            return 1, bad
+        ir = 1.0 / det
+        dinv[kb, 0, 0], dinv[kb, 0, 1] = t11 * ir, -t01 * ir
+        dinv[kb, 1, 0], dinv[kb, 1, 1] = -t10 * ir, t00 * ir
+    return 0, bad
+
+
+@njit(cache=True)
+def _corners(ls, b0, nbk, cr, P, D):
+    """The end blocks of one chain's T^{-1} from its top-down factors, in one pass:
+    with P(k) = (L^{-1})(k, first) (P(first) = I, P(k) = -l(k) P(k-1)),
+    T^-1(first, first) = sum_k P(k)^T D(k)^-1 P(k), T^-1(last, first) = D(last)^-1
+    P(last), T^-1(last, last) = D(last)^-1.  P decays along the chain; entries below
+    1e-150 are dropped (their terms are far below round-off, and denormals are slow)."""
+    s = ls.blocks
+    lb, dinv = ls.lb, ls.dinv
+    kl = b0 + nbk - 1
+    if s == 1:
+        p = 1.0
+        acc = dinv[b0, 0, 0]
+        for kb in range(b0 + 1, b0 + nbk):
+            p = -lb[kb, 0, 0] * p
+            if abs(p) < 1e-150:
+                p = 0.0
+            acc += p * p * dinv[kb, 0, 0]
+        cr[0, 0, 0, 0] = acc
+        cr[1, 1, 0, 0] = dinv[kl, 0, 0]
+        cr[1, 0, 0, 0] = cr[0, 1, 0, 0] = dinv[kl, 0, 0] * p
+        return
+    for i in range(s):
+        for j in range(s):
+            P[i, j] = 1.0 if i == j else 0.0
+    A = cr[0, 0]
+    A[:, :] = dinv[b0]
+    for kb in range(b0 + 1, b0 + nbk):
+        _mm(lb[kb], P, D, False)
+        for i in range(s):
+            for j in range(s):
+                v = -D[i, j]
+                P[i, j] = v if abs(v) >= 1e-150 else 0.0
+        _mm(dinv[kb], P, D, False)  # D^-1 P, then A += P^T (D^-1 P)
+        for i in range(s):
+            for j in range(s):
+                acc = 0.0
+                for q in range(s):
+                    acc += P[q, i] * D[q, j]
+                A[i, j] += acc
+    cr[1, 1, :, :] = dinv[kl]
+    _mm(dinv[kl], P, cr[1, 0], False)
+    for i in range(s):
+        for j in range(s):
+            cr[0, 1, i, j] = cr[1, 0, j, i]
+
+
+@njit(cache=True)
+def _corner_factor(ls, M, C, K, cc, ck):
+    """Block LDL^T of a block tridiagonal T (blocks of ls.blocks DOFs) and the end blocks
+    of each chain's T^{-1} (:func:`_corners`); l(k) = T(k, k-1) D(k-1)^-1.  Returns
+    (status, negative pivots)."""
+    s = ls.blocks
+    L = ls.L  # the banded storage of T: L[k, d] = T(k, k - d), L[k, 0] = T(k, k)
+    ni = L.shape[0]
+    L[:, :] = 0.0
+    for k in range(ni):
+        p = ls.diag[k]
+        L[k, 0] = M[p] + cc * C[p] + ck * K[p]
+    for e in range(ls.low_pos.shape[0]):
+        p = ls.low_pos[e]
+        L[ls.low_k[e], ls.low_d[e]] = M[p] + cc * C[p] + ck * K[p]
+    lb, dinv, W = ls.lb, ls.dinv, ls.work
+    T, Tl, D, P = W[0], W[1], W[2], W[3]
+    bad = 0
+    for c in range(ls.chain_lo.shape[0]):
+        lo, hi = ls.chain_lo[c], ls.chain_hi[c]
+        b0, nbk = lo // s, (hi - lo) // s
+        if s <= 2:
+            status, nbad = _top_down(ls, b0, nbk)
+            bad += nbad
+            if status:
+                return 1, bad
+        for kb in range(b0, b0 + nbk if s > 2 else b0):
+            r0 = kb * s
+            for i in range(s):  # T(k, k) and T(k, k-1) from the band
+                for j in range(s):
+                    T[i, j] = L[r0 + i, i - j] if i >= j else L[r0 + j, j - i]
+                    Tl[i, j] = L[r0 + i, i + s - j] if kb > b0 else 0.0
+            if kb > b0:  # l = T(k, k-1) D(k-1)^{-1}, D(k) = T(k, k) - l T(k, k-1)^T
+                _mm(Tl, dinv[kb - 1], lb[kb], False)
+                _mm(lb[kb], Tl, D, True)
+                for i in range(s):
+                    for j in range(s):
+                        T[i, j] -= D[i, j]
+            else:
+                lb[kb, :, :] = 0.0
+            for i in range(s):
+                if T[i, i] < 0.0:
+                    bad += 1
+            if not _small_inv(T, dinv[kb]):
+                return 1, bad
+        _corners(ls, b0, nbk, ls.corner[c], P, D)
+    return 0, bad
+
+
+@njit(cache=True)
+def _block_solve(ls, y, lo, hi):
+    """In place: y[lo:hi] <- T^{-1} y[lo:hi] with the block factors (one chain); the
+    1 x 1 and 2 x 2 blocks written out."""
+    s = ls.blocks
+    b0, nbk = lo // s, (hi - lo) // s
+    lb, dinv = ls.lb, ls.dinv
+    if s == 1:
+        for kb in range(b0 + 1, b0 + nbk):
+            y[kb] -= lb[kb, 0, 0] * y[kb - 1]
+        y[b0 + nbk - 1] *= dinv[b0 + nbk - 1, 0, 0]
+        for kb in range(b0 + nbk - 2, b0 - 1, -1):
+            y[kb] = y[kb] * dinv[kb, 0, 0] - lb[kb + 1, 0, 0] * y[kb + 1]
+        return
+    if s == 2:
+        for kb in range(b0 + 1, b0 + nbk):  # forward: y(k) -= l(k) y(k-1)
+            r = 2 * kb
+            y0, y1 = y[r - 2], y[r - 1]
+            y[r] -= lb[kb, 0, 0] * y0 + lb[kb, 0, 1] * y1
+            y[r + 1] -= lb[kb, 1, 0] * y0 + lb[kb, 1, 1] * y1
+        kb = b0 + nbk - 1
+        r = 2 * kb
+        y0, y1 = y[r], y[r + 1]
+        y[r] = dinv[kb, 0, 0] * y0 + dinv[kb, 0, 1] * y1
+        y[r + 1] = dinv[kb, 1, 0] * y0 + dinv[kb, 1, 1] * y1
+        for kb in range(b0 + nbk - 2, b0 - 1, -1):  # D^-1 y(k) - l(k+1)^T y(k+1)
+            r = 2 * kb
+            y0, y1 = y[r], y[r + 1]
+            z0, z1 = y[r + 2], y[r + 3]
+            y[r] = (
+                dinv[kb, 0, 0] * y0
+                + dinv[kb, 0, 1] * y1
+                - (lb[kb + 1, 0, 0] * z0 + lb[kb + 1, 1, 0] * z1)
+            )
+            y[r + 1] = (
+                dinv[kb, 1, 0] * y0
+                + dinv[kb, 1, 1] * y1
+                - (lb[kb + 1, 0, 1] * z0 + lb[kb + 1, 1, 1] * z1)
+            )
+        return
+    tmp = np.empty(s)
+    for kb in range(b0 + 1, b0 + nbk):
+        r0 = kb * s
+        for i in range(s):
+            acc = 0.0
+            for j in range(s):
+                acc += lb[kb, i, j] * y[r0 - s + j]
+            y[r0 + i] -= acc
+    for kb in range(b0, b0 + nbk):
+        r0 = kb * s
+        for i in range(s):
+            acc = 0.0
+            for j in range(s):
+                acc += dinv[kb, i, j] * y[r0 + j]
+            tmp[i] = acc
+        for i in range(s):
+            y[r0 + i] = tmp[i]
+    for kb in range(b0 + nbk - 2, b0 - 1, -1):
+        r0 = kb * s
+        for i in range(s):
+            acc = 0.0
+            for j in range(s):
+                acc += lb[kb + 1, j, i] * y[r0 + s + j]
+            y[r0 + i] -= acc
 
 
 @njit(cache=True)
@@ -300,8 +573,11 @@ def factor(ls, M, C, K, cc, ck):
     precision).  Negative pivots (an indefinite S) are allowed and counted in
     ``ls.info``: LDL^T without pivoting stays exact for them, but they are reported.
     """
-    nb, b = ls.nb, ls.band
-    status, bad = _ldl(ls, M, C, K, cc, ck)
+    nb = ls.nb
+    if ls.blocks:
+        status, bad = _corner_factor(ls, M, C, K, cc, ck)
+    else:
+        status, bad = _ldl(ls, M, C, K, cc, ck)
     if status:
         return 1
     Z = ls.Z
@@ -312,23 +588,27 @@ def factor(ls, M, C, K, cc, ck):
     for e in range(ls.bor_pos.shape[0]):
         p = ls.bor_pos[e]
         ls.Bd[e] = M[p] + cc * C[p] + ck * K[p]
-    if ls.ends:
-        _end_columns(ls)
-    else:
-        Wt = ls.Wt
-        Wt[:, :] = 0.0
-        for e in range(ls.bor_pos.shape[0]):
-            Wt[ls.bor_col[e], ls.bor_row[e]] = ls.Bd[e]
-        for c in range(nb):
-            row = Wt[c]
-            for s_ in range(ls.chain_lo.shape[0]):
-                if ls.col_chain[c, s_]:
-                    _band_solve(ls.L, row, ls.chain_lo[s_], ls.chain_hi[s_], b)
-        for e in range(ls.bor_pos.shape[0]):  # Z = D - B^T W, B sparse
-            val = ls.Bd[e]
-            r = ls.bor_row[e]
-            for c2 in range(nb):
-                Z[ls.bor_col[e], c2] -= val * Wt[c2, r]
+    nbor = ls.bor_pos.shape[0]
+    if ls.blocks:  # Z = D - B^T T^{-1} B from the end blocks of T^{-1}
+        for e1 in range(nbor):
+            ch, c1 = ls.bor_chain[e1], ls.bor_col[e1]
+            for e2 in range(nbor):
+                if ls.bor_chain[e2] != ch:
+                    continue
+                g = ls.corner[ch, ls.bor_end[e1], ls.bor_end[e2], ls.bor_off[e1], ls.bor_off[e2]]
+                Z[c1, ls.bor_col[e2]] -= ls.Bd[e1] * g * ls.Bd[e2]
+        if nb > 0 and _invert(Z) != 0:
+            return 1
+        ls.info[0] = bad
+        ls.info[1] += 1
+        return 0
+    _border_columns(ls)
+    for e1 in range(nbor):  # Z = D - B^T T^{-1} B over pairs of border entries
+        r1, c1 = ls.bor_row[e1], ls.bor_col[e1]
+        for e2 in range(nbor):
+            g2 = ls.bor_g[e2]
+            if ls.g_lo[g2] <= r1 < ls.g_hi[g2]:  # the same chain
+                Z[c1, ls.bor_col[e2]] -= ls.Bd[e1] * ls.G[g2, r1] * ls.Bd[e2]
     if nb > 0 and _invert(Z) != 0:
         return 1
     ls.info[0] = bad
@@ -345,7 +625,10 @@ def solve(ls, r, x):
     for k in range(ni):
         y[k] = r[nb + k]
     for s_ in range(ls.chain_lo.shape[0]):
-        _band_solve(ls.L, y, ls.chain_lo[s_], ls.chain_hi[s_], b)
+        if ls.blocks:
+            _block_solve(ls, y, ls.chain_lo[s_], ls.chain_hi[s_])
+        else:
+            _band_solve(ls.L, y, ls.chain_lo[s_], ls.chain_hi[s_], b)
     z = ls.z
     for c in range(nb):
         z[c] = r[c]
@@ -356,21 +639,23 @@ def solve(ls, r, x):
         for c2 in range(nb):
             s += ls.Z[c, c2] * z[c2]
         x[c] = s
+    if ls.blocks:  # x_i = T^{-1} (r_i - B x_b): the same solve once more
+        for k in range(ni):
+            y[k] = r[nb + k]
+        for e in range(ls.bor_pos.shape[0]):
+            y[ls.bor_row[e]] -= ls.Bd[e] * x[ls.bor_col[e]]
+        for s_ in range(ls.chain_lo.shape[0]):
+            _block_solve(ls, y, ls.chain_lo[s_], ls.chain_hi[s_])
+        for k in range(ni):
+            x[nb + k] = y[k]
+        return 0
     for k in range(ni):
         x[nb + k] = y[k]
-    if ls.ends:  # x_i = y - T^{-1} B x_b, B x_b only at chain ends
-        for e in range(ls.bor_pos.shape[0]):
-            f = ls.Bd[e] * x[ls.bor_col[e]]
-            if f == 0.0:
-                continue
-            ch = ls.bor_chain[e]
-            g = ls.g_lo if ls.bor_end[e] == 0 else ls.g_hi
-            for k in range(ls.chain_lo[ch], ls.chain_hi[ch]):
-                x[nb + k] -= f * g[k]
-    else:  # x_i = y - W x_b
-        for c in range(nb):
-            xb = x[c]
-            if xb != 0.0:
-                for k in range(ni):
-                    x[nb + k] -= xb * ls.Wt[c, k]
+    for e in range(ls.bor_pos.shape[0]):  # x_i = y - T^{-1} B x_b, column by column
+        f = ls.Bd[e] * x[ls.bor_col[e]]
+        if f == 0.0:
+            continue
+        g = ls.bor_g[e]
+        for k in range(ls.g_lo[g], ls.g_hi[g]):
+            x[nb + k] -= f * ls.G[g, k]
     return 0

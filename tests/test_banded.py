@@ -54,9 +54,9 @@ def solve_with(A, S, nb, chains):
 @pytest.mark.parametrize(
     "nb, lengths, b, middle",
     [
-        (3, [5, 7], 1, False),  # the axial string: end-column method
+        (3, [5, 7], 1, False),  # the axial string
         (3, [1, 2, 30], 1, False),  # chains of one and two DOFs
-        (3, [6, 9], 1, True),  # a border row inside a chain: the general method
+        (3, [6, 9], 1, True),  # a border row inside a chain
         (4, [6, 9, 4], 3, False),  # the planar string's band
         (2, [10], 2, False),
         (0, [12], 3, False),  # no bodies
@@ -67,7 +67,9 @@ def test_solves_like_a_dense_solve(nb, lengths, b, middle):
     A, S, chains = bordered(nb, lengths, b, middle_border=middle)
     ls, status, x, ref = solve_with(A, S, nb, chains)
     assert status == 0
-    assert ls.band == max(b, 1) and ls.ends == int(b == 1 and not middle)
+    assert ls.band == max(b, 1)
+    # one column T^{-1} e_r per distinct border row
+    assert len(ls.g_row) == len(set(ls.bor_row.tolist()))
     assert np.abs(x - ref).max() <= SOLVE_RTOL * np.abs(ref).max()
 
 
@@ -96,3 +98,38 @@ def test_structure_rejects_coupled_chains():
     S = sp.csc_matrix(A)
     with pytest.raises(ValueError, match="couples two spans"):
         banded.structure(S.indptr, S.indices, 1, chains)
+
+
+def block_tridiagonal(nb, n_blocks, s=2, seed=5):
+    """Chains of s x s blocks coupled to their neighbour blocks only (the planar string:
+    (u, w) per node), bodies coupled to each chain's first and last block."""
+    rng = np.random.default_rng(seed)
+    n = nb + s * sum(n_blocks)
+    A = np.zeros((n, n))
+    chains, start = [], nb
+    for N in n_blocks:
+        for k in range(N):
+            r = start + s * k
+            blk = rng.standard_normal((s, s))
+            A[r : r + s, r : r + s] += blk + blk.T
+            if k:
+                off = rng.standard_normal((s, s))
+                A[r : r + s, r - s : r] = off
+                A[r - s : r, r : r + s] = off.T
+        for r in (start, start + 1, start + s * N - 1):
+            c = rng.integers(nb)
+            A[r, c] = A[c, r] = rng.standard_normal()
+        chains.append((start, start + s * N))
+        start += s * N
+    A += np.diag(np.abs(A).sum(1) + 1.0)
+    S = sp.csc_matrix(A)
+    S.sort_indices()
+    return A, S, chains
+
+
+@pytest.mark.parametrize("n_blocks", [[12, 7, 1], [3], [30, 2]])
+def test_block_tridiagonal_takes_the_corner_method(n_blocks):
+    A, S, chains = block_tridiagonal(4, n_blocks)
+    ls, status, x, ref = solve_with(A, S, 4, chains)
+    assert status == 0 and ls.band == 3 and ls.blocks == 2
+    assert np.abs(x - ref).max() <= SOLVE_RTOL * np.abs(ref).max()
