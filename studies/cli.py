@@ -14,9 +14,9 @@ import sys
 from pathlib import Path
 from typing import NoReturn
 
+from studies.errors import OutputPathError  # noqa: F401 - re-exported for the studies
 from studies.filelock import FileLockedError
 from studies.resources import MemoryEstimateError
-from studies.results import OutputPathError  # noqa: F401 - re-exported for the studies
 
 __all__ = [
     "EXIT_FAILED",

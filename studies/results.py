@@ -86,18 +86,7 @@ def provenance() -> dict[str, str]:
     }
 
 
-class OutputPathError(ValueError):
-    """The output file cannot be used (a directory, not HDF5, a read-only folder): a
-    user error, raised before anything is written."""
-
-
-class OutputError(OSError):
-    """Writing a run failed part-way (a full disk, say): a fault.  The run is kept up to
-    its last complete block, marked ``failed: ...``, where the file could still be
-    written."""
-
-    def __str__(self) -> str:
-        return str(self.strerror)
+from studies.errors import OutputError, OutputPathError  # noqa: E402
 
 
 def check_run_name(name: str) -> None:

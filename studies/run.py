@@ -462,10 +462,11 @@ def _main(argv: Sequence[str] | None) -> int:
     import warnings
 
     from studies.cli import EXIT_FAILED, USER_ERRORS, error, one_line
+
+    args = _parser().parse_args(argv)  # before the heavy imports: a fast --help
     from studies.resources import check_memory
     from studies.results import check_output_file, check_run_name, run_state
 
-    args = _parser().parse_args(argv)
     # the whole input first: nothing is built or written before it has passed
     try:
         check_run_name(args.name)
