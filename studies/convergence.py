@@ -181,19 +181,24 @@ def observed_orders(
 
 
 def _write_table(path: Path, res: ConvergenceResult) -> None:
+    """Group ``convergence``: one array per quantity along the dimension ``mesh``, whose
+    coordinate values are the element counts per span (docs/hdf5.md)."""
     import h5py
+
+    from studies.results import write_array
 
     with h5py.File(path, "a") as f:
         g = f.require_group("convergence")
         g.attrs["description"] = "quantities of interest per mesh (elements per span)"
-        g.create_dataset("elements_per_span", data=np.array(res.meshes))
-        for k, _, unit in QUANTITIES:
-            ds = g.create_dataset(k, data=res.values[k])
-            ds.attrs["units"] = unit
+        mesh = np.array(res.meshes)
+        write_array(g, "mesh", mesh, "1", "elements per span of each run", ("mesh",))
+        write_array(g, "elements_per_span", mesh, "1", "elements per span", ("mesh",))
+        for k, label, unit in QUANTITIES:
+            ds = write_array(g, k, res.values[k], unit, label, ("mesh",))
             ds.attrs["paper_model"] = res.paper[k]
             _, fit = observed_orders(res.meshes, res.values[k], floor_of(k))
             ds.attrs["observed_order"] = fit
-        g.create_dataset("wall_time", data=np.array(res.wall)).attrs["units"] = "s"
+        write_array(g, "wall_time", np.array(res.wall), "s", "wall time of each run", ("mesh",))
 
 
 def table(res: ConvergenceResult) -> str:

@@ -257,29 +257,37 @@ def _write(ec: EnvelopeConfig, grid: dict[str, np.ndarray]) -> None:
 
 
 def _write_file(path: Path, ec: EnvelopeConfig, grid: dict, units: dict) -> None:
+    """Group ``envelope``: arrays over (``speed``, ``pretension``), two dimension scales
+    with the grid's values (docs/hdf5.md)."""
     import h5py
 
-    from studies.results import provenance
+    from studies.results import provenance, write_array
 
+    dims = ("speed", "pretension")
     with h5py.File(path, "w") as f:
         g = f.create_group("envelope")
         g.attrs.update(provenance())
         g.attrs["capstan_limit"] = ec.capstan_limit
         g.attrs["friction"], g.attrs["wrap_angle"] = ec.friction, ec.wrap_angle
         g.attrs["config"] = config_mod.to_toml(_case_config(ec, []))
-        g.create_dataset("speed", data=np.array(ec.speeds)).attrs["units"] = "m/s"
-        g.create_dataset("pretension", data=np.array(ec.pretensions)).attrs["units"] = "N"
+        write_array(g, "speed", np.array(ec.speeds), "m/s", "target speed V", ("speed",))
+        write_array(
+            g, "pretension", np.array(ec.pretensions), "N", "pretension T0", ("pretension",)
+        )
         g.attrs["failed"] = int(grid["failed"].sum())
         g.attrs["complete"] = not grid["failed"].any()
         for m in METRICS:
-            ds = g.create_dataset(m, data=grid[m])
-            ds.attrs["units"] = units[m]
+            ds = write_array(
+                g, m, grid[m], units[m], f"{m} per case; NaN where the case failed (see 'failed')",
+                dims,
+            )  # fmt: skip
             ds.attrs["axes"] = "speed, pretension"
-            ds.attrs["description"] = f"{m} per case; NaN where the case failed (see 'failed')"
-        ds = g.create_dataset("failed", data=grid["failed"])
+        ds = write_array(
+            g, "failed", grid["failed"], "1", "True where the case failed (its metrics are NaN)",
+            dims,
+        )  # fmt: skip
         ds.attrs["axes"] = "speed, pretension"
-        ds.attrs["description"] = "True where the case failed (its metrics are NaN)"
-        ds = g.create_dataset("status", data=grid["status"], dtype=h5py.string_dtype())
+        ds = write_array(g, "status", grid["status"], "1", "the case's status", dims)
         ds.attrs["axes"] = "speed, pretension"
 
 

@@ -198,42 +198,79 @@ def write_array(
     ``description`` and named axes, so that the file opens with plain h5py and in
     ``xarray.open_datatree(path, engine="h5netcdf")``.
 
-    Each axis k is the dimension ``dims[k]`` of ``group``: a dimension-scale dataset of
-    that name, made on first use from ``coords[dims[k]]`` (values and units as
-    ``(values, units)`` or just values) or, without one, the index 0..n-1.  A scalar
-    takes no dims.  A dimension already in the group must have the same length.
+    Each axis k is the dimension ``dims[k]``: a dimension-scale dataset of that name in
+    ``group`` or, as netCDF scopes dimensions, in one of its parent groups (the nearest).
+    A dimension not found is made in ``group`` from ``coords[dims[k]]`` (``values``,
+    ``(values, units)`` or ``(values, units, description)``) or, without one, the index
+    0..n-1.  A 1-D dataset named like its dimension (``name == dims[0]``) is that
+    dimension's scale itself: a coordinate with its own units and description.  A
+    dimension already defined must have the same length (netCDF forbids a child group
+    redefining a parent's dimension with another length): ``ValueError`` otherwise.
+    A scalar takes no dims.
     """
-    data = np.asarray(data)
+    data = _text_as_hdf5(np.asarray(data))
     if len(dims) != data.ndim:
         raise ValueError(f"{group.name}/{name}: {data.ndim} axes but dims {dims}")
-    if data.dtype.kind == "U":
-        data = data.astype(h5py.string_dtype())
+    if data.ndim == 1 and dims[0] == name:  # a coordinate: the dimension scale itself
+        _check_dim(group, name, data.shape[0], name, own=False)
+        ds = group.create_dataset(name, data=data)
+        ds.attrs["units"] = units
+        ds.attrs["description"] = description
+        ds.make_scale(name)
+        return ds
+    scales = []
+    for k, dim in enumerate(dims):
+        n = data.shape[k]
+        sc = _check_dim(group, dim, n, name)
+        if sc is None:
+            value = (coords or {}).get(dim)
+            unit, text = "1", f"the {dim} axis"
+            if isinstance(value, tuple):
+                value, unit, *rest = value
+                text = rest[0] if rest else text
+            values = np.arange(n) if value is None else _text_as_hdf5(np.asarray(value))
+            if values.shape != (n,):
+                raise ValueError(
+                    f"{group.name}/{name}: coordinate {dim!r} has shape {values.shape}, "
+                    f"the axis {n} entries"
+                )
+            sc = group.create_dataset(dim, data=values)
+            sc.attrs["units"] = unit
+            sc.attrs["description"] = text
+            sc.make_scale(dim)
+        scales.append(sc)
     ds = group.create_dataset(name, data=data)
     ds.attrs["units"] = units
     ds.attrs["description"] = description
-    for k, dim in enumerate(dims):
-        n = data.shape[k]
-        if dim in group:
-            sc = group[dim]
-            if sc.shape != (n,):
-                raise ValueError(
-                    f"{group.name}/{name}: axis {dim!r} has {n} entries, the group's "
-                    f"dimension {dim!r} has {sc.shape[0]}"
-                )
-        else:
-            value = (coords or {}).get(dim)
-            unit = "1"
-            if isinstance(value, tuple):
-                value, unit = value
-            values = np.arange(n) if value is None else np.asarray(value)
-            if values.dtype.kind == "U":
-                values = values.astype(h5py.string_dtype())
-            sc = group.create_dataset(dim, data=values)
-            sc.attrs["units"] = unit
-            sc.attrs["description"] = f"the {dim} axis"
-            sc.make_scale(dim)
+    for k, sc in enumerate(scales):
         ds.dims[k].attach_scale(sc)
     return ds
+
+
+def _text_as_hdf5(a: np.ndarray) -> np.ndarray:
+    """Strings (NumPy ``U`` or Python ``str`` objects) as HDF5 variable-length UTF-8."""
+    if a.dtype.kind == "U" or (a.dtype.kind == "O" and all(isinstance(x, str) for x in a.flat)):
+        return a.astype(h5py.string_dtype())
+    return a
+
+
+def _check_dim(
+    group: h5py.Group, dim: str, n: int, name: str, *, own: bool = True
+) -> h5py.Dataset | None:
+    """The dimension scale ``dim`` seen from ``group`` (its own, else the nearest parent's;
+    ``own = False``: parents only), checked to have ``n`` entries; None if there is none."""
+    g = group if own else (group.parent if group.name != "/" else None)
+    while g is not None:
+        sc = g.get(dim)
+        if isinstance(sc, h5py.Dataset) and sc.is_scale:
+            if sc.shape != (n,):
+                raise ValueError(
+                    f"{group.name}/{name}: axis {dim!r} has {n} entries, the dimension "
+                    f"{sc.name} has {sc.shape[0]}"
+                )
+            return sc
+        g = g.parent if g.name != "/" else None
+    return None
 
 
 class RunWriter:
@@ -337,6 +374,7 @@ class RunWriter:
             "time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(1024,)
         )
         self._time.attrs["units"] = "s"
+        self._time.attrs["description"] = "output times"
         self._time.make_scale("time")
         self._remesh = g.create_group("remesh")
         self._remesh.attrs["count"] = 0

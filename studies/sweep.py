@@ -768,6 +768,31 @@ def _axis_array(values: Sequence[Any]) -> Any:
     return np.array([_label_value(v) for v in values], dtype=object)
 
 
+_UNIT = re.compile(r"(m|s|N|kg|Pa|rad|J|W|Hz)(\^-?\d+)?")
+
+
+def key_unit(key: str) -> str:
+    """SI unit of a config key (``"load.speed"`` -> ``"m/s"``), from the unit comment of
+    its field in :mod:`fem.config`; ``"1"`` for a count, a flag, a name or an unknown key.
+    """
+    import dataclasses
+    import inspect
+    import typing
+
+    section, _, name = key.partition(".")
+    try:
+        cls = typing.get_type_hints(Config).get(section)
+        if not (dataclasses.is_dataclass(cls) and name in {f.name for f in dataclasses.fields(cls)}):
+            return "1"
+        src = inspect.getsource(cls)
+    except (OSError, TypeError, NameError):
+        return "1"
+    m = re.search(rf"^\s+{re.escape(name)}:[^#\n]*#\s*([^,(\n]*)", src, re.MULTILINE)
+    text = m.group(1).strip() if m else ""
+    pieces = [p for word in text.split() for p in word.split("/")]
+    return text if pieces and all(_UNIT.fullmatch(p) for p in pieces) else "1"
+
+
 def _write_index(
     path: Path,
     cfg: SweepConfig,
@@ -776,18 +801,21 @@ def _write_index(
     wall: float,
     interrupted: str = "",
 ) -> None:
-    """``sweep.h5``: the grid, each case's file, status and summary as grid-shaped arrays.
+    """``sweep.h5``: the grid, each case's file, status and summary as grid-shaped arrays
+    (docs/sweeps.md).  Each grid axis is a dimension scale at the root named after its
+    config key, so the file opens in ``xarray.open_datatree(path, engine="h5netcdf")``
+    with the grid values as coordinates of every array.
 
     Written to a temporary name and renamed, so a reader never sees half an index.
     """
     import h5py
     import numpy as np
 
-    from studies.results import provenance
+    from studies.results import provenance, write_array
 
     shape = cfg.shape
+    dims = tuple(cfg.keys)
     keys = sorted({k for o in outcomes for k in o.summary})
-    strs = h5py.string_dtype()
     tmp = path.with_name(path.name + ".tmp")
     with h5py.File(tmp, "w") as f:
         f.attrs.update(provenance())
@@ -804,10 +832,12 @@ def _write_index(
         f.attrs["interrupted"] = interrupted  # "", or the signal that stopped the sweep
         f.attrs["not_finished"] = sum(o.state in ("interrupted", "not run") for o in outcomes)
         f.attrs["wall_time"] = wall
-        ga = f.create_group("axes")
         for i, (key, texts) in enumerate(cfg.grid):
             arr = _axis_array([_parse_value(t) for t in texts])
-            ds = ga.create_dataset(key, data=arr, dtype=strs if arr.dtype == object else None)
+            ds = write_array(
+                f, key, arr, key_unit(key), f"grid axis {i}: values of the config key {key}",
+                dims=(key,),
+            )  # fmt: skip
             ds.attrs["axis"] = i
             ds.attrs["text"] = json.dumps(list(texts))
         gc = f.create_group("cases")
@@ -818,23 +848,23 @@ def _write_index(
         for c, o in zip(all_cases, outcomes, strict=True):
             names[c.index], status[c.index] = c.path.name, o.status
             complete[c.index], walls[c.index] = o.complete, o.wall_time
-        gc.create_dataset("file", data=names, dtype=strs).attrs["description"] = (
-            f"case file in this folder (group {GROUP!r})"
-        )
-        gc.create_dataset("status", data=status, dtype=strs)
-        gc.create_dataset("complete", data=complete)
-        ds = gc.create_dataset("wall_time", data=walls)
-        ds.attrs["units"] = "s"
-        ds.attrs["description"] = "wall time of this sweep's run of the case (0: skipped)"
+        write_array(gc, "file", names, "1", f"case file in this folder (group {GROUP!r})", dims)
+        write_array(gc, "status", status, "1", "the case's run status", dims)
+        write_array(gc, "complete", complete, "1", "the case's run is complete", dims)
+        write_array(
+            gc, "wall_time", walls, "s", "wall time of this sweep's run of the case (0: skipped)",
+            dims,
+        )  # fmt: skip
         gs = f.create_group("summary")
         for k in keys:
             arr = np.full(shape, np.nan)
             for c, o in zip(all_cases, outcomes, strict=True):
                 if k in o.summary:
                     arr[c.index] = float(o.summary[k])
-            ds = gs.create_dataset(k, data=arr)
-            ds.attrs["units"] = _summary_unit(k)
-            ds.attrs["description"] = f"run summary {k} (docs/hdf5.md); NaN: case failed"
+            write_array(
+                gs, k, arr, _summary_unit(k), f"run summary {k} (docs/hdf5.md); NaN: case failed",
+                dims,
+            )  # fmt: skip
     os.replace(tmp, path)
 
 

@@ -155,8 +155,8 @@ def test_pool_sweep_completes_every_case_in_its_own_file(pool_sweep):
             assert g["summary"].attrs["final_displacement"] == o.summary["final_displacement"]
     with h5py.File(res.index, "r") as f:
         assert bool(f.attrs["complete"]) and f.attrs["failed"] == 0
-        np.testing.assert_array_equal(f["axes/load.speed"][()], SPEEDS)
-        np.testing.assert_array_equal(f["axes/cable.pretension"][()], PRETENSIONS)
+        np.testing.assert_array_equal(f["load.speed"][()], SPEEDS)
+        np.testing.assert_array_equal(f["cable.pretension"][()], PRETENSIONS)
         assert f["cases/complete"][()].all()
         assert f["summary/final_displacement"].shape == (2, 2)
         assert f["summary/final_displacement"].attrs["units"] == "m"

@@ -577,11 +577,12 @@ def run(vc: VerificationConfig) -> VerificationResult:
 # ------------------------------------------------------------------------------ HDF5
 
 
-def _ds(g, name: str, data, units: str, description: str):
-    ds = g.create_dataset(name, data=np.asarray(data))
-    ds.attrs["units"] = units
-    ds.attrs["description"] = description
-    return ds
+def _ds(g, name: str, data, units: str, description: str, dims: tuple[str, ...] = ()):
+    """A dataset with units, a description and named axes (``dims``; a 1-D dataset
+    named like its axis is that axis' coordinate): :func:`studies.results.write_array`."""
+    from studies.results import write_array
+
+    return write_array(g, name, data, units, description, dims)
 
 
 def _write(path: Path, vc: VerificationConfig, res: VerificationResult) -> None:
@@ -632,14 +633,21 @@ def _write(path: Path, vc: VerificationConfig, res: VerificationResult) -> None:
                     t_end=r.t_end,
                     wall_time=r.wall,
                 )
-                t = _ds(s, "time", r.time, "s", "output times")
-                t.make_scale("time")
-                _ds(s, "x", r.x, "m", "element centres (reference coordinate from the pulley)")
-                _ds(s, "arrival", r.arrival, "s", "half-step crossing time per element")
-                _ds(s, "profile", r.profile, "N", "tension change per element at t_end")
-                _ds(s, "stations", r.stations, "m", "element centres near 0.25 L, 0.5 L, 0.7 L")
-                h = _ds(s, "history", r.history, "N", "tension change at the stations")
-                h.dims[0].attach_scale(t)
+                _ds(s, "time", r.time, "s", "output times", ("time",))
+                _ds(
+                    s, "x", r.x, "m", "element centres (reference coordinate from the pulley)",
+                    ("x",),
+                )  # fmt: skip
+                _ds(s, "arrival", r.arrival, "s", "half-step crossing time per element", ("x",))
+                _ds(s, "profile", r.profile, "N", "tension change per element at t_end", ("x",))
+                _ds(
+                    s, "stations", r.stations, "m", "element centres near 0.25 L, 0.5 L, 0.7 L",
+                    ("stations",),
+                )  # fmt: skip
+                _ds(
+                    s, "history", r.history, "N", "tension change at the stations",
+                    ("time", "stations"),
+                )  # fmt: skip
 
         v, ml = res.vehicle, res.mass_limit
         g = f.create_group("vehicle")
@@ -649,17 +657,22 @@ def _write(path: Path, vc: VerificationConfig, res: VerificationResult) -> None:
             mu_L=v.mu_L,
             M=v.M,
         )
-        _ds(g, "positions", v.positions, "1", "L1 / L")
-        _ds(g, "elements_per_span", v.meshes, "1", "FE meshes")
-        _ds(g, "exact", v.exact, "Hz", "root of M w^2 = EA k (cot k L1 + cot k L2)")
-        _ds(g, "massless", v.massless, "Hz", "sqrt(EA L / (M L1 L2)) / 2 pi")
-        _ds(g, "ours", v.ours, "Hz", "CableModel.natural_frequencies(k=1), (position, mesh)")
-        _ds(g, "observed_order", v.orders, "1", "fitted order in h per position")
+        P, K = ("positions",), ("elements_per_span",)
+        _ds(g, "positions", v.positions, "1", "L1 / L", P)
+        _ds(g, "elements_per_span", v.meshes, "1", "FE meshes", K)
+        _ds(g, "exact", v.exact, "Hz", "root of M w^2 = EA k (cot k L1 + cot k L2)", P)
+        _ds(g, "massless", v.massless, "Hz", "sqrt(EA L / (M L1 L2)) / 2 pi", P)
+        _ds(
+            g, "ours", v.ours, "Hz", "CableModel.natural_frequencies(k=1), (position, mesh)",
+            P + K,
+        )  # fmt: skip
+        _ds(g, "observed_order", v.orders, "1", "fitted order in h per position", P)
         m = g.create_group("mass_limit")
         m.attrs.update(position=ml.position, elements=ml.elements)
-        _ds(m, "mu_L_over_M", ml.ratios, "1", "cable mass over vehicle mass")
-        _ds(m, "exact", ml.exact, "1", "f0 / f_exact - 1")
-        _ds(m, "ours", ml.ours, "1", "f0 / f_FE - 1")
+        R = ("mu_L_over_M",)
+        _ds(m, "mu_L_over_M", ml.ratios, "1", "cable mass over vehicle mass", R)
+        _ds(m, "exact", ml.exact, "1", "f0 / f_exact - 1", R)
+        _ds(m, "ours", ml.ours, "1", "f0 / f_FE - 1", R)
 
         g = f.create_group("tip_release")
         g.attrs["description"] = "tip-mass bar released from pretension vs modal series"
@@ -671,43 +684,63 @@ def _write(path: Path, vc: VerificationConfig, res: VerificationResult) -> None:
                 mass_matrix=t.mass_matrix,
                 **{f"check_{k}": val for k, val in t.checks.items()},
             )
-            ts = _ds(s, "time", t.time, "s", "output times")
-            ts.make_scale("time")
-            _ds(s, "exact", t.exact, "m", "tip displacement, modal series").dims[0].attach_scale(ts)
-            _ds(s, "ours", t.ours, "m", "tip displacement per mesh (mesh, time)").dims[
-                1
-            ].attach_scale(ts)
-            _ds(s, "elements", t.meshes, "1", "meshes of the HHT runs")
-            _ds(s, "error", t.error, "1", "rms_t |u - series| / (T0 L / EA)")
-            _ds(s, "error_max", t.error_max, "1", "max_t |u - series| / (T0 L / EA)")
-            _ds(s, "modal_elements", t.modal_meshes, "1", "meshes of the exact-in-time solutions")
-            _ds(s, "error_semi_discrete", t.error_semi, "1", "rms_t |u - series| / (T0 L / EA)")
+            E, J = ("elements",), ("modal_elements",)
+            _ds(s, "time", t.time, "s", "output times", ("time",))
+            _ds(s, "elements", t.meshes, "1", "meshes of the HHT runs", E)
+            _ds(s, "exact", t.exact, "m", "tip displacement, modal series", ("time",))
+            _ds(s, "ours", t.ours, "m", "tip displacement per mesh (mesh, time)", E + ("time",))
+            _ds(s, "error", t.error, "1", "rms_t |u - series| / (T0 L / EA)", E)
+            _ds(s, "error_max", t.error_max, "1", "max_t |u - series| / (T0 L / EA)", E)
+            _ds(
+                s, "modal_elements", t.modal_meshes, "1", "meshes of the exact-in-time solutions",
+                J,
+            )  # fmt: skip
+            _ds(
+                s, "error_semi_discrete", t.error_semi, "1", "rms_t |u - series| / (T0 L / EA)",
+                J,
+            )  # fmt: skip
 
         g = f.create_group("temporal_order")
         for o in res.orders:
             s = g.create_group(f"{o.problem}_alpha{o.alpha:g}")
             s.attrs.update(alpha=o.alpha, quantity=o.quantity, observed_order=o.order)
-            _ds(s, "dt", o.dts, "s", "time steps")
-            _ds(s, "error", o.error, o.unit, o.quantity)
-            _ds(s, "differences", o.differences, o.unit, "|Q(dt_k) - Q(dt_k+1)|")
+            _ds(s, "dt", o.dts, "s", "time steps", ("dt",))
+            _ds(s, "error", o.error, o.unit, o.quantity, ("dt",))
+            _ds(
+                s, "dt_pair", o.dts[: len(o.differences)], "s",
+                "the larger step dt_k of each pair (dt_k, dt_k+1) (none: no differences)",
+                ("dt_pair",),
+            )  # fmt: skip
+            _ds(s, "differences", o.differences, o.unit, "|Q(dt_k) - Q(dt_k+1)|", ("dt_pair",))
 
         g = f.create_group("damping")
         for d in res.damping:
             s = g.create_group(f"alpha{d.alpha:.4f}")
             s.attrs.update(alpha=d.alpha, rho_inf=d.rho_inf, elements=d.elements)
-            _ds(s, "dt", d.dts, "s", "time steps")
-            _ds(s, "omega_dt", d.omega_dt, "1", "w_j dt of every mode and dt")
-            _ds(s, "measured", d.measured, "1", "spectral radius fitted to the trajectory")
-            _ds(s, "closed_form", d.closed, "1", "spectral radius of the amplification matrix")
+            S = ("sample",)
+            _ds(s, "dt", d.dts, "s", "time steps", ("dt",))
+            _ds(s, "omega_dt", d.omega_dt, "1", "w_j dt of every mode and dt", S)
+            _ds(s, "measured", d.measured, "1", "spectral radius fitted to the trajectory", S)
+            _ds(s, "closed_form", d.closed, "1", "spectral radius of the amplification matrix", S)
+            s["sample"].attrs["description"] = "one (mode, dt) pair"
 
         g = f.create_group("table")
-        sdt = h5py.string_dtype()
-        g.create_dataset("problem", data=[r.problem for r in res.rows], dtype=sdt)
-        g.create_dataset("quantity", data=[r.quantity for r in res.rows], dtype=sdt)
-        for k in ("exact", "ours", "error", "order", "expected"):
-            g.create_dataset(k, data=np.array([getattr(r, k) for r in res.rows], float))
-        g.create_dataset("relative", data=np.array([r.relative for r in res.rows]))
-        g.create_dataset("unit", data=[r.unit for r in res.rows], dtype=sdt)
+        rows = res.rows
+        R = ("row",)
+        _ds(g, "problem", np.array([r.problem for r in rows], dtype=object), "1", "problem", R)
+        _ds(g, "quantity", np.array([r.quantity for r in rows], dtype=object), "1", "quantity", R)
+        what = {
+            "exact": "exact value",
+            "ours": "our value",
+            "error": "error: relative where 'relative', else absolute in 'unit'",
+            "order": "observed order (NaN: none)",
+            "expected": "expected order (NaN: none)",
+        }
+        for k, text in what.items():
+            _ds(g, k, np.array([getattr(r, k) for r in rows], float), "1", text, R)
+        _ds(g, "relative", np.array([r.relative for r in rows]), "1", "the error is relative", R)
+        _ds(g, "unit", np.array([r.unit for r in rows], dtype=object), "1", "unit of the row", R)
+        g["row"].attrs["description"] = "row of the printed table"
         g.attrs["description"] = (
             "error: relative where 'relative', else absolute in the "
             "quantity's unit; order: observed, expected beside it"
