@@ -782,7 +782,8 @@ def key_unit(key: str) -> str:
     section, _, name = key.partition(".")
     try:
         cls = typing.get_type_hints(Config).get(section)
-        if not (dataclasses.is_dataclass(cls) and name in {f.name for f in dataclasses.fields(cls)}):
+        fields = {f.name for f in dataclasses.fields(cls)} if dataclasses.is_dataclass(cls) else ()
+        if name not in fields:
             return "1"
         src = inspect.getsource(cls)
     except (OSError, TypeError, NameError):
