@@ -664,6 +664,7 @@ class RunWriter:
         self.flush()
         g = self.group
         try:
+            self._seal_time()
             g.attrs["complete"] = bool(complete)
             g.attrs["status"] = status or ("complete" if complete else "incomplete")
             g.attrs["records"] = self.n
@@ -677,6 +678,29 @@ class RunWriter:
             self._write_failed(exc)
         self._close_file()
         self._closed = True
+
+    def _seal_time(self) -> None:
+        """Replace the growing ``time`` scale by a fixed-size copy of its ``n`` records,
+        attached to every dataset in its place.
+
+        A resizable scale is an unlimited netCDF dimension, whose length h5netcdf works out
+        from every dataset attached to it, for every variable it opens: measured, 15 s to
+        open a planar run of 112 datasets in xarray, 1 s once sealed.  ``time`` is never
+        missing: the new scale is attached first and renamed in one link move after the
+        old one has been moved aside.
+        """
+        g, old = self.group, self._time
+        new = g.create_dataset("time.sealed", data=old[: self.n])
+        new.attrs["units"] = old.attrs["units"]
+        new.attrs["description"] = old.attrs["description"]
+        new.make_scale("time")
+        for ds in self._dsets.values():
+            ds.dims[0].detach_scale(old)
+            ds.dims[0].attach_scale(new)
+        g.move("time", "time.growing")
+        g.move("time.sealed", "time")
+        del g["time.growing"]
+        self._time = new
 
     def __enter__(self) -> RunWriter:
         return self

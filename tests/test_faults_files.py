@@ -177,10 +177,12 @@ def test_the_reader_trusts_records_not_the_dataset_length(tmp_path):
     with h5py.File(out, "a") as f:  # as a block cut off by a full disk leaves it
         g = f["run"]
         g.attrs["status"] = "running"
-        for ds in [g["time"], g["spans/a/tension_max"]]:
+        # (a closed run's time is a fixed-size scale, docs/hdf5.md; the data stay resizable)
+        for ds in [g["spans/a/tension_max"], g["vehicle/position"]]:
             ds.resize((n + 200, *ds.shape[1:]))  # 200 rows of zeros beyond the data
     r = read_run(out)
     assert len(r.time) == n and len(r["spans/a/tension_max"]) == n
+    assert len(r["vehicle/position"]) == n
     assert np.all(r["spans/a/tension_max"] > 0)
 
 

@@ -17,6 +17,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from xarray_check import open_tree
 
 from fem import config as config_mod
 from studies import sweep
@@ -175,6 +176,25 @@ def test_summaries_follow_the_physics_along_both_axes(pool_sweep):
     dT0 = PRETENSIONS[1] - PRETENSIONS[0]
     np.testing.assert_allclose(t_max[:, 1] - t_max[:, 0], dT0, atol=PRETENSION_OFFSET_ATOL)
     assert (t_max[:, 0] > PRETENSIONS[0]).all()
+
+
+def test_index_and_case_files_open_in_xarray_on_the_grid(pool_sweep):
+    tree = open_tree(pool_sweep.index)
+    T = tree["summary"]["max_tension_a"]  # the grid axes are its coordinates, by config key
+    assert T.dims == ("load.speed", "cable.pretension") and T.attrs["units"] == "N"
+    assert tree["load.speed"].attrs["units"] == "m/s"
+    assert tree["cable.pretension"].attrs["units"] == "N"
+    np.testing.assert_array_equal(T["load.speed"], SPEEDS)
+    np.testing.assert_array_equal(T["cable.pretension"], PRETENSIONS)
+    for c in pool_sweep.cases:  # each cell is its case file's summary, read with h5py
+        v = dict(c.values)
+        with h5py.File(c.path, "r") as f:
+            stored = f["run/summary"].attrs["max_tension_a"]
+        cell = T.sel({"load.speed": v["load.speed"], "cable.pretension": v["cable.pretension"]})
+        assert float(cell) == stored
+        assert str(tree["cases"]["file"].sel(v).item()) == c.path.name
+    run = open_tree(pool_sweep.cases[0].path)["run"]
+    assert run["vehicle"]["position"].dims == ("time",)
 
 
 def test_table_lists_every_case_with_its_status_and_results(pool_sweep):

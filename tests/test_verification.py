@@ -10,11 +10,13 @@ in about 6 s on 2 cores (the default selection).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import h5py
 import numpy as np
 import pytest
+from xarray_check import open_tree
 
 from studies import verification as ver
 from studies.exact import axial, hht
@@ -269,8 +271,10 @@ def test_string_modes_follow_hht_spectral_radius(alpha):
 # ------------------------------------------------------------------ the study itself
 
 
-def test_study_writes_a_readable_file_and_figures(tmp_path):
-    out = tmp_path / "v.h5"
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    """The study on small cases, run once: (file, results)."""
+    out = tmp_path_factory.mktemp("verification") / "v.h5"
     vc = ver.VerificationConfig.quick(
         out=str(out),
         progress=False,
@@ -291,7 +295,11 @@ def test_study_writes_a_readable_file_and_figures(tmp_path):
         damping_alphas=(-0.1,),
         damping_mesh=8,
     )
-    res = ver.run(vc)
+    return out, ver.run(vc)
+
+
+def test_study_writes_a_readable_file_and_figures(study):
+    out, res = study
     assert res.rows and all(np.isfinite(r.ours) for r in res.rows)
     with h5py.File(out, "r") as f:
         for g in ("wave", "vehicle", "tip_release", "temporal_order", "damping", "table"):
@@ -302,6 +310,31 @@ def test_study_writes_a_readable_file_and_figures(tmp_path):
     figs = ver.plot(out)
     assert all(p.is_file() and p.stat().st_size > 0 for p in figs)
     assert "order (expected)" in ver.table(res.rows)
+
+    # the table survives the file, exactly (repr: a NaN order compares equal to NaN)
+    def cells(rows):
+        return [
+            [x if isinstance(x, str | bool) else repr(float(x)) for x in dataclasses.astuple(r)]
+            for r in rows
+        ]
+
+    assert cells(ver.read_table(out)) == cells(res.rows)
+
+
+def test_study_file_opens_in_xarray_on_named_axes(study):
+    out, res = study
+    tree = open_tree(out)
+    ours = tree["vehicle"]["ours"]  # (position, mesh), labelled by their values
+    assert ours.dims == ("positions", "elements_per_span") and ours.attrs["units"] == "Hz"
+    np.testing.assert_array_equal(ours["elements_per_span"], res.vehicle.meshes)
+    np.testing.assert_array_equal(ours.sel(positions=0.5).values, res.vehicle.ours[0])
+    wave = tree["wave/mesh/N0064_C0.5"]
+    assert wave["history"].dims == ("time", "stations") and wave["profile"].dims == ("x",)
+    tip = tree["tip_release/lumped"]
+    np.testing.assert_array_equal(tip["ours"].sel(elements=8).values, res.tips[0].ours[-1])
+    loop = tree[f"temporal_order/towing_loop_alpha{res.orders[-1].alpha:g}"]
+    np.testing.assert_array_equal(loop["differences"].values, res.orders[-1].differences)
+    assert tree["table"]["quantity"].sizes["row"] == len(res.rows)
 
 
 def test_config_rejects_bad_values():
