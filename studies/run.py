@@ -308,13 +308,14 @@ def run(
         )
     )
     bar = None
-    if progress:
+    if progress:  # on a terminal only: tqdm's disable=None is off when stderr is not a TTY
         from tqdm import tqdm
 
         bar = tqdm(
             total=integ.n_steps, desc=f"{name}", unit="step", leave=False, mininterval=0.5,
             disable=None,
         )  # fmt: skip
+        t_end = f"{settings.t_end:.4g}"
     wall0 = _time.perf_counter()
     remesh: list[dict] = []  # kept here too: with a file writer there is no memory copy
     in_memory = isinstance(writer, MemoryWriter)
@@ -335,8 +336,9 @@ def run(
                 if len(chunk.t):  # the audit at the last record (the buffers are reused)
                     last = chunk.work[-1].copy(), chunk.energy[-1].copy()
                 writer.flush()  # what a killed run keeps: every record up to this chunk
-                if bar is not None:
+                if bar is not None:  # simulated time beside tqdm's steps per second
                     bar.n = integ.step
+                    bar.set_postfix_str(f"t = {integ.t:.4g} of {t_end} s", refresh=False)
                     bar.refresh()
                 if chunk.status != OK:
                     raise integ.error(chunk)
