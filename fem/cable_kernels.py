@@ -15,8 +15,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from fem import kernels
-from fem.paper_kernels import speed_profile
+from fem import drive, kernels
+from fem.drive import DriveData
 
 __all__ = [
     "Mesh",
@@ -70,6 +70,7 @@ class Mesh(NamedTuple):
     body_theta: np.ndarray
     body_torque: np.ndarray
     full: int  # 1: per-element fields in the records
+    drive: DriveData  # the drive of the (first) driven pulley (fem.drive)
 
 
 # ----------------------------------------------------------------------- shared kernels
@@ -204,8 +205,13 @@ def audit_terms(m, t, q, v, energy, power):
 
 @njit(cache=True)
 def _torque(m, k, t):
+    """Torque on driven pulley k at t: its feed-forward law on the drive's reference (the
+    [load] profile, or the shaped one), or the drive's held controller output (then
+    there is exactly one driven pulley)."""
+    if m.drive.par[drive.P_SAMPLED] != 0.0:
+        return drive.torque(m.drive, t)
     p = m.torque_par[k]
-    _, vr, ar = speed_profile(t, p[3], p[4], p[5])
+    _, vr, ar = drive.reference(m.drive, t)
     return p[0] * (p[1] * ar + p[2] * vr * abs(vr))
 
 
@@ -499,7 +505,9 @@ def audit(m, t, q, v, energy, power):
 
 @njit(cache=True)
 def after_step(m, t, q, v, a, events, n_ev, step, restart):
-    """Remesh the spans whose wheel-side element left the band (:func:`_remesh`)."""
+    """The drive's controller samples (fem.drive); then remesh the spans whose wheel-side
+    element left the band (:func:`_remesh`)."""
+    drive.after_step(m.drive, t, v, a, step, restart)
     return _remesh(m, q, v, a, events, n_ev, step)
 
 
@@ -597,4 +605,5 @@ def record(m, t, q, v, a, row):
         L_total += L_span
     row[k] = L_total
     row[k + 1] = mu * L_total
+    drive.record(m.drive, t, row, k + 2)
     return 0

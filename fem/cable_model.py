@@ -25,6 +25,7 @@ if TYPE_CHECKING:
     import scipy.sparse as sp
 
 from fem import cable_kernels, kernels
+from fem import drive as drive_mod
 from fem.config import Config
 from fem.loading import FeedForwardTorque, SpeedProfile
 from fem.model import Channel, Evaluation, Field, Layout, span_fields
@@ -144,6 +145,7 @@ class CableModel:
         self._build_pattern()
         self._body_arrays()
         self.torque = self._torque_law()
+        self.drive = self._drive()
         # the time loop's protocol (fem/model.py): body DOFs first, then one chain of
         # interior DOFs per span
         self.n_body = min((int(s.dofs[0]) for s in self.spans), default=self.ndof)
@@ -160,6 +162,7 @@ class CableModel:
         )
         self.layout = self._record_layout()
         self.record_width = self.layout.width
+        self.drive.set_mass(self.mass_matrix(self.initial_state()[0]))
 
     # -- set-up ----------------------------------------------------------------------
     def _build_pattern(self) -> None:
@@ -232,6 +235,42 @@ class CableModel:
             for b in driven
         }
 
+    def _drive(self) -> drive_mod.Drive:
+        """The drive of the driven pulley (fem.drive): today's feed-forward by default."""
+        cfg = self.cfg
+        driven = list(self.torque.items())
+        if cfg.drive.active and len(driven) != 1:
+            raise ValueError(
+                f"drive.{'controller' if cfg.drive.controller != 'none' else 'shaper'}: needs "
+                f"exactly one pulley with torque = 'feedforward', the system has {len(driven)}"
+            )
+        veh = next(
+            (b for b in self.bodies if b.name == cfg.drive.vehicle and b.kind == "mass"), None
+        )
+        vehicle = None if veh is None else (self.body_dof[veh.name]["x"], 1.0)
+        if not driven:
+            return drive_mod.Drive(
+                cfg, radius=1.0, effective_mass=0.0, drag=0.0, ndof=self.ndof, input_dof=-1,
+                wheel=(0, 0.0), vehicle=vehicle,
+            )  # fmt: skip
+        dof, law = driven[0]
+        return drive_mod.Drive(
+            cfg,
+            radius=law.radius,
+            effective_mass=law.effective_mass,
+            drag=law.drag_coefficient,
+            ndof=self.ndof,
+            input_dof=dof,
+            wheel=(dof, law.radius),
+            vehicle=vehicle,
+            modes=self._shaping_modes,
+        )
+
+    def _shaping_modes(self, n: int) -> list[tuple[float, float]]:
+        from fem.linearise import shaping_modes
+
+        return shaping_modes(self.cfg, CableModel, n)
+
     def mesh_arrays(self) -> cable_kernels.Mesh:
         """The model as flat arrays for the compiled kernels (node_s0 is shared, not copied)."""
         w, o = MASS_WEIGHTS[self.mass_scheme]
@@ -297,6 +336,7 @@ class CableModel:
             np.array(body_th, dtype=i64),
             np.array(body_tq, dtype=i64),
             int(self.cfg.output.fields == "full"),
+            self.drive.data,
         )
 
     def _neighbour_positions(self) -> tuple[np.ndarray, np.ndarray]:
@@ -352,7 +392,7 @@ class CableModel:
             Field("conservation/cable_length", "m", "total reference cable length"),
             Field("conservation/cable_mass", "kg", "total cable mass"),
         ]
-        return Layout(fields)
+        return Layout(fields + self.drive.fields())
 
     # -- kinematics --------------------------------------------------------------------
     def fields(self, q: np.ndarray, v: np.ndarray):
@@ -389,19 +429,22 @@ class CableModel:
         """Undeformed (uniform pretension), cable at rest, bodies at their initial velocity.
 
         A body started with a velocity while the cable is at rest is a velocity step at
-        its end of the span (the wave-transit problem of docs/verification.md).
+        its end of the span (the wave-transit problem of docs/verification.md).  Also
+        resets the drive's controller to its state at t = 0.
         """
         v = np.zeros(self.ndof)
         for b in self.bodies:
             bd = self.body_dof[b.name]
             if b.initial_velocity:
                 v[bd["theta" if b.kind == "pulley" else "x"]] = b.initial_velocity
+        self.drive.reset(v)  # a run starts here: the controller's state at t = 0
         return np.zeros(self.ndof), v
 
     def applied_torque(self, t: float) -> np.ndarray:
+        """Torque on each DOF at t (N m): nonzero on the driven pulleys."""
         T = np.zeros(self.ndof)
-        for dof, law in self.torque.items():
-            T[dof] = law(t)
+        for k, dof in enumerate(self.torque):
+            T[dof] = cable_kernels._torque(self._mesh, k, float(t))
         return T
 
     def _evaluate(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray | None = None):

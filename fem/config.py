@@ -26,6 +26,7 @@ __all__ = [
     "Body",
     "Cable",
     "Config",
+    "Drive",
     "Environment",
     "Load",
     "Mesh",
@@ -232,6 +233,114 @@ class Load:
 # 5999.999999999999 (a relative 1.5e-16).  1e-9 of the step count is far above that and
 # far below any real mismatch (the last step would be short by 1e-9 of the run or less).
 STEP_COUNT_RTOL = 1e-9
+
+
+@dataclass(frozen=True, kw_only=True)
+class Drive:
+    """How the towing wheel is driven (docs/theory.md, section 5; docs/control.md).
+
+    The defaults are the feed-forward torque of ``[load]``, continuous in time, as
+    before this section existed.  ``controller = "pi"`` or ``"pid"`` adds a sampled
+    speed controller on the ``measure``-d speed (zero-order hold, torque and torque-rate
+    limits, anti-windup, sensor noise); ``shaper`` convolves the speed profile with an
+    input shaper (the feed-forward follows the shaped profile; the shaped ramp still
+    ends at ``load.ramp_time``).
+    """
+
+    controller: Literal["none", "pi", "pid"] = "none"
+    measure: Literal["vehicle", "wheel"] = "vehicle"  # vehicle speed or W1's encoder (r1 w1)
+    vehicle: str = "vehicle"  # custom systems: the mass body whose speed is measured
+    feedforward: bool = True  # controller: add the rigid-loop feed-forward torque
+    kp: float = 0.0  # N m per m/s, proportional gain on the speed error
+    ki: float = 0.0  # N m per m, integral gain (on the integrated speed error)
+    kd: float = 0.0  # N m per m/s^2, derivative gain (on the measured speed)
+    derivative_filter: float = 0.01  # s, time constant of the derivative's low-pass
+    sample_period: float = 0.0  # s, a multiple of solver.dt; 0: every step
+    torque_limit: float = math.inf  # N m, |torque| <= limit
+    torque_rate_limit: float = math.inf  # N m/s, |d torque / dt| <= limit
+    anti_windup: Literal["none", "clamping", "back_calculation"] = "clamping"
+    tracking_time: float = 0.0  # s, back-calculation time constant; 0: kp / ki
+    noise: float = 0.0  # m/s, standard deviation of the speed sensor's white noise
+    seed: int = 0  # of the sensor noise
+    shaper: Literal["none", "zv", "zvd", "ei"] = "none"
+    shaper_modes: int = 1  # modes shaped (from the eigen-analysis) when shaper_frequency = 0
+    shaper_frequency: float = 0.0  # Hz; 0: from the model's eigen-analysis at cruise
+    shaper_damping: float = 0.0  # damping ratio of a given shaper_frequency, in [0, 1)
+    shaper_tolerance: float = 0.05  # EI: residual vibration allowed at the design frequency
+
+    def __post_init__(self) -> None:
+        _check(
+            self.controller in ("none", "pi", "pid"),
+            "controller",
+            self.controller,
+            "'none', 'pi' or 'pid'",
+        )
+        _check(
+            self.measure in ("vehicle", "wheel"), "measure", self.measure, "'vehicle' or 'wheel'"
+        )
+        _non_negative(self, "kp", "ki", "kd", "noise", "tracking_time", "sample_period")
+        _positive(self, "derivative_filter")
+        for n in ("torque_limit", "torque_rate_limit"):
+            v = getattr(self, n)
+            _check(v > 0 and not math.isnan(v), n, v, "> 0 (inf: no limit)")
+        _check(
+            self.anti_windup in ("none", "clamping", "back_calculation"),
+            "anti_windup",
+            self.anti_windup,
+            "'none', 'clamping' or 'back_calculation'",
+        )
+        _check(self.seed >= 0, "seed", self.seed, ">= 0")
+        _check(
+            self.shaper in ("none", "zv", "zvd", "ei"),
+            "shaper",
+            self.shaper,
+            "'none', 'zv', 'zvd' or 'ei'",
+        )
+        _check(self.shaper_modes >= 1, "shaper_modes", self.shaper_modes, ">= 1")
+        _non_negative(self, "shaper_frequency")
+        _check(
+            math.isfinite(self.shaper_damping) and 0.0 <= self.shaper_damping < 1.0,
+            "shaper_damping",
+            self.shaper_damping,
+            "in [0, 1)",
+        )
+        _check(
+            math.isfinite(self.shaper_tolerance) and 0.0 < self.shaper_tolerance < 0.5,
+            "shaper_tolerance",
+            self.shaper_tolerance,
+            "in (0, 0.5)",
+        )
+        if self.controller == "none":
+            # the limits and the sampling belong to a controller: refuse what would be ignored
+            for n, default in (
+                ("kp", 0.0),
+                ("ki", 0.0),
+                ("kd", 0.0),
+                ("noise", 0.0),
+                ("sample_period", 0.0),
+                ("torque_limit", math.inf),
+                ("torque_rate_limit", math.inf),
+            ):
+                _check(
+                    getattr(self, n) == default,
+                    n,
+                    getattr(self, n),
+                    f"{default} unless drive.controller is 'pi' or 'pid'",
+                )
+        if self.controller == "pi":
+            _check(self.kd == 0.0, "kd", self.kd, "0 for controller 'pi' (use 'pid')")
+        if self.anti_windup == "back_calculation" and self.tracking_time == 0.0:
+            _check(
+                self.ki > 0.0,
+                "tracking_time",
+                self.tracking_time,
+                "> 0 when ki = 0 (its default is kp / ki)",
+            )
+
+    @property
+    def active(self) -> bool:
+        """Anything other than the continuous, unshaped feed-forward of [load]."""
+        return self.controller != "none" or self.shaper != "none"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -505,6 +614,7 @@ class Config:
     cable: Cable = field(default_factory=Cable)
     environment: Environment = field(default_factory=Environment)
     load: Load = field(default_factory=Load)
+    drive: Drive = field(default_factory=Drive)
     solver: Solver = field(default_factory=Solver)
     mesh: Mesh = field(default_factory=Mesh)
     output: Output = field(default_factory=Output)
@@ -526,6 +636,7 @@ class Config:
                 "paper",
                 "'lumped', 'consistent' or 'average' with cable.kinematics = 'planar'",
             )
+        _check_drive(self)
         if self.system.kind == "custom":
             _check(
                 len(self.bodies) >= 1 and len(self.spans) >= 1,
@@ -583,6 +694,28 @@ class Config:
                 "ramp, and a ramp of fewer steps is not resolved (raise ramp_time or lower "
                 "solver.dt)",
             )
+
+
+def _check_drive(cfg: Config) -> None:
+    """What [drive] needs of the other sections."""
+    d = cfg.drive
+    if not d.active:
+        return
+    _check(
+        cfg.load.torque == "feedforward",
+        "drive.controller" if d.controller != "none" else "drive.shaper",
+        d.controller if d.controller != "none" else d.shaper,
+        "'none' when load.torque = 'none' (nothing drives the wheel)",
+    )
+    if d.sample_period > 0.0:
+        ratio = d.sample_period / cfg.solver.dt
+        _check(
+            ratio >= 1.0 - 1e-9 and abs(ratio - round(ratio)) <= 1e-9 * ratio,
+            "drive.sample_period",
+            d.sample_period,
+            f"0 or a whole multiple of solver.dt = {cfg.solver.dt!r} (samples are taken at "
+            "the ends of accepted steps)",
+        )
 
 
 # --------------------------------------------------------------------------- loading

@@ -10,15 +10,20 @@ Parameter vector ``p`` (see :func:`fem.paper_model.PaperModel.parameters`)::
     0 m1, 1 m2, 2 m3, 3 J1, 4 J2, 5 r1, 6 r2, 7 EA, 8 etaA, 9 mu, 10 T0, 11 L, 12 s0,
     13 k0, 14 k7, 15 c0, 16 c7, 17 c_d, 18 V, 19 t_ramp, 20 t_hold, 21 M_eff,
     22 torque on (1/0), 23 slack (1/0)
+
+The torque on W1 comes from the model's :class:`fem.drive.DriveData` (``PaperData.drive``):
+the feed-forward of ``[load]`` by default, or the drive of ``[drive]``.
 """
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+
+from fem import drive
+from fem.drive import DriveData, speed_profile  # speed_profile: kept importable from here
 
 __all__ = [
     "speed_profile",
@@ -35,35 +40,9 @@ N_PARAMS = 24
 
 
 @njit(cache=True)
-def speed_profile(t, V, tr, th):
-    """Cosine-ramp reference (displacement m, speed m/s, acceleration m/s^2) at t."""
-    w = math.pi / tr
-    t2 = tr + th
-    if t <= 0.0:
-        return 0.0, 0.0, 0.0
-    if t <= tr:
-        return (
-            0.5 * V * (t - math.sin(w * t) / w),
-            0.5 * V * (1.0 - math.cos(w * t)),
-            0.5 * V * w * math.sin(w * t),
-        )
-    x1 = 0.5 * V * tr
-    if t <= t2:
-        return x1 + V * (t - tr), V, 0.0
-    x2 = x1 + V * th
-    if t <= t2 + tr:
-        s = t - t2
-        return (
-            x2 + 0.5 * V * (s + math.sin(w * s) / w),
-            0.5 * V * (1.0 + math.cos(w * s)),
-            -0.5 * V * w * math.sin(w * s),
-        )
-    return x2 + 0.5 * V * tr, 0.0, 0.0
-
-
-@njit(cache=True)
-def paper_forces(t, q, v, p, B, f_int, f_ext, K, C, m):
-    """Fill f_int, f_ext (8,), K, C (8, 8) and the mass diagonal m (8,) at (t, q, v).
+def paper_forces(t, q, v, p, B, f_int, f_ext, K, C, m, T):
+    """Fill f_int, f_ext (8,), K, C (8, 8) and the mass diagonal m (8,) at (t, q, v), with
+    the torque T (N m) on W1.
 
     Returns False if the vehicle left the tank (a span length <= 0), else True.
     """
@@ -104,9 +83,7 @@ def paper_forces(t, q, v, p, B, f_int, f_ext, K, C, m):
     f_ext[1] = 2.0 * p[10]
     f_ext[2] = -p[17] * v[2] * abs(v[2])
     C[2, 2] += 2.0 * p[17] * abs(v[2])
-    if p[22] > 0.0:
-        _, vr, ar = speed_profile(t, p[18], p[19], p[20])
-        f_ext[6] = p[5] * (p[21] * ar + p[17] * vr * abs(vr))
+    f_ext[6] = T
     m[0], m[1], m[2] = p[0], p[1], p[2]
     m[3], m[4], m[5] = p[9] * lb, p[9] * la, p[9] * p[11]
     m[6], m[7] = p[3], p[4]
@@ -125,6 +102,7 @@ class PaperData(NamedTuple):
     C: np.ndarray  # (8, 8) scratch
     m: np.ndarray  # (8,) scratch: the mass diagonal
     full: int  # 1: per-segment fields in the records
+    drive: DriveData  # the torque on W1 (fem.drive)
 
 
 DOMAIN = 2  # evaluate's status when the vehicle left the tank
@@ -133,7 +111,8 @@ DOMAIN = 2  # evaluate's status when the vehicle left the tank
 @njit(cache=True)
 def evaluate(d, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
     """Forces, M a and the dense 8 x 8 K, C, M (column-major data of the full pattern)."""
-    if not paper_forces(t, q, v, d.p, d.B, f_int, f_ext, d.K, d.C, d.m):
+    T = drive.torque(d.drive, t)
+    if not paper_forces(t, q, v, d.p, d.B, f_int, f_ext, d.K, d.C, d.m, T):
         return DOMAIN
     for i in range(8):
         Ma[i] = d.m[i] * a[i]
@@ -200,11 +179,7 @@ def audit(d, t, q, v, energy, power):
     energy[0] = 0.5 * kin
     energy[1] = strain
     energy[2] = 0.5 * (p[13] * q[0] ** 2 + p[14] * q[1] ** 2)
-    torque = 0.0
-    if p[22] > 0.0:
-        _, vr, ar = speed_profile(t, p[18], p[19], p[20])
-        torque = p[5] * (p[21] * ar + p[17] * vr * abs(vr))
-    power[0] = torque * v[6]
+    power[0] = drive.torque(d.drive, t) * v[6]
     power[1] = 2.0 * T0 * (v[0] + v[1])
     power[2] = -(p[15] * v[0] ** 2 + p[16] * v[1] ** 2)
     power[3] = -p[17] * abs(vx3) ** 3
@@ -215,7 +190,8 @@ def audit(d, t, q, v, energy, power):
 
 @njit(cache=True)
 def after_step(d, t, q, v, a, events, n_ev, step, restart):
-    """No remeshing in the 8-DOF model."""
+    """No remeshing in the 8-DOF model; the drive's controller samples (fem.drive)."""
+    drive.after_step(d.drive, t, v, a, step, restart)
     return n_ev
 
 
@@ -225,10 +201,7 @@ def record(d, t, q, v, a, row):
     p = d.p
     T0, slack = p[10], p[23] > 0.0
     k, c, delta, ddelta, lb, la = _segments(d, q, v)
-    torque = 0.0
-    if p[22] > 0.0:
-        _, vr, ar = speed_profile(t, p[18], p[19], p[20])
-        torque = p[5] * (p[21] * ar + p[17] * vr * abs(vr))
+    torque = drive.torque(d.drive, t)
     row[0], row[1], row[2] = q[2], v[2], a[2]
     row[3], row[4], row[5], row[6] = q[6], v[6], torque, q[0]
     row[7], row[8], row[9] = q[7], v[7], q[1]
@@ -261,4 +234,5 @@ def record(d, t, q, v, a, row):
             kk += 6
         row[kk] = lengths[sp]
         kk += 1
+    drive.record(d.drive, t, row, kk)
     return 0

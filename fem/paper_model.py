@@ -25,6 +25,7 @@ import numpy as np
 if TYPE_CHECKING:
     import scipy.sparse as sp
 
+from fem import drive as drive_mod
 from fem import paper_kernels
 from fem.config import Config
 from fem.loading import FeedForwardTorque, SpeedProfile
@@ -110,6 +111,17 @@ class PaperModel:
         self.torque = feedforward_torque(cfg)
         self.slack = c.slack
         self._p = self.parameters()
+        self.drive = drive_mod.Drive(
+            cfg,
+            radius=tw.radius,
+            effective_mass=effective_mass(cfg),
+            drag=self.drag,
+            ndof=8,
+            input_dof=TA,
+            wheel=(TA, tw.radius),
+            vehicle=(X3, 1.0),
+            modes=self._shaping_modes,
+        )
         self.data = paper_kernels.PaperData(
             self._p,
             self.B,
@@ -117,7 +129,9 @@ class PaperModel:
             np.zeros((8, 8)),
             np.zeros(8),
             int(cfg.output.fields == "full"),
+            self.drive.data,
         )
+        self.drive.set_mass(self.mass_matrix(np.zeros(8)))
         self.layout = self._record_layout()
         self.record_width = self.layout.width
 
@@ -166,11 +180,20 @@ class PaperModel:
         return "the model's domain was left"
 
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """At rest in static equilibrium under the pretension: q = v = 0."""
-        return np.zeros(8), np.zeros(8)
+        """At rest in static equilibrium under the pretension: q = v = 0.  Also resets
+        the drive's controller to its state at t = 0 (a run starts from here)."""
+        q, v = np.zeros(8), np.zeros(8)
+        self.drive.reset(v)
+        return q, v
 
     def applied_torque(self, t: float) -> float:
-        return 0.0 if self.torque is None else self.torque(t)
+        """Torque on W1 at t (N m): the feed-forward, or the drive's held output."""
+        return drive_mod.torque(self.data.drive, float(t))
+
+    def _shaping_modes(self, n: int) -> list[tuple[float, float]]:
+        from fem.linearise import shaping_modes
+
+        return shaping_modes(self.cfg, PaperModel, n)
 
     # dense 8 x 8 pattern: the HHT fast path needs no sparse objects per step
     pattern = (np.arange(0, 65, 8, dtype=np.int32), np.tile(np.arange(8, dtype=np.int32), 8))
@@ -230,7 +253,8 @@ class PaperModel:
         self.span_lengths(q)  # raises a clear error if the vehicle left the tank
         f_int, f_ext, m = np.empty(8), np.empty(8), np.empty(8)
         K, C = np.empty((8, 8)), np.empty((8, 8))
-        paper_kernels.paper_forces(t, q, v, self._p, self.B, f_int, f_ext, K, C, m)
+        T = drive_mod.torque(self.data.drive, float(t))
+        paper_kernels.paper_forces(t, q, v, self._p, self.B, f_int, f_ext, K, C, m, T)
         return f_int, f_ext, K, C
 
     # -- energy audit and output -------------------------------------------------------
@@ -269,7 +293,7 @@ class PaperModel:
         for name in SPAN_NAMES:
             fields += span_fields(name, 2, self.cfg.output.fields == "full")
             fields.append(Field(f"spans/{name}/length", "m", "span length"))
-        return Layout(fields)
+        return Layout(fields + self.drive.fields())
 
     def channels(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> dict[str, Channel]:
         """Named outputs at one instant (layout: docs/hdf5.md), from the ``record`` kernel."""

@@ -1,0 +1,619 @@
+"""The drive of a cable system's driven wheel: feed-forward, sampled speed feedback, shaping.
+
+Equations: docs/theory.md, section 5.  A model's kernels call the Numba functions here
+with the model's :class:`DriveData` (one field of its data named tuple):
+
+* :func:`torque` in ``evaluate`` and ``audit``: the torque on the driven wheel now;
+* :func:`after_step` in the model's ``after_step``: at the sample instants, measure,
+  compute the new torque and hold it (zero-order hold); it sets ``restart[0] = 1``
+  when the held torque changed, so that the time loop restarts the step history there;
+* :func:`record` in ``record``: the drive's output channels (:meth:`Drive.fields`).
+
+Three strategies, combinable: the rigid-loop feed-forward torque of the speed profile
+(``[load]``, continuous in time: the default, as before this module); that profile
+convolved with an input shaper (:class:`Shaper`: ZV, ZVD, EI; the shaped ramp ends at
+``load.ramp_time``); a PI or PID controller on a measured speed (the drive wheel's
+surface speed, collocated, or the vehicle's, non-collocated), sampled every
+``sample_period`` with torque and torque-rate limits, anti-windup and sensor noise.
+
+The controller's states (integrator, derivative filter, held torque, sample count) live
+in ``DriveData.state`` and change only at sample instants: the controller is part of
+the model's forces inside the implicit step, not a second integrator.  Sensor noise is
+drawn once, from the seed, into ``DriveData.noise`` (one value per sample), so that a
+run is reproducible and the RNG state is the sample count.
+
+A planar or any other model reuses all of this by giving its data a ``drive`` field
+built by :class:`Drive` and calling the three kernels.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from fem.config import Config
+from fem.model import Field
+
+__all__ = [
+    "speed_profile",
+    "Shaper",
+    "zv",
+    "zvd",
+    "ei",
+    "shaper",
+    "DriveData",
+    "Drive",
+    "reference",
+    "feedforward",
+    "torque",
+    "sample",
+    "after_step",
+    "record",
+    "cruise_window",
+]
+
+# parameter vector DriveData.par
+P_R, P_MEFF, P_CD, P_V, P_TR, P_TH = range(6)  # feed-forward law and base profile
+P_ON, P_SHAPED, P_SAMPLED, P_FF = range(6, 10)  # switches (1/0)
+P_KP, P_KI, P_KD, P_TF = range(10, 14)  # gains, derivative filter time constant
+P_TS, P_EVERY, P_TMAX, P_RATE, P_AW, P_TT, P_NOISE = range(14, 21)
+N_PAR = 21
+AW_NONE, AW_CLAMP, AW_BACK = 0.0, 1.0, 2.0
+
+# controller state DriveData.state (changed at sample instants only)
+S_HELD, S_Z, S_W, S_E, S_SAT, S_DEMAND, S_Y, S_REF, S_K, S_FB = range(10)
+N_STATE = 10
+SAT_LIMIT, SAT_RATE = 1, 2  # bits of the saturation code
+
+
+# ------------------------------------------------------------------- speed profile
+
+
+@njit(cache=True)
+def speed_profile(t, V, tr, th):
+    """Cosine-ramp reference (displacement m, speed m/s, acceleration m/s^2) at t."""
+    w = math.pi / tr
+    t2 = tr + th
+    if t <= 0.0:
+        return 0.0, 0.0, 0.0
+    if t <= tr:
+        return (
+            0.5 * V * (t - math.sin(w * t) / w),
+            0.5 * V * (1.0 - math.cos(w * t)),
+            0.5 * V * w * math.sin(w * t),
+        )
+    x1 = 0.5 * V * tr
+    if t <= t2:
+        return x1 + V * (t - tr), V, 0.0
+    x2 = x1 + V * th
+    if t <= t2 + tr:
+        s = t - t2
+        return (
+            x2 + 0.5 * V * (s + math.sin(w * s) / w),
+            0.5 * V * (1.0 + math.cos(w * s)),
+            -0.5 * V * w * math.sin(w * s),
+        )
+    return x2 + 0.5 * V * tr, 0.0, 0.0
+
+
+# ------------------------------------------------------------------------- shapers
+
+
+@dataclass(frozen=True)
+class Shaper:
+    """A train of impulses ``sum A_i delta(t - t_i)``, ``sum A_i = 1``, ``t_0 = 0``.
+
+    ``modes``: the (frequency Hz, damping ratio) pairs it was designed for.
+    """
+
+    kind: str
+    times: np.ndarray  # (n,) s, ascending, times[0] = 0
+    amplitudes: np.ndarray  # (n,)
+    modes: tuple[tuple[float, float], ...]
+
+    @property
+    def duration(self) -> float:  # s, the delay the shaper adds to a move
+        return float(self.times[-1])
+
+    def sensitivity(self, frequency: np.ndarray | float, damping: float) -> np.ndarray:
+        """Residual vibration V of a mode (frequency Hz, damping ratio), relative to the
+        unshaped input (Singer and Seering's normalisation; docs/theory.md, 5.3)::
+
+            V = exp(-z w t_n) | sum_i A_i exp((z w + i w_d) t_i) |,   w_d = w sqrt(1 - z^2)
+
+        i.e. the shaped move's residual amplitude at its end over the unshaped move's at
+        its end.  Exact for a linear mode and any unshaped input.
+        """
+        w = 2.0 * np.pi * np.atleast_1d(np.asarray(frequency, float))
+        z = float(damping)
+        wd = w * math.sqrt(1.0 - z * z)
+        t, A = self.times, self.amplitudes
+        s = (A[None, :] * np.exp((z * w[:, None] + 1j * wd[:, None]) * t[None, :])).sum(axis=1)
+        return np.exp(-z * w * t[-1]) * np.abs(s)
+
+    def convolve(self, other: Shaper) -> Shaper:
+        """The shaper that applies both (impulse trains convolved)."""
+        t = (self.times[:, None] + other.times[None, :]).ravel()
+        A = (self.amplitudes[:, None] * other.amplitudes[None, :]).ravel()
+        order = np.argsort(t, kind="stable")
+        return Shaper(
+            f"{self.kind}*{other.kind}", t[order], A[order], self.modes + other.modes
+        )
+
+
+def _check_mode(frequency: float, damping: float) -> None:
+    if not (math.isfinite(frequency) and frequency > 0.0):
+        raise ValueError(f"shaper frequency = {frequency!r}: must be > 0 Hz")
+    if not (math.isfinite(damping) and 0.0 <= damping < 1.0):
+        raise ValueError(f"shaper damping = {damping!r}: must be in [0, 1)")
+
+
+def _K(damping: float) -> float:
+    return math.exp(-damping * math.pi / math.sqrt(1.0 - damping * damping))
+
+
+def zv(frequency: float, damping: float = 0.0) -> Shaper:
+    """Zero-vibration shaper: V = 0 at the design mode; two impulses half a damped
+    period apart, ``A = (1, K) / (1 + K)``, ``K = exp(-z pi / sqrt(1 - z^2))``."""
+    _check_mode(frequency, damping)
+    K = _K(damping)
+    Td = 1.0 / (frequency * math.sqrt(1.0 - damping**2))
+    return Shaper(
+        "zv", np.array([0.0, 0.5 * Td]), np.array([1.0, K]) / (1.0 + K), ((frequency, damping),)
+    )
+
+
+def zvd(frequency: float, damping: float = 0.0) -> Shaper:
+    """Zero-vibration-and-derivative shaper: V and dV/dw zero at the design mode; three
+    impulses over one damped period, ``A = (1, 2K, K^2) / (1 + K)^2``."""
+    _check_mode(frequency, damping)
+    K = _K(damping)
+    Td = 1.0 / (frequency * math.sqrt(1.0 - damping**2))
+    return Shaper(
+        "zvd",
+        np.array([0.0, 0.5 * Td, Td]),
+        np.array([1.0, 2.0 * K, K * K]) / (1.0 + K) ** 2,
+        ((frequency, damping),),
+    )
+
+
+def ei(frequency: float, damping: float = 0.0, tolerance: float = 0.05) -> Shaper:
+    """Extra-insensitive shaper: three impulses with V = ``tolerance`` and dV/dw = 0 at the
+    design frequency and V = 0 at two frequencies on either side of it.
+
+    Undamped, the closed form ``A = ((1 + V)/4, (1 - V)/2, (1 + V)/4)`` at ``(0, T/2, T)``;
+    damped, those seven conditions are solved for the amplitudes, the two later impulse
+    times and the two zero frequencies (Newton from the undamped solution), since the
+    published curve fits hold only for damping ratios up to 0.3.
+    """
+    _check_mode(frequency, damping)
+    Vt = float(tolerance)
+    if not 0.0 < Vt < 0.5:
+        raise ValueError(f"shaper tolerance = {tolerance!r}: must be in (0, 0.5)")
+    T = 1.0 / frequency
+    A0 = np.array([(1 + Vt) / 4, (1 - Vt) / 2, (1 + Vt) / 4])
+    t0 = np.array([0.0, 0.5 * T, T])
+    if damping == 0.0:
+        return Shaper("ei", t0, A0, ((frequency, 0.0),))
+    from scipy.optimize import fsolve
+
+    w0 = 2.0 * np.pi * frequency
+    z = damping
+
+    def V_complex(A, t, w):
+        wd = w * math.sqrt(1.0 - z * z)
+        return np.exp(-z * w * t[-1]) * np.sum(A * np.exp((z * w + 1j * wd) * t))
+
+    def residuals(x):
+        A = np.array([x[0], x[1], 1.0 - x[0] - x[1]])
+        t = np.array([0.0, x[2], x[3]])
+        wl, wh = x[4], x[5]
+        v0 = abs(V_complex(A, t, w0))
+        h = 1e-6 * w0
+        dv = (abs(V_complex(A, t, w0 + h)) - abs(V_complex(A, t, w0 - h))) / (2 * h)
+        lo, hi = V_complex(A, t, wl), V_complex(A, t, wh)
+        return [v0 - Vt, dv * w0, lo.real, lo.imag, hi.real, hi.imag]
+
+    # undamped EI: zeros of V at w / w0 = 1 -+ d, cos(pi (1 -+ d)) ... from the closed form
+    d = math.acos((1 - Vt) / (1 + Vt)) / math.pi
+    x0 = [A0[0], A0[1], 0.5 * T, T, w0 * (1 - d), w0 * (1 + d)]
+    x, info, ok, msg = fsolve(residuals, x0, full_output=True, xtol=1e-13)
+    if ok != 1 or max(abs(np.asarray(residuals(x)))) > 1e-9:
+        raise ValueError(
+            f"EI shaper at {frequency:g} Hz, damping {damping:g}, tolerance {Vt:g}: "
+            f"no solution ({msg.strip()})"
+        )
+    A = np.array([x[0], x[1], 1.0 - x[0] - x[1]])
+    t = np.array([0.0, x[2], x[3]])
+    return Shaper("ei", t, A, ((frequency, damping),))
+
+
+def shaper(
+    kind: str, modes: Sequence[tuple[float, float]], tolerance: float = 0.05
+) -> Shaper | None:
+    """The shaper ``kind`` ("zv", "zvd", "ei") for every mode, convolved; None for "none"."""
+    if kind == "none":
+        return None
+    make = {"zv": zv, "zvd": zvd, "ei": lambda f, z: ei(f, z, tolerance)}
+    if kind not in make:
+        raise ValueError(f"shaper = {kind!r}: must be 'none', 'zv', 'zvd' or 'ei'")
+    if not modes:
+        raise ValueError("shaper: no mode to shape")
+    out = None
+    for f, z in modes:
+        s = make[kind](f, z)
+        out = s if out is None else out.convolve(s)
+    return out
+
+
+# ---------------------------------------------------------------------- the kernels
+
+
+class DriveData(NamedTuple):
+    """The drive for the kernels (layouts: the P_* and S_* constants of this module)."""
+
+    par: np.ndarray  # (N_PAR,) parameters
+    impulses: np.ndarray  # (n, 2) shaper impulse times (s) and amplitudes
+    state: np.ndarray  # (N_STATE,) controller state, changed at sample instants
+    meas_dof: np.ndarray  # (k,) int64, DOFs of the measured speed y = sum g_i v[dof_i]
+    meas_gain: np.ndarray  # (k,) m/s per DOF velocity unit
+    noise: np.ndarray  # (n_samples,) m/s, the sensor noise of each sample; empty: none
+    accel: np.ndarray  # (ndof,) M^-1 b: the acceleration jump of a unit torque step
+
+
+@njit(cache=True)
+def reference(d, t):
+    """Reference (displacement m, speed m/s, acceleration m/s^2) at t: the base profile,
+    or its convolution with the shaper's impulses."""
+    p = d.par
+    if p[P_SHAPED] == 0.0:
+        return speed_profile(t, p[P_V], p[P_TR], p[P_TH])
+    x = 0.0
+    v = 0.0
+    a = 0.0
+    for i in range(d.impulses.shape[0]):
+        xi, vi, ai = speed_profile(t - d.impulses[i, 0], p[P_V], p[P_TR], p[P_TH])
+        A = d.impulses[i, 1]
+        x += A * xi
+        v += A * vi
+        a += A * ai
+    return x, v, a
+
+
+@njit(cache=True)
+def feedforward(d, t):
+    """Rigid-loop inverse dynamics of the reference: ``r (M_eff a_ref + c_d v_ref|v_ref|)``."""
+    p = d.par
+    _, vr, ar = reference(d, t)
+    return p[P_R] * (p[P_MEFF] * ar + p[P_CD] * vr * abs(vr))
+
+
+@njit(cache=True)
+def torque(d, t):
+    """The torque on the driven wheel at t (N m): the held controller output, or the
+    continuous feed-forward; 0 if the drive is off."""
+    if d.par[P_ON] == 0.0:
+        return 0.0
+    if d.par[P_SAMPLED] != 0.0:
+        return d.state[S_HELD]
+    return feedforward(d, t)
+
+
+@njit(cache=True)
+def measured_speed(d, v):
+    """The sensed speed (m/s) at velocities v, without noise."""
+    y = 0.0
+    for i in range(d.meas_dof.shape[0]):
+        y += d.meas_gain[i] * v[d.meas_dof[i]]
+    return y
+
+
+@njit(cache=True)
+def sample(d, t, v):
+    """One controller sample at t with velocities v; returns the change of the held torque.
+
+    Measure ``y`` (plus the sample's noise), error ``e = v_ref - y``, derivative of the
+    measurement through a first-order filter (backward Euler), demand
+    ``u = u_ff + kp e + ki z + kd d``, limited in magnitude then in rate; the integrator
+    ``z`` then takes the step ``Ts e`` (forward Euler), frozen (clamping) or corrected
+    (back-calculation) while the output is limited (docs/theory.md, 5.2).
+    """
+    p, s = d.par, d.state
+    k = int(s[S_K])
+    Ts = p[P_TS]
+    y = measured_speed(d, v)
+    if d.noise.shape[0] > 0:
+        y += d.noise[k % d.noise.shape[0]]
+    _, vr, ar = reference(d, t)
+    e = vr - y
+    w_prev = y if k == 0 else s[S_W]  # no derivative kick at the first sample
+    deriv = -(y - w_prev) / (p[P_TF] + Ts)
+    s[S_W] = (p[P_TF] * w_prev + Ts * y) / (p[P_TF] + Ts)
+    ff = 0.0
+    if p[P_FF] != 0.0:
+        ff = p[P_R] * (p[P_MEFF] * ar + p[P_CD] * vr * abs(vr))
+    fb = p[P_KP] * e + p[P_KI] * s[S_Z] + p[P_KD] * deriv
+    demand = ff + fb
+    u = min(max(demand, -p[P_TMAX]), p[P_TMAX])
+    sat = SAT_LIMIT if u != demand else 0
+    step = p[P_RATE] * Ts
+    prev = s[S_HELD]
+    ur = min(max(u, prev - step), prev + step)
+    if ur != u:
+        sat |= SAT_RATE
+    # integrator, with anti-windup while the output is limited
+    if p[P_AW] == AW_CLAMP:
+        if not (sat != 0 and e * (demand - ur) > 0.0):
+            s[S_Z] += Ts * e
+    elif p[P_AW] == AW_BACK and p[P_KI] > 0.0:
+        s[S_Z] += Ts * (e + (ur - demand) / (p[P_KI] * p[P_TT]))
+    else:
+        s[S_Z] += Ts * e
+    s[S_HELD] = ur
+    s[S_E] = e
+    s[S_SAT] = sat
+    s[S_DEMAND] = demand
+    s[S_Y] = y
+    s[S_REF] = vr
+    s[S_FB] = fb
+    s[S_K] = k + 1
+    return ur - prev
+
+
+@njit(cache=True)
+def after_step(d, t, v, a, step, restart):
+    """At a sample instant (every ``P_EVERY``-th accepted step) take a sample.  When the
+    held torque changed by dT, the acceleration jumps by ``M^-1 b dT`` (q and v are
+    continuous): it is added to ``a`` and the loop is asked to restart its step history,
+    so that the next step applies the new torque over the whole step, as a zero-order
+    hold does (without the jump, HHT's update would blend the old torque into the new
+    step and the energy audit would be off by O(dt), docs/theory.md 5.2)."""
+    p = d.par
+    if p[P_SAMPLED] == 0.0 or p[P_ON] == 0.0:
+        return
+    every = int(p[P_EVERY])
+    if step % every == 0:
+        dT = sample(d, t, v)
+        if dT != 0.0:
+            for i in range(a.shape[0]):
+                a[i] += d.accel[i] * dT
+            restart[0] = 1
+
+
+@njit(cache=True)
+def record(d, t, row, k):
+    """Write the drive's channels into ``row`` from index k (layout :meth:`Drive.fields`);
+    return the next index.  Nothing for the default drive."""
+    p, s = d.par, d.state
+    if p[P_SHAPED] == 0.0 and p[P_SAMPLED] == 0.0:
+        return k
+    _, vr, _ = reference(d, t)
+    row[k] = vr
+    k += 1
+    if p[P_SAMPLED] != 0.0:
+        row[k] = s[S_HELD]
+        row[k + 1] = s[S_DEMAND]
+        row[k + 2] = s[S_E]
+        row[k + 3] = s[S_Y]
+        row[k + 4] = s[S_Z]
+        row[k + 5] = s[S_FB]
+        row[k + 6] = s[S_SAT]
+        k += 7
+    return k
+
+
+# ----------------------------------------------------------------------- Python side
+
+
+def cruise_window(cfg: Config) -> tuple[float, float]:
+    """(start, end) of the cruise phase (s): the reference holds V over it, shaped or not."""
+    return cfg.load.ramp_time, cfg.load.ramp_time + cfg.load.hold_time
+
+
+class Drive:
+    """The drive of a model's driven wheel, from ``cfg.drive`` and ``cfg.load``.
+
+    Parameters
+    ----------
+    cfg : Config
+    radius, effective_mass, drag : float
+        The feed-forward law ``T = radius (effective_mass a + drag v|v|)`` (m, kg,
+        N s^2/m^2).
+    ndof : int
+        The model's DOF count.
+    input_dof : int
+        The DOF the torque acts on (the driven wheel's rotation), -1 if none.
+    wheel : (int, float)
+        DOF and gain (m per unit) of the wheel's surface speed (encoder).
+    vehicle : (int, float) or None
+        DOF and gain of the vehicle's speed; None if the system has none.
+    modes : callable or None
+        ``modes(n) -> [(frequency Hz, damping), ...]``, the n modes to shape from the
+        model's eigen-analysis; needed when ``drive.shaper_frequency = 0``.
+    """
+
+    def __init__(
+        self,
+        cfg: Config,
+        *,
+        radius: float,
+        effective_mass: float,
+        drag: float,
+        ndof: int,
+        input_dof: int,
+        wheel: tuple[int, float],
+        vehicle: tuple[int, float] | None,
+        modes: Callable[[int], list[tuple[float, float]]] | None = None,
+    ) -> None:
+        dc, ld = cfg.drive, cfg.load
+        self.cfg = cfg
+        self.spec = dc
+        self.input_dof = int(input_dof)
+        on = ld.torque != "none" and input_dof >= 0
+        self.on = on
+        if dc.measure == "vehicle" and dc.controller != "none":
+            if vehicle is None:
+                raise ValueError(
+                    f"drive.measure = 'vehicle': the system has no mass body named "
+                    f"{dc.vehicle!r} (drive.vehicle); measure 'wheel' or name the body"
+                )
+            meas = vehicle
+        else:
+            meas = wheel if dc.measure == "wheel" or vehicle is None else vehicle
+        self.meas_dof = np.array([meas[0]], dtype=np.int64)
+        self.meas_gain = np.array([float(meas[1])])
+        self.vehicle = vehicle
+        self.wheel = wheel
+        # the shaper, from given or computed modes
+        self.shaper: Shaper | None = None
+        if dc.shaper != "none":
+            if dc.shaper_frequency > 0.0:
+                mode_list = [(dc.shaper_frequency, dc.shaper_damping)]
+            else:
+                if modes is None:
+                    raise ValueError(
+                        "drive.shaper_frequency = 0 asks for the model's eigen-analysis, "
+                        "which this model does not provide: give drive.shaper_frequency"
+                    )
+                mode_list = modes(dc.shaper_modes)
+            self.shaper = shaper(dc.shaper, mode_list, dc.shaper_tolerance)
+            if not self.shaper.duration < ld.ramp_time:
+                raise ValueError(
+                    f"drive.shaper = {dc.shaper!r} lasts {self.shaper.duration:.4g} s (modes "
+                    f"{', '.join(f'{f:.4g} Hz' for f, _ in self.shaper.modes)}): must be "
+                    f"shorter than load.ramp_time = {ld.ramp_time!r}, inside which the "
+                    "shaped ramp must end; lengthen the ramp"
+                )
+        dur = 0.0 if self.shaper is None else self.shaper.duration
+        sampled = dc.controller != "none"
+        steps = 1 if dc.sample_period == 0.0 else int(round(dc.sample_period / cfg.solver.dt))
+        Ts = steps * cfg.solver.dt
+        self.sample_period = Ts
+        self.steps_per_sample = steps
+        aw = {"none": AW_NONE, "clamping": AW_CLAMP, "back_calculation": AW_BACK}[dc.anti_windup]
+        Tt = dc.tracking_time if dc.tracking_time > 0.0 else (dc.kp / dc.ki if dc.ki > 0 else 1.0)
+        par = np.zeros(N_PAR)
+        par[[P_R, P_MEFF, P_CD, P_V, P_TR, P_TH]] = (
+            radius, effective_mass, drag, ld.speed, ld.ramp_time - dur, ld.hold_time + dur,
+        )  # fmt: skip
+        par[[P_ON, P_SHAPED, P_SAMPLED, P_FF]] = (
+            float(on), float(self.shaper is not None), float(sampled), float(dc.feedforward),
+        )  # fmt: skip
+        par[[P_KP, P_KI, P_KD, P_TF]] = dc.kp, dc.ki, dc.kd, dc.derivative_filter
+        par[[P_TS, P_EVERY, P_TMAX, P_RATE, P_AW, P_TT, P_NOISE]] = (
+            Ts, steps, dc.torque_limit, dc.torque_rate_limit, aw, Tt, dc.noise,
+        )  # fmt: skip
+        imp = (
+            np.array([[0.0, 1.0]])
+            if self.shaper is None
+            else np.column_stack([self.shaper.times, self.shaper.amplitudes])
+        )
+        if sampled and dc.noise > 0.0:
+            n = int(math.ceil(cfg.solver.t_end / Ts)) + 2
+            noise = dc.noise * np.random.default_rng(dc.seed).standard_normal(n)
+        else:
+            noise = np.zeros(0)
+        self.data = DriveData(
+            par,
+            np.ascontiguousarray(imp),
+            np.zeros(N_STATE),
+            self.meas_dof,
+            self.meas_gain,
+            noise,
+            np.zeros(ndof),
+        )
+
+    # -- what the models need --------------------------------------------------------
+    @property
+    def sampled(self) -> bool:
+        return self.spec.controller != "none"
+
+    @property
+    def recorded(self) -> bool:
+        """Whether the drive adds channels to the records."""
+        return self.on and (self.sampled or self.shaper is not None)
+
+    def set_mass(self, M) -> None:
+        """Store ``M^-1 b`` (the acceleration of a unit torque) from the model's mass
+        matrix M (dense or sparse, at the initial state): used at every torque change."""
+        if not (self.on and self.sampled):
+            return
+        import scipy.sparse as sp
+        import scipy.sparse.linalg as spla
+
+        b = np.zeros(M.shape[0])
+        b[self.input_dof] = 1.0
+        x = spla.spsolve(sp.csc_matrix(M), b) if sp.issparse(M) else np.linalg.solve(M, b)
+        self.data.accel[:] = x
+
+    def reset(self, v0: np.ndarray) -> None:
+        """Controller state at t = 0: zero integrator and torque, then the first sample
+        with the initial velocities v0 (its torque is held over the first period)."""
+        self.data.state[:] = 0.0
+        if self.on and self.sampled:
+            sample(self.data, 0.0, np.ascontiguousarray(v0, dtype=float))
+
+    def fields(self) -> list[Field]:
+        """The channels :func:`record` writes, in its order (none for the default drive)."""
+        if not self.recorded:
+            return []
+        out = [Field("drive/reference_speed", "m/s", "reference speed (shaped, if a shaper)")]
+        if self.sampled:
+            what = "vehicle speed" if self.spec.measure == "vehicle" else "wheel surface speed"
+            out += [
+                Field("drive/torque_command", "N m", "held torque, after the limits"),
+                Field("drive/torque_demand", "N m", "controller output before the limits"),
+                Field("drive/error", "m/s", "reference minus measured speed at the last sample"),
+                Field("drive/measured_speed", "m/s", f"sensed {what} (with noise)"),
+                Field("drive/integrator", "m", "integrated speed error (controller state)"),
+                Field("drive/feedback", "N m", "feedback part of the demand"),
+                Field(
+                    "drive/saturation", "1", "1: torque limit, 2: rate limit, 3: both", dtype="i1"
+                ),
+            ]
+        return out
+
+    def reference(self, t: float) -> tuple[float, float, float]:
+        """Reference (displacement, speed, acceleration) at t."""
+        return reference(self.data, float(t))
+
+    def feedforward(self, t: float) -> float:
+        """The feed-forward torque of the (shaped) reference at t, N m."""
+        return feedforward(self.data, float(t)) if self.on else 0.0
+
+    # -- the controller as a linear system (fem.linearise) ---------------------------------
+    def controller_matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The continuous-time controller (no limits, no sampling) as a state-space system
+        from the measured speed y to the torque u (reference zero)::
+
+            xc' = Ac xc + Bc y,   u = Cc xc + Dc y
+
+        with ``xc = (z,)`` for PI and ``(z, w)`` for PID (w: the filtered measurement);
+        empty for no controller."""
+        dc = self.spec
+        if not self.sampled:
+            return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.zeros((1, 1))
+        if dc.controller == "pi":
+            return (
+                np.zeros((1, 1)),
+                np.array([[-1.0]]),
+                np.array([[dc.ki]]),
+                np.array([[-dc.kp]]),
+            )
+        Tf = dc.derivative_filter
+        return (
+            np.array([[0.0, 0.0], [0.0, -1.0 / Tf]]),
+            np.array([[-1.0], [1.0 / Tf]]),
+            np.array([[dc.ki, dc.kd / Tf]]),
+            np.array([[-dc.kp - dc.kd / Tf]]),
+        )
+
+    def controller_state_names(self) -> list[str]:
+        if not self.sampled:
+            return []
+        return ["integrator"] if self.spec.controller == "pi" else ["integrator", "filter"]

@@ -1,0 +1,501 @@
+"""Problems 6-9, the drive's control, against closed forms (:mod:`studies.exact.control`).
+
+6. :func:`shaping_sensitivity`: a drum hauls a vehicle through one lightly damped mode
+   (``data/examples/drum_vehicle.toml``); the residual vibration after a ZV- or
+   ZVD-shaped move, relative to the unshaped move, against the shaper's closed-form
+   sensitivity curve, as the shaper's design frequency is off the mode's.
+7. :func:`critical_gain_check`: the gain at which non-collocated (vehicle-speed) PI
+   feedback destabilises the towing loop, from the eigenvalues of the linearised sampled
+   loop; simulations at 0.9 and 1.1 times it decay and grow at the rates of the
+   eigenvalues' real parts (the critical mode's coordinate, projected with the left
+   eigenvector, from the simulated states).
+8. :func:`rigid_pi_step`: with a rigid cable and rigid carriages the PI loop on the
+   vehicle speed is ``M_eff r v' = kp e + ki int e``: a second-order system with a
+   zero, whose step overshoot and settling time are closed forms.
+9. :func:`windup`: the same rigid loop follows the 2 s ramp with the feed-forward and a
+   torque limit below its peak.  With anti-windup (clamping) the overshoot after the
+   saturation is at most the closed-form overshoot times the speed deficit when the
+   saturation ends; without it, the integrator must unwind the whole deficit
+   (``int e dt -> 0``), and the overshoot grows with the saturation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fem.config import Config
+from studies.exact.control import (
+    pi_peak_time,
+    pi_settling_time,
+    pi_step_overshoot,
+    pi_step_response,
+    residual_vibration,
+    zv_impulses,
+    zvd_impulses,
+)
+from studies.verification.common import EXAMPLES, NEWTON_TOL, PAPER, load_config
+
+# the drum problem's forces are small (no pretension, 0.01 m/s): the default 1e-12 relative
+# residual is at the round-off floor there; 1e-10 leaves speeds exact to ~1e-12 m/s
+NEWTON_TOL_DRUM = 1e-10
+
+__all__ = [
+    "DRUM_VEHICLE",
+    "ShapingResult",
+    "shaping_sensitivity",
+    "CriticalResult",
+    "critical_gain_check",
+    "StepResult",
+    "rigid_config",
+    "rigid_pi_step",
+    "WindupResult",
+    "windup",
+]
+
+DRUM_VEHICLE = EXAMPLES / "drum_vehicle.toml"
+
+
+def _build(cfg: Config):
+    from studies.run import build_model
+
+    return build_model(cfg)
+
+
+def _run(cfg: Config, linear: bool = False):
+    """A run in memory; ``linear``: the cable is a linear string by design (no pretension,
+    no slack), so its compression is expected and not warned about."""
+    import warnings
+
+    from studies.run import CompressionWarning, run
+
+    with warnings.catch_warnings():
+        if linear:
+            warnings.simplefilter("ignore", CompressionWarning)
+        return run(cfg)
+
+
+# -------------------------------------------------------------- 6. input shaping
+
+
+@dataclass
+class ShapingResult:
+    kind: str  # "zv" or "zvd"
+    ratios: np.ndarray  # (n,) mode frequency / shaper design frequency
+    measured: np.ndarray  # (n,) residual vibration, shaped over unshaped
+    closed: np.ndarray  # (n,) closed form
+    frequency: float  # Hz, the mode (eigen-analysis of the model)
+    damping: float
+    curve_ratios: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    curve: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+def _residual_amplitude(t, e, sigma, wd, t0, t_eval) -> float:
+    """Amplitude at t_eval of ``exp(-sigma t) (a cos wd t + b sin wd t) + c`` fitted to e
+    over t >= t0 (least squares; sigma, wd known)."""
+    m = t >= t0
+    tt = t[m]
+    env = np.exp(-sigma * tt)
+    X = np.column_stack([env * np.cos(wd * tt), env * np.sin(wd * tt), np.ones_like(tt)])
+    a, b, _ = np.linalg.lstsq(X, e[m], rcond=None)[0]
+    return float(math.hypot(a, b) * math.exp(-sigma * t_eval))
+
+
+def shaping_sensitivity(
+    kinds: Sequence[str] = ("zv", "zvd"),
+    ratios: Sequence[float] = (0.7, 0.85, 1.0, 1.15, 1.3),
+    *,
+    base_ramp: float = 1.0,
+    settle: float = 0.5,
+    window: float = 3.0,
+    dt: float = 1e-3,
+) -> list[ShapingResult]:
+    """Residual vibration of shaped moves of the drum and vehicle against the closed form.
+
+    The mode (f, z) comes from the model's eigen-analysis; for each ratio the shaper is
+    designed at f / ratio (damping z) and convolved with a ``base_ramp`` cosine ramp
+    (``load.ramp_time`` = base ramp + shaper duration, so the base is the same for every
+    case).  The residual ``v_vehicle - V`` after the move is fitted by a damped sinusoid
+    of the mode over ``window`` seconds (from ``settle`` s after the move, when the cable's
+    own modes, damping ratio >= 0.3, have died out) and its amplitude at the end of the
+    move is compared with the unshaped move's at the end of its own.
+    """
+    from fem.linearise import linearise
+
+    base = load_config(DRUM_VEHICLE, f"solver.dt={dt!r}", f"solver.newton_tol={NEWTON_TOL_DRUM!r}")
+    mode = linearise(_build(base)).modes()[0]
+    f, z = float(mode.frequency), float(mode.damping)
+    sigma, wd = -mode.eigenvalue.real, mode.eigenvalue.imag
+    V = base.load.speed
+
+    def residual(kind: str | None, f_design: float) -> float:
+        if kind is None:
+            tn, sets = 0.0, []
+        else:
+            imp = zv_impulses if kind == "zv" else zvd_impulses
+            tn = float(imp(f_design, z)[0][-1])
+            sets = [
+                f"drive.shaper={kind!r}",
+                f"drive.shaper_frequency={f_design!r}",
+                f"drive.shaper_damping={z!r}",
+            ]
+        ramp = base_ramp + tn
+        cfg = load_config(
+            DRUM_VEHICLE,
+            f"solver.dt={dt!r}",
+            f"solver.newton_tol={NEWTON_TOL_DRUM!r}",
+            f"load.ramp_time={ramp!r}",
+            f"solver.t_end={ramp + settle + window!r}",
+            *sets,
+        )
+        res = _run(cfg, linear=True)
+        e = res.data["vehicle/velocity"] - V
+        return _residual_amplitude(res.time, e, sigma, wd, ramp + settle, ramp)
+
+    unshaped = residual(None, f)
+    out = []
+    for kind in kinds:
+        imp = zv_impulses if kind == "zv" else zvd_impulses
+        meas, closed = [], []
+        for r in ratios:
+            fd = f / r
+            meas.append(residual(kind, fd) / unshaped)
+            t, A = imp(fd, z)
+            closed.append(float(residual_vibration(t, A, f, z)[0]))
+        cr = np.linspace(0.5, 1.5, 201)
+        curve = np.array([residual_vibration(*imp(f / r, z), f, z)[0] for r in cr])
+        out.append(
+            ShapingResult(
+                kind, np.asarray(ratios, float), np.array(meas), np.array(closed), f, z, cr, curve
+            )
+        )
+    return out
+
+
+# ------------------------------------------------------------ 7. critical gain
+
+
+class _Started:
+    """A model whose run starts from (q0, v0) and the controller's integrator z0 instead of
+    its own initial state (the time loop takes everything else from the model)."""
+
+    def __init__(self, model, q0: np.ndarray, v0: np.ndarray, z0: float) -> None:
+        self._model, self._q0, self._v0, self._z0 = model, q0, v0, z0
+
+    def __getattr__(self, name):
+        return getattr(self._model, name)
+
+    def initial_state(self):
+        from fem import drive as drv
+
+        d = self._model.drive.data
+        d.state[:] = 0.0
+        d.state[drv.S_Z] = self._z0
+        drv.sample(d, 0.0, np.ascontiguousarray(self._v0))
+        return self._q0.copy(), self._v0.copy()
+
+
+@dataclass
+class CriticalResult:
+    model: str
+    ratio: float  # ki / kp, 1/s
+    kp_critical: float  # N m s/m, sampled loop
+    kp_critical_continuous: float  # the continuous controller's
+    frequency: float  # Hz, of the mode that crosses
+    factors: np.ndarray  # (k,) kp / kp_critical of the simulations
+    predicted: np.ndarray  # (k,) Re lambda of that mode, sampled loop, 1/s
+    measured: np.ndarray  # (k,) growth rate fitted to the simulated modal coordinate, 1/s
+    predicted_imag: np.ndarray  # (k,) Im lambda
+    measured_imag: np.ndarray
+    time: np.ndarray = field(default_factory=lambda: np.zeros(0))  # s, of the histories
+    histories: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  # (k, n) |eta|
+
+    @property
+    def errors(self) -> np.ndarray:
+        """Relative error of the measured growth rates."""
+        return self.measured / self.predicted - 1.0
+
+
+def critical_config(model: str = "paper", *, ratio: float = 1.0, kp: float = 1.0,
+                    elements: int = 8, position: float = 5.0, dt: float = 1e-3) -> Config:
+    """The towing loop at rest with the vehicle at ``position`` (its cruise position at
+    2 m/s), PI on the vehicle speed without feed-forward or reference (``load.speed = 0``)."""
+    return load_config(
+        PAPER,
+        f"system.model={model!r}",
+        f"mesh.elements_per_span={elements}",
+        f"tank.vehicle_start={position!r}",
+        "load.speed=0.0",
+        f"solver.dt={dt!r}",
+        f"solver.newton_tol={NEWTON_TOL!r}",
+        "output.every=1",
+        'drive.controller="pi"',
+        'drive.measure="vehicle"',
+        "drive.feedforward=false",
+        'drive.anti_windup="none"',
+        f"drive.kp={float(kp)!r}",
+        f"drive.ki={float(ratio * kp)!r}",
+    )
+
+
+def critical_gain_check(
+    model: str = "paper",
+    *,
+    ratio: float = 1.0,
+    factors: Sequence[float] = (0.9, 1.1),
+    t_end: float = 4.0,
+    elements: int = 8,
+    amplitude: float = 1e-4,
+) -> CriticalResult:
+    """Critical gain of vehicle-speed PI feedback (ki = ratio kp) and the growth rates
+    around it, predicted and simulated.
+
+    Each run starts at rest plus the real part of the crossing mode's eigenvector (vehicle
+    speed ``amplitude``, m/s); after every step the state ``X_k = (q, v, z)`` is projected
+    on the mode's left eigenvector of the sampled loop, ``eta_k = psi^H X_k``, which the
+    linear loop multiplies by ``exp(lambda Ts)`` per sample whatever else is excited; the
+    measured rate is the slope of ``log |eta|`` (least squares over the run).
+    """
+    from fem import drive as drv
+    from fem.linearise import critical_gain, linearise
+    from solvers.loop import Integrator, Settings
+
+    cfg0 = critical_config(model, ratio=ratio, kp=1.0, elements=elements)
+    Ts = cfg0.solver.dt
+    lin = linearise(_build(cfg0))
+    kc, mode = critical_gain(lin, ratio, sampled=Ts)
+    kc_cont, _ = critical_gain(lin, ratio)
+    pred, meas, pred_i, meas_i, hist = [], [], [], [], []
+    t_hist = None
+    for fac in factors:
+        kp = fac * kc
+        L = lin.with_gains(kp, ratio * kp)
+        P = L.sampled_matrix(Ts)
+        mu, R = np.linalg.eig(P)
+        lam = np.log(mu.astype(complex)) / Ts
+        # the eigenvalue continued from the crossing one
+        j = int(np.argmin(np.abs(lam - mode.eigenvalue)))
+        Psi = np.linalg.inv(R)
+        psi = Psi[j]
+        n = lin.n
+        x0 = np.real(R[:, j])
+        scale = amplitude / max(abs(x0[n + np.flatnonzero(lin.c_vehicle)[0]]), 1e-300)
+        x0 = x0 * scale
+        cfg = critical_config(model, ratio=ratio, kp=kp, elements=elements)
+        m = _build(cfg)
+        started = _Started(m, x0[:n], x0[n : 2 * n], x0[2 * n])
+        integ = Integrator(
+            started,
+            Settings.from_config(
+                dataclasses.replace(cfg, solver=dataclasses.replace(cfg.solver, t_end=t_end))
+            ),
+        )
+        st = m.drive.data.state
+        etas, ts = [], []
+        first = True
+        while first or not integ.done:
+            ch = integ.advance(0 if first else 1)
+            first = False
+            if ch.status != 0:
+                raise integ.error(ch)
+            zk = st[drv.S_Z] - Ts * st[drv.S_E]  # the integrator the last sample used
+            X = np.concatenate([integ.w.q, integ.w.v, [zk]])
+            etas.append(psi @ X)
+            ts.append(integ.t)
+        ts, etas = np.array(ts), np.array(etas)
+        keep = ts >= 0.25 * t_end  # past the start (the first samples carry the restart)
+        slope = np.polyfit(ts[keep], np.log(np.abs(etas[keep])), 1)[0]
+        phase = np.unwrap(np.angle(etas[keep]))
+        omega = np.polyfit(ts[keep], phase, 1)[0]
+        pred.append(lam[j].real)
+        pred_i.append(abs(lam[j].imag))
+        meas.append(slope)
+        meas_i.append(abs(omega))
+        hist.append(np.abs(etas) / abs(etas[0]))
+        t_hist = ts
+    return CriticalResult(
+        model, ratio, kc, kc_cont, mode.frequency, np.asarray(factors, float),
+        np.array(pred), np.array(meas), np.array(pred_i), np.array(meas_i),
+        t_hist, np.array(hist),
+    )  # fmt: skip
+
+
+# ------------------------------------------------------- 8. rigid PI loop: step
+
+
+def rigid_config(model: str = "paper", *, elements: int = 4, dt: float = 1e-3, **drive) -> Config:
+    """The towing loop made rigid (cable E 1e13 Pa, carriage springs 1e8 N/m: its lowest
+    elastic mode at 35 Hz) and without drag, with a PI controller (``drive`` keys) on the
+    vehicle speed."""
+    sets = [
+        f"system.model={model!r}",
+        f"mesh.elements_per_span={elements}",
+        "cable.youngs_modulus=1e13",
+        "towing_wheel.carriage_stiffness=1e8",
+        "guide_wheel.carriage_stiffness=1e8",
+        "vehicle.drag_coefficient=0.0",
+        f"solver.dt={dt!r}",
+        "output.every=1",
+        'drive.controller="pi"',
+        'drive.measure="vehicle"',
+    ]
+    for k, v in drive.items():
+        if isinstance(v, bool):
+            sets.append(f"drive.{k}={str(v).lower()}")
+        elif isinstance(v, str):
+            sets.append(f"drive.{k}={v!r}")
+        else:
+            sets.append(f"drive.{k}={float(v)!r}")
+    return load_config(PAPER, *sets)
+
+
+def _J_eq(cfg: Config) -> float:
+    from fem.paper_model import effective_mass
+
+    return effective_mass(cfg) * cfg.towing_wheel.radius
+
+
+def _gains(cfg: Config, zeta: float, wn: float) -> tuple[float, float]:
+    J = _J_eq(cfg)
+    return 2.0 * zeta * wn * J, wn * wn * J
+
+
+@dataclass
+class StepResult:
+    model: str
+    zeta: float
+    wn: float  # rad/s
+    kp: float
+    ki: float
+    overshoot: float  # relative, measured
+    overshoot_exact: float
+    peak_time: float  # s, after the step
+    peak_time_exact: float
+    settling_time: float  # s, 2 % band, after the step
+    settling_time_exact: float
+    time: np.ndarray
+    response: np.ndarray  # v / V
+    exact: np.ndarray
+
+
+def rigid_pi_step(
+    model: str = "paper", *, zeta: float = 0.5, wn: float = 2.0, speed: float = 0.1,
+    t_end: float = 8.0, band: float = 0.02, dt: float = 1e-3,
+) -> StepResult:  # fmt: skip
+    """Step of the reference speed (a ramp of one time step) into the rigid loop's PI
+    controller (no feed-forward): overshoot, peak and 2 % settling time against the closed
+    form of ``(2 z wn s + wn^2) / (s^2 + 2 z wn s + wn^2)``.
+
+    The controller sees the step at its sample at t = dt (the reference is 0 at the
+    sample at t = 0), so the response is compared with the closed form delayed by dt.
+    """
+    cfg = rigid_config(model, dt=dt)
+    kp, ki = _gains(cfg, zeta, wn)
+    cfg = dataclasses.replace(
+        rigid_config(model, dt=dt, kp=kp, ki=ki, feedforward=False, anti_windup="none"),
+        load=dataclasses.replace(cfg.load, speed=speed, ramp_time=dt, hold_time=10 * t_end),
+        solver=dataclasses.replace(cfg.solver, t_end=t_end),
+    )
+    res = _run(cfg)
+    t = res.time - dt
+    y = res.data["vehicle/velocity"] / speed
+    i = int(np.argmax(y))
+    # parabola through the recorded maximum and its neighbours
+    y0, y1, y2 = y[i - 1], y[i], y[i + 1]
+    den = y0 - 2 * y1 + y2
+    shift = 0.5 * (y0 - y2) / den if den != 0 else 0.0
+    peak = y1 - 0.25 * (y0 - y2) * shift
+    tp = t[i] + shift * (t[1] - t[0])
+    out = np.flatnonzero(np.abs(y - 1.0) > band)
+    k = out[-1]
+    # linear interpolation of the last crossing of the band
+    g0, g1 = abs(y[k] - 1.0) - band, abs(y[k + 1] - 1.0) - band
+    ts = t[k] + (t[k + 1] - t[k]) * g0 / (g0 - g1)
+    return StepResult(
+        model, zeta, wn, kp, ki, peak - 1.0, pi_step_overshoot(zeta), tp, pi_peak_time(wn, zeta),
+        ts, pi_settling_time(wn, zeta, band), t, y, pi_step_response(t, wn, zeta),
+    )  # fmt: skip
+
+
+# ---------------------------------------------------- 9. saturation and anti-windup
+
+
+@dataclass
+class WindupResult:
+    model: str
+    zeta: float
+    wn: float
+    fractions: np.ndarray  # (k,) torque limit / peak feed-forward torque
+    limits: np.ndarray  # (k,) N m
+    # per anti-windup option ("none", "clamping", "back_calculation"): (k,) arrays
+    overshoot: dict[str, np.ndarray]  # m/s, max(v - v_ref) over the run
+    deficit: dict[str, np.ndarray]  # m/s, v_ref - v when the first saturation ended
+    error_integral: dict[str, np.ndarray]  # m, int (v_ref - v) dt over the run
+    deficit_area: dict[str, np.ndarray]  # m, int of the positive error
+    bound_factor: float  # the closed-form overshoot of the loop: bound = factor * deficit
+    time: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    speeds: dict[str, np.ndarray] = field(default_factory=dict)  # (k, n) v, per option
+    reference: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+def windup(
+    model: str = "paper",
+    *,
+    fractions: Sequence[float] = (0.8, 0.6, 0.4),
+    options: Sequence[str] = ("none", "clamping"),
+    zeta: float = 0.7,
+    wn: float = 2.0,
+    t_end: float = 12.0,
+    dt: float = 1e-3,
+) -> WindupResult:
+    """The rigid loop on the 2 s, 2 m/s ramp with feed-forward and PI on the vehicle speed
+    (natural frequency ``wn``, damping ``zeta``), the torque limited to ``fractions`` of the
+    feed-forward's peak, for each anti-windup option.
+
+    For the rigid loop the feed-forward cancels the reference exactly, so the error obeys
+    ``J e' = -(kp e + ki z)`` once the torque is no longer limited; with clamping z is
+    held at its value (0) through the saturation, the error after it is the deficit times
+    ``1 - y(t)`` of the step response, and the overshoot is at most
+    ``pi_step_overshoot(zeta)`` times the deficit.
+    """
+    base = rigid_config(model, dt=dt)
+    kp, ki = _gains(base, zeta, wn)
+    ld = base.load
+    peak = _J_eq(base) * ld.speed * math.pi / (2 * ld.ramp_time)  # r M_eff a_max, no drag
+    keys = ("overshoot", "deficit", "error_integral", "deficit_area")
+    acc: dict[str, dict[str, list]] = {k: {o: [] for o in options} for k in keys}
+    speeds: dict[str, list] = {o: [] for o in options}
+    t_out = ref = None
+    for frac in fractions:
+        for opt in options:
+            cfg = rigid_config(
+                model, dt=dt, kp=kp, ki=ki, anti_windup=opt, torque_limit=frac * peak
+            )
+            cfg = dataclasses.replace(
+                cfg,
+                load=dataclasses.replace(cfg.load, hold_time=2 * t_end),
+                solver=dataclasses.replace(cfg.solver, t_end=t_end),
+            )
+            res = _run(cfg)
+            t, v = res.time, res.data["vehicle/velocity"]
+            vr = res.data["drive/reference_speed"]
+            sat = res.data["drive/saturation"] != 0
+            # the end of the first saturated interval: the torque-limited ramp
+            k = int(np.argmax(sat))
+            k += int(np.argmax(~sat[k:])) if sat.any() else 0
+            e = vr - v
+            acc["overshoot"][opt].append(float(np.max(-e)))
+            acc["deficit"][opt].append(float(e[k]))
+            acc["error_integral"][opt].append(float(np.trapezoid(e, t)))
+            acc["deficit_area"][opt].append(float(np.trapezoid(np.maximum(e, 0.0), t)))
+            speeds[opt].append(v)
+            t_out, ref = t, vr
+    return WindupResult(
+        model, zeta, wn, np.asarray(fractions, float), np.asarray(fractions) * peak,
+        *({o: np.array(acc[k][o]) for o in options} for k in keys),
+        pi_step_overshoot(zeta), t_out, {o: np.array(s) for o, s in speeds.items()}, ref,
+    )  # fmt: skip
