@@ -263,9 +263,10 @@ class Drive:
     noise: float = 0.0  # m/s, standard deviation of the speed sensor's white noise
     seed: int = 0  # of the sensor noise
     shaper: Literal["none", "zv", "zvd", "ei"] = "none"
-    shaper_modes: int = 1  # modes shaped (from the eigen-analysis) when shaper_frequency = 0
-    shaper_frequency: float = 0.0  # Hz; 0: from the model's eigen-analysis at cruise
-    shaper_damping: float = 0.0  # damping ratio of a given shaper_frequency, in [0, 1)
+    shaper_modes: int = 1  # modes shaped (from the eigen-analysis) when shaper_frequency = []
+    # Hz, the modes to shape (one shaper each, convolved); []: from the model's eigen-analysis
+    shaper_frequency: tuple[float, ...] = ()
+    shaper_damping: tuple[float, ...] = ()  # damping ratio of each, in [0, 1)
     shaper_tolerance: float = 0.05  # EI: residual vibration allowed at the design frequency
 
     def __post_init__(self) -> None:
@@ -297,13 +298,22 @@ class Drive:
             "'none', 'zv', 'zvd' or 'ei'",
         )
         _check(self.shaper_modes >= 1, "shaper_modes", self.shaper_modes, ">= 1")
-        _non_negative(self, "shaper_frequency")
+        f, z = self.shaper_frequency, self.shaper_damping
+        num = lambda x: isinstance(x, int | float) and not isinstance(x, bool)  # noqa: E731
         _check(
-            math.isfinite(self.shaper_damping) and 0.0 <= self.shaper_damping < 1.0,
-            "shaper_damping",
-            self.shaper_damping,
-            "in [0, 1)",
+            all(num(x) and math.isfinite(x) and x > 0.0 for x in f),
+            "shaper_frequency",
+            f,
+            "an array of frequencies > 0 Hz ([] : from the eigen-analysis)",
         )
+        _check(
+            len(z) == len(f) and all(num(x) and math.isfinite(x) and 0.0 <= x < 1.0 for x in z),
+            "shaper_damping",
+            z,
+            f"an array of {len(f)} damping ratios in [0, 1), one per shaper_frequency",
+        )
+        object.__setattr__(self, "shaper_frequency", tuple(float(x) for x in f))
+        object.__setattr__(self, "shaper_damping", tuple(float(x) for x in z))
         _check(
             math.isfinite(self.shaper_tolerance) and 0.0 < self.shaper_tolerance < 0.5,
             "shaper_tolerance",

@@ -141,9 +141,7 @@ class Shaper:
         t = (self.times[:, None] + other.times[None, :]).ravel()
         A = (self.amplitudes[:, None] * other.amplitudes[None, :]).ravel()
         order = np.argsort(t, kind="stable")
-        return Shaper(
-            f"{self.kind}*{other.kind}", t[order], A[order], self.modes + other.modes
-        )
+        return Shaper(f"{self.kind}*{other.kind}", t[order], A[order], self.modes + other.modes)
 
 
 def _check_mode(frequency: float, damping: float) -> None:
@@ -188,48 +186,50 @@ def ei(frequency: float, damping: float = 0.0, tolerance: float = 0.05) -> Shape
 
     Undamped, the closed form ``A = ((1 + V)/4, (1 - V)/2, (1 + V)/4)`` at ``(0, T/2, T)``;
     damped, those seven conditions are solved for the amplitudes, the two later impulse
-    times and the two zero frequencies (Newton from the undamped solution), since the
-    published curve fits hold only for damping ratios up to 0.3.
+    times and the two zero frequencies by Newton's method, continued in the damping ratio
+    from the undamped solution (the published curve fits hold only up to 0.3).
     """
     _check_mode(frequency, damping)
     Vt = float(tolerance)
     if not 0.0 < Vt < 0.5:
         raise ValueError(f"shaper tolerance = {tolerance!r}: must be in (0, 0.5)")
-    T = 1.0 / frequency
     A0 = np.array([(1 + Vt) / 4, (1 - Vt) / 2, (1 + Vt) / 4])
-    t0 = np.array([0.0, 0.5 * T, T])
+    t0 = np.array([0.0, 0.5, 1.0])  # in periods of the design frequency
     if damping == 0.0:
-        return Shaper("ei", t0, A0, ((frequency, 0.0),))
+        return Shaper("ei", t0 / frequency, A0, ((frequency, 0.0),))
     from scipy.optimize import fsolve
 
-    w0 = 2.0 * np.pi * frequency
-    z = damping
-
-    def V_complex(A, t, w):
-        wd = w * math.sqrt(1.0 - z * z)
-        return np.exp(-z * w * t[-1]) * np.sum(A * np.exp((z * w + 1j * wd) * t))
-
-    def residuals(x):
+    def V(x, z, W):
+        """Complex residual at W = w / w0 of the shaper x, times in periods."""
         A = np.array([x[0], x[1], 1.0 - x[0] - x[1]])
         t = np.array([0.0, x[2], x[3]])
-        wl, wh = x[4], x[5]
-        v0 = abs(V_complex(A, t, w0))
-        h = 1e-6 * w0
-        dv = (abs(V_complex(A, t, w0 + h)) - abs(V_complex(A, t, w0 - h))) / (2 * h)
-        lo, hi = V_complex(A, t, wl), V_complex(A, t, wh)
-        return [v0 - Vt, dv * w0, lo.real, lo.imag, hi.real, hi.imag]
+        s = 2.0 * np.pi * W * (z + 1j * math.sqrt(1.0 - z * z))
+        return np.exp(-2.0 * np.pi * z * W * t[-1]) * np.sum(A * np.exp(s * t))
 
-    # undamped EI: zeros of V at w / w0 = 1 -+ d, cos(pi (1 -+ d)) ... from the closed form
+    def residuals(x, z):
+        h = 1e-6
+        dv = (abs(V(x, z, 1.0 + h)) - abs(V(x, z, 1.0 - h))) / (2 * h)
+        lo, hi = V(x, z, x[4]), V(x, z, x[5])
+        return [abs(V(x, z, 1.0)) - Vt, dv, lo.real, lo.imag, hi.real, hi.imag]
+
+    # undamped, V(W) = |(1 + Vt) cos^2(pi W / 2) ... |: its zeros at W = 1 -+ d
     d = math.acos((1 - Vt) / (1 + Vt)) / math.pi
-    x0 = [A0[0], A0[1], 0.5 * T, T, w0 * (1 - d), w0 * (1 + d)]
-    x, info, ok, msg = fsolve(residuals, x0, full_output=True, xtol=1e-13)
-    if ok != 1 or max(abs(np.asarray(residuals(x)))) > 1e-9:
-        raise ValueError(
-            f"EI shaper at {frequency:g} Hz, damping {damping:g}, tolerance {Vt:g}: "
-            f"no solution ({msg.strip()})"
-        )
+    x = np.array([A0[0], A0[1], 0.5, 1.0, 1.0 - d, 1.0 + d])
+    n = max(1, int(math.ceil(damping / 0.01)))
+    for z in np.linspace(damping / n, damping, n):
+        x, _, ok, msg = fsolve(residuals, x, args=(z,), full_output=True, xtol=1e-13)
+        if ok != 1 and max(abs(np.asarray(residuals(x, z)))) > 1e-10:
+            raise ValueError(
+                f"EI shaper at {frequency:g} Hz, damping {damping:g}, tolerance {Vt:g}: "
+                f"no solution near damping {z:.3g} ({msg.strip()})"
+            )
     A = np.array([x[0], x[1], 1.0 - x[0] - x[1]])
-    t = np.array([0.0, x[2], x[3]])
+    t = np.array([0.0, x[2], x[3]]) / frequency
+    if not (np.all(np.diff(t) > 0) and np.all(A > 0)):
+        raise ValueError(
+            f"EI shaper at {frequency:g} Hz, damping {damping:g}: the solution has "
+            f"impulses out of order or negative ({t}, {A})"
+        )
     return Shaper("ei", t, A, ((frequency, damping),))
 
 
@@ -472,12 +472,12 @@ class Drive:
         # the shaper, from given or computed modes
         self.shaper: Shaper | None = None
         if dc.shaper != "none":
-            if dc.shaper_frequency > 0.0:
-                mode_list = [(dc.shaper_frequency, dc.shaper_damping)]
+            if dc.shaper_frequency:
+                mode_list = list(zip(dc.shaper_frequency, dc.shaper_damping, strict=True))
             else:
                 if modes is None:
                     raise ValueError(
-                        "drive.shaper_frequency = 0 asks for the model's eigen-analysis, "
+                        "drive.shaper_frequency = [] asks for the model's eigen-analysis, "
                         "which this model does not provide: give drive.shaper_frequency"
                     )
                 mode_list = modes(dc.shaper_modes)
@@ -585,6 +585,15 @@ class Drive:
     def feedforward(self, t: float) -> float:
         """The feed-forward torque of the (shaped) reference at t, N m."""
         return feedforward(self.data, float(t)) if self.on else 0.0
+
+    def linear_feedforward(self, t: float) -> tuple[float, float]:
+        """(feed-forward torque N m, reference speed m/s) at t for the loop linearised at
+        the cruise speed V: ``T = r (M_eff a_ref + 2 c_d V v_ref)``, the drag linearised."""
+        p = self.data.par
+        _, vr, ar = self.reference(t)
+        if not self.on:
+            return 0.0, vr
+        return p[P_R] * (p[P_MEFF] * ar + 2.0 * p[P_CD] * abs(p[P_V]) * vr), vr
 
     # -- the controller as a linear system (fem.linearise) ---------------------------------
     def controller_matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

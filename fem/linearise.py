@@ -58,7 +58,7 @@ def _modes(lam: np.ndarray, min_frequency: float = 1e-3) -> list[Mode]:
     for lv in lam:
         if lv.imag > 2 * np.pi * min_frequency:
             w = abs(lv)
-            out.append(Mode(w / (2 * np.pi), -lv.real / w, complex(lv)))
+            out.append(Mode(float(w / (2 * np.pi)), float(-lv.real / w), complex(lv)))
     return sorted(out, key=lambda m: m.frequency)
 
 
@@ -291,45 +291,62 @@ def cruise_linearisation(cfg: Config, build: Callable[[Config], object]):
 
 def modal_residuals(lin: Linearisation, drive, t_end: float, n: int = 4001) -> list[tuple]:
     """Each oscillatory mode's vibration left in the vehicle's speed at ``t_end`` by the
-    drive's reference (feed-forward torque and reference speed) over [0, t_end], for the
-    linear loop: ``[(Mode, amplitude m/s), ...]`` by decreasing amplitude.
+    drive's reference (feed-forward torque and reference speed, ``w(t)``) over [0, t_end],
+    for the linear loop: ``[(Mode, amplitude m/s), ...]`` by decreasing amplitude.
 
-    Mode j's coordinate is ``eta_j(t) = int exp(lambda_j (t - s)) psi_j B w(s) ds`` (psi_j
-    the left eigenvector); its oscillation in the vehicle speed has amplitude
-    ``2 |c_vehicle phi_j eta_j|``.
+    The feed-forward torque is that of the linear plant, ``r (M_eff a_ref + 2 c_d V v_ref)``
+    (drag linearised at the cruise speed V, as in the plant), so that it drives the rigid
+    rotation exactly as the nonlinear one does the nonlinear loop and excites no
+    controller mode by a mismatch of the two drag laws.  Mode j's coordinate obeys
+    ``eta' = lambda eta + g w`` (``g = psi_j B``, psi_j the left eigenvector).  Its departure
+    from the quasi-static ``-g w / lambda`` is what vibrates once w stops changing,
+    ``xi(t_end) = int exp(lambda (t_end - s)) g w'(s) / lambda ds`` from rest (so the
+    offset of w from the linearisation state does not count); its oscillation in the
+    vehicle speed has amplitude ``2 |c_vehicle phi_j xi|``.
     """
     A = lin.A
     lam, Phi = np.linalg.eig(A)
     Psi = np.linalg.inv(Phi)
     B = lin.reference_inputs()
     ts = np.linspace(0.0, t_end, n)
-    w = np.array([[drive.feedforward(s), drive.reference(s)[1]] for s in ts])  # (n, 2)
-    g = Psi @ B @ w.T  # (modes, n)
+    w = np.array([drive.linear_feedforward(s) for s in ts])  # (n, 2)
+    dw = np.gradient(w, ts, axis=0)
+    g = Psi @ B @ dw.T  # (modes, n)
     nn = lin.n
     cvel = np.concatenate([np.zeros(nn), lin.c_vehicle, np.zeros(A.shape[0] - 2 * nn)])
     out = []
     for j, lv in enumerate(lam):
         if not lv.imag > 2 * np.pi * 1e-3:
             continue
-        integrand = np.exp(lv * (t_end - ts)) * g[j]
-        eta = np.trapezoid(integrand, ts)
-        amp = 2.0 * abs(cvel @ Phi[:, j] * eta)
+        xi = np.trapezoid(np.exp(lv * (t_end - ts)) * g[j], ts) / lv
+        amp = 2.0 * abs(cvel @ Phi[:, j] * xi)
         w0 = abs(lv)
-        out.append((Mode(w0 / (2 * np.pi), -lv.real / w0, complex(lv)), float(amp)))
+        out.append((Mode(float(w0 / (2 * np.pi)), float(-lv.real / w0), complex(lv)), float(amp)))
     return sorted(out, key=lambda x: -x[1])
 
 
-def shaping_modes(cfg: Config, build: Callable[[Config], object], n: int) -> list[tuple]:
+def shaping_modes(
+    cfg: Config, build: Callable[[Config], object], n: int, max_damping: float = 0.7
+) -> list[tuple]:
     """The n modes (frequency Hz, damping ratio) a shaper covers by default: those with
     the largest vibration left in the vehicle's speed at the end of the unshaped ramp
-    (:func:`modal_residuals` at the cruise linearisation, closed loop if a controller)."""
+    (:func:`modal_residuals` at the cruise linearisation, closed loop if a controller).
+
+    Modes damped beyond ``max_damping`` (1/sqrt 2 has no resonance; at 0.9 a transient
+    overshoots by 0.15 %) do not ripple and are not shaped: a shaper for them would be
+    long and do nothing.
+    """
     model, lin, _ = cruise_linearisation(cfg, build)
-    res = modal_residuals(lin, model.drive, cfg.load.ramp_time)
+    res = [
+        r for r in modal_residuals(lin, model.drive, cfg.load.ramp_time)
+        if r[0].damping <= max_damping
+    ]  # fmt: skip
     if len(res) < n:
         raise ValueError(
-            f"drive.shaper_modes = {n}: the loop has only {len(res)} oscillatory modes"
+            f"drive.shaper_modes = {n}: the loop has only {len(res)} oscillatory modes "
+            f"damped less than {max_damping:g}"
         )
-    return [(m.frequency, m.damping) for m, _ in res[:n]]
+    return [(float(m.frequency), float(m.damping)) for m, _ in res[:n]]
 
 
 def critical_gain(
@@ -376,4 +393,4 @@ def critical_gain(
             break
     lv = growth(hi)[1]
     w = abs(lv)
-    return 0.5 * (lo + hi), Mode(w / (2 * np.pi), -lv.real / w, lv)
+    return float(0.5 * (lo + hi)), Mode(float(w / (2 * np.pi)), float(-lv.real / w), lv)

@@ -77,7 +77,7 @@ def pi_loop(kp: float, ki: float, J_eq: float) -> tuple[float, float]:
 def pi_step_response(t: np.ndarray, wn: float, z: float) -> np.ndarray:
     """Unit-step response of ``(2 z wn s + wn^2) / (s^2 + 2 z wn s + wn^2)`` (z < 1)::
 
-        y = 1 - exp(-s t) (cos wd t - (s / wd) sin wd t),  s = z wn,  wd = wn sqrt(1 - z^2)
+    y = 1 - exp(-s t) (cos wd t - (s / wd) sin wd t),  s = z wn,  wd = wn sqrt(1 - z^2)
     """
     t = np.asarray(t, float)
     s, wd = z * wn, wn * math.sqrt(1 - z * z)

@@ -140,8 +140,8 @@ def shaping_sensitivity(
             tn = float(imp(f_design, z)[0][-1])
             sets = [
                 f"drive.shaper={kind!r}",
-                f"drive.shaper_frequency={f_design!r}",
-                f"drive.shaper_damping={z!r}",
+                f"drive.shaper_frequency=[{f_design!r}]",
+                f"drive.shaper_damping=[{z!r}]",
             ]
         ramp = base_ramp + tn
         cfg = load_config(
@@ -220,8 +220,15 @@ class CriticalResult:
         return self.measured / self.predicted - 1.0
 
 
-def critical_config(model: str = "paper", *, ratio: float = 1.0, kp: float = 1.0,
-                    elements: int = 8, position: float = 5.0, dt: float = 1e-3) -> Config:
+def critical_config(
+    model: str = "paper",
+    *,
+    ratio: float = 1.0,
+    kp: float = 1.0,
+    elements: int = 8,
+    position: float = 5.0,
+    dt: float = 1e-3,
+) -> Config:
     """The towing loop at rest with the vehicle at ``position`` (its cruise position at
     2 m/s), PI on the vehicle speed without feed-forward or reference (``load.speed = 0``)."""
     return load_config(
@@ -250,6 +257,7 @@ def critical_gain_check(
     t_end: float = 4.0,
     elements: int = 8,
     amplitude: float = 1e-4,
+    stride: int = 10,
 ) -> CriticalResult:
     """Critical gain of vehicle-speed PI feedback (ki = ratio kp) and the growth rates
     around it, predicted and simulated.
@@ -258,7 +266,8 @@ def critical_gain_check(
     speed ``amplitude``, m/s); after every step the state ``X_k = (q, v, z)`` is projected
     on the mode's left eigenvector of the sampled loop, ``eta_k = psi^H X_k``, which the
     linear loop multiplies by ``exp(lambda Ts)`` per sample whatever else is excited; the
-    measured rate is the slope of ``log |eta|`` (least squares over the run).
+    measured rate is the slope of ``log |eta|`` (least squares over the last three quarters
+    of the run, every ``stride``-th step).
     """
     from fem import drive as drv
     from fem.linearise import critical_gain, linearise
@@ -298,7 +307,7 @@ def critical_gain_check(
         etas, ts = [], []
         first = True
         while first or not integ.done:
-            ch = integ.advance(0 if first else 1)
+            ch = integ.advance(0 if first else stride)
             first = False
             if ch.status != 0:
                 raise integ.error(ch)

@@ -1,0 +1,77 @@
+"""The four verifications of the drive's control (issue 12; docs/verification.md, problems
+6-9), each against a closed form of studies.exact.control or the linearised loop.  Small
+versions of studies/verification/control.py; the study runs the full ones.
+"""
+
+from __future__ import annotations
+
+import control_tolerances as tol
+import numpy as np
+import pytest
+
+from studies.verification import control as vc
+
+
+def test_shaper_residual_vibration_follows_the_closed_form_sensitivity():
+    """Problem 6: a drum hauls a vehicle through one lightly damped mode (1.02 Hz, damping
+    0.02, from the model's eigen-analysis); the residual vibration after ZV- and ZVD-shaped
+    moves, relative to the unshaped move, against the shapers' sensitivity curves as the
+    design frequency is off the mode's by -15 %, 0 and +15 %."""
+    results = vc.shaping_sensitivity(("zv", "zvd"), (0.85, 1.0, 1.15), dt=2e-3, window=2.5)
+    for r in results:
+        assert r.frequency == pytest.approx(1.025, abs=0.01) and r.damping < 0.05
+        np.testing.assert_allclose(r.measured, r.closed, rtol=0, atol=tol.SHAPING_ATOL)
+        # the curve is what is tested: near the design frequency and off it
+        assert r.closed[1] < 1e-12 and r.closed[0] > 0.04 and r.closed[2] > 0.04
+    zv, zvd = results
+    # ZVD is the more robust: less residual at the same frequency error
+    assert np.all(zvd.measured[[0, 2]] < zv.measured[[0, 2]] / 3)
+
+
+def test_critical_gain_of_noncollocated_feedback_and_growth_rates():
+    """Problem 7: the linearised sampled loop predicts the gain at which PI feedback on the
+    vehicle speed destabilises the loop (the 3.5 Hz mode of the wheels, not the 0.62 Hz
+    carriage mode: that one stays damped); at 0.9 and 1.1 times it the simulated loop
+    decays and grows at the eigenvalues' real parts."""
+    r = vc.critical_gain_check("paper", ratio=1.0, factors=(0.9, 1.1), t_end=3.0)
+    assert r.frequency == pytest.approx(3.45, abs=0.1)
+    assert r.kp_critical == pytest.approx(r.kp_critical_continuous, rel=tol.SAMPLED_CONTINUOUS_RTOL)
+    assert r.predicted[0] < 0.0 < r.predicted[1]
+    assert r.measured[0] < 0.0 < r.measured[1]
+    np.testing.assert_allclose(r.measured, r.predicted, rtol=tol.GROWTH_RTOL)
+    np.testing.assert_allclose(r.measured_imag, r.predicted_imag, rtol=tol.GROWTH_RTOL)
+
+
+def test_rigid_loop_pi_step_is_the_second_order_closed_form():
+    """Problem 8: rigid cable and carriages, no drag: M_eff r v' = kp e + ki int e, whose
+    step response has overshoot exp(-z acos(2 z^2 - 1) / sqrt(1 - z^2)) (the zero of the PI
+    adds to the plain second order's) and a settling time from the closed form."""
+    r = vc.rigid_pi_step("paper", zeta=0.5, wn=2.0, t_end=5.0)
+    assert r.overshoot == pytest.approx(r.overshoot_exact, rel=tol.STEP_RTOL)
+    assert r.peak_time == pytest.approx(r.peak_time_exact, rel=tol.STEP_RTOL)
+    assert r.settling_time == pytest.approx(r.settling_time_exact, rel=tol.STEP_RTOL)
+    assert np.abs(r.response - r.exact).max() < tol.STEP_RESPONSE_ATOL
+    # the closed form is not the plain second order's 16.3 %
+    assert r.overshoot_exact == pytest.approx(0.2984, abs=1e-4)
+
+
+def test_anti_windup_bounds_the_overshoot_after_a_torque_limited_ramp():
+    """Problem 9: the rigid loop on the 2 s ramp, torque limited to 80 % and 50 % of the
+    feed-forward's peak.  With clamping the overshoot is at most the closed-form overshoot
+    of the PI loop times the speed deficit when the limit lets go (the integrator held at
+    0 through the saturation); without anti-windup the integrator unwinds the whole
+    deficit, int e dt -> 0, and the overshoot exceeds that bound and grows with the
+    saturation."""
+    r = vc.windup("paper", fractions=(0.8, 0.5), options=("none", "clamping"), t_end=8.0)
+    clamp = r.overshoot["clamping"]
+    bound = r.bound_factor * r.deficit["clamping"]
+    assert np.all(r.deficit["clamping"] > 0.05)  # the limit did bite
+    assert np.all(clamp <= bound * (1 + tol.WINDUP_BOUND_RTOL))
+    assert np.all(clamp >= bound * (1 - tol.WINDUP_BOUND_RTOL))  # and the bound is tight
+    none = r.overshoot["none"]
+    assert np.all(none > 2 * bound)
+    assert none[1] > 3 * none[0]  # more saturation, much more overshoot
+    unwound = np.abs(r.error_integral["none"]) / r.deficit_area["none"]
+    assert np.all(unwound < tol.WINDUP_UNWIND_RTOL)
+    # clamping does not recover the lost distance: that is the price of the bound
+    assert np.all(r.error_integral["clamping"] > 0.5 * r.deficit_area["clamping"])
