@@ -6,18 +6,39 @@ versions of studies/verification/control.py; the study runs the full ones.
 from __future__ import annotations
 
 import control_tolerances as tol
+import h5py
 import numpy as np
 import pytest
 
 from studies.verification import control as vc
 
 
-def test_shaper_residual_vibration_follows_the_closed_form_sensitivity():
+@pytest.fixture(scope="module")
+def shaping():
+    return vc.shaping_sensitivity(("zv", "zvd"), (0.85, 1.0, 1.15), dt=2e-3, window=2.5)
+
+
+@pytest.fixture(scope="module")
+def critical():
+    return vc.critical_gain_check("paper", ratio=1.0, factors=(0.9, 1.1), t_end=3.0)
+
+
+@pytest.fixture(scope="module")
+def step():
+    return vc.rigid_pi_step("paper", zeta=0.5, wn=2.0, t_end=5.0)
+
+
+@pytest.fixture(scope="module")
+def wind():
+    return vc.windup("paper", fractions=(0.8, 0.5), options=("none", "clamping"), t_end=8.0)
+
+
+def test_shaper_residual_vibration_follows_the_closed_form_sensitivity(shaping):
     """Problem 6: a drum hauls a vehicle through one lightly damped mode (1.02 Hz, damping
     0.02, from the model's eigen-analysis); the residual vibration after ZV- and ZVD-shaped
     moves, relative to the unshaped move, against the shapers' sensitivity curves as the
     design frequency is off the mode's by -15 %, 0 and +15 %."""
-    results = vc.shaping_sensitivity(("zv", "zvd"), (0.85, 1.0, 1.15), dt=2e-3, window=2.5)
+    results = shaping
     for r in results:
         assert r.frequency == pytest.approx(1.025, abs=0.01) and r.damping < 0.05
         np.testing.assert_allclose(r.measured, r.closed, rtol=0, atol=tol.SHAPING_ATOL)
@@ -28,12 +49,12 @@ def test_shaper_residual_vibration_follows_the_closed_form_sensitivity():
     assert np.all(zvd.measured[[0, 2]] < zv.measured[[0, 2]] / 3)
 
 
-def test_critical_gain_of_noncollocated_feedback_and_growth_rates():
+def test_critical_gain_of_noncollocated_feedback_and_growth_rates(critical):
     """Problem 7: the linearised sampled loop predicts the gain at which PI feedback on the
     vehicle speed destabilises the loop (the 3.5 Hz mode of the wheels, not the 0.62 Hz
     carriage mode: that one stays damped); at 0.9 and 1.1 times it the simulated loop
     decays and grows at the eigenvalues' real parts."""
-    r = vc.critical_gain_check("paper", ratio=1.0, factors=(0.9, 1.1), t_end=3.0)
+    r = critical
     assert r.frequency == pytest.approx(3.45, abs=0.1)
     assert r.kp_critical == pytest.approx(r.kp_critical_continuous, rel=tol.SAMPLED_CONTINUOUS_RTOL)
     assert r.predicted[0] < 0.0 < r.predicted[1]
@@ -42,11 +63,11 @@ def test_critical_gain_of_noncollocated_feedback_and_growth_rates():
     np.testing.assert_allclose(r.measured_imag, r.predicted_imag, rtol=tol.GROWTH_RTOL)
 
 
-def test_rigid_loop_pi_step_is_the_second_order_closed_form():
+def test_rigid_loop_pi_step_is_the_second_order_closed_form(step):
     """Problem 8: rigid cable and carriages, no drag: M_eff r v' = kp e + ki int e, whose
     step response has overshoot exp(-z acos(2 z^2 - 1) / sqrt(1 - z^2)) (the zero of the PI
     adds to the plain second order's) and a settling time from the closed form."""
-    r = vc.rigid_pi_step("paper", zeta=0.5, wn=2.0, t_end=5.0)
+    r = step
     assert r.overshoot == pytest.approx(r.overshoot_exact, rel=tol.STEP_RTOL)
     assert r.peak_time == pytest.approx(r.peak_time_exact, rel=tol.STEP_RTOL)
     assert r.settling_time == pytest.approx(r.settling_time_exact, rel=tol.STEP_RTOL)
@@ -55,14 +76,14 @@ def test_rigid_loop_pi_step_is_the_second_order_closed_form():
     assert r.overshoot_exact == pytest.approx(0.2984, abs=1e-4)
 
 
-def test_anti_windup_bounds_the_overshoot_after_a_torque_limited_ramp():
+def test_anti_windup_bounds_the_overshoot_after_a_torque_limited_ramp(wind):
     """Problem 9: the rigid loop on the 2 s ramp, torque limited to 80 % and 50 % of the
     feed-forward's peak.  With clamping the overshoot is at most the closed-form overshoot
     of the PI loop times the speed deficit when the limit lets go (the integrator held at
     0 through the saturation); without anti-windup the integrator unwinds the whole
     deficit, int e dt -> 0, and the overshoot exceeds that bound and grows with the
     saturation."""
-    r = vc.windup("paper", fractions=(0.8, 0.5), options=("none", "clamping"), t_end=8.0)
+    r = wind
     clamp = r.overshoot["clamping"]
     bound = r.bound_factor * r.deficit["clamping"]
     assert np.all(r.deficit["clamping"] > 0.05)  # the limit did bite
@@ -75,3 +96,25 @@ def test_anti_windup_bounds_the_overshoot_after_a_torque_limited_ramp():
     assert np.all(unwound < tol.WINDUP_UNWIND_RTOL)
     # clamping does not recover the lost distance: that is the price of the bound
     assert np.all(r.error_integral["clamping"] > 0.5 * r.deficit_area["clamping"])
+
+
+def test_verification_study_writes_and_plots_problems_6_to_9(
+    tmp_path, shaping, critical, step, wind
+):
+    """The study's share of problems 6-9: table rows, HDF5 group, figure (drawn from the file)."""
+    from studies import verification as ver
+
+    res = vc.ControlResults(shaping, [critical], step, wind)
+    rows = vc.control_rows(res, ver.Row)
+    problems = {r.problem for r in rows}
+    assert problems == {"6 shaping", "7 critical gain", "8 rigid PI", "9 anti-windup"}
+    assert all(np.isfinite(r.ours) and np.isfinite(r.error) for r in rows)
+    assert "7 critical gain" in ver.markdown_table(rows)
+    out = tmp_path / "v.h5"
+    with h5py.File(out, "w") as f:
+        vc.write_control(f, res)
+    with h5py.File(out, "r") as f:
+        assert f["control/critical/paper/predicted"].attrs["units"] == "1/s"
+        assert f["control/shaping/zv/measured"].shape == (3,)
+        figs = vc.plot_control(f, tmp_path)
+    assert all(p.is_file() and p.stat().st_size > 0 for p in figs)

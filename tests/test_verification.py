@@ -290,6 +290,7 @@ def test_study_writes_a_readable_file_and_figures(tmp_path):
         loop_t_end=0.1,
         damping_alphas=(-0.1,),
         damping_mesh=8,
+        control=False,  # problems 6-9: tests/test_control.py writes and plots their share
     )
     res = ver.run(vc)
     assert res.rows and all(np.isfinite(r.ours) for r in res.rows)

@@ -3,7 +3,7 @@
     python -m studies.verification            # the full study, about 25 s on 2 cores
     python -m studies.verification --quick    # smaller meshes and fewer runs, about 7 s
 
-Five problems, one module each, measured against the exact solutions of
+Nine problems, one module each (6-9 in one), measured against the exact solutions of
 :mod:`studies.exact` (which share no code with the model):
 
 1. :mod:`~studies.verification.wave`, **wave transit**: a velocity step at a pulley sends a
@@ -25,6 +25,12 @@ Five problems, one module each, measured against the exact solutions of
 5. :mod:`~studies.verification.damping`, **algorithmic damping**: spectral radius of every
    mode of the fixed-fixed string, fitted from the simulated modal trajectories, against
    the closed-form HHT amplification matrix and its limit ``(1 + alpha) / (1 - alpha)``.
+
+6.-9. :mod:`~studies.verification.control`, **drive control**: input-shaper residual
+   vibration against the closed-form sensitivity curve (ZV, ZVD), the critical gain of
+   non-collocated feedback and the growth rates around it against the linearised sampled
+   loop, the rigid loop's PI step against the second-order closed form, and the overshoot
+   after a torque-limited ramp with and without anti-windup.
 
 :mod:`~studies.verification.study` drives them: :class:`VerificationConfig`, :func:`run`
 (writes ``data/results/verification.h5``: a group per problem, a subgroup per run, the
@@ -52,6 +58,17 @@ from studies.exact.hht import amplification_matrix as hht_amplification
 from studies.exact.hht import phase_coefficient as _phase_coefficient  # noqa: F401
 from studies.exact.hht import spectral_radius
 from studies.verification.common import NEWTON_TOL, NEWTON_TOL_STIFF, fitted_order
+from studies.verification.control import (
+    ControlResults,
+    CriticalResult,
+    ShapingResult,
+    StepResult,
+    WindupResult,
+    critical_gain_check,
+    rigid_pi_step,
+    shaping_sensitivity,
+    windup,
+)
 from studies.verification.damping import DampingResult, string_damping
 from studies.verification.study import (
     Row,
@@ -135,4 +152,14 @@ __all__ = [
     "string_damping",
     "hht_amplification",
     "spectral_radius",
+    # 6-9. drive control
+    "ControlResults",
+    "ShapingResult",
+    "shaping_sensitivity",
+    "CriticalResult",
+    "critical_gain_check",
+    "StepResult",
+    "rigid_pi_step",
+    "WindupResult",
+    "windup",
 ]

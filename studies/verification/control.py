@@ -55,6 +55,11 @@ __all__ = [
     "rigid_pi_step",
     "WindupResult",
     "windup",
+    "ControlResults",
+    "run_control",
+    "control_rows",
+    "write_control",
+    "plot_control",
 ]
 
 DRUM_VEHICLE = EXAMPLES / "drum_vehicle.toml"
@@ -508,3 +513,244 @@ def windup(
         *({o: np.array(acc[k][o]) for o in options} for k in keys),
         pi_step_overshoot(zeta), t_out, {o: np.array(s) for o, s in speeds.items()}, ref,
     )  # fmt: skip
+
+
+# ------------------------------------------------------ the study's share (study.py)
+
+
+@dataclass
+class ControlResults:
+    """What the verification study keeps of problems 6-9."""
+
+    shaping: list[ShapingResult] = field(default_factory=list)
+    critical: list[CriticalResult] = field(default_factory=list)
+    step: StepResult | None = None
+    windup: WindupResult | None = None
+
+
+def run_control(
+    *,
+    shaping_ratios: Sequence[float] = (0.7, 0.85, 1.0, 1.15, 1.3),
+    critical_models: Sequence[str] = ("paper", "fe"),
+    windup_fractions: Sequence[float] = (0.8, 0.6, 0.4),
+    tick=lambda: None,
+) -> ControlResults:
+    """Problems 6-9 as the verification study runs them."""
+    out = ControlResults()
+    out.shaping = shaping_sensitivity(("zv", "zvd"), shaping_ratios)
+    tick()
+    for m in critical_models:
+        out.critical.append(critical_gain_check(m, elements=4 if m == "fe" else 8))
+        tick()
+    out.step = rigid_pi_step("paper")
+    tick()
+    out.windup = windup("paper", fractions=windup_fractions)
+    tick()
+    return out
+
+
+def control_rows(res: ControlResults, Row) -> list:
+    """The verification table's rows of problems 6-9 (``Row`` from studies.verification)."""
+    rows = []
+    for s in res.shaping:
+        for r, m, c in zip(s.ratios, s.measured, s.closed, strict=True):
+            rows.append(
+                Row(
+                    "6 shaping",
+                    f"residual V, {s.kind.upper()}, mode/design frequency {r:g} "
+                    f"({s.frequency:.3f} Hz, z={s.damping:.3f})",
+                    c,
+                    m,
+                    m - c,
+                    relative=False,
+                )
+            )
+    for c in res.critical:
+        rows.append(
+            Row(
+                "7 critical gain",
+                f"kp_crit [N m s/m], {c.model}, sampled vs continuous loop, {c.frequency:.2f} Hz",
+                c.kp_critical_continuous,
+                c.kp_critical,
+                c.kp_critical / c.kp_critical_continuous - 1.0,
+                unit="N m s/m",
+            )
+        )
+        for f, p, m in zip(c.factors, c.predicted, c.measured, strict=True):
+            rows.append(
+                Row(
+                    "7 critical gain",
+                    f"growth rate [1/s] at {f:g} kp_crit, {c.model}: simulated vs eigenvalue",
+                    p,
+                    m,
+                    m / p - 1.0,
+                    unit="1/s",
+                )
+            )
+    s = res.step
+    if s is not None:
+        for what, ex, ours in (
+            ("overshoot", s.overshoot_exact, s.overshoot),
+            ("peak time [s]", s.peak_time_exact, s.peak_time),
+            ("2 % settling time [s]", s.settling_time_exact, s.settling_time),
+        ):
+            rows.append(
+                Row(
+                    "8 rigid PI",
+                    f"{what}, z={s.zeta:g}, wn={s.wn:g} rad/s",
+                    ex,
+                    ours,
+                    ours / ex - 1.0,
+                )
+            )
+    w = res.windup
+    if w is not None:
+        for i, f in enumerate(w.fractions):
+            if "clamping" in w.overshoot:
+                b = w.bound_factor * w.deficit["clamping"][i]
+                o = w.overshoot["clamping"][i]
+                rows.append(
+                    Row(
+                        "9 anti-windup",
+                        f"overshoot [m/s], clamping, limit {f:g} x peak: vs closed-form bound",
+                        b,
+                        o,
+                        o / b - 1.0,
+                        unit="m/s",
+                    )
+                )
+            if "none" in w.overshoot:
+                a = w.deficit_area["none"][i]
+                e = w.error_integral["none"][i]
+                rows.append(
+                    Row(
+                        "9 anti-windup",
+                        f"int e dt / deficit area, no anti-windup, limit {f:g} x peak "
+                        f"(overshoot {w.overshoot['none'][i]:.3f} m/s)",
+                        0.0,
+                        e / a,
+                        e / a,
+                        relative=False,
+                    )
+                )
+    return rows
+
+
+def write_control(f, res: ControlResults) -> None:
+    """Group ``control`` of the verification file (layout: docs/verification.md)."""
+
+    def ds(g, name, data, units, description):
+        d = g.create_dataset(name, data=np.asarray(data))
+        d.attrs["units"] = units
+        d.attrs["description"] = description
+        return d
+
+    g = f.create_group("control")
+    g.attrs["description"] = "drive control: shaping, critical gain, rigid PI step, anti-windup"
+    for s in res.shaping:
+        h = g.create_group(f"shaping/{s.kind}")
+        h.attrs.update(frequency=s.frequency, damping=s.damping)
+        ds(h, "ratios", s.ratios, "1", "mode frequency / shaper design frequency")
+        ds(h, "measured", s.measured, "1", "residual vibration, shaped over unshaped")
+        ds(h, "closed_form", s.closed, "1", "closed-form sensitivity")
+        ds(h, "curve_ratios", s.curve_ratios, "1", "ratios of the closed-form curve")
+        ds(h, "curve", s.curve, "1", "closed-form sensitivity curve")
+    for c in res.critical:
+        h = g.create_group(f"critical/{c.model}")
+        h.attrs.update(
+            ratio=c.ratio,
+            kp_critical=c.kp_critical,
+            kp_critical_continuous=c.kp_critical_continuous,
+            frequency=c.frequency,
+        )
+        ds(h, "factors", c.factors, "1", "kp / kp_critical of the runs")
+        ds(h, "predicted", c.predicted, "1/s", "Re lambda of the sampled loop")
+        ds(h, "measured", c.measured, "1/s", "growth rate of the simulated modal coordinate")
+        t = ds(h, "time", c.time, "s", "times of the modal coordinate")
+        t.make_scale("time")
+        m = ds(h, "modal_amplitude", c.histories, "1", "|eta(t)| / |eta(0)|, one row per run")
+        m.dims[1].attach_scale(t)
+    s = res.step
+    if s is not None:
+        h = g.create_group("rigid_step")
+        h.attrs.update(
+            zeta=s.zeta, wn=s.wn, kp=s.kp, ki=s.ki, overshoot=s.overshoot,
+            overshoot_exact=s.overshoot_exact, peak_time=s.peak_time,
+            peak_time_exact=s.peak_time_exact, settling_time=s.settling_time,
+            settling_time_exact=s.settling_time_exact,
+        )  # fmt: skip
+        t = ds(h, "time", s.time, "s", "time after the step")
+        t.make_scale("time")
+        for name, y, what in (("response", s.response, "v / V"), ("exact", s.exact, "closed form")):
+            ds(h, name, y, "1", what).dims[0].attach_scale(t)
+    w = res.windup
+    if w is not None:
+        h = g.create_group("windup")
+        h.attrs.update(zeta=w.zeta, wn=w.wn, bound_factor=w.bound_factor)
+        ds(h, "fractions", w.fractions, "1", "torque limit / peak feed-forward torque")
+        ds(h, "limits", w.limits, "N m", "torque limits")
+        t = ds(h, "time", w.time, "s", "time")
+        t.make_scale("time")
+        ds(h, "reference", w.reference, "m/s", "reference speed").dims[0].attach_scale(t)
+        for opt in w.overshoot:
+            o = h.create_group(opt)
+            ds(o, "overshoot", w.overshoot[opt], "m/s", "max (v - v_ref)")
+            ds(o, "deficit", w.deficit[opt], "m/s", "v_ref - v when the first saturation ended")
+            ds(o, "error_integral", w.error_integral[opt], "m", "int (v_ref - v) dt")
+            ds(o, "deficit_area", w.deficit_area[opt], "m", "int max(v_ref - v, 0) dt")
+            ds(o, "speed", w.speeds[opt], "m/s", "vehicle speed, one row per limit").dims[
+                1
+            ].attach_scale(t)
+
+
+def plot_control(f, fig_dir) -> list:
+    """``verification_control.png`` from the file's ``control`` group."""
+    import h5py
+    import matplotlib.pyplot as plt
+
+    g = f["control"]
+    fig, ax = plt.subplots(1, 4, figsize=(20, 4.5), constrained_layout=True)
+    for i, kind in enumerate(g["shaping"]):
+        s = g["shaping"][kind]
+        ax[0].plot(s["curve_ratios"][()], s["curve"][()], "-", color=f"C{i}", lw=1,
+                   label=f"{kind.upper()}, closed form")  # fmt: skip
+        ax[0].plot(s["ratios"][()], s["measured"][()], "o", color=f"C{i}", mfc="none",
+                   label=f"{kind.upper()}, simulated")  # fmt: skip
+    ax[0].set_xlabel("mode frequency / shaper design frequency")
+    ax[0].set_ylabel("residual vibration, shaped / unshaped")
+    ax[0].set_title("6: shaper sensitivity (drum and vehicle, one mode)", fontsize=10)
+    ax[0].legend(fontsize=8)
+    for i, m in enumerate(g["critical"]):
+        c = g["critical"][m]
+        t = c["time"][()]
+        for k, fac in enumerate(c["factors"][()]):
+            ax[1].semilogy(t, c["modal_amplitude"][k], color=f"C{2 * i + k}",
+                           label=f"{m}, {fac:g} kp_crit: sim")  # fmt: skip
+            ax[1].semilogy(t, np.exp(c["predicted"][k] * (t - t[0])), "k:", lw=0.8)
+    ax[1].set_xlabel("t [s]")
+    ax[1].set_ylabel("|modal coordinate| / initial")
+    ax[1].set_title("7: critical mode around kp_crit (dotted: eigenvalues)", fontsize=10)
+    ax[1].legend(fontsize=8)
+    s = g["rigid_step"]
+    ax[2].plot(s["time"][()], s["response"][()], label="rigid loop, simulated")
+    ax[2].plot(s["time"][()], s["exact"][()], "k:", label="closed form")
+    ax[2].set_xlabel("t after the step [s]")
+    ax[2].set_ylabel("v / V")
+    ax[2].set_title(f"8: PI step, z = {s.attrs['zeta']:g}, wn = {s.attrs['wn']:g} rad/s",
+                    fontsize=10)  # fmt: skip
+    ax[2].legend(fontsize=8)
+    w = g["windup"]
+    t = w["time"][()]
+    ax[3].plot(t, w["reference"][()], "k:", label="reference")
+    for j, opt in enumerate(o for o in w if isinstance(w[o], h5py.Group)):
+        for k, fr in enumerate(w["fractions"][()]):
+            ax[3].plot(t, w[opt]["speed"][k], color=f"C{k}", ls="-" if j == 0 else "--", lw=1,
+                       label=f"{opt}, limit {fr:g} x peak")  # fmt: skip
+    ax[3].set_xlabel("t [s]")
+    ax[3].set_ylabel("vehicle speed [m/s]")
+    ax[3].set_title("9: torque-limited ramp, no anti-windup (-) and clamping (--)", fontsize=10)
+    ax[3].legend(fontsize=7)
+    p = fig_dir / "verification_control.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    return [p]

@@ -1,4 +1,4 @@
-"""The verification study: runs the five problems, tabulates, writes HDF5, plots.
+"""The verification study: runs the nine problems, tabulates, writes HDF5, plots.
 
 :class:`VerificationConfig` says what runs, :func:`run` runs it and writes the study file,
 :func:`table` / :func:`markdown_table` / :func:`read_table` give the table, :func:`plot`
@@ -21,6 +21,13 @@ import numpy as np
 from studies.exact.axial import airy_front
 from studies.exact.hht import spectral_radius
 from studies.verification.common import fitted_order
+from studies.verification.control import (
+    ControlResults,
+    control_rows,
+    plot_control,
+    run_control,
+    write_control,
+)
 from studies.verification.damping import DampingResult, string_damping
 from studies.verification.temporal_order import (
     OrderResult,
@@ -85,6 +92,11 @@ class VerificationConfig:
     damping_dts: tuple[float, ...] = (1e-4, 1e-2, 0.5)  # s: w dt from 0.04 to 1e4
     damping_mesh: int = 64
     damping_steps: int = 16
+    # 6-9. drive control (studies/verification/control.py)
+    control: bool = True
+    shaping_ratios: tuple[float, ...] = (0.7, 0.85, 1.0, 1.15, 1.3)  # mode / design frequency
+    critical_models: tuple[str, ...] = ("paper", "fe")
+    windup_fractions: tuple[float, ...] = (0.8, 0.6, 0.4)  # torque limit / feed-forward peak
 
     def __post_init__(self) -> None:
         def check(ok: bool, name: str, allowed: str) -> None:
@@ -151,6 +163,9 @@ class VerificationConfig:
             loop_t_end=0.5,
             damping_alphas=(0.0, -0.1, -0.3, -1.0 / 3.0),
             damping_mesh=32,
+            shaping_ratios=(0.85, 1.0, 1.15),
+            critical_models=("paper",),
+            windup_fractions=(0.8, 0.5),
         )
         return cls(**(q | kw))
 
@@ -165,6 +180,7 @@ class VerificationConfig:
             + len(self.tip_meshes) * len(self.tip_mass_matrices)
             + len(self.order_alphas) * (len(self.tip_order_dts) + len(self.loop_dts))
             + len(self.damping_alphas)
+            + (3 + len(self.critical_models) if self.control else 0)
         )
 
 
@@ -195,6 +211,7 @@ class VerificationResult:
     tips: list[TipResult] = field(default_factory=list)
     orders: list[OrderResult] = field(default_factory=list)
     damping: list[DampingResult] = field(default_factory=list)
+    control: ControlResults | None = None
     wall: dict[str, float] = field(default_factory=dict)
 
 
@@ -455,7 +472,7 @@ def _damping_rows(results: list[DampingResult]) -> list[Row]:
 
 
 def run(vc: VerificationConfig) -> VerificationResult:
-    """Run the five problems, write ``vc.out`` (rewritten whole) and return the results.
+    """Run the nine problems, write ``vc.out`` (rewritten whole) and return the results.
 
     An existing ``vc.out`` is an error (``FileExistsError``, before anything runs)
     unless ``vc.overwrite``; it is then replaced only when the study has finished (the
@@ -561,6 +578,18 @@ def run(vc: VerificationConfig) -> VerificationResult:
             tick()
         res.rows += _damping_rows(res.damping)
         res.wall["damping"] = _time.perf_counter() - t1
+
+        if vc.control:
+            t1 = _time.perf_counter()
+            stage("drive control")
+            res.control = run_control(
+                shaping_ratios=vc.shaping_ratios,
+                critical_models=vc.critical_models,
+                windup_fractions=vc.windup_fractions,
+                tick=tick,
+            )
+            res.rows += control_rows(res.control, Row)
+            res.wall["control"] = _time.perf_counter() - t1
         res.wall["total"] = _time.perf_counter() - t0
     finally:
         if bar is not None:
@@ -699,6 +728,9 @@ def _write(path: Path, vc: VerificationConfig, res: VerificationResult) -> None:
             _ds(s, "omega_dt", d.omega_dt, "1", "w_j dt of every mode and dt")
             _ds(s, "measured", d.measured, "1", "spectral radius fitted to the trajectory")
             _ds(s, "closed_form", d.closed, "1", "spectral radius of the amplification matrix")
+
+        if res.control is not None:
+            write_control(f, res.control)
 
         g = f.create_group("table")
         sdt = h5py.string_dtype()
@@ -1056,6 +1088,10 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
         fig.savefig(p, dpi=110)
         plt.close(fig)
         figs.append(p)
+
+        # 6-9. drive control
+        if "control" in f:
+            figs += plot_control(f, fig_dir)
     return figs
 
 
