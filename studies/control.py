@@ -1,0 +1,936 @@
+"""Speed stability by design: the drive strategies compared on the towing loop.
+
+    python -m studies.control                 # continuum model, 16 elements per span
+    python -m studies.control --quick         # the 8-DOF model, fewer points
+    python -m studies.control --workers 4 --scheduler tcp://head:8786   # a Dask cluster
+
+Writes ``data/results/control.h5`` (layout: docs/control.md), the figures
+``control_*.png`` beside it (drawn from the file) and prints the tables.  Parts:
+
+1. **modes**: the loop's eigen-analysis at the vehicle's cruise position (frequency,
+   damping, and the vibration the unshaped ramp leaves in the vehicle's speed), which
+   picks the modes a shaper covers;
+2. **strategies**: feed-forward (today), PI on the vehicle speed (non-collocated) and on
+   the drive wheel's encoder (collocated), ZV / ZVD / EI shaping of the first mode and ZV
+   of the three modes that matter, each at 1, 2, 3 and 4 m/s with the paper's 2 s ramp:
+   cruise ripple (peak to peak over the 2 s cruise, relative to V), peak tension, peak
+   torque, energy;
+3. **trade-off**: ripple, peak torque and peak tension against the ramp time at 2 m/s
+   (a strategy may not buy its ripple with a longer ramp: where it needs one, both show);
+4. **robustness**: each strategy, designed on the nominal loop, with the tensioner
+   stiffness and damping off by +-20 % and the vehicle mass at 100 and 1500 kg;
+5. **gain map**: PI on the vehicle speed over (kp, ki): simulated ripple and the
+   linearised loop's stability (largest real part, critical gain);
+6. **targets** at 2 m/s: ripple <= 0.3 %, peak torque <= 1.2 x 1026 N m, peak tension <=
+   the feed-forward case's, ripple <= 0.6 % with the tensioner stiffness +-20 %.
+
+Every simulation goes through the sweep executor (:func:`studies.sweep.make_executor`:
+local processes or a Dask cluster).  Importable: :class:`ControlConfig`, :func:`run`,
+:func:`plot`, :func:`tables`, :func:`main`; nothing runs on import.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+import time as _time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = [
+    "STRATEGIES",
+    "TARGETS",
+    "ControlConfig",
+    "ControlResult",
+    "strategy_overrides",
+    "case_metrics",
+    "run",
+    "tables",
+    "plot",
+    "main",
+]
+
+# name -> description; the overrides are built by strategy_overrides
+STRATEGIES = {
+    "feedforward": "rigid-loop feed-forward of the cosine ramp (today)",
+    "pi_vehicle": "PI on the vehicle speed (non-collocated) + feed-forward",
+    "pi_wheel": "PI on the drive wheel's encoder (collocated) + feed-forward",
+    "zv": "ZV shaper of the first mode",
+    "zvd": "ZVD shaper of the first mode",
+    "ei": "EI shaper of the first mode (5 % tolerance)",
+    "zv3": "ZV shapers of the three modes that matter, convolved",
+}
+
+# at 2 m/s (issue 12)
+TARGETS = {
+    "ripple": 0.003,  # peak to peak over the cruise, relative to V
+    "peak_torque": 1.2 * 1026.0,  # N m, 1.2 x the paper's
+    "ripple_robust": 0.006,  # with the tensioner stiffness +-20 %
+}
+
+
+def _carriages(key: str, value: float) -> tuple[str, str]:
+    return (f"towing_wheel.{key}={value!r}", f"guide_wheel.{key}={value!r}")
+
+
+# the loop the nominal design runs on: the tensioners +-20 % (the paper gives neither) and
+# the rig's range of vehicle masses
+ROBUSTNESS = (
+    ("stiffness -20 %", _carriages("carriage_stiffness", 8000.0)),
+    ("stiffness +20 %", _carriages("carriage_stiffness", 12000.0)),
+    ("damping -20 %", _carriages("carriage_damping", 1600.0)),
+    ("damping +20 %", _carriages("carriage_damping", 2400.0)),
+    ("vehicle 100 kg", ("vehicle.mass=100.0",)),
+    ("vehicle 1500 kg", ("vehicle.mass=1500.0",)),
+)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ControlConfig:
+    """What the study runs (SI units); :meth:`quick` gives the short version."""
+
+    base: str = "data/paper.toml"
+    model: str = "fe"  # "fe" (continuum) or "paper" (8-DOF)
+    elements_per_span: int = 16
+    dt: float = 1e-3  # s
+    speeds: tuple[float, ...] = (1.0, 2.0, 3.0, 4.0)  # m/s
+    strategies: tuple[str, ...] = tuple(STRATEGIES)
+    pi_vehicle: tuple[float, float] = (2500.0, 1250.0)  # kp N m s/m, ki N m/m
+    pi_wheel: tuple[float, float] = (1000.0, 500.0)
+    ramp_times: tuple[float, ...] = (2.0, 2.2, 2.4, 2.6, 2.8, 3.0, 3.4)  # s, at 2 m/s
+    tradeoff_strategies: tuple[str, ...] = ("feedforward", "pi_vehicle", "zv", "zvd", "ei", "zv3")
+    robustness: bool = True
+    gain_kp: tuple[float, ...] = (500.0, 1000.0, 1500.0, 2000.0, 2500.0, 3000.0, 3500.0)
+    gain_ki: tuple[float, ...] = (0.0, 500.0, 1000.0, 2000.0, 4000.0)
+    workers: int = 2
+    scheduler: str | None = None  # Dask scheduler address; None: local processes
+    out: str = "data/results/control.h5"
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        def check(ok: bool, name: str, allowed: str) -> None:
+            if not ok:
+                raise ValueError(f"{name} = {getattr(self, name)!r}: must be {allowed}")
+
+        check(self.model in ("fe", "paper"), "model", "'fe' or 'paper'")
+        check(self.elements_per_span >= 2, "elements_per_span", ">= 2")
+        check(self.dt > 0, "dt", "> 0 s")
+        check(bool(self.speeds) and min(self.speeds) > 0, "speeds", "non-empty, > 0 m/s")
+        check(2.0 in self.speeds, "speeds", "including 2.0 m/s (the targets' speed)")
+        unknown = [s for s in (*self.strategies, *self.tradeoff_strategies) if s not in STRATEGIES]
+        check(not unknown, "strategies", f"among {sorted(STRATEGIES)}")
+        check("feedforward" in self.strategies, "strategies", "including 'feedforward'")
+        check(bool(self.ramp_times) and min(self.ramp_times) > 0, "ramp_times", "> 0 s")
+        check(2.0 in self.ramp_times, "ramp_times", "including the paper's 2.0 s")
+        check(all(k > 0 for k in self.gain_kp), "gain_kp", "> 0")
+        check(all(k >= 0 for k in self.gain_ki), "gain_ki", ">= 0")
+        check(self.workers >= 1, "workers", ">= 1")
+
+    @classmethod
+    def quick(cls, **kw) -> ControlConfig:
+        """The 8-DOF model (within 0.003 % of the continuum's cruise speeds), fewer points."""
+        q = dict(
+            model="paper",
+            ramp_times=(2.0, 2.4, 2.8, 3.2),
+            gain_kp=(1000.0, 2000.0, 3000.0, 4000.0),
+            gain_ki=(0.0, 1000.0, 3000.0),
+        )
+        return cls(**(q | kw))
+
+
+# ------------------------------------------------------------------------- the cases
+
+
+def _base_sets(cc: ControlConfig) -> list[str]:
+    return [
+        f"system.model={cc.model!r}",
+        f"mesh.elements_per_span={cc.elements_per_span}",
+        f"solver.dt={cc.dt!r}",
+        "output.every=1",
+        'output.fields="spans"',
+    ]
+
+
+def _profile_sets(speed: float, ramp: float, hold: float = 2.0) -> list[str]:
+    return [
+        f"load.speed={float(speed)!r}",
+        f"load.ramp_time={float(ramp)!r}",
+        f"load.hold_time={float(hold)!r}",
+        f"solver.t_end={float(2 * ramp + hold)!r}",  # the whole profile
+    ]
+
+
+def _floats(xs) -> str:
+    return "[" + ", ".join(repr(float(x)) for x in xs) + "]"
+
+
+def strategy_overrides(
+    name: str, cc: ControlConfig, modes: Sequence[tuple[float, float]] = ()
+) -> list[str]:
+    """The [drive] overrides of a strategy; shapers get their modes given (``modes``: the
+    nominal loop's, so that a perturbed loop keeps the nominal design)."""
+    if name == "feedforward":
+        return []
+    if name in ("pi_vehicle", "pi_wheel"):
+        kp, ki = cc.pi_vehicle if name == "pi_vehicle" else cc.pi_wheel
+        return [
+            'drive.controller="pi"',
+            f'drive.measure="{name.split("_")[1]}"',
+            f"drive.kp={float(kp)!r}",
+            f"drive.ki={float(ki)!r}",
+        ]
+    kind = "zv" if name == "zv3" else name
+    n = 3 if name == "zv3" else 1
+    sets = [f'drive.shaper="{kind}"']
+    if modes:
+        m = list(modes)[:n]
+        sets += [f"drive.shaper_frequency={_floats(f for f, _ in m)}"]
+        sets += [f"drive.shaper_damping={_floats(z for _, z in m)}"]
+    else:
+        sets += [f"drive.shaper_modes={n}"]
+    return sets
+
+
+def case_metrics(base: str, sets: Sequence[str]) -> dict:
+    """Run one case (pure function of its config) and return its metrics:
+    ripple (relative), ripple_abs (m/s), peak_tension (N), peak_torque (N m), energy (J,
+    net work of the drive), energy_positive (J, what the drive delivered), mean cruise
+    speed, a decimated vehicle-speed history, and the status."""
+    import warnings
+
+    from fem import config as config_mod
+    from studies.run import run as run_one
+
+    cfg = config_mod.load(base, list(sets))
+    t0 = _time.perf_counter()
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            res = run_one(cfg)
+    except Exception as exc:  # an unstable gain: reported as such
+        return {"status": f"failed: {type(exc).__name__}: {exc}", "wall": _time.perf_counter() - t0}
+    s, d = res.summary, res.data
+    V = cfg.load.speed
+    spans = [k.removeprefix("max_tension_") for k in s if k.startswith("max_tension_")]
+    torque = d["W1/torque"]
+    power = torque * d["W1/rate"]
+    stride = max(1, int(round(0.01 / cfg.solver.dt)))
+    return {
+        "status": "ok",
+        "ripple": (s["cruise_speed_max"] - s["cruise_speed_min"]) / V,
+        "ripple_abs": s["cruise_speed_max"] - s["cruise_speed_min"],
+        "cruise_speed_mean": s["cruise_speed_mean"],
+        "peak_tension": max(s[f"max_tension_{n}"] for n in spans),
+        "peak_torque": float(np.abs(torque).max()),
+        "energy": float(res.audit.work["torque"]) if res.audit else float("nan"),
+        "energy_positive": float(np.trapezoid(np.maximum(power, 0.0), res.time)),
+        "audit_relative": float(s.get("audit_relative", float("nan"))),
+        "warnings": len(caught),
+        "time": res.time[::stride],
+        "speed": d["vehicle/velocity"][::stride],
+        "wall": _time.perf_counter() - t0,
+    }
+
+
+# ------------------------------------------------------------------------- the study
+
+
+@dataclass
+class ControlResult:
+    """Everything the study computed (arrays by strategy x speed, ramp, variant, gains)."""
+
+    config: ControlConfig
+    modes: dict[float, list] = field(default_factory=dict)  # speed -> [(f, z, residual m/s)]
+    strategies: dict[tuple[str, float], dict] = field(default_factory=dict)  # (name, V)
+    tradeoff: dict[tuple[str, float], dict] = field(default_factory=dict)  # (name, ramp)
+    robustness: dict[tuple[str, str], dict] = field(default_factory=dict)  # (name, variant)
+    robust_ramp: float = float("nan")  # s, the longer ramp of the robust design also tested
+    gain: dict[tuple[float, float], dict] = field(default_factory=dict)  # (kp, ki)
+    gain_growth: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  # max Re, 1/s
+    growth_fine: tuple = ()  # (kp (n,), ki (m,), max Re (n, m)) on a fine grid
+    gain_critical: dict[float, float] = field(default_factory=dict)  # ki/kp -> kp_crit
+    critical_mode: float = float("nan")  # Hz
+    wall: float = 0.0
+
+
+def _modes(cc: ControlConfig, speed: float, ramp: float) -> list[tuple[float, float, float]]:
+    """(frequency Hz, damping, residual m/s) of the loop's modes at cruise, ranked by the
+    vibration the unshaped ramp leaves in the vehicle speed (fem.linearise)."""
+    from fem import config as config_mod
+    from fem.linearise import cruise_linearisation, modal_residuals
+    from studies.run import build_model
+
+    cfg = config_mod.load(cc.base, [*_base_sets(cc), *_profile_sets(speed, ramp)])
+    model, lin, _ = cruise_linearisation(cfg, build_model)
+    res = modal_residuals(lin, model.drive, cfg.load.ramp_time)
+    return [(m.frequency, m.damping, a) for m, a in res if m.damping <= 0.7]
+
+
+def _gain_stability(cc: ControlConfig):
+    """Largest real part of the linearised closed loop (continuous controller) at cruise,
+    2 m/s, for every (kp, ki) of the map and on a fine grid over the same ranges; the
+    critical kp for each of a few ki/kp ratios and the frequency of the crossing mode."""
+    from fem import config as config_mod
+    from fem.linearise import critical_gain, cruise_linearisation
+    from studies.run import build_model
+
+    sets = [*_base_sets(cc), *_profile_sets(2.0, 2.0), *strategy_overrides("pi_vehicle", cc)]
+    cfg = config_mod.load(cc.base, sets)
+    _, lin, _ = cruise_linearisation(cfg, build_model)
+
+    def growth(kp, ki):
+        lam = lin.with_gains(kp, ki).eigenvalues()
+        return lam[np.abs(lam) > 1e-6].real.max()
+
+    G = np.array([[growth(kp, ki) for ki in cc.gain_ki] for kp in cc.gain_kp])
+    kpf = np.linspace(min(cc.gain_kp), max(cc.gain_kp), 41)
+    kif = np.linspace(min(cc.gain_ki), max(cc.gain_ki), 31)
+    Gf = np.array([[growth(kp, ki) for ki in kif] for kp in kpf])
+    crit, freq = {}, float("nan")
+    for r in (0.0, 0.5, 1.0, 2.0, 4.0):
+        kc, mode = critical_gain(lin, r, kp_max=2e4)
+        crit[r] = kc
+        if r == 0.5 and mode is not None:
+            freq = mode.frequency
+    return G, crit, freq, (kpf, kif, Gf)
+
+
+def run(cc: ControlConfig) -> ControlResult:
+    """Run the study, write ``cc.out`` (rewritten whole) and return the results."""
+    from studies.sweep import make_executor
+
+    t_start = _time.perf_counter()
+    res = ControlResult(config=cc)
+    for V in cc.speeds:
+        res.modes[V] = _modes(cc, V, 2.0)
+    tr_modes = {r: _modes(cc, 2.0, r) for r in cc.ramp_times}
+    nominal = lambda V: [(f, z) for f, z, _ in res.modes[V]]  # noqa: E731
+
+    base = [*_base_sets(cc)]
+    jobs: dict[tuple, list[str]] = {}
+    for name in cc.strategies:
+        for V in cc.speeds:
+            jobs[("strategies", name, V)] = [
+                *base,
+                *_profile_sets(V, 2.0),
+                *strategy_overrides(name, cc, nominal(V)),
+            ]
+    for name in cc.tradeoff_strategies:
+        for r in cc.ramp_times:
+            m = [(f, z) for f, z, _ in tr_modes[r]]
+            jobs[("tradeoff", name, r)] = [
+                *base,
+                *_profile_sets(2.0, r),
+                *strategy_overrides(name, cc, m),
+            ]
+    for kp in cc.gain_kp:
+        for ki in cc.gain_ki:
+            c2 = dataclasses.replace(cc, pi_vehicle=(kp, ki))
+            jobs[("gain", kp, ki)] = [
+                *base,
+                *_profile_sets(2.0, 2.0),
+                *strategy_overrides("pi_vehicle", c2),
+            ]
+
+    def execute(todo: dict[tuple, list[str]], desc: str) -> dict[tuple, dict]:
+        from fem import config as config_mod
+
+        # one run per distinct config; every config validated before anything runs
+        distinct: dict[tuple, tuple] = {}
+        for key, sets in todo.items():
+            config_mod.load(cc.base, sets)
+            distinct.setdefault(tuple(sets), key)
+        bar = None
+        if cc.progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(distinct), desc=desc, unit="run", disable=None)
+        done: dict[tuple, dict] = {}
+        with make_executor(cc.workers, cc.scheduler) as pool:
+            futs = {pool.submit(case_metrics, cc.base, list(s)): s for s in distinct}
+            for fut in pool.as_completed(list(futs)):
+                s = futs[fut]
+                try:
+                    done[s] = fut.result()
+                except Exception as exc:  # the worker itself failed
+                    done[s] = {"status": f"failed: {type(exc).__name__}: {exc}"}
+                if bar is not None:
+                    bar.update(1)
+        if bar is not None:
+            bar.close()
+        return {key: done[tuple(sets)] for key, sets in todo.items()}
+
+    out = execute(jobs, "control")
+    for key, m in out.items():
+        if key[0] == "strategies":
+            res.strategies[(key[1], key[2])] = m
+        elif key[0] == "tradeoff":
+            res.tradeoff[(key[1], key[2])] = m
+        else:
+            res.gain[(key[1], key[2])] = m
+
+    if cc.robustness:
+        # beside the paper's ramp, the robust design at the least ramp of the trade-off grid
+        # where it meets the nominal targets (known only now)
+        ramps = [2.0]
+        least = _least_ramp(res, "zv3")
+        if "zv3" in cc.tradeoff_strategies and math.isfinite(least) and least != 2.0:
+            ramps.append(least)
+            res.robust_ramp = least
+        rjobs: dict[tuple, list[str]] = {}
+        for r in ramps:
+            m = [(f, z) for f, z, _ in tr_modes[r]]
+            names = cc.strategies if r == 2.0 else ("zv3",)
+            for name in names:
+                for label, extra in ROBUSTNESS:
+                    rjobs[(name, r, label)] = [
+                        *base,
+                        *_profile_sets(2.0, r),
+                        *strategy_overrides(name, cc, m),
+                        *extra,
+                    ]
+        for (name, r, label), m in execute(rjobs, "robustness").items():
+            tag = name if r == 2.0 else f"{name} @ {r:g} s"
+            res.robustness[(tag, label)] = m
+
+    res.gain_growth, res.gain_critical, res.critical_mode, res.growth_fine = _gain_stability(cc)
+    res.wall = _time.perf_counter() - t_start
+    _write(Path(cc.out), res)
+    return res
+
+
+# -------------------------------------------------------------------------- analysis
+
+
+def _ok(m: dict | None) -> bool:
+    return m is not None and m.get("status") == "ok"
+
+
+def _reference_tension(res: ControlResult) -> float:
+    """The peak tension of the feed-forward case at 2 m/s and the paper's ramp."""
+    m = res.strategies.get(("feedforward", 2.0))
+    return m["peak_tension"] if _ok(m) else float("nan")
+
+
+def _meets(res: ControlResult, m: dict | None) -> bool:
+    if not _ok(m):
+        return False
+    return (
+        m["ripple"] <= TARGETS["ripple"]
+        and m["peak_torque"] <= TARGETS["peak_torque"]
+        and m["peak_tension"] <= _reference_tension(res)
+    )
+
+
+def _least_ramp(res: ControlResult, name: str) -> float:
+    """The shortest ramp of the trade-off grid at which ``name`` meets the three nominal
+    targets (ripple, peak torque, peak tension), inf if none."""
+    for r in sorted(res.config.ramp_times):
+        if _meets(res, res.tradeoff.get((name, r))):
+            return r
+    return float("inf")
+
+
+def _target_row(res: ControlResult, label: str, m: dict | None, robust_name: str, least) -> dict:
+    if not _ok(m):
+        return {"strategy": label, "status": (m or {}).get("status", "missing")}
+    rob = [
+        res.robustness.get((robust_name, lab)) for lab, _ in ROBUSTNESS if lab.startswith("stiff")
+    ]
+    rr = max((x["ripple"] for x in rob if _ok(x)), default=float("nan"))
+    return {
+        "strategy": label,
+        "status": "ok",
+        "ripple": m["ripple"],
+        "ripple_ok": m["ripple"] <= TARGETS["ripple"],
+        "peak_torque": m["peak_torque"],
+        "torque_ok": m["peak_torque"] <= TARGETS["peak_torque"],
+        "peak_tension": m["peak_tension"],
+        "tension_ok": m["peak_tension"] <= _reference_tension(res),
+        "ripple_robust": rr,
+        "robust_ok": rr <= TARGETS["ripple_robust"],
+        "least_ramp": least,
+    }
+
+
+def target_rows(res: ControlResult) -> list[dict]:
+    """Per strategy at 2 m/s and the paper's ramp, and the robust design at its longer
+    ramp: the four targets, each met or not, and the least ramp meeting the first three."""
+    cc = res.config
+    rows = []
+    for name in cc.strategies:
+        least = _least_ramp(res, name) if name in cc.tradeoff_strategies else float("nan")
+        rows.append(_target_row(res, name, res.strategies.get((name, 2.0)), name, least))
+    if math.isfinite(res.robust_ramp):
+        r = res.robust_ramp
+        tag = f"zv3 @ {r:g} s"
+        rows.append(_target_row(res, tag, res.tradeoff.get(("zv3", r)), tag, r))
+    return rows
+
+
+def best_stable_feedback(res: ControlResult) -> tuple[float, float, float]:
+    """(ripple, kp, ki) of the smallest simulated ripple over the gain map's points where
+    the linearised loop is stable: what feedback alone can do."""
+    cc = res.config
+    best = (float("inf"), float("nan"), float("nan"))
+    for i, kp in enumerate(cc.gain_kp):
+        for j, ki in enumerate(cc.gain_ki):
+            m = res.gain.get((kp, ki))
+            if _ok(m) and res.gain_growth[i, j] < 0.0 and m["ripple"] < best[0]:
+                best = (m["ripple"], kp, ki)
+    return best
+
+
+# ------------------------------------------------------------------------------ HDF5
+
+
+def _ds(g, name: str, data, units: str, description: str):
+    ds = g.create_dataset(name, data=np.asarray(data))
+    ds.attrs["units"] = units
+    ds.attrs["description"] = description
+    return ds
+
+
+METRICS = (
+    ("ripple", "1", "cruise speed ripple, peak to peak over the cruise, relative to V"),
+    ("ripple_abs", "m/s", "cruise speed ripple, peak to peak"),
+    ("cruise_speed_mean", "m/s", "mean vehicle speed over the cruise"),
+    ("peak_tension", "N", "largest tension anywhere in the loop"),
+    ("peak_torque", "N m", "largest |torque| on W1"),
+    ("energy", "J", "net work of the drive torque"),
+    ("energy_positive", "J", "work delivered by the drive (positive power only)"),
+)
+
+
+def _metric_arrays(g, get, shape) -> None:
+    for key, unit, what in METRICS:
+        A = np.full(shape, np.nan)
+        for idx in np.ndindex(*shape):
+            m = get(idx)
+            if _ok(m):
+                A[idx] = m[key]
+        _ds(g, key, A, unit, what)
+    ok = np.zeros(shape, dtype=np.int8)
+    for idx in np.ndindex(*shape):
+        ok[idx] = int(_ok(get(idx)))
+    _ds(g, "ok", ok, "1", "1: the run completed")
+
+
+def _write(path: Path, res: ControlResult) -> None:
+    """Layout: docs/control.md ('Output')."""
+    import h5py
+
+    from studies.results import provenance
+
+    cc = res.config
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.exists():
+        path.unlink()  # a study file is rewritten whole
+    sdt = h5py.string_dtype()
+    with h5py.File(path, "w") as f:
+        f.attrs.update(provenance())
+        f.attrs["study"] = "studies.control"
+        f.attrs["config"] = json.dumps(dataclasses.asdict(cc))
+        f.attrs["wall_time"] = res.wall
+        f.attrs["targets"] = json.dumps(TARGETS)
+        f.attrs["reference_tension"] = _reference_tension(res)
+
+        g = f.create_group("modes")
+        g.attrs["description"] = "oscillatory modes at cruise, ranked by the ramp's residual"
+        for V, ms in res.modes.items():
+            h = g.create_group(f"V{V:g}")
+            h.attrs["speed"] = V
+            _ds(h, "frequency", [m[0] for m in ms], "Hz", "undamped frequency |lambda| / 2 pi")
+            _ds(h, "damping", [m[1] for m in ms], "1", "damping ratio -Re lambda / |lambda|")
+            _ds(h, "residual", [m[2] for m in ms], "m/s", "vehicle-speed vibration at ramp end")
+
+        g = f.create_group("strategies")
+        names, speeds = list(cc.strategies), list(cc.speeds)
+        g.create_dataset("names", data=names, dtype=sdt)
+        g.create_dataset("descriptions", data=[STRATEGIES[n] for n in names], dtype=sdt)
+        _ds(g, "speed", speeds, "m/s", "cruise speeds")
+        _metric_arrays(
+            g, lambda i: res.strategies.get((names[i[0]], speeds[i[1]])), (len(names), len(speeds))
+        )
+        h = g.create_group("histories")
+        for n in names:
+            m = res.strategies.get((n, 2.0))
+            if _ok(m):
+                s = h.create_group(n)
+                t = _ds(s, "time", m["time"], "s", "time")
+                t.make_scale("time")
+                _ds(s, "speed", m["speed"], "m/s", "vehicle speed at 2 m/s").dims[0].attach_scale(t)
+
+        g = f.create_group("tradeoff")
+        tn, ramps = list(cc.tradeoff_strategies), list(cc.ramp_times)
+        g.create_dataset("names", data=tn, dtype=sdt)
+        _ds(g, "ramp_time", ramps, "s", "ramp time (the cruise follows it, 2 s long)")
+        _metric_arrays(
+            g, lambda i: res.tradeoff.get((tn[i[0]], ramps[i[1]])), (len(tn), len(ramps))
+        )
+        _ds(
+            g,
+            "least_ramp",
+            [_least_ramp(res, n) for n in tn],
+            "s",
+            "shortest ramp of the grid meeting ripple, torque and tension targets",
+        )
+
+        if res.robustness:
+            g = f.create_group("robustness")
+            rn = sorted({k[0] for k in res.robustness}, key=lambda n: (n not in names, n))
+            labels = [lab for lab, _ in ROBUSTNESS]
+            g.create_dataset("names", data=rn, dtype=sdt)
+            g.create_dataset("variants", data=labels, dtype=sdt)
+            g.attrs["robust_ramp"] = res.robust_ramp
+            _metric_arrays(
+                g, lambda i: res.robustness.get((rn[i[0]], labels[i[1]])), (len(rn), len(labels))
+            )
+
+        g = f.create_group("gain_map")
+        g.attrs["description"] = "PI on the vehicle speed + feed-forward, 2 m/s, 2 s ramp"
+        _ds(g, "kp", cc.gain_kp, "N m s/m", "proportional gain")
+        _ds(g, "ki", cc.gain_ki, "N m/m", "integral gain")
+        _metric_arrays(
+            g,
+            lambda i: res.gain.get((cc.gain_kp[i[0]], cc.gain_ki[i[1]])),
+            (len(cc.gain_kp), len(cc.gain_ki)),
+        )
+        _ds(g, "growth", res.gain_growth, "1/s", "largest Re lambda, linearised loop at cruise")
+        kpf, kif, Gf = res.growth_fine
+        _ds(g, "kp_fine", kpf, "N m s/m", "fine grid of kp for the linearised loop")
+        _ds(g, "ki_fine", kif, "N m/m", "fine grid of ki for the linearised loop")
+        _ds(g, "growth_fine", Gf, "1/s", "largest Re lambda on the fine grid")
+        ratios = sorted(res.gain_critical)
+        _ds(g, "critical_ratio", ratios, "1/s", "ki / kp of the critical-gain curve")
+        _ds(
+            g,
+            "critical_kp",
+            [res.gain_critical[r] for r in ratios],
+            "N m s/m",
+            "kp at which the linearised loop loses stability",
+        )
+        g.attrs["critical_frequency"] = res.critical_mode
+        best = best_stable_feedback(res)
+        g.attrs["best_stable_ripple"] = best[0]
+        g.attrs["best_stable_kp"] = best[1]
+        g.attrs["best_stable_ki"] = best[2]
+
+        rows = target_rows(res)
+        g = f.create_group("targets")
+        g.create_dataset("names", data=[r["strategy"] for r in rows], dtype=sdt)
+        for key, unit in (
+            ("ripple", "1"),
+            ("peak_torque", "N m"),
+            ("peak_tension", "N"),
+            ("ripple_robust", "1"),
+            ("least_ramp", "s"),
+        ):
+            _ds(g, key, [r.get(key, np.nan) for r in rows], unit, key.replace("_", " "))
+        for key in ("ripple_ok", "torque_ok", "tension_ok", "robust_ok"):
+            _ds(g, key, [int(r.get(key, False)) for r in rows], "1", "1: target met")
+
+
+# ---------------------------------------------------------------------------- tables
+
+
+def tables(path: str | Path) -> str:
+    """The study's tables (Markdown) from its file."""
+    import h5py
+
+    out = []
+    with h5py.File(path, "r") as f:
+        T_ref = float(f.attrs["reference_tension"])
+        g = f["modes"]
+        out.append(
+            "Modes at cruise (2 m/s), ranked by the vibration the 2 s ramp leaves in the "
+            "vehicle speed:\n"
+        )
+        out.append("| f [Hz] | damping | residual [m/s] |\n|---:|---:|---:|")
+        h = g["V2"]
+        for fr, z, a in zip(h["frequency"][()], h["damping"][()], h["residual"][()], strict=True):
+            out.append(f"| {fr:.3f} | {z:.3f} | {a:.2e} |")
+        g = f["strategies"]
+        names = [n.decode() for n in g["names"][()]]
+        V = g["speed"][()]
+        out.append(
+            "\nStrategies at the paper's 2 s ramp (ripple peak to peak / V; tension: the "
+            "loop's peak; energy: delivered by the drive):\n"
+        )
+        out.append(
+            "| strategy | V [m/s] | ripple [%] | peak tension [N] | peak torque [N m] | "
+            "energy [kJ] |\n|---|---:|---:|---:|---:|---:|"
+        )
+        for i, n in enumerate(names):
+            for j, v in enumerate(V):
+                if not g["ok"][i, j]:
+                    out.append(f"| {n} | {v:g} | failed | | | |")
+                    continue
+                out.append(
+                    f"| {n} | {v:g} | {100 * g['ripple'][i, j]:.3f} | {g['peak_tension'][i, j]:.0f}"
+                    f" | {g['peak_torque'][i, j]:.0f} | {g['energy_positive'][i, j] / 1e3:.3f} |"
+                )
+        g = f["targets"]
+        tn = [n.decode() for n in g["names"][()]]
+        out.append(
+            f"\nTargets at 2 m/s (ripple <= 0.3 %, torque <= {TARGETS['peak_torque']:.0f} "
+            f"N m, tension <= {T_ref:.0f} N, ripple with stiffness +-20 % <= 0.6 %):\n"
+        )
+        out.append(
+            "| strategy | ripple [%] | torque [N m] | tension [N] | ripple, k +-20 % [%] "
+            "| least ramp meeting the first three [s] |\n|---|---:|---:|---:|---:|---:|"
+        )
+
+        def mark(ok):
+            return "" if ok else " (x)"
+
+        for i, n in enumerate(tn):
+            lr = g["least_ramp"][i]
+            out.append(
+                f"| {n} | {100 * g['ripple'][i]:.3f}{mark(g['ripple_ok'][i])} | "
+                f"{g['peak_torque'][i]:.0f}{mark(g['torque_ok'][i])} | "
+                f"{g['peak_tension'][i]:.0f}{mark(g['tension_ok'][i])} | "
+                f"{100 * g['ripple_robust'][i]:.3f}{mark(g['robust_ok'][i])} | "
+                f"{'-' if not np.isfinite(lr) else f'{lr:g}'} |"
+            )
+        g = f["tradeoff"]
+        tn = [n.decode() for n in g["names"][()]]
+        R = g["ramp_time"][()]
+        out.append(
+            "\nTrade-off at 2 m/s: ripple [%] / peak torque [N m] / peak tension [N] "
+            "against the ramp time:\n"
+        )
+        out.append("| strategy | " + " | ".join(f"{r:g} s" for r in R) + " |")
+        out.append("|---|" + "---:|" * len(R))
+        for i, n in enumerate(tn):
+            cells = [
+                f"{100 * g['ripple'][i, j]:.3f} / {g['peak_torque'][i, j]:.0f} / "
+                f"{g['peak_tension'][i, j]:.0f}"
+                if g["ok"][i, j]
+                else "failed"
+                for j in range(len(R))
+            ]
+            out.append(f"| {n} | " + " | ".join(cells) + " |")
+        if "robustness" in f:
+            g = f["robustness"]
+            rn = [n.decode() for n in g["names"][()]]
+            labels = [v.decode() for v in g["variants"][()]]
+            out.append(
+                "\nRobustness at 2 m/s: ripple [%] (peak torque [N m]) of the nominal "
+                "design on a perturbed loop:\n"
+            )
+            out.append("| strategy | " + " | ".join(labels) + " |")
+            out.append("|---|" + "---:|" * len(labels))
+            for i, n in enumerate(rn):
+                cells = [
+                    f"{100 * g['ripple'][i, j]:.3f} ({g['peak_torque'][i, j]:.0f})"
+                    if g["ok"][i, j]
+                    else "failed"
+                    for j in range(len(labels))
+                ]
+                out.append(f"| {n} | " + " | ".join(cells) + " |")
+        g = f["gain_map"]
+        kp, ki = g["kp"][()], g["ki"][()]
+        out.append(
+            "\nGain map, PI on the vehicle speed + feed-forward, 2 m/s: ripple [%] "
+            "(simulated); * : the linearised loop is unstable:\n"
+        )
+        out.append("| kp \\ ki | " + " | ".join(f"{k:g}" for k in ki) + " |")
+        out.append("|---|" + "---:|" * len(ki))
+        for i, k in enumerate(kp):
+            cells = []
+            for j in range(len(ki)):
+                st = "*" if g["growth"][i, j] > 0 else ""
+                cells.append(
+                    f"{100 * g['ripple'][i, j]:.3f}{st}" if g["ok"][i, j] else f"failed{st}"
+                )
+            out.append(f"| {k:g} | " + " | ".join(cells) + " |")
+        out.append(
+            f"\nBest ripple where the linearised loop is stable: "
+            f"{100 * g.attrs['best_stable_ripple']:.3f} % at kp = {g.attrs['best_stable_kp']:g}, "
+            f"ki = {g.attrs['best_stable_ki']:g}"
+        )
+        cr, ck = g["critical_ratio"][()], g["critical_kp"][()]
+        out.append(
+            f"Critical kp of the linearised loop ({g.attrs['critical_frequency']:.2f} Hz mode): "
+            + ", ".join(f"ki/kp = {r:g}: {k:.0f}" for r, k in zip(cr, ck, strict=True))
+        )
+    return "\n".join(out)
+
+
+# ----------------------------------------------------------------------------- plots
+
+
+def _colour(name: str) -> str:
+    """One colour per strategy in every figure."""
+    base = name.split(" @ ")[0]
+    i = list(STRATEGIES).index(base) if base in STRATEGIES else len(STRATEGIES)
+    return f"C{i + (3 if ' @ ' in name else 0)}"
+
+
+def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
+    """Figures from the study file (not from memory)."""
+    import h5py
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    fig_dir = Path(fig_dir) if fig_dir is not None else path.parent
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    figs = []
+    with h5py.File(path, "r") as f:
+        T_ref = float(f.attrs["reference_tension"])
+        # 1. speed histories and the strategy table at 2 m/s
+        g = f["strategies"]
+        fig, ax = plt.subplots(1, 2, figsize=(14, 4.8), constrained_layout=True)
+        order = [n.decode() for n in g["names"][()] if n.decode() in g["histories"]]
+        for n in order:
+            s = g["histories"][n]
+            t, v = s["time"][()], s["speed"][()]
+            ax[0].plot(t, v, lw=1.0, color=_colour(n), label=n)
+            ax[1].plot(t, (v / 2.0 - 1.0) * 100, lw=1.0, color=_colour(n), label=n)
+        ax[0].set_xlabel("t [s]")
+        ax[0].set_ylabel("vehicle speed [m/s]")
+        ax[0].set_title("2 m/s, 2 s ramp", fontsize=10)
+        ax[0].legend(fontsize=8)
+        ax[1].set_xlim(2.0, 4.0)
+        ax[1].set_ylim(-2.0, 3.0)
+        ax[1].axhspan(-0.15, 0.15, color="0.85", label="0.3 % band")
+        ax[1].set_xlabel("t [s]")
+        ax[1].set_ylabel("v / V - 1 [%]")
+        ax[1].set_title("the cruise window", fontsize=10)
+        p = fig_dir / "control_speed.png"
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        figs.append(p)
+
+        # 2. trade-off against the ramp time
+        g = f["tradeoff"]
+        names = [n.decode() for n in g["names"][()]]
+        R = g["ramp_time"][()]
+        fig, ax = plt.subplots(1, 3, figsize=(16, 4.5), constrained_layout=True)
+        for i, n in enumerate(names):
+            ok = g["ok"][i].astype(bool)
+            c = _colour(n)
+            ax[0].semilogy(R[ok], 100 * g["ripple"][i][ok], "o-", color=c, label=n)
+            ax[1].plot(R[ok], g["peak_torque"][i][ok], "o-", color=c, label=n)
+            ax[2].plot(R[ok], g["peak_tension"][i][ok], "o-", color=c, label=n)
+        ax[0].axhline(100 * TARGETS["ripple"], color="k", ls=":", label="target 0.3 %")
+        ax[1].axhline(TARGETS["peak_torque"], color="k", ls=":", label="1.2 x 1026 N m")
+        ax[2].axhline(T_ref, color="k", ls=":", label="feed-forward, 2 s")
+        for a, lab in zip(
+            ax, ("cruise ripple [%]", "peak torque [N m]", "peak tension [N]"), strict=True
+        ):
+            a.axvline(2.0, color="0.6", lw=0.8)
+            a.set_xlabel("ramp time [s] (the paper's: 2 s)")
+            a.set_ylabel(lab)
+        ax[0].legend(fontsize=8)
+        ax[0].set_title("2 m/s: what each strategy needs of the ramp", fontsize=10)
+        p = fig_dir / "control_tradeoff.png"
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        figs.append(p)
+
+        # 3. gain map
+        g = f["gain_map"]
+        kp, ki = g["kp"][()], g["ki"][()]
+        rip = 100 * g["ripple"][()]
+        fig, ax = plt.subplots(1, 2, figsize=(13, 4.8), constrained_layout=True)
+        im = ax[0].pcolormesh(
+            ki, kp, np.where(g["ok"][()] == 1, rip, np.nan), shading="nearest", cmap="viridis"
+        )
+        fig.colorbar(im, ax=ax[0], label="cruise ripple [%] (simulated)")
+        kpf, kif, Gf = g["kp_fine"][()], g["ki_fine"][()], g["growth_fine"][()]
+        for a in ax:
+            cs = a.contour(kif, kpf, Gf, levels=[0.0], colors="r")
+        ax[0].plot([], [], "r-", label="stability limit of the linearised loop")
+        ax[0].set_xlabel("ki [N m/m]")
+        ax[0].set_ylabel("kp [N m s/m]")
+        ax[0].set_title("PI on the vehicle speed + feed-forward, 2 m/s", fontsize=10)
+        ax[0].legend(fontsize=8)
+        lim = float(np.abs(Gf).max())
+        im = ax[1].pcolormesh(kif, kpf, Gf, shading="nearest", cmap="coolwarm", vmin=-lim, vmax=lim)
+        del cs
+        fig.colorbar(im, ax=ax[1], label="largest Re(lambda) [1/s]")
+        ax[1].set_xlabel("ki [N m/m]")
+        ax[1].set_ylabel("kp [N m s/m]")
+        ax[1].set_title(
+            f"linearised loop at cruise (critical mode {g.attrs['critical_frequency']:.2f} Hz)",
+            fontsize=10,
+        )
+        p = fig_dir / "control_gain_map.png"
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        figs.append(p)
+
+        # 4. robustness
+        if "robustness" in f:
+            g = f["robustness"]
+            rn = [n.decode() for n in g["names"][()]]
+            labels = [v.decode() for v in g["variants"][()]]
+            fig, ax = plt.subplots(figsize=(12, 4.5), constrained_layout=True)
+            w = 0.8 / len(rn)
+            x = np.arange(len(labels))
+            for i, n in enumerate(rn):
+                ax.bar(
+                    x + i * w,
+                    100 * np.where(g["ok"][i] == 1, g["ripple"][i], np.nan),
+                    w,
+                    label=n,
+                    color=_colour(n),
+                )
+            ax.axhline(100 * TARGETS["ripple_robust"], color="k", ls=":", label="0.6 %")
+            ax.set_yscale("log")
+            ax.set_xticks(x + 0.4 - w / 2, labels)
+            ax.set_ylabel("cruise ripple [%]")
+            ax.set_title(
+                "designed on the nominal loop, run on a perturbed one (2 m/s)", fontsize=10
+            )
+            ax.legend(fontsize=8, ncol=2)
+            p = fig_dir / "control_robustness.png"
+            fig.savefig(p, dpi=110)
+            plt.close(fig)
+            figs.append(p)
+    return figs
+
+
+# ------------------------------------------------------------------------------- CLI
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="python -m studies.control",
+        description="Drive strategies for speed stability: table, figures, HDF5 (docs/control.md).",
+    )
+    p.add_argument("--quick", action="store_true", help="the 8-DOF model, fewer points")
+    p.add_argument("--model", choices=("fe", "paper"), help="override the model")
+    p.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
+    p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:8786)")
+    p.add_argument("--out", default="data/results/control.h5", help="HDF5 file (rewritten whole)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    a = p.parse_args(argv)
+    kw = dict(out=a.out, workers=a.workers, scheduler=a.scheduler, progress=not a.quiet)
+    if a.model:
+        kw["model"] = a.model
+    try:
+        cc = ControlConfig.quick(**kw) if a.quick else ControlConfig(**kw)
+        run(cc)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(tables(cc.out))
+    figs = plot(cc.out)
+    print(f"\nwrote {cc.out} and {', '.join(str(f) for f in figs)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
