@@ -105,8 +105,8 @@ class ControlConfig:
     pi_wheel: tuple[float, float] = (1000.0, 500.0)
     ramp_times: tuple[float, ...] = (2.0, 2.2, 2.4, 2.6, 2.8, 3.0, 3.4)  # s, at 2 m/s
     tradeoff_strategies: tuple[str, ...] = ("feedforward", "pi_vehicle", "zv", "zvd", "ei", "zv3")
-    robustness: bool = True
-    gain_kp: tuple[float, ...] = (500.0, 1000.0, 1500.0, 2000.0, 2500.0, 3000.0, 3500.0)
+    robustness: tuple[str, ...] = tuple(lab for lab, _ in ROBUSTNESS)  # variants; (): none
+    gain_kp: tuple[float, ...] = (500.0, 1000.0, 1500.0, 2000.0, 2500.0, 3000.0, 3500.0, 4000.0)
     gain_ki: tuple[float, ...] = (0.0, 500.0, 1000.0, 2000.0, 4000.0)
     workers: int = 2
     scheduler: str | None = None  # Dask scheduler address; None: local processes
@@ -131,6 +131,8 @@ class ControlConfig:
         check(all(k > 0 for k in self.gain_kp), "gain_kp", "> 0")
         check(all(k >= 0 for k in self.gain_ki), "gain_ki", ">= 0")
         check(self.workers >= 1, "workers", ">= 1")
+        labels = [lab for lab, _ in ROBUSTNESS]
+        check(all(r in labels for r in self.robustness), "robustness", f"among {labels}")
 
     @classmethod
     def quick(cls, **kw) -> ControlConfig:
@@ -389,6 +391,8 @@ def run(cc: ControlConfig) -> ControlResult:
             names = cc.strategies if r == 2.0 else ("zv3",)
             for name in names:
                 for label, extra in ROBUSTNESS:
+                    if label not in cc.robustness:
+                        continue
                     rjobs[(name, r, label)] = [
                         *base,
                         *_profile_sets(2.0, r),
@@ -584,8 +588,9 @@ def _write(path: Path, res: ControlResult) -> None:
 
         if res.robustness:
             g = f.create_group("robustness")
-            rn = sorted({k[0] for k in res.robustness}, key=lambda n: (n not in names, n))
-            labels = [lab for lab, _ in ROBUSTNESS]
+            tags = {k[0] for k in res.robustness}
+            rn = [n for n in names if n in tags] + sorted(t for t in tags if t not in names)
+            labels = [lab for lab, _ in ROBUSTNESS if lab in cc.robustness]
             g.create_dataset("names", data=rn, dtype=sdt)
             g.create_dataset("variants", data=labels, dtype=sdt)
             g.attrs["robust_ramp"] = res.robust_ramp
@@ -654,7 +659,8 @@ def tables(path: str | Path) -> str:
         )
         out.append("| f [Hz] | damping | residual [m/s] |\n|---:|---:|---:|")
         h = g["V2"]
-        for fr, z, a in zip(h["frequency"][()], h["damping"][()], h["residual"][()], strict=True):
+        rows = zip(h["frequency"][()], h["damping"][()], h["residual"][()], strict=True)
+        for fr, z, a in list(rows)[:6]:  # the rest leave less than 1e-6 m/s
             out.append(f"| {fr:.3f} | {z:.3f} | {a:.2e} |")
         g = f["strategies"]
         names = [n.decode() for n in g["names"][()]]
@@ -894,7 +900,7 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
             ax.set_title(
                 "designed on the nominal loop, run on a perturbed one (2 m/s)", fontsize=10
             )
-            ax.legend(fontsize=8, ncol=2)
+            ax.legend(fontsize=8, ncol=5, loc="upper center", bbox_to_anchor=(0.5, -0.12))
             p = fig_dir / "control_robustness.png"
             fig.savefig(p, dpi=110)
             plt.close(fig)

@@ -118,3 +118,43 @@ def test_verification_study_writes_and_plots_problems_6_to_9(
         assert f["control/shaping/zv/measured"].shape == (3,)
         figs = vc.plot_control(f, tmp_path)
     assert all(p.is_file() and p.stat().st_size > 0 for p in figs)
+
+
+def test_control_study_writes_tables_and_figures(tmp_path):
+    """python -m studies.control on a small config (the 8-DOF model, one speed): every
+    part runs through the sweep executor, lands in the file and is plotted from it."""
+    from studies import control as sc
+
+    out = tmp_path / "control.h5"
+    cc = sc.ControlConfig.quick(
+        out=str(out),
+        progress=False,
+        workers=1,
+        speeds=(2.0,),
+        strategies=("feedforward", "pi_vehicle", "zv3"),
+        tradeoff_strategies=("feedforward", "zv3"),
+        ramp_times=(2.0, 2.8),
+        robustness=("stiffness -20 %",),
+        gain_kp=(2000.0, 4000.0),
+        gain_ki=(1000.0,),
+    )
+    res = sc.run(cc)
+    ff = res.strategies[("feedforward", 2.0)]
+    assert ff["status"] == "ok"
+    # today's ripple (docs/validation.md: 1.987 .. 2.050 m/s)
+    assert ff["ripple_abs"] == pytest.approx(0.0629, abs=5e-4)
+    # the ZV shaper of three modes at 2.8 s meets the nominal targets; at 2 s it does not
+    assert sc._meets(res, res.tradeoff[("zv3", 2.8)])
+    assert not sc._meets(res, res.tradeoff[("zv3", 2.0)])
+    assert res.robust_ramp == 2.8 and ("zv3 @ 2.8 s", "stiffness -20 %") in res.robustness
+    # the gain map: the linearised loop is unstable at kp = 4000 (critical ~3600)
+    assert res.gain_growth[0, 0] < 0.0 < res.gain_growth[1, 0]
+    with h5py.File(out, "r") as f:
+        assert f["strategies/ripple"].shape == (3, 1)
+        assert f["tradeoff/peak_torque"].attrs["units"] == "N m"
+        assert f["gain_map/growth_fine"].ndim == 2
+        assert "zv3 @ 2.8 s" in [n.decode() for n in f["targets/names"][()]]
+    text = sc.tables(out)
+    assert "Targets at 2 m/s" in text and "Gain map" in text
+    figs = sc.plot(out)
+    assert len(figs) == 4 and all(p.stat().st_size > 0 for p in figs)

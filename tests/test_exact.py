@@ -89,7 +89,7 @@ def _under(mods: set[str], *packages: str) -> list[str]:
 
 
 def test_exact_solutions_share_no_code_with_what_they_check():
-    mods = _modules_after("import studies.exact.axial, studies.exact.hht")
+    mods = _modules_after("import studies.exact.axial, studies.exact.hht, studies.exact.control")
     assert _under(mods, "fem", "solvers", "studies.run", "studies.verification") == []
 
 
