@@ -742,13 +742,14 @@ def plot_control(f, fig_dir) -> list:
     w = g["windup"]
     t = w["time"][()]
     ax[3].plot(t, w["reference"][()], "k:", label="reference")
-    for j, opt in enumerate(o for o in w if isinstance(w[o], h5py.Group)):
+    styles = {"clamping": "-", "none": "--", "back_calculation": ":"}
+    for opt in (o for o in w if isinstance(w[o], h5py.Group)):
         for k, fr in enumerate(w["fractions"][()]):
-            ax[3].plot(t, w[opt]["speed"][k], color=f"C{k}", ls="-" if j == 0 else "--", lw=1,
+            ax[3].plot(t, w[opt]["speed"][k], color=f"C{k}", ls=styles.get(opt, "-."), lw=1,
                        label=f"{opt}, limit {fr:g} x peak")  # fmt: skip
     ax[3].set_xlabel("t [s]")
     ax[3].set_ylabel("vehicle speed [m/s]")
-    ax[3].set_title("9: torque-limited ramp, no anti-windup (-) and clamping (--)", fontsize=10)
+    ax[3].set_title("9: torque-limited ramp, clamping (-) and no anti-windup (--)", fontsize=10)
     ax[3].legend(fontsize=7)
     p = fig_dir / "verification_control.png"
     fig.savefig(p, dpi=110)
