@@ -340,7 +340,7 @@ def run(cc: ControlConfig) -> ControlResult:
                 *strategy_overrides("pi_vehicle", c2),
             ]
 
-    def execute(todo: dict[tuple, list[str]], desc: str) -> dict[tuple, dict]:
+    def execute(pool, todo: dict[tuple, list[str]], desc: str) -> dict[tuple, dict]:
         from fem import config as config_mod
 
         # one run per distinct config; every config validated before anything runs
@@ -354,20 +354,30 @@ def run(cc: ControlConfig) -> ControlResult:
 
             bar = tqdm(total=len(distinct), desc=desc, unit="run", disable=None)
         done: dict[tuple, dict] = {}
-        with make_executor(cc.workers, cc.scheduler) as pool:
-            futs = {pool.submit(case_metrics, cc.base, list(s)): s for s in distinct}
-            for fut in pool.as_completed(list(futs)):
-                s = futs[fut]
-                try:
-                    done[s] = fut.result()
-                except Exception as exc:  # the worker itself failed
-                    done[s] = {"status": f"failed: {type(exc).__name__}: {exc}"}
-                if bar is not None:
-                    bar.update(1)
+        futs = {pool.submit(case_metrics, cc.base, list(s)): s for s in distinct}
+        for fut in pool.as_completed(list(futs)):
+            s = futs[fut]
+            try:
+                done[s] = fut.result()
+            except Exception as exc:  # the worker itself failed
+                done[s] = {"status": f"failed: {type(exc).__name__}: {exc}"}
+            if bar is not None:
+                bar.update(1)
         if bar is not None:
             bar.close()
         return {key: done[tuple(sets)] for key, sets in todo.items()}
 
+    with make_executor(cc.workers, cc.scheduler) as pool:
+        _run_cases(cc, res, jobs, tr_modes, base, lambda todo, desc: execute(pool, todo, desc))
+    res.gain_growth, res.gain_critical, res.critical_mode, res.growth_fine = _gain_stability(cc)
+    res.wall = _time.perf_counter() - t_start
+    _write(Path(cc.out), res)
+    return res
+
+
+def _run_cases(cc, res, jobs, tr_modes, base, execute) -> None:
+    """The runs: strategies, trade-off and gain map in one batch, then the robustness runs
+    (which need the trade-off's least ramp)."""
     out = execute(jobs, "control")
     for key, m in out.items():
         if key[0] == "strategies":
@@ -402,11 +412,6 @@ def run(cc: ControlConfig) -> ControlResult:
         for (name, r, label), m in execute(rjobs, "robustness").items():
             tag = name if r == 2.0 else f"{name} @ {r:g} s"
             res.robustness[(tag, label)] = m
-
-    res.gain_growth, res.gain_critical, res.critical_mode, res.growth_fine = _gain_stability(cc)
-    res.wall = _time.perf_counter() - t_start
-    _write(Path(cc.out), res)
-    return res
 
 
 # -------------------------------------------------------------------------- analysis
