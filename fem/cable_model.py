@@ -237,33 +237,8 @@ class CableModel:
 
     def _drive(self) -> drive_mod.Drive:
         """The drive of the driven pulley (fem.drive): today's feed-forward by default."""
-        cfg = self.cfg
-        driven = list(self.torque.items())
-        if cfg.drive.active and len(driven) != 1:
-            raise ValueError(
-                f"drive.{'controller' if cfg.drive.controller != 'none' else 'shaper'}: needs "
-                f"exactly one pulley with torque = 'feedforward', the system has {len(driven)}"
-            )
-        veh = next(
-            (b for b in self.bodies if b.name == cfg.drive.vehicle and b.kind == "mass"), None
-        )
-        vehicle = None if veh is None else (self.body_dof[veh.name]["x"], 1.0)
-        if not driven:
-            return drive_mod.Drive(
-                cfg, radius=1.0, effective_mass=0.0, drag=0.0, ndof=self.ndof, input_dof=-1,
-                wheel=(0, 0.0), vehicle=vehicle,
-            )  # fmt: skip
-        dof, law = driven[0]
-        return drive_mod.Drive(
-            cfg,
-            radius=law.radius,
-            effective_mass=law.effective_mass,
-            drag=law.drag_coefficient,
-            ndof=self.ndof,
-            input_dof=dof,
-            wheel=(dof, law.radius),
-            vehicle=vehicle,
-            modes=self._shaping_modes,
+        return drive_mod.pulley_drive(
+            self.cfg, self.bodies, self.body_dof, self.torque, self.ndof, self._shaping_modes
         )
 
     def _shaping_modes(self, n: int) -> list[tuple[float, float]]:

@@ -237,7 +237,7 @@ STEP_COUNT_RTOL = 1e-9
 
 @dataclass(frozen=True, kw_only=True)
 class Drive:
-    """How the towing wheel is driven (docs/theory.md, section 5; docs/control.md).
+    """How the towing wheel is driven (docs/theory.md, section 6; docs/control.md).
 
     The defaults are the feed-forward torque of ``[load]``, continuous in time, as
     before this section existed.  ``controller = "pi"`` or ``"pid"`` adds a sampled
@@ -256,8 +256,8 @@ class Drive:
     kd: float = 0.0  # N m per m/s^2, derivative gain (on the measured speed)
     derivative_filter: float = 0.01  # s, time constant of the derivative's low-pass
     sample_period: float = 0.0  # s, a multiple of solver.dt; 0: every step
-    torque_limit: float = math.inf  # N m, |torque| <= limit
-    torque_rate_limit: float = math.inf  # N m/s, |d torque / dt| <= limit
+    torque_limit: float = 0.0  # N m, |torque| <= limit; 0: no limit
+    torque_rate_limit: float = 0.0  # N m/s, |d torque / dt| <= limit; 0: no limit
     anti_windup: Literal["none", "clamping", "back_calculation"] = "clamping"
     tracking_time: float = 0.0  # s, back-calculation time constant; 0: kp / ki
     noise: float = 0.0  # m/s, standard deviation of the speed sensor's white noise
@@ -279,11 +279,12 @@ class Drive:
         _check(
             self.measure in ("vehicle", "wheel"), "measure", self.measure, "'vehicle' or 'wheel'"
         )
-        _non_negative(self, "kp", "ki", "kd", "noise", "tracking_time", "sample_period")
+        _finite(self)
+        _non_negative(
+            self, "kp", "ki", "kd", "noise", "tracking_time", "sample_period", "torque_limit",
+            "torque_rate_limit",
+        )  # fmt: skip
         _positive(self, "derivative_filter")
-        for n in ("torque_limit", "torque_rate_limit"):
-            v = getattr(self, n)
-            _check(v > 0 and not math.isnan(v), n, v, "> 0 (inf: no limit)")
         _check(
             self.anti_windup in ("none", "clamping", "back_calculation"),
             "anti_windup",
@@ -328,8 +329,8 @@ class Drive:
                 ("kd", 0.0),
                 ("noise", 0.0),
                 ("sample_period", 0.0),
-                ("torque_limit", math.inf),
-                ("torque_rate_limit", math.inf),
+                ("torque_limit", 0.0),
+                ("torque_rate_limit", 0.0),
             ):
                 _check(
                     getattr(self, n) == default,

@@ -1,6 +1,6 @@
 """The drive of a cable system's driven wheel: feed-forward, sampled speed feedback, shaping.
 
-Equations: docs/theory.md, section 5.  A model's kernels call the Numba functions here
+Equations: docs/theory.md, section 6.  A model's kernels call the Numba functions here
 with the model's :class:`DriveData` (one field of its data named tuple):
 
 * :func:`torque` in ``evaluate`` and ``audit``: the torque on the driven wheel now;
@@ -55,6 +55,7 @@ __all__ = [
     "after_step",
     "record",
     "cruise_window",
+    "pulley_drive",
 ]
 
 # parameter vector DriveData.par
@@ -122,7 +123,7 @@ class Shaper:
 
     def sensitivity(self, frequency: np.ndarray | float, damping: float) -> np.ndarray:
         """Residual vibration V of a mode (frequency Hz, damping ratio), relative to the
-        unshaped input (Singer and Seering's normalisation; docs/theory.md, 5.3)::
+        unshaped input (Singer and Seering's normalisation; docs/theory.md, 6.3)::
 
             V = exp(-z w t_n) | sum_i A_i exp((z w + i w_d) t_i) |,   w_d = w sqrt(1 - z^2)
 
@@ -321,7 +322,7 @@ def sample(d, t, v):
     measurement through a first-order filter (backward Euler), demand
     ``u = u_ff + kp e + ki z + kd d``, limited in magnitude then in rate; the integrator
     ``z`` then takes the step ``Ts e`` (forward Euler), frozen (clamping) or corrected
-    (back-calculation) while the output is limited (docs/theory.md, 5.2).
+    (back-calculation) while the output is limited (docs/theory.md, 6.2).
     """
     p, s = d.par, d.state
     k = int(s[S_K])
@@ -372,7 +373,7 @@ def after_step(d, t, v, a, step, restart):
     continuous): it is added to ``a`` and the loop is asked to restart its step history,
     so that the next step applies the new torque over the whole step, as a zero-order
     hold does (without the jump, HHT's update would blend the old torque into the new
-    step and the energy audit would be off by O(dt), docs/theory.md 5.2)."""
+    step and the energy audit would be off by O(dt), docs/theory.md 6.2)."""
     p = d.par
     if p[P_SAMPLED] == 0.0 or p[P_ON] == 0.0:
         return
@@ -408,6 +409,40 @@ def record(d, t, row, k):
 
 
 # ----------------------------------------------------------------------- Python side
+
+
+def pulley_drive(cfg: Config, bodies, body_dof, laws, ndof: int, modes=None) -> Drive:
+    """The :class:`Drive` of a system of bodies (the continuum models): on its one driven
+    pulley, with that pulley's feed-forward law; measuring the mass body ``drive.vehicle``.
+
+    ``body_dof``: body name -> {"x": DOF, "theta": DOF, ...}; ``laws``: theta DOF ->
+    :class:`fem.loading.FeedForwardTorque` of each driven pulley (in their order).
+    """
+    driven = list(laws.items())
+    if cfg.drive.active and len(driven) != 1:
+        raise ValueError(
+            f"drive.{'controller' if cfg.drive.controller != 'none' else 'shaper'}: needs "
+            f"exactly one pulley with torque = 'feedforward', the system has {len(driven)}"
+        )
+    veh = next((b for b in bodies if b.name == cfg.drive.vehicle and b.kind == "mass"), None)
+    vehicle = None if veh is None else (body_dof[veh.name]["x"], 1.0)
+    if not driven:
+        return Drive(
+            cfg, radius=1.0, effective_mass=0.0, drag=0.0, ndof=ndof, input_dof=-1,
+            wheel=(0, 0.0), vehicle=vehicle,
+        )  # fmt: skip
+    dof, law = driven[0]
+    return Drive(
+        cfg,
+        radius=law.radius,
+        effective_mass=law.effective_mass,
+        drag=law.drag_coefficient,
+        ndof=ndof,
+        input_dof=dof,
+        wheel=(dof, law.radius),
+        vehicle=vehicle,
+        modes=modes,
+    )
 
 
 def cruise_window(cfg: Config) -> tuple[float, float]:
@@ -506,7 +541,8 @@ class Drive:
         )  # fmt: skip
         par[[P_KP, P_KI, P_KD, P_TF]] = dc.kp, dc.ki, dc.kd, dc.derivative_filter
         par[[P_TS, P_EVERY, P_TMAX, P_RATE, P_AW, P_TT, P_NOISE]] = (
-            Ts, steps, dc.torque_limit, dc.torque_rate_limit, aw, Tt, dc.noise,
+            Ts, steps, dc.torque_limit or math.inf, dc.torque_rate_limit or math.inf, aw, Tt,
+            dc.noise,
         )  # fmt: skip
         imp = (
             np.array([[0.0, 1.0]])

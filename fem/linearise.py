@@ -4,7 +4,7 @@ About a state (q, v) the model's equations ``M a + f_int - f_ext = 0`` become
 ``M dv' + C dv + K dq = b u`` (K, C: the model's own tangents; b: unit torque on the
 driven wheel), the measured speed is ``y = c^T v`` and the controller of ``[drive]``
 (continuous, without limits) is ``xc' = Ac xc + Bc y``, ``u = Cc xc + Dc y``.  The closed
-loop in ``x = (dq, dv, xc)`` (docs/theory.md, section 5.4)::
+loop in ``x = (dq, dv, xc)`` (docs/theory.md, section 6.4)::
 
     x' = A x,   A = [[0, I, 0], [-M^-1 K, -M^-1 (C - b Dc c^T), M^-1 b Cc], [0, Bc c^T, Ac]]
 
@@ -214,6 +214,24 @@ def _controller(kind: str, kp: float, ki: float, kd: float, Tf: float):
     )
 
 
+def _rest(model) -> np.ndarray:
+    """The model's initial displacements (zero for the axial models, the static sag of
+    the planar one)."""
+    if hasattr(model, "evaluate_all"):
+        return model.initial_state()[0]
+    return np.zeros(model.ndof)
+
+
+def _matrices(model, t: float, q: np.ndarray, v: np.ndarray):
+    """Dense K, C, M of a model at (t, q, v): ``evaluate`` and ``mass_matrix`` (the axial
+    models), or ``evaluate_all`` (the planar one)."""
+    if hasattr(model, "evaluate_all"):
+        _, _, _, K, C, M = model.evaluate_all(t, q, v)
+        return K.toarray(), C.toarray(), M.toarray()
+    ev = model.evaluate(t, q, v)
+    return ev.K.toarray(), ev.C.toarray(), model.mass_matrix(q).toarray()
+
+
 def linearise(model, q: np.ndarray | None = None, v: np.ndarray | None = None, t: float = 0.0):
     """:class:`Linearisation` of ``model`` (with its ``drive``) at (t, q, v); rest by default.
 
@@ -221,12 +239,9 @@ def linearise(model, q: np.ndarray | None = None, v: np.ndarray | None = None, t
     state, so K and C are those of the plant.
     """
     n = model.ndof
-    q = np.zeros(n) if q is None else np.asarray(q, float)
+    q = _rest(model) if q is None else np.asarray(q, float)
     v = np.zeros(n) if v is None else np.asarray(v, float)
-    ev = model.evaluate(t, q, v)
-    K = ev.K.toarray()
-    C = ev.C.toarray()
-    M = model.mass_matrix(q).toarray()
+    K, C, M = _matrices(model, t, q, v)
     d = model.drive
     b = np.zeros(n)
     if d.input_dof >= 0:
@@ -249,8 +264,8 @@ def rigid_velocity(model, speed: float, q: np.ndarray | None = None) -> np.ndarr
     vehicle (or, without one, the driven wheel's surface) moves at ``speed``; zeros if
     K has no null vector (a system held in place)."""
     n = model.ndof
-    q = np.zeros(n) if q is None else q
-    K = model.evaluate(0.0, q, np.zeros(n)).K.toarray()
+    q = _rest(model) if q is None else q
+    K = _matrices(model, 0.0, q, np.zeros(n))[0]
     U, s, Vt = np.linalg.svd(K)
     if s[-1] > 1e-10 * s[0]:
         return np.zeros(n)

@@ -33,7 +33,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from fem.paper_kernels import speed_profile
+from fem import drive
+from fem.drive import DriveData
 
 __all__ = [
     "PlanarData",
@@ -108,6 +109,7 @@ class PlanarData(NamedTuple):
     # transverse momentum correction
     par: np.ndarray
     n_body: int
+    drive: DriveData  # the drive of the (first) driven pulley (fem.drive)
 
 
 # ------------------------------------------------------------------- element pieces
@@ -195,8 +197,12 @@ def _drag_force(cn, ct, l, e1, e2, Vx, Vy):
 
 @njit(cache=True)
 def _torque(m, k, t):
+    """Torque on driven pulley k: its feed-forward law on the drive's reference, or the
+    drive's held controller output (fem.drive; as the axial model's)."""
+    if m.drive.par[drive.P_SAMPLED] != 0.0:
+        return drive.torque(m.drive, t)
     p = m.torque_par[k]
-    _, vr, ar = speed_profile(t, p[3], p[4], p[5])
+    _, vr, ar = drive.reference(m.drive, t)
     return p[0] * (p[1] * ar + p[2] * vr * abs(vr))
 
 
@@ -676,6 +682,7 @@ def after_step(m, t, q, v, a, events, n_ev, step, restart):
     Appends one row per remesh (columns: step, span, h_first, h_mid, h_last, h_new,
     Pu_before, Pu_after, Pw_before, Pw_after) if there is room; returns the new count.
     """
+    drive.after_step(m.drive, t, v, a, step, restart)  # a sample of the controller, if due
     nd, ns, ns0 = m.node_dof, m.node_s, m.node_s0
     lo, hi = m.par[7], m.par[8]
     for s in range(m.span_e0.shape[0]):
@@ -867,4 +874,5 @@ def record(m, t, q, v, a, row):
             p_full += 8 * N + 4
     row[p] = total
     row[p + 1] = mu * total
+    drive.record(m.drive, t, row, p_full)  # after the full fields (p + 2 without them)
     return 0

@@ -256,12 +256,15 @@ class PlanarModel:
         self._build_pattern()
         self._body_arrays()
         self.torque = self._torque_law()
+        self.drive = self._drive()
         self.data = self._data()
         self.kernels = (pk.evaluate, pk.audit, pk.after_step, pk.record)
         self.layout = self._record_layout()
         self.record_width = self.layout.width
         self.linear = False  # geometrically nonlinear: K, M change with the state
         self._static = None
+        if self.drive.on and self.drive.sampled:  # M^-1 b at the static state
+            self.drive.set_mass(self.evaluate_all(0.0, *self.initial_state())[5])
 
     # -- set-up --------------------------------------------------------------------------
     def _transverse(self, b: Body) -> str:
@@ -342,6 +345,19 @@ class PlanarModel:
             for b in driven
         }
 
+    def _drive(self):
+        """The drive of the driven pulley (fem.drive), as the axial model's."""
+        from fem.drive import pulley_drive
+
+        return pulley_drive(
+            self.cfg, self.bodies, self.body_dof, self.torque, self.ndof, self._shaping_modes
+        )
+
+    def _shaping_modes(self, n: int) -> list[tuple[float, float]]:
+        from fem.linearise import shaping_modes
+
+        return shaping_modes(self.cfg, PlanarModel, n)
+
     def _data(self) -> pk.PlanarData:
         c = self.cfg.cable
         w, o = MASS_WEIGHTS[self.mass_scheme]
@@ -416,6 +432,7 @@ class PlanarModel:
             tpar,
             par,
             self.n_body,
+            self.drive.data,
         )
 
     def _elem_flow(self) -> np.ndarray:
@@ -506,7 +523,7 @@ class PlanarModel:
                     ),
                     Field(p + "S", "m", "node reference coordinates", N + 1, dim="node"),
                 ]
-        return Layout(out)
+        return Layout(out + self.drive.fields())
 
     # -- the run loop's protocol (fem/model.py) ------------------------------------------
     event_width = pk.N_EVENT
@@ -550,6 +567,7 @@ class PlanarModel:
             bd = self.body_dof[b.name]
             if b.initial_velocity:
                 v[bd["theta" if b.kind == "pulley" else "x"]] = b.initial_velocity
+        self.drive.reset(v)  # a run starts here: the controller's state at t = 0
         return self._static.q.copy(), v
 
     # -- Python-side helpers (tests, analysis) -------------------------------------------

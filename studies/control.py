@@ -31,11 +31,9 @@ local processes or a Dask cluster).  Importable: :class:`ControlConfig`, :func:`
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import math
-import sys
 import time as _time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -111,6 +109,7 @@ class ControlConfig:
     workers: int = 2
     scheduler: str | None = None  # Dask scheduler address; None: local processes
     out: str = "data/results/control.h5"
+    overwrite: bool = False  # replace an existing ``out`` (else it is an error)
     progress: bool = True
 
     def __post_init__(self) -> None:
@@ -304,9 +303,16 @@ def _gain_stability(cc: ControlConfig):
 
 
 def run(cc: ControlConfig) -> ControlResult:
-    """Run the study, write ``cc.out`` (rewritten whole) and return the results."""
+    """Run the study, write ``cc.out`` and return the results.
+
+    An existing ``cc.out`` is an error (``FileExistsError``, before anything runs) unless
+    ``cc.overwrite``; it is then replaced only when the study has finished (written under
+    a temporary name and renamed), so a failed study leaves the earlier file as it was.
+    """
+    from studies.cli import check_new_output
     from studies.sweep import make_executor
 
+    out_path = check_new_output(cc.out, cc.overwrite)
     t_start = _time.perf_counter()
     res = ControlResult(config=cc)
     for V in cc.speeds:
@@ -371,7 +377,14 @@ def run(cc: ControlConfig) -> ControlResult:
         _run_cases(cc, res, jobs, tr_modes, base, lambda todo, desc: execute(pool, todo, desc))
     res.gain_growth, res.gain_critical, res.critical_mode, res.growth_fine = _gain_stability(cc)
     res.wall = _time.perf_counter() - t_start
-    _write(Path(cc.out), res)
+    import os
+
+    tmp = out_path.with_name(out_path.name + ".tmp")
+    try:
+        _write(tmp, res)
+        os.replace(tmp, out_path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return res
 
 
@@ -539,8 +552,6 @@ def _write(path: Path, res: ControlResult) -> None:
 
     cc = res.config
     path.parent.mkdir(parents=True, exist_ok=True)
-    if path.exists():
-        path.unlink()  # a study file is rewritten whole
     sdt = h5py.string_dtype()
     with h5py.File(path, "w") as f:
         f.attrs.update(provenance())
@@ -917,7 +928,17 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
+    """The command line; exit codes: 0 done, 1 failed (the --out file as it was), 2 bad input."""
+    from studies.cli import (
+        EXIT_FAILED,
+        USER_ERRORS,
+        ArgumentParser,
+        check_new_output,
+        error,
+        one_line,
+    )
+
+    p = ArgumentParser(
         prog="python -m studies.control",
         description="Drive strategies for speed stability: table, figures, HDF5 (docs/control.md).",
     )
@@ -925,18 +946,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--model", choices=("fe", "paper"), help="override the model")
     p.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:8786)")
-    p.add_argument("--out", default="data/results/control.h5", help="HDF5 file (rewritten whole)")
+    p.add_argument("--out", default="data/results/control.h5", help="HDF5 file; figures beside it")
+    p.add_argument("--overwrite", action="store_true", help="replace the --out file if it exists")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     a = p.parse_args(argv)
-    kw = dict(out=a.out, workers=a.workers, scheduler=a.scheduler, progress=not a.quiet)
+    kw = dict(
+        out=a.out, overwrite=a.overwrite, workers=a.workers, scheduler=a.scheduler,
+        progress=not a.quiet,
+    )  # fmt: skip
     if a.model:
         kw["model"] = a.model
     try:
         cc = ControlConfig.quick(**kw) if a.quick else ControlConfig(**kw)
+        check_new_output(cc.out, cc.overwrite)
+    except USER_ERRORS as exc:
+        return error(exc)
+    try:
         run(cc)
-    except (ValueError, FileNotFoundError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    except Exception as exc:
+        return error(f"{one_line(exc)} (nothing was written; {cc.out} is as it was)", EXIT_FAILED)
     print(tables(cc.out))
     figs = plot(cc.out)
     print(f"\nwrote {cc.out} and {', '.join(str(f) for f in figs)}")

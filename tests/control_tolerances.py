@@ -34,9 +34,10 @@ GROWTH_RTOL = 0.02
 SAMPLED_CONTINUOUS_RTOL = 0.02
 
 # Problem 8, the rigid PI loop's step against the closed form: the sampled controller (a
-# one-sample delay of the step, forward-Euler integral, zero-order hold) departs from the
-# continuous loop by O(wn Ts) = 2e-3; measured overshoot 2.4e-3 (relative), peak time
-# 1.2e-3, settling time 2.3e-4, response 8.5e-4 of the step.
+# forward-Euler integral, the zero-order hold) departs from the continuous loop by
+# O(wn Ts) = 2e-3, and the 20-step ramp that stands for the step by O((wn t_r)^2) = 2e-3;
+# measured overshoot 2.4e-3 (relative), peak time 2.7e-4, settling time 1.0e-4, and the
+# response within 1.6e-3 of the step of the closed form convolved with that ramp.
 STEP_RTOL = 1e-2
 STEP_RESPONSE_ATOL = 3e-3
 
@@ -77,3 +78,8 @@ SAMPLED_ORDER = (1.7, 2.3)
 # splits by sqrt(e) (measured +-4.5e-6 i).
 SIMPLE_ZERO_ATOL = 1e-9
 DOUBLE_ZERO_ATOL = 1e-4
+
+# The planar model under the same PI drive, gravity and drag off, against the axial one:
+# the same equations in other variables (tests/planar_tolerances.py HISTORY_RTOL, 1e-9);
+# the controller feeds the round-off back but the loop is stable.
+PLANAR_RTOL = 1e-9

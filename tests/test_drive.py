@@ -49,7 +49,8 @@ def test_default_drive_is_todays_feedforward():
     ("sets", "key"),
     [
         (["drive.kp=-1.0"], "drive.kp"),
-        (['drive.controller="pi"', "drive.torque_limit=0.0"], "drive.torque_limit"),
+        (['drive.controller="pi"', "drive.torque_limit=-1.0"], "drive.torque_limit"),
+        (['drive.controller="pi"', "drive.torque_rate_limit=inf"], "torque_rate_limit"),
         (['drive.controller="pi"', "drive.sample_period=0.0015"], "drive.sample_period"),
         (['drive.controller="pi"', "drive.kd=1.0"], "drive.kd"),
         (['drive.controller="pid"', "drive.derivative_filter=0.0"], "drive.derivative_filter"),
@@ -76,7 +77,7 @@ def test_drive_section_round_trips_through_toml():
          "drive.shaper_damping=[0.3]", "drive.sample_period=0.002"],
     )  # fmt: skip
     assert config.from_dict(tomllib.loads(config.to_toml(cfg))) == cfg
-    assert config.load(PAPER).drive.torque_limit == math.inf
+    assert config.load(PAPER).drive.torque_limit == 0.0  # no limit
 
 
 def test_drive_errors_of_the_models():
@@ -308,3 +309,21 @@ def test_the_drive_is_part_of_the_models_data():
     d2 = dataclasses.replace(m.cfg.drive, measure="wheel")
     w = PaperModel(dataclasses.replace(m.cfg, drive=d2)).drive
     assert w.meas_dof[0] == 6 and w.meas_gain[0] == m.cfg.towing_wheel.radius
+
+
+def test_planar_model_takes_the_drive():
+    """The planar cable (cable.kinematics = "planar") runs the same drive: with gravity and
+    drag off its histories under PI feedback are the axial model's to round-off."""
+    from fem.cable_model import CableModel
+    from fem.planar_model import PlanarModel
+
+    over = ["mesh.elements_per_span=8", "solver.t_end=0.6", "output.every=5", *PI]
+    flat = ["environment.gravity=0", "cable.drag_normal=0", "cable.drag_tangential=0"]
+    ax = run(config.load(PAPER, over), model=None)
+    cfg_pl = config.load(PAPER, [*over, "cable.kinematics=planar", *flat])
+    pl = run(cfg_pl, model=PlanarModel(cfg_pl))
+    assert isinstance(PlanarModel(cfg_pl).data.drive, drv.DriveData)
+    for k in ("vehicle/velocity", "drive/torque_command", "drive/integrator"):
+        scale = np.abs(ax.data[k]).max()
+        assert np.abs(pl.data[k] - ax.data[k]).max() <= tol.PLANAR_RTOL * scale, k
+    assert isinstance(CableModel(config.load(PAPER, over)).drive, drv.Drive)

@@ -20,6 +20,7 @@ __all__ = [
     "residual_vibration",
     "pi_loop",
     "pi_step_response",
+    "pi_ramp_response",
     "pi_step_overshoot",
     "pi_peak_time",
     "pi_settling_time",
@@ -83,6 +84,27 @@ def pi_step_response(t: np.ndarray, wn: float, z: float) -> np.ndarray:
     s, wd = z * wn, wn * math.sqrt(1 - z * z)
     y = 1.0 - np.exp(-s * t) * (np.cos(wd * t) - s / wd * np.sin(wd * t))
     return np.where(t >= 0.0, y, 0.0)
+
+
+def pi_ramp_response(t: np.ndarray, wn: float, z: float, t_ramp: float) -> np.ndarray:
+    """Response of the same loop to a cosine ramp of the reference from 0 to 1 over
+    ``t_ramp`` (the profile of docs/theory.md 1.3): the step response convolved with the
+    ramp's acceleration pulse ``(pi / 2 t_r) sin(pi s / t_r)``, by 48-point Gauss-Legendre
+    quadrature on each side of the step response's kink at s = t."""
+    t = np.atleast_1d(np.asarray(t, float))
+    x, w = np.polynomial.legendre.leggauss(48)
+    out = np.empty_like(t)
+    for k, tk in enumerate(t):
+        total = 0.0
+        cut = min(max(tk, 0.0), t_ramp)
+        for a, b in ((0.0, cut), (cut, t_ramp)):
+            if b <= a:
+                continue
+            s = 0.5 * (b - a) * x + 0.5 * (a + b)
+            p = math.pi / (2 * t_ramp) * np.sin(math.pi * s / t_ramp)
+            total += 0.5 * (b - a) * np.sum(w * p * pi_step_response(tk - s, wn, z))
+        out[k] = total
+    return out
 
 
 def pi_peak_time(wn: float, z: float) -> float:

@@ -32,8 +32,8 @@ from fem.config import Config
 from studies.exact.control import (
     pi_peak_time,
     pi_settling_time,
+    pi_ramp_response,
     pi_step_overshoot,
-    pi_step_response,
     residual_vibration,
     zv_impulses,
     zvd_impulses,
@@ -149,12 +149,14 @@ def shaping_sensitivity(
                 f"drive.shaper_damping=[{z!r}]",
             ]
         ramp = base_ramp + tn
+        # a whole number of steps (the config's rule), at least settle + window after the move
+        t_end = math.ceil((ramp + settle + window) / dt - 1e-9) * dt
         cfg = load_config(
             DRUM_VEHICLE,
             f"solver.dt={dt!r}",
             f"solver.newton_tol={NEWTON_TOL_DRUM!r}",
             f"load.ramp_time={ramp!r}",
-            f"solver.t_end={ramp + settle + window!r}",
+            f"solver.t_end={t_end!r}",
             *sets,
         )
         res = _run(cfg, linear=True)
@@ -393,29 +395,33 @@ class StepResult:
     settling_time_exact: float
     time: np.ndarray
     response: np.ndarray  # v / V
-    exact: np.ndarray
+    exact: np.ndarray  # the closed form's response to the simulated (20-step) ramp
 
 
 def rigid_pi_step(
     model: str = "paper", *, zeta: float = 0.5, wn: float = 2.0, speed: float = 0.1,
     t_end: float = 8.0, band: float = 0.02, dt: float = 1e-3,
 ) -> StepResult:  # fmt: skip
-    """Step of the reference speed (a ramp of one time step) into the rigid loop's PI
-    controller (no feed-forward): overshoot, peak and 2 % settling time against the closed
-    form of ``(2 z wn s + wn^2) / (s^2 + 2 z wn s + wn^2)``.
+    """Step of the reference speed into the rigid loop's PI controller (no feed-forward):
+    overshoot, peak and 2 % settling time against the closed form of
+    ``(2 z wn s + wn^2) / (s^2 + 2 z wn s + wn^2)``.
 
-    The controller sees the step at its sample at t = dt (the reference is 0 at the
-    sample at t = 0), so the response is compared with the closed form delayed by dt.
+    The "step" is the shortest ramp the config allows, 20 time steps (``t_r`` = 0.02 s at
+    dt = 1 ms): a symmetric pulse of acceleration of width ``t_r``, which after it acts as
+    a step at its centre up to O((wn t_r)^2), so overshoot, peak and settling time are
+    compared with the step's closed forms delayed by ``t_r / 2``; the whole response with
+    the closed form convolved with the ramp (``pi_ramp_response``).
     """
     cfg = rigid_config(model, dt=dt)
     kp, ki = _gains(cfg, zeta, wn)
+    t_r = 20 * dt
     cfg = dataclasses.replace(
         rigid_config(model, dt=dt, kp=kp, ki=ki, feedforward=False, anti_windup="none"),
-        load=dataclasses.replace(cfg.load, speed=speed, ramp_time=dt, hold_time=10 * t_end),
+        load=dataclasses.replace(cfg.load, speed=speed, ramp_time=t_r, hold_time=10 * t_end),
         solver=dataclasses.replace(cfg.solver, t_end=t_end),
     )
     res = _run(cfg)
-    t = res.time - dt
+    t = res.time - 0.5 * t_r
     y = res.data["vehicle/velocity"] / speed
     i = int(np.argmax(y))
     # parabola through the recorded maximum and its neighbours
@@ -431,7 +437,8 @@ def rigid_pi_step(
     ts = t[k] + (t[k + 1] - t[k]) * g0 / (g0 - g1)
     return StepResult(
         model, zeta, wn, kp, ki, peak - 1.0, pi_step_overshoot(zeta), tp, pi_peak_time(wn, zeta),
-        ts, pi_settling_time(wn, zeta, band), t, y, pi_step_response(t, wn, zeta),
+        ts, pi_settling_time(wn, zeta, band), t, y,
+        pi_ramp_response(res.time, wn, zeta, t_r),
     )  # fmt: skip
 
 
