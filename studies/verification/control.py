@@ -31,8 +31,8 @@ import numpy as np
 from fem.config import Config
 from studies.exact.control import (
     pi_peak_time,
-    pi_settling_time,
     pi_ramp_response,
+    pi_settling_time,
     pi_step_overshoot,
     residual_vibration,
     zv_impulses,
