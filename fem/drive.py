@@ -22,8 +22,10 @@ the model's forces inside the implicit step, not a second integrator.  Sensor no
 drawn once, from the seed, into ``DriveData.noise`` (one value per sample), so that a
 run is reproducible and the RNG state is the sample count.
 
-A planar or any other model reuses all of this by giving its data a ``drive`` field
-built by :class:`Drive` and calling the three kernels.
+The 8-DOF, the axial and the planar model use it so: a ``drive`` field of their data (a
+:class:`DriveData` built by :class:`Drive`, by :func:`pulley_drive` for the continuum
+models), the three kernels called from theirs, :meth:`Drive.reset` in ``initial_state``,
+:meth:`Drive.set_mass` once, and :meth:`Drive.fields` at the end of the record layout.
 """
 
 from __future__ import annotations
