@@ -294,6 +294,7 @@ def study(tmp_path_factory):
         loop_t_end=0.1,
         damping_alphas=(-0.1,),
         damping_mesh=8,
+        control=False,  # problems 6-9: tests/test_control.py writes and plots their share
     )
     return out, ver.run(vc)
 
