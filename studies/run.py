@@ -450,6 +450,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _terminate)
+        # `python -m studies.run ... | head`: a closed pipe ends the output quietly
+        signal.signal(signal.SIGPIPE, signal.SIG_DFL)
     try:
         return _main(argv)
     except Interrupted as exc:  # before or after the run (inside it, run() reports)
