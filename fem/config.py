@@ -473,6 +473,10 @@ class Body:
     mass: float = 0.0  # kg, point mass or carriage mass
     drag_coefficient: float = 0.0  # N s^2/m^2
     force: float = 0.0  # N, constant force along the body's axis (carriage: outward)
+    # planar cable: a harmonic part of that force, force_amplitude cos(2 pi force_frequency t)
+    # (a tensioner or anchor force that varies in time: parametric excitation)
+    force_amplitude: float = 0.0  # N
+    force_frequency: float = 0.0  # Hz
     stiffness: float = 0.0  # N/m, spring to ground about the start position
     damping: float = 0.0  # N s/m, damper to ground
     radius: float = 0.0  # m, pulley only
@@ -503,7 +507,13 @@ class Body:
             self.kind,
             "'anchor', 'mass' or 'pulley'",
         )
-        _non_negative(self, "mass", "drag_coefficient", "stiffness", "damping")
+        _non_negative(self, "mass", "drag_coefficient", "stiffness", "damping", "force_frequency")
+        _check(
+            self.force_frequency == 0.0 or self.force_amplitude != 0.0,
+            "force_frequency",
+            self.force_frequency,
+            "0 unless force_amplitude != 0 (a frequency without an amplitude does nothing)",
+        )
         if self.kind == "mass":
             _positive(self, "mass")
         if self.kind == "pulley":
@@ -522,12 +532,23 @@ class Body:
         # a value the model would silently ignore is an error: it was meant to do something
         ignored = {
             "anchor": (
-                ("mass", "drag_coefficient", "force", "stiffness", "damping", "radius", "inertia"),
+                (
+                    "mass",
+                    "drag_coefficient",
+                    "force",
+                    "force_amplitude",
+                    "stiffness",
+                    "damping",
+                    "radius",
+                    "inertia",
+                ),
                 "an anchor does not move",
             ),
             "mass": (("radius", "inertia"), "a point mass does not rotate"),
             "pulley": (
-                ("drag_coefficient", "force", "stiffness", "damping") if self.mass == 0.0 else (),
+                ("drag_coefficient", "force", "force_amplitude", "stiffness", "damping")
+                if self.mass == 0.0
+                else (),
                 "a pulley with mass = 0 sits on a fixed axle (give mass > 0 for a carriage)",
             ),
         }[self.kind]
@@ -675,6 +696,14 @@ class Config:
                         getattr(s, end),
                         f"one of the body names {names}",
                     )
+            for i, b in enumerate(self.bodies):
+                _check(
+                    b.force_amplitude == 0.0 or self.cable.kinematics == "planar",
+                    f"bodies[{i}].force_amplitude",
+                    b.force_amplitude,
+                    "0 with cable.kinematics = 'axial' (a time-varying body force is a "
+                    "planar-cable option)",
+                )
             used = {s.start for s in self.spans} | {s.end for s in self.spans}
             for i, b in enumerate(self.bodies):
                 _check(

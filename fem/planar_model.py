@@ -259,6 +259,20 @@ class PlanarModel:
         self.drive = self._drive()
         self.data = self._data()
         self.kernels = (pk.evaluate, pk.audit, pk.after_step, pk.record)
+        # harmonic body forces (a tensioner or anchor force varying in time): the kernels
+        # of fem.planar_forcing, which add them to the planar ones
+        self.forced = [b for b in bodies if b.force_amplitude != 0.0]
+        if self.forced:
+            from fem import planar_forcing as pf
+
+            self.data = pf.forced_data(
+                self.data,
+                np.array([self.body_dof[b.name]["x"] for b in self.forced]),
+                np.array(
+                    [[b.force_amplitude, 2 * math.pi * b.force_frequency] for b in self.forced]
+                ),
+            )
+            self.kernels = (pf.evaluate, pf.audit, pf.after_step, pf.record)
         self.layout = self._record_layout()
         self.record_width = self.layout.width
         self.linear = False  # geometrically nonlinear: K, M change with the state
@@ -523,7 +537,17 @@ class PlanarModel:
                     ),
                     Field(p + "S", "m", "node reference coordinates", N + 1, dim="node"),
                 ]
-        return Layout(out + self.drive.fields())
+        out += self.drive.fields()
+        for b in self.forced:  # written last, after the drive's (fem.planar_forcing.record)
+            out.append(
+                Field(
+                    f"{b.name}/applied_force",
+                    "N",
+                    "applied force along the body's axis: force + force_amplitude "
+                    "cos(2 pi force_frequency t)",
+                )
+            )
+        return Layout(out)
 
     # -- the run loop's protocol (fem/model.py) ------------------------------------------
     event_width = pk.N_EVENT
@@ -581,7 +605,7 @@ class PlanarModel:
         a = np.zeros(n) if a is None else a
         f_int, f_ext, Ma = np.zeros(n), np.zeros(n), np.zeros(n)
         K, C, M = np.zeros(self.nnz), np.zeros(self.nnz), np.zeros(self.nnz)
-        code = pk.evaluate(self.data, t, q, v, a, f_int, f_ext, Ma, K, C, M, True)
+        code = self.kernels[0](self.data, t, q, v, a, f_int, f_ext, Ma, K, C, M, True)
         if code:
             raise ValueError(
                 "an element reached reference length <= 0"
@@ -592,7 +616,7 @@ class PlanarModel:
 
     def audit_dicts(self, t: float, q: np.ndarray, v: np.ndarray) -> tuple[dict, dict]:
         e, p = np.zeros(pk.N_ENERGY), np.zeros(pk.N_POWER)
-        pk.audit(self.data, t, q, v, e, p)
+        self.kernels[1](self.data, t, q, v, e, p)
         return dict(zip(ENERGY_NAMES, e.tolist(), strict=True)), dict(
             zip(POWER_NAMES, p.tolist(), strict=True)
         )
@@ -600,7 +624,7 @@ class PlanarModel:
     def record_dict(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> dict:
         """The record row as {channel: value} (scalars or arrays)."""
         row = np.zeros(self.record_width)
-        pk.record(self.data, t, q, v, a, row)
+        self.kernels[3](self.data, t, q, v, a, row)
         return {k: ch.value for k, ch in self.layout.channels(row).items()}
 
     def nodal(self, q: np.ndarray, v: np.ndarray | None = None) -> dict[str, np.ndarray]:

@@ -59,13 +59,12 @@ def default_hold(model) -> tuple[str, ...]:
 
 
 def _residual(model, q):
-    from fem import planar_kernels as pk
-
     n = model.ndof
     z = np.zeros(n)
     f_int, f_ext, Ma = np.zeros(n), np.zeros(n), np.zeros(n)
     K, C, M = np.zeros(model.nnz), np.zeros(model.nnz), np.zeros(model.nnz)
-    code = pk.evaluate(model.data, 0.0, q, z, z, f_int, f_ext, Ma, K, C, M, True)
+    # the model's own evaluate kernel: the forces at t = 0 (harmonic body forces included)
+    code = model.kernels[0](model.data, 0.0, q, z, z, f_int, f_ext, Ma, K, C, M, True)
     return code, f_int, f_ext, K
 
 
