@@ -108,3 +108,59 @@ HISTORY_RTOL = 1e-10
 # Energy audit of a planar towing-loop run (HHT alpha = -0.05, dt = 1e-3 s) against the
 # work done: O(dt^2) as for the axial model (measured 5.4e-7 of the work over 1 s).
 LOOP_AUDIT_FRACTION = 1e-4
+
+# ---------------------------------------------------- verifications 4 and 6 in the loop
+
+# Issue 10's bound for the moving string's first three frequencies at 128 elements (the
+# time-step error taken out).  Met with the average mass matrix (measured <= 2.3e-5 over
+# v/c = 0, 0.3, 0.66); the lumped mass cannot meet it: its leading error is
+# -(kh)^2/24 (1 + 6 v^2 + v^4)/(1 - v^2) (docs/verification.md, planar problem 4), 2.3e-4
+# for the third mode at rest and 1.5e-3 at v/c = 0.66.
+WICKERT_MOTE_RTOL_128 = 1e-4
+
+# The lumped mass's measured error against that leading term: the remeshed end elements
+# (0.5 .. 1.5 h) add a few per cent (measured +0.5 % at rest, up to +4.8 % at v/c = 0.66
+# and 128 elements, up to +8 % at 32 elements with V dt / h = 0.1).
+LUMPED_MOVING_PREDICTION_RTOL = 0.1
+
+# Fitted order of the moving string's frequency errors in h (lumped mass): measured
+# 1.96 .. 2.06 over 32..128 and v/c <= 0.95.
+MOVING_ORDER_TOL = 0.1
+
+# The complex mode shape: the phase of psi_n(0.7 L) / psi_n(0.3 L) from the station
+# histories.  Measured at 64 elements (lumped, 3 periods): <= 0.73 % of the exact phase
+# for modes 1 and 3 at v/c = 0.3 and 0.66, fitted order 2.3 .. 3.9 over 32, 64; the
+# modulus of the ratio (exactly 1 at these symmetric stations) within 0.96 % (mode 3 at
+# v/c = 0.66; 4e-5 for mode 1 at 0.3).
+MODE_PHASE_FRACTION_64 = 1.5e-2
+MODE_PHASE_ORDER_MIN = 1.5
+MODE_MODULUS_TOL_64 = 2e-2
+
+# The average mass near the critical speed at 32 elements: its error is O(h^2) with a
+# constant that grows like 1 / (1 - v^2/c^2) (measured 5.9e-4, 7.1e-4, 1.1e-3 at v/c = 0.8,
+# 0.9, 0.95); the line omega_1 / (pi c / L) against 1 - v^2/c^2 through those has slope 1
+# and intercept 0 to within 2e-3 (measured 0.9996 and -6.5e-5).
+CRITICAL_AVERAGE_RTOL_32 = 2e-3
+CRITICAL_LINE_TOL = 2e-3
+
+# Parametric resonance (32 elements, 30 forcing periods, 200 steps each, eps = 0.1): the
+# growth rate against the Floquet exponent of Mathieu's equation with the mesh's own
+# omega_1 (the semi-discrete first mode obeys it: a uniform tension scales the stiffness,
+# not the modes): measured 3.2e-4 at the tongue's centre, 9.5e-4 at 1/8 eps inside (the
+# tension modulation is eps (1 + 6.4e-4) at the anchor: axial inertia; the trapezoidal
+# rule's (omega dt)^2 / 12 = 2e-5).
+PARAMETRIC_GROWTH_RTOL = 3e-3
+# outside the tongue the fitted one-period map has |mu| = 1 (measured |mu| - 1 <= 2e-8) and
+# the first-mode history follows Mathieu's (measured 3.8e-3 of its amplitude over 30
+# periods: the phase drift of the 2e-5 time-step error and the axial coupling)
+PARAMETRIC_BOUNDED_MU = 1e-6
+PARAMETRIC_HISTORY_TOL = 1e-2
+# tension modulation at either end against eps T0: the axial response is quasi-static to
+# (Omega / omega_axial)^2 ~ 5e-4 (measured +6.4e-4 at the anchor, +1.2e-4 at the mass)
+PARAMETRIC_MODULATION_RTOL = 2e-3
+
+# A run with a harmonic body force closes its energy audit as any run: the residual's
+# largest value over 20 forcing periods (dt = T / 200, alpha = 0, 16 elements) against the
+# force's largest cumulative work, measured 6.4e-6 (the audit's trapezoidal rule, O(dt^2),
+# on the stiff cable's axial motion).
+FORCED_AUDIT_FRACTION = 1e-4

@@ -295,6 +295,7 @@ def study(tmp_path_factory):
         damping_alphas=(-0.1,),
         damping_mesh=8,
         control=False,  # problems 6-9: tests/test_control.py writes and plots their share
+        planar=None,  # tests/test_planar_verification_study.py
     )
     return out, ver.run(vc)
 

@@ -37,6 +37,15 @@ Nine problems, one module each (6-9 in one), measured against the exact solution
 table in ``table``), :func:`table`, :func:`read_table`, :func:`markdown_table`,
 :func:`plot` (``verification_*.png`` beside the file, drawn from it) and :func:`main`.
 
+The planar cable (issue 10) adds seven problems, P1-P7, and the rig's numbers:
+:mod:`~studies.verification.planar_statics` (P1 static sag against the elastic catenary,
+P2 Ernst's modulus, P3 taut-string modes, P5 Irvine's modes, the rig),
+:mod:`~studies.verification.planar_moving` (P4 the axially moving string of Wickert and
+Mote and the approach to its critical speed, P7 the transport damping: free vibrations in
+the compiled time loop), :mod:`~studies.verification.planar_parametric` (P6 parametric
+resonance under a modulated end tension, against Mathieu/Floquet), driven by
+:mod:`~studies.verification.planar_study`.
+
 Everything is re-exported here, so ``from studies import verification as ver; ver.X``
 works for all of it.  Importing runs nothing and loads neither matplotlib, h5py nor the
 solvers; they are imported by the functions that need them.
@@ -70,6 +79,17 @@ from studies.verification.control import (
     windup,
 )
 from studies.verification.damping import DampingResult, string_damping
+from studies.verification.planar_moving import MovingRun, belt_config, moving_string
+from studies.verification.planar_parametric import (
+    ParametricRun,
+    parametric_config,
+    parametric_run,
+)
+from studies.verification.planar_study import (
+    PlanarResults,
+    PlanarVerification,
+    lumped_moving_dispersion,
+)
 from studies.verification.study import (
     Row,
     VerificationConfig,
@@ -162,4 +182,14 @@ __all__ = [
     "rigid_pi_step",
     "WindupResult",
     "windup",
+    # the planar cable (issue 10)
+    "PlanarVerification",
+    "PlanarResults",
+    "belt_config",
+    "MovingRun",
+    "moving_string",
+    "lumped_moving_dispersion",
+    "parametric_config",
+    "ParametricRun",
+    "parametric_run",
 ]

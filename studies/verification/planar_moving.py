@@ -160,6 +160,7 @@ def moving_string(
     fit_modes: int = 6,
     transport_courant: float = 0.05,
     tol: float = 1e-9,
+    overrides: Sequence[str] = (),
     tick: Callable[[], None] | None = None,
 ) -> MovingRun:
     """Free vibration of the belt's span ``s`` at V = ``speed_ratio`` c, started in
@@ -172,7 +173,7 @@ def moving_string(
     ~ (V dt / h)^2 that the atan map does not take out (measured: it dominates at 128
     elements and 400 steps per period for V/c = 0.66 unless V dt / h <= 0.06).  Samples
     ``samples_per_period`` times per period of the highest mode.  Stations are
-    fractions of L.
+    fractions of L; ``overrides`` are further config settings (``key=value``).
     """
     if not 0.0 <= speed_ratio < 1.0:
         raise ValueError(f"speed_ratio = {speed_ratio!r}: must be in [0, 1) (V < c)")
@@ -192,7 +193,7 @@ def moving_string(
     n_steps = int(math.ceil(t_end / dt_max))
     dt = t_end / n_steps
     every = max(1, int(round(2.0 * math.pi / om[-1] / dt / samples_per_period)))
-    cfg = belt_config(elements, dt, t_end, f'mesh.mass_matrix="{mass_matrix}"')
+    cfg = belt_config(elements, dt, t_end, f'mesh.mass_matrix="{mass_matrix}"', *overrides)
 
     from fem.planar_model import PlanarModel
 

@@ -29,6 +29,14 @@ from studies.verification.control import (
     write_control,
 )
 from studies.verification.damping import DampingResult, string_damping
+from studies.verification.planar_study import (
+    PlanarResults,
+    PlanarVerification,
+    planar_rows,
+    plot_planar,
+    run_planar,
+    write_planar,
+)
 from studies.verification.temporal_order import (
     OrderResult,
     loop_temporal_order,
@@ -97,6 +105,8 @@ class VerificationConfig:
     shaping_ratios: tuple[float, ...] = (0.7, 0.85, 1.0, 1.15, 1.3)  # mode / design frequency
     critical_models: tuple[str, ...] = ("paper", "fe")
     windup_fractions: tuple[float, ...] = (0.8, 0.6, 0.4)  # torque limit / feed-forward peak
+    # the planar cable (issue 10): None leaves it out
+    planar: PlanarVerification | None = field(default_factory=PlanarVerification)
 
     def __post_init__(self) -> None:
         def check(ok: bool, name: str, allowed: str) -> None:
@@ -166,6 +176,7 @@ class VerificationConfig:
             shaping_ratios=(0.85, 1.0, 1.15),
             critical_models=("paper",),
             windup_fractions=(0.8, 0.5),
+            planar=PlanarVerification.quick(),
         )
         return cls(**(q | kw))
 
@@ -181,6 +192,7 @@ class VerificationConfig:
             + len(self.order_alphas) * (len(self.tip_order_dts) + len(self.loop_dts))
             + len(self.damping_alphas)
             + (3 + len(self.critical_models) if self.control else 0)
+            + (self.planar.n_tasks() if self.planar is not None else 0)
         )
 
 
@@ -212,6 +224,7 @@ class VerificationResult:
     orders: list[OrderResult] = field(default_factory=list)
     damping: list[DampingResult] = field(default_factory=list)
     control: ControlResults | None = None
+    planar: PlanarResults | None = None
     wall: dict[str, float] = field(default_factory=dict)
 
 
@@ -590,6 +603,10 @@ def run(vc: VerificationConfig) -> VerificationResult:
             )
             res.rows += control_rows(res.control, Row)
             res.wall["control"] = _time.perf_counter() - t1
+        if vc.planar is not None:
+            res.planar = run_planar(vc.planar, tick, stage)
+            res.rows += planar_rows(res.planar)
+            res.wall.update(res.planar.wall)
         res.wall["total"] = _time.perf_counter() - t0
     finally:
         if bar is not None:
@@ -755,6 +772,9 @@ def _write(path: Path, vc: VerificationConfig, res: VerificationResult) -> None:
 
         if res.control is not None:
             write_control(f, res.control)
+
+        if res.planar is not None:
+            write_planar(f, res.planar)
 
         g = f.create_group("table")
         rows = res.rows
@@ -1125,6 +1145,8 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
         # 6-9. drive control
         if "control" in f:
             figs += plot_control(f, fig_dir)
+        if "planar" in f:
+            figs += plot_planar(f, fig_dir)
     return figs
 
 
@@ -1158,9 +1180,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     p.add_argument("--overwrite", action="store_true", help="replace the --out file if it exists")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--no-planar",
+        action="store_true",
+        help="leave out the planar cable's problems (about 2 min of the full study)",
+    )
     a = p.parse_args(argv)
     try:
         kw = dict(out=a.out, overwrite=a.overwrite, progress=not a.quiet)
+        if a.no_planar:
+            kw["planar"] = None
         vc = VerificationConfig.quick(**kw) if a.quick else VerificationConfig(**kw)
         check_new_output(vc.out, vc.overwrite)
     except USER_ERRORS as exc:
