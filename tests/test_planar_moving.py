@@ -110,9 +110,7 @@ def test_transport_damping_in_the_loop():
     """Issue 10, verification 7 in the compiled loop: v/c = 0.1, alpha = 0, no physical
     damping, 50 periods: the first mode's damping ratio at 64 elements is at most 1e-5
     (the prototype measured 4.2e-7; the linear transfer 1.2e-3)."""
-    r = moving_string(
-        64, 0.1, modes=(1,), periods=50, steps_per_period=100, transport_courant=1.0
-    )
+    r = moving_string(64, 0.1, modes=(1,), periods=50, steps_per_period=100, transport_courant=1.0)
     assert r.remeshes > 1000
     assert abs(r.damping[0]) <= tol.TRANSPORT_DAMPING_64
 
