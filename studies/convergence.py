@@ -2,13 +2,19 @@
 
     python -m studies.convergence            # N = 2, 4, ..., 512 elements per span
     python -m studies.convergence --quick    # N = 2, ..., 32
+    python -m studies.convergence --model planar   # the planar cable: sag, transverse motion
 
 For each N the validation case (V = 2 m/s, T0 = 3500 N) is run with N elements in
 every span; the 8-DOF paper model is run alongside.  Printed per quantity: the value
 for each N, its difference to the finest mesh, and the observed order of convergence
 ``p = log2(|Q_N - Q_fine| / |Q_2N - Q_fine|)`` with a least-squares fit over N.
 Writes ``data/results/convergence.h5`` (a group per N, ``paper`` for the 8-DOF model,
-``convergence`` with the table) and two figures beside it.
+``convergence`` with the table) and two figures beside it.  With ``--model planar`` the
+continuum runs are the planar cable's (``data/results/convergence_planar.h5``) and three
+quantities are added (:data:`PLANAR_QUANTITIES`): the upper run's sag at rest, its
+transverse amplitude over the run and the upper span's first transverse frequency at
+t = 0; its f1 is the lowest mode of the planar loop that is axial (studies.campbell's
+classification).
 """
 
 from __future__ import annotations
@@ -21,7 +27,15 @@ import numpy as np
 
 from fem import config as config_mod
 
-__all__ = ["ConvergenceConfig", "QUANTITIES", "run", "observed_orders", "plot", "main"]
+__all__ = [
+    "ConvergenceConfig",
+    "QUANTITIES",
+    "PLANAR_QUANTITIES",
+    "run",
+    "observed_orders",
+    "plot",
+    "main",
+]
 
 # key in the run summary (or 'f1'), label, unit
 QUANTITIES = (
@@ -32,11 +46,18 @@ QUANTITIES = (
     ("final_displacement", "final displacement", "m"),
     ("f1", "lowest axial frequency at t = 0", "Hz"),
 )
+# added for the planar cable (``model = "planar"``); the 8-DOF model has none of them
+PLANAR_QUANTITIES = (
+    ("sag_at_rest_upper", "upper-run sag at rest", "m"),
+    ("transverse_amplitude_upper", "upper run: largest change of w at mid-span", "m"),
+    ("f1_transverse", "first transverse frequency, upper span, t = 0", "Hz"),
+)
 
 
 @dataclass(frozen=True, kw_only=True)
 class ConvergenceConfig:
     base: str = "data/paper.toml"  # validation-case config
+    model: str = "axial"  # continuum model: "axial" or "planar" (cable.kinematics)
     n_max: int = 512  # finest elements per span (a power of 2)
     overrides: tuple[str, ...] = ()  # --set KEY=VALUE applied to every run
     out: str = "data/results/convergence.h5"
@@ -46,6 +67,12 @@ class ConvergenceConfig:
     def __post_init__(self) -> None:
         if isinstance(self.n_max, bool) or self.n_max < 8 or self.n_max & (self.n_max - 1):
             raise ValueError(f"n_max = {self.n_max!r}: must be a power of 2, >= 8 (--n-max)")
+        if self.model not in ("axial", "planar"):
+            raise ValueError(f"model = {self.model!r}: must be 'axial' or 'planar' (--model)")
+
+    @property
+    def quantities(self) -> tuple[tuple[str, str, str], ...]:
+        return QUANTITIES + (PLANAR_QUANTITIES if self.model == "planar" else ())
 
     @property
     def meshes(self) -> list[int]:
@@ -58,6 +85,7 @@ class ConvergenceResult:
     values: dict[str, np.ndarray]  # quantity -> value per mesh
     paper: dict[str, float]  # quantity -> value of the 8-DOF model
     wall: list[float] = field(default_factory=list)
+    quantities: tuple[tuple[str, str, str], ...] = QUANTITIES
 
 
 def _case(cc: ConvergenceConfig, extra: Sequence[str]) -> config_mod.Config:
@@ -76,7 +104,8 @@ def validate(cc: ConvergenceConfig) -> list[config_mod.Config]:
     from studies.cli import check_new_output
     from studies.resources import check_memory
 
-    cfgs = [_case(cc, [f"mesh.elements_per_span={N}"]) for N in cc.meshes]
+    kind = ['cable.kinematics="planar"'] if cc.model == "planar" else []
+    cfgs = [_case(cc, [*kind, f"mesh.elements_per_span={N}"]) for N in cc.meshes]
     cfgs.append(_case(cc, ['system.model="paper"']))
     check_new_output(cc.out, cc.overwrite)
     for c in cfgs:
@@ -105,7 +134,8 @@ def run(cc: ConvergenceConfig) -> ConvergenceResult:
 
 
 def _run(cc: ConvergenceConfig, cfgs, out: Path, run_one, build_model) -> ConvergenceResult:
-    values = {k: np.zeros(len(cc.meshes)) for k, _, _ in QUANTITIES}
+    quantities = cc.quantities
+    values = {k: np.zeros(len(cc.meshes)) for k, _, _ in quantities}
     wall = []
     bar = None
     if cc.progress:
@@ -115,22 +145,38 @@ def _run(cc: ConvergenceConfig, cfgs, out: Path, run_one, build_model) -> Conver
     for i, N in enumerate(cc.meshes):
         cfg = cfgs[i]
         res = run_one(cfg, out, name=f"N{N:04d}", progress=cc.progress)
-        f1 = float(build_model(cfg).natural_frequencies(k=1)[0])
-        for k, _, _ in QUANTITIES:
-            values[k][i] = f1 if k == "f1" else res.summary[k]
+        if cc.model == "planar":
+            freq = _planar_frequencies(build_model(cfg))
+        else:
+            freq = {"f1": float(build_model(cfg).natural_frequencies(k=1)[0])}
+        for k, _, _ in quantities:
+            values[k][i] = freq[k] if k in freq else res.summary[k]
         wall.append(res.stats["wall_time"])
         if bar is not None:
             bar.update(1)
     cfg = cfgs[-1]
     res = run_one(cfg, out, name="paper", progress=cc.progress)
-    paper = {k: res.summary[k] for k, _, _ in QUANTITIES if k != "f1"}
+    paper = {k: res.summary.get(k, float("nan")) for k, _, _ in quantities if k != "f1"}
     paper["f1"] = _paper_frequency(cfg)
+    paper["f1_transverse"] = float("nan")
     if bar is not None:
         bar.update(1)
         bar.close()
-    result = ConvergenceResult(cc.meshes, values, paper, wall)
+    result = ConvergenceResult(cc.meshes, values, paper, wall, quantities)
     _write_table(out, result)
     return result
+
+
+def _planar_frequencies(model) -> dict[str, float]:
+    """The planar loop's lowest axial mode and the upper span's first transverse mode
+    about its static state (Hz), sorted by where their kinetic energy is."""
+    from studies.campbell import classify_modes
+
+    f, labels, _ = classify_modes(model, model.initial_state()[0], k=12)
+    return {
+        "f1": float(next(x for x, lab in zip(f, labels, strict=True) if lab == "axial")),
+        "f1_transverse": float(next(x for x, lab in zip(f, labels, strict=True) if lab == "upper")),
+    }
 
 
 def _paper_frequency(cfg: config_mod.Config) -> float:
@@ -193,7 +239,7 @@ def _write_table(path: Path, res: ConvergenceResult) -> None:
         mesh = np.array(res.meshes)
         write_array(g, "mesh", mesh, "1", "elements per span of each run", ("mesh",))
         write_array(g, "elements_per_span", mesh, "1", "elements per span", ("mesh",))
-        for k, label, unit in QUANTITIES:
+        for k, label, unit in res.quantities:
             ds = write_array(g, k, res.values[k], unit, label, ("mesh",))
             ds.attrs["paper_model"] = res.paper[k]
             _, fit = observed_orders(res.meshes, res.values[k], floor_of(k))
@@ -204,7 +250,7 @@ def _write_table(path: Path, res: ConvergenceResult) -> None:
 def table(res: ConvergenceResult) -> str:
     """The printed convergence table."""
     lines = []
-    for k, label, unit in QUANTITIES:
+    for k, label, unit in res.quantities:
         vals = res.values[k]
         pair, fit = observed_orders(res.meshes, vals, floor_of(k))
         n_fit = int(np.sum(np.abs(vals[:-1] - vals[-1]) > floor_of(k) * abs(vals[-1])))
@@ -229,8 +275,9 @@ def plot(res: ConvergenceResult, path: str | Path) -> list[Path]:
 
     path = Path(path)
     N = np.array(res.meshes)
-    fig, axes = plt.subplots(2, 3, figsize=(12, 6.5), constrained_layout=True)
-    for ax, (k, label, unit) in zip(axes.flat, QUANTITIES, strict=True):
+    rows = (len(res.quantities) + 2) // 3
+    fig, axes = plt.subplots(rows, 3, figsize=(12, 3.25 * rows), constrained_layout=True)
+    for ax, (k, label, unit) in zip(axes.flat, res.quantities, strict=True):
         ax.semilogx(N, res.values[k], "o-", base=2, label="continuum, N per span")
         ax.plot([2], [res.paper[k]], "s", ms=9, mfc="none", color="C3", label="8-DOF paper model")
         ax.axhline(res.paper[k], color="C3", lw=0.8, ls="--")
@@ -245,7 +292,7 @@ def plot(res: ConvergenceResult, path: str | Path) -> list[Path]:
     plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(7, 5), constrained_layout=True)
-    for k, label, _ in QUANTITIES:
+    for k, label, _ in res.quantities:
         vals = res.values[k]
         err = np.abs(vals[:-1] - vals[-1]) / max(abs(vals[-1]), 1e-30)
         ok = err > 0
@@ -280,6 +327,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     p.add_argument("--config", default="data/paper.toml", help="base config (%(default)s)")
     p.add_argument(
+        "--model",
+        choices=("axial", "planar"),
+        default="axial",
+        help="the continuum cable: axial, or planar (sag and transverse motion; default "
+        "%(default)s)",
+    )
+    p.add_argument(
         "--n-max",
         type=int,
         default=512,
@@ -294,16 +348,27 @@ def main(argv: Sequence[str] | None = None) -> int:
         metavar="KEY=VALUE",
         help="config override for every run (repeatable)",
     )
-    p.add_argument("--out", default="data/results/convergence.h5", help="HDF5 file")
+    p.add_argument(
+        "--out",
+        default=None,
+        help="HDF5 file (default data/results/convergence.h5; convergence_planar.h5 with "
+        "--model planar)",
+    )
     p.add_argument("--overwrite", action="store_true", help="replace the --out file if it exists")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     a = p.parse_args(argv)
     try:
+        out = a.out or (
+            "data/results/convergence_planar.h5"
+            if a.model == "planar"
+            else "data/results/convergence.h5"
+        )
         cc = ConvergenceConfig(
             base=a.config,
+            model=a.model,
             n_max=32 if a.quick else a.n_max,
             overrides=tuple(a.overrides),
-            out=a.out,
+            out=out,
             overwrite=a.overwrite,
             progress=not a.quiet,
         )

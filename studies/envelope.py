@@ -3,6 +3,7 @@
     python -m studies.envelope                 # V = 0.5 ... 4 m/s x T0 = 500 ... 5000 N
     python -m studies.envelope --quick         # a 4 x 4 grid
     python -m studies.envelope --sensitivity   # also the tornado chart of unknown parameters
+    python -m studies.envelope --planar        # the planar cable: margins with sag included
 
 For each (V, T0) the continuum model with a tension-only cable runs the speed
 profile and reports
@@ -15,7 +16,10 @@ profile and reports
 * the cruise speed ripple (max - min over the cruise phase).
 
 A table gives, for each speed, the least pretension of the grid with neither slack
-nor slip.  ``--sensitivity`` varies the parameters the paper does not give
+nor slip.  ``--planar`` runs the planar cable (sag, transverse motion, the cable's drag in
+water): its end tensions are those at the tangent points, so the margins include the
+sag, and the upper run's largest sag over the run is added (``sag_max_upper``).
+``--sensitivity`` varies the parameters the paper does not give
 (tensioner stiffness and damping, Kelvin-Voigt retardation time, start position)
 by a factor each way and charts the change of the main results.
 """
@@ -45,6 +49,7 @@ class EnvelopeConfig:
     friction: float = 0.6  # wheel-cable friction coefficient
     wrap_angle: float = math.pi  # rad, wrap of the cable on the towing wheel
     elements_per_span: int = 16
+    planar: bool = False  # the planar cable (cable.kinematics = "planar")
     overrides: tuple[str, ...] = ()
     workers: int = 2
     scheduler: str | None = None  # Dask scheduler address; None: local processes
@@ -78,12 +83,21 @@ class EnvelopeConfig:
     def capstan_limit(self) -> float:
         return math.exp(self.friction * self.wrap_angle)
 
+    @property
+    def kind(self) -> tuple[str, ...]:
+        return ('cable.kinematics="planar"',) if self.planar else ()
+
+    @property
+    def metrics(self) -> tuple[str, ...]:
+        return METRICS + (PLANAR_METRICS if self.planar else ())
+
 
 def _case_config(ec: EnvelopeConfig, extra: Sequence[str]) -> config_mod.Config:
     return config_mod.load(
         ec.base,
         [
             'system.model="fe"',
+            *ec.kind,
             "cable.slack=true",
             f"mesh.elements_per_span={ec.elements_per_span}",
             "output.every=1",
@@ -113,6 +127,8 @@ def case_metrics(cfg: config_mod.Config) -> dict[str, float]:
         "max_tension_a": s["max_tension_a"],
         "final_displacement": s["final_displacement"],
         "slack_steps": float(sum(s[f"slack_steps_{n}"] for n in spans)),
+        # the planar cable only (NaN for the axial)
+        "sag_max_upper": float(s.get("sag_max_upper", float("nan"))),
     }
 
 
@@ -130,6 +146,7 @@ def _payload(ec: EnvelopeConfig, jobs: dict) -> dict:
     for key, extra in jobs.items():
         sets = (
             'system.model="fe"',
+            *ec.kind,
             "cable.slack=true",
             f"mesh.elements_per_span={ec.elements_per_span}",
             "output.every=1",
@@ -187,6 +204,7 @@ METRICS = (
     "final_displacement",
     "slack_steps",
 )
+PLANAR_METRICS = ("sag_max_upper",)
 
 
 def _jobs(ec: EnvelopeConfig) -> dict:
@@ -221,14 +239,14 @@ def run(ec: EnvelopeConfig) -> dict[str, np.ndarray]:
     failures: dict = {}
     res = _map(ec, _jobs(ec), "envelope", failures)
     shape = (len(ec.speeds), len(ec.pretensions))
-    grid = {m: np.full(shape, np.nan) for m in METRICS}
+    grid = {m: np.full(shape, np.nan) for m in ec.metrics}
     grid["failed"] = np.zeros(shape, dtype=bool)
     grid["status"] = np.full(shape, "complete", dtype=object)
     for i, V in enumerate(ec.speeds):
         for j, T0 in enumerate(ec.pretensions):
             r = res[(V, T0)]
             if r is not None:
-                for m in METRICS:
+                for m in ec.metrics:
                     grid[m][i, j] = r[m]
             else:
                 grid["failed"][i, j] = True
@@ -247,6 +265,7 @@ def _write(ec: EnvelopeConfig, grid: dict[str, np.ndarray]) -> None:
         "max_tension_a": "N",
         "final_displacement": "m",
         "slack_steps": "1",
+        "sag_max_upper": "m",
     }
     tmp = path.with_name(path.name + ".tmp")
     try:
@@ -276,7 +295,8 @@ def _write_file(path: Path, ec: EnvelopeConfig, grid: dict, units: dict) -> None
         )
         g.attrs["failed"] = int(grid["failed"].sum())
         g.attrs["complete"] = not grid["failed"].any()
-        for m in METRICS:
+        g.attrs["kinematics"] = "planar" if ec.planar else "axial"
+        for m in ec.metrics:
             ds = write_array(
                 g, m, grid[m], units[m], f"{m} per case; NaN where the case failed (see 'failed')",
                 dims,
@@ -343,7 +363,10 @@ def plot(ec: EnvelopeConfig, grid: dict[str, np.ndarray], path: str | Path) -> P
         a_.set_title(title, fontsize=10)
         a_.set_xlabel("pretension T0 [N]")
         a_.set_ylabel("target speed V [m/s]")
-    what = "Operating envelope (continuum model, tension-only cable); red: the limit"
+    what = (
+        f"Operating envelope ({'planar cable' if ec.planar else 'continuum model'}, "
+        "tension-only cable); red: the limit"
+    )
     if failed is not None and failed.any():
         what += f"; x: {int(failed.sum())} failed case(s), no data"
     fig.suptitle(what)
@@ -435,10 +458,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--friction", type=float, default=0.6)
     p.add_argument("--wrap-angle", type=float, default=math.pi, help="rad")
     p.add_argument("--elements", type=int, default=16, help="elements per span")
+    p.add_argument(
+        "--planar",
+        action="store_true",
+        help="the planar cable: slack and slip margins with sag included",
+    )
     p.add_argument("--workers", type=int, default=2, help="local processes")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:8786)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
-    p.add_argument("--out", default="data/results/envelope.h5")
+    p.add_argument(
+        "--out",
+        default=None,
+        help="HDF5 file (default data/results/envelope.h5; envelope_planar.h5 with --planar)",
+    )
     p.add_argument("--overwrite", action="store_true", help="replace the --out file if it exists")
     p.add_argument("--quiet", action="store_true")
     a = p.parse_args(argv)
@@ -451,10 +483,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             friction=a.friction,
             wrap_angle=a.wrap_angle,
             elements_per_span=a.elements,
+            planar=a.planar,
             workers=a.workers,
             scheduler=a.scheduler,
             overrides=tuple(a.overrides),
-            out=a.out,
+            out=a.out or f"data/results/envelope{'_planar' if a.planar else ''}.h5",
             overwrite=a.overwrite,
             progress=not a.quiet,
             **kw,
@@ -469,6 +502,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         ("min_tension", "{:>8.0f}"),
         ("capstan_ratio", "{:>8.2f}"),
         ("ripple", "{:>8.4f}"),
+        *((("sag_max_upper", "{:>8.3f}"),) if ec.planar else ()),
     ):
         print(f"\n{m}:")
         for i, V in enumerate(ec.speeds):

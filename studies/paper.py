@@ -2,11 +2,16 @@
 
     python -m studies.paper                  # the 8-DOF model (as in the paper)
     python -m studies.paper --model fe       # the continuum model (64 elements per span)
+    python -m studies.paper --model planar   # the planar cable (sag, transverse motion)
+    python -m studies.paper --model fe,planar   # axial and planar side by side
 
 Runs V = 1, 2, 3, 4 m/s at T0 = 3500 N (case 1; V = 2 is the validation case) and
 T0 = 1500, 2500, 3500, 4500 N at V = 2 m/s (case 2); writes ``data/results/paper.h5``
 (one group per run), a figure per case study, and prints every figure of BRIEF
-section 5 beside ours with the relative difference.
+section 5 beside ours with the relative difference.  The planar cable runs case 1 and
+case 2 at 1500 and 3500 N (:data:`PLANAR_CASES`) and adds the sag of each span at rest,
+the transverse amplitudes over the run and, beside the axial model's runs, the change in
+tension and cruise-speed ripple (:func:`planar_table`, :func:`plot_planar`).
 """
 
 from __future__ import annotations
@@ -20,10 +25,24 @@ import numpy as np
 
 from fem import config as config_mod
 
-__all__ = ["PAPER", "PaperStudy", "run", "table", "plot", "tension_deformation_fit", "main"]
+__all__ = [
+    "PAPER",
+    "PLANAR_CASES",
+    "PaperStudy",
+    "run",
+    "table",
+    "planar_table",
+    "plot",
+    "plot_planar",
+    "tension_deformation_fit",
+    "main",
+]
 
 SPEEDS = (1.0, 2.0, 3.0, 4.0)
 PRETENSIONS = (1500.0, 2500.0, 3500.0, 4500.0)
+MODELS = ("paper", "fe", "planar")
+# the planar cable's runs: case 1, and case 2 at the pretensions where sag differs most
+PLANAR_CASES = tuple((V, 3500.0) for V in SPEEDS) + ((2.0, 1500.0),)
 
 # The paper's reported figures (BRIEF section 5): case 1 per V, case 2 per T0.
 PAPER = {
@@ -58,15 +77,16 @@ PAPER = {
 @dataclass(frozen=True, kw_only=True)
 class PaperStudy:
     base: str = "data/paper.toml"
-    model: str = "paper"  # "paper" (8-DOF) or "fe"
+    model: str = "paper"  # "paper" (8-DOF), "fe" (continuum, axial) or "planar"
     elements_per_span: int = 64  # continuum mesh (converged: docs/validation.md)
+    overrides: tuple[str, ...] = ()  # --set KEY=VALUE for every run (before the case's)
     out: str = "data/results/paper.h5"
     overwrite: bool = False  # replace an existing ``out`` (else it is an error)
     progress: bool = True
 
     def __post_init__(self) -> None:
-        if self.model not in ("paper", "fe"):
-            raise ValueError(f"model = {self.model!r}: must be 'paper' or 'fe'")
+        if self.model not in MODELS:
+            raise ValueError(f"model = {self.model!r}: must be 'paper', 'fe' or 'planar'")
         if isinstance(self.elements_per_span, bool) or self.elements_per_span < 2:
             raise ValueError(
                 f"elements_per_span = {self.elements_per_span!r}: must be >= 2 (--elements)"
@@ -77,8 +97,11 @@ def _name(V: float, T0: float) -> str:
     return f"V{V:g}_T{T0:g}"
 
 
-def cases() -> list[tuple[float, float]]:
-    """(V, T0) of every distinct run: case 1, then the rest of case 2."""
+def cases(model: str = "paper") -> list[tuple[float, float]]:
+    """(V, T0) of every distinct run: case 1, then the rest of case 2 (the planar cable:
+    :data:`PLANAR_CASES`)."""
+    if model == "planar":
+        return list(PLANAR_CASES)
     out = [(V, 3500.0) for V in SPEEDS]
     out += [(2.0, T0) for T0 in PRETENSIONS if T0 != 3500.0]
     return out
@@ -105,11 +128,17 @@ def validate(study: PaperStudy) -> dict[tuple[float, float], config_mod.Config]:
     from studies.resources import check_memory
 
     cfgs = {}
-    for V, T0 in cases():
+    kind = (
+        ['system.model="fe"', 'cable.kinematics="planar"']
+        if study.model == "planar"
+        else [f'system.model="{study.model}"']
+    )
+    for V, T0 in cases(study.model):
         cfgs[(V, T0)] = config_mod.load(
             study.base,
             [
-                f'system.model="{study.model}"',
+                *kind,
+                *study.overrides,
                 f"load.speed={V}",
                 f"cable.pretension={T0}",
                 f"mesh.elements_per_span={study.elements_per_span}",
@@ -148,14 +177,16 @@ def _run(study: PaperStudy, cfgs: dict, out: Path) -> dict[str, dict]:
     if study.progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(cases()), desc=f"paper ({study.model})", unit="run", disable=None)
-    for V, T0 in cases():
+        bar = tqdm(
+            total=len(cases(study.model)), desc=f"paper ({study.model})", unit="run", disable=None
+        )
+    for V, T0 in cases(study.model):
         cfg = cfgs[(V, T0)]
         res = run_one(cfg, out, name=_name(V, T0), progress=study.progress)
         s = dict(res.summary)
         s["max_deformation"] = deformation(s, cfg, "max_elongation_a")
         s["cruise_mean_deformation"] = deformation(s, cfg, "cruise_mean_elongation_a")
-        results[_name(V, T0)] = {"summary": s, "time": res.time, "data": res.data}
+        results[_name(V, T0)] = {"summary": s, "time": res.time, "data": res.data, "config": cfg}
         if bar is not None:
             bar.update(1)
     if bar is not None:
@@ -164,16 +195,19 @@ def _run(study: PaperStudy, cfgs: dict, out: Path) -> dict[str, dict]:
 
 
 def _rows(results: dict) -> list[tuple[str, str, float, float]]:
+    """(case, quantity, paper, ours) for every reported figure whose run is in ``results``."""
     rows = []
     val = results[_name(2.0, 3500.0)]["summary"]
     for k, p in PAPER["validation"].items():
         rows.append(("validation", k, p, val[k]))
     for k, vals in PAPER["case1"].items():
         for V, p in zip(SPEEDS, vals, strict=True):
-            rows.append((f"case 1, V = {V:g}", k, p, results[_name(V, 3500.0)]["summary"][k]))
+            if _name(V, 3500.0) in results:
+                rows.append((f"case 1, V = {V:g}", k, p, results[_name(V, 3500.0)]["summary"][k]))
     for k, vals in PAPER["case2"].items():
         for T0, p in zip(PRETENSIONS, vals, strict=True):
-            rows.append((f"case 2, T0 = {T0:g}", k, p, results[_name(2.0, T0)]["summary"][k]))
+            if _name(2.0, T0) in results:
+                rows.append((f"case 2, T0 = {T0:g}", k, p, results[_name(2.0, T0)]["summary"][k]))
     return rows
 
 
@@ -227,6 +261,8 @@ def plot(results: dict, folder: str | Path, model: str) -> list[Path]:
     ):
         fig, ax = plt.subplots(2, 3, figsize=(13, 7), constrained_layout=True)
         for name, label in zip(runs, labels, strict=True):
+            if name not in results:  # the planar cable runs a subset
+                continue
             r = results[name]
             t, d = r["time"], r["data"]
             ax[0, 0].plot(t, d["vehicle/position"], label=label)
@@ -249,7 +285,8 @@ def plot(results: dict, folder: str | Path, model: str) -> list[Path]:
             a_.grid(alpha=0.3)
         ax[0, 0].legend(fontsize=8)
         what = "Case study 1: target speed" if case == "case1" else "Case study 2: pretension"
-        fig.suptitle(f"{what} ({'8-DOF model' if model == 'paper' else 'continuum model'})")
+        kind = {"paper": "8-DOF model", "fe": "continuum model", "planar": "planar cable"}[model]
+        fig.suptitle(f"{what} ({kind})")
         p = folder / f"paper_{case}_{model}.png"
         fig.savefig(p, dpi=110)
         plt.close(fig)
@@ -257,17 +294,164 @@ def plot(results: dict, folder: str | Path, model: str) -> list[Path]:
     return paths
 
 
+def models_of(text: str) -> list[str]:
+    """The models named by ``--model``: one of ``paper``, ``fe``, ``planar``, a
+    comma-separated list of them (``fe,planar``: axial and planar side by side), or
+    ``both`` (``paper,fe``)."""
+    names = ["paper", "fe"] if text == "both" else [m.strip() for m in text.split(",")]
+    for m in names:
+        if m not in MODELS:
+            raise ValueError(
+                f"--model {text}: {m!r} is not a model; give paper, fe, planar, a "
+                "comma-separated list of them, or both (= paper,fe)"
+            )
+    if len(set(names)) < len(names):
+        raise ValueError(f"--model {text}: a model is named twice")
+    return names
+
+
 def outputs(model: str, out: str | None) -> dict[str, str]:
     """The HDF5 file of each model run by ``--model``: ``--out`` for one model; for
-    ``both``, ``--out`` for the 8-DOF model and ``<stem>_fe<suffix>`` beside it for the
-    continuum model (the defaults: data/results/paper.h5 and paper_fe.h5)."""
-    default = {"paper": "data/results/paper.h5", "fe": "data/results/paper_fe.h5"}
-    if model != "both":
-        return {model: out or default[model]}
+    several, ``--out`` for the first and ``<stem>_<model><suffix>`` beside it for the
+    others (``both``: the 8-DOF model in ``--out``, the continuum in ``<stem>_fe``); the
+    defaults are data/results/paper.h5, paper_fe.h5 and paper_planar.h5."""
+    default = {
+        "paper": "data/results/paper.h5",
+        "fe": "data/results/paper_fe.h5",
+        "planar": "data/results/paper_planar.h5",
+    }
+    names = models_of(model)
     if out is None:
-        return dict(default)
+        return {m: default[m] for m in names}
     p = Path(out)
-    return {"paper": str(p), "fe": str(p.with_name(f"{p.stem}_fe{p.suffix or '.h5'}"))}
+    return {
+        m: str(p) if i == 0 else str(p.with_name(f"{p.stem}_{m}{p.suffix or '.h5'}"))
+        for i, m in enumerate(names)
+    }
+
+
+# per planar case: (summary key, label, unit); "ripple" is max - min of the cruise speed
+PLANAR_QUANTITIES = (
+    ("final_displacement", "final displacement", "m"),
+    ("cruise_speed_mean", "cruise speed mean", "m/s"),
+    ("cruise_speed_ripple", "cruise speed max - min", "m/s"),
+    ("cruise_speed_ripple_detrended", "cruise speed max - min about its linear trend", "m/s"),
+    ("max_tension_a", "max tension, span a", "N"),
+    ("cruise_mean_tension_a", "cruise mean tension, span a", "N"),
+    ("min_tension_b", "min tension, span b", "N"),
+    ("max_tension_upper", "max tension, upper run", "N"),
+    ("min_tension_upper", "min tension, upper run", "N"),
+    ("peak_torque", "peak torque", "N m"),
+)
+PLANAR_ONLY = (
+    ("sag_at_rest_upper", "upper-run sag at rest", "m"),
+    ("sag_min_upper", "upper-run sag, least over the run", "m"),
+    ("sag_max_upper", "upper-run sag, largest over the run", "m"),
+    ("transverse_amplitude_upper", "upper run: largest change of w at mid-span", "m"),
+    ("sag_at_rest_a", "span a sag at rest (- : bowed up)", "m"),
+    ("transverse_amplitude_a", "span a: largest change of w at mid-span", "m"),
+    ("transverse_max_b", "span b: largest |w|", "m"),
+    ("angle_end_max_upper", "upper run: end angle at W2, largest magnitude", "rad"),
+)
+
+
+def _value(summary: dict, key: str, run: dict | None = None) -> float:
+    if key == "cruise_speed_ripple":
+        return summary["cruise_speed_max"] - summary["cruise_speed_min"]
+    if key == "cruise_speed_ripple_detrended":
+        return _detrended_ripple(run)
+    if key.startswith("angle_end_max_"):
+        span = key.removeprefix("angle_end_max_")
+        return max(abs(summary[f"angle_end_min_{span}"]), abs(summary[f"angle_end_max_{span}"]))
+    return summary[key]
+
+
+def _detrended_ripple(run: dict) -> float:
+    """Range of the cruise speed about its least-squares line, m/s: the ripple without the
+    drift that a drag not in the feed-forward torque adds."""
+    ld = run["config"].load
+    t, v = run["time"], run["data"]["vehicle/velocity"]
+    c = (t >= ld.ramp_time - 1e-9) & (t <= ld.ramp_time + ld.hold_time + 1e-9)
+    r = v[c] - np.polyval(np.polyfit(t[c], v[c], 1), t[c])
+    return float(r.max() - r.min())
+
+
+def planar_table(planar: dict, axial: dict | None = None) -> str:
+    """The planar runs: the sag and transverse figures, and, beside the axial model's runs
+    of the same cases (``axial``), the figures both models have with the change."""
+    lines = []
+    for V, T0 in PLANAR_CASES:
+        name = _name(V, T0)
+        if name not in planar:
+            continue
+        sp = planar[name]["summary"]
+        lines.append(f"\nV = {V:g} m/s, T0 = {T0:g} N")
+        if axial is not None and name in axial:
+            sa = axial[name]["summary"]
+            lines.append(f"  {'quantity':<52} {'axial':>11} {'planar':>11} {'planar/axial':>12}")
+            for k, label, unit in PLANAR_QUANTITIES:
+                a_, b_ = _value(sa, k, axial[name]), _value(sp, k, planar[name])
+                rel = f"{(b_ - a_) / abs(a_):+12.2%}" if a_ else f"{'':>12}"
+                lines.append(f"  {label + ' [' + unit + ']':<52} {a_:>11.6g} {b_:>11.6g} {rel}")
+        else:
+            lines.append(f"  {'quantity':<52} {'planar':>11}")
+            for k, label, unit in PLANAR_QUANTITIES:
+                v_ = _value(sp, k, planar[name])
+                lines.append(f"  {label + ' [' + unit + ']':<52} {v_:>11.6g}")
+        for k, label, unit in PLANAR_ONLY:
+            lines.append(f"  {label + ' [' + unit + ']':<52} {'':>11} {_value(sp, k):>11.6g}")
+    return "\n".join(lines)
+
+
+def plot_planar(planar: dict, folder: str | Path, axial: dict | None = None) -> Path:
+    """The planar runs' sag and transverse motion, and (with ``axial``) the vehicle speed,
+    span a's tension and the displacement against the axial model."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(2, 3, figsize=(14, 7.5), constrained_layout=True)
+    for V, T0 in PLANAR_CASES:
+        name = _name(V, T0)
+        if name not in planar:
+            continue
+        t, d = planar[name]["time"], planar[name]["data"]
+        label = f"V = {V:g}, T0 = {T0:g}"
+        ax[0, 0].plot(t, d["spans/upper/sag"], label=label)
+        mid = d["spans/a/transverse_mid"]
+        ax[0, 1].plot(t, (mid - mid[0]) * 1e3, label=label)
+        mid = d["spans/upper/transverse_mid"]
+        ax[0, 2].plot(t, (mid - mid[0]) * 1e3, label=label)
+        if axial is not None and name in axial:
+            ta, da = axial[name]["time"], axial[name]["data"]
+            (ln,) = ax[1, 0].plot(t, d["vehicle/velocity"], lw=1.0, label=f"planar, {label}")
+            ax[1, 0].plot(ta, da["vehicle/velocity"], ":", color=ln.get_color(), lw=1.0)
+            ax[1, 1].plot(t, d["spans/a/tension_max"], lw=1.0, color=ln.get_color())
+            ax[1, 1].plot(ta, da["spans/a/tension_max"], ":", lw=1.0, color=ln.get_color())
+            ax[1, 2].plot(
+                t, d["vehicle/position"] - np.interp(t, ta, da["vehicle/position"]), label=label
+            )
+    titles = (
+        "upper-run sag [m]",
+        "span a (vehicle-W1): w at mid-span - at rest [mm]",
+        "upper run: w at mid-span - at rest [mm]",
+        "vehicle speed [m/s] (dotted: axial model)",
+        "max tension, span a [N] (dotted: axial model)",
+        "vehicle displacement, planar - axial [m]",
+    )
+    for a_, ttl in zip(ax.flat, titles, strict=True):
+        a_.set_title(ttl, fontsize=10)
+        a_.set_xlabel("t [s]")
+        a_.grid(alpha=0.3)
+    ax[0, 0].legend(fontsize=8)
+    if axial is not None:
+        ax[1, 0].legend(fontsize=7)
+    fig.suptitle("Planar cable: the paper's cases with sag, transverse motion and cable drag")
+    p = Path(folder) / "paper_planar.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -287,30 +471,42 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     p.add_argument(
         "--model",
-        choices=("paper", "fe", "both"),
         default="paper",
-        help="8-DOF paper model, continuum model, or both side by side (default %(default)s)",
+        help="paper (8-DOF), fe (continuum, axial), planar (continuum, planar cable), a "
+        "comma-separated list of them run side by side (fe,planar: axial and planar), or "
+        "both (= paper,fe) (default %(default)s)",
     )
     p.add_argument("--config", default="data/paper.toml")
-    p.add_argument("--elements", type=int, default=64, help="elements per span (fe)")
+    p.add_argument("--elements", type=int, default=64, help="elements per span (fe, planar)")
     p.add_argument(
         "--out",
         default=None,
-        help="HDF5 file (default data/results/paper.h5, paper_fe.h5 for fe; with --model "
-        "both: this file for the 8-DOF model and <name>_fe.h5 beside it for the continuum)",
+        help="HDF5 file (default data/results/paper.h5, paper_fe.h5 for fe, "
+        "paper_planar.h5 for planar; with several models: this file for the first and "
+        "<name>_<model>.h5 beside it for the others)",
+    )
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="config override for every run (repeatable; the cases set speed, pretension "
+        "and mesh after it)",
     )
     p.add_argument(
         "--overwrite", action="store_true", help="replace the output file(s) if they exist"
     )
     p.add_argument("--quiet", action="store_true")
     a = p.parse_args(argv)
-    outs = outputs(a.model, a.out)
     try:  # every model's input and output before any run
+        outs = outputs(a.model, a.out)
         studies = {
             model: PaperStudy(
                 base=a.config,
                 model=model,
                 elements_per_span=a.elements,
+                overrides=tuple(a.overrides),
                 out=out,
                 overwrite=a.overwrite,
                 progress=not a.quiet,
@@ -318,13 +514,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             for model, out in outs.items()
         }
         if len(set(map(os.path.realpath, outs.values()))) < len(outs):
-            raise ValueError(f"--out {a.out}: the two models need two different files")
+            raise ValueError(f"--out {a.out}: the models need different files")
         for study in studies.values():
             validate(study)
     except USER_ERRORS as exc:
         return error(exc)
     all_results = {}
-    for model, study in studies.items():
+    # the planar comparison plots the axial runs: run the models in MODELS order
+    for model, study in sorted(studies.items(), key=lambda kv: MODELS.index(kv[0])):
         try:
             all_results[model] = run(study)
         except REFUSED as exc:  # refused before the study started (a lock held)
@@ -332,11 +529,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         except Exception as exc:
             return error(f"{one_line(exc)} {file_note(study.out)}", EXIT_FAILED)
         figs = plot(all_results[model], Path(study.out).parent, model)
+        if model == "planar":
+            figs.append(
+                plot_planar(all_results[model], Path(study.out).parent, all_results.get("fe"))
+            )
         print(f"wrote {study.out} and {', '.join(str(f) for f in figs)}")
-    if a.model == "both":
+    if "paper" in all_results and "fe" in all_results:
         print(table(all_results["paper"], all_results["fe"]))
     else:
-        print(table(all_results[a.model]))
+        for model in all_results:
+            if model != "planar":
+                print(table(all_results[model]))
+    if "planar" in all_results:
+        print(table(all_results["planar"]))
+        print(planar_table(all_results["planar"], all_results.get("fe")))
     c, k, worst = tension_deformation_fit()
     print(
         f"\nThe paper's 16 (deformation, tension) pairs fit T = {c:.0f} N + {k:.0f} N/m * d "

@@ -3,8 +3,10 @@
 The quantities are those the paper reports: final vehicle displacement; cruise
 (constant-speed phase) minimum, maximum and mean speed and mean acceleration;
 and per span the cruise mean tension, the maximum and minimum tension and the
-maximum elongation beyond pretension.  Extrema are taken over the recorded
-steps, so record every step (``output.every = 1``) when they matter.
+maximum elongation beyond pretension; for the planar cable also per span the sag at
+rest and its extremes, the largest transverse displacement, the transverse amplitude and
+the extremes of the end angles.  Extrema are taken over the recorded steps, so record
+every step (``output.every = 1``) when they matter.
 """
 
 from __future__ import annotations
@@ -55,6 +57,8 @@ def summarize(time: np.ndarray, data: Mapping[str, np.ndarray], cfg: Config) -> 
         if cruise.any():
             out[f"cruise_mean_tension_{name}"] = float(data[p + "tension_mean"][cruise].mean())
             out[f"cruise_mean_elongation_{name}"] = float(data[p + "elongation"][cruise].mean())
+        if p + "sag" in data:  # the planar cable: sag and transverse motion
+            out |= _planar_span(name, {k: data[p + k] for k in _PLANAR_CHANNELS})
         slack = np.asarray(data[p + "slack_count"]) > 0
         out[f"slack_steps_{name}"] = int(np.count_nonzero(slack))
         if not cfg.cable.slack:  # a linear string may carry compression: count it
@@ -65,4 +69,31 @@ def summarize(time: np.ndarray, data: Mapping[str, np.ndarray], cfg: Config) -> 
             out[f"first_slack_time_{name}"] = float(time[first])
             if p + "slack" in data:
                 out[f"first_slack_element_{name}"] = int(np.argmax(data[p + "slack"][first]))
+    if "vehicle/transverse_position" in data:  # a free vehicle (planar cable)
+        w = np.asarray(data["vehicle/transverse_position"])
+        out["vehicle_transverse_at_rest"] = float(w[0])
+        out["vehicle_transverse_amplitude"] = float(np.abs(w - w[0]).max())
+    return out
+
+
+_PLANAR_CHANNELS = ("sag", "transverse_max", "transverse_mid", "angle_start", "angle_end")
+
+
+def _planar_span(name: str, ch: Mapping[str, np.ndarray]) -> dict[str, float]:
+    """A planar span's summary: its sag at rest (the first record: runs start from the
+    static state) and its extremes, the largest transverse displacement, the transverse
+    amplitude (largest change of w at mid-span from its value at rest) and the extremes
+    of the end angles (m, rad)."""
+    sag, mid = np.asarray(ch["sag"]), np.asarray(ch["transverse_mid"])
+    out = {
+        f"sag_at_rest_{name}": float(sag[0]),
+        f"sag_min_{name}": float(sag.min()),
+        f"sag_max_{name}": float(sag.max()),
+        f"transverse_max_{name}": float(np.max(ch["transverse_max"])),
+        f"transverse_amplitude_{name}": float(np.abs(mid - mid[0]).max()),
+    }
+    for end in ("start", "end"):
+        a = np.asarray(ch[f"angle_{end}"])
+        out[f"angle_{end}_min_{name}"] = float(a.min())
+        out[f"angle_{end}_max_{name}"] = float(a.max())
     return out

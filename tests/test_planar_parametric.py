@@ -54,7 +54,8 @@ def test_harmonic_force_run_records_it_starts_in_equilibrium_and_closes_its_audi
     w1 = math.pi * math.sqrt(3500.0 / (970.0 * 2.27e-4)) / 40.0
     Om = 2 * w1
     T = 2 * math.pi / Om
-    cfg = parametric_config(16, EPS, Om, T / 200, 20 * T, "output.every=1")
+    audit = "output.energy_audit=true"  # off in the example (see its comment)
+    cfg = parametric_config(16, EPS, Om, T / 200, 20 * T, "output.every=1", audit)
     from fem.planar_model import PlanarModel
 
     model = PlanarModel(cfg)

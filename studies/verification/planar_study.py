@@ -379,6 +379,9 @@ def planar_rows(res: PlanarResults) -> list:
             )
             h = np.array([r.h for r in runs])
             fine = runs[-1]
+            # lumped (and consistent) mass: O(h^2); the average mass cancels the h^2 term
+            # of the string's dispersion (O(h^4) at rest), no prediction when moving
+            expected = 2.0 if mm != "average" else (4.0 if v == 0 else math.nan)
             for k, n in enumerate(fine.modes):
                 err = np.array([r.errors[k] for r in runs])
                 rows.append(
@@ -389,7 +392,7 @@ def planar_rows(res: PlanarResults) -> list:
                         fine.semi_discrete[k] / (2 * math.pi),
                         fine.errors[k],
                         order=fitted_order(h, err),
-                        expected=2,
+                        expected=expected,
                         unit="Hz",
                     )
                 )
