@@ -3,9 +3,11 @@
     python scripts/planar_measurements.py            # about 2 min on 2 cores
     python scripts/planar_measurements.py --quick    # skips the 50-period transport runs
 
-A stop-gap until the planar model runs in the project's time loop (issue 8): the
-transport runs use the Python HHT prototype of the tests (tests/planar_prototype.py).
-Prints markdown tables; writes nothing.
+The verification study (python -m studies.verification) now measures these problems
+in the project's time loop and tabulates them; this script keeps the design comparisons
+of docs/theory.md 5.8 (linear or cubic transfer, the momentum correction, the ALE
+eigenproblem), whose transport runs use the Python HHT prototype of the tests
+(tests/planar_prototype.py).  Prints markdown tables; writes nothing.
 """
 
 from __future__ import annotations
