@@ -1171,7 +1171,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument(
         "--quick",
         action="store_true",
-        help="smaller meshes and fewer runs (about 7 s instead of 25 s)",
+        help="smaller meshes and fewer runs (about 20 s instead of 50 s)",
     )
     p.add_argument(
         "--out",
