@@ -406,11 +406,15 @@ class Integrator:
 
     # -- running ----------------------------------------------------------------------------
     def _buffers(self, n_max: int) -> Buffers:
+        """The chunk's buffers, grown when a chunk of ``n_max`` steps needs more room for
+        records or for events (at most events_per_step per step)."""
+        m = self.model
         cap = n_max // self.settings.every + 2
+        ev_cap = n_max * m.events_per_step + 1
         o = self._out
-        if o is None or o.t.shape[0] < cap:
-            m = self.model
-            ev_cap = n_max * m.events_per_step + 1
+        if o is None or o.t.shape[0] < cap or o.events.shape[0] < ev_cap:
+            cap = max(cap, 0 if o is None else o.t.shape[0])
+            ev_cap = max(ev_cap, 0 if o is None else o.events.shape[0])
             o = Buffers(
                 np.zeros(cap),
                 np.zeros(cap),

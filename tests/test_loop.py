@@ -141,3 +141,17 @@ def test_linear_model_factorises_once_with_the_same_result(monkeypatch):
 def test_loop_with_moving_ends_is_not_linear():
     cfg = config.load(PAPER, SHORT)
     assert not build_model(cfg).linear
+
+
+def test_event_buffer_grows_with_the_chunk():
+    # a first call with no steps, then chunks whose records fit the first buffer but
+    # whose remesh events do not: the event buffer must grow on its own
+    cfg = config.load(PAPER, [*SHORT, "output.every=1000", "mesh.remesh_band=[0.9,1.1]"])
+    integ = Integrator(build_model(cfg), Settings.from_config(cfg))
+    integ.advance(0)
+    events = 0
+    while not integ.done:
+        ch = integ.advance(50)
+        assert ch.status == 0
+        events += len(ch.events)
+    assert events > 0
