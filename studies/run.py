@@ -233,14 +233,18 @@ def _warn_compression(summary: dict, data: dict) -> None:
 def _judge_audit(audit: Audit, data: dict, cfg: Config, summary: dict) -> str:
     """The run's status from its energy audit; adds the audit's figures to ``summary``.
 
-    The residual is measured against the run's energy scale, the larger of the input
-    work and the peak kinetic energy (a run that only exchanges energy between its
-    parts, such as a release, puts none in).
+    The residual is measured against the run's energy scale: the largest of the input
+    work, the peak kinetic energy (a release puts no work in but moves energy) and the
+    largest sum of the sources' cumulative |work| over the run (a periodic force puts
+    energy in and takes it out again).
     """
     import numpy as np
 
     ke = data.get("audit/energy/kinetic")
     scale = max(audit.input_work, float(np.max(ke)) if ke is not None and len(ke) else 0.0)
+    works = [np.abs(v) for k, v in data.items() if k.startswith("audit/work/")]
+    if works:
+        scale = max(scale, float(np.max(np.sum(works, axis=0))))
     rel = abs(audit.residual) / scale if scale > 0.0 else 0.0
     tol = cfg.output.audit_tolerance
     summary["audit_residual"] = audit.residual
