@@ -21,6 +21,7 @@ the same file stops before it opens it, whatever ``HDF5_USE_FILE_LOCKING`` says.
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import errno
 import json
 import os
@@ -55,16 +56,20 @@ __all__ = [
 _PACKAGES = ("numpy", "scipy", "numba", "h5py", "scikit-sparse", "matplotlib")
 
 
+@functools.lru_cache(maxsize=1)
 def _git_version() -> str:
+    """``git describe --always --dirty --tags`` of the code, once per process.  Run with
+    ``-C`` and inherited descriptors so that subprocess can spawn it without forking this
+    (large, Numba-laden) process: 0.1 s per call otherwise."""
     root = Path(__file__).resolve().parent.parent
     try:
         out = subprocess.run(
-            ["git", "describe", "--always", "--dirty", "--tags"],
-            cwd=root,
+            ["git", "-C", str(root), "describe", "--always", "--dirty", "--tags"],
             capture_output=True,
             text=True,
             timeout=5,
             check=False,
+            close_fds=False,
         )
         return out.stdout.strip() or "unknown"
     except (OSError, subprocess.SubprocessError):
