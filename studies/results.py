@@ -21,8 +21,8 @@ the same file stops before it opens it, whatever ``HDF5_USE_FILE_LOCKING`` says.
 from __future__ import annotations
 
 import datetime as _dt
-import functools
 import errno
+import functools
 import json
 import os
 import re
