@@ -162,7 +162,8 @@ class CableModel:
         )
         self.layout = self._record_layout()
         self.record_width = self.layout.width
-        self.drive.set_mass(self.mass_matrix(self.initial_state()[0]))
+        if self.drive.on and self.drive.sampled:  # M^-1 b for the torque's jumps
+            self.drive.set_mass(self.mass_matrix(self.initial_state()[0]))
 
     # -- set-up ----------------------------------------------------------------------
     def _build_pattern(self) -> None:

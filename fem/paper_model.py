@@ -131,7 +131,8 @@ class PaperModel:
             int(cfg.output.fields == "full"),
             self.drive.data,
         )
-        self.drive.set_mass(self.mass_matrix(np.zeros(8)))
+        if self.drive.on and self.drive.sampled:  # M^-1 b for the torque's jumps
+            self.drive.set_mass(self.mass_matrix(np.zeros(8)))
         self.layout = self._record_layout()
         self.record_width = self.layout.width
 
