@@ -234,14 +234,20 @@ def _judge_audit(audit: Audit, data: dict, cfg: Config, summary: dict) -> str:
     """The run's status from its energy audit; adds the audit's figures to ``summary``.
 
     The residual is measured against the run's energy scale: the largest of the input
-    work, the peak kinetic energy (a release puts no work in but moves energy) and the
+    work, the peak kinetic energy (a release puts no work in but moves energy), the
     largest sum of the sources' cumulative |work| over the run (a periodic force puts
-    energy in and takes it out again).
+    energy in and takes it out again) and the strain energy the pretension stores in the
+    cable, T0^2 L / (2 EA) (what the audit's strain terms are differences of: a run that
+    barely moves is not judged on the round-off of those).
     """
     import numpy as np
 
+    from fem.topology import system_of
+
     ke = data.get("audit/energy/kinetic")
     scale = max(audit.input_work, float(np.max(ke)) if ke is not None and len(ke) else 0.0)
+    length = sum(s.length for s in system_of(cfg)[1])
+    scale = max(scale, cfg.cable.pretension**2 * length / (2.0 * cfg.cable.EA))
     works = [np.abs(v) for k, v in data.items() if k.startswith("audit/work/")]
     if works:
         scale = max(scale, float(np.max(np.sum(works, axis=0))))

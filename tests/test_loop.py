@@ -83,6 +83,9 @@ def test_step_halving_rescues_slack_events():
     assert dv <= 2e-4 * np.abs(ample.data["vehicle/velocity"]).max()
 
 
+# the bar released from 3500 to 1000 N rings against its slack limit at alpha = -0.1: HHT
+# dissipates 29 % of the energy in motion (the audit says so; this test is about Newton)
+@pytest.mark.filterwarnings("ignore::studies.run.AuditWarning")
 def test_newton_test_is_per_subsystem():
     # the tip-mass bar released to 1000 N (it goes slack and taut again: Newton has work
     # to do), beside a second, unrelated bar whose tip is pushed with 1e12 N: the first
