@@ -208,11 +208,7 @@ def _torque(m, k, t):
     """Torque on driven pulley k at t: its feed-forward law on the drive's reference (the
     [load] profile, or the shaped one), or the drive's held controller output (then
     there is exactly one driven pulley)."""
-    if m.drive.par[drive.P_SAMPLED] != 0.0:
-        return drive.torque(m.drive, t)
-    p = m.torque_par[k]
-    _, vr, ar = drive.reference(m.drive, t)
-    return p[0] * (p[1] * ar + p[2] * vr * abs(vr))
+    return drive.pulley_torque(m.drive, m.torque_par[k], t)
 
 
 # ------------------------------------------------------------------------- assembly

@@ -27,9 +27,9 @@ if TYPE_CHECKING:
 from fem import cable_kernels, kernels
 from fem import drive as drive_mod
 from fem.config import Config
-from fem.loading import FeedForwardTorque, SpeedProfile
+from fem.loading import FeedForwardTorque, feedforward_laws
 from fem.model import Channel, Evaluation, Field, Layout, span_fields
-from fem.topology import elements_of, system_of
+from fem.topology import body_arrays, elements_of, system_of
 
 __all__ = ["CableModel", "RemeshEvent", "MASS_WEIGHTS"]
 
@@ -197,44 +197,14 @@ class CableModel:
         return A
 
     def _body_arrays(self) -> None:
-        n = self.ndof
-        self.m_diag = np.zeros(n)
-        self.k_diag = np.zeros(n)
-        self.c_diag = np.zeros(n)
-        self.f_const = np.zeros(n)
-        self.drag = np.zeros(n)
-        for b in self.bodies:
-            bd = self.body_dof[b.name]
-            if "x" in bd:
-                i = bd["x"]
-                self.m_diag[i] = b.mass
-                self.k_diag[i] = b.stiffness
-                self.c_diag[i] = b.damping
-                self.f_const[i] = b.force
-                self.drag[i] = b.drag_coefficient
-            if "theta" in bd:
-                self.m_diag[bd["theta"]] = b.inertia
+        self.m_diag, self.k_diag, self.c_diag, self.f_const, self.drag = body_arrays(
+            self.bodies, self.body_dof, self.ndof
+        )
         self.drag_dofs = np.flatnonzero(self.drag)
 
     def _torque_law(self) -> dict[int, FeedForwardTorque]:
         """Feed-forward torque for each driven pulley (rigid-loop inverse dynamics)."""
-        driven = [b for b in self.bodies if b.kind == "pulley" and b.torque == "feedforward"]
-        if not driven:
-            return {}
-        ld = self.cfg.load
-        profile = SpeedProfile(speed=ld.speed, ramp_time=ld.ramp_time, hold_time=ld.hold_time)
-        m_eff = (
-            sum(b.mass for b in self.bodies if b.kind == "mass")
-            + self.mu * sum(s.length for s in self.span_cfgs)
-            + sum(b.inertia / b.radius**2 for b in self.bodies if b.kind == "pulley")
-        )
-        drag = sum(b.drag_coefficient for b in self.bodies)
-        return {
-            self.body_dof[b.name]["theta"]: FeedForwardTorque(
-                profile=profile, radius=b.radius, effective_mass=m_eff, drag_coefficient=drag
-            )
-            for b in driven
-        }
+        return feedforward_laws(self.cfg, self.bodies, self.span_cfgs, self.body_dof, self.mu)
 
     def _drive(self) -> drive_mod.Drive:
         """The drive of the driven pulley (fem.drive): today's feed-forward by default."""

@@ -308,6 +308,17 @@ def torque(d, t):
 
 
 @njit(cache=True)
+def pulley_torque(d, p, t):
+    """The driven pulley's torque at t (N m), for every model's kernels: the sampled
+    controller's held command, or the feed-forward r (M_eff a_ref + c_d v_ref |v_ref|) of
+    the (shaped) reference, ``p = (r, M_eff, c_d, ...)`` the torque law's parameters."""
+    if d.par[P_SAMPLED] != 0.0:
+        return torque(d, t)
+    _, vr, ar = reference(d, t)
+    return p[0] * (p[1] * ar + p[2] * vr * abs(vr))
+
+
+@njit(cache=True)
 def measured_speed(d, v):
     """The sensed speed (m/s) at velocities v, without noise."""
     y = 0.0

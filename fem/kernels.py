@@ -48,9 +48,10 @@ def node_fields(node_dof, node_u, node_s, node_s0, q, v):
     return u, du, S, dS
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def tension(eps, deps, EA, etaA, T0, slack):
-    """Kelvin-Voigt tension (N) and the elastic part alone; both zero when slack."""
+    """Kelvin-Voigt tension (N) and the elastic part alone; both zero when slack (the one
+    element law of the axial and the planar models)."""
     N_el = T0 + EA * eps
     N = N_el + etaA * deps
     if slack and N < 0.0:

@@ -63,3 +63,26 @@ class FeedForwardTorque:
 def quadratic_drag(c: float, v: float) -> tuple[float, float]:
     """Drag force ``c v|v|`` (N, opposing motion when subtracted) and its derivative in v."""
     return c * v * abs(v), 2.0 * c * abs(v)
+
+
+def feedforward_laws(cfg, bodies, spans, body_dof, mu: float) -> dict[int, FeedForwardTorque]:
+    """The feed-forward torque law of each driven pulley of a continuum model, keyed by its
+    rotation DOF: the rigid loop's inverse dynamics (every mass, the cable mu sum L and
+    every wheel's J / r^2; the bodies' drag)."""
+    driven = [b for b in bodies if b.kind == "pulley" and b.torque == "feedforward"]
+    if not driven:
+        return {}
+    ld = cfg.load
+    profile = SpeedProfile(speed=ld.speed, ramp_time=ld.ramp_time, hold_time=ld.hold_time)
+    m_eff = (
+        sum(b.mass for b in bodies if b.kind == "mass")
+        + mu * sum(s.length for s in spans)
+        + sum(b.inertia / b.radius**2 for b in bodies if b.kind == "pulley")
+    )
+    drag = sum(b.drag_coefficient for b in bodies)
+    return {
+        body_dof[b.name]["theta"]: FeedForwardTorque(
+            profile=profile, radius=b.radius, effective_mass=m_eff, drag_coefficient=drag
+        )
+        for b in driven
+    }

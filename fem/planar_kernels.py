@@ -35,6 +35,7 @@ from numba import njit
 
 from fem import drive
 from fem.drive import DriveData
+from fem.kernels import tension
 
 __all__ = [
     "PlanarData",
@@ -151,16 +152,6 @@ def _node_S(nd, ns, ns0, n, q):
 
 
 @njit(cache=True, inline="always")
-def tension(eps, deps, EA, etaA, T0, slack):
-    """Kelvin-Voigt tension (N) and its elastic part; both zero when slack."""
-    N_el = T0 + EA * eps
-    N = N_el + etaA * deps
-    if slack and N < 0.0:
-        return 0.0, 0.0
-    return N, N_el
-
-
-@njit(cache=True, inline="always")
 def chord(h, dh, delta, ddelta, omega, domega):
     """Chord length l, strain eps = l/h - 1 and material strain rate deps of an element.
 
@@ -199,11 +190,7 @@ def _drag_force(cn, ct, l, e1, e2, Vx, Vy):
 def _torque(m, k, t):
     """Torque on driven pulley k: its feed-forward law on the drive's reference, or the
     drive's held controller output (fem.drive; as the axial model's)."""
-    if m.drive.par[drive.P_SAMPLED] != 0.0:
-        return drive.torque(m.drive, t)
-    p = m.torque_par[k]
-    _, vr, ar = drive.reference(m.drive, t)
-    return p[0] * (p[1] * ar + p[2] * vr * abs(vr))
+    return drive.pulley_torque(m.drive, m.torque_par[k], t)
 
 
 # ----------------------------------------------------------------------- evaluate

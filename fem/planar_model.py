@@ -29,9 +29,9 @@ import scipy.sparse as sp
 from fem import planar_kernels as pk
 from fem.cable_model import MASS_WEIGHTS, RemeshEvent
 from fem.config import Body, Config, Span
-from fem.loading import FeedForwardTorque, SpeedProfile
+from fem.loading import FeedForwardTorque, feedforward_laws
 from fem.model import Field, Layout
-from fem.topology import elements_of, system_of
+from fem.topology import body_arrays, elements_of, system_of
 
 __all__ = [
     "PlanarModel",
@@ -315,24 +315,12 @@ class PlanarModel:
         self.pattern = (indptr, indices)
 
     def _body_arrays(self) -> None:
-        n = self.ndof
-        self.m_diag = np.zeros(n)
-        self.k_diag = np.zeros(n)
-        self.c_diag = np.zeros(n)
-        self.f_const = np.zeros(n)
-        self.f_grav = np.zeros(n)
-        self.drag = np.zeros(n)
+        self.m_diag, self.k_diag, self.c_diag, self.f_const, self.drag = body_arrays(
+            self.bodies, self.body_dof, self.ndof
+        )
+        self.f_grav = np.zeros(self.ndof)
         for b in self.bodies:
             bd = self.body_dof[b.name]
-            if "x" in bd:
-                i = bd["x"]
-                self.m_diag[i] = b.mass
-                self.k_diag[i] = b.stiffness
-                self.c_diag[i] = b.damping
-                self.f_const[i] = b.force
-                self.drag[i] = b.drag_coefficient
-            if "theta" in bd:
-                self.m_diag[bd["theta"]] = b.inertia
             if "w" in bd:
                 i = bd["w"]
                 self.m_diag[i] = b.mass
@@ -340,24 +328,8 @@ class PlanarModel:
                 self.f_grav[i] = (self.rho_w * self._volume(b) - b.mass) * self.g * up
 
     def _torque_law(self) -> dict[int, FeedForwardTorque]:
-        """Feed-forward torque of each driven pulley (as the axial model's)."""
-        driven = [b for b in self.bodies if b.kind == "pulley" and b.torque == "feedforward"]
-        if not driven:
-            return {}
-        ld = self.cfg.load
-        profile = SpeedProfile(speed=ld.speed, ramp_time=ld.ramp_time, hold_time=ld.hold_time)
-        m_eff = (
-            sum(b.mass for b in self.bodies if b.kind == "mass")
-            + self.mu * sum(s.length for s in self.span_cfgs)
-            + sum(b.inertia / b.radius**2 for b in self.bodies if b.kind == "pulley")
-        )
-        drag = sum(b.drag_coefficient for b in self.bodies)
-        return {
-            self.body_dof[b.name]["theta"]: FeedForwardTorque(
-                profile=profile, radius=b.radius, effective_mass=m_eff, drag_coefficient=drag
-            )
-            for b in driven
-        }
+        """Feed-forward torque for each driven pulley (rigid-loop inverse dynamics)."""
+        return feedforward_laws(self.cfg, self.bodies, self.span_cfgs, self.body_dof, self.mu)
 
     def _drive(self):
         """The drive of the driven pulley (fem.drive), as the axial model's."""

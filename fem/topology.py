@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from fem.config import Body, Config, Span
 
-__all__ = ["towing_loop", "system_of", "elements_of"]
+__all__ = ["towing_loop", "system_of", "elements_of", "body_arrays"]
 
 
 def towing_loop(cfg: Config) -> tuple[tuple[Body, ...], tuple[Span, ...]]:
@@ -74,3 +74,26 @@ def elements_of(span: Span, cfg: Config) -> int:
     if cfg.mesh.element_length > 0.0:
         return max(2, int(round(span.length / cfg.mesh.element_length)))
     return cfg.mesh.elements_per_span
+
+
+def body_arrays(bodies, body_dof: dict, ndof: int):
+    """(mass, stiffness, damping, constant force, drag coefficient) per DOF of the bodies:
+    a body's along-axis DOF ``x`` carries its mass, spring, damper, force and drag, a
+    pulley's rotation ``theta`` its inertia."""
+    import numpy as np
+
+    m, k, c, f, drag = (np.zeros(ndof) for _ in range(5))
+    for b in bodies:
+        bd = body_dof[b.name]
+        if "x" in bd:
+            i = bd["x"]
+            m[i], k[i], c[i], f[i], drag[i] = (
+                b.mass,
+                b.stiffness,
+                b.damping,
+                b.force,
+                b.drag_coefficient,
+            )
+        if "theta" in bd:
+            m[bd["theta"]] = b.inertia
+    return m, k, c, f, drag

@@ -236,6 +236,19 @@ def _invert(Z):
 
 
 @njit(cache=True)
+def _fill(ls, M, C, K, cc, ck):
+    """The band of T (data of M + cc C + ck K) into ls.L: L[k, d] = T(k, k - d)."""
+    L = ls.L
+    L[:, :] = 0.0
+    for k in range(L.shape[0]):
+        p = ls.diag[k]
+        L[k, 0] = M[p] + cc * C[p] + ck * K[p]
+    for e in range(ls.low_pos.shape[0]):
+        p = ls.low_pos[e]
+        L[ls.low_k[e], ls.low_d[e]] = M[p] + cc * C[p] + ck * K[p]
+
+
+@njit(cache=True)
 def _ldl(ls, M, C, K, cc, ck):
     """Banded LDL^T of T (data of M + cc C + ck K) into ls.L; returns (status, negative
     pivots): status 1 if a pivot is zero or not finite.  One division per row: with
@@ -244,13 +257,7 @@ def _ldl(ls, M, C, K, cc, ck):
     b = ls.band
     L = ls.L
     ni = L.shape[0]
-    L[:, :] = 0.0
-    for k in range(ni):
-        p = ls.diag[k]
-        L[k, 0] = M[p] + cc * C[p] + ck * K[p]
-    for e in range(ls.low_pos.shape[0]):
-        p = ls.low_pos[e]
-        L[ls.low_k[e], ls.low_d[e]] = M[p] + cc * C[p] + ck * K[p]
+    _fill(ls, M, C, K, cc, ck)
     bad = 0
     if b == 1:  # L(k, k-1) = T(k, k-1) / D(k-1), D(k) = T(k, k) - L(k, k-1) T(k, k-1)
         for k in range(ni):
@@ -457,14 +464,7 @@ def _corner_factor(ls, M, C, K, cc, ck):
     (status, negative pivots)."""
     s = ls.blocks
     L = ls.L  # the banded storage of T: L[k, d] = T(k, k - d), L[k, 0] = T(k, k)
-    ni = L.shape[0]
-    L[:, :] = 0.0
-    for k in range(ni):
-        p = ls.diag[k]
-        L[k, 0] = M[p] + cc * C[p] + ck * K[p]
-    for e in range(ls.low_pos.shape[0]):
-        p = ls.low_pos[e]
-        L[ls.low_k[e], ls.low_d[e]] = M[p] + cc * C[p] + ck * K[p]
+    _fill(ls, M, C, K, cc, ck)
     lb, dinv, W = ls.lb, ls.dinv, ls.work
     T, Tl, D, P = W[0], W[1], W[2], W[3]
     bad = 0
