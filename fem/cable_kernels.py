@@ -289,8 +289,10 @@ def _assemble_element(m, e, q, v, f_int, K, C, M, dofs, g):
 
 @njit(cache=True)
 def _assemble(m, t, q, v, f_int, f_ext, K, C, M):
-    """Forces and the data arrays of K, C, M in one pass over the elements (the same
-    element law and tangent as fem.kernels.assemble_cable); returns the smallest h.
+    """Forces and the data arrays of K, C, M in one pass over the elements; returns the
+    smallest h.  The tangent is the symmetric part: ``(EA - etaA dh/h)/h b b^T`` and
+    ``etaA/h b b^T`` with ``b = d delta / dq`` (docs/theory.md, 3.2; the O(eps) terms
+    of h's dependence on the wheel angle are left to the Newton iterations).
 
     Inside a span, elements between two interior nodes have constant reference length
     and unit DOF maps: they take a short path (the same arithmetic, in the same order)."""

@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["node_fields", "element_state", "assemble_cable", "assemble_mass", "tension"]
+__all__ = ["node_fields", "element_state", "tension"]
 
 
 @njit(cache=True)
@@ -74,74 +74,3 @@ def element_state(elem, u, du, S, dS):
         d[e] = u[j] - u[i]
         dd[e] = du[j] - du[i]
     return h, dh, d, dd
-
-
-@njit(cache=True)
-def assemble_cable(
-    elem, node_dof, node_u, scatter, h, dh, d, dd, EA, etaA, T0, slack, f_int, K_data, C_data, N_out
-):
-    """Add every element's force to f_int and its tangents to K_data, C_data.
-
-    The tangent is the symmetric part: ``(EA - etaA dh/h)/h b b^T`` and ``etaA/h b b^T``
-    with ``b = d delta / dq`` (the ``-etaA dh/h^2`` is d deps / d delta of a growing
-    element: not small when ``t_r dh/dt`` approaches h); the O(eps) terms from the
-    dependence of h on the wheel angle are left to the Newton iterations
-    (docs/theory.md, section 3.2).
-    Returns nothing; N_out (n_elem,) receives the tensions.
-    """
-    ne = elem.shape[0]
-    dofs = np.empty(4, dtype=np.int64)
-    b = np.empty(4)
-    for e in range(ne):
-        i, j = elem[e, 0], elem[e, 1]
-        eps = d[e] / h[e]
-        deps = (dd[e] - eps * dh[e]) / h[e]
-        N, _ = tension(eps, deps, EA, etaA, T0, slack)
-        N_out[e] = N
-        taut = N > 0.0 or not slack
-        for k in range(2):
-            dofs[k] = node_dof[i, k]
-            b[k] = -node_u[i, k]
-            dofs[2 + k] = node_dof[j, k]
-            b[2 + k] = node_u[j, k]
-        for a in range(4):
-            if dofs[a] >= 0:
-                f_int[dofs[a]] += N * b[a]
-        if taut:
-            ce = etaA / h[e]
-            ke = EA / h[e] - ce * dh[e] / h[e]
-            for a in range(4):
-                if dofs[a] < 0:
-                    continue  # most elements touch 2 of their 4 slots
-                for c in range(4):
-                    p = scatter[e, 4 * a + c]
-                    if p >= 0:
-                        K_data[p] += ke * b[a] * b[c]
-                        C_data[p] += ce * b[a] * b[c]
-
-
-@njit(cache=True)
-def assemble_mass(elem, node_dof, node_u, scatter, h, mu, diag_w, off_w, M_data):
-    """Add the element mass matrices ``mu h [[w, o], [o, w]]`` mapped to the DOFs.
-
-    (w, o) = (1/2, 0) lumped, (1/3, 1/6) consistent, (5/12, 1/12) their average.
-    """
-    ne = elem.shape[0]
-    dofs = np.empty(4, dtype=np.int64)
-    g = np.empty(4)
-    for e in range(ne):
-        i, j = elem[e, 0], elem[e, 1]
-        m = mu * h[e]
-        for k in range(2):
-            dofs[k] = node_dof[i, k]
-            g[k] = node_u[i, k]
-            dofs[2 + k] = node_dof[j, k]
-            g[2 + k] = node_u[j, k]
-        for a in range(4):
-            if dofs[a] < 0:
-                continue
-            for c in range(4):
-                p = scatter[e, 4 * a + c]
-                if p >= 0:
-                    w = diag_w if (a < 2) == (c < 2) else off_w
-                    M_data[p] += m * w * g[a] * g[c]

@@ -13,7 +13,7 @@ import cable_tolerances as tol
 import numpy as np
 import pytest
 
-from fem import config, kernels
+from fem import cable_kernels, config, kernels
 from fem.cable_model import MASS_WEIGHTS, CableModel
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -62,39 +62,40 @@ class Element:
         )
         return kernels.element_state(self.elem, u, du, S, dS)
 
-    def assemble(self, q, v, *, slack=False, EA=EA, etaA=ETAA, T0=T0):
-        h, dh, d, dd = self.state(q, v)
-        f = np.zeros(self.n)
-        K = np.zeros(self.n * self.n)
-        C = np.zeros(self.n * self.n)
-        N = np.zeros(1)
-        kernels.assemble_cable(
-            self.elem,
-            self.node_dof,
-            self.node_u,
-            self.scatter,
-            h,
-            dh,
-            d,
-            dd,
-            EA,
-            etaA,
-            T0,
-            slack,
-            f,
-            K,
-            C,
-            N,
+    def mesh(self, slack=False, EA=EA, etaA=ETAA, T0=T0, mu=MU, scheme="lumped"):
+        """The model's data with this element in it: the kernels the time loop runs
+        (fem.cable_kernels) see only these arrays of it."""
+        w, o = MASS_WEIGHTS[scheme]
+        par = np.array([EA, etaA, T0, mu, float(slack), w, o, 0.0, 0.5, 1.5])
+        return _template_mesh()._replace(
+            elem=self.elem, node_dof=self.node_dof, node_u=self.node_u, node_s=self.node_s,
+            node_s0=self.node_s0, scatter=self.scatter, par=par,
+        )  # fmt: skip
+
+    def _run(self, mesh, q, v):
+        f, K, C, M = np.zeros(self.n), *(np.zeros(self.n * self.n) for _ in range(3))
+        q, v = np.asarray(q, float), np.asarray(v, float)
+        cable_kernels._assemble_element(
+            mesh, 0, q, v, f, K, C, M, np.empty(4, dtype=np.int64), np.empty(4)
         )
-        return f, self.dense(K), self.dense(C), N[0]
+        return f, K, C, M
+
+    def assemble(self, q, v, *, slack=False, EA=EA, etaA=ETAA, T0=T0):
+        f, K, C, _ = self._run(self.mesh(slack, EA, etaA, T0), q, v)
+        h, dh, d, dd = self.state(q, v)
+        eps = d[0] / h[0]
+        N, _ = kernels.tension(eps, (dd[0] - eps * dh[0]) / h[0], EA, etaA, T0, slack)
+        return f, self.dense(K), self.dense(C), N
 
     def mass(self, scheme, q=None, mu=MU):
         q = np.zeros(self.n) if q is None else q
-        h, _, _, _ = self.state(q, np.zeros(self.n))
-        w, o = MASS_WEIGHTS[scheme]
-        M = np.zeros(self.n * self.n)
-        kernels.assemble_mass(self.elem, self.node_dof, self.node_u, self.scatter, h, mu, w, o, M)
+        _, _, _, M = self._run(self.mesh(mu=mu, scheme=scheme), q, np.zeros(self.n))
         return self.dense(M)
+
+
+def _template_mesh():
+    """A model's data to take the element's arrays in (its other arrays are not read)."""
+    return CableModel(config.load(TIP_MASS, ["mesh.elements_per_span=2"])).data
 
 
 def bar_element(h=2.5):
