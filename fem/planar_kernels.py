@@ -124,14 +124,20 @@ def _node(nd, nc, ns, ns0, n, q, v):
     du = 0.0
     S = ns0[n]
     dS = 0.0
-    for k in range(2):
-        d = nd[n, k]
-        if d >= 0:
-            c = nc[n, k]
-            u += c * q[d]
-            du += c * v[d]
-            S += ns[n, k] * q[d]
-            dS += ns[n, k] * v[d]
+    d = nd[n, 0]
+    if d >= 0:  # the two axial slots written out (a loop over them costs twice as much)
+        c = nc[n, 0]
+        u += c * q[d]
+        du += c * v[d]
+        S += ns[n, 0] * q[d]
+        dS += ns[n, 0] * v[d]
+    d = nd[n, 1]
+    if d >= 0:
+        c = nc[n, 1]
+        u += c * q[d]
+        du += c * v[d]
+        S += ns[n, 1] * q[d]
+        dS += ns[n, 1] * v[d]
     w = 0.0
     dw = 0.0
     d = nd[n, 2]
@@ -160,7 +166,7 @@ def chord(h, dh, delta, ddelta, omega, domega):
     omega = 0 they reduce to the axial model's delta/h and (ddelta - eps dh)/h.
     """
     cx = h + delta
-    l = math.hypot(cx, omega)
+    l = math.sqrt(cx * cx + omega * omega)
     eps = (delta * (2.0 * h + delta) + omega * omega) / ((l + h) * h)
     rel = (cx * ddelta + omega * domega - omega * omega * dh / (cx + l)) / l
     deps = (rel - eps * dh) / h
@@ -320,8 +326,9 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
                 C[p_ww] += D11 - cww
                 C[p_uw] += D01 - cuw
                 C[p_wu] += D01 - cuw
-                M[p_uu] += moi
-                M[p_ww] += moi
+                if moi != 0.0:  # zero for the lumped mass
+                    M[p_uu] += moi
+                    M[p_ww] += moi
             continue
         i, j = m.elem[e, 0], m.elem[e, 1]
         s = m.elem_span[e]
@@ -544,6 +551,12 @@ def _span_momenta(m, s, q, v):
     for k in range(N):
         e = e0 + k
         i, j = m.elem[e, 0], m.elem[e, 1]
+        if m.elem_plain[e]:  # two span-interior nodes: the general path's values, directly
+            di, dj = nd[i, 0], nd[j, 0]
+            h = ns0[j] - ns0[i]
+            Pu += 0.5 * mu * h * (v[di] + v[dj])
+            Pw += 0.5 * mu * h * (v[di + 1] + v[dj + 1])
+            continue
         _, dui, wi, dwi, Si, dSi = _node(nd, nc, ns, ns0, i, q, v)
         _, duj, wj, dwj, Sj, dSj = _node(nd, nc, ns, ns0, j, q, v)
         h = Sj - Si
@@ -556,38 +569,50 @@ def _span_momenta(m, s, q, v):
     return Pu, Pw
 
 
-@njit(cache=True)
-def _lagrange4(S, f, x, k0):
-    """Cubic Lagrange interpolation of f at x through the nodes k0 .. k0 + 3."""
-    r = 0.0
-    for a in range(4):
-        la = 1.0
-        for b in range(4):
-            if b != a:
-                la *= (x - S[k0 + b]) / (S[k0 + a] - S[k0 + b])
-        r += la * f[k0 + a]
-    return r
+@njit(cache=True, inline="always")
+def _lagrange4(S, x, k0):
+    """The 4 cubic Lagrange weights at x of the nodes k0 .. k0 + 3 (one division each)."""
+    x0, x1, x2, x3 = S[k0], S[k0 + 1], S[k0 + 2], S[k0 + 3]
+    d0, d1, d2, d3 = x - x0, x - x1, x - x2, x - x3
+    l0 = d1 * d2 * d3 / ((x0 - x1) * (x0 - x2) * (x0 - x3))
+    l1 = d0 * d2 * d3 / ((x1 - x0) * (x1 - x2) * (x1 - x3))
+    l2 = d0 * d1 * d3 / ((x2 - x0) * (x2 - x1) * (x2 - x3))
+    l3 = d0 * d1 * d2 / ((x3 - x0) * (x3 - x1) * (x3 - x2))
+    return l0, l1, l2, l3
 
 
 @njit(cache=True)
-def transfer(S_old, f, S_new, cubic):
-    """Interpolate the nodal field f on S_old (increasing, n + 1 nodes) at S_new.
+def transfer_fields(S_old, F, S_new, cubic):
+    """Interpolate the nodal fields F (k, n + 1) on S_old (increasing) at S_new: (k, m).
 
     Linear (``np.interp``) or 4-point Lagrange on the interval's neighbours (stencils
-    shifted inward at the ends), error O(h^2) or O(h^4).
+    shifted inward at the ends), error O(h^2) or O(h^4); the weights are found once for
+    all k fields.
     """
-    if not cubic or S_old.shape[0] < 4:
-        return np.interp(S_new, S_old, f)
-    out = np.empty(S_new.shape[0])
-    nn = S_old.shape[0]
+    nf, nn, m = F.shape[0], S_old.shape[0], S_new.shape[0]
+    out = np.empty((nf, m))
+    if not cubic or nn < 4:
+        for f in range(nf):
+            out[f] = np.interp(S_new, S_old, F[f])
+        return out
     k = 0
-    for p in range(S_new.shape[0]):
+    for p in range(m):
         x = S_new[p]
         while k < nn - 2 and S_old[k + 1] <= x:
             k += 1
         k0 = min(max(k - 1, 0), nn - 4)
-        out[p] = _lagrange4(S_old, f, x, k0)
+        l0, l1, l2, l3 = _lagrange4(S_old, x, k0)
+        for f in range(nf):
+            out[f, p] = l0 * F[f, k0] + l1 * F[f, k0 + 1] + l2 * F[f, k0 + 2] + l3 * F[f, k0 + 3]
     return out
+
+
+@njit(cache=True)
+def transfer(S_old, f, S_new, cubic):
+    """One field of :func:`transfer_fields`."""
+    F = np.empty((1, f.shape[0]))
+    F[0] = f
+    return transfer_fields(S_old, F, S_new, cubic)[0]
 
 
 @njit(cache=True)
@@ -609,16 +634,20 @@ def remesh_span(m, s, q, v, a):
     un = np.empty(N + 1)
     vu = np.empty(N + 1)
     au = np.empty(N + 1)
-    wn = np.empty(N + 1)
-    vw = np.empty(N + 1)
-    aw = np.empty(N + 1)
+    Wf = np.empty((3, N + 1))  # w, dw/dt and its acceleration
+    wn, vw, aw = Wf[0], Wf[1], Wf[2]
+    e0 = m.span_e0[s]
     for k in range(N + 1):
-        u, du, w, dw, S, _ = _node(nd, nc, ns, ns0, n0 + k, q, v)
-        ua, _, wa, _, _, _ = _node(nd, nc, ns, ns0, n0 + k, a, a)
+        if 0 < k < N and (m.elem_plain[e0 + k - 1] or m.elem_plain[e0 + k]):
+            d = nd[n0 + k, 0]  # a span-interior node: _node's values, read directly
+            u, du, w, dw, S = q[d], v[d], q[d + 1], v[d + 1], ns0[n0 + k]
+            ua, wa = a[d], a[d + 1]
+        else:
+            u, du, w, dw, S, _ = _node(nd, nc, ns, ns0, n0 + k, q, v)
+            ua, _, wa, _, _, _ = _node(nd, nc, ns, ns0, n0 + k, a, a)
         Sn[k], un[k], vu[k], au[k], wn[k], vw[k], aw[k] = S, u, du, ua, w, dw, wa
     # at a tangent point the node's transverse slot is 0, but the material there slides
     # along the sloped end element: interpolate the material's velocity and acceleration
-    e0 = m.span_e0[s]
     for e, kT, kP in ((e0, 0, 1), (e0 + N - 1, N, N - 1)):
         if m.elem_flow[e] == 0:
             continue
@@ -638,9 +667,8 @@ def remesh_span(m, s, q, v, a):
     u_new = np.interp(Si, Sn, un)
     vu_new = np.interp(Si, Sn, vu)
     au_new = np.interp(Si, Sn, au)
-    w_new = transfer(Sn, wn, Si, cubic)
-    vw_new = transfer(Sn, vw, Si, cubic)
-    aw_new = transfer(Sn, aw, Si, cubic)
+    W = transfer_fields(Sn, Wf, Si, cubic)
+    w_new, vw_new, aw_new = W[0], W[1], W[2]
     m.node_s0[n0 + 1 : n0 + N] = Si
     for k in range(N - 1):
         q[d0 + 2 * k] = u_new[k]
@@ -698,7 +726,7 @@ def after_step(m, t, q, v, a, events, n_ev, step, restart):
 # ------------------------------------------------------------------------- record
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _position(m, s, S, u, w):
     """Global position of a point of span s with local (S + u, w)."""
     P0x, P0y, ex, ey = m.span_geom[s, 0], m.span_geom[s, 1], m.span_geom[s, 2], m.span_geom[s, 3]
@@ -776,8 +804,13 @@ def record(m, t, q, v, a, row):
         ang1 = 0.0
         for k in range(N):
             i, j = m.elem[e0 + k, 0], m.elem[e0 + k, 1]
-            ui, dui, wi, dwi, Si, dSi = _node(nd, nc, ns, ns0, i, q, v)
-            uj, duj, wj, dwj, Sj, dSj = _node(nd, nc, ns, ns0, j, q, v)
+            if m.elem_plain[e0 + k]:  # span-interior nodes: _node's values, read directly
+                di, dj = nd[i, 0], nd[j, 0]
+                ui, dui, wi, dwi, Si, dSi = q[di], v[di], q[di + 1], v[di + 1], ns0[i], 0.0
+                uj, duj, wj, dwj, Sj, dSj = q[dj], v[dj], q[dj + 1], v[dj + 1], ns0[j], 0.0
+            else:
+                ui, dui, wi, dwi, Si, dSi = _node(nd, nc, ns, ns0, i, q, v)
+                uj, duj, wj, dwj, Sj, dSj = _node(nd, nc, ns, ns0, j, q, v)
             h = Sj - Si
             dh = dSj - dSi
             cx, l, eps, deps = chord(h, dh, uj - ui, duj - dui, wj - wi, dwj - dwi)
@@ -832,7 +865,11 @@ def record(m, t, q, v, a, row):
         S_prev = Sa
         w_prev = wa
         for k in range(N + 1):
-            u, _, w, _, S, _ = _node(nd, nc, ns, ns0, n0 + k, q, v)
+            if 0 < k < N and (m.elem_plain[e0 + k - 1] or m.elem_plain[e0 + k]):
+                d = nd[n0 + k, 0]  # a span-interior node (as in the element loop)
+                u, w, S = q[d], q[d + 1], ns0[n0 + k]
+            else:
+                u, _, w, _, S, _ = _node(nd, nc, ns, ns0, n0 + k, q, v)
             wmax = max(wmax, abs(w))
             x, y = _position(m, s, S, u, w)
             dist = (x - xa) * nx + (y - ya) * ny

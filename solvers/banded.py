@@ -432,6 +432,40 @@ def _corners(ls, b0, nbk, cr, P, D):
         cr[1, 1, 0, 0] = dinv[kl, 0, 0]
         cr[1, 0, 0, 0] = cr[0, 1, 0, 0] = dinv[kl, 0, 0] * p
         return
+    if s == 2:  # written out: the generic loops below, in the same order of operations
+        p00, p01, p10, p11 = 1.0, 0.0, 0.0, 1.0
+        a00, a01 = dinv[b0, 0, 0], dinv[b0, 0, 1]
+        a10, a11 = dinv[b0, 1, 0], dinv[b0, 1, 1]
+        for kb in range(b0 + 1, b0 + nbk):
+            l00, l01, l10, l11 = lb[kb, 0, 0], lb[kb, 0, 1], lb[kb, 1, 0], lb[kb, 1, 1]
+            n00 = -(l00 * p00 + l01 * p10)
+            n01 = -(l00 * p01 + l01 * p11)
+            n10 = -(l10 * p00 + l11 * p10)
+            n11 = -(l10 * p01 + l11 * p11)
+            p00 = n00 if abs(n00) >= 1e-150 else 0.0
+            p01 = n01 if abs(n01) >= 1e-150 else 0.0
+            p10 = n10 if abs(n10) >= 1e-150 else 0.0
+            p11 = n11 if abs(n11) >= 1e-150 else 0.0
+            e00, e01, e10, e11 = dinv[kb, 0, 0], dinv[kb, 0, 1], dinv[kb, 1, 0], dinv[kb, 1, 1]
+            d00 = e00 * p00 + e01 * p10
+            d01 = e00 * p01 + e01 * p11
+            d10 = e10 * p00 + e11 * p10
+            d11 = e10 * p01 + e11 * p11
+            a00 += p00 * d00 + p10 * d10
+            a01 += p00 * d01 + p10 * d11
+            a10 += p01 * d00 + p11 * d10
+            a11 += p01 * d01 + p11 * d11
+        A = cr[0, 0]
+        A[0, 0], A[0, 1], A[1, 0], A[1, 1] = a00, a01, a10, a11
+        e00, e01, e10, e11 = dinv[kl, 0, 0], dinv[kl, 0, 1], dinv[kl, 1, 0], dinv[kl, 1, 1]
+        cr[1, 1, 0, 0], cr[1, 1, 0, 1], cr[1, 1, 1, 0], cr[1, 1, 1, 1] = e00, e01, e10, e11
+        c00 = e00 * p00 + e01 * p10
+        c01 = e00 * p01 + e01 * p11
+        c10 = e10 * p00 + e11 * p10
+        c11 = e10 * p01 + e11 * p11
+        cr[1, 0, 0, 0], cr[1, 0, 0, 1], cr[1, 0, 1, 0], cr[1, 0, 1, 1] = c00, c01, c10, c11
+        cr[0, 1, 0, 0], cr[0, 1, 0, 1], cr[0, 1, 1, 0], cr[0, 1, 1, 1] = c00, c10, c01, c11
+        return
     for i in range(s):
         for j in range(s):
             P[i, j] = 1.0 if i == j else 0.0

@@ -19,7 +19,9 @@ Parts:
 5. HDF5 overhead of writing every step's per-element fields at 512 elements per span,
    and peak memory of that run at three run lengths (it must not grow);
 6. Numba compile time with an empty cache (cold) and with the cache (warm);
-7. with ``--against REV``: the 512-per-span case on the code of git revision REV
+7. the planar model against the axial one on the validation case at 512 per span, each
+   in a fresh process, and both models' kernel costs;
+8. with ``--against REV``: the 512-per-span case on the code of git revision REV
    (exported to a temporary folder, its ``solver.backend = "compiled"``) beside ours.
 """
 
@@ -47,6 +49,7 @@ __all__ = [
     "hdf5_overhead",
     "compile_times",
     "against_revision",
+    "planar_against_axial",
     "main",
 ]
 
@@ -61,6 +64,7 @@ def measure_case(
     every: int = 10,
     out: str | None = None,
     backend: str = "compiled",
+    kinematics: str = "axial",
 ) -> dict:
     """Run the validation case once (after a warm-up) and return timings: the whole
     ``run()`` (records included) and the loop alone (the same run without recording)."""
@@ -75,6 +79,7 @@ def measure_case(
         f'output.fields="{fields}"',
         f"output.every={every}",
         f'solver.backend="{backend}"',
+        f'cable.kinematics="{kinematics}"',
     ]
     cfg = config.load(ROOT / "data/paper.toml", sets)
     run(config.load(ROOT / "data/paper.toml", [*sets, "solver.t_end=0.01"]))  # warm-up
@@ -91,6 +96,7 @@ def measure_case(
     steps = res.stats["steps"]
     return {
         "backend": backend,
+        "kinematics": kinematics,
         "elements_per_span": n_elem,
         "ndof": model.ndof,
         "steps": steps,
@@ -104,22 +110,24 @@ def measure_case(
     }
 
 
-def kernel_costs(n_elem: int = 512, calls: int = 2000) -> dict:
-    """Microseconds per call of each kernel of the continuum model at a state 1 s into
-    the validation case, each called ``calls`` times in a compiled loop."""
+def kernel_costs(n_elem: int = 512, calls: int = 2000, kinematics: str = "axial") -> dict:
+    """Microseconds per call of each kernel of the continuum model (axial or planar) at
+    a state 1 s into the validation case, each called ``calls`` times in a compiled loop
+    (the best of three)."""
     from numba import njit
 
-    from fem import cable_kernels as ck
-    from fem import config
+    from fem import cable_kernels, config, planar_kernels
     from solvers import banded
     from solvers.loop import Integrator, Settings
     from studies.run import build_model
 
-    cfg = config.load(ROOT / "data/paper.toml", [f"mesh.elements_per_span={n_elem}"])
+    sets = [f"mesh.elements_per_span={n_elem}", f'cable.kinematics="{kinematics}"']
+    cfg = config.load(ROOT / "data/paper.toml", sets)
     model = build_model(cfg)
     integ = Integrator(model, Settings.from_config(cfg))
     integ.advance(1000)
     w, ls, d = integ.w, integ.ls, model.data
+    ck = planar_kernels if kinematics == "planar" else cable_kernels
 
     @njit
     def bench(which, n, d, ls, w, e, p, row, ev):
@@ -144,13 +152,32 @@ def kernel_costs(n_elem: int = 512, calls: int = 2000) -> dict:
     e, p = np.zeros(len(model.energy_names)), np.zeros(len(model.power_names))
     row, ev = np.zeros(model.record_width), np.zeros((4, model.event_width))
     names = ["assembly_with_matrices", "assembly_forces_only", "factor", "solve", "audit", "record"]
-    out = {"elements_per_span": n_elem, "ndof": model.ndof}
+    out = {"kinematics": kinematics, "elements_per_span": n_elem, "ndof": model.ndof}
     for k, name in enumerate(names):
         bench(k, 1, d, ls, w, e, p, row, ev)
-        t0 = time.perf_counter()
-        bench(k, calls, d, ls, w, e, p, row, ev)
-        out[name + "_us"] = 1e6 * (time.perf_counter() - t0) / calls
+        best = np.inf
+        for _ in range(3):
+            t0 = time.perf_counter()
+            bench(k, calls, d, ls, w, e, p, row, ev)
+            best = min(best, (time.perf_counter() - t0) / calls)
+        out[name + "_us"] = 1e6 * best
     return out
+
+
+def planar_against_axial(n_elem: int = 512) -> dict:
+    """The validation case at ``n_elem`` per span with the planar model against the axial
+    one, each in a fresh process (issue 10's target: at most twice the time), and both
+    models' kernel costs."""
+    axial = _in_subprocess(["--worker", str(n_elem)])
+    planar = _in_subprocess(["--worker", str(n_elem), "--kinematics", "planar"])
+    return {
+        "axial": axial,
+        "planar": planar,
+        "wall_ratio": planar["wall"] / axial["wall"],
+        "solve_ratio": planar["solve"] / axial["solve"],
+        "kernels_axial": kernel_costs(n_elem),
+        "kernels_planar": kernel_costs(n_elem, kinematics="planar"),
+    }
 
 
 def _in_subprocess(args: list[str], env: dict | None = None) -> dict:
@@ -487,6 +514,21 @@ def _table(res: dict) -> str:
             f"\nkernel calls at {k['elements_per_span']} per span ({k['ndof']} DOFs), us: "
             + ", ".join(f"{n[:-3]} {v:.1f}" for n, v in k.items() if n.endswith("_us"))
         )
+    if "planar" in res:
+        pl = res["planar"]
+        ax, pn = pl["axial"], pl["planar"]
+        L.append(
+            f"\nplanar against axial, validation case at {pn['elements_per_span']} per span "
+            f"({pn['ndof']} / {ax['ndof']} DOFs): run {pn['wall']:.3f} s vs {ax['wall']:.3f} s "
+            f"(ratio {pl['wall_ratio']:.2f}, target <= 2), loop {pn['solve']:.3f} s vs "
+            f"{ax['solve']:.3f} s (ratio {pl['solve_ratio']:.2f})"
+        )
+        for key in ("kernels_planar", "kernels_axial"):
+            k = pl[key]
+            L.append(
+                f"  {k['kinematics']} kernels, us: "
+                + ", ".join(f"{n[:-3]} {v:.1f}" for n, v in k.items() if n.endswith("_us"))
+            )
     if "rk45" in res:
         k = res["rk45"]
         L.append(
@@ -566,13 +608,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--model", default="fe", help=argparse.SUPPRESS)
     p.add_argument("--backend", default="compiled", help=argparse.SUPPRESS)
     p.add_argument("--file", default=None, help=argparse.SUPPRESS)
+    p.add_argument("--kinematics", default="axial", help=argparse.SUPPRESS)
     # parse_args, not parse_known_args: an unknown option (--quik) is an error, never
     # silently dropped (it used to run the full benchmark)
     a = p.parse_args(argv)
     if a.worker is not None:
         print(
             json.dumps(
-                measure_case(a.worker, a.t_end, a.model, a.fields, a.every, a.file, a.backend)
+                measure_case(
+                    a.worker, a.t_end, a.model, a.fields, a.every, a.file, a.backend, a.kinematics
+                )
             )
         )
         return 0
@@ -587,6 +632,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         res["cases"].append(_in_subprocess(["--worker", str(n)]))
     print("  kernel costs ...", file=sys.stderr)
     res["kernels"] = kernel_costs(128 if a.quick else 512)
+    print("  planar against axial ...", file=sys.stderr)
+    res["planar"] = planar_against_axial(128 if a.quick else 512)
     print("  8-DOF HHT vs RK45 ...", file=sys.stderr)
     res["rk45"] = rk45_comparison()
     print("  scaling ...", file=sys.stderr)
