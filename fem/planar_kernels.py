@@ -125,7 +125,7 @@ def _node(nd, nc, ns, ns0, n, q, v):
     S = ns0[n]
     dS = 0.0
     d = nd[n, 0]
-    if d >= 0:  # the two axial slots written out (a loop over them costs twice as much)
+    if d >= 0:  # the two axial slots, written out
         c = nc[n, 0]
         u += c * q[d]
         du += c * v[d]
@@ -145,6 +145,15 @@ def _node(nd, nc, ns, ns0, n, q, v):
         w = nc[n, 2] * q[d]
         dw = nc[n, 2] * v[d]
     return u, du, w, dw, S, dS
+
+
+@njit(cache=True, inline="always")
+def _interior(plain, e0, N, k):
+    """Node k of the span of N elements from e0 is span-interior if an element beside it
+    is plain (``elem_plain``: DOFs (d, d + 1), coefficients 1, S fixed), so that its
+    values are ``q[d], q[d + 1], node_s0`` directly: hot loops read them so (a call of
+    :func:`_node` there cost about 20 ns)."""
+    return 0 < k < N and (plain[e0 + k - 1] != 0 or plain[e0 + k] != 0)
 
 
 @njit(cache=True)
@@ -638,8 +647,8 @@ def remesh_span(m, s, q, v, a):
     wn, vw, aw = Wf[0], Wf[1], Wf[2]
     e0 = m.span_e0[s]
     for k in range(N + 1):
-        if 0 < k < N and (m.elem_plain[e0 + k - 1] or m.elem_plain[e0 + k]):
-            d = nd[n0 + k, 0]  # a span-interior node: _node's values, read directly
+        if _interior(m.elem_plain, e0, N, k):
+            d = nd[n0 + k, 0]
             u, du, w, dw, S = q[d], v[d], q[d + 1], v[d + 1], ns0[n0 + k]
             ua, wa = a[d], a[d + 1]
         else:
@@ -865,8 +874,8 @@ def record(m, t, q, v, a, row):
         S_prev = Sa
         w_prev = wa
         for k in range(N + 1):
-            if 0 < k < N and (m.elem_plain[e0 + k - 1] or m.elem_plain[e0 + k]):
-                d = nd[n0 + k, 0]  # a span-interior node (as in the element loop)
+            if _interior(m.elem_plain, e0, N, k):
+                d = nd[n0 + k, 0]
                 u, w, S = q[d], q[d + 1], ns0[n0 + k]
             else:
                 u, _, w, _, S, _ = _node(nd, nc, ns, ns0, n0 + k, q, v)
