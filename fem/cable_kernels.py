@@ -189,7 +189,7 @@ def audit_terms(m, t, q, v, energy, power):
     body_damp = 0.0
     applied = 0.0
     drag = 0.0
-    for i in range(q.shape[0]):
+    for i in range(m.n_body):  # the body arrays are zero beyond the body DOFs
         spring += 0.5 * m.k_diag[i] * q[i] ** 2
         body_kin += 0.5 * m.m_diag[i] * v[i] ** 2
         body_damp -= m.c_diag[i] * v[i] ** 2
@@ -246,7 +246,7 @@ def _element(m, e, q, v):
 @njit(cache=True)
 def _body_terms(m, t, q, v, f_int, f_ext):
     f_ext[:] = m.f_const
-    for i in range(q.shape[0]):
+    for i in range(m.n_body):  # the body arrays are zero beyond the body DOFs
         f_int[i] += m.k_diag[i] * q[i] + m.c_diag[i] * v[i]
         if m.drag[i] != 0.0:
             f_ext[i] -= m.drag[i] * v[i] * abs(v[i])
@@ -342,7 +342,7 @@ def _assemble(m, t, q, v, f_int, f_ext, K, C, M):
             for k in range(Ns - 1):
                 M[m.diag_pos[d0 + k]] += mu * L / (Ns - 1)
     _body_terms(m, t, q, v, f_int, f_ext)
-    for i in range(q.shape[0]):
+    for i in range(m.n_body):
         p = m.diag_pos[i]
         K[p] += m.k_diag[i]
         C[p] += m.c_diag[i] + 2.0 * m.drag[i] * abs(v[i])
@@ -379,7 +379,6 @@ def _forces_light(m, t, q, v, a, f_int, f_ext, Ma):
     elements take the short path of :func:`_assemble`.  Returns the smallest h."""
     EA, etaA, T0, mu = m.par[0], m.par[1], m.par[2], m.par[3]
     slack, w, o = m.par[4] > 0.0, m.par[5], m.par[6]
-    n = q.shape[0]
     Ma[:] = 0.0
     f_int[:] = 0.0
     hmin = np.inf
@@ -407,7 +406,7 @@ def _forces_light(m, t, q, v, a, f_int, f_ext, Ma):
             for k in range(Ns - 1):
                 Ma[d0 + k] += mu * L / (Ns - 1) * a[d0 + k]
     _body_terms(m, t, q, v, f_int, f_ext)
-    for i in range(n):
+    for i in range(m.n_body):
         Ma[i] += m.m_diag[i] * a[i]
     return hmin
 

@@ -149,6 +149,9 @@ class CableModel:
         # the time loop's protocol (fem/model.py): body DOFs first, then one chain of
         # interior DOFs per span
         self.n_body = min((int(s.dofs[0]) for s in self.spans), default=self.ndof)
+        for arr in (self.m_diag, self.k_diag, self.c_diag, self.f_const, self.drag):
+            # the kernels loop over the body DOFs only
+            assert not arr[self.n_body :].any(), "body terms on a span-interior DOF"
         self.chains = [(int(s.dofs[0]), int(s.dofs[-1]) + 1) for s in self.spans]
         self._mesh = self.mesh_arrays()
         self.data = self._mesh

@@ -224,7 +224,6 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
     nd, nc, ns, ns0 = m.node_dof, m.node_c, m.node_s, m.node_s0
     EA, etaA, T0, mu = m.par[0], m.par[1], m.par[2], m.par[3]
     slack, mw, mo = m.par[4] > 0.0, m.par[5], m.par[6]
-    n = q.shape[0]
     f_int[:] = 0.0
     f_ext[:] = 0.0
     Ma[:] = 0.0
@@ -423,7 +422,7 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
                     C[p] += ce * gg
                 if wet:
                     C[p] += 0.25 * c_node * c_node2 * Dd[0 if ra else 1, 0 if rc else 1]
-    for k in range(n):
+    for k in range(m.n_body):  # the body arrays are zero beyond the body DOFs
         f_int[k] += m.k_diag[k] * q[k] + m.c_diag[k] * v[k]
         f_ext[k] += m.f_const[k] + m.f_grav[k]
         if m.drag[k] != 0.0:
@@ -527,7 +526,7 @@ def audit(m, t, q, v, energy, power):
     body_damp = 0.0
     applied = 0.0
     drag = 0.0
-    for k in range(q.shape[0]):
+    for k in range(m.n_body):  # the body arrays are zero beyond the body DOFs
         spring += 0.5 * m.k_diag[k] * q[k] ** 2
         kin += 0.5 * m.m_diag[k] * v[k] ** 2
         body_damp -= m.c_diag[k] * v[k] ** 2

@@ -326,6 +326,9 @@ class PlanarModel:
                 self.m_diag[i] = b.mass
                 up = self._free_axis[b.name][1]  # the DOF's direction . y
                 self.f_grav[i] = (self.rho_w * self._volume(b) - b.mass) * self.g * up
+        # the kernels loop over the body DOFs only (they come first)
+        for arr in (self.m_diag, self.k_diag, self.c_diag, self.f_const, self.drag, self.f_grav):
+            assert not arr[self.n_body :].any(), "body terms on a span-interior DOF"
 
     def _torque_law(self) -> dict[int, FeedForwardTorque]:
         """Feed-forward torque for each driven pulley (rigid-loop inverse dynamics)."""
