@@ -20,7 +20,7 @@ Parts:
    and peak memory of that run at three run lengths (it must not grow);
 6. Numba compile time with an empty cache (cold) and with the cache (warm);
 7. the planar model against the axial one on the validation case at 512 per span, each
-   in a fresh process, and both models' kernel costs;
+   in a fresh process, three times alternating, and both models' kernel costs;
 8. with ``--against REV``: the 512-per-span case on the code of git revision REV
    (exported to a temporary folder, its ``solver.backend = "compiled"``) beside ours.
 """
@@ -164,17 +164,24 @@ def kernel_costs(n_elem: int = 512, calls: int = 2000, kinematics: str = "axial"
     return out
 
 
-def planar_against_axial(n_elem: int = 512) -> dict:
+def planar_against_axial(n_elem: int = 512, reps: int = 3) -> dict:
     """The validation case at ``n_elem`` per span with the planar model against the axial
-    one, each in a fresh process (issue 10's target: at most twice the time), and both
+    one (issue 10's target: at most twice the time), each in a fresh process, alternating,
+    ``reps`` times (the fastest of each: this machine's timings vary by 10-20 %), and both
     models' kernel costs."""
-    axial = _in_subprocess(["--worker", str(n_elem)])
-    planar = _in_subprocess(["--worker", str(n_elem), "--kinematics", "planar"])
+    runs: dict[str, list[dict]] = {"axial": [], "planar": []}
+    for _ in range(reps):
+        for kin in runs:
+            runs[kin].append(_in_subprocess(["--worker", str(n_elem), "--kinematics", kin]))
+    axial = min(runs["axial"], key=lambda r: r["wall"])
+    planar = min(runs["planar"], key=lambda r: r["wall"])
     return {
         "axial": axial,
         "planar": planar,
         "wall_ratio": planar["wall"] / axial["wall"],
-        "solve_ratio": planar["solve"] / axial["solve"],
+        "solve_ratio": min(r["solve"] for r in runs["planar"])
+        / min(r["solve"] for r in runs["axial"]),
+        "walls": {k: [r["wall"] for r in v] for k, v in runs.items()},
         "kernels_axial": kernel_costs(n_elem),
         "kernels_planar": kernel_costs(n_elem, kinematics="planar"),
     }
@@ -519,9 +526,9 @@ def _table(res: dict) -> str:
         ax, pn = pl["axial"], pl["planar"]
         L.append(
             f"\nplanar against axial, validation case at {pn['elements_per_span']} per span "
-            f"({pn['ndof']} / {ax['ndof']} DOFs): run {pn['wall']:.3f} s vs {ax['wall']:.3f} s "
-            f"(ratio {pl['wall_ratio']:.2f}, target <= 2), loop {pn['solve']:.3f} s vs "
-            f"{ax['solve']:.3f} s (ratio {pl['solve_ratio']:.2f})"
+            f"({pn['ndof']} / {ax['ndof']} DOFs), fastest of {len(pl['walls']['axial'])}: run "
+            f"{pn['wall']:.3f} s vs {ax['wall']:.3f} s (ratio {pl['wall_ratio']:.2f}, target "
+            f"<= 2), loop ratio {pl['solve_ratio']:.2f}"
         )
         for key in ("kernels_planar", "kernels_axial"):
             k = pl[key]
