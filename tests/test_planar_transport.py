@@ -111,6 +111,24 @@ def test_transverse_transfer_order(transfer, order):
     assert fitted_order(L / np.array(meshes), errs) >= order - 0.3
 
 
+def test_cubic_transfer_is_exact_for_cubics_on_an_uneven_grid():
+    """4-point Lagrange reproduces any cubic (the end stencils too), on an uneven grid, for
+    every field at once; a quartic is not reproduced (the test could fail).  Round-off:
+    weights of size ~1 times values of size ~1e3 (x up to 10), so 1e-10 absolute."""
+    rng = np.random.default_rng(3)
+    S = np.sort(np.concatenate([[0.0, 10.0], rng.uniform(0.0, 10.0, 19)]))
+    S_new = np.sort(rng.uniform(0.0, 10.0, 40))
+    cubics = [np.polynomial.Polynomial(rng.normal(size=4)) for _ in range(3)]
+    F = np.array([c(S) for c in cubics])
+    out = pk.transfer_fields(S, F, S_new, True)
+    for k, c in enumerate(cubics):
+        assert np.abs(out[k] - c(S_new)).max() < 1e-10
+        assert np.array_equal(out[k], pk.transfer(S, F[k], S_new, True))  # one field alone
+    quartic = np.polynomial.Polynomial([0, 0, 0, 0, 1.0])
+    one = pk.transfer(S, quartic(S), S_new, True)
+    assert np.abs(one - quartic(S_new)).max() > 1e-6
+
+
 def test_remesh_uses_the_material_velocity_at_tangent_points():
     """At a tangent point the node has no transverse DOF (w = 0) but the material there
     slides along the sloped end element at (dh/dt / h) w of its neighbour; the transfer
