@@ -324,24 +324,6 @@ def _border_columns(ls):
 
 
 @njit(cache=True)
-def _small_inv(A, out):
-    """out = A^{-1} for a 1 x 1 or 2 x 2 block; returns False if A is singular."""
-    s = A.shape[0]
-    if s == 1:
-        if not (A[0, 0] != 0.0 and np.isfinite(A[0, 0])):
-            return False
-        out[0, 0] = 1.0 / A[0, 0]
-        return True
-    det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
-    if not (det != 0.0 and np.isfinite(det)):
-        return False
-    r = 1.0 / det
-    a00, a01, a10, a11 = A[0, 0], A[0, 1], A[1, 0], A[1, 1]
-    out[0, 0], out[0, 1], out[1, 0], out[1, 1] = a11 * r, -a01 * r, -a10 * r, a00 * r
-    return True
-
-
-@njit(cache=True)
 def _mm(A, B, out, transpose_b):
     """out = A B (or A B^T) for small square blocks."""
     s = A.shape[0]
@@ -527,7 +509,9 @@ def _corner_factor(ls, M, C, K, cc, ck):
             for i in range(s):
                 if T[i, i] < 0.0:
                     bad += 1
-            if not _small_inv(T, dinv[kb]):
+            # blocks of s > 2 DOFs (1 x 1 and 2 x 2 take _top_down)
+            dinv[kb, :, :] = T
+            if _invert(dinv[kb]) != 0:
                 return 1, bad
         _corners(ls, b0, nbk, ls.corner[c], P, D)
     return 0, bad

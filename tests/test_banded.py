@@ -128,8 +128,9 @@ def block_tridiagonal(nb, n_blocks, s=2, seed=5):
 
 
 @pytest.mark.parametrize("n_blocks", [[12, 7, 1], [3], [30, 2]])
-def test_block_tridiagonal_takes_the_corner_method(n_blocks):
-    A, S, chains = block_tridiagonal(4, n_blocks)
+@pytest.mark.parametrize("s", [2, 3])  # 2 written out (the planar string), 3 the generic path
+def test_block_tridiagonal_takes_the_corner_method(n_blocks, s):
+    A, S, chains = block_tridiagonal(4, n_blocks, s=s)
     ls, status, x, ref = solve_with(A, S, 4, chains)
-    assert status == 0 and ls.band == 3 and ls.blocks == 2
+    assert status == 0 and ls.band == 2 * s - 1 and ls.blocks == s
     assert np.abs(x - ref).max() <= SOLVE_RTOL * np.abs(ref).max()
