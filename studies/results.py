@@ -386,6 +386,7 @@ class RunWriter:
         self._n_remesh = 0
         self._remesh_rows: dict[str, int] = {}
         self._rbuf: dict[str, list] = {}
+        self._remesh_dsets: dict[tuple[str, str], h5py.Dataset] = {}
         self.file.flush()
 
     def _scale(self, group: h5py.Group, dim: str, n: int) -> h5py.Dataset:
@@ -564,7 +565,7 @@ class RunWriter:
         raise self._failure from None
 
     def _close_file(self) -> None:
-        self._dsets, self._buf, self._rbuf = {}, {}, {}
+        self._dsets, self._buf, self._rbuf, self._remesh_dsets = {}, {}, {}, {}
         self._time = self.group = self._remesh = None  # type: ignore[assignment]
         try:
             if self.file.id.valid:
@@ -650,7 +651,9 @@ class RunWriter:
                 ("momentum_after", [r[3][1] for r in rows]),
             )
             for k, values in cols:
-                ds = g[k]
+                ds = self._remesh_dsets.get((span, k))
+                if ds is None:  # a handle per dataset: a group lookup costs more than a row
+                    ds = self._remesh_dsets[(span, k)] = g[k]
                 ds.resize((n + m, *ds.shape[1:]))
                 ds[n:] = np.asarray(values)
             self._remesh_rows[span] = n + m
