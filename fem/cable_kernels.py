@@ -184,20 +184,7 @@ def audit_terms(m, t, q, v, energy, power):
                 v2 += v[d0 + k] ** 2
             kin += 0.5 * mu * L / (Ns - 1) * v2
             flux += 0.5 * mu * dL / (Ns - 1) * v2
-    spring = 0.0
-    body_kin = 0.0
-    body_damp = 0.0
-    applied = 0.0
-    drag = 0.0
-    for i in range(m.n_body):  # the body arrays are zero beyond the body DOFs
-        spring += 0.5 * m.k_diag[i] * q[i] ** 2
-        body_kin += 0.5 * m.m_diag[i] * v[i] ** 2
-        body_damp -= m.c_diag[i] * v[i] ** 2
-        applied += m.f_const[i] * v[i]
-        drag -= m.drag[i] * abs(v[i]) ** 3
-    torque = 0.0
-    for k in range(m.torque_dof.shape[0]):
-        torque += _torque(m, k, t) * v[m.torque_dof[k]]
+    spring, body_kin, body_damp, applied, drag, torque = kernels.body_audit(m, t, q, v)
     energy[0], energy[1], energy[2] = kin + body_kin, strain, spring
     power[0], power[1], power[2] = torque, applied, body_damp
     power[3], power[4], power[5] = drag, damp, flux

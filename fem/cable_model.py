@@ -29,7 +29,7 @@ from fem import drive as drive_mod
 from fem.config import Config
 from fem.loading import FeedForwardTorque, feedforward_laws
 from fem.model import Channel, Evaluation, Field, Layout, span_fields
-from fem.topology import body_arrays, elements_of, system_of
+from fem.topology import body_arrays, elements_of, span_end_axial, system_of
 
 __all__ = ["CableModel", "RemeshEvent", "MASS_WEIGHTS"]
 
@@ -124,13 +124,7 @@ class CableModel:
                 (nodes[-1], s.end, s.end_sign, s.end_wrap),
             ):
                 b, bd = by_name[body_name], self.body_dof[body_name]
-                if "x" in bd:
-                    node_dof[node, 0], node_u[node, 0] = bd["x"], float(sign)
-                if b.kind == "pulley":
-                    node_dof[node, 1] = bd["theta"]
-                    node_u[node, 1] = wrap * b.radius
-                    node_s[node, 1] = -wrap * b.radius
-                moving.append(b.kind == "pulley")
+                moving.append(span_end_axial(node_dof, node_u, node_s, node, b, bd, sign, wrap))
             first = len(elem)
             elem += [(nodes[k], nodes[k + 1]) for k in range(N)]
             self.spans.append(

@@ -26,7 +26,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["node_fields", "element_state", "tension"]
+from fem import drive
+
+__all__ = ["node_fields", "element_state", "tension", "body_audit"]
 
 
 @njit(cache=True)
@@ -74,3 +76,25 @@ def element_state(elem, u, du, S, dS):
         d[e] = u[j] - u[i]
         dd[e] = du[j] - du[i]
     return h, dh, d, dd
+
+
+@njit(cache=True)
+def body_audit(m, t, q, v):
+    """The bodies' share of the energy audit, for the data ``m`` of either continuum
+    model: (spring energy, kinetic energy, damper power, applied-force power, drag power,
+    drive torque power), J and W.  The body arrays are zero beyond the body DOFs."""
+    spring = 0.0
+    kin = 0.0
+    damp = 0.0
+    applied = 0.0
+    drag = 0.0
+    for i in range(m.n_body):
+        spring += 0.5 * m.k_diag[i] * q[i] ** 2
+        kin += 0.5 * m.m_diag[i] * v[i] ** 2
+        damp -= m.c_diag[i] * v[i] ** 2
+        applied += m.f_const[i] * v[i]
+        drag -= m.drag[i] * abs(v[i]) ** 3
+    torque = 0.0
+    for k in range(m.torque_dof.shape[0]):
+        torque += drive.pulley_torque(m.drive, m.torque_par[k], t) * v[m.torque_dof[k]]
+    return spring, kin, damp, applied, drag, torque

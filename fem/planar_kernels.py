@@ -35,7 +35,7 @@ from numba import njit
 
 from fem import drive
 from fem.drive import DriveData
-from fem.kernels import tension
+from fem.kernels import body_audit, tension
 
 __all__ = [
     "PlanarData",
@@ -522,21 +522,10 @@ def audit(m, t, q, v, energy, power):
             Vy = 0.5 * (dwi + dwj)
             Fx, Fy, _, _ = _drag_force(cn, ct, l, cx / l, omega / l, Vx, Vy)
             hydro += Fx * Vx + Fy * Vy
-    spring = 0.0
-    body_damp = 0.0
-    applied = 0.0
-    drag = 0.0
-    for k in range(m.n_body):  # the body arrays are zero beyond the body DOFs
-        spring += 0.5 * m.k_diag[k] * q[k] ** 2
-        kin += 0.5 * m.m_diag[k] * v[k] ** 2
-        body_damp -= m.c_diag[k] * v[k] ** 2
-        applied += m.f_const[k] * v[k]
-        av = abs(v[k])
-        drag -= m.drag[k] * av * av * av
+    spring, body_kin, body_damp, applied, drag, torque = body_audit(m, t, q, v)
+    kin += body_kin
+    for k in range(m.n_body):
         grav -= m.f_grav[k] * q[k]
-    torque = 0.0
-    for k in range(m.torque_dof.shape[0]):
-        torque += _torque(m, k, t) * v[m.torque_dof[k]]
     energy[0], energy[1], energy[2], energy[3] = kin, strain, spring, grav
     power[0], power[1], power[2], power[3] = torque, applied, body_damp, drag
     power[4], power[5], power[6] = damp, flux, hydro

@@ -31,7 +31,7 @@ from fem.cable_model import MASS_WEIGHTS, RemeshEvent
 from fem.config import Body, Config, Span
 from fem.loading import FeedForwardTorque, feedforward_laws
 from fem.model import Field, Layout
-from fem.topology import body_arrays, elements_of, system_of
+from fem.topology import body_arrays, elements_of, span_end_axial, system_of
 
 __all__ = [
     "PlanarModel",
@@ -223,12 +223,7 @@ class PlanarModel:
                 (nodes[-1], s.end, s.end_sign, s.end_wrap),
             ):
                 b, bd = by_name[body_name], self.body_dof[body_name]
-                if "x" in bd:
-                    node_dof[node, 0], node_c[node, 0] = bd["x"], float(sign)
-                if b.kind == "pulley":
-                    node_dof[node, 1] = bd["theta"]
-                    node_c[node, 1] = wrap * b.radius
-                    node_s[node, 1] = -wrap * b.radius
+                moving.append(span_end_axial(node_dof, node_c, node_s, node, b, bd, sign, wrap))
                 if "w" in bd:
                     fa = self._free_axis[body_name]
                     dot = fa[0] * normal[0] + fa[1] * normal[1]
@@ -238,7 +233,6 @@ class PlanarModel:
                             f"spans on one line (angle differs from its first span's)"
                         )
                     node_dof[node, 2], node_c[node, 2] = bd["w"], float(np.sign(dot))
-                moving.append(b.kind == "pulley")
             first = len(elem)
             elem += [(int(nodes[k]), int(nodes[k + 1])) for k in range(N)]
             elem_span += [si] * N

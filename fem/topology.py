@@ -97,3 +97,17 @@ def body_arrays(bodies, body_dof: dict, ndof: int):
         if "theta" in bd:
             m[bd["theta"]] = b.inertia
     return m, k, c, f, drag
+
+
+def span_end_axial(node_dof, node_coef, node_s, node: int, body, bd: dict, sign, wrap) -> bool:
+    """Map a span-end node to its body's axial DOFs, in place (both continuum models):
+    a carriage or mass moves it by ``sign x``, a pulley's angle by ``wrap r theta``, and
+    the material there flows over the wheel (``S = S0 - wrap r theta``).  Returns whether
+    the end is a tangent point (on a pulley)."""
+    if "x" in bd:
+        node_dof[node, 0], node_coef[node, 0] = bd["x"], float(sign)
+    if body.kind == "pulley":
+        node_dof[node, 1] = bd["theta"]
+        node_coef[node, 1] = wrap * body.radius
+        node_s[node, 1] = -wrap * body.radius
+    return body.kind == "pulley"
