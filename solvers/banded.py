@@ -259,20 +259,6 @@ def _ldl(ls, M, C, K, cc, ck):
     ni = L.shape[0]
     _fill(ls, M, C, K, cc, ck)
     bad = 0
-    if b == 1:  # L(k, k-1) = T(k, k-1) / D(k-1), D(k) = T(k, k) - L(k, k-1) T(k, k-1)
-        for k in range(ni):
-            s = L[k, 0]
-            if k > 0:
-                off = L[k, 1]
-                lk = off * L[k - 1, 0]
-                L[k, 1] = lk
-                s -= lk * off
-            if not (s != 0.0 and np.isfinite(s)):
-                return 1, bad
-            if s < 0.0:
-                bad += 1
-            L[k, 0] = 1.0 / s
-        return 0, bad
     u = ls.u
     for k in range(ni):
         for d in range(b, 0, -1):  # j = k - d, from the farthest: U(k, j) into u[d]
