@@ -562,14 +562,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument(
         "--elements", type=int, default=None, help="elements per span (default 32; 16 with --quick)"
     )
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="config override for every state (repeatable)",
-    )
+    p.add_overrides("config override for every state (repeatable)")
     p.add_argument(
         "--out",
         default="data/results/campbell.h5",

@@ -94,6 +94,12 @@ class ArgumentParser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         self.exit(EXIT_USAGE, f"error: {message} (see {self.prog} --help)\n")
 
+    def add_overrides(self, help: str = "config override for every run (repeatable)") -> None:
+        """The ``--set KEY=VALUE`` option (repeatable), collected in ``overrides``."""
+        self.add_argument(
+            "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help=help
+        )
+
 
 def check_new_output(path: str | Path, overwrite: bool, option: str = "--out") -> Path:
     """A study's output file: usable (see :func:`studies.results.check_output_file`), and

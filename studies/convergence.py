@@ -340,14 +340,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="finest elements per span, a power of 2 (default %(default)s)",
     )
     p.add_argument("--quick", action="store_true", help="stop at 32 elements per span")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="config override for every run (repeatable)",
-    )
+    p.add_overrides("config override for every run (repeatable)")
     p.add_argument(
         "--out",
         default=None,

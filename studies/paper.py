@@ -485,14 +485,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         "paper_planar.h5 for planar; with several models: this file for the first and "
         "<name>_<model>.h5 beside it for the others)",
     )
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="config override for every run (repeatable; the cases set speed, pretension "
-        "and mesh after it)",
+    p.add_overrides(
+        "config override for every run (repeatable; the cases set speed, pretension "
+        "and mesh after it)"
     )
     p.add_argument(
         "--overwrite", action="store_true", help="replace the output file(s) if they exist"

@@ -408,14 +408,8 @@ def _parser() -> argparse.ArgumentParser:
         default="data/paper.toml",
         help="TOML config file (default: %(default)s); keys in docs/config.md",
     )
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a config value, e.g. load.speed=3 or cable.slack=true; "
-        "may be given several times",
+    p.add_overrides(
+        "override a config value, e.g. load.speed=3 or cable.slack=true; may be given several times"
     )
     p.add_argument("--out", default="run.h5", help="HDF5 output file (default: %(default)s)")
     p.add_argument(

@@ -932,14 +932,7 @@ def _parser() -> argparse.ArgumentParser:
         help="a grid axis: a config key and its values (parsed like --set "
         "values); repeat for more axes, the grid is their product",
     )
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override for every case, e.g. system.model=paper (repeatable)",
-    )
+    p.add_overrides("override for every case, e.g. system.model=paper (repeatable)")
     p.add_argument(
         "--workers",
         type=int,
