@@ -230,6 +230,16 @@ def table(results: dict, fe: dict | None = None) -> str:
     return "\n".join(lines)
 
 
+def _time_panels(ax, titles) -> None:
+    """Title, time axis and grid on each panel of a figure of histories; the legend on
+    the first."""
+    for a_, ttl in zip(ax.flat, titles, strict=True):
+        a_.set_title(ttl, fontsize=10)
+        a_.set_xlabel("t [s]")
+        a_.grid(alpha=0.3)
+    ax[0, 0].legend(fontsize=8)
+
+
 def tension_deformation_fit() -> tuple[float, float, float]:
     """Least-squares line through the paper's 16 (deformation, tension) pairs.
 
@@ -279,11 +289,7 @@ def plot(results: dict, folder: str | Path, model: str) -> list[Path]:
             "elongation of span a beyond pretension [mm]",
             "torque on W1 [N m]",
         )
-        for a_, ttl in zip(ax.flat, titles, strict=True):
-            a_.set_title(ttl, fontsize=10)
-            a_.set_xlabel("t [s]")
-            a_.grid(alpha=0.3)
-        ax[0, 0].legend(fontsize=8)
+        _time_panels(ax, titles)
         what = "Case study 1: target speed" if case == "case1" else "Case study 2: pretension"
         kind = {"paper": "8-DOF model", "fe": "continuum model", "planar": "planar cable"}[model]
         fig.suptitle(f"{what} ({kind})")
@@ -440,11 +446,7 @@ def plot_planar(planar: dict, folder: str | Path, axial: dict | None = None) -> 
         "max tension, span a [N] (dotted: axial model)",
         "vehicle displacement, planar - axial [m]",
     )
-    for a_, ttl in zip(ax.flat, titles, strict=True):
-        a_.set_title(ttl, fontsize=10)
-        a_.set_xlabel("t [s]")
-        a_.grid(alpha=0.3)
-    ax[0, 0].legend(fontsize=8)
+    _time_panels(ax, titles)
     if axial is not None:
         ax[1, 0].legend(fontsize=7)
     fig.suptitle("Planar cable: the paper's cases with sag, transverse motion and cable drag")
