@@ -41,6 +41,8 @@ from pathlib import Path
 
 import numpy as np
 
+from studies.figures import save_figure
+
 __all__ = [
     "STRATEGIES",
     "TARGETS",
@@ -829,10 +831,7 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
         ax[1].set_xlabel("t [s]")
         ax[1].set_ylabel("v / V - 1 [%]")
         ax[1].set_title("the cruise window", fontsize=10)
-        p = fig_dir / "control_speed.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        figs.append(p)
+        figs.append(save_figure(fig, fig_dir / "control_speed.png"))
 
         # 2. trade-off against the ramp time
         g = f["tradeoff"]
@@ -856,10 +855,7 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
             a.set_ylabel(lab)
         ax[0].legend(fontsize=8)
         ax[0].set_title("2 m/s: what each strategy needs of the ramp", fontsize=10)
-        p = fig_dir / "control_tradeoff.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        figs.append(p)
+        figs.append(save_figure(fig, fig_dir / "control_tradeoff.png"))
 
         # 3. gain map
         g = f["gain_map"]
@@ -888,10 +884,7 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
             f"linearised loop at cruise (critical mode {g.attrs['critical_frequency']:.2f} Hz)",
             fontsize=10,
         )
-        p = fig_dir / "control_gain_map.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        figs.append(p)
+        figs.append(save_figure(fig, fig_dir / "control_gain_map.png"))
 
         # 4. robustness
         if "robustness" in f:
@@ -917,10 +910,7 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
                 "designed on the nominal loop, run on a perturbed one (2 m/s)", fontsize=10
             )
             ax.legend(fontsize=8, ncol=5, loc="upper center", bbox_to_anchor=(0.5, -0.12))
-            p = fig_dir / "control_robustness.png"
-            fig.savefig(p, dpi=110)
-            plt.close(fig)
-            figs.append(p)
+            figs.append(save_figure(fig, fig_dir / "control_robustness.png"))
     return figs
 
 

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from fem import config as config_mod
+from studies.figures import save_figure
 
 __all__ = [
     "PAPER",
@@ -293,10 +294,7 @@ def plot(results: dict, folder: str | Path, model: str) -> list[Path]:
         what = "Case study 1: target speed" if case == "case1" else "Case study 2: pretension"
         kind = {"paper": "8-DOF model", "fe": "continuum model", "planar": "planar cable"}[model]
         fig.suptitle(f"{what} ({kind})")
-        p = folder / f"paper_{case}_{model}.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        paths.append(p)
+        paths.append(save_figure(fig, folder / f"paper_{case}_{model}.png"))
     return paths
 
 
@@ -450,10 +448,7 @@ def plot_planar(planar: dict, folder: str | Path, axial: dict | None = None) -> 
     if axial is not None:
         ax[1, 0].legend(fontsize=7)
     fig.suptitle("Planar cable: the paper's cases with sag, transverse motion and cable drag")
-    p = Path(folder) / "paper_planar.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    return p
+    return save_figure(fig, Path(folder) / "paper_planar.png")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -38,6 +38,7 @@ from studies.exact.control import (
     zv_impulses,
     zvd_impulses,
 )
+from studies.figures import save_figure
 from studies.verification.common import EXAMPLES, NEWTON_TOL, PAPER, load_config
 
 # the drum problem's forces are small (no pretension, 0.01 m/s): the default 1e-12 relative
@@ -758,7 +759,4 @@ def plot_control(f, fig_dir) -> list:
     ax[3].set_ylabel("vehicle speed [m/s]")
     ax[3].set_title("9: torque-limited ramp, clamping (-) and no anti-windup (--)", fontsize=10)
     ax[3].legend(fontsize=7)
-    p = fig_dir / "verification_control.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    return [p]
+    return [save_figure(fig, fig_dir / "verification_control.png")]

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from studies.exact.planar import ernst_modulus
+from studies.figures import save_figure
 from studies.verification.common import fitted_order
 from studies.verification.planar_moving import MovingRun, moving_string
 from studies.verification.planar_parametric import ParametricRun, parametric_run
@@ -897,10 +898,7 @@ def plot_planar(f, fig_dir: Path) -> list[Path]:
     ax[3].set_xlabel("lambda^2")
     ax[3].set_title("P5 sagged cable, symmetric in-plane mode", fontsize=10)
     ax[3].legend(fontsize=8)
-    p = fig_dir / "verification_planar_static.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    figs.append(p)
+    figs.append(save_figure(fig, fig_dir / "verification_planar_static.png"))
 
     # moving string
     fig, ax = plt.subplots(1, 4, figsize=(18, 4.3), constrained_layout=True)
@@ -986,10 +984,7 @@ def plot_planar(f, fig_dir: Path) -> list[Path]:
     ax[3].set_ylabel("|damping ratio|")
     ax[3].set_title(f"P7 transport damping, v/c = {gs[0].attrs['speed_ratio']:g}", fontsize=10)
     ax[3].legend(fontsize=8)
-    p = fig_dir / "verification_planar_moving.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    figs.append(p)
+    figs.append(save_figure(fig, fig_dir / "verification_planar_moving.png"))
 
     # parametric resonance
     G = P["parametric"]
@@ -1028,8 +1023,5 @@ def plot_planar(f, fig_dir: Path) -> list[Path]:
         "inside and outside the tongue (dotted: Mathieu with the mesh's omega_1)", fontsize=9
     )
     ax[1].legend(fontsize=8)
-    p = fig_dir / "verification_planar_parametric.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    figs.append(p)
+    figs.append(save_figure(fig, fig_dir / "verification_planar_parametric.png"))
     return figs

@@ -20,6 +20,7 @@ import numpy as np
 
 from studies.exact.axial import airy_front
 from studies.exact.hht import spectral_radius
+from studies.figures import save_figure
 from studies.verification.common import fitted_order
 from studies.verification.control import (
     ControlResults,
@@ -965,10 +966,7 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
         ax[2].set_title(f"front errors vs h at C = {s.attrs['courant']:g}", fontsize=10)
         ax[2].set_ylim(top=ax[2].get_ylim()[1] * 40)  # room for the legend above the data
         ax[2].legend(fontsize=7, loc="upper left", ncol=1)
-        p = fig_dir / "verification_wave.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        figs.append(p)
+        figs.append(save_figure(fig, fig_dir / "verification_wave.png"))
 
         # 2. vehicle
         g = f["vehicle"]
@@ -1008,10 +1006,7 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
         ax[2].set_ylabel("relative error of the massless formula")
         ax[2].set_title(f"massless limit (L1/L = {m.attrs['position']:g})", fontsize=10)
         ax[2].legend(fontsize=8)
-        p = fig_dir / "verification_vehicle.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        figs.append(p)
+        figs.append(save_figure(fig, fig_dir / "verification_vehicle.png"))
 
         # 3. tip mass
         g = f["tip_release"]
@@ -1056,10 +1051,7 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
         ax[1].set_ylabel("rms |u - series| / (T0 L / EA)")
         ax[1].set_title("error vs mesh", fontsize=10)
         ax[1].legend(fontsize=7)
-        p = fig_dir / "verification_tip_mass.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        figs.append(p)
+        figs.append(save_figure(fig, fig_dir / "verification_tip_mass.png"))
 
         # 4. temporal order
         g = f["temporal_order"]
@@ -1094,10 +1086,7 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
             a.legend(fontsize=8)
         ax[0].set_ylabel("rms tip displacement error [m]")
         ax[1].set_ylabel("max vehicle speed error [m/s]")
-        p = fig_dir / "verification_time_order.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        figs.append(p)
+        figs.append(save_figure(fig, fig_dir / "verification_time_order.png"))
 
         # 5. damping
         g = f["damping"]
@@ -1137,10 +1126,7 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
         ax[1].set_ylabel("|rho_fitted / rho_closed form - 1|")
         ax[1].set_title("fitted against closed form, every mode (floor 1e-16)", fontsize=10)
         ax[1].legend(fontsize=8)
-        p = fig_dir / "verification_damping.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        figs.append(p)
+        figs.append(save_figure(fig, fig_dir / "verification_damping.png"))
 
         # 6-9. drive control
         if "control" in f:
