@@ -123,19 +123,25 @@ def test_the_command_says_what_a_full_disk_left(tmp_path, monkeypatch, capsys):
     assert f"partial results in {out}:run, {seen['rows_before']} records" in err
 
 
-@pytest.fixture
-def small_tmpfs(tmp_path):
-    """An 8 MiB tmpfs (needs root and CAP_SYS_ADMIN); skipped where it cannot be mounted."""
-    mnt = tmp_path / "small"
+def _mount_tmpfs(mnt: Path, options: str) -> Path:
+    """A tmpfs at ``mnt`` (needs root and CAP_SYS_ADMIN); the test is skipped where it
+    cannot be mounted."""
     mnt.mkdir()
     r = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", "size=8m", "tmpfs", str(mnt)],
+        ["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(mnt)],
         capture_output=True,
         text=True,
         check=False,
     )
     if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip() or r.returncode}")
+        pytest.skip(f"cannot mount a tmpfs ({options}) here: {r.stderr.strip() or r.returncode}")
+    return mnt
+
+
+@pytest.fixture
+def small_tmpfs(tmp_path):
+    """An 8 MiB tmpfs."""
+    mnt = _mount_tmpfs(tmp_path / "small", "size=8m")
     yield mnt
     subprocess.run(["umount", str(mnt)], check=False)
 
@@ -369,16 +375,7 @@ def test_an_unusable_output_is_refused_before_anything_and_nothing_is_claimed(
 
 
 def test_a_read_only_filesystem_is_refused_before_anything(tmp_path):
-    mnt = tmp_path / "ro"
-    mnt.mkdir()
-    r = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", "size=1m,ro", "tmpfs", str(mnt)],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    if r.returncode != 0:
-        pytest.skip(f"cannot mount a read-only tmpfs here: {r.stderr.strip()}")
+    mnt = _mount_tmpfs(tmp_path / "ro", "size=1m,ro")
     try:
         code, _, err = _cli(
             "studies.run", "--out", str(mnt / "r.h5"), "--quiet", "--set", "solver.t_end=0.01"

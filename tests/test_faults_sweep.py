@@ -71,21 +71,25 @@ def _holder(case: Path) -> int:
     return int(filelock.lock_path(case).read_text().split()[0])
 
 
+def _sweep_command(out: Path, *extra: str) -> list[str]:
+    return [
+        sys.executable,
+        "-m",
+        "studies.sweep",
+        *GRID3,
+        *SLOW_CASE,
+        "--workers",
+        "2",
+        "--out",
+        str(out),
+        "--quiet",
+        *extra,
+    ]
+
+
 def _sweep(out: Path, *extra: str) -> subprocess.Popen:
     return subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "studies.sweep",
-            *GRID3,
-            *SLOW_CASE,
-            "--workers",
-            "2",
-            "--out",
-            str(out),
-            "--quiet",
-            *extra,
-        ],
+        _sweep_command(out, *extra),
         cwd=ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -156,18 +160,7 @@ def test_killing_one_worker_fails_only_the_case_it_ran(tmp_path):
     assert run_state(case, "run")["status"] == lost[0]  # the file says so too
     # a rerun runs only that case
     again = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "studies.sweep",
-            *GRID3,
-            *SLOW_CASE,
-            "--workers",
-            "2",
-            "--out",
-            str(out),
-            "--quiet",
-        ],
+        _sweep_command(out),
         cwd=ROOT,
         capture_output=True,
         text=True,
