@@ -737,11 +737,10 @@ def _vertex(m, s, nk, q, xa, ya, nx, ny, d_node):
     nk + 1: the sag between nodes to O(h^3), where the largest nodal distance is off by
     O(h^2) unless a node sits at the extremum."""
     nd, nc, ns, ns0 = m.node_dof, m.node_c, m.node_s, m.node_s0
-    z = np.zeros(q.shape[0])
     Ss = np.empty(3)
     ds = np.empty(3)
     for k in range(3):
-        u, _, w, _, S, _ = _node(nd, nc, ns, ns0, nk - 1 + k, q, z)
+        u, _, w, _, S, _ = _node(nd, nc, ns, ns0, nk - 1 + k, q, q)  # rates not used
         x, y = _position(m, s, S, u, w)
         Ss[k] = S
         ds[k] = (x - xa) * nx + (y - ya) * ny
