@@ -278,6 +278,25 @@ def _check_dim(
     return None
 
 
+def _hold_metadata(f: h5py.File) -> None:
+    """Keep ``f``'s changed metadata in memory until the next flush.
+
+    HDF5 otherwise writes a dataset's new extent whenever its metadata cache evicts it,
+    so that a process killed in the middle of a block (SIGKILL) left some datasets a
+    block longer than others (measured: 1 in 40 kills at random moments).  With
+    evictions off (which needs the cache's automatic resizing off) the file on disk
+    changes its extents only in ``H5Fflush``, a millisecond per block.  The cache then
+    holds every metadata entry of the file: the object headers and chunk indices, a few
+    kB per MB of records.
+    """
+    mdc = f.id.get_mdc_config()
+    mdc.evictions_enabled = False
+    mdc.incr_mode = 0  # H5C_incr__off
+    mdc.flash_incr_mode = 0  # H5C_flash_incr__off
+    mdc.decr_mode = 0  # H5C_decr__off
+    f.id.set_mdc_config(mdc)
+
+
 class RunWriter:
     """Record one run into group ``name`` of an HDF5 file.
 
@@ -357,6 +376,7 @@ class RunWriter:
             raise OutputPathError(
                 f"--out {self.path}: cannot open it as HDF5 ({str(exc).splitlines()[0]})"
             ) from None
+        _hold_metadata(self.file)
         if name in self.file:
             if not overwrite:
                 raise FileExistsError(
