@@ -139,11 +139,12 @@ class Layout:
 
     def columns(self, rows: np.ndarray) -> dict[str, Channel]:
         """Every channel over a block of record rows (records first), in its storage
-        type: what :meth:`studies.results.RunWriter.append_block` takes."""
+        type: what :meth:`studies.results.RunWriter.append_block` takes.  Views into
+        ``rows`` where the type is the rows' own (the writers copy what they keep)."""
         out = {}
         for f in self.fields:
             block = rows[:, f.offset : f.offset + f.size]
-            val = (block[:, 0] if f.size == 1 else block).astype(f.dtype)
+            val = (block[:, 0] if f.size == 1 else block).astype(f.dtype, copy=False)
             out[f.key] = Channel(val, f.unit, f.description, f.dim if f.size > 1 else "")
         return out
 

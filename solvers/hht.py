@@ -310,7 +310,8 @@ def instantiate(templates, bindings: dict, tag: str, compiled: bool) -> dict:
         fn = _types.FunctionType(f.__code__, g, f.__name__, f.__defaults__, f.__closure__)
         fn.__qualname__ = f"{f.__name__}__{tag}"
         fn.__module__, fn.__doc__ = f.__module__, f.__doc__
-        out[f.__name__] = njit(cache=True)(fn) if compiled else fn
+        # nogil: a run's chunk is computed while the previous one is written (studies.run)
+        out[f.__name__] = njit(cache=True, nogil=True)(fn) if compiled else fn
     g.update(out)  # the templates call one another by these names
     return out
 

@@ -6,9 +6,10 @@ integrates the energy audit, lets the model remesh after each step (and restarts
 step history when it did) and records every ``every``-th step through the model's
 ``record`` kernel, until the run ends or the chunk is full.  :class:`Integrator` is
 the Python side: it builds the work arrays once, specialises the loop for the
-model's types and runs it chunk by chunk; between chunks the caller writes the
-records, looks at signals and at the audit.  Memory is that of one chunk, whatever
-the run's length.
+model's types and runs it chunk by chunk; the caller writes a chunk's records, looks
+at signals and at the audit (while the next chunks run: the compiled loop releases the
+GIL, and the buffers of three chunks are used in turn).  Memory is that of three
+chunks, whatever the run's length.
 
 The energy audit integrates, with the trapezoidal rule over every step, the power of
 each source the model reports and compares the change of stored energy with the
@@ -67,6 +68,8 @@ I_STARTED, I_NREC, I_NEV, I_STATUS, I_CORR, I_PIECES = range(8, 14)
 N_IPAR = 14
 F_DT, F_T0, F_ALPHA, F_TOL, F_RES, F_TFAIL = range(6)
 N_FPAR = 6
+# chunk buffer sets used in turn: one being written, one waiting, one being computed
+N_BUFFERS = 3
 
 
 class AuditArrays(NamedTuple):
@@ -353,7 +356,10 @@ class Integrator:
         self.ipar[[I_NSTEPS, I_EVERY, I_MAXIT, I_MODIFIED, I_CUTBACKS, I_AUDIT]] = (
             s.n_steps, s.every, s.max_iterations, int(s.modified), s.cutbacks, int(s.audit),
         )  # fmt: skip
-        self._out: Buffers | None = None
+        # N_BUFFERS sets of chunk buffers, used in turn: a chunk's arrays stay valid while
+        # the next two are computed (studies.run writes one while the next ones run)
+        self._outs: list[Buffers | None] = [None] * N_BUFFERS
+        self._turn = 0
         if s.backend == "compiled":
             self.ls = banded.structure(
                 np.asarray(indptr, np.int64),
@@ -406,12 +412,14 @@ class Integrator:
 
     # -- running ----------------------------------------------------------------------------
     def _buffers(self, n_max: int) -> Buffers:
-        """The chunk's buffers, grown when a chunk of ``n_max`` steps needs more room for
-        records or for events (at most events_per_step per step)."""
+        """The next chunk's buffers (the other set than the last chunk's), grown when a
+        chunk of ``n_max`` steps needs more room for records or for events (at most
+        events_per_step per step)."""
         m = self.model
         cap = n_max // self.settings.every + 2
         ev_cap = n_max * m.events_per_step + 1
-        o = self._out
+        self._turn = (self._turn + 1) % N_BUFFERS
+        o = self._outs[self._turn]
         if o is None or o.t.shape[0] < cap or o.events.shape[0] < ev_cap:
             cap = max(cap, 0 if o is None else o.t.shape[0])
             ev_cap = max(ev_cap, 0 if o is None else o.events.shape[0])
@@ -423,7 +431,7 @@ class Integrator:
                 np.zeros((cap, len(m.energy_names))),
                 np.zeros((ev_cap, m.event_width)),
             )
-            self._out = o
+            self._outs[self._turn] = o
         return o
 
     def advance(self, n_max: int) -> Chunk:
@@ -457,11 +465,14 @@ class Integrator:
         The first chunk is short (it may include the loop's compilation or its load from
         the cache); later ones are sized from the measured time per step, and so that a
         chunk's records take at most ``buffer_bytes``: memory stays flat in run length.
+        Towards the end a chunk takes at most half the steps left (down to 16), so that
+        the last chunk, whose records are written while nothing else runs, is short.
         """
         row_bytes = 8.0 * (self.model.record_width + len(self.model.power_names) + 20)
         n_mem = max(16, int(buffer_bytes / row_bytes) * self.settings.every)
         n = min(first, n_mem)
         while not self.done:
+            n = min(n, max(16, (self.n_steps - self.step) // 2))
             step0, t0 = self.step, _time.perf_counter()
             chunk = self.advance(n)
             wall = _time.perf_counter() - t0
@@ -483,6 +494,72 @@ class Integrator:
         return ConvergenceError(
             chunk.t_fail, chunk.residual, s.max_iterations, s.tol, reason=reason
         )
+
+
+class ChunksAhead:
+    """``integ.chunks()`` computed in a second thread, up to two chunks ahead of the
+    caller, who writes one while the next ones run (the compiled loop releases the GIL).
+
+    A chunk's arrays stay valid until the caller asks for the next chunk after it (the
+    buffers of N_BUFFERS chunks are used in turn).  :meth:`stop` asks for no more chunks
+    than those under way, which the iteration still yields; an exception in the thread
+    is raised in the caller's; leaving the ``with`` block stops the thread and waits for
+    it (chunks not taken are dropped).  Only the caller looks at signals: the thread
+    only runs chunks.
+    """
+
+    _END = object()
+
+    def __init__(self, integ: Integrator, **chunk_args) -> None:
+        import queue
+        import threading
+
+        self._queue: queue.Queue = queue.Queue(maxsize=N_BUFFERS - 2)
+        self._stop = threading.Event()
+        self._done = False
+        self._thread = threading.Thread(
+            target=self._produce, args=(integ, chunk_args), name="solver", daemon=True
+        )
+        self._thread.start()
+
+    def _produce(self, integ: Integrator, chunk_args: dict) -> None:
+        try:
+            for chunk in integ.chunks(**chunk_args):
+                self._queue.put(chunk)
+                if self._stop.is_set():
+                    break
+        except BaseException as exc:  # handed to the caller's thread
+            self._queue.put(exc)
+            return
+        self._queue.put(self._END)
+
+    def __iter__(self) -> ChunksAhead:
+        return self
+
+    def __next__(self) -> Chunk:
+        if self._done:
+            raise StopIteration
+        item = self._queue.get()
+        if isinstance(item, Chunk):
+            return item
+        self._done = True
+        if item is self._END:
+            raise StopIteration
+        raise item
+
+    def stop(self) -> None:
+        """No new chunk after the ones under way (they are still yielded)."""
+        self._stop.set()
+
+    def __enter__(self) -> ChunksAhead:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        while not self._done:  # take what the thread still puts, so that it can end
+            item = self._queue.get()
+            self._done = not isinstance(item, Chunk)
+        self._thread.join()
 
 
 # ---------------------------------------------------------------- step-by-step API (tests)

@@ -13,9 +13,10 @@ The estimate (:func:`estimate_memory`) is a sum of terms, each with its own coun
 * ``model``: bytes per degree of freedom while the continuum model is built and run
   (assembly pattern and scatter maps, the sparse matrices, the Cholesky factor, state
   vectors); measured with ``python scripts/measure_memory.py`` and taken with a margin;
-* ``chunk``: the run loop (solvers.loop.Integrator) records a chunk of steps into a
-  buffer and hands the caller a copy: twice the chunk's records (the model's record
-  rows, 4 numbers per element with per-element fields) and remesh events.  A chunk is
+* ``chunk``: the run loop (solvers.loop.Integrator) records a chunk of steps into one
+  of ``CHUNK_BUFFERS`` buffers used in turn (one written, one waiting, one computed)
+  and the caller copies what it writes: that many chunks' records plus one (the model's
+  record rows, 4 numbers per element with per-element fields) and remesh events.  A chunk is
   16 steps at first, then about 0.2 s of wall time, so its records are bounded by the
   fastest step rate measured (below);
 * ``output``: the records the writer buffers before a flush (``flush_every`` of them, or
@@ -52,6 +53,7 @@ CHUNK_FIRST_STEPS = 16
 CHUNK_SECONDS = 0.2
 FASTEST_STEP_PER_DOF = 0.05e-6  # s
 EVENT_WIDTH = 9  # numbers per remesh event row (fem.cable_kernels.EVENT_WIDTH)
+CHUNK_BUFFERS = 3  # solvers.loop.N_BUFFERS (not imported here: it would import Numba)
 # Records buffered by the writer before a flush, and the bytes of values it buffers at
 # most (studies.results.RunWriter's defaults).
 FLUSH_EVERY = 200
@@ -124,7 +126,7 @@ def estimate_memory(cfg: Config) -> MemoryEstimate:
     )
     chunk_rows = chunk_steps // every + 2
     events = chunk_steps * len(per_span) * EVENT_WIDTH
-    chunk = 2 * 8 * (chunk_rows * width + events)
+    chunk = (CHUNK_BUFFERS + 1) * 8 * (chunk_rows * width + events)
     values = n_scalars * 8 + (25 * n_el if n_arrays else 0)  # 8 B each, slack 1 B
     rows = min(FLUSH_EVERY, chunk_rows, max(1, FLUSH_BYTES // max(values, 1)))
     output = rows * (2 * values + (n_scalars + n_arrays) * BYTES_PER_VALUE)

@@ -299,7 +299,7 @@ def run(
     ``status`` naming the cause; the exception is re-raised.
     """
     from solvers.hht import OK
-    from solvers.loop import Integrator, Settings, audit_of
+    from solvers.loop import ChunksAhead, Integrator, Settings, audit_of
     from studies.results import RunWriter
     from studies.summary import summarize
 
@@ -331,9 +331,13 @@ def run(
     in_memory = isinstance(writer, MemoryWriter)
     do_audit = settings.audit
     last = None
+    t_last = settings.t0  # the end of the last chunk handed to the writer
     try:
-        with _Signals() as signals:
-            for chunk in integ.chunks():
+        # the next chunks are computed in a second thread while this one is written
+        # (solvers.loop.ChunksAhead): results, signals and errors stay in this thread
+        with _Signals() as signals, ChunksAhead(integ) as chunks:
+            for chunk in chunks:
+                t_last = settings.t0 + chunk.step * settings.dt
                 for row in chunk.events:
                     step, ev = model.remesh_event(row)
                     t_ev = settings.t0 + step * settings.dt
@@ -347,20 +351,22 @@ def run(
                     last = chunk.work[-1].copy(), chunk.energy[-1].copy()
                 writer.flush()  # what a killed run keeps: every record up to this chunk
                 if bar is not None:  # simulated time beside tqdm's steps per second
-                    bar.n = integ.step
-                    bar.set_postfix_str(f"t = {integ.t:.4g} of {t_end} s", refresh=False)
+                    bar.n = chunk.step
+                    bar.set_postfix_str(f"t = {t_last:.4g} of {t_end} s", refresh=False)
                     bar.refresh()
                 if chunk.status != OK:
                     raise integ.error(chunk)
-                if signals.received is not None:
-                    raise Interrupted(signals.received, integ.t)
+                if signals.received is not None:  # the chunks under way are still written
+                    chunks.stop()
+            if signals.received is not None:
+                raise Interrupted(signals.received, t_last)
     except Interrupted as exc:
         writer.close(complete=False, status=f"interrupted at t = {exc.t:.6g} s")
         raise
     except BaseException as exc:
         writer.close(
             complete=False,
-            status=f"failed at t = {integ.t:.6g} s: {type(exc).__name__}: {exc}",
+            status=f"failed at t = {t_last:.6g} s: {type(exc).__name__}: {exc}",
         )
         raise
     finally:

@@ -462,6 +462,13 @@ def test_check_memory_compares_with_the_given_memory():
         check_memory(cfg, available=est.total, parallel=2)
 
 
+def test_memory_estimate_counts_the_loop_s_chunk_buffers():
+    from solvers.loop import N_BUFFERS
+    from studies.resources import CHUNK_BUFFERS
+
+    assert CHUNK_BUFFERS == N_BUFFERS
+
+
 def test_available_memory_reads_meminfo(tmp_path):
     from studies.resources import _meminfo_available, available_memory
 

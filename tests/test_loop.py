@@ -3,6 +3,7 @@ step halving rescues what a whole step cannot do."""
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import h5py
@@ -11,7 +12,7 @@ import pytest
 
 from fem import config
 from solvers.hht import ConvergenceError
-from solvers.loop import Integrator, Settings
+from solvers.loop import ChunksAhead, Integrator, Settings
 from studies.results import read_run
 from studies.run import build_model, run
 
@@ -158,3 +159,66 @@ def test_event_buffer_grows_with_the_chunk():
         assert ch.status == 0
         events += len(ch.events)
     assert events > 0
+
+
+# ----------------------------------------------------- chunks computed ahead (studies.run)
+
+
+def _ahead(cfg, **chunk_args):
+    return ChunksAhead(Integrator(build_model(cfg), Settings.from_config(cfg)), **chunk_args)
+
+
+def test_chunks_ahead_stay_valid_and_give_the_sequential_run():
+    # each chunk is looked at only after the thread has had time to compute the next
+    # two (the queue holds one, the third buffer the other): its arrays must still be
+    # those it had when it was handed over, and together the run of _records
+    cfg = config.load(PAPER, SHORT)
+    ref_rows, ref_work = _records(cfg, 1500)
+    rows, works = [], []
+    with _ahead(cfg, seconds=1e-3, first=16) as chunks:
+        for ch in chunks:
+            assert ch.status == 0
+            copy = ch.records.copy()
+            time.sleep(0.05)
+            np.testing.assert_array_equal(ch.records, copy)
+            rows.append(copy)
+            works.append(ch.work.copy())
+    assert len(rows) > 3  # several chunks, so that the buffers went round
+    np.testing.assert_array_equal(np.concatenate(rows), ref_rows)
+    np.testing.assert_array_equal(np.concatenate(works), ref_work)
+
+
+def test_chunks_ahead_stop_and_leaving_early_end_the_thread():
+    cfg = config.load(PAPER, SHORT)
+    with _ahead(cfg, seconds=1e-3, first=16) as chunks:
+        first = next(chunks)
+        chunks.stop()
+        rest = list(chunks)  # only those already under way: at most two more
+        assert len(rest) <= 2
+        step = (rest[-1] if rest else first).step
+        assert step < Settings.from_config(cfg).n_steps
+    assert not chunks._thread.is_alive()
+    with _ahead(cfg, seconds=1e-3, first=16) as chunks:  # left after one chunk
+        next(chunks)
+    assert not chunks._thread.is_alive()
+
+
+def test_chunks_ahead_raise_the_thread_s_error_in_the_caller(monkeypatch):
+    cfg = config.load(PAPER, SHORT)
+    integ = Integrator(build_model(cfg), Settings.from_config(cfg))
+    advance = integ.advance
+    calls = []
+
+    def failing(n):
+        calls.append(n)
+        if len(calls) == 3:
+            raise RuntimeError("broken chunk")
+        return advance(n)
+
+    monkeypatch.setattr(integ, "advance", failing)
+    got = []
+    with pytest.raises(RuntimeError, match="broken chunk"), ChunksAhead(integ) as chunks:
+        for ch in chunks:
+            got.append(ch.step)
+    assert len(got) == 2
+    assert not chunks._thread.is_alive()
