@@ -258,25 +258,32 @@ def scaling(sizes: Sequence[int], t_end: float = 0.1, backend: str = "compiled")
     return {"ndof": nd.tolist(), "seconds_per_step": ts.tolist(), "exponent": p}
 
 
-def hdf5_overhead(n_elem: int = 512, t_end: float = 6.0) -> dict:
-    """Run time with every step's per-element fields written vs no file, and peak
-    memory of that run against runs half and twice as long (HDF5's caches fill in the
-    first few thousand records, then stay: what matters is that it stops growing)."""
+def hdf5_overhead(n_elem: int = 512, t_end: float = 6.0, reps: int = 3) -> dict:
+    """Run time with every step's per-element fields written vs no file (``reps`` fresh
+    processes each, alternating, the fastest of each: one pair varies by up to 40 % on
+    this machine), and peak memory of that run against runs half and twice as long
+    (HDF5's caches fill in the first few thousand records, then stay: what matters is
+    that it stops growing)."""
 
     def worker(t: float, fields: str, out: str | None) -> dict:
         args = ["--worker", str(n_elem), "--t-end", str(t), "--every", "1", "--fields", fields]
         return _in_subprocess(args + (["--file", out] if out else []))
 
     with tempfile.TemporaryDirectory() as d:
-        base = worker(t_end, "spans", None)
-        full = worker(t_end, "full", str(Path(d) / "b.h5"))
+        base, full = [], []
+        for _ in range(reps):
+            base.append(worker(t_end, "spans", None))
+            full.append(worker(t_end, "full", str(Path(d) / "b.h5")))
         half = worker(t_end / 2, "full", str(Path(d) / "c.h5"))
         double = worker(2 * t_end, "full", str(Path(d) / "e.h5"))
+    b = min(r["wall"] for r in base)
+    f = min(r["wall"] for r in full)
     return {
-        "no_file_wall": base["wall"],
-        "full_fields_wall": full["wall"],
-        "overhead": full["wall"] / base["wall"] - 1.0,
-        "peak_rss_mb": full["peak_rss_mb"],
+        "no_file_wall": b,
+        "full_fields_wall": f,
+        "overhead": f / b - 1.0,
+        "walls": {"no_file": [r["wall"] for r in base], "full_fields": [r["wall"] for r in full]},
+        "peak_rss_mb": max(r["peak_rss_mb"] for r in full),
         "peak_rss_mb_half_run": half["peak_rss_mb"],
         "peak_rss_mb_double_run": double["peak_rss_mb"],
     }
