@@ -399,13 +399,12 @@ def _forces_light(m, t, q, v, a, f_int, f_ext, Ma):
 
 
 @njit(cache=True)
-def _matvec(m, data, x):
-    n = x.shape[0]
-    y = np.zeros(n)
-    for j in range(n):
+def _matvec(m, data, x, y):
+    """y = A x for the data of A on the pattern (in place: no allocation per call)."""
+    y[:] = 0.0
+    for j in range(x.shape[0]):
         for p in range(m.indptr[j], m.indptr[j + 1]):
             y[m.indices[p]] += data[p] * x[j]
-    return y
 
 
 # ------------------------------------------------------------------------ remeshing
@@ -474,7 +473,7 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
     reached zero reference length (more cable hauled in than a span holds)."""
     if matrices:
         hmin = _assemble(m, t, q, v, f_int, f_ext, K, C, M)
-        Ma[:] = _matvec(m, M, a)
+        _matvec(m, M, a, Ma)
     else:
         hmin = _forces_light(m, t, q, v, a, f_int, f_ext, Ma)
     return DOMAIN if hmin <= 0.0 else 0

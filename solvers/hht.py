@@ -274,6 +274,13 @@ def start(m, ls, w, t0):
 
 
 TEMPLATES = (_accept, step, advance, start)
+# templates compiled into their callers (inline="always") instead of called: a compiled
+# call costs about 6 ns per array it is handed (named tuples' fields included), and
+# run_chunk -> advance -> step pass the model's, the solver's and the work arrays (some
+# 90).  Measured (the fastest of several runs; single runs vary by 30 % here): 14.8 -> 14.2
+# us per step for the 160-element tip-mass bar, 7.2 -> 6.5 for 10 elements; the cold
+# compilation of a run is no slower (75 against 88 s).
+INLINED = ("_accept", "step", "advance", "_record")
 
 
 def code_digest() -> str:
@@ -311,7 +318,8 @@ def instantiate(templates, bindings: dict, tag: str, compiled: bool) -> dict:
         fn.__qualname__ = f"{f.__name__}__{tag}"
         fn.__module__, fn.__doc__ = f.__module__, f.__doc__
         # nogil: a run's chunk is computed while the previous one is written (studies.run)
-        out[f.__name__] = njit(cache=True, nogil=True)(fn) if compiled else fn
+        opts = {"inline": "always"} if f.__name__ in INLINED else {}
+        out[f.__name__] = njit(cache=True, nogil=True, **opts)(fn) if compiled else fn
     g.update(out)  # the templates call one another by these names
     return out
 
