@@ -277,7 +277,7 @@ TEMPLATES = (_accept, step, advance, start)
 # templates compiled into their callers (inline="always") instead of called: a compiled
 # call costs about 6 ns per array it is handed (named tuples' fields included), and
 # run_chunk -> advance -> step pass the model's, the solver's and the work arrays (some
-# 90).  Measured (the fastest of several runs; single runs vary by 30 % here): 14.8 -> 14.2
+# 85).  Measured (the fastest of several runs; single runs vary by 30 % here): 14.8 -> 14.2
 # us per step for the 160-element tip-mass bar, 7.2 -> 6.5 for 10 elements; the cold
 # compilation of a run is no slower (75 against 88 s).
 INLINED = ("_accept", "step", "advance", "_record")
