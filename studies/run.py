@@ -62,8 +62,8 @@ def make_stepper(cfg: Config, **overrides: Any):
 
 
 class Interrupted(KeyboardInterrupt):
-    """A run stopped by a signal (SIGINT or SIGTERM) between two chunks; its records up
-    to then are written and the run is marked interrupted."""
+    """A run stopped by a signal (SIGINT or SIGTERM) after a chunk; its records up to
+    then are written and the run is marked interrupted."""
 
     def __init__(self, signum: int, t: float) -> None:
         import signal
@@ -75,7 +75,7 @@ class Interrupted(KeyboardInterrupt):
 
 class _Signals:
     """While a run is in progress: SIGINT and SIGTERM set a flag that the run looks at
-    between chunks, instead of killing the process inside compiled code."""
+    after each chunk it writes, instead of killing the process inside compiled code."""
 
     def __init__(self) -> None:
         self.received: int | None = None
@@ -283,8 +283,9 @@ def run(
     """Simulate ``cfg`` and record every ``cfg.output.every``-th step.
 
     The model's kernels run in :class:`solvers.loop.Integrator`, chunk by chunk (about
-    0.2 s of wall time each); between chunks the records are written, and SIGINT or
-    SIGTERM stop the run there (:class:`Interrupted`).
+    0.2 s of wall time each), in a second thread (:class:`solvers.loop.ChunksAhead`)
+    while this one writes the last chunk's records; SIGINT or SIGTERM stop the run after
+    the chunks under way are written (:class:`Interrupted`).
 
     Parameters
     ----------
