@@ -17,11 +17,13 @@ The estimate (:func:`estimate_memory`) is a sum of terms, each with its own coun
   of ``CHUNK_BUFFERS`` buffers used in turn (one written, one waiting, one computed)
   and the caller copies what it writes: that many chunks' records plus one (the model's
   record rows, 4 numbers per element with per-element fields) and remesh events.  A chunk is
-  16 steps at first, then about 0.2 s of wall time, so its records are bounded by the
-  fastest step rate measured (below);
+  16 steps at first, then about 0.2 s of wall time and at most 8 MB of records (but 16
+  steps at least), so its records are bounded by the fastest step rate measured (below)
+  and by that size;
 * ``output``: the records the writer buffers before a flush (``flush_every`` of them, or
   ``flush_bytes`` of values, or a chunk's), twice (the list of rows and the block made
-  of it when it is written).
+  of it when it is written); with per-element fields, HDF5's buffers of whole dataset
+  chunks (``HDF5_CHUNK_BUFFERS``).
 """
 
 from __future__ import annotations
@@ -51,6 +53,7 @@ BYTES_PER_DOF = 1280
 # (the compiled loop, 128 elements per span); a machine 3.5 times faster is allowed for.
 CHUNK_FIRST_STEPS = 16
 CHUNK_SECONDS = 0.2
+CHUNK_BUFFER_BYTES = 8e6  # a chunk's records at most (and at least 16 steps)
 FASTEST_STEP_PER_DOF = 0.05e-6  # s
 EVENT_WIDTH = 9  # numbers per remesh event row (fem.cable_kernels.EVENT_WIDTH)
 CHUNK_BUFFERS = 3  # solvers.loop.N_BUFFERS (not imported here: it would import Numba)
@@ -58,6 +61,12 @@ CHUNK_BUFFERS = 3  # solvers.loop.N_BUFFERS (not imported here: it would import 
 # most (studies.results.RunWriter's defaults).
 FLUSH_EVERY = 200
 FLUSH_BYTES = 64 * MiB
+# A block that covers part of a dataset chunk larger than HDF5's chunk cache (1 MiB) is
+# written through a buffer of the whole chunk (at most 2**20 values, 8 MiB): the measured
+# peak exceeded the other terms by 7 MiB at 4096 elements per span and 23 MiB at 8192 and
+# 16384 (full fields every step), about three such buffers; six are counted, a margin
+# of 16 MiB over the measured peaks (which vary by a few MiB from run to run).
+HDF5_CHUNK_BUFFERS = 6
 # Python's own cost of one buffered value (a NumPy scalar or array object in a list).
 BYTES_PER_VALUE = 112
 
@@ -120,16 +129,21 @@ def estimate_memory(cfg: Config) -> MemoryEstimate:
     n_scalars = 64 + 12 * len(per_span)
     n_arrays = 4 * len(per_span) if full else 0
     width = n_scalars + (4 * n_el if full else 0)  # numbers in one record row
-    # steps in a chunk: the first 16, then 0.2 s at the fastest step rate
-    chunk_steps = min(
-        steps, max(CHUNK_FIRST_STEPS, int(CHUNK_SECONDS / (FASTEST_STEP_PER_DOF * ndof)))
-    )
+    # steps in a chunk: the first 16, then 0.2 s at the fastest step rate, and records of
+    # at most CHUNK_BUFFER_BYTES (but 16 steps at least)
+    by_time = max(CHUNK_FIRST_STEPS, int(CHUNK_SECONDS / (FASTEST_STEP_PER_DOF * ndof)))
+    by_bytes = max(CHUNK_FIRST_STEPS, int(CHUNK_BUFFER_BYTES / (8 * (width + 20))) * every)
+    chunk_steps = min(steps, by_time, by_bytes)
     chunk_rows = chunk_steps // every + 2
     events = chunk_steps * len(per_span) * EVENT_WIDTH
     chunk = (CHUNK_BUFFERS + 1) * 8 * (chunk_rows * width + events)
     values = n_scalars * 8 + (25 * n_el if n_arrays else 0)  # 8 B each, slack 1 B
     rows = min(FLUSH_EVERY, chunk_rows, max(1, FLUSH_BYTES // max(values, 1)))
     output = rows * (2 * values + (n_scalars + n_arrays) * BYTES_PER_VALUE)
+    if full:  # HDF5's buffers of whole dataset chunks (studies.results.RunWriter._dataset)
+        n_max = max(per_span)
+        chunk_values = max(1, min(FLUSH_EVERY, 2**20 // n_max)) * n_max
+        output += HDF5_CHUNK_BUFFERS * 8 * chunk_values
     return MemoryEstimate(
         ndof=ndof,
         elements=n_el,

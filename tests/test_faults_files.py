@@ -463,10 +463,15 @@ def test_check_memory_compares_with_the_given_memory():
 
 
 def test_memory_estimate_counts_the_loop_s_chunk_buffers():
-    from solvers.loop import N_BUFFERS
-    from studies.resources import CHUNK_BUFFERS
+    import inspect
+
+    from solvers.loop import N_BUFFERS, Integrator
+    from studies.resources import CHUNK_BUFFER_BYTES, CHUNK_BUFFERS, CHUNK_SECONDS
 
     assert CHUNK_BUFFERS == N_BUFFERS
+    defaults = inspect.signature(Integrator.chunks).parameters
+    assert defaults["buffer_bytes"].default == CHUNK_BUFFER_BYTES
+    assert defaults["seconds"].default == CHUNK_SECONDS
 
 
 def test_available_memory_reads_meminfo(tmp_path):
