@@ -140,7 +140,7 @@ def estimate_memory(cfg: Config) -> MemoryEstimate:
     values = n_scalars * 8 + (25 * n_el if n_arrays else 0)  # 8 B each, slack 1 B
     rows = min(FLUSH_EVERY, chunk_rows, max(1, FLUSH_BYTES // max(values, 1)))
     output = rows * (2 * values + (n_scalars + n_arrays) * BYTES_PER_VALUE)
-    if full:  # HDF5's buffers of whole dataset chunks (studies.results.RunWriter._dataset)
+    if full and per_span:  # HDF5's buffers of whole dataset chunks (RunWriter._dataset)
         n_max = max(per_span)
         chunk_values = max(1, min(FLUSH_EVERY, 2**20 // n_max)) * n_max
         output += HDF5_CHUNK_BUFFERS * 8 * chunk_values
