@@ -29,7 +29,13 @@ from fem import drive as drive_mod
 from fem.config import Config
 from fem.loading import FeedForwardTorque, feedforward_laws
 from fem.model import Channel, Evaluation, Field, Layout, span_fields
-from fem.topology import body_arrays, elements_of, span_end_axial, system_of
+from fem.topology import (
+    body_arrays,
+    check_body_arrays,
+    elements_of,
+    span_end_axial,
+    system_of,
+)
 
 __all__ = ["CableModel", "RemeshEvent", "MASS_WEIGHTS"]
 
@@ -143,9 +149,9 @@ class CableModel:
         # the time loop's protocol (fem/model.py): body DOFs first, then one chain of
         # interior DOFs per span
         self.n_body = min((int(s.dofs[0]) for s in self.spans), default=self.ndof)
-        for arr in (self.m_diag, self.k_diag, self.c_diag, self.f_const, self.drag):
-            # the kernels loop over the body DOFs only
-            assert not arr[self.n_body :].any(), "body terms on a span-interior DOF"
+        check_body_arrays(
+            self.n_body, self.m_diag, self.k_diag, self.c_diag, self.f_const, self.drag
+        )
         self.chains = [(int(s.dofs[0]), int(s.dofs[-1]) + 1) for s in self.spans]
         self._mesh = self.mesh_arrays()
         self.data = self._mesh

@@ -31,7 +31,13 @@ from fem.cable_model import MASS_WEIGHTS, RemeshEvent
 from fem.config import Body, Config, Span
 from fem.loading import FeedForwardTorque, feedforward_laws
 from fem.model import Field, Layout
-from fem.topology import body_arrays, elements_of, span_end_axial, system_of
+from fem.topology import (
+    body_arrays,
+    check_body_arrays,
+    elements_of,
+    span_end_axial,
+    system_of,
+)
 
 __all__ = [
     "PlanarModel",
@@ -320,9 +326,9 @@ class PlanarModel:
                 self.m_diag[i] = b.mass
                 up = self._free_axis[b.name][1]  # the DOF's direction . y
                 self.f_grav[i] = (self.rho_w * self._volume(b) - b.mass) * self.g * up
-        # the kernels loop over the body DOFs only (they come first)
-        for arr in (self.m_diag, self.k_diag, self.c_diag, self.f_const, self.drag, self.f_grav):
-            assert not arr[self.n_body :].any(), "body terms on a span-interior DOF"
+        check_body_arrays(
+            self.n_body, self.m_diag, self.k_diag, self.c_diag, self.f_const, self.drag, self.f_grav
+        )
 
     def _torque_law(self) -> dict[int, FeedForwardTorque]:
         """Feed-forward torque for each driven pulley (rigid-loop inverse dynamics)."""

@@ -99,6 +99,13 @@ def body_arrays(bodies, body_dof: dict, ndof: int):
     return m, k, c, f, drag
 
 
+def check_body_arrays(n_body: int, *arrays) -> None:
+    """The kernels loop over the body DOFs only (they come first): assert that the body
+    arrays (masses, springs, dampers, forces, drag) are zero beyond them."""
+    for arr in arrays:
+        assert not arr[n_body:].any(), "body terms on a span-interior DOF"
+
+
 def span_end_axial(node_dof, node_coef, node_s, node: int, body, bd: dict, sign, wrap) -> bool:
     """Map a span-end node to its body's axial DOFs, in place (both continuum models):
     a carriage or mass moves it by ``sign x``, a pulley's angle by ``wrap r theta``, and

@@ -412,8 +412,8 @@ class Integrator:
 
     # -- running ----------------------------------------------------------------------------
     def _buffers(self, n_max: int) -> Buffers:
-        """The next chunk's buffers (the other set than the last chunk's), grown when a
-        chunk of ``n_max`` steps needs more room for records or for events (at most
+        """The next chunk's buffers (the next of the N_BUFFERS sets in turn), grown when
+        a chunk of ``n_max`` steps needs more room for records or for events (at most
         events_per_step per step)."""
         m = self.model
         cap = n_max // self.settings.every + 2

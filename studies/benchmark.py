@@ -169,10 +169,9 @@ def planar_against_axial(n_elem: int = 512, reps: int = 3) -> dict:
     one (issue 10's target: at most twice the time), each in a fresh process, alternating,
     ``reps`` times (the fastest of each: this machine's timings vary by 10-20 %), and both
     models' kernel costs."""
-    runs: dict[str, list[dict]] = {"axial": [], "planar": []}
-    for _ in range(reps):
-        for kin in runs:
-            runs[kin].append(_in_subprocess(["--worker", str(n_elem), "--kinematics", kin]))
+    runs = _alternating(
+        {kin: ["--worker", str(n_elem), "--kinematics", kin] for kin in ("axial", "planar")}, reps
+    )
     axial = min(runs["axial"], key=lambda r: r["wall"])
     planar = min(runs["planar"], key=lambda r: r["wall"])
     return {
@@ -185,6 +184,16 @@ def planar_against_axial(n_elem: int = 512, reps: int = 3) -> dict:
         "kernels_axial": kernel_costs(n_elem),
         "kernels_planar": kernel_costs(n_elem, kinematics="planar"),
     }
+
+
+def _alternating(variants: dict[str, list[str]], reps: int) -> dict[str, list[dict]]:
+    """Each variant's worker arguments run ``reps`` times in fresh processes, the variants
+    in turn (so that the machine's slow spells fall on all of them)."""
+    runs: dict[str, list[dict]] = {k: [] for k in variants}
+    for _ in range(reps):
+        for k, args in variants.items():
+            runs[k].append(_in_subprocess(args))
+    return runs
 
 
 def _in_subprocess(args: list[str], env: dict | None = None) -> dict:
@@ -265,17 +274,17 @@ def hdf5_overhead(n_elem: int = 512, t_end: float = 6.0, reps: int = 3) -> dict:
     (HDF5's caches fill in the first few thousand records, then stay: what matters is
     that it stops growing)."""
 
-    def worker(t: float, fields: str, out: str | None) -> dict:
-        args = ["--worker", str(n_elem), "--t-end", str(t), "--every", "1", "--fields", fields]
-        return _in_subprocess(args + (["--file", out] if out else []))
+    def args(t: float, fields: str, out: str | None) -> list[str]:
+        a = ["--worker", str(n_elem), "--t-end", str(t), "--every", "1", "--fields", fields]
+        return a + (["--file", out] if out else [])
 
     with tempfile.TemporaryDirectory() as d:
-        base, full = [], []
-        for _ in range(reps):
-            base.append(worker(t_end, "spans", None))
-            full.append(worker(t_end, "full", str(Path(d) / "b.h5")))
-        half = worker(t_end / 2, "full", str(Path(d) / "c.h5"))
-        double = worker(2 * t_end, "full", str(Path(d) / "e.h5"))
+        runs = _alternating(
+            {"base": args(t_end, "spans", None), "full": args(t_end, "full", f"{d}/b.h5")}, reps
+        )
+        base, full = runs["base"], runs["full"]
+        half = _in_subprocess(args(t_end / 2, "full", f"{d}/c.h5"))
+        double = _in_subprocess(args(2 * t_end, "full", f"{d}/e.h5"))
     b = min(r["wall"] for r in base)
     f = min(r["wall"] for r in full)
     return {

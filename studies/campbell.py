@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from fem import config as config_mod
+from studies.figures import save_figure
 
 __all__ = [
     "CampbellConfig",
@@ -534,8 +535,7 @@ def plot(path: str | Path, fig: str | Path | None = None) -> Path:
                 fontsize=10,
             )
             row[1].legend(fontsize=7)
-        figure.savefig(fig_path, dpi=110)
-        plt.close(figure)
+        save_figure(figure, fig_path)
     return fig_path
 
 

@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from fem import config as config_mod
+from studies.figures import save_figure
 
 __all__ = ["EnvelopeConfig", "case_metrics", "run", "least_pretension", "sensitivity", "main"]
 
@@ -370,10 +371,7 @@ def plot(ec: EnvelopeConfig, grid: dict[str, np.ndarray], path: str | Path) -> P
     if failed is not None and failed.any():
         what += f"; x: {int(failed.sum())} failed case(s), no data"
     fig.suptitle(what)
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 SENSITIVITY = (
@@ -431,10 +429,7 @@ def plot_tornado(sens: dict, path: str | Path) -> Path:
         a_.set_title(title, fontsize=10)
     ax[0].legend(fontsize=8)
     fig.suptitle("Sensitivity to the parameters the paper does not give (V = 2 m/s, T0 = 3500 N)")
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def _cell(x: float, fmt: str, failed: bool) -> str:

@@ -141,9 +141,10 @@ def estimate_memory(cfg: Config) -> MemoryEstimate:
     rows = min(FLUSH_EVERY, chunk_rows, max(1, FLUSH_BYTES // max(values, 1)))
     output = rows * (2 * values + (n_scalars + n_arrays) * BYTES_PER_VALUE)
     if full and per_span:  # HDF5's buffers of whole dataset chunks (RunWriter._dataset)
+        from studies.results import dataset_chunk_rows
+
         n_max = max(per_span)
-        chunk_values = max(1, min(FLUSH_EVERY, 2**20 // n_max)) * n_max
-        output += HDF5_CHUNK_BUFFERS * 8 * chunk_values
+        output += HDF5_CHUNK_BUFFERS * 8 * dataset_chunk_rows(n_max, FLUSH_EVERY) * n_max
     return MemoryEstimate(
         ndof=ndof,
         elements=n_el,

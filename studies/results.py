@@ -278,6 +278,14 @@ def _check_dim(
     return None
 
 
+def dataset_chunk_rows(size: int, flush_every: int) -> int:
+    """Records per HDF5 chunk of a channel of ``size`` values per record: 1024 for
+    scalars and short arrays; for arrays one chunk per flush block (a flush then writes
+    whole chunks, no read-modify-write of partial chunks through the chunk cache) of at
+    most 2**20 values (8 MiB)."""
+    return 1024 if size <= 64 else max(1, min(flush_every, 2**20 // size))
+
+
 def _hold_metadata(f: h5py.File) -> None:
     """Keep ``f``'s changed metadata in memory until the next flush.
 
@@ -432,11 +440,7 @@ class RunWriter:
         if ds is None:
             value = np.asarray(value)
             shape = (0, *value.shape)
-            # array channels: one chunk per flush block, so a flush writes whole chunks
-            # (no read-modify-write of partial chunks through the chunk cache)
-            chunk_rows = (
-                1024 if value.size <= 64 else max(1, min(self.flush_every, 2**20 // value.size))
-            )
+            chunk_rows = dataset_chunk_rows(value.size, self.flush_every)
             ds = self.group.create_dataset(
                 key,
                 shape=shape,
