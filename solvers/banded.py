@@ -178,11 +178,15 @@ def structure(
 def _band_solve(L, y, lo, hi, b):
     """In place: y[lo:hi] <- T^{-1} y[lo:hi] for one chain (factors in L)."""
     if b == 1:  # tridiagonal: forward, then backward with the pivots' inverses
+        prev = y[lo]  # the recurrences carry their last value in a register (see _block_solve)
         for k in range(lo + 1, hi):
-            y[k] -= L[k, 1] * y[k - 1]
-        y[hi - 1] *= L[hi - 1, 0]
+            prev = y[k] - L[k, 1] * prev
+            y[k] = prev
+        prev *= L[hi - 1, 0]
+        y[hi - 1] = prev
         for k in range(hi - 2, lo - 1, -1):
-            y[k] = y[k] * L[k, 0] - L[k + 1, 1] * y[k + 1]
+            prev = y[k] * L[k, 0] - L[k + 1, 1] * prev
+            y[k] = prev
         return
     for k in range(lo + 1, hi):
         s = y[k]
@@ -328,22 +332,26 @@ def _top_down(ls, b0, nbk):
     l(k) = T(k, k-1) D(k-1)^-1, D(k) = T(k, k) - l(k) T(k, k-1)^T, into ls.lb, ls.dinv."""
     L, lb, dinv = ls.L, ls.lb, ls.dinv
     bad = 0
+    # the previous pivot's inverse is carried in registers (see _block_solve)
     if ls.blocks == 1:
         lb[b0, 0, 0] = 0.0
+        e = 0.0
         for kb in range(b0, b0 + nbk):
             d = L[kb, 0]
             if kb > b0:
                 off = L[kb, 1]
-                lk = off * dinv[kb - 1, 0, 0]
+                lk = off * e
                 lb[kb, 0, 0] = lk
                 d -= lk * off
             if not (d != 0.0 and np.isfinite(d)):
                 return 1, bad
             if d < 0.0:
                 bad += 1
-            dinv[kb, 0, 0] = 1.0 / d
+            e = 1.0 / d
+            dinv[kb, 0, 0] = e
         return 0, bad
     lb[b0, :, :] = 0.0
+    e00 = e01 = e10 = e11 = 0.0
     for kb in range(b0, b0 + nbk):
         r = 2 * kb
         t00, t10, t11 = L[r, 0], L[r + 1, 1], L[r + 1, 0]
@@ -351,12 +359,6 @@ def _top_down(ls, b0, nbk):
         if kb > b0:
             # T(k, k-1) entries: (r, r-2), (r, r-1), (r+1, r-2), (r+1, r-1)
             a00, a01, a10, a11 = L[r, 2], L[r, 1], L[r + 1, 3], L[r + 1, 2]
-            e00, e01, e10, e11 = (
-                dinv[kb - 1, 0, 0],
-                dinv[kb - 1, 0, 1],
-                dinv[kb - 1, 1, 0],
-                dinv[kb - 1, 1, 1],
-            )
             l00 = a00 * e00 + a01 * e10
             l01 = a00 * e01 + a01 * e11
             l10 = a10 * e00 + a11 * e10
@@ -374,8 +376,8 @@ def _top_down(ls, b0, nbk):
         if not (det != 0.0 and np.isfinite(det)):
             return 1, bad
         ir = 1.0 / det
-        dinv[kb, 0, 0], dinv[kb, 0, 1] = t11 * ir, -t01 * ir
-        dinv[kb, 1, 0], dinv[kb, 1, 1] = -t10 * ir, t00 * ir
+        e00, e01, e10, e11 = t11 * ir, -t01 * ir, -t10 * ir, t00 * ir
+        dinv[kb, 0, 0], dinv[kb, 0, 1], dinv[kb, 1, 0], dinv[kb, 1, 1] = e00, e01, e10, e11
     return 0, bad
 
 
@@ -511,38 +513,49 @@ def _block_solve(ls, y, lo, hi):
     s = ls.blocks
     b0, nbk = lo // s, (hi - lo) // s
     lb, dinv = ls.lb, ls.dinv
+    # The recurrences carry the previous block's values in registers instead of reading
+    # back what they just stored: the store-to-load round trip was on the critical path
+    # (axial, 512 per span: 13.6 -> 5.7 us for the three chains; same operations, same
+    # order, the same bits).
     if s == 1:
+        prev = y[b0]
         for kb in range(b0 + 1, b0 + nbk):
-            y[kb] -= lb[kb, 0, 0] * y[kb - 1]
-        y[b0 + nbk - 1] *= dinv[b0 + nbk - 1, 0, 0]
+            prev = y[kb] - lb[kb, 0, 0] * prev
+            y[kb] = prev
+        prev *= dinv[b0 + nbk - 1, 0, 0]
+        y[b0 + nbk - 1] = prev
         for kb in range(b0 + nbk - 2, b0 - 1, -1):
-            y[kb] = y[kb] * dinv[kb, 0, 0] - lb[kb + 1, 0, 0] * y[kb + 1]
+            prev = y[kb] * dinv[kb, 0, 0] - lb[kb + 1, 0, 0] * prev
+            y[kb] = prev
         return
     if s == 2:
+        y0, y1 = y[2 * b0], y[2 * b0 + 1]
         for kb in range(b0 + 1, b0 + nbk):  # forward: y(k) -= l(k) y(k-1)
             r = 2 * kb
-            y0, y1 = y[r - 2], y[r - 1]
-            y[r] -= lb[kb, 0, 0] * y0 + lb[kb, 0, 1] * y1
-            y[r + 1] -= lb[kb, 1, 0] * y0 + lb[kb, 1, 1] * y1
+            n0 = y[r] - (lb[kb, 0, 0] * y0 + lb[kb, 0, 1] * y1)
+            n1 = y[r + 1] - (lb[kb, 1, 0] * y0 + lb[kb, 1, 1] * y1)
+            y[r], y[r + 1] = n0, n1
+            y0, y1 = n0, n1
         kb = b0 + nbk - 1
         r = 2 * kb
-        y0, y1 = y[r], y[r + 1]
-        y[r] = dinv[kb, 0, 0] * y0 + dinv[kb, 0, 1] * y1
-        y[r + 1] = dinv[kb, 1, 0] * y0 + dinv[kb, 1, 1] * y1
+        z0 = dinv[kb, 0, 0] * y0 + dinv[kb, 0, 1] * y1
+        z1 = dinv[kb, 1, 0] * y0 + dinv[kb, 1, 1] * y1
+        y[r], y[r + 1] = z0, z1
         for kb in range(b0 + nbk - 2, b0 - 1, -1):  # D^-1 y(k) - l(k+1)^T y(k+1)
             r = 2 * kb
             y0, y1 = y[r], y[r + 1]
-            z0, z1 = y[r + 2], y[r + 3]
-            y[r] = (
+            n0 = (
                 dinv[kb, 0, 0] * y0
                 + dinv[kb, 0, 1] * y1
                 - (lb[kb + 1, 0, 0] * z0 + lb[kb + 1, 1, 0] * z1)
             )
-            y[r + 1] = (
+            n1 = (
                 dinv[kb, 1, 0] * y0
                 + dinv[kb, 1, 1] * y1
                 - (lb[kb + 1, 0, 1] * z0 + lb[kb + 1, 1, 1] * z1)
             )
+            y[r], y[r + 1] = n0, n1
+            z0, z1 = n0, n1
         return
     tmp = np.empty(s)
     for kb in range(b0 + 1, b0 + nbk):

@@ -154,13 +154,24 @@ def step(m, ls, w, t0, dt, alpha, tol, max_it, modified):
     n = w.q.shape[0]
     bdt2, gdt = beta * dt * dt, gamma * dt
     nrm = w.norms
+    # One subsystem (the usual case): the squared norms are summed in registers, in the
+    # same order as through nrm[comp[i]], whose store-to-load round trips made these
+    # loops latency-bound (the same bits; docs/performance.md).
+    single = nrm.shape[0] == 1
     nrm[:, 4] = 0.0
     for i in range(n):
         # the predictor (constant acceleration)
         w.qp[i] = w.q[i] + dt * w.v[i] + dt * dt * (0.5 - beta) * w.a[i]
         w.vp[i] = w.v[i] + dt * (1.0 - gamma) * w.a[i]
         w.a1[i] = w.a[i]
-        nrm[w.comp[i], 4] += w.r[i] * w.r[i]
+    if single:
+        s4 = 0.0
+        for i in range(n):
+            s4 += w.r[i] * w.r[i]
+        nrm[0, 4] = s4
+    else:
+        for i in range(n):
+            nrm[w.comp[i], 4] += w.r[i] * w.r[i]
     cc = (1.0 + alpha) * gdt
     ck = (1.0 + alpha) * bdt2
     # a linear model's factorisation of this very S is still held: no assembly, no factor
@@ -174,16 +185,29 @@ def step(m, ls, w, t0, dt, alpha, tol, max_it, modified):
         if EVALUATE(m, t1, w.q1, w.v1, w.a1, w.f_int, w.f_ext, w.Ma, w.K, w.C, w.M, matrices):
             return DOMAIN, it - 1, res
         nrm[:, :4] = 0.0
-        for i in range(n):
-            r1 = w.f_int[i] - w.f_ext[i]
-            w.r1[i] = r1
-            R = w.Ma[i] + (1.0 + alpha) * r1 - alpha * w.r[i]
-            w.R[i] = R
-            c = w.comp[i]
-            nrm[c, 0] += w.Ma[i] * w.Ma[i]
-            nrm[c, 1] += w.f_int[i] * w.f_int[i]
-            nrm[c, 2] += w.f_ext[i] * w.f_ext[i]
-            nrm[c, 3] += R * R
+        if single:
+            s0 = s1 = s2 = s3 = 0.0
+            for i in range(n):
+                r1 = w.f_int[i] - w.f_ext[i]
+                w.r1[i] = r1
+                R = w.Ma[i] + (1.0 + alpha) * r1 - alpha * w.r[i]
+                w.R[i] = R
+                s0 += w.Ma[i] * w.Ma[i]
+                s1 += w.f_int[i] * w.f_int[i]
+                s2 += w.f_ext[i] * w.f_ext[i]
+                s3 += R * R
+            nrm[0, 0], nrm[0, 1], nrm[0, 2], nrm[0, 3] = s0, s1, s2, s3
+        else:
+            for i in range(n):
+                r1 = w.f_int[i] - w.f_ext[i]
+                w.r1[i] = r1
+                R = w.Ma[i] + (1.0 + alpha) * r1 - alpha * w.r[i]
+                w.R[i] = R
+                c = w.comp[i]
+                nrm[c, 0] += w.Ma[i] * w.Ma[i]
+                nrm[c, 1] += w.f_int[i] * w.f_int[i]
+                nrm[c, 2] += w.f_ext[i] * w.f_ext[i]
+                nrm[c, 3] += R * R
         res = 0.0
         for c in range(nrm.shape[0]):
             scale = max(
