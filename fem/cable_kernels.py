@@ -415,7 +415,7 @@ def _remesh(m, q, v, a, ev_rows, n_ev, step):
     """Remesh every span out of band; append event rows; return the new event count."""
     mu, paper, lo, hi = m.par[3], m.par[7] > 0.0, m.par[8], m.par[9]
     for s in range(m.span_e0.shape[0]):
-        e0, n0, d0, N = m.span_e0[s], m.span_n0[s], m.span_d0[s], m.span_N[s]
+        n0, d0, N = m.span_n0[s], m.span_d0[s], m.span_N[s]
         # the band test needs four reference coordinates, not the whole mesh
         S_a, S_b = _node_S(m, n0, q), _node_S(m, n0 + 1, q)
         S_y, S_z = _node_S(m, n0 + N - 1, q), _node_S(m, n0 + N, q)
@@ -426,12 +426,18 @@ def _remesh(m, q, v, a, ev_rows, n_ev, step):
         )
         if not out:
             continue
-        # rare: the whole fields, recomputed for each span that is remeshed
-        u, du, S, dS = kernels.node_fields(m.node_dof, m.node_u, m.node_s, m.node_s0, q, v)
-        h, _, _, _ = kernels.element_state(m.elem, u, du, S, dS)
-        ua, _, _, _ = kernels.node_fields(m.node_dof, m.node_u, m.node_s, m.node_s0, a, a)
-        h_mid = h[e0 + N // 2]
-        Si, un, vn, an, P0, P1, dv = remesh_span(S, u, du, ua, h, e0, n0, N, mu, paper)
+        # the fields of this span's nodes and elements only (element e0 + k joins nodes
+        # n0 + k and n0 + k + 1), not of the whole mesh
+        nodes = slice(n0, n0 + N + 1)
+        u, du, S, _ = kernels.node_fields(
+            m.node_dof[nodes], m.node_u[nodes], m.node_s[nodes], m.node_s0[nodes], q, v
+        )
+        ua, _, _, _ = kernels.node_fields(
+            m.node_dof[nodes], m.node_u[nodes], m.node_s[nodes], m.node_s0[nodes], a, a
+        )
+        h = S[1:] - S[:-1]
+        h_mid = h[N // 2]
+        Si, un, vn, an, P0, P1, dv = remesh_span(S, u, du, ua, h, 0, 0, N, mu, paper)
         m.node_s0[n0 + 1 : n0 + N] = Si
         q[d0 : d0 + N - 1] = un
         v[d0 : d0 + N - 1] = vn
