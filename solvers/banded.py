@@ -326,58 +326,89 @@ def _mm(A, B, out, transpose_b):
             out[i, j] = acc
 
 
+@njit(cache=True, inline="always")
+def _pivot1(L, lb, dinv, kb, first):
+    """Row kb's pivot of a chain of 1 x 1 blocks: l(k) = T(k, k-1) / D(k-1),
+    D(k) = T(k, k) - l(k) T(k, k-1).  Returns -1 if it is zero or not finite, 1 if it is
+    negative, else 0."""
+    d = L[kb, 0]
+    if first:
+        lb[kb, 0, 0] = 0.0
+    else:
+        off = L[kb, 1]
+        lk = off * dinv[kb - 1, 0, 0]
+        lb[kb, 0, 0] = lk
+        d -= lk * off
+    if not (d != 0.0 and np.isfinite(d)):
+        return -1
+    dinv[kb, 0, 0] = 1.0 / d
+    return 1 if d < 0.0 else 0
+
+
+@njit(cache=True, inline="always")
+def _pivot2(L, lb, dinv, kb, first):
+    """Block kb's pivot of a chain of 2 x 2 blocks, written out (as :func:`_pivot1`;
+    returns -1, or the number of negative diagonal entries of D(k))."""
+    r = 2 * kb
+    t00, t10, t11 = L[r, 0], L[r + 1, 1], L[r + 1, 0]
+    t01 = t10
+    if first:
+        lb[kb, 0, 0], lb[kb, 0, 1], lb[kb, 1, 0], lb[kb, 1, 1] = 0.0, 0.0, 0.0, 0.0
+    else:
+        # T(k, k-1) entries: (r, r-2), (r, r-1), (r+1, r-2), (r+1, r-1)
+        a00, a01, a10, a11 = L[r, 2], L[r, 1], L[r + 1, 3], L[r + 1, 2]
+        e00, e01, e10, e11 = (
+            dinv[kb - 1, 0, 0],
+            dinv[kb - 1, 0, 1],
+            dinv[kb - 1, 1, 0],
+            dinv[kb - 1, 1, 1],
+        )
+        l00 = a00 * e00 + a01 * e10
+        l01 = a00 * e01 + a01 * e11
+        l10 = a10 * e00 + a11 * e10
+        l11 = a10 * e01 + a11 * e11
+        lb[kb, 0, 0], lb[kb, 0, 1], lb[kb, 1, 0], lb[kb, 1, 1] = l00, l01, l10, l11
+        t00 -= l00 * a00 + l01 * a01
+        t01 -= l00 * a10 + l01 * a11
+        t10 -= l10 * a00 + l11 * a01
+        t11 -= l10 * a10 + l11 * a11
+    det = t00 * t11 - t01 * t10
+    if not (det != 0.0 and np.isfinite(det)):
+        return -1
+    ir = 1.0 / det
+    dinv[kb, 0, 0], dinv[kb, 0, 1] = t11 * ir, -t01 * ir
+    dinv[kb, 1, 0], dinv[kb, 1, 1] = -t10 * ir, t00 * ir
+    return (1 if t00 < 0.0 else 0) + (1 if t11 < 0.0 else 0)
+
+
 @njit(cache=True)
-def _top_down(ls, b0, nbk):
-    """The top-down block pivots of one chain for 1 x 1 and 2 x 2 blocks, written out:
-    l(k) = T(k, k-1) D(k-1)^-1, D(k) = T(k, k) - l(k) T(k, k-1)^T, into ls.lb, ls.dinv."""
-    L, lb, dinv = ls.L, ls.lb, ls.dinv
+def _top_down(ls):
+    """The top-down block pivots of every chain for 1 x 1 and 2 x 2 blocks into ls.lb,
+    ls.dinv; returns (status, negative pivots).
+
+    The chains are independent, and each is a recurrence through a division: they are
+    advanced in lockstep, one block of each chain in turn, so that the divisions of
+    different chains overlap (axial, 512 per span: 9.7 -> 7.4 us, planar 18.3 -> 14.1;
+    the same operations on each chain in the same order, the same bits).  Summing the
+    corners (:func:`_corners`) in the same pass was tried: twice as slow."""
+    L, lb, dinv, s = ls.L, ls.lb, ls.dinv, ls.blocks
+    lo, hi = ls.chain_lo, ls.chain_hi
+    nmax = 0
+    for c in range(lo.shape[0]):
+        nmax = max(nmax, (hi[c] - lo[c]) // s)
     bad = 0
-    # the previous pivot's inverse is carried in registers (see _block_solve)
-    if ls.blocks == 1:
-        lb[b0, 0, 0] = 0.0
-        e = 0.0
-        for kb in range(b0, b0 + nbk):
-            d = L[kb, 0]
-            if kb > b0:
-                off = L[kb, 1]
-                lk = off * e
-                lb[kb, 0, 0] = lk
-                d -= lk * off
-            if not (d != 0.0 and np.isfinite(d)):
+    for j in range(nmax):
+        for c in range(lo.shape[0]):
+            b0 = lo[c] // s
+            if j >= (hi[c] - lo[c]) // s:
+                continue
+            if s == 1:
+                k = _pivot1(L, lb, dinv, b0 + j, j == 0)
+            else:
+                k = _pivot2(L, lb, dinv, b0 + j, j == 0)
+            if k < 0:
                 return 1, bad
-            if d < 0.0:
-                bad += 1
-            e = 1.0 / d
-            dinv[kb, 0, 0] = e
-        return 0, bad
-    lb[b0, :, :] = 0.0
-    e00 = e01 = e10 = e11 = 0.0
-    for kb in range(b0, b0 + nbk):
-        r = 2 * kb
-        t00, t10, t11 = L[r, 0], L[r + 1, 1], L[r + 1, 0]
-        t01 = t10
-        if kb > b0:
-            # T(k, k-1) entries: (r, r-2), (r, r-1), (r+1, r-2), (r+1, r-1)
-            a00, a01, a10, a11 = L[r, 2], L[r, 1], L[r + 1, 3], L[r + 1, 2]
-            l00 = a00 * e00 + a01 * e10
-            l01 = a00 * e01 + a01 * e11
-            l10 = a10 * e00 + a11 * e10
-            l11 = a10 * e01 + a11 * e11
-            lb[kb, 0, 0], lb[kb, 0, 1], lb[kb, 1, 0], lb[kb, 1, 1] = l00, l01, l10, l11
-            t00 -= l00 * a00 + l01 * a01
-            t01 -= l00 * a10 + l01 * a11
-            t10 -= l10 * a00 + l11 * a01
-            t11 -= l10 * a10 + l11 * a11
-        if t00 < 0.0:
-            bad += 1
-        if t11 < 0.0:
-            bad += 1
-        det = t00 * t11 - t01 * t10
-        if not (det != 0.0 and np.isfinite(det)):
-            return 1, bad
-        ir = 1.0 / det
-        e00, e01, e10, e11 = t11 * ir, -t01 * ir, -t10 * ir, t00 * ir
-        dinv[kb, 0, 0], dinv[kb, 0, 1], dinv[kb, 1, 0], dinv[kb, 1, 1] = e00, e01, e10, e11
+            bad += k
     return 0, bad
 
 
@@ -473,14 +504,13 @@ def _corner_factor(ls, M, C, K, cc, ck):
     lb, dinv, W = ls.lb, ls.dinv, ls.work
     T, Tl, D, P = W[0], W[1], W[2], W[3]
     bad = 0
+    if s <= 2:
+        status, bad = _top_down(ls)
+        if status:
+            return 1, bad
     for c in range(ls.chain_lo.shape[0]):
         lo, hi = ls.chain_lo[c], ls.chain_hi[c]
         b0, nbk = lo // s, (hi - lo) // s
-        if s <= 2:
-            status, nbad = _top_down(ls, b0, nbk)
-            bad += nbad
-            if status:
-                return 1, bad
         for kb in range(b0, b0 + nbk if s > 2 else b0):
             r0 = kb * s
             for i in range(s):  # T(k, k) and T(k, k-1) from the band
