@@ -56,6 +56,21 @@ __all__ = [
 ROOT = Path(__file__).resolve().parent.parent
 
 
+def _peak_rss_mb() -> float:
+    """This process's peak resident set (MB): VmHWM, which exec resets.  ``ru_maxrss``
+    is not used where VmHWM exists: Linux carries it over fork and exec, so a worker
+    reported the benchmark's own peak (404 MB, the same for every run length) whenever
+    that was the larger."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
 def measure_case(
     n_elem: int,
     t_end: float = 6.0,
@@ -86,7 +101,7 @@ def measure_case(
     t0 = time.perf_counter()
     res = run(cfg, out, overwrite=True)
     wall = time.perf_counter() - t0
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # the run's peak
+    rss = _peak_rss_mb()  # the run's peak
     model = build_model(cfg)
     integ = Integrator(model, Settings.from_config(cfg))
     t0 = time.perf_counter()
@@ -402,10 +417,12 @@ length = {BAR["L"]!r}
 """
 
 
-def opensees_comparison(sizes: Sequence[int] = (10, 40, 160, 640, 2560)) -> dict:
+def opensees_comparison(sizes: Sequence[int] = (10, 40, 160, 640, 2560), reps: int = 3) -> dict:
     """The tip-mass bar in this code and in OpenSeesPy, side by side: solve time, whole
-    process time and the error of each against the exact modal series.  Skipped, with
-    the reason, when OpenSeesPy is not installed."""
+    process time and the error of each against the exact modal series.  Each time is the
+    fastest of ``reps`` (ours in this process and in fresh processes, OpenSees' in fresh
+    processes, in turn): single runs vary by 10-40 % on this machine.  Skipped, with the
+    reason, when OpenSeesPy is not installed."""
     import importlib.util
 
     if importlib.util.find_spec("openseespy") is None:
@@ -428,26 +445,28 @@ def opensees_comparison(sizes: Sequence[int] = (10, 40, 160, 640, 2560)) -> dict
             run(config.load(toml, ["solver.t_end=0.01"]))  # warm the cache
             res = run(cfg)
             ours_err = float(np.abs(res.data["tip/position"] - u_exact).max())
-            integ = Integrator(build_model(cfg), Settings.from_config(cfg))
-            t0 = time.perf_counter()
-            for _ in integ.chunks():
-                pass
-            ours_solve = time.perf_counter() - t0
-            t0 = time.perf_counter()
-            subprocess.run(
-                [sys.executable, "-m", "studies.run", "--config", str(toml), "--out",
-                 str(Path(d) / f"bar{n}.h5"), "--quiet"],
-                cwd=ROOT, check=True, capture_output=True,
-            )  # fmt: skip
-            ours_process = time.perf_counter() - t0
             rec = Path(d) / f"os{n}.out"
-            t0 = time.perf_counter()
-            out = subprocess.run(
-                [sys.executable, "-c", code, str(n), str(rec)],
-                capture_output=True, text=True, check=True,
-            )  # fmt: skip
-            os_process = time.perf_counter() - t0
-            os_solve = float(out.stdout.strip().splitlines()[-1])
+            ours_solve = ours_process = os_solve = os_process = np.inf
+            for _ in range(reps):
+                integ = Integrator(build_model(cfg), Settings.from_config(cfg))
+                t0 = time.perf_counter()
+                for _ in integ.chunks():
+                    pass
+                ours_solve = min(ours_solve, time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                subprocess.run(
+                    [sys.executable, "-m", "studies.run", "--config", str(toml), "--out",
+                     str(Path(d) / f"bar{n}.h5"), "--quiet", "--overwrite"],
+                    cwd=ROOT, check=True, capture_output=True,
+                )  # fmt: skip
+                ours_process = min(ours_process, time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                out = subprocess.run(
+                    [sys.executable, "-c", code, str(n), str(rec)],
+                    capture_output=True, text=True, check=True,
+                )  # fmt: skip
+                os_process = min(os_process, time.perf_counter() - t0)
+                os_solve = min(os_solve, float(out.stdout.strip().splitlines()[-1]))
             data = np.loadtxt(rec)
             u_os = np.concatenate([[0.0], data[:, 1]])  # the recorder starts after step 1
             os_err = float(np.abs(u_os[: len(u_exact)] - u_exact).max())
@@ -465,7 +484,7 @@ def opensees_comparison(sizes: Sequence[int] = (10, 40, 160, 640, 2560)) -> dict
                     "static_displacement": BAR["F"] * BAR["L"] / (BAR["E"] * BAR["A"]),
                 }
             )
-    return {"rows": rows}
+    return {"rows": rows, "reps": reps}
 
 
 _AGAINST = """
