@@ -275,17 +275,21 @@ def _assemble_element(m, e, q, v, f_int, K, C, M, dofs, g):
 
 
 @njit(cache=True)
-def _assemble(m, t, q, v, f_int, f_ext, K, C, M):
-    """Forces and the data arrays of K, C, M in one pass over the elements; returns the
-    smallest h.  The tangent is the symmetric part: ``(EA - etaA dh/h)/h b b^T`` and
-    ``etaA/h b b^T`` with ``b = d delta / dq`` (docs/theory.md, 3.2; the O(eps) terms
-    of h's dependence on the wheel angle are left to the Newton iterations).
+def _assemble(m, t, q, v, a, f_int, f_ext, Ma, K, C, M):
+    """Forces, M a and the data arrays of K, C, M in one pass over the elements; returns
+    the smallest h.  M a is summed element by element as in :func:`_forces_light` (the
+    same values in both), not as a product with the assembled M (a CSC pass of its own:
+    6 of 24 microseconds at 512 per span).  The tangent is the symmetric part:
+    ``(EA - etaA dh/h)/h b b^T`` and ``etaA/h b b^T`` with ``b = d delta / dq``
+    (docs/theory.md, 3.2; the O(eps) terms of h's dependence on the wheel angle are left
+    to the Newton iterations).
 
     Inside a span, elements between two interior nodes have constant reference length
     and unit DOF maps: they take a short path (the same arithmetic, in the same order)."""
     EA, etaA, T0, mu = m.par[0], m.par[1], m.par[2], m.par[3]
     slack, w, o = m.par[4] > 0.0, m.par[5], m.par[6]
     f_int[:] = 0.0
+    Ma[:] = 0.0
     K[:] = 0.0
     C[:] = 0.0
     M[:] = 0.0
@@ -295,6 +299,7 @@ def _assemble(m, t, q, v, f_int, f_ext, K, C, M):
     for s in range(m.span_e0.shape[0]):
         e0, n0, d0, Ns = m.span_e0[s], m.span_n0[s], m.span_d0[s], m.span_N[s]
         hmin = min(hmin, _assemble_element(m, e0, q, v, f_int, K, C, M, dofs, g))
+        _element_Ma(m, e0, q, a, Ma)
         for k in range(1, Ns - 1):  # element e0 + k between DOFs d0 + k - 1 and d0 + k
             di, dj = d0 + k - 1, d0 + k
             h = m.node_s0[n0 + k + 1] - m.node_s0[n0 + k]
@@ -320,42 +325,61 @@ def _assemble(m, t, q, v, f_int, f_ext, K, C, M):
             M[pij] += mh * o
             M[pji] += mh * o
             M[pjj] += mh * w
+            Ma[di] += mh * (w * a[di] + o * a[dj])
+            Ma[dj] += mh * (o * a[di] + w * a[dj])
         if Ns > 1:
             hmin = min(hmin, _assemble_element(m, e0 + Ns - 1, q, v, f_int, K, C, M, dofs, g))
+            _element_Ma(m, e0 + Ns - 1, q, a, Ma)
     if m.par[7] > 0.0:  # paper lumping: the span mass on its interior nodes
         for s in range(m.span_e0.shape[0]):
             n0, d0, Ns = m.span_n0[s], m.span_d0[s], m.span_N[s]
             L = _node_S(m, n0 + Ns, q) - _node_S(m, n0, q)
             for k in range(Ns - 1):
                 M[m.diag_pos[d0 + k]] += mu * L / (Ns - 1)
+                Ma[d0 + k] += mu * L / (Ns - 1) * a[d0 + k]
     _body_terms(m, t, q, v, f_int, f_ext)
     for i in range(m.n_body):
         p = m.diag_pos[i]
         K[p] += m.k_diag[i]
         C[p] += m.c_diag[i] + 2.0 * m.drag[i] * abs(v[i])
         M[p] += m.m_diag[i]
+        Ma[i] += m.m_diag[i] * a[i]
     return hmin
+
+
+@njit(cache=True)
+def _element_Ma(m, e, q, a, Ma):
+    """One element's M a (its node-space mass times the nodal accelerations), any node
+    kinds."""
+    mu, w, o = m.par[3], m.par[5], m.par[6]
+    i, j = m.elem[e, 0], m.elem[e, 1]
+    h = _node_S(m, j, q) - _node_S(m, i, q)
+    ai, _, _, _ = _node_kin(m, i, a, a)
+    aj, _, _, _ = _node_kin(m, j, a, a)
+    mi = mu * h * (w * ai + o * aj)
+    mj = mu * h * (o * ai + w * aj)
+    for k in range(2):
+        di, dj = m.node_dof[i, k], m.node_dof[j, k]
+        if di >= 0:
+            Ma[di] += m.node_u[i, k] * mi
+        if dj >= 0:
+            Ma[dj] += m.node_u[j, k] * mj
 
 
 @njit(cache=True)
 def _forces_element(m, e, q, v, a, f_int, Ma):
     """One element's force and M a, any node kinds; returns its h."""
-    EA, etaA, T0, mu = m.par[0], m.par[1], m.par[2], m.par[3]
-    slack, w, o = m.par[4] > 0.0, m.par[5], m.par[6]
+    EA, etaA, T0 = m.par[0], m.par[1], m.par[2]
+    slack = m.par[4] > 0.0
     i, j, h, dh, eps, deps, _, _ = _element(m, e, q, v)
     N, _ = kernels.tension(eps, deps, EA, etaA, T0, slack)
-    ai, _, _, _ = _node_kin(m, i, a, a)
-    aj, _, _, _ = _node_kin(m, j, a, a)
-    mi = mu * h * (w * ai + o * aj)  # node-space element mass times a
-    mj = mu * h * (o * ai + w * aj)
     for k in range(2):
         di, dj = m.node_dof[i, k], m.node_dof[j, k]
         if di >= 0:
             f_int[di] -= N * m.node_u[i, k]
-            Ma[di] += m.node_u[i, k] * mi
         if dj >= 0:
             f_int[dj] += N * m.node_u[j, k]
-            Ma[dj] += m.node_u[j, k] * mj
+    _element_Ma(m, e, q, a, Ma)
     return h
 
 
@@ -396,15 +420,6 @@ def _forces_light(m, t, q, v, a, f_int, f_ext, Ma):
     for i in range(m.n_body):
         Ma[i] += m.m_diag[i] * a[i]
     return hmin
-
-
-@njit(cache=True)
-def _matvec(m, data, x, y):
-    """y = A x for the data of A on the pattern (in place: no allocation per call)."""
-    y[:] = 0.0
-    for j in range(x.shape[0]):
-        for p in range(m.indptr[j], m.indptr[j + 1]):
-            y[m.indices[p]] += data[p] * x[j]
 
 
 # ------------------------------------------------------------------------ remeshing
@@ -478,8 +493,7 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
     """Forces, M a and (if ``matrices``) K, C, M on the pattern; DOMAIN if some element
     reached zero reference length (more cable hauled in than a span holds)."""
     if matrices:
-        hmin = _assemble(m, t, q, v, f_int, f_ext, K, C, M)
-        _matvec(m, M, a, Ma)
+        hmin = _assemble(m, t, q, v, a, f_int, f_ext, Ma, K, C, M)
     else:
         hmin = _forces_light(m, t, q, v, a, f_int, f_ext, Ma)
     return DOMAIN if hmin <= 0.0 else 0

@@ -234,3 +234,34 @@ def test_towing_loop_fine_mesh_conservation():
 def test_towing_loop_fine_mesh_conservation_full_run():
     cfg, res = loop_run(64, 6.0)
     check_loop_conservation(cfg, res)
+
+
+@pytest.mark.parametrize("scheme", ["lumped", "consistent", "average", "paper"])
+def test_mass_times_acceleration_is_the_assembled_mass_matrix_times_it(scheme):
+    # Both paths of the evaluate kernel sum M a element by element; it must equal the
+    # product with the M they assemble (at a state with every kind of node: carriages,
+    # wheels with tangent points, the vehicle), to the rounding of a sum of a few terms
+    # per row (each term ~ |M| |a|, so 1e-14 of that scale).
+    from fem import cable_kernels
+
+    model = CableModel(
+        config.load(PAPER, ["mesh.elements_per_span=6", f'mesh.mass_matrix="{scheme}"'])
+    )
+    rng = np.random.default_rng(4)
+    q0, _ = model.initial_state()
+    q = q0 + 1e-3 * rng.standard_normal(model.ndof)
+    v, a = rng.standard_normal(model.ndof), rng.standard_normal(model.ndof)
+    n, nnz = model.ndof, model.nnz
+    out = {}
+    for matrices in (True, False):
+        f_int, f_ext, Ma = np.zeros(n), np.zeros(n), np.zeros(n)
+        K, C, M = np.zeros(nnz), np.zeros(nnz), np.zeros(nnz)
+        status = cable_kernels.evaluate(
+            model.data, 0.5, q, v, a, f_int, f_ext, Ma, K, C, M, matrices
+        )
+        assert status == 0
+        out[matrices] = Ma
+    ref = model.mass_matrix(q) @ a
+    scale = np.abs(model.mass_matrix(q)).max() * np.abs(a).max()
+    assert np.abs(out[True] - ref).max() <= 1e-14 * scale
+    np.testing.assert_array_equal(out[True], out[False])
