@@ -9,7 +9,8 @@ before it starts.
 The estimate (:func:`estimate_memory`) is a sum of terms, each with its own count:
 
 * ``base``: the interpreter with NumPy, SciPy, h5py, Numba and the compiled kernels, and
-  HDF5's chunk caches (at most 1 MiB per dataset);
+  HDF5's chunk caches (at most 1 MiB per dataset: ``studies.results.CHUNK_CACHE_MAX``;
+  HDF5 2.0's own default would be 8 MiB);
 * ``model``: bytes per degree of freedom while the continuum model is built and run
   (assembly pattern and scatter maps, the sparse matrices, the Cholesky factor, state
   vectors); measured with ``python scripts/measure_memory.py`` and taken with a margin;

@@ -165,6 +165,8 @@ RESERVE_METADATA = 1 << 20  # bytes
 # Most bytes of record values buffered before a flush: with per-element fields of a fine
 # mesh, 200 records would otherwise hold 200 x 25 B per element (5 GB at 1e6 elements).
 FLUSH_BYTES = 64 << 20
+# Largest chunk cache of a dataset (_one_chunk_cache); HDF5 1.x's default
+CHUNK_CACHE_MAX = 1 << 20
 
 _ERRNO_TEXT = {
     errno.ENOSPC: "no space left on device",
@@ -286,6 +288,24 @@ def dataset_chunk_rows(size: int, flush_every: int) -> int:
     return 1024 if size <= 64 else max(1, min(flush_every, 2**20 // size))
 
 
+def _one_chunk_cache(chunks: tuple[int, ...], itemsize: int = 8) -> dict:
+    """create_dataset arguments that give a growing dataset a chunk cache of one chunk
+    (of at most ``CHUNK_CACHE_MAX`` bytes): the chunk being filled stays in memory until
+    it is whole, and nothing else is kept.  A larger chunk bypasses the cache (as every
+    chunk did under HDF5 1.x's 1 MiB default once it was larger than that).
+
+    HDF5 2.0's default cache is 8 MiB per dataset, which kept up to 8 MiB of written
+    chunks of every dataset of a run: with per-element fields, the peak memory rose over
+    the first second of a run by 75 MB (axial rig, 512 per span) to 180 MB (planar, 128
+    per span), and only then levelled off (measured)."""
+    nbytes = int(np.prod(chunks)) * itemsize + 4096
+    return {
+        "rdcc_nbytes": nbytes if nbytes <= CHUNK_CACHE_MAX else 0,
+        "rdcc_nslots": 11,
+        "rdcc_w0": 1.0,
+    }
+
+
 def _hold_metadata(f: h5py.File) -> None:
     """Keep ``f``'s changed metadata in memory until the next flush.
 
@@ -404,8 +424,9 @@ class RunWriter:
         self.n = 0
         self._dsets: dict[str, h5py.Dataset] = {}
         self._time = g.create_dataset(
-            "time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(1024,)
-        )
+            "time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(1024,),
+            **_one_chunk_cache((1024,)),
+        )  # fmt: skip
         self._time.attrs["units"] = "s"
         self._time.attrs["description"] = "output times"
         self._time.make_scale("time")
@@ -441,12 +462,14 @@ class RunWriter:
             value = np.asarray(value)
             shape = (0, *value.shape)
             chunk_rows = dataset_chunk_rows(value.size, self.flush_every)
+            dtype = value.dtype if value.dtype.kind in "iub" else np.dtype("f8")
             ds = self.group.create_dataset(
                 key,
                 shape=shape,
                 maxshape=(None, *value.shape),
-                dtype=value.dtype if value.dtype.kind in "iub" else "f8",
+                dtype=dtype,
                 chunks=(chunk_rows, *value.shape),
+                **_one_chunk_cache((chunk_rows, *value.shape), dtype.itemsize),
             )
             ds.attrs["units"] = unit
             ds.attrs["description"] = description
@@ -642,8 +665,9 @@ class RunWriter:
             n = self._remesh_rows.get(span, 0)
             if "event" not in g:
                 ev = g.create_dataset(
-                    "event", shape=(0,), maxshape=(None,), dtype="i8", chunks=(256,)
-                )
+                    "event", shape=(0,), maxshape=(None,), dtype="i8", chunks=(256,),
+                    **_one_chunk_cache((256,)),
+                )  # fmt: skip
                 ev.attrs["units"] = "1"
                 ev.attrs["description"] = "remesh event index"
                 ev.make_scale("event")
@@ -656,9 +680,10 @@ class RunWriter:
                     ("momentum_after", (), "kg m/s", "axial momentum of the span after"),
                 )
                 for k, shape, unit, description in meta:
+                    chunks = (256 if not shape else 64, *shape)
                     ds = g.create_dataset(
                         k, shape=(0, *shape), maxshape=(None, *shape), dtype="f8",
-                        chunks=(256 if not shape else 64, *shape),
+                        chunks=chunks, **_one_chunk_cache(chunks),
                     )  # fmt: skip
                     ds.attrs["units"] = unit
                     ds.attrs["description"] = description

@@ -29,6 +29,8 @@ START_DEADLINE = 60.0
 
 # The memory estimate must bound the measured peak of a run (it is a refusal threshold,
 # so an estimate below the truth would let a too-large run start); it may exceed it by
-# the margins documented in studies.resources (measured ratios 1.04-1.82, never below
-# 1, over both backends, both output settings and 1024-131072 elements per span).
+# the margins documented in studies.resources (measured ratios 1.03-2.03, never below
+# 1, over both backends, both output settings and 1024-131072 elements per span; 2.03 is a
+# 20-step run at 131072 per span, shorter than the estimate's chunk; the sizes tested here
+# measure 1.3-1.4).
 MEMORY_ESTIMATE_MAX_RATIO = 2.0

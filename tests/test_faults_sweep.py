@@ -22,9 +22,14 @@ from studies.pool import LocalPool, WorkerLost
 from studies.results import run_state
 
 ROOT = Path(__file__).resolve().parents[1]
-# cases of about 2-3 s each (the continuum model at dt = 5e-4 over the 6 s profile): long
-# enough to be caught running, short enough for the default suite
-SLOW_CASE = ["--set", "mesh.elements_per_span=16", "--set", "solver.dt=5e-4"]
+# cases of about 1.5-2 s each (the continuum model at dt = 5e-4 over the 6 s profile and
+# 18 s at rest after it: 0.9 s of loop, and the start-up of the process): long enough to be
+# caught running, short enough for the default suite.  Over the 6 s profile alone a case
+# had become 0.5 s with the faster loop, and a sweep signalled while its first case was
+# seen running had once finished first (exit 0) on a loaded machine.
+SLOW_CASE = [
+    "--set", "mesh.elements_per_span=16", "--set", "solver.dt=5e-4", "--set", "solver.t_end=24",
+]  # fmt: skip
 GRID3 = ["--grid", "load.speed=1,2,3"]
 
 
