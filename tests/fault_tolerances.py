@@ -34,3 +34,7 @@ START_DEADLINE = 60.0
 # 20-step run at 131072 per span, shorter than the estimate's chunk; the sizes tested here
 # measure 1.3-1.4).
 MEMORY_ESTIMATE_MAX_RATIO = 2.0
+# Peak memory of a run 4 times longer (test_peak_memory_does_not_grow_with_run_length):
+# the per-step scalars kept in memory and HDF5's chunk indices, about 10 MB, with room for
+# the few MB that peaks vary by from run to run; the HDF5 caches it guards against added 117.
+MEMORY_GROWTH_MB = 25.0

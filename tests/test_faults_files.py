@@ -630,3 +630,31 @@ def test_a_rerun_is_bitwise_identical(tmp_path, sets):
     assert a.keys() == b.keys() and len(a) > 20
     different = [k for k in a if a[k] != b[k]]
     assert not different, different
+
+
+def test_peak_memory_does_not_grow_with_run_length(tmp_path):
+    # Every field of the planar model recorded every step, for 3 s and 12 s of the
+    # validation case, each in a fresh process.  What may grow: the per-step scalars a
+    # file run keeps in memory for its summary (about 80 channels: 0.65 kB per record, 6 MB
+    # for the 9000 more records) and HDF5's chunk indices (a few MB).  HDF5 2.0's own chunk
+    # caches (8 MiB per dataset) had made the longer run's peak 117 MB higher (433 against
+    # 316 MB); with one chunk per dataset it is 4 MB higher.
+    code = (
+        "import sys; from fem import config; from studies.run import run; "
+        "cfg = config.load('data/paper.toml', ['mesh.elements_per_span=128', "
+        "'cable.kinematics=\"planar\"', f'solver.t_end={sys.argv[2]}', 'output.every=1', "
+        "'output.fields=\"full\"']); run(cfg, sys.argv[1], keep=False); "
+        "print(next(int(l.split()[1]) for l in open('/proc/self/status') "
+        "if l.startswith('VmHWM')))"
+    )
+    peaks = []
+    for t_end in (3.0, 12.0):
+        r = subprocess.run(
+            [sys.executable, "-c", code, str(tmp_path / f"m{t_end}.h5"), str(t_end)],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        peaks.append(int(r.stdout.split()[-1]) / 1024.0)  # MiB
+    assert peaks[1] - peaks[0] <= ftol.MEMORY_GROWTH_MB, peaks
