@@ -388,7 +388,7 @@ def _top_down(ls):
 
     The chains are independent, and each is a recurrence through a division: they are
     advanced in lockstep, one block of each chain in turn, so that the divisions of
-    different chains overlap (axial, 512 per span: 9.7 -> 7.4 us, planar 18.3 -> 14.1;
+    different chains overlap (axial, 512 per span: 9.7 -> 6-7 us, planar 18.3 -> 14-15;
     the same operations on each chain in the same order, the same bits).  Summing the
     corners (:func:`_corners`) in the same pass was tried: twice as slow."""
     L, lb, dinv, s = ls.L, ls.lb, ls.dinv, ls.blocks
