@@ -298,8 +298,9 @@ def _assemble(m, t, q, v, a, f_int, f_ext, Ma, K, C, M):
     g = np.empty(4)
     for s in range(m.span_e0.shape[0]):
         e0, n0, d0, Ns = m.span_e0[s], m.span_n0[s], m.span_d0[s], m.span_N[s]
-        hmin = min(hmin, _assemble_element(m, e0, q, v, f_int, K, C, M, dofs, g))
-        _element_Ma(m, e0, q, a, Ma)
+        h0 = _assemble_element(m, e0, q, v, f_int, K, C, M, dofs, g)
+        hmin = min(hmin, h0)
+        _element_Ma(m, e0, h0, a, Ma)
         for k in range(1, Ns - 1):  # element e0 + k between DOFs d0 + k - 1 and d0 + k
             di, dj = d0 + k - 1, d0 + k
             h = m.node_s0[n0 + k + 1] - m.node_s0[n0 + k]
@@ -328,8 +329,9 @@ def _assemble(m, t, q, v, a, f_int, f_ext, Ma, K, C, M):
             Ma[di] += mh * (w * a[di] + o * a[dj])
             Ma[dj] += mh * (o * a[di] + w * a[dj])
         if Ns > 1:
-            hmin = min(hmin, _assemble_element(m, e0 + Ns - 1, q, v, f_int, K, C, M, dofs, g))
-            _element_Ma(m, e0 + Ns - 1, q, a, Ma)
+            h1 = _assemble_element(m, e0 + Ns - 1, q, v, f_int, K, C, M, dofs, g)
+            hmin = min(hmin, h1)
+            _element_Ma(m, e0 + Ns - 1, h1, a, Ma)
     if m.par[7] > 0.0:  # paper lumping: the span mass on its interior nodes
         for s in range(m.span_e0.shape[0]):
             n0, d0, Ns = m.span_n0[s], m.span_d0[s], m.span_N[s]
@@ -348,12 +350,11 @@ def _assemble(m, t, q, v, a, f_int, f_ext, Ma, K, C, M):
 
 
 @njit(cache=True)
-def _element_Ma(m, e, q, a, Ma):
+def _element_Ma(m, e, h, a, Ma):
     """One element's M a (its node-space mass times the nodal accelerations), any node
-    kinds."""
+    kinds; ``h`` is its reference length."""
     mu, w, o = m.par[3], m.par[5], m.par[6]
     i, j = m.elem[e, 0], m.elem[e, 1]
-    h = _node_S(m, j, q) - _node_S(m, i, q)
     ai, _, _, _ = _node_kin(m, i, a, a)
     aj, _, _, _ = _node_kin(m, j, a, a)
     mi = mu * h * (w * ai + o * aj)
@@ -379,7 +380,7 @@ def _forces_element(m, e, q, v, a, f_int, Ma):
             f_int[di] -= N * m.node_u[i, k]
         if dj >= 0:
             f_int[dj] += N * m.node_u[j, k]
-    _element_Ma(m, e, q, a, Ma)
+    _element_Ma(m, e, h, a, Ma)
     return h
 
 

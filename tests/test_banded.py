@@ -136,25 +136,14 @@ def test_block_tridiagonal_takes_the_corner_method(n_blocks, s):
     assert np.abs(x - ref).max() <= SOLVE_RTOL * np.abs(ref).max()
 
 
-def tridiagonal_chains(nb, lengths, seed=7):
-    """Symmetric tridiagonal chains (the axial string) of unequal lengths, bodies coupled
-    to each chain's ends, random signs on the diagonal: indefinite."""
-    rng = np.random.default_rng(seed)
-    n = nb + sum(lengths)
-    A = np.zeros((n, n))
-    chains, start = [], nb
-    for L in lengths:
-        for k in range(start, start + L):
-            A[k, k] = rng.choice([-1.0, 1.0]) * (3.0 + rng.random())
-            if k > start:
-                A[k, k - 1] = A[k - 1, k] = rng.standard_normal()
-        for r in (start, start + L - 1):
-            c, g = rng.integers(nb), rng.standard_normal()
-            A[r, c] += g
-            A[c, r] += g
-        chains.append((start, start + L))
-        start += L
-    A[:nb, :nb] += np.diag(10.0 + np.arange(nb))
+def indefinite_chains(nb, lengths, seed=7):
+    """:func:`bordered`'s tridiagonal chains (the axial string) with the signs of the
+    interior diagonal flipped at random: indefinite, and still strictly diagonally
+    dominant by rows, so that every Schur complement of T is too and its pivots stay
+    away from zero."""
+    A, _, chains = bordered(nb, lengths, 1, seed=seed)
+    signs = np.random.default_rng(seed + 1).choice([-1.0, 1.0], A.shape[0] - nb)
+    A[np.arange(nb, A.shape[0]), np.arange(nb, A.shape[0])] *= signs
     return A, chains
 
 
@@ -163,15 +152,15 @@ def test_pivots_of_unequal_chains_count_the_negative_eigenvalues():
     # LDL^T must still be its own.  Sylvester's law of inertia: the negative pivots of T
     # are exactly its negative eigenvalues (T is the interior block, after the bodies).
     nb, lengths = 3, [9, 4, 13, 1]
-    A, chains = tridiagonal_chains(nb, lengths)
+    A, chains = indefinite_chains(nb, lengths)
     S = sp.csc_matrix(A)
     S.sort_indices()
     ls, status, x, ref = solve_with(A, S, nb, chains)
     assert status == 0 and ls.blocks == 1
     negative = int((np.linalg.eigvalsh(A[nb:, nb:]) < 0.0).sum())
     assert negative > 0 and ls.info[0] == negative
-    # pivots well away from zero (|T_kk| >= 3 > 2 max|T_k,k-1| for these seeds): exact to
-    # a few ulps of the condition number (~1e2)
+    # pivots well away from zero (diagonal dominance): exact to a few ulps times the
+    # condition number (~1e1 here)
     assert np.abs(x - ref).max() <= 1e-12 * np.abs(ref).max()
 
 
@@ -179,7 +168,7 @@ def test_a_zero_pivot_deep_in_a_later_chain_is_reported():
     # rows 5 and 6 of the longest chain: decoupled from row 4, T[5:7, 5:7] = [[1, 1],
     # [1, 1]], so pivot 6 is 1 - 1 * 1 / 1 = 0 exactly, after the shorter chains ended
     nb, lengths = 2, [3, 4, 10]
-    A, chains = tridiagonal_chains(nb, lengths, seed=11)
+    A, chains = indefinite_chains(nb, lengths, seed=11)
     lo = chains[2][0]
     A[lo + 5, lo + 4] = A[lo + 4, lo + 5] = 0.0
     A[lo + 5, lo + 5] = A[lo + 6, lo + 6] = 1.0
