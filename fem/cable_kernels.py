@@ -18,6 +18,9 @@ from numba import njit
 from fem import drive, kernels
 from fem.drive import DriveData
 
+# compiled without Numba's runtime (_nrt=False) unless a function allocates: no reference
+# counting of the arrays handed in (docs/theory.md, 4.2)
+
 __all__ = [
     "Mesh",
     "remesh_span",
@@ -76,7 +79,7 @@ class Mesh(NamedTuple):
 # ----------------------------------------------------------------------- shared kernels
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)
 def span_momentum(h, du, e0, n0, N, mu, paper):
     """Axial momentum of one span (kg m/s) and the momentum weights of its interior nodes.
 
@@ -101,7 +104,7 @@ def span_momentum(h, du, e0, n0, N, mu, paper):
     return P, wgt
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)
 def remesh_span(S, u, du, ua, h, e0, n0, N, mu, paper):
     """Transfer one span to N equal elements between its end coordinates.
 
@@ -128,7 +131,7 @@ def remesh_span(S, u, du, ua, h, e0, n0, N, mu, paper):
     return Si, u_new, v_new, a_new, P_old, P_after, dv
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _strain_density(eps, EA, T0, slack):
     """w(eps) = int_0^eps N_el: stored energy per unit reference length (J/m)."""
     if slack and T0 + EA * eps <= 0.0:
@@ -136,7 +139,7 @@ def _strain_density(eps, EA, T0, slack):
     return T0 * eps + 0.5 * EA * eps * eps
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def audit_terms(m, t, q, v, energy, power):
     """Fill energy (kinetic, strain, spring) in J and power (torque, applied_force,
     body_damping, drag, cable_damping, flux) in W at (t, q, v) (docs/theory.md, 3.6)."""
@@ -190,7 +193,7 @@ def audit_terms(m, t, q, v, energy, power):
     power[3], power[4], power[5] = drag, damp, flux
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _torque(m, k, t):
     """Torque on driven pulley k at t: its feed-forward law on the drive's reference (the
     [load] profile, or the shaped one), or the drive's held controller output (then
@@ -201,7 +204,7 @@ def _torque(m, k, t):
 # ------------------------------------------------------------------------- assembly
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _node_kin(m, n, q, v):
     """Displacement, velocity, reference coordinate and its rate of node n."""
     u = 0.0
@@ -218,7 +221,7 @@ def _node_kin(m, n, q, v):
     return u, du, S, dS
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _element(m, e, q, v):
     """(i, j, h, dh, eps, deps, du_i, du_j) of element e: the element law's inputs."""
     i, j = m.elem[e, 0], m.elem[e, 1]
@@ -230,9 +233,10 @@ def _element(m, e, q, v):
     return i, j, h, dh, eps, (duj - dui - eps * dh) / h, dui, duj
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _body_terms(m, t, q, v, f_int, f_ext):
-    f_ext[:] = m.f_const
+    for i in range(f_ext.shape[0]):
+        f_ext[i] = m.f_const[i]
     for i in range(m.n_body):  # the body arrays are zero beyond the body DOFs
         f_int[i] += m.k_diag[i] * q[i] + m.c_diag[i] * v[i]
         if m.drag[i] != 0.0:
@@ -241,8 +245,8 @@ def _body_terms(m, t, q, v, f_int, f_ext):
         f_ext[m.torque_dof[k]] += _torque(m, k, t)
 
 
-@njit(cache=True)
-def _assemble_element(m, e, q, v, f_int, K, C, M, dofs, g):
+@njit(cache=True, _nrt=False)
+def _assemble_element(m, e, q, v, f_int, K, C, M):
     """One element's force and K, C, M entries, any node kinds; returns its h."""
     EA, etaA, T0, mu = m.par[0], m.par[1], m.par[2], m.par[3]
     slack, w, o = m.par[4] > 0.0, m.par[5], m.par[6]
@@ -251,9 +255,8 @@ def _assemble_element(m, e, q, v, f_int, K, C, M, dofs, g):
         return h
     N, _ = kernels.tension(eps, deps, EA, etaA, T0, slack)
     taut = N > 0.0 or not slack
-    for k in range(2):
-        dofs[k], g[k] = m.node_dof[i, k], m.node_u[i, k]
-        dofs[2 + k], g[2 + k] = m.node_dof[j, k], m.node_u[j, k]
+    dofs = (m.node_dof[i, 0], m.node_dof[i, 1], m.node_dof[j, 0], m.node_dof[j, 1])
+    g = (m.node_u[i, 0], m.node_u[i, 1], m.node_u[j, 0], m.node_u[j, 1])
     ce = etaA / h
     ke = EA / h - ce * dh / h
     mh = mu * h
@@ -274,7 +277,7 @@ def _assemble_element(m, e, q, v, f_int, K, C, M, dofs, g):
     return h
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _assemble(m, t, q, v, a, f_int, f_ext, Ma, K, C, M):
     """Forces, M a and the data arrays of K, C, M in one pass over the elements; returns
     the smallest h.  M a is summed element by element as in :func:`_forces_light` (the
@@ -294,11 +297,9 @@ def _assemble(m, t, q, v, a, f_int, f_ext, Ma, K, C, M):
     C[:] = 0.0
     M[:] = 0.0
     hmin = np.inf
-    dofs = np.empty(4, dtype=np.int64)
-    g = np.empty(4)
     for s in range(m.span_e0.shape[0]):
         e0, n0, d0, Ns = m.span_e0[s], m.span_n0[s], m.span_d0[s], m.span_N[s]
-        h0 = _assemble_element(m, e0, q, v, f_int, K, C, M, dofs, g)
+        h0 = _assemble_element(m, e0, q, v, f_int, K, C, M)
         hmin = min(hmin, h0)
         _element_Ma(m, e0, h0, a, Ma)
         for k in range(1, Ns - 1):  # element e0 + k between DOFs d0 + k - 1 and d0 + k
@@ -329,7 +330,7 @@ def _assemble(m, t, q, v, a, f_int, f_ext, Ma, K, C, M):
             Ma[di] += mh * (w * a[di] + o * a[dj])
             Ma[dj] += mh * (o * a[di] + w * a[dj])
         if Ns > 1:
-            h1 = _assemble_element(m, e0 + Ns - 1, q, v, f_int, K, C, M, dofs, g)
+            h1 = _assemble_element(m, e0 + Ns - 1, q, v, f_int, K, C, M)
             hmin = min(hmin, h1)
             _element_Ma(m, e0 + Ns - 1, h1, a, Ma)
     if m.par[7] > 0.0:  # paper lumping: the span mass on its interior nodes
@@ -349,7 +350,7 @@ def _assemble(m, t, q, v, a, f_int, f_ext, Ma, K, C, M):
     return hmin
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _element_Ma(m, e, h, a, Ma):
     """One element's M a (its node-space mass times the nodal accelerations), any node
     kinds; ``h`` is its reference length."""
@@ -367,7 +368,7 @@ def _element_Ma(m, e, h, a, Ma):
             Ma[dj] += m.node_u[j, k] * mj
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _forces_element(m, e, q, v, a, f_int, Ma):
     """One element's force and M a, any node kinds; returns its h."""
     EA, etaA, T0 = m.par[0], m.par[1], m.par[2]
@@ -384,7 +385,7 @@ def _forces_element(m, e, q, v, a, f_int, Ma):
     return h
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _forces_light(m, t, q, v, a, f_int, f_ext, Ma):
     """Forces and M a (into ``Ma``) without any matrix, in one pass over the elements
     (the Newton iterations that reuse a factorisation need only these); interior
@@ -426,12 +427,12 @@ def _forces_light(m, t, q, v, a, f_int, f_ext, Ma):
 # ------------------------------------------------------------------------ remeshing
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _remesh(m, q, v, a, ev_rows, n_ev, step):
     """Remesh every span out of band; append event rows; return the new event count."""
-    mu, paper, lo, hi = m.par[3], m.par[7] > 0.0, m.par[8], m.par[9]
+    lo, hi = m.par[8], m.par[9]
     for s in range(m.span_e0.shape[0]):
-        n0, d0, N = m.span_n0[s], m.span_d0[s], m.span_N[s]
+        n0, N = m.span_n0[s], m.span_N[s]
         # the band test needs four reference coordinates, not the whole mesh
         S_a, S_b = _node_S(m, n0, q), _node_S(m, n0 + 1, q)
         S_y, S_z = _node_S(m, n0 + N - 1, q), _node_S(m, n0 + N, q)
@@ -440,39 +441,47 @@ def _remesh(m, q, v, a, ev_rows, n_ev, step):
         out = (m.span_moving[s, 0] != 0 and (h_first < lo * h_nom or h_first > hi * h_nom)) or (
             m.span_moving[s, 1] != 0 and (h_last < lo * h_nom or h_last > hi * h_nom)
         )
-        if not out:
-            continue
-        # the fields of this span's nodes and elements only (element e0 + k joins nodes
-        # n0 + k and n0 + k + 1), not of the whole mesh
-        nodes = slice(n0, n0 + N + 1)
-        u, du, S, _ = kernels.node_fields(
-            m.node_dof[nodes], m.node_u[nodes], m.node_s[nodes], m.node_s0[nodes], q, v
-        )
-        ua, _, _, _ = kernels.node_fields(
-            m.node_dof[nodes], m.node_u[nodes], m.node_s[nodes], m.node_s0[nodes], a, a
-        )
-        h = S[1:] - S[:-1]
-        h_mid = h[N // 2]
-        Si, un, vn, an, P0, P1, dv = remesh_span(S, u, du, ua, h, 0, 0, N, mu, paper)
-        m.node_s0[n0 + 1 : n0 + N] = Si
-        q[d0 : d0 + N - 1] = un
-        v[d0 : d0 + N - 1] = vn
-        a[d0 : d0 + N - 1] = an
-        if n_ev < ev_rows.shape[0]:
-            ev_rows[n_ev, 0] = step
-            ev_rows[n_ev, 1] = s
-            ev_rows[n_ev, 2] = h_first
-            ev_rows[n_ev, 3] = h_mid
-            ev_rows[n_ev, 4] = h_last
-            ev_rows[n_ev, 5] = h_nom
-            ev_rows[n_ev, 6] = P0
-            ev_rows[n_ev, 7] = P1
-            ev_rows[n_ev, 8] = dv
-        n_ev += 1
+        if out:
+            n_ev = _remesh_span(m, s, q, v, a, ev_rows, n_ev, step, h_first, h_last, h_nom)
     return n_ev
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)
+def _remesh_span(m, s, q, v, a, ev_rows, n_ev, step, h_first, h_last, h_nom):
+    """Remesh span s (its wheel-side element left the band); append its event row."""
+    mu, paper = m.par[3], m.par[7] > 0.0
+    n0, d0, N = m.span_n0[s], m.span_d0[s], m.span_N[s]
+    # the fields of this span's nodes and elements only (element e0 + k joins nodes
+    # n0 + k and n0 + k + 1), not of the whole mesh
+    nodes = slice(n0, n0 + N + 1)
+    u, du, S, _ = kernels.node_fields(
+        m.node_dof[nodes], m.node_u[nodes], m.node_s[nodes], m.node_s0[nodes], q, v
+    )
+    ua, _, _, _ = kernels.node_fields(
+        m.node_dof[nodes], m.node_u[nodes], m.node_s[nodes], m.node_s0[nodes], a, a
+    )
+    h = S[1:] - S[:-1]
+    h_mid = h[N // 2]
+    Si, un, vn, an, P0, P1, dv = remesh_span(S, u, du, ua, h, 0, 0, N, mu, paper)
+    m.node_s0[n0 + 1 : n0 + N] = Si
+    q[d0 : d0 + N - 1] = un
+    v[d0 : d0 + N - 1] = vn
+    a[d0 : d0 + N - 1] = an
+    if n_ev < ev_rows.shape[0]:
+        ev_rows[n_ev, 0] = step
+        ev_rows[n_ev, 1] = s
+        ev_rows[n_ev, 2] = h_first
+        ev_rows[n_ev, 3] = h_mid
+        ev_rows[n_ev, 4] = h_last
+        ev_rows[n_ev, 5] = h_nom
+        ev_rows[n_ev, 6] = P0
+        ev_rows[n_ev, 7] = P1
+        ev_rows[n_ev, 8] = dv
+    n_ev += 1
+    return n_ev
+
+
+@njit(cache=True, _nrt=False)
 def _node_S(m, n, q):
     """Reference coordinate of node n."""
     S = m.node_s0[n]
@@ -489,7 +498,7 @@ EVENT_WIDTH = 9  # step, span, h_first, h_mid, h_last, h_new, P_before, P_after,
 DOMAIN = 2  # evaluate's status when an element reached zero reference length
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
     """Forces, M a and (if ``matrices``) K, C, M on the pattern; DOMAIN if some element
     reached zero reference length (more cable hauled in than a span holds)."""
@@ -500,14 +509,14 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
     return DOMAIN if hmin <= 0.0 else 0
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def audit(m, t, q, v, energy, power):
     """The energy audit's terms (:func:`audit_terms`)."""
     audit_terms(m, t, q, v, energy, power)
     return 0
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def after_step(m, t, q, v, a, events, n_ev, step, restart):
     """The drive's controller samples (fem.drive); then remesh the spans whose wheel-side
     element left the band (:func:`_remesh`)."""
@@ -515,7 +524,7 @@ def after_step(m, t, q, v, a, events, n_ev, step, restart):
     return _remesh(m, q, v, a, events, n_ev, step)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def record(m, t, q, v, a, row):
     """One output record in the layout of :meth:`fem.cable_model.CableModel.record_layout`:
     bodies in order, then spans, then the conservation channels.  One pass over the

@@ -41,6 +41,9 @@ from numba import njit
 from fem.config import Config
 from fem.model import Field
 
+# compiled without Numba's runtime (_nrt=False) unless a function allocates: no reference
+# counting of the arrays handed in (docs/theory.md, 4.2)
+
 __all__ = [
     "speed_profile",
     "Shaper",
@@ -77,7 +80,7 @@ SAT_LIMIT, SAT_RATE = 1, 2  # bits of the saturation code
 # ------------------------------------------------------------------- speed profile
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def speed_profile(t, V, tr, th):
     """Cosine-ramp reference (displacement m, speed m/s, acceleration m/s^2) at t."""
     w = math.pi / tr
@@ -269,7 +272,7 @@ class DriveData(NamedTuple):
     accel: np.ndarray  # (ndof,) M^-1 b: the acceleration jump of a unit torque step
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def reference(d, t):
     """Reference (displacement m, speed m/s, acceleration m/s^2) at t: the base profile,
     or its convolution with the shaper's impulses."""
@@ -288,7 +291,7 @@ def reference(d, t):
     return x, v, a
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def feedforward(d, t):
     """Rigid-loop inverse dynamics of the reference: ``r (M_eff a_ref + c_d v_ref|v_ref|)``."""
     p = d.par
@@ -296,7 +299,7 @@ def feedforward(d, t):
     return p[P_R] * (p[P_MEFF] * ar + p[P_CD] * vr * abs(vr))
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def torque(d, t):
     """The torque on the driven wheel at t (N m): the held controller output, or the
     continuous feed-forward; 0 if the drive is off."""
@@ -307,7 +310,7 @@ def torque(d, t):
     return feedforward(d, t)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def pulley_torque(d, p, t):
     """The driven pulley's torque at t (N m), for every model's kernels: the sampled
     controller's held command, or the feed-forward r (M_eff a_ref + c_d v_ref |v_ref|) of
@@ -318,7 +321,7 @@ def pulley_torque(d, p, t):
     return p[0] * (p[1] * ar + p[2] * vr * abs(vr))
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def measured_speed(d, v):
     """The sensed speed (m/s) at velocities v, without noise."""
     y = 0.0
@@ -327,7 +330,7 @@ def measured_speed(d, v):
     return y
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def sample(d, t, v):
     """One controller sample at t with velocities v; returns the change of the held torque.
 
@@ -379,7 +382,7 @@ def sample(d, t, v):
     return ur - prev
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def after_step(d, t, v, a, step, restart):
     """At a sample instant (every ``P_EVERY``-th accepted step) take a sample.  When the
     held torque changed by dT, the acceleration jumps by ``M^-1 b dT`` (q and v are
@@ -399,7 +402,7 @@ def after_step(d, t, v, a, step, restart):
             restart[0] = 1
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def record(d, t, row, k):
     """Write the drive's channels into ``row`` from index k (layout :meth:`Drive.fields`);
     return the next index.  Nothing for the default drive."""

@@ -28,10 +28,13 @@ from numba import njit
 
 from fem import drive
 
+# compiled without Numba's runtime (_nrt=False) unless a function allocates: no reference
+# counting of the arrays handed in (docs/theory.md, 4.2)
+
 __all__ = ["node_fields", "element_state", "tension", "body_audit"]
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)
 def node_fields(node_dof, node_u, node_s, node_s0, q, v):
     """Nodal displacement u, velocity du/dt, reference coordinate S and its rate, (n_nodes,)."""
     n = node_dof.shape[0]
@@ -50,7 +53,7 @@ def node_fields(node_dof, node_u, node_s, node_s0, q, v):
     return u, du, S, dS
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def tension(eps, deps, EA, etaA, T0, slack):
     """Kelvin-Voigt tension (N) and the elastic part alone; both zero when slack (the one
     element law of the axial and the planar models)."""
@@ -61,7 +64,7 @@ def tension(eps, deps, EA, etaA, T0, slack):
     return N, N_el
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)
 def element_state(elem, u, du, S, dS):
     """Reference length h, its rate, elongation delta beyond pretension and its rate."""
     ne = elem.shape[0]
@@ -78,7 +81,7 @@ def element_state(elem, u, du, S, dS):
     return h, dh, d, dd
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def body_audit(m, t, q, v):
     """The bodies' share of the energy audit, for the data ``m`` of either continuum
     model: (spring energy, kinetic energy, damper power, applied-force power, drag power,

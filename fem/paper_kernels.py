@@ -25,6 +25,9 @@ from numba import njit
 from fem import drive
 from fem.drive import DriveData, speed_profile  # speed_profile: kept importable from here
 
+# compiled without Numba's runtime (_nrt=False) unless a function allocates: no reference
+# counting of the arrays handed in (docs/theory.md, 4.2)
+
 __all__ = [
     "speed_profile",
     "paper_forces",
@@ -39,7 +42,7 @@ __all__ = [
 N_PARAMS = 24
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def paper_forces(t, q, v, p, B, f_int, f_ext, K, C, m, T):
     """Fill f_int, f_ext (8,), K, C (8, 8) and the mass diagonal m (8,) at (t, q, v), with
     the torque T (N m) on W1.
@@ -108,7 +111,7 @@ class PaperData(NamedTuple):
 DOMAIN = 2  # evaluate's status when the vehicle left the tank
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def evaluate(d, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
     """Forces, M a and the dense 8 x 8 K, C, M (column-major data of the full pattern)."""
     T = drive.torque(d.drive, t)
@@ -125,7 +128,7 @@ def evaluate(d, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
     return 0
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)
 def _segments(d, q, v):
     """Segment stiffness k, damping c (span lengths from x3), elongation and its rate."""
     p = d.p
@@ -143,7 +146,7 @@ def _segments(d, q, v):
     return k, c, delta, ddelta, lb, la
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)
 def audit(d, t, q, v, energy, power):
     """Energies (kinetic, strain, spring; J) and powers (torque, tensioner_force,
     tensioner_damping, drag, cable_damping, parametric; W).
@@ -188,14 +191,14 @@ def audit(d, t, q, v, energy, power):
     return 0
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def after_step(d, t, q, v, a, events, n_ev, step, restart):
     """No remeshing in the 8-DOF model; the drive's controller samples (fem.drive)."""
     drive.after_step(d.drive, t, v, a, step, restart)
     return n_ev
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)
 def record(d, t, q, v, a, row):
     """One output record in the layout of :meth:`fem.paper_model.PaperModel.record_layout`."""
     p = d.p

@@ -27,6 +27,9 @@ from numba import njit
 from fem import planar_kernels as pk
 from fem.planar_kernels import after_step
 
+# compiled without Numba's runtime (_nrt=False) unless a function allocates: no reference
+# counting of the arrays handed in (docs/theory.md, 4.2)
+
 __all__ = ["ForcedData", "forced_data", "evaluate", "audit", "after_step", "record"]
 
 ForcedData = NamedTuple(
@@ -50,12 +53,12 @@ def forced_data(data: pk.PlanarData, dofs: np.ndarray, par: np.ndarray) -> Force
     )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def _harmonic(m, k, t):
     return m.force_par[k, 0] * math.cos(m.force_par[k, 1] * t)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
     """:func:`fem.planar_kernels.evaluate` plus the harmonic body forces on ``f_ext``."""
     code = pk.evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices)
@@ -64,7 +67,7 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
     return code
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def audit(m, t, q, v, energy, power):
     """:func:`fem.planar_kernels.audit` with the harmonic forces' power in the
     applied-force power (power[1])."""
@@ -74,7 +77,7 @@ def audit(m, t, q, v, energy, power):
     return code
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def record(m, t, q, v, a, row):
     """:func:`fem.planar_kernels.record`, then the applied force (constant plus harmonic,
     N) of each body with a harmonic force in the last entries of the row."""

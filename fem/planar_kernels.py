@@ -37,6 +37,9 @@ from fem import drive
 from fem.drive import DriveData
 from fem.kernels import body_audit, tension
 
+# compiled without Numba's runtime (_nrt=False) unless a function allocates: no reference
+# counting of the arrays handed in (docs/theory.md, 4.2)
+
 __all__ = [
     "PlanarData",
     "evaluate",
@@ -116,7 +119,7 @@ class PlanarData(NamedTuple):
 # ------------------------------------------------------------------- element pieces
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def _node(nd, nc, ns, ns0, n, q, v):
     """(u, du, w, dw, S, dS) of node n (the node arrays of PlanarData: passing them,
     not the whole named tuple, keeps this call cheap when it is not inlined)."""
@@ -147,7 +150,7 @@ def _node(nd, nc, ns, ns0, n, q, v):
     return u, du, w, dw, S, dS
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def _interior(plain, e0, N, k):
     """Node k of the span of N elements from e0 is span-interior if an element beside it
     is plain (``elem_plain``: DOFs (d, d + 1), coefficients 1, S fixed), so that its
@@ -156,7 +159,7 @@ def _interior(plain, e0, N, k):
     return 0 < k < N and (plain[e0 + k - 1] != 0 or plain[e0 + k] != 0)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _node_S(nd, ns, ns0, n, q):
     S = ns0[n]
     for k in range(2):
@@ -166,7 +169,7 @@ def _node_S(nd, ns, ns0, n, q):
     return S
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def chord(h, dh, delta, ddelta, omega, domega):
     """Chord length l, strain eps = l/h - 1 and material strain rate deps of an element.
 
@@ -182,7 +185,7 @@ def chord(h, dh, delta, ddelta, omega, domega):
     return cx, l, eps, deps
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def _strain_density(eps, EA, T0, slack):
     """W(eps) = int_0^eps N_el: stored energy per unit reference length (J/m)."""
     if slack and T0 + EA * eps <= 0.0:
@@ -190,7 +193,7 @@ def _strain_density(eps, EA, T0, slack):
     return T0 * eps + 0.5 * EA * eps * eps
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def _drag_force(cn, ct, l, e1, e2, Vx, Vy):
     """Morison drag on an element (N, local axes) at mean velocity (Vx, Vy) relative to
     still water: normal ``-cn |Vn| Vn`` and tangential ``-ct |Vt| Vt`` per current length."""
@@ -201,7 +204,7 @@ def _drag_force(cn, ct, l, e1, e2, Vx, Vy):
     return ft * e1 - fn * e2, ft * e2 + fn * e1, Vt, Vn
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _torque(m, k, t):
     """Torque on driven pulley k: its feed-forward law on the drive's reference, or the
     drive's held controller output (fem.drive; as the axial model's)."""
@@ -211,7 +214,7 @@ def _torque(m, k, t):
 # ----------------------------------------------------------------------- evaluate
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
     """Forces, M a and (if ``matrices``) the data of K, C, M on the fixed pattern.
 
@@ -231,16 +234,12 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
         K[:] = 0.0
         C[:] = 0.0
         M[:] = 0.0
-    dofs = np.empty(6, dtype=np.int64)
-    cf = np.empty(6)  # signed coefficients of B (node i negative)
-    g = np.empty(6)
-    Dd = np.zeros((2, 2))
+    dd00 = dd01 = dd11 = 0.0  # the drag tangent's (u, w) block of a general element
     for e in range(m.elem.shape[0]):
         if m.elem_plain[e]:
             # the fast path for an element between two span-interior nodes (most of them):
             # DOFs (u_i, w_i, u_j, w_j) = (d_i, d_i + 1, d_j, d_j + 1), h fixed; the same
-            # law and tangents as the general path below, written out (kept in this loop:
-            # a call that passes the named tuple costs more than the element itself)
+            # law and tangents as the general path below, written out in this loop
             i, j = m.elem[e, 0], m.elem[e, 1]
             di, dj = m.node_dof[i, 0], m.node_dof[j, 0]
             h = m.node_s0[j] - m.node_s0[i]
@@ -353,13 +352,10 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
         e2 = (wj - wi) / l
         N, _ = tension(eps, deps, EA, etaA, T0, slack)
         taut = N > 0.0 or not slack
-        for k in range(3):
-            dofs[k] = m.node_dof[i, k]
-            dofs[3 + k] = m.node_dof[j, k]
-            cf[k] = -m.node_c[i, k]
-            cf[3 + k] = m.node_c[j, k]
-        for b in range(6):
-            g[b] = cf[b] * (e1 if b % 3 < 2 else e2)
+        dofs = (nd[i, 0], nd[i, 1], nd[i, 2], nd[j, 0], nd[j, 1], nd[j, 2])
+        # the signed coefficients of B (node i negative) and g = B^T e
+        cf = (-nc[i, 0], -nc[i, 1], -nc[i, 2], nc[j, 0], nc[j, 1], nc[j, 2])
+        g = (cf[0] * e1, cf[1] * e1, cf[2] * e2, cf[3] * e1, cf[4] * e1, cf[5] * e2)
         # distributed load (weight - buoyancy), half an element's on each node
         wnet = m.span_wnet[s]
         ex, ey = m.span_geom[s, 2], m.span_geom[s, 3]
@@ -377,10 +373,9 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
             if matrices:
                 an = 2.0 * cn * abs(Vn) * l
                 at = 2.0 * ct * abs(Vt) * l
-                Dd[0, 0] = an * e2 * e2 + at * e1 * e1
-                Dd[1, 1] = an * e1 * e1 + at * e2 * e2
-                Dd[0, 1] = (at - an) * e1 * e2
-                Dd[1, 0] = Dd[0, 1]
+                dd00 = an * e2 * e2 + at * e1 * e1
+                dd11 = an * e1 * e1 + at * e2 * e2
+                dd01 = (at - an) * e1 * e2
         # node accelerations (for M a)
         aui, _, awi, _, _, _ = _node(nd, nc, ns, ns0, i, a, a)
         auj, _, awj, _, _, _ = _node(nd, nc, ns, ns0, j, a, a)
@@ -421,7 +416,8 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
                     K[p] += ke * gg + N / l * cf[b] * cf[c] * P
                     C[p] += ce * gg
                 if wet:
-                    C[p] += 0.25 * c_node * c_node2 * Dd[0 if ra else 1, 0 if rc else 1]
+                    D = dd00 if ra and rc else (dd11 if not ra and not rc else dd01)
+                    C[p] += 0.25 * c_node * c_node2 * D
     for k in range(m.n_body):  # the body arrays are zero beyond the body DOFs
         f_int[k] += m.k_diag[k] * q[k] + m.c_diag[k] * v[k]
         f_ext[k] += m.f_const[k] + m.f_grav[k]
@@ -441,7 +437,7 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
 # -------------------------------------------------------------------------- audit
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def audit(m, t, q, v, energy, power):
     """Stored energies (J) and source powers (W, + into the system); returns 0.
 
@@ -535,7 +531,7 @@ def audit(m, t, q, v, energy, power):
 # ------------------------------------------------------------------------- remesh
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _span_momenta(m, s, q, v):
     """Axial and transverse momentum of span s (kg m/s): every lumped / consistent /
     average element mass has row sums mu h / 2; the transverse material velocity at a
@@ -566,7 +562,7 @@ def _span_momenta(m, s, q, v):
     return Pu, Pw
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def _lagrange4(S, x, k0):
     """The 4 cubic Lagrange weights at x of the nodes k0 .. k0 + 3 (one division each)."""
     x0, x1, x2, x3 = S[k0], S[k0 + 1], S[k0 + 2], S[k0 + 3]
@@ -578,7 +574,7 @@ def _lagrange4(S, x, k0):
     return l0, l1, l2, l3
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)
 def transfer_fields(S_old, F, S_new, cubic):
     """Interpolate the nodal fields F (k, n + 1) on S_old (increasing) at S_new: (k, m).
 
@@ -604,7 +600,7 @@ def transfer_fields(S_old, F, S_new, cubic):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)
 def transfer(S_old, f, S_new, cubic):
     """One field of :func:`transfer_fields`."""
     F = np.empty((1, f.shape[0]))
@@ -612,7 +608,7 @@ def transfer(S_old, f, S_new, cubic):
     return transfer_fields(S_old, F, S_new, cubic)[0]
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)
 def remesh_span(m, s, q, v, a):
     """Remesh span s into equal elements between its end coordinates, in place.
 
@@ -686,7 +682,7 @@ def remesh_span(m, s, q, v, a):
     return Pu0, Pu2, Pw0, Pw2
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def after_step(m, t, q, v, a, events, n_ev, step, restart):
     """Remesh every span whose wheel-side element left the band (protocol kernel; the
     loop restarts the step history after an event, so ``restart`` is left alone).
@@ -723,7 +719,7 @@ def after_step(m, t, q, v, a, events, n_ev, step, restart):
 # ------------------------------------------------------------------------- record
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def _position(m, s, S, u, w):
     """Global position of a point of span s with local (S + u, w)."""
     P0x, P0y, ex, ey = m.span_geom[s, 0], m.span_geom[s, 1], m.span_geom[s, 2], m.span_geom[s, 3]
@@ -731,30 +727,34 @@ def _position(m, s, S, u, w):
     return P0x + x * ex - w * ey, P0y + x * ey + w * ex
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
+def _chord_distance(m, s, n, q, xa, ya, nx, ny):
+    """Reference coordinate of node n and its distance from the chord (point (xa, ya),
+    normal (nx, ny)) of span s."""
+    u, _, w, _, S, _ = _node(m.node_dof, m.node_c, m.node_s, m.node_s0, n, q, q)  # no rates
+    x, y = _position(m, s, S, u, w)
+    return S, (x - xa) * nx + (y - ya) * ny
+
+
+@njit(cache=True, _nrt=False)
 def _vertex(m, s, nk, q, xa, ya, nx, ny, d_node):
     """Extremum of the parabola in S through the chord distances of nodes nd - 1, nd,
     nk + 1: the sag between nodes to O(h^3), where the largest nodal distance is off by
     O(h^2) unless a node sits at the extremum."""
-    nd, nc, ns, ns0 = m.node_dof, m.node_c, m.node_s, m.node_s0
-    Ss = np.empty(3)
-    ds = np.empty(3)
-    for k in range(3):
-        u, _, w, _, S, _ = _node(nd, nc, ns, ns0, nk - 1 + k, q, q)  # rates not used
-        x, y = _position(m, s, S, u, w)
-        Ss[k] = S
-        ds[k] = (x - xa) * nx + (y - ya) * ny
-    b = (ds[1] - ds[0]) / (Ss[1] - Ss[0])
-    a2 = ((ds[2] - ds[1]) / (Ss[2] - Ss[1]) - b) / (Ss[2] - Ss[0])
+    S0, d0 = _chord_distance(m, s, nk - 1, q, xa, ya, nx, ny)
+    S1, d1 = _chord_distance(m, s, nk, q, xa, ya, nx, ny)
+    S2, d2 = _chord_distance(m, s, nk + 1, q, xa, ya, nx, ny)
+    b = (d1 - d0) / (S1 - S0)
+    a2 = ((d2 - d1) / (S2 - S1) - b) / (S2 - S0)
     if a2 == 0.0:
         return d_node
-    x = 0.5 * (Ss[0] + Ss[1]) - 0.5 * b / a2
-    if x < Ss[0] or x > Ss[2]:
+    x = 0.5 * (S0 + S1) - 0.5 * b / a2
+    if x < S0 or x > S2:
         return d_node
-    return ds[0] + b * (x - Ss[0]) + a2 * (x - Ss[0]) * (x - Ss[1])
+    return d0 + b * (x - S0) + a2 * (x - S0) * (x - S1)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def record(m, t, q, v, a, row):
     """Fill one output record (layout: PlanarModel.layout); returns 0.
 

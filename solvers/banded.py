@@ -31,6 +31,9 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+# compiled without Numba's runtime (_nrt=False) unless a function allocates: no reference
+# counting of the arrays handed in (docs/theory.md, 4.2)
+
 __all__ = ["Banded", "structure", "factor", "solve"]
 
 
@@ -174,7 +177,7 @@ def structure(
     )
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _band_solve(L, y, lo, hi, b):
     """In place: y[lo:hi] <- T^{-1} y[lo:hi] for one chain (factors in L)."""
     if b == 1:  # tridiagonal: forward, then backward with the pivots' inverses
@@ -202,7 +205,7 @@ def _band_solve(L, y, lo, hi, b):
         y[k] = s
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)
 def _invert(Z):
     """In place: Z <- Z^{-1} by Gauss-Jordan with partial pivoting (Z is small: the
     body DOFs).  Returns 1 if Z is singular to working precision, else 0."""
@@ -238,7 +241,7 @@ def _invert(Z):
     return 0
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _fill(ls, M, C, K, cc, ck):
     """The band of T (data of M + cc C + ck K) into ls.L: L[k, d] = T(k, k - d).
 
@@ -253,7 +256,7 @@ def _fill(ls, M, C, K, cc, ck):
             L[k, d] = M[p] + cc * C[p] + ck * K[p] if p >= 0 else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _ldl(ls, M, C, K, cc, ck):
     """Banded LDL^T of T (data of M + cc C + ck K) into ls.L; returns (status, negative
     pivots): status 1 if a pivot is zero or not finite.  One division per row: with
@@ -290,7 +293,7 @@ def _ldl(ls, M, C, K, cc, ck):
     return 0, bad
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _border_columns(ls):
     """g_r = T^{-1} e_r for every border row r, on its chain's range."""
     L, G, b = ls.L, ls.G, ls.band
@@ -314,7 +317,7 @@ def _border_columns(ls):
             g[k] = s
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _mm(A, B, out, transpose_b):
     """out = A B (or A B^T) for small square blocks."""
     s = A.shape[0]
@@ -326,7 +329,7 @@ def _mm(A, B, out, transpose_b):
             out[i, j] = acc
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def _pivot1(L, lb, dinv, kb, first):
     """Row kb's pivot of a chain of 1 x 1 blocks: l(k) = T(k, k-1) / D(k-1),
     D(k) = T(k, k) - l(k) T(k, k-1).  Returns -1 if it is zero or not finite, 1 if it is
@@ -345,7 +348,7 @@ def _pivot1(L, lb, dinv, kb, first):
     return 1 if d < 0.0 else 0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def _pivot2(L, lb, dinv, kb, first):
     """Block kb's pivot of a chain of 2 x 2 blocks, written out (as :func:`_pivot1`;
     returns -1, or the number of negative diagonal entries of D(k))."""
@@ -381,7 +384,7 @@ def _pivot2(L, lb, dinv, kb, first):
     return (1 if t00 < 0.0 else 0) + (1 if t11 < 0.0 else 0)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _top_down(ls):
     """The top-down block pivots of every chain for 1 x 1 and 2 x 2 blocks into ls.lb,
     ls.dinv; returns (status, negative pivots).
@@ -412,7 +415,7 @@ def _top_down(ls):
     return 0, bad
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _corners(ls, b0, nbk, cr, P, D):
     """The end blocks of one chain's T^{-1} from its top-down factors, in one pass:
     with P(k) = (L^{-1})(k, first) (P(first) = I, P(k) = -l(k) P(k-1)),
@@ -472,7 +475,9 @@ def _corners(ls, b0, nbk, cr, P, D):
         for j in range(s):
             P[i, j] = 1.0 if i == j else 0.0
     A = cr[0, 0]
-    A[:, :] = dinv[b0]
+    for i in range(s):
+        for j in range(s):
+            A[i, j] = dinv[b0, i, j]
     for kb in range(b0 + 1, b0 + nbk):
         _mm(lb[kb], P, D, False)
         for i in range(s):
@@ -486,14 +491,14 @@ def _corners(ls, b0, nbk, cr, P, D):
                 for q in range(s):
                     acc += P[q, i] * D[q, j]
                 A[i, j] += acc
-    cr[1, 1, :, :] = dinv[kl]
     _mm(dinv[kl], P, cr[1, 0], False)
     for i in range(s):
         for j in range(s):
+            cr[1, 1, i, j] = dinv[kl, i, j]
             cr[0, 1, i, j] = cr[1, 0, j, i]
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _corner_factor(ls, M, C, K, cc, ck):
     """Block LDL^T of a block tridiagonal T (blocks of ls.blocks DOFs) and the end blocks
     of each chain's T^{-1} (:func:`_corners`); l(k) = T(k, k-1) D(k-1)^-1.  Returns
@@ -529,14 +534,16 @@ def _corner_factor(ls, M, C, K, cc, ck):
                 if T[i, i] < 0.0:
                     bad += 1
             # blocks of s > 2 DOFs (1 x 1 and 2 x 2 take _top_down)
-            dinv[kb, :, :] = T
+            for i in range(s):
+                for j in range(s):
+                    dinv[kb, i, j] = T[i, j]
             if _invert(dinv[kb]) != 0:
                 return 1, bad
         _corners(ls, b0, nbk, ls.corner[c], P, D)
     return 0, bad
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _block_solve(ls, y, lo, hi):
     """In place: y[lo:hi] <- T^{-1} y[lo:hi] with the block factors (one chain); the
     1 x 1 and 2 x 2 blocks written out."""
@@ -587,7 +594,7 @@ def _block_solve(ls, y, lo, hi):
             y[r], y[r + 1] = n0, n1
             z0, z1 = n0, n1
         return
-    tmp = np.empty(s)
+    tmp = ls.work[3, 0]  # factor's scratch, free during a solve
     for kb in range(b0 + 1, b0 + nbk):
         r0 = kb * s
         for i in range(s):
@@ -613,7 +620,7 @@ def _block_solve(ls, y, lo, hi):
             y[r0 + i] -= acc
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def factor(ls, M, C, K, cc, ck):
     """Factorise S = M + cc C + ck K (data arrays on the analysed pattern).
 
@@ -664,7 +671,7 @@ def factor(ls, M, C, K, cc, ck):
     return 0
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def solve(ls, r, x):
     """x = S^{-1} r with the factors of :func:`factor`. Returns 0."""
     nb, b = ls.nb, ls.band

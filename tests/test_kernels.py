@@ -75,9 +75,7 @@ class Element:
     def _run(self, mesh, q, v):
         f, K, C, M = np.zeros(self.n), *(np.zeros(self.n * self.n) for _ in range(3))
         q, v = np.asarray(q, float), np.asarray(v, float)
-        cable_kernels._assemble_element(
-            mesh, 0, q, v, f, K, C, M, np.empty(4, dtype=np.int64), np.empty(4)
-        )
+        cable_kernels._assemble_element(mesh, 0, q, v, f, K, C, M)
         return f, K, C, M
 
     def assemble(self, q, v, *, slack=False, EA=EA, etaA=ETAA, T0=T0):
