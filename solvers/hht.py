@@ -231,10 +231,11 @@ def step(m, ls, w, t0, dt, alpha, tol, max_it, modified):
 
 
 def _accept(w):
-    w.q[:] = w.q1
-    w.v[:] = w.v1
-    w.a[:] = w.a1
-    w.r[:] = w.r1
+    for i in range(w.q.shape[0]):
+        w.q[i] = w.q1[i]
+        w.v[i] = w.v1[i]
+        w.a[i] = w.a1[i]
+        w.r[i] = w.r1[i]
 
 
 def advance(m, ls, w, t0, dt, alpha, tol, max_it, modified, cutbacks):
@@ -287,12 +288,13 @@ def start(m, ls, w, t0):
     w.a[:] = 0.0
     if EVALUATE(m, t0, w.q, w.v, w.a, w.f_int, w.f_ext, w.Ma, w.K, w.C, w.M, True):
         return DOMAIN
-    w.r[:] = w.f_int - w.f_ext
+    for i in range(w.r.shape[0]):
+        w.r[i] = w.f_int[i] - w.f_ext[i]
+        w.R[i] = -w.r[i]
     w.fact[0] = 0.0
     if FACTOR(ls, w.M, w.C, w.K, 0.0, 0.0):
         return SINGULAR
     w.fact[0], w.fact[1], w.fact[2] = 1.0, 0.0, 0.0
-    w.R[:] = -w.r
     SOLVE(ls, w.R, w.a)
     return OK
 
@@ -341,9 +343,11 @@ def instantiate(templates, bindings: dict, tag: str, compiled: bool) -> dict:
         fn = _types.FunctionType(f.__code__, g, f.__name__, f.__defaults__, f.__closure__)
         fn.__qualname__ = f"{f.__name__}__{tag}"
         fn.__module__, fn.__doc__ = f.__module__, f.__doc__
-        # nogil: a run's chunk is computed while the previous one is written (studies.run)
+        # nogil: a run's chunk is computed while the previous one is written (studies.run);
+        # _nrt=False: the templates allocate nothing (their copies are loops), so none of
+        # the arrays they hand on is reference-counted (docs/theory.md, 4.2)
         opts = {"inline": "always"} if f.__name__ in INLINED else {}
-        out[f.__name__] = njit(cache=True, nogil=True, **opts)(fn) if compiled else fn
+        out[f.__name__] = njit(cache=True, nogil=True, _nrt=False, **opts)(fn) if compiled else fn
     g.update(out)  # the templates call one another by these names
     return out
 

@@ -100,8 +100,10 @@ def _record(m, w, aud, out, ipar, t, corrections):
     out.t[k] = t
     out.corrections[k] = corrections
     RECORD(m, t, w.q, w.v, w.a, out.rec[k])
-    out.work[k, :] = aud.work
-    out.energy[k, :] = aud.energy
+    for i in range(aud.work.shape[0]):
+        out.work[k, i] = aud.work[i]
+    for i in range(aud.energy.shape[0]):
+        out.energy[k, i] = aud.energy[i]
     ipar[I_NREC] = k + 1
 
 
@@ -158,14 +160,15 @@ def run_chunk(m, ls, w, fpar, ipar, aud, out):
             AUDIT(m, t1, w.q, w.v, aud.energy, aud.power)
             for k in range(aud.power.shape[0]):
                 aud.work[k] += 0.5 * dt * (aud.power_prev[k] + aud.power[k])
-            aud.power_prev[:] = aud.power
+                aud.power_prev[k] = aud.power[k]
         n_before = n_ev
         w.restart[0] = 0
         n_ev = AFTER_STEP(m, t1, w.q, w.v, w.a, out.events, n_ev, n, w.restart)
         if n_ev > n_before or w.restart[0]:
             # remeshed, or a sampled input changed: restart the step history (r_n) here
             EVALUATE(m, t1, w.q, w.v, w.a, w.f_int, w.f_ext, w.Ma, w.K, w.C, w.M, False)
-            w.r[:] = w.f_int - w.f_ext
+            for i in range(w.r.shape[0]):
+                w.r[i] = w.f_int[i] - w.f_ext[i]
             if do_audit:
                 before = aud.energy.sum()
                 AUDIT(m, t1, w.q, w.v, aud.energy, aud.power_prev)
