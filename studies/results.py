@@ -11,7 +11,7 @@ run that reached its end time is marked ``complete = True``.  A failed run keeps
 what it wrote, with ``status`` giving the error.
 
 What a reader may trust (docs/reliability.md): the attribute ``records`` is advanced only
-after a block of records has been written and flushed, so the first ``records`` rows of
+after the records of a flush have been written and flushed, so the first ``records`` rows of
 every dataset are data; rows beyond it (a block cut off by a full disk or a killed
 process) are not, and :func:`read_run` never returns them.  A writer first takes the
 project's own lock on ``<file>.lock`` (:mod:`studies.filelock`), so a second writer of
@@ -167,6 +167,14 @@ RESERVE_METADATA = 1 << 20  # bytes
 FLUSH_BYTES = 64 << 20
 # Largest chunk cache of a dataset (_one_chunk_cache); HDF5 1.x's default
 CHUNK_CACHE_MAX = 1 << 20
+# Bytes of record values a flush writes in one block (one resize and one write per dataset),
+# if that is more than ``flush_every`` records.  With small records (a coarse mesh, every
+# step) each block's hundred-odd resizes and writes take about 6 ms: 60 000 records of the
+# 16-per-span case took 2.3 s in blocks of 200 records against 0.4 s of loop, 0.95 s in
+# blocks of 1 MiB, 0.63 s of 2 MiB, 0.52 s of 4 MiB.  The reserve holds a block's chunks,
+# so larger blocks leave less of a full disk to records (4 MiB: 60 records on the 8 MiB
+# tmpfs of the full-disk test, which asks for more than 100; 2 MiB: 3030, as before).
+BLOCK_BYTES = 2 << 20
 
 _ERRNO_TEXT = {
     errno.ENOSPC: "no space left on device",
@@ -484,8 +492,8 @@ class RunWriter:
     def append(self, t: float, channels: dict[str, Any]) -> None:
         """Add one output record: ``channels`` maps a key to a :class:`fem.model.Channel`.
 
-        Records are buffered and written in blocks of ``flush_every`` (one resize per
-        dataset per block, not per record).
+        Records are buffered and written in blocks (one resize per dataset per block, not
+        per record; :meth:`flush`).
         """
         self.append_block(
             np.array([t], dtype="f8"),
@@ -523,13 +531,16 @@ class RunWriter:
             self.flush()
 
     def flush(self) -> None:
-        """Write the buffered records, in blocks of at most ``flush_every``, and flush the
-        file.
+        """Write the buffered records, in blocks of ``flush_every`` records or
+        ``BLOCK_BYTES`` of values, whichever is more, and flush the file.
 
-        ``records`` is advanced only after a block is in the file.  If a write fails (a
-        full disk), the run is closed with status ``failed: <reason>`` where that can
-        still be written, and :class:`OutputError` is raised: the blocks written before
-        are kept.
+        Two HDF5 flushes whatever the number of blocks: the data of all of them first,
+        then the attribute ``records`` that counts them, so ``records`` is advanced only
+        after the records are in the file.  (A process killed inside a flush can leave
+        HDF5's metadata inconsistent, so there are as few of them as that order allows.)
+        If a write fails (a full disk), the run is closed with status ``failed:
+        <reason>`` where that can still be written, and :class:`OutputError` is raised:
+        the records of the flushes before are kept.
         """
         if self._failure is not None:
             raise self._failure
@@ -547,13 +558,15 @@ class RunWriter:
         self._pos = 0
         try:
             while self._pos < m:
-                k = min(self.flush_every, m - self._pos)
+                k = min(self._block_rows(), m - self._pos)
                 # room for this block in the reserve, so a failed write can still be closed
                 self._lock.reserve(RESERVE_METADATA + self._block_bytes(k))
                 self._write_block(k)
                 self._pos += k
-                self.n += k
-                self.group.attrs["records"] = self.n
+            self._flush_remesh()
+            self.file.flush()  # the data first, then the attribute that counts it
+            self.n += m
+            self.group.attrs["records"] = self.n
             self._remesh.attrs["count"] = self._n_remesh
             for span, rows in self._remesh_rows.items():
                 self._remesh[span].attrs["rows"] = rows
@@ -566,11 +579,15 @@ class RunWriter:
                 rows.clear()
         self._last_flush = time.monotonic()
 
+    def _block_rows(self) -> int:
+        """Records per block: ``flush_every``, or more if they fit in ``BLOCK_BYTES``."""
+        return max(self.flush_every, BLOCK_BYTES // max(self._record_bytes, 1))
+
     def _block_bytes(self, m: int) -> int:
-        """Disk space the next block of ``m`` records takes: the chunks it starts, whole
-        (HDF5 allocates chunks, not rows; a chunk the last block started is already
-        allocated)."""
-        n, total = self.n, 0
+        """Disk space the next block of ``m`` records (from the cursor) takes: the chunks
+        it starts, whole (HDF5 allocates chunks, not rows; a chunk the last block started
+        is already allocated)."""
+        n, total = self.n + self._pos, 0
         for ds in (self._time, *self._dsets.values()):
             rows = ds.chunks[0]
             new = -(-(n + m) // rows) - -(-n // rows)
@@ -579,16 +596,15 @@ class RunWriter:
 
     def _write_block(self, m: int) -> None:
         """Resize every dataset by the next ``m`` buffered records (from the cursor) and
-        write them; the remesh events go with the first block."""
-        n, lo = self.n, self._pos
+        write them (not flushed: :meth:`flush` does that once for all its blocks)."""
+        lo = self._pos
+        n = self.n + lo
         self._time.resize((n + m,))
         self._time[n:] = self._tbuf[0][lo : lo + m]
         for key, blocks in self._buf.items():
             ds = self._dsets[key]
             ds.resize((n + m, *ds.shape[1:]))
             ds[n:] = blocks[0][lo : lo + m]
-        self._flush_remesh()
-        self.file.flush()  # the data first, then (in flush) the attribute that counts it
 
     def _write_failed(self, exc: BaseException) -> None:
         """Close the file after a failed write, with a status that says so; raise."""
