@@ -353,7 +353,7 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
         N, _ = tension(eps, deps, EA, etaA, T0, slack)
         taut = N > 0.0 or not slack
         dofs = (nd[i, 0], nd[i, 1], nd[i, 2], nd[j, 0], nd[j, 1], nd[j, 2])
-        # the signed coefficients of B (node i negative) and g = B^T e
+        # the signed coefficients of B (node i negative) and g = e_c . B (theory 5.2)
         cf = (-nc[i, 0], -nc[i, 1], -nc[i, 2], nc[j, 0], nc[j, 1], nc[j, 2])
         g = (cf[0] * e1, cf[1] * e1, cf[2] * e2, cf[3] * e1, cf[4] * e1, cf[5] * e2)
         # distributed load (weight - buoyancy), half an element's on each node
@@ -738,7 +738,7 @@ def _chord_distance(m, s, n, q, xa, ya, nx, ny):
 
 @njit(cache=True, _nrt=False)
 def _vertex(m, s, nk, q, xa, ya, nx, ny, d_node):
-    """Extremum of the parabola in S through the chord distances of nodes nd - 1, nd,
+    """Extremum of the parabola in S through the chord distances of nodes nk - 1, nk,
     nk + 1: the sag between nodes to O(h^3), where the largest nodal distance is off by
     O(h^2) unless a node sits at the extremum."""
     S0, d0 = _chord_distance(m, s, nk - 1, q, xa, ya, nx, ny)
