@@ -37,6 +37,18 @@ def _start(out: Path) -> subprocess.Popen:
     )
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _compiled_loop(tmp_path_factory):
+    """A short run of the same case first, so that the loop is in Numba's cache: on a
+    cold cache the long run would spend a minute compiling, and a signal sent then would
+    find no records (the tests' subject is a run under way)."""
+    out = tmp_path_factory.mktemp("warm") / "short.h5"
+    cmd = [sys.executable, "-m", "studies.run", "--out", str(out), "--quiet"]
+    for s in [*LONG[1:], "solver.t_end=0.05"]:
+        cmd += ["--set", s]
+    subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True, timeout=600)
+
+
 def _wait_for_records(out: Path, proc: subprocess.Popen, timeout: float = 60.0) -> None:
     """Until the run is under way: its file exists (the writer holds HDF5's lock on it, so
     it cannot be read before the run ends), plus a few chunks."""
