@@ -442,12 +442,12 @@ def _remesh(m, q, v, a, ev_rows, n_ev, step):
             m.span_moving[s, 1] != 0 and (h_last < lo * h_nom or h_last > hi * h_nom)
         )
         if out:
-            n_ev = _remesh_span(m, s, q, v, a, ev_rows, n_ev, step, h_first, h_last, h_nom)
+            n_ev = _remesh_one(m, s, q, v, a, ev_rows, n_ev, step, h_first, h_last, h_nom)
     return n_ev
 
 
 @njit(cache=True, _nrt=True)
-def _remesh_span(m, s, q, v, a, ev_rows, n_ev, step, h_first, h_last, h_nom):
+def _remesh_one(m, s, q, v, a, ev_rows, n_ev, step, h_first, h_last, h_nom):
     """Remesh span s (its wheel-side element left the band); append its event row."""
     mu, paper = m.par[3], m.par[7] > 0.0
     n0, d0, N = m.span_n0[s], m.span_d0[s], m.span_N[s]

@@ -644,8 +644,7 @@ def test_peak_memory_does_not_grow_with_run_length(tmp_path):
         "cfg = config.load('data/paper.toml', ['mesh.elements_per_span=128', "
         "'cable.kinematics=\"planar\"', f'solver.t_end={sys.argv[2]}', 'output.every=1', "
         "'output.fields=\"full\"']); run(cfg, sys.argv[1], keep=False); "
-        "print(next(int(l.split()[1]) for l in open('/proc/self/status') "
-        "if l.startswith('VmHWM')))"
+        "from studies.benchmark import _peak_rss_mb; print(_peak_rss_mb())"
     )
     peaks = []
     for t_end in (3.0, 12.0):
@@ -656,5 +655,5 @@ def test_peak_memory_does_not_grow_with_run_length(tmp_path):
             text=True,
             check=True,
         )
-        peaks.append(int(r.stdout.split()[-1]) / 1024.0)  # MiB
+        peaks.append(float(r.stdout.split()[-1]))  # MiB (VmHWM)
     assert peaks[1] - peaks[0] <= ftol.MEMORY_GROWTH_MB, peaks
