@@ -15,6 +15,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+import solvers.jit  # noqa: F401  (cached kernels load without Numba's target refresh)
 from fem import drive, kernels
 from fem.drive import DriveData
 
@@ -114,9 +115,10 @@ def remesh_span(S, u, du, ua, h, e0, n0, N, mu, paper):
     Sn = S[n0 : n0 + N + 1]
     S_new = np.linspace(Sn[0], Sn[-1], N + 1)
     Si = S_new[1:-1]
-    u_new = np.interp(Si, Sn, u[n0 : n0 + N + 1])
-    v_new = np.interp(Si, Sn, du[n0 : n0 + N + 1])
-    a_new = np.interp(Si, Sn, ua[n0 : n0 + N + 1])
+    u_new, v_new, a_new = np.empty(N - 1), np.empty(N - 1), np.empty(N - 1)
+    kernels.interp_sorted(Si, Sn, u[n0 : n0 + N + 1], u_new)
+    kernels.interp_sorted(Si, Sn, du[n0 : n0 + N + 1], v_new)
+    kernels.interp_sorted(Si, Sn, ua[n0 : n0 + N + 1], a_new)
     P_old, _ = span_momentum(h, du, e0, n0, N, mu, paper)
     hh = h.copy()
     vv = du.copy()
@@ -124,7 +126,10 @@ def remesh_span(S, u, du, ua, h, e0, n0, N, mu, paper):
         hh[e0 + k] = S_new[k + 1] - S_new[k]
     vv[n0 + 1 : n0 + N] = v_new
     P_new, wgt = span_momentum(hh, vv, e0, n0, N, mu, paper)
-    dv = (P_old - P_new) / wgt.sum()
+    w_sum = 0.0
+    for k in range(N - 1):
+        w_sum += wgt[k]
+    dv = (P_old - P_new) / w_sum
     v_new = v_new + dv
     vv[n0 + 1 : n0 + N] = v_new
     P_after, _ = span_momentum(hh, vv, e0, n0, N, mu, paper)

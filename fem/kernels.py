@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+import solvers.jit  # noqa: F401  (cached kernels load without Numba's target refresh)
 from fem import drive
 
 # compiled without Numba's runtime (_nrt=False) unless a function allocates: no reference
@@ -51,6 +52,45 @@ def node_fields(node_dof, node_u, node_s, node_s0, q, v):
                 S[i] += node_s[i, k] * q[d]
                 dS[i] += node_s[i, k] * v[d]
     return u, du, S, dS
+
+
+@njit(cache=True, _nrt=False)
+def interp_sorted(x, xp, fp, out):
+    """out[i] = the piecewise-linear interpolant of (xp, fp) at x[i], constant beyond the ends.
+
+    ``np.interp``'s formula and edge cases (the same bits), for ``xp`` increasing and ``x``
+    increasing or not (the search restarts when it goes back). Written here, not called,
+    because Numba's ``np.interp`` ties the cached loop to ``numba.np.arraymath``, whose
+    import pulls in SciPy's linear algebra when a process loads the loop (docs/performance.md,
+    start-up).
+    """
+    n = xp.shape[0]
+    j = 0
+    for i in range(x.shape[0]):
+        xv = x[i]
+        if xv != xv:
+            out[i] = xv
+            continue
+        if n == 1 or xv <= xp[0]:
+            out[i] = fp[0]
+            continue
+        if xv >= xp[n - 1]:
+            out[i] = fp[n - 1]
+            continue
+        if xv < xp[j]:
+            j = 0
+        while xp[j + 1] <= xv:
+            j += 1
+        if xp[j] == xv:
+            out[i] = fp[j]
+            continue
+        slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+        r = slope * (xv - xp[j]) + fp[j]
+        if r != r:
+            r = slope * (xv - xp[j + 1]) + fp[j + 1]
+            if r != r and fp[j] == fp[j + 1]:
+                r = fp[j]
+        out[i] = r
 
 
 @njit(cache=True, inline="always", _nrt=False)

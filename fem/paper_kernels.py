@@ -22,6 +22,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+import solvers.jit  # noqa: F401  (cached kernels load without Numba's target refresh)
 from fem import drive
 from fem.drive import DriveData, speed_profile  # speed_profile: kept importable from here
 

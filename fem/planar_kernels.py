@@ -33,9 +33,10 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+import solvers.jit  # noqa: F401  (cached kernels load without Numba's target refresh)
 from fem import drive
 from fem.drive import DriveData
-from fem.kernels import body_audit, tension
+from fem.kernels import body_audit, interp_sorted, tension
 
 # compiled without Numba's runtime (_nrt=False) unless a function allocates: no reference
 # counting of the arrays handed in (docs/theory.md, 4.2)
@@ -578,7 +579,7 @@ def _lagrange4(S, x, k0):
 def transfer_fields(S_old, F, S_new, cubic):
     """Interpolate the nodal fields F (k, n + 1) on S_old (increasing) at S_new: (k, m).
 
-    Linear (``np.interp``) or 4-point Lagrange on the interval's neighbours (stencils
+    Linear (``np.interp``'s formula) or 4-point Lagrange on the interval's neighbours (stencils
     shifted inward at the ends), error O(h^2) or O(h^4); the weights are found once for
     all k fields.
     """
@@ -586,7 +587,7 @@ def transfer_fields(S_old, F, S_new, cubic):
     out = np.empty((nf, m))
     if not cubic or nn < 4:
         for f in range(nf):
-            out[f] = np.interp(S_new, S_old, F[f])
+            interp_sorted(S_new, S_old, F[f], out[f])
         return out
     k = 0
     for p in range(m):
@@ -657,9 +658,10 @@ def remesh_span(m, s, q, v, a):
     Pu0, Pw0 = _span_momenta(m, s, q, v)
     S_new = np.linspace(Sn[0], Sn[N], N + 1)
     Si = S_new[1:N]
-    u_new = np.interp(Si, Sn, un)
-    vu_new = np.interp(Si, Sn, vu)
-    au_new = np.interp(Si, Sn, au)
+    u_new, vu_new, au_new = np.empty(N - 1), np.empty(N - 1), np.empty(N - 1)
+    interp_sorted(Si, Sn, un, u_new)
+    interp_sorted(Si, Sn, vu, vu_new)
+    interp_sorted(Si, Sn, au, au_new)
     W = transfer_fields(Sn, Wf, Si, cubic)
     w_new, vw_new, aw_new = W[0], W[1], W[2]
     m.node_s0[n0 + 1 : n0 + N] = Si

@@ -31,6 +31,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+import solvers.jit  # noqa: F401  (cached kernels load without Numba's target refresh)
+
 # compiled without Numba's runtime (_nrt=False) unless a function allocates: no reference
 # counting of the arrays handed in (docs/theory.md, 4.2)
 

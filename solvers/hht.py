@@ -31,6 +31,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+import solvers.jit  # noqa: F401  (cached kernels load without Numba's target refresh)
+
 __all__ = [
     "HHT",
     "State",

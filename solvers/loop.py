@@ -36,6 +36,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+import solvers.jit  # noqa: F401  (cached kernels load without Numba's target refresh)
 from solvers import banded
 from solvers import hht as _hht
 from solvers.hht import (
@@ -134,7 +135,10 @@ def run_chunk(m, ls, w, fpar, ipar, aud, out):
             return
         if do_audit:
             AUDIT(m, t_start, w.q, w.v, aud.energy, aud.power_prev)
-            aud.energy0[0] = aud.energy.sum()
+            e_sum = 0.0  # a loop, not .sum(): docs/performance.md, start-up
+            for k in range(aud.energy.shape[0]):
+                e_sum += aud.energy[k]
+            aud.energy0[0] = e_sum
         ipar[I_STARTED] = 1
         _record(m, w, aud, out, ipar, t_start, 0)
     n_ev = 0
@@ -170,9 +174,14 @@ def run_chunk(m, ls, w, fpar, ipar, aud, out):
             for i in range(w.r.shape[0]):
                 w.r[i] = w.f_int[i] - w.f_ext[i]
             if do_audit:
-                before = aud.energy.sum()
+                before = 0.0
+                for k in range(aud.energy.shape[0]):
+                    before += aud.energy[k]
                 AUDIT(m, t1, w.q, w.v, aud.energy, aud.power_prev)
-                aud.work[aud.work.shape[0] - 1] += aud.energy.sum() - before
+                after = 0.0
+                for k in range(aud.energy.shape[0]):
+                    after += aud.energy[k]
+                aud.work[aud.work.shape[0] - 1] += after - before
         if n % every == 0 or n == n_steps:
             _record(m, w, aud, out, ipar, t1, corr)
     ipar[I_NEV] = n_ev

@@ -22,7 +22,10 @@ Parts:
 7. the planar model against the axial one on the validation case at 512 per span, each
    in a fresh process, three times alternating, and both models' kernel costs;
 8. with ``--against REV``: the 512-per-span case on the code of git revision REV
-   (exported to a temporary folder, its ``solver.backend = "compiled"``) beside ours.
+   (exported to a temporary folder, its ``solver.backend = "compiled"``) beside ours;
+9. start-up as a user meets it: ``python -m studies.run --help``, and a 20-step run's
+   whole process against its loop, with the cached kernels loaded as this code loads them
+   (``solvers.jit``) and as Numba does (``CABLELOOP_NUMBA_REFRESH=1``), alternating.
 """
 
 from __future__ import annotations
@@ -50,6 +53,7 @@ __all__ = [
     "compile_times",
     "against_revision",
     "planar_against_axial",
+    "start_up",
     "main",
 ]
 
@@ -336,6 +340,43 @@ def compile_times() -> dict:
     return {"cold_start_s": out[0], "warm_start_s": out[1]}
 
 
+def _timed(args: list[str], env: dict) -> tuple[float, str]:
+    """Wall time of one fresh process (s) and its standard output."""
+    t = time.perf_counter()
+    r = subprocess.run(args, cwd=ROOT, env=env, capture_output=True, text=True, check=True)
+    return time.perf_counter() - t, r.stdout
+
+
+def start_up(reps: int = 5) -> dict:
+    """Fresh-process start-up: ``--help``, and a 20-step run's process against its loop.
+
+    The overhead of a run is its process's wall time less the loop's (``wall_time`` of
+    the run's summary, which includes loading the loop from Numba's cache). Fastest of
+    ``reps``, the two ways of loading in turn; the cache is warmed by one run first.
+    """
+    run = [sys.executable, "-m", "studies.run"]
+    base = dict(os.environ, CABLELOOP_NUMBA_REFRESH="")
+    ways = {"jit": base, "numba_refresh": dict(base, CABLELOOP_NUMBA_REFRESH="1")}
+    res: dict = {"help_s": min(_timed([*run, "--help"], base)[0] for _ in range(reps))}
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [*run, "--set", "solver.t_end=0.02", "--out", f"{tmp}/s.h5", "--overwrite"]
+        cmd.append("--quiet")
+        _timed(cmd, base)
+        rows: dict = {w: [] for w in ways}
+        for _ in range(reps):
+            for way, env in ways.items():
+                wall, out = _timed(cmd, env)
+                loop = next(
+                    float(line.split()[1]) for line in out.splitlines()
+                    if line.split()[:1] == ["wall_time"]
+                )  # fmt: skip
+                rows[way].append((wall, loop))
+    for way, r in rows.items():
+        wall, loop = min(r)
+        res[way] = {"process_s": wall, "loop_s": loop, "overhead_s": wall - loop}
+    return res
+
+
 _OPENSEES = """
 import sys, time
 t0 = time.perf_counter()
@@ -602,6 +643,15 @@ def _table(res: dict) -> str:
             f"\nstart-up with Numba cache empty {c['cold_start_s']:.1f} s (target < 20), "
             f"cached {c['warm_start_s']:.1f} s (target < 3)"
         )
+    if "start_up" in res:
+        u = res["start_up"]
+        j, n = u["jit"], u["numba_refresh"]
+        L.append(
+            f"\nstart-up: --help {u['help_s']:.2f} s (target <= 0.3); a 20-step run "
+            f"{j['process_s']:.2f} s, its loop {j['loop_s']:.2f} s, overhead "
+            f"{j['overhead_s']:.2f} s (target <= 0.5); with Numba's target refresh "
+            f"{n['process_s']:.2f} s, overhead {n['overhead_s']:.2f} s"
+        )
     if "opensees" in res:
         o = res["opensees"]
         if "skipped" in o:
@@ -686,6 +736,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         res["hdf5"] = hdf5_overhead()
     print("  OpenSees side by side ...", file=sys.stderr)
     res["opensees"] = opensees_comparison((10, 40, 160) if a.quick else (10, 40, 160, 640, 2560))
+    print("  start-up ...", file=sys.stderr)
+    res["start_up"] = start_up()
     print("  Numba compile times ...", file=sys.stderr)
     res["compile"] = compile_times()
     if a.against:

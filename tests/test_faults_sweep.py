@@ -22,13 +22,13 @@ from studies.pool import LocalPool, WorkerLost
 from studies.results import run_state
 
 ROOT = Path(__file__).resolve().parents[1]
-# cases of about 1.5-2 s each (the continuum model at dt = 5e-4 over the 6 s profile and
-# 18 s at rest after it: 0.9 s of loop, and the start-up of the process): long enough to be
-# caught running, short enough for the default suite.  Over the 6 s profile alone a case
-# had become 0.5 s with the faster loop, and a sweep signalled while its first case was
-# seen running had once finished first (exit 0) on a loaded machine.
+# cases of about 2 s each (the continuum model at dt = 5e-4 over the 6 s profile and 114 s at
+# rest after it: 1.5-1.8 s of loop, and the start-up of the process): long enough to be caught
+# running, short enough for the default suite.  At 24 s in all a case had become 0.7 s with
+# the faster loop and start-up, and a sweep signalled while its first case was seen running
+# had once finished first (exit 0); before that, over the 6 s profile alone, likewise.
 SLOW_CASE = [
-    "--set", "mesh.elements_per_span=16", "--set", "solver.dt=5e-4", "--set", "solver.t_end=24",
+    "--set", "mesh.elements_per_span=16", "--set", "solver.dt=5e-4", "--set", "solver.t_end=120",
 ]  # fmt: skip
 GRID3 = ["--grid", "load.speed=1,2,3"]
 
@@ -296,6 +296,13 @@ def test_a_cluster_that_loses_every_worker_is_reported_after_the_timeout(tmp_pat
     )
     out = tmp_path / "sweep"
     try:
+        # the worker is registered before the sweep starts: the sweep samples the cluster
+        # every POLL_SECONDS, and a worker that came and went between two of its first
+        # samples (a fast case start) would leave its clock running from before the kill
+        from distributed import Client
+
+        with Client(address, timeout=60) as client:
+            client.wait_for_workers(1, timeout=60)
         p = subprocess.Popen(
             [
                 sys.executable,

@@ -1,0 +1,101 @@
+"""Loading the cached kernels without Numba's target refresh (solvers/jit.py).
+
+The fast load must change how long a process takes to start, never what it computes: a
+run's final state is the same bits whichever way its kernels were loaded. And the kernels
+must not tie the loop to ``numba.np.arraymath`` (Numba's ``np.interp`` or ``.sum()`` did),
+whose import brings SciPy's linear algebra into every process that loads the loop.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fem.kernels import interp_sorted
+
+ROOT = Path(__file__).resolve().parent.parent
+
+# one fresh process: run the case to its end, print the hash of the final state and
+# whether the modules that the target refresh imports were imported
+_CHILD = """
+import hashlib, sys
+from numba.core import caching
+import solvers.jit
+from fem import config
+from solvers.loop import Integrator, Settings
+from studies.run import build_model
+cfg = config.load("data/paper.toml", sys.argv[1:])
+integ = Integrator(build_model(cfg), Settings.from_config(cfg))
+for _ in integ.chunks():
+    pass
+h = hashlib.sha1()
+for x in (integ.w.q, integ.w.v, integ.w.a):
+    h.update(x.tobytes())
+print(h.hexdigest(), caching.Cache.load_overload is solvers.jit._load_overload,
+      "numba.np.arraymath" in sys.modules, "scipy.linalg" in sys.modules)
+"""
+
+CASES = {
+    # at 6 per span each continuum run remeshes 7 times in 1.5 s (interp_sorted in the loop)
+    "axial": ["mesh.elements_per_span=6", "solver.t_end=1.5"],
+    "paper": ['system.model="paper"', "solver.t_end=1.5"],
+    "planar": ['cable.kinematics="planar"', "mesh.elements_per_span=6", "solver.t_end=1.5"],
+}
+
+
+def _child(overrides: list[str], refresh: bool) -> list[str]:
+    env = dict(os.environ, CABLELOOP_NUMBA_REFRESH="1" if refresh else "")
+    r = subprocess.run(
+        [sys.executable, "-c", _CHILD, *overrides],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,  # a cold Numba cache compiles the model's loop first
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    return r.stdout.split()
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_fast_load_gives_the_same_bits_and_skips_the_refresh(case):
+    _child(CASES[case], refresh=False)  # compiles on a cold cache; then both ways load
+    fast = _child(CASES[case], refresh=False)
+    numba_own = _child(CASES[case], refresh=True)
+    assert fast[0] == numba_own[0], "the final state depends on how the kernels were loaded"
+    assert fast[1:3] == ["True", "False"], (
+        "fast load not in place, or a cached kernel imports numba.np.arraymath"
+    )
+    if case != "planar":  # the planar model's static solve uses SciPy's sparse solvers
+        assert fast[3] == "False", "SciPy's linear algebra imported by an axial run"
+    # the switch works: Numba's own load refreshes the target, which imports both
+    assert numba_own[1:] == ["False", "True", "True"]
+
+
+def test_interp_sorted_is_np_interp_bit_for_bit():
+    """The loop's own linear interpolation against NumPy's (its formula and edge cases)."""
+    rng = np.random.default_rng(7)
+    xp = np.cumsum(rng.uniform(0.01, 1.0, 40))
+    xp[10] = xp[9]  # a repeated abscissa
+    fp = rng.normal(size=40)
+    fp[20:23] = np.inf  # non-finite values take np.interp's other-side formula
+    x = np.concatenate(
+        [
+            [xp[0] - 1.0, xp[0], xp[-1], xp[-1] + 1.0, np.nan],
+            xp[5:15],  # on the nodes
+            np.sort(rng.uniform(xp[0], xp[-1], 200)),
+            rng.uniform(xp[0], xp[-1], 50),  # unsorted: the search restarts
+        ]
+    )
+    out = np.empty_like(x)
+    interp_sorted(x, xp, fp, out)
+    expected = np.interp(x, xp, fp)
+    assert np.array_equal(out, expected, equal_nan=True)
+    one = np.empty(3)
+    interp_sorted(np.array([-1.0, 0.0, 2.0]), np.array([0.5]), np.array([4.0]), one)
+    assert np.array_equal(one, np.interp([-1.0, 0.0, 2.0], [0.5], [4.0]))
