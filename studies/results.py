@@ -296,6 +296,39 @@ def dataset_chunk_rows(size: int, flush_every: int) -> int:
     return 1024 if size <= 64 else max(1, min(flush_every, 2**20 // size))
 
 
+class _Rows:
+    """Records buffered for one dataset until a flush: the first ``n`` rows of ``rows``, an
+    array kept from flush to flush (grown by doubling), so that buffering a block is one copy
+    into memory already in use rather than a new array each time."""
+
+    __slots__ = ("rows", "n")
+
+    def __init__(self, tail: tuple[int, ...], dtype: np.dtype) -> None:
+        self.rows = np.empty((0, *tail), dtype)
+        self.n = 0
+
+    def add(self, value: np.ndarray) -> None:
+        m = value.shape[0]
+        if self.n + m > self.rows.shape[0]:
+            shape = (max(2 * self.rows.shape[0], self.n + m), *self.rows.shape[1:])
+            grown = np.empty(shape, self.rows.dtype)
+            grown[: self.n] = self.rows[: self.n]
+            self.rows = grown
+        self.rows[self.n : self.n + m] = value
+        self.n += m
+
+
+def _append_rows(ds: h5py.Dataset, tail: tuple[int, ...], n: int, rows: np.ndarray) -> None:
+    """Grow ``ds`` from n records (each of shape ``tail``) by ``rows`` and write them:
+    h5py's resize and slice assignment, without their queries of the dataset's shape."""
+    m = rows.shape[0]
+    ds.id.set_extent((n + m, *tail))
+    rows = np.ascontiguousarray(rows, dtype=ds.dtype)
+    file_space = ds.id.get_space()
+    file_space.select_hyperslab((n, *(0 for _ in tail)), (m, *tail))
+    ds.id.write(h5py.h5s.create_simple(rows.shape), file_space, rows)
+
+
 def _one_chunk_cache(chunks: tuple[int, ...], itemsize: int = 8) -> dict:
     """create_dataset arguments that give a growing dataset a chunk cache of one chunk
     (of at most ``CHUNK_CACHE_MAX`` bytes): the chunk being filled stays in memory until
@@ -393,8 +426,8 @@ class RunWriter:
         self.flush_bytes = flush_bytes
         self._record_bytes = 0
         self._last_flush = time.monotonic()
-        self._tbuf: list[float] = []
-        self._buf: dict[str, list] = {}
+        self._tbuf = _Rows((), np.dtype("f8"))
+        self._buf: dict[str, _Rows] = {}
 
     def _open(
         self, name: str, config_text: str, attrs: dict[str, Any] | None, overwrite: bool
@@ -438,6 +471,10 @@ class RunWriter:
         self._time.attrs["units"] = "s"
         self._time.attrs["description"] = "output times"
         self._time.make_scale("time")
+        # per dataset, fixed at its creation (h5py asks HDF5 each time it is read):
+        # the shape of a record and (rows, bytes) of a chunk, the time's first
+        self._tails: dict[str, tuple[int, ...]] = {}
+        self._chunking: list[tuple[int, int]] = [(1024, 1024 * 8)]
         self._remesh = g.create_group("remesh")
         self._remesh.attrs["count"] = 0
         self._n_remesh = 0
@@ -487,6 +524,8 @@ class RunWriter:
             elif value.ndim > 1:
                 raise ValueError(f"channel {key!r}: at most one array axis per record")
             self._dsets[key] = ds
+            self._tails[key] = value.shape
+            self._chunking.append((chunk_rows, chunk_rows * value.size * dtype.itemsize))
         return ds
 
     def append(self, t: float, channels: dict[str, Any]) -> None:
@@ -506,23 +545,24 @@ class RunWriter:
     def append_block(self, t: np.ndarray, channels: dict[str, Any]) -> None:
         """Add a block of records: times ``t`` (m,) and channels whose values have the m
         records along their first axis (``fem.model.Layout.columns``).  The arrays are
-        copied; blocks are buffered and written together at a flush."""
+        copied (into the writer's buffers, which a flush empties and later blocks reuse);
+        blocks are buffered and written together at a flush."""
         if self._failure is not None:
             raise self._failure
         m_new = len(t)
         if m_new == 0:
             return
-        self._tbuf.append(np.array(t, dtype="f8"))
+        self._tbuf.add(np.asarray(t))
         for key, ch in channels.items():
             value = np.asarray(ch.value)
             if value.shape[0] != m_new:
                 raise ValueError(f"channel {key!r}: {value.shape[0]} records, times {m_new}")
             if key not in self._dsets:
-                self._dataset(key, value[0], ch.unit, ch.description, getattr(ch, "dim", ""))
-                self._buf[key] = []
+                ds = self._dataset(key, value[0], ch.unit, ch.description, getattr(ch, "dim", ""))
+                self._buf[key] = _Rows(value.shape[1:], ds.dtype)
                 self._record_bytes += value[0].nbytes
-            self._buf[key].append(value.copy())
-        m = sum(len(b) for b in self._tbuf)
+            self._buf[key].add(value)
+        m = self._tbuf.n
         if (
             m >= self.flush_every
             or m * self._record_bytes >= self.flush_bytes
@@ -544,17 +584,13 @@ class RunWriter:
         """
         if self._failure is not None:
             raise self._failure
-        m = sum(len(b) for b in self._tbuf)
+        m = self._tbuf.n
         if m == 0:
             return
-        for key, blocks in self._buf.items():
-            if sum(len(b) for b in blocks) != m:
+        for key, rows in self._buf.items():
+            if rows.n != m:
                 raise ValueError(f"channel {key!r} missing from some records")
         # one array per channel, written block by block from the cursor self._pos
-        self._tbuf = [np.concatenate(self._tbuf)] if len(self._tbuf) > 1 else self._tbuf
-        for key, blocks in self._buf.items():
-            if len(blocks) > 1:
-                self._buf[key] = [np.concatenate(blocks)]
         self._pos = 0
         try:
             while self._pos < m:
@@ -574,9 +610,9 @@ class RunWriter:
         except (OSError, RuntimeError) as exc:  # h5py reports failed writes as either
             self._write_failed(exc)
         finally:
-            self._tbuf.clear()
+            self._tbuf.n = 0
             for rows in self._buf.values():
-                rows.clear()
+                rows.n = 0
         self._last_flush = time.monotonic()
 
     def _block_rows(self) -> int:
@@ -588,10 +624,8 @@ class RunWriter:
         it starts, whole (HDF5 allocates chunks, not rows; a chunk the last block started
         is already allocated)."""
         n, total = self.n + self._pos, 0
-        for ds in (self._time, *self._dsets.values()):
-            rows = ds.chunks[0]
-            new = -(-(n + m) // rows) - -(-n // rows)
-            total += new * rows * int(np.prod(ds.chunks[1:])) * ds.dtype.itemsize
+        for rows, chunk_bytes in self._chunking:
+            total += (-(-(n + m) // rows) - -(-n // rows)) * chunk_bytes
         return total
 
     def _write_block(self, m: int) -> None:
@@ -599,12 +633,9 @@ class RunWriter:
         write them (not flushed: :meth:`flush` does that once for all its blocks)."""
         lo = self._pos
         n = self.n + lo
-        self._time.resize((n + m,))
-        self._time[n:] = self._tbuf[0][lo : lo + m]
-        for key, blocks in self._buf.items():
-            ds = self._dsets[key]
-            ds.resize((n + m, *ds.shape[1:]))
-            ds[n:] = blocks[0][lo : lo + m]
+        _append_rows(self._time, (), n, self._tbuf.rows[lo : lo + m])
+        for key, rows in self._buf.items():
+            _append_rows(self._dsets[key], self._tails[key], n, rows.rows[lo : lo + m])
 
     def _write_failed(self, exc: BaseException) -> None:
         """Close the file after a failed write, with a status that says so; raise."""

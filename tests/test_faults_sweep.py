@@ -193,7 +193,7 @@ def test_a_stopped_sweep_writes_its_index_and_exits_with_the_signal_code(tmp_pat
     case = _wait_for(lambda: _running_case(out), "a case to start")
     p.send_signal(sig)
     stdout, stderr = p.communicate(timeout=120)
-    assert p.returncode == code
+    assert p.returncode == code, (case, signal.getsignal(sig), stdout[-2000:], stderr[-2000:])
     assert stderr.count("\n") == 1 and "Traceback" not in stderr, stderr
     assert stderr.startswith(f"interrupted by {signal.Signals(sig).name}: ")
     assert "rerun the same command" in stderr
