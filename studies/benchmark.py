@@ -23,9 +23,10 @@ Parts:
    in a fresh process, three times alternating, and both models' kernel costs;
 8. with ``--against REV``: the 512-per-span case on the code of git revision REV
    (exported to a temporary folder, its ``solver.backend = "compiled"``) beside ours;
-9. start-up as a user meets it: ``python -m studies.run --help``, and a 20-step run's
-   whole process against its loop, with the cached kernels loaded as this code loads them
-   (``solvers.jit``) and as Numba does (``CABLELOOP_NUMBA_REFRESH=1``), alternating.
+9. start-up as a user meets it: ``python -m studies.run --help``, a 20-step run's whole
+   process against its loop, with the cached kernels loaded as this code loads them
+   (``solvers.jit``) and as Numba does (``CABLELOOP_NUMBA_REFRESH=1``), alternating, and
+   the 512-per-span validation case as a command with its HDF5 file.
 """
 
 from __future__ import annotations
@@ -348,7 +349,8 @@ def _timed(args: list[str], env: dict) -> tuple[float, str]:
 
 
 def start_up(reps: int = 5) -> dict:
-    """Fresh-process start-up: ``--help``, and a 20-step run's process against its loop.
+    """Fresh-process start-up: ``--help``, a 20-step run's process against its loop, and
+    the 512-per-span validation case as a command.
 
     The overhead of a run is its process's wall time less the loop's (``wall_time`` of
     the run's summary, which includes loading the loop from Numba's cache). Fastest of
@@ -371,6 +373,10 @@ def start_up(reps: int = 5) -> dict:
                     if line.split()[:1] == ["wall_time"]
                 )  # fmt: skip
                 rows[way].append((wall, loop))
+        # the 512-per-span validation case as a user runs it: the command, with its file
+        cmd = [*run, "--set", "mesh.elements_per_span=512", "--out", f"{tmp}/v.h5", "--quiet"]
+        cmd.append("--overwrite")
+        res["validation_512_command_s"] = min(_timed(cmd, base)[0] for _ in range(reps))
     for way, r in rows.items():
         wall, loop = min(r)
         res[way] = {"process_s": wall, "loop_s": loop, "overhead_s": wall - loop}
@@ -650,7 +656,9 @@ def _table(res: dict) -> str:
             f"\nstart-up: --help {u['help_s']:.2f} s (target <= 0.3); a 20-step run "
             f"{j['process_s']:.2f} s, its loop {j['loop_s']:.2f} s, overhead "
             f"{j['overhead_s']:.2f} s (target <= 0.5); with Numba's target refresh "
-            f"{n['process_s']:.2f} s, overhead {n['overhead_s']:.2f} s"
+            f"{n['process_s']:.2f} s, overhead {n['overhead_s']:.2f} s; the validation case at "
+            f"512 per span as a command (HDF5 file) {u['validation_512_command_s']:.2f} s "
+            "(target <= 1.0)"
         )
     if "opensees" in res:
         o = res["opensees"]

@@ -92,6 +92,14 @@ def _sweep_command(out: Path, *extra: str) -> list[str]:
     ]
 
 
+def _default_sigint() -> None:
+    """In the child before it runs: SIGINT at its default.  A process started in the
+    background by a non-interactive shell (``pytest ... &``) ignores SIGINT, its children
+    inherit that, and Python then installs no KeyboardInterrupt: a sweep started from such
+    a pytest ignored the test's SIGINT and finished its cases (exit 0)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _sweep(out: Path, *extra: str) -> subprocess.Popen:
     return subprocess.Popen(
         _sweep_command(out, *extra),
@@ -99,6 +107,7 @@ def _sweep(out: Path, *extra: str) -> subprocess.Popen:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=_default_sigint,
     )
 
 
@@ -193,7 +202,7 @@ def test_a_stopped_sweep_writes_its_index_and_exits_with_the_signal_code(tmp_pat
     case = _wait_for(lambda: _running_case(out), "a case to start")
     p.send_signal(sig)
     stdout, stderr = p.communicate(timeout=120)
-    assert p.returncode == code, (case, signal.getsignal(sig), stdout[-2000:], stderr[-2000:])
+    assert p.returncode == code, (case, stdout[-2000:], stderr[-2000:])
     assert stderr.count("\n") == 1 and "Traceback" not in stderr, stderr
     assert stderr.startswith(f"interrupted by {signal.Signals(sig).name}: ")
     assert "rerun the same command" in stderr
