@@ -21,6 +21,7 @@ cached kernels imports this one, so the replacement is in place before any kerne
 from __future__ import annotations
 
 import os
+import re
 
 import numba
 from numba.core import caching
@@ -41,15 +42,20 @@ def _load_overload(self, sig, target_context):
         return self._load_overload(sig, target_context)
 
 
-def enabled() -> bool:
-    """Whether :func:`install` replaces Numba's cache loading in this process."""
-    version = tuple(int(p) for p in numba.__version__.split(".")[:2])
+def checked() -> bool:
+    """Whether this Numba is one that the replacement was checked with."""
+    m = re.match(r"(\d+)\.(\d+)", numba.__version__)
     return (
-        version in CHECKED
-        and os.environ.get("CABLELOOP_NUMBA_REFRESH", "") in ("", "0")
+        m is not None
+        and (int(m[1]), int(m[2])) in CHECKED
         and hasattr(caching.Cache, "_load_overload")
         and hasattr(caching.Cache, "_guard_against_spurious_io_errors")
     )
+
+
+def enabled() -> bool:
+    """Whether :func:`install` replaces Numba's cache loading in this process."""
+    return checked() and os.environ.get("CABLELOOP_NUMBA_REFRESH", "") in ("", "0")
 
 
 def install() -> bool:

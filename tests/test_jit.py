@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import solvers.jit
 from fem.kernels import interp_sorted
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -68,6 +69,9 @@ def test_fast_load_gives_the_same_bits_and_skips_the_refresh(case):
     fast = _child(CASES[case], refresh=False)
     numba_own = _child(CASES[case], refresh=True)
     assert fast[0] == numba_own[0], "the final state depends on how the kernels were loaded"
+    if not solvers.jit.checked():  # a Numba it was not checked with: Numba's load both ways
+        assert fast[1] == numba_own[1] == "False"
+        return
     assert fast[1:3] == ["True", "False"], (
         "fast load not in place, or a cached kernel imports numba.np.arraymath"
     )
