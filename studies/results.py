@@ -481,6 +481,8 @@ class RunWriter:
         self._remesh_rows: dict[str, int] = {}
         self._rbuf: dict[str, list] = {}
         self._remesh_dsets: dict[tuple[str, str], h5py.Dataset] = {}
+        self._remesh_groups: dict[str, h5py.Group] = {}
+        self._remesh_elements: dict[str, int] = {}  # a span keeps its element count
         self.file.flush()
 
     def _scale(self, group: h5py.Group, dim: str, n: int) -> h5py.Dataset:
@@ -561,6 +563,10 @@ class RunWriter:
                 ds = self._dataset(key, value[0], ch.unit, ch.description, getattr(ch, "dim", ""))
                 self._buf[key] = _Rows(value.shape[1:], ds.dtype)
                 self._record_bytes += value[0].nbytes
+            elif value.shape[1:] != self._tails[key]:
+                raise ValueError(
+                    f"channel {key!r}: records of shape {value.shape[1:]}, not {self._tails[key]}"
+                )
             self._buf[key].add(value)
         m = self._tbuf.n
         if (
@@ -660,6 +666,7 @@ class RunWriter:
 
     def _close_file(self) -> None:
         self._dsets, self._buf, self._rbuf, self._remesh_dsets = {}, {}, {}, {}
+        self._remesh_groups = {}
         self._time = self.group = self._remesh = None  # type: ignore[assignment]
         try:
             if self.file.id.valid:
@@ -707,36 +714,39 @@ class RunWriter:
         for span, rows in self._rbuf.items():
             if not rows:
                 continue
-            g = self._remesh.require_group(span)
             n_el = len(rows[0][1])
             n = self._remesh_rows.get(span, 0)
-            if "event" not in g:
-                ev = g.create_dataset(
-                    "event", shape=(0,), maxshape=(None,), dtype="i8", chunks=(256,),
-                    **_one_chunk_cache((256,)),
-                )  # fmt: skip
-                ev.attrs["units"] = "1"
-                ev.attrs["description"] = "remesh event index"
-                ev.make_scale("event")
-                el = self._scale(g, "element", n_el)
-                meta = (
-                    ("event_time", (), "s", "time of the remesh"),
-                    ("lengths_before", (n_el,), "m", "element reference lengths before"),
-                    ("lengths_after", (n_el,), "m", "element reference lengths after"),
-                    ("momentum_before", (), "kg m/s", "axial momentum of the span before"),
-                    ("momentum_after", (), "kg m/s", "axial momentum of the span after"),
-                )
-                for k, shape, unit, description in meta:
-                    chunks = (256 if not shape else 64, *shape)
-                    ds = g.create_dataset(
-                        k, shape=(0, *shape), maxshape=(None, *shape), dtype="f8",
-                        chunks=chunks, **_one_chunk_cache(chunks),
+            g = self._remesh_groups.get(span)
+            if g is None:  # the span's group and datasets, made at its first event
+                g = self._remesh_groups[span] = self._remesh.require_group(span)
+                self._remesh_elements[span] = n_el
+                if "event" not in g:
+                    ev = g.create_dataset(
+                        "event", shape=(0,), maxshape=(None,), dtype="i8", chunks=(256,),
+                        **_one_chunk_cache((256,)),
                     )  # fmt: skip
-                    ds.attrs["units"] = unit
-                    ds.attrs["description"] = description
-                    ds.dims[0].attach_scale(ev)
-                    if shape:
-                        ds.dims[1].attach_scale(el)
+                    ev.attrs["units"] = "1"
+                    ev.attrs["description"] = "remesh event index"
+                    ev.make_scale("event")
+                    el = self._scale(g, "element", n_el)
+                    meta = (
+                        ("event_time", (), "s", "time of the remesh"),
+                        ("lengths_before", (n_el,), "m", "element reference lengths before"),
+                        ("lengths_after", (n_el,), "m", "element reference lengths after"),
+                        ("momentum_before", (), "kg m/s", "axial momentum of the span before"),
+                        ("momentum_after", (), "kg m/s", "axial momentum of the span after"),
+                    )
+                    for k, shape, unit, description in meta:
+                        chunks = (256 if not shape else 64, *shape)
+                        ds = g.create_dataset(
+                            k, shape=(0, *shape), maxshape=(None, *shape), dtype="f8",
+                            chunks=chunks, **_one_chunk_cache(chunks),
+                        )  # fmt: skip
+                        ds.attrs["units"] = unit
+                        ds.attrs["description"] = description
+                        ds.dims[0].attach_scale(ev)
+                        if shape:
+                            ds.dims[1].attach_scale(el)
             m = len(rows)
             cols = (
                 ("event", np.arange(n, n + m)),
@@ -750,8 +760,13 @@ class RunWriter:
                 ds = self._remesh_dsets.get((span, k))
                 if ds is None:  # a handle per dataset: a group lookup costs more than a row
                     ds = self._remesh_dsets[(span, k)] = g[k]
-                ds.resize((n + m, *ds.shape[1:]))
-                ds[n:] = np.asarray(values)
+                values = np.asarray(values)
+                tail = (self._remesh_elements[span],) if k.startswith("lengths") else ()
+                if values.shape[1:] != tail:
+                    raise ValueError(
+                        f"remesh/{span}/{k}: rows of shape {values.shape[1:]}, not {tail}"
+                    )
+                _append_rows(ds, tail, n, values)
             self._remesh_rows[span] = n + m
             rows.clear()
 
