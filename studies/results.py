@@ -666,7 +666,7 @@ class RunWriter:
 
     def _close_file(self) -> None:
         self._dsets, self._buf, self._rbuf, self._remesh_dsets = {}, {}, {}, {}
-        self._remesh_groups = {}
+        self._remesh_groups, self._remesh_elements = {}, {}
         self._time = self.group = self._remesh = None  # type: ignore[assignment]
         try:
             if self.file.id.valid:
