@@ -76,7 +76,7 @@ def test_fast_load_gives_the_same_bits_and_skips_the_refresh(case):
         "fast load not in place, or a cached kernel imports numba.np.arraymath"
     )
     if case != "planar":  # the planar model's static solve uses SciPy's sparse solvers
-        assert fast[3] == "False", "SciPy's linear algebra imported by an axial run"
+        assert fast[3] == "False", "SciPy's linear algebra imported by an axial or 8-DOF run"
     # the switch works: Numba's own load refreshes the target, which imports both
     assert numba_own[1:] == ["False", "True", "True"]
 
