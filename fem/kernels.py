@@ -68,10 +68,13 @@ def interp_sorted(x, xp, fp, out):
     j = 0
     for i in range(x.shape[0]):
         xv = x[i]
+        if n == 1:
+            out[i] = fp[0]
+            continue
         if xv != xv:
             out[i] = xv
             continue
-        if n == 1 or xv <= xp[0]:
+        if xv < xp[0]:
             out[i] = fp[0]
             continue
         if xv >= xp[n - 1]:

@@ -32,6 +32,7 @@ import numpy as np
 from numba import njit
 
 import solvers.jit  # noqa: F401  (cached kernels load without Numba's target refresh)
+from solvers.jit import code_digest
 
 __all__ = [
     "HHT",
@@ -309,22 +310,6 @@ TEMPLATES = (_accept, step, advance, start)
 # us per step for the 160-element tip-mass bar, 7.2 -> 6.5 for 10 elements; the cold
 # compilation of a run is no slower (75 against 88 s).
 INLINED = ("_accept", "step", "advance", "_record")
-
-
-def code_digest() -> str:
-    """A digest of the source of fem/ and solvers/: part of the compiled loops' names, so
-    that Numba's cache (which does not follow changes in the functions a cached one
-    calls) never hands out a loop compiled from other kernels."""
-    import hashlib
-    from pathlib import Path
-
-    root = Path(__file__).resolve().parent.parent
-    h = hashlib.sha1()
-    for folder in ("fem", "solvers"):
-        for path in sorted((root / folder).glob("*.py")):
-            h.update(path.name.encode())
-            h.update(path.read_bytes())
-    return h.hexdigest()[:12]
 
 
 def instantiate(templates, bindings: dict, tag: str, compiled: bool) -> dict:

@@ -1,6 +1,10 @@
-"""Loading compiled kernels from Numba's disk cache without the set-up it does not need.
+"""Numba's disk cache for this code: where it lives, and loading from it quickly.
 
-The first time a process loads a function from Numba's cache, Numba "refreshes" its CPU
+Where: :func:`use_code_cache` puts the cache in a folder named by a digest of the source of
+fem/ and solvers/ (:func:`cache_dir`), because Numba keys a cached function on its own file
+only (docs/theory.md, 4.2).
+
+Loading: the first time a process loads a function from Numba's cache, Numba "refreshes" its CPU
 target: it imports all of its lowering modules (``numba.np.arraymath`` among them, which
 imports SciPy's linear algebra to check for a BLAS) and installs their registries of typing
 and lowering rules. Loading machine code that is already compiled needs none of this. It
@@ -15,16 +19,22 @@ compiles as before: Numba's compiler refreshes the target itself before it compi
 (``numba.core.compiler.CompilerBase.__init__``). The replacement is made only for the Numba
 versions it was checked with (:data:`CHECKED`) and when the method it replaces is Numba's own.
 ``CABLELOOP_NUMBA_REFRESH=1`` in the environment turns it off. Every module that defines
-cached kernels imports this one, so the replacement is in place before any kernel is loaded.
+cached kernels imports this one, so the cache folder and the replacement are in place before
+any kernel is compiled or loaded.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 import re
+import tempfile
+from pathlib import Path
 
 import numba
 from numba.core import caching
+
+ROOT = Path(__file__).resolve().parent.parent
 
 #: Numba versions (major, minor) whose cache loading this was checked against
 CHECKED = ((0, 68),)
@@ -58,6 +68,47 @@ def enabled() -> bool:
     return checked() and os.environ.get("CABLELOOP_NUMBA_REFRESH", "") in ("", "0")
 
 
+def code_digest(root: Path = ROOT) -> str:
+    """A digest of the source of fem/ and solvers/ (every ``*.py``, names and bytes)."""
+    h = hashlib.sha1()
+    for folder in ("fem", "solvers"):
+        for path in sorted((root / folder).glob("*.py")):
+            h.update(path.name.encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()[:12]
+
+
+def cache_dir() -> Path:
+    """The folder of Numba's cache for this code: ``$XDG_CACHE_HOME`` (or ``~/.cache``)
+    ``/cableloop/numba/<code_digest()>``."""
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "cableloop" / "numba" / code_digest()
+
+
+def use_code_cache() -> str:
+    """Point Numba's cache at :func:`cache_dir` unless ``NUMBA_CACHE_DIR`` is set; the
+    folder in use ("" for Numba's default, beside the sources).
+
+    Numba keys a cached function on its own file only: a kernel that calls (or inlines) a
+    function of another file kept its old machine code when only that file changed.  A
+    folder per version of the code cannot hand out such a mixture.  The environment
+    variable is set too, so that Numba, which rereads it before every compilation, and the
+    processes started from this one agree.  A folder that cannot be written is not used.
+    """
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return os.environ["NUMBA_CACHE_DIR"]
+    path = cache_dir()
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError:
+        return ""
+    os.environ["NUMBA_CACHE_DIR"] = str(path)
+    numba.config.CACHE_DIR = str(path)
+    return str(path)
+
+
 def install() -> bool:
     """Load cached kernels without refreshing Numba's CPU target; True if in place."""
     if caching.Cache.load_overload is _load_overload:
@@ -68,4 +119,5 @@ def install() -> bool:
     return True
 
 
+use_code_cache()
 install()

@@ -9,6 +9,7 @@ whose import brings SciPy's linear algebra into every process that loads the loo
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -100,6 +101,53 @@ def test_interp_sorted_is_np_interp_bit_for_bit():
     interp_sorted(x, xp, fp, out)
     expected = np.interp(x, xp, fp)
     assert np.array_equal(out, expected, equal_nan=True)
-    one = np.empty(3)
-    interp_sorted(np.array([-1.0, 0.0, 2.0]), np.array([0.5]), np.array([4.0]), one)
-    assert np.array_equal(one, np.interp([-1.0, 0.0, 2.0], [0.5], [4.0]))
+    one = np.empty(4)
+    interp_sorted(np.array([-1.0, 0.0, 2.0, np.nan]), np.array([0.5]), np.array([4.0]), one)
+    assert np.array_equal(one, np.interp([-1.0, 0.0, 2.0, np.nan], [0.5], [4.0]))
+    # a repeated first abscissa, and a point on it: NumPy takes the last of the repeats
+    xp2, fp2, x2 = np.array([0.0, 0.0, 1.0, 2.0]), np.array([1.0, 2.0, 3.0, 4.0]), np.zeros(1)
+    out2 = np.empty(1)
+    interp_sorted(x2, xp2, fp2, out2)
+    assert np.array_equal(out2, np.interp(x2, xp2, fp2))
+
+
+def test_code_digest_follows_every_source_file(tmp_path):
+    """Numba's cache folder is named by this digest (solvers.jit.cache_dir): a change in any
+    file of fem/ or solvers/ must change it, since Numba's own keys do not follow a change in
+    a function that a cached one calls from another file."""
+    for folder in ("fem", "solvers"):
+        (tmp_path / folder).mkdir()
+        for f in (ROOT / folder).glob("*.py"):
+            shutil.copy(f, tmp_path / folder / f.name)
+    seen = {solvers.jit.code_digest(tmp_path)}
+    assert seen == {solvers.jit.code_digest(ROOT)}
+    for name in ("fem/kernels.py", "solvers/banded.py"):
+        path = tmp_path / name
+        path.write_text(path.read_text() + "\n# changed\n")
+        seen.add(solvers.jit.code_digest(tmp_path))
+    assert len(seen) == 3
+
+
+def test_numba_caches_in_a_folder_of_this_code_unless_told_otherwise(tmp_path):
+    def cache_dir_of_a_process(**env_changes) -> str:
+        env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+        env.update(env_changes)
+        r = subprocess.run(
+            [sys.executable, "-c", "import numba, solvers.jit; print(numba.config.CACHE_DIR)"],
+            cwd=ROOT,
+            env=env,
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        return r.stdout.strip()
+
+    xdg = tmp_path / "xdg"
+    expected = xdg / "cableloop" / "numba" / solvers.jit.code_digest()
+    assert cache_dir_of_a_process(XDG_CACHE_HOME=str(xdg)) == str(expected)
+    assert expected.is_dir()
+    mine = str(tmp_path / "mine")  # the user's own choice wins
+    assert cache_dir_of_a_process(XDG_CACHE_HOME=str(xdg), NUMBA_CACHE_DIR=mine) == mine
+    not_a_folder = tmp_path / "file"  # a cache home that cannot hold folders: Numba's default
+    not_a_folder.write_text("")
+    assert cache_dir_of_a_process(XDG_CACHE_HOME=str(not_a_folder)) == ""
