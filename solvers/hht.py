@@ -31,7 +31,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-import solvers.jit  # noqa: F401  (cached kernels load without Numba's target refresh)
+# solvers.jit also sets up Numba's cache (its folder, the fast load) before any kernel
 from solvers.jit import code_digest
 
 __all__ = [
