@@ -97,12 +97,12 @@ def use_code_cache() -> str:
     """
     if os.environ.get("NUMBA_CACHE_DIR"):
         return os.environ["NUMBA_CACHE_DIR"]
-    path = cache_dir()
     try:
+        path = cache_dir()
         path.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryFile(dir=path):
             pass
-    except OSError:
+    except (OSError, RuntimeError, KeyError):  # no home folder, or none that can be written
         return ""
     os.environ["NUMBA_CACHE_DIR"] = str(path)
     numba.config.CACHE_DIR = str(path)
