@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-import solvers.jit  # noqa: F401  (cached kernels load without Numba's target refresh)
+import jitcache  # noqa: F401  (Numba's cache folder and fast load, before any kernel)
 from fem import drive
 
 # compiled without Numba's runtime (_nrt=False) unless a function allocates: no reference

@@ -24,7 +24,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-import solvers.jit  # noqa: F401  (cached kernels load without Numba's target refresh)
+import jitcache  # noqa: F401  (Numba's cache folder and fast load, before any kernel)
 from fem import planar_kernels as pk
 from fem.planar_kernels import after_step
 

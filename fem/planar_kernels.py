@@ -33,7 +33,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-import solvers.jit  # noqa: F401  (cached kernels load without Numba's target refresh)
+import jitcache  # noqa: F401  (Numba's cache folder and fast load, before any kernel)
 from fem import drive
 from fem.drive import DriveData
 from fem.kernels import body_audit, interp_sorted, tension

@@ -31,7 +31,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-import solvers.jit  # noqa: F401  (cached kernels load without Numba's target refresh)
+import jitcache  # noqa: F401  (Numba's cache folder and fast load, before any kernel)
 
 # compiled without Numba's runtime (_nrt=False) unless a function allocates: no reference
 # counting of the arrays handed in (docs/theory.md, 4.2)

@@ -31,8 +31,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-# solvers.jit also sets up Numba's cache (its folder, the fast load) before any kernel
-from solvers.jit import code_digest
+# jitcache also sets up Numba's cache (its folder, the fast load) before any kernel
+from jitcache import code_digest
 
 __all__ = [
     "HHT",

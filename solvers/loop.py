@@ -36,7 +36,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-import solvers.jit  # noqa: F401  (cached kernels load without Numba's target refresh)
+import jitcache  # noqa: F401  (Numba's cache folder and fast load, before any kernel)
 from solvers import banded
 from solvers import hht as _hht
 from solvers.hht import (

@@ -1,4 +1,4 @@
-"""Loading the cached kernels without Numba's target refresh (solvers/jit.py).
+"""Loading the cached kernels without Numba's target refresh (jitcache/__init__.py).
 
 The fast load must change how long a process takes to start, never what it computes: a
 run's final state is the same bits whichever way its kernels were loaded. And the kernels
@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import solvers.jit
+import jitcache
 from fem.kernels import interp_sorted
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parent.parent
 _CHILD = """
 import hashlib, sys
 from numba.core import caching
-import solvers.jit
+import jitcache
 from fem import config
 from solvers.loop import Integrator, Settings
 from studies.run import build_model
@@ -38,7 +38,7 @@ for _ in integ.chunks():
 h = hashlib.sha1()
 for x in (integ.w.q, integ.w.v, integ.w.a):
     h.update(x.tobytes())
-print(h.hexdigest(), caching.Cache.load_overload is solvers.jit._load_overload,
+print(h.hexdigest(), caching.Cache.load_overload is jitcache._load_overload,
       "numba.np.arraymath" in sys.modules, "scipy.linalg" in sys.modules)
 """
 
@@ -70,7 +70,7 @@ def test_fast_load_gives_the_same_bits_and_skips_the_refresh(case):
     fast = _child(CASES[case], refresh=False)
     numba_own = _child(CASES[case], refresh=True)
     assert fast[0] == numba_own[0], "the final state depends on how the kernels were loaded"
-    if not solvers.jit.checked():  # a Numba it was not checked with: Numba's load both ways
+    if not jitcache.checked():  # a Numba it was not checked with: Numba's load both ways
         assert fast[1] == numba_own[1] == "False"
         return
     assert fast[1:3] == ["True", "False"], (
@@ -112,19 +112,19 @@ def test_interp_sorted_is_np_interp_bit_for_bit():
 
 
 def test_code_digest_follows_every_source_file(tmp_path):
-    """Numba's cache folder is named by this digest (solvers.jit.cache_dir): a change in any
+    """Numba's cache folder is named by this digest (jitcache.cache_dir): a change in any
     file of fem/ or solvers/ must change it, since Numba's own keys do not follow a change in
     a function that a cached one calls from another file."""
     for folder in ("fem", "solvers"):
         (tmp_path / folder).mkdir()
         for f in (ROOT / folder).glob("*.py"):
             shutil.copy(f, tmp_path / folder / f.name)
-    seen = {solvers.jit.code_digest(tmp_path)}
-    assert seen == {solvers.jit.code_digest(ROOT)}
+    seen = {jitcache.code_digest(tmp_path)}
+    assert seen == {jitcache.code_digest(ROOT)}
     for name in ("fem/kernels.py", "solvers/banded.py"):
         path = tmp_path / name
         path.write_text(path.read_text() + "\n# changed\n")
-        seen.add(solvers.jit.code_digest(tmp_path))
+        seen.add(jitcache.code_digest(tmp_path))
     assert len(seen) == 3
 
 
@@ -133,7 +133,7 @@ def test_numba_caches_in_a_folder_of_this_code_unless_told_otherwise(tmp_path):
         env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
         env.update(env_changes)
         r = subprocess.run(
-            [sys.executable, "-c", "import numba, solvers.jit; print(numba.config.CACHE_DIR)"],
+            [sys.executable, "-c", "import numba, jitcache; print(numba.config.CACHE_DIR)"],
             cwd=ROOT,
             env=env,
             capture_output=True,
@@ -143,7 +143,7 @@ def test_numba_caches_in_a_folder_of_this_code_unless_told_otherwise(tmp_path):
         return r.stdout.strip()
 
     xdg = tmp_path / "xdg"
-    expected = xdg / "cableloop" / "numba" / solvers.jit.code_digest()
+    expected = xdg / "cableloop" / "numba" / jitcache.code_digest()
     assert cache_dir_of_a_process(XDG_CACHE_HOME=str(xdg)) == str(expected)
     assert expected.is_dir()
     mine = str(tmp_path / "mine")  # the user's own choice wins

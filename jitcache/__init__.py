@@ -1,5 +1,8 @@
 """Numba's disk cache for this code: where it lives, and loading from it quickly.
 
+A package of its own: the models' kernels (fem/) and the time loop (solvers/) both import it
+before they define compiled functions, and neither imports the other.
+
 Where: :func:`use_code_cache` puts the cache in a folder named by a digest of the source of
 fem/ and solvers/ (:func:`cache_dir`), because Numba keys a cached function on its own file
 only (docs/theory.md, 4.2).
