@@ -25,7 +25,7 @@ Parts:
    (exported to a temporary folder, its ``solver.backend = "compiled"``) beside ours;
 9. start-up as a user meets it: ``python -m studies.run --help``, a 20-step run's whole
    process against its loop, with the cached kernels loaded as this code loads them
-   (``solvers.jit``) and as Numba does (``CABLELOOP_NUMBA_REFRESH=1``), alternating, and
+   (``jitcache``) and as Numba does (``CABLELOOP_NUMBA_REFRESH=1``), alternating, and
    the 512-per-span validation case as a command with its HDF5 file.
 """
 
@@ -341,7 +341,7 @@ def compile_times() -> dict:
     return {"cold_start_s": out[0], "warm_start_s": out[1]}
 
 
-def _timed(args: list[str], env: dict) -> tuple[float, str]:
+def _timed(args: list[str], env: dict | None = None) -> tuple[float, str]:
     """Wall time of one fresh process (s) and its standard output."""
     t = time.perf_counter()
     r = subprocess.run(args, cwd=ROOT, env=env, capture_output=True, text=True, check=True)
@@ -500,20 +500,14 @@ def opensees_comparison(sizes: Sequence[int] = (10, 40, 160, 640, 2560), reps: i
                 for _ in integ.chunks():
                     pass
                 ours_solve = min(ours_solve, time.perf_counter() - t0)
-                t0 = time.perf_counter()
-                subprocess.run(
+                wall, _ = _timed(
                     [sys.executable, "-m", "studies.run", "--config", str(toml), "--out",
                      str(Path(d) / f"bar{n}.h5"), "--quiet", "--overwrite"],
-                    cwd=ROOT, check=True, capture_output=True,
                 )  # fmt: skip
-                ours_process = min(ours_process, time.perf_counter() - t0)
-                t0 = time.perf_counter()
-                out = subprocess.run(
-                    [sys.executable, "-c", code, str(n), str(rec)],
-                    capture_output=True, text=True, check=True,
-                )  # fmt: skip
-                os_process = min(os_process, time.perf_counter() - t0)
-                os_solve = min(os_solve, float(out.stdout.strip().splitlines()[-1]))
+                ours_process = min(ours_process, wall)
+                wall, out = _timed([sys.executable, "-c", code, str(n), str(rec)])
+                os_process = min(os_process, wall)
+                os_solve = min(os_solve, float(out.strip().splitlines()[-1]))
             data = np.loadtxt(rec)
             u_os = np.concatenate([[0.0], data[:, 1]])  # the recorder starts after step 1
             os_err = float(np.abs(u_os[: len(u_exact)] - u_exact).max())
