@@ -622,6 +622,180 @@ def _block_solve(ls, y, lo, hi):
             y[r0 + i] -= acc
 
 
+# chains solved together by _chains_solve: each one's recurrences in registers of their own
+LOCKSTEP = 4
+
+
+@njit(cache=True, inline="always", _nrt=False)
+def _ends(ls, c):
+    """First block and number of blocks of chain c (0 blocks if there is no chain c)."""
+    if c >= ls.chain_lo.shape[0]:
+        return 0, 0
+    s = ls.blocks
+    return ls.chain_lo[c] // s, (ls.chain_hi[c] - ls.chain_lo[c]) // s
+
+
+@njit(cache=True, _nrt=False)
+def _chains1(ls, y, c0):
+    """:func:`_block_solve` of 1 x 1 blocks on chains c0 .. c0 + 3 at once (LOCKSTEP).
+
+    Each chain's forward and backward recurrence is a chain of dependent multiply-adds;
+    one chain after another, the processor waits for each.  Advanced in lockstep, one
+    row of each chain in turn, the recurrences of different chains overlap.  Every
+    chain gets the same operations in the same order as alone: the same bits."""
+    lb, dinv = ls.lb, ls.dinv
+    a0, n0 = _ends(ls, c0)
+    a1, n1 = _ends(ls, c0 + 1)
+    a2, n2 = _ends(ls, c0 + 2)
+    a3, n3 = _ends(ls, c0 + 3)
+    nmax = max(max(n0, n1), max(n2, n3))
+    p0 = y[a0] if n0 > 0 else 0.0
+    p1 = y[a1] if n1 > 0 else 0.0
+    p2 = y[a2] if n2 > 0 else 0.0
+    p3 = y[a3] if n3 > 0 else 0.0
+    nmin = min(min(n0, n1), min(n2, n3)) if n3 > 0 else min(min(n0, n1), n2) if n2 > 0 else 0
+    for j in range(1, nmin):  # the rows that every chain has, unguarded
+        p0 = y[a0 + j] - lb[a0 + j, 0, 0] * p0
+        y[a0 + j] = p0
+        p1 = y[a1 + j] - lb[a1 + j, 0, 0] * p1
+        y[a1 + j] = p1
+        p2 = y[a2 + j] - lb[a2 + j, 0, 0] * p2
+        y[a2 + j] = p2
+        if n3 > 0:
+            p3 = y[a3 + j] - lb[a3 + j, 0, 0] * p3
+            y[a3 + j] = p3
+    for j in range(max(1, nmin), nmax):  # forward: y(k) -= l(k) y(k-1)
+        if j < n0:
+            p0 = y[a0 + j] - lb[a0 + j, 0, 0] * p0
+            y[a0 + j] = p0
+        if j < n1:
+            p1 = y[a1 + j] - lb[a1 + j, 0, 0] * p1
+            y[a1 + j] = p1
+        if j < n2:
+            p2 = y[a2 + j] - lb[a2 + j, 0, 0] * p2
+            y[a2 + j] = p2
+        if j < n3:
+            p3 = y[a3 + j] - lb[a3 + j, 0, 0] * p3
+            y[a3 + j] = p3
+    if n0 > 0:
+        p0 *= dinv[a0 + n0 - 1, 0, 0]
+        y[a0 + n0 - 1] = p0
+    if n1 > 0:
+        p1 *= dinv[a1 + n1 - 1, 0, 0]
+        y[a1 + n1 - 1] = p1
+    if n2 > 0:
+        p2 *= dinv[a2 + n2 - 1, 0, 0]
+        y[a2 + n2 - 1] = p2
+    if n3 > 0:
+        p3 *= dinv[a3 + n3 - 1, 0, 0]
+        y[a3 + n3 - 1] = p3
+    for j in range(1, nmax):  # backward: D^-1 y(k) - l(k+1) y(k+1), from each chain's end
+        if j < n0:
+            k = a0 + n0 - 1 - j
+            p0 = y[k] * dinv[k, 0, 0] - lb[k + 1, 0, 0] * p0
+            y[k] = p0
+        if j < n1:
+            k = a1 + n1 - 1 - j
+            p1 = y[k] * dinv[k, 0, 0] - lb[k + 1, 0, 0] * p1
+            y[k] = p1
+        if j < n2:
+            k = a2 + n2 - 1 - j
+            p2 = y[k] * dinv[k, 0, 0] - lb[k + 1, 0, 0] * p2
+            y[k] = p2
+        if j < n3:
+            k = a3 + n3 - 1 - j
+            p3 = y[k] * dinv[k, 0, 0] - lb[k + 1, 0, 0] * p3
+            y[k] = p3
+
+
+@njit(cache=True, inline="always", _nrt=False)
+def _fwd2(y, lb, kb, y0, y1):
+    """One forward row of 2 x 2 blocks: y(k) - l(k) y(k-1), stored and returned."""
+    r = 2 * kb
+    n0 = y[r] - (lb[kb, 0, 0] * y0 + lb[kb, 0, 1] * y1)
+    n1 = y[r + 1] - (lb[kb, 1, 0] * y0 + lb[kb, 1, 1] * y1)
+    y[r], y[r + 1] = n0, n1
+    return n0, n1
+
+
+@njit(cache=True, inline="always", _nrt=False)
+def _last2(y, dinv, kb, y0, y1):
+    """The last block of a chain: D(k)^-1 y(k), stored and returned."""
+    r = 2 * kb
+    z0 = dinv[kb, 0, 0] * y0 + dinv[kb, 0, 1] * y1
+    z1 = dinv[kb, 1, 0] * y0 + dinv[kb, 1, 1] * y1
+    y[r], y[r + 1] = z0, z1
+    return z0, z1
+
+
+@njit(cache=True, inline="always", _nrt=False)
+def _back2(y, lb, dinv, kb, z0, z1):
+    """One backward row of 2 x 2 blocks: D(k)^-1 y(k) - l(k+1)^T y(k+1)."""
+    r = 2 * kb
+    y0, y1 = y[r], y[r + 1]
+    n0 = dinv[kb, 0, 0] * y0 + dinv[kb, 0, 1] * y1 - (lb[kb + 1, 0, 0] * z0 + lb[kb + 1, 1, 0] * z1)
+    n1 = dinv[kb, 1, 0] * y0 + dinv[kb, 1, 1] * y1 - (lb[kb + 1, 0, 1] * z0 + lb[kb + 1, 1, 1] * z1)
+    y[r], y[r + 1] = n0, n1
+    return n0, n1
+
+
+@njit(cache=True, _nrt=False)
+def _chains2(ls, y, c0):
+    """:func:`_block_solve` of 2 x 2 blocks on chains c0 .. c0 + 3 at once (as
+    :func:`_chains1`: each chain's operations in its own order, the same bits)."""
+    lb, dinv = ls.lb, ls.dinv
+    a0, n0 = _ends(ls, c0)
+    a1, n1 = _ends(ls, c0 + 1)
+    a2, n2 = _ends(ls, c0 + 2)
+    a3, n3 = _ends(ls, c0 + 3)
+    nmax = max(max(n0, n1), max(n2, n3))
+    u0, v0 = (y[2 * a0], y[2 * a0 + 1]) if n0 > 0 else (0.0, 0.0)
+    u1, v1 = (y[2 * a1], y[2 * a1 + 1]) if n1 > 0 else (0.0, 0.0)
+    u2, v2 = (y[2 * a2], y[2 * a2 + 1]) if n2 > 0 else (0.0, 0.0)
+    u3, v3 = (y[2 * a3], y[2 * a3 + 1]) if n3 > 0 else (0.0, 0.0)
+    for j in range(1, nmax):
+        if j < n0:
+            u0, v0 = _fwd2(y, lb, a0 + j, u0, v0)
+        if j < n1:
+            u1, v1 = _fwd2(y, lb, a1 + j, u1, v1)
+        if j < n2:
+            u2, v2 = _fwd2(y, lb, a2 + j, u2, v2)
+        if j < n3:
+            u3, v3 = _fwd2(y, lb, a3 + j, u3, v3)
+    if n0 > 0:
+        u0, v0 = _last2(y, dinv, a0 + n0 - 1, u0, v0)
+    if n1 > 0:
+        u1, v1 = _last2(y, dinv, a1 + n1 - 1, u1, v1)
+    if n2 > 0:
+        u2, v2 = _last2(y, dinv, a2 + n2 - 1, u2, v2)
+    if n3 > 0:
+        u3, v3 = _last2(y, dinv, a3 + n3 - 1, u3, v3)
+    for j in range(1, nmax):
+        if j < n0:
+            u0, v0 = _back2(y, lb, dinv, a0 + n0 - 1 - j, u0, v0)
+        if j < n1:
+            u1, v1 = _back2(y, lb, dinv, a1 + n1 - 1 - j, u1, v1)
+        if j < n2:
+            u2, v2 = _back2(y, lb, dinv, a2 + n2 - 1 - j, u2, v2)
+        if j < n3:
+            u3, v3 = _back2(y, lb, dinv, a3 + n3 - 1 - j, u3, v3)
+
+
+@njit(cache=True, _nrt=False)
+def _chains_solve(ls, y):
+    """In place: y <- T^{-1} y on every chain, LOCKSTEP chains at a time for blocks of
+    1 x 1 and 2 x 2 (:func:`_chains1`, :func:`_chains2`), else one by one."""
+    nc = ls.chain_lo.shape[0]
+    for c0 in range(0, nc, LOCKSTEP):
+        if ls.blocks == 1:
+            _chains1(ls, y, c0)
+        elif ls.blocks == 2:
+            _chains2(ls, y, c0)
+        else:
+            for c in range(c0, min(c0 + LOCKSTEP, nc)):
+                _block_solve(ls, y, ls.chain_lo[c], ls.chain_hi[c])
+
+
 @njit(cache=True, _nrt=False)
 def factor(ls, M, C, K, cc, ck):
     """Factorise S = M + cc C + ck K (data arrays on the analysed pattern).
@@ -681,10 +855,10 @@ def solve(ls, r, x):
     y = ls.y
     for k in range(ni):
         y[k] = r[nb + k]
-    for s_ in range(ls.chain_lo.shape[0]):
-        if ls.blocks:
-            _block_solve(ls, y, ls.chain_lo[s_], ls.chain_hi[s_])
-        else:
+    if ls.blocks:
+        _chains_solve(ls, y)
+    else:
+        for s_ in range(ls.chain_lo.shape[0]):
             _band_solve(ls.L, y, ls.chain_lo[s_], ls.chain_hi[s_], b)
     z = ls.z
     for c in range(nb):
@@ -701,8 +875,7 @@ def solve(ls, r, x):
             y[k] = r[nb + k]
         for e in range(ls.bor_pos.shape[0]):
             y[ls.bor_row[e]] -= ls.Bd[e] * x[ls.bor_col[e]]
-        for s_ in range(ls.chain_lo.shape[0]):
-            _block_solve(ls, y, ls.chain_lo[s_], ls.chain_hi[s_])
+        _chains_solve(ls, y)
         for k in range(ni):
             x[nb + k] = y[k]
         return 0

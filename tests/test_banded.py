@@ -127,7 +127,7 @@ def block_tridiagonal(nb, n_blocks, s=2, seed=5):
     return A, S, chains
 
 
-@pytest.mark.parametrize("n_blocks", [[12, 7, 1], [3], [30, 2]])
+@pytest.mark.parametrize("n_blocks", [[12, 7, 1], [3], [30, 2], [5, 9, 1, 4, 7, 2]])
 @pytest.mark.parametrize("s", [2, 3])  # 2 written out (the planar string), 3 the generic path
 def test_block_tridiagonal_takes_the_corner_method(n_blocks, s):
     A, S, chains = block_tridiagonal(4, n_blocks, s=s)
@@ -182,3 +182,26 @@ def test_a_zero_pivot_deep_in_a_later_chain_is_reported():
     S = sp.csc_matrix(A)
     S.sort_indices()
     assert banded.factor(ls, S.data.copy(), z, z, 0.0, 0.0) == 0
+
+
+@pytest.mark.parametrize("s", [1, 2, 3])
+def test_chains_solved_in_lockstep_are_the_same_bits_as_one_by_one(s):
+    """The chains' solves advance LOCKSTEP chains at a time (banded._chains_solve): more
+    chains than that, of unequal lengths (one of a single block), give the same bits as
+    each chain's own solve (banded._block_solve) in turn."""
+    n_blocks = [5, 9, 1, 4, 7, 2, 6]
+    assert len(n_blocks) > banded.LOCKSTEP
+    if s == 1:
+        A, S, chains = bordered(3, n_blocks, 1, seed=3)
+    else:
+        A, S, chains = block_tridiagonal(3, n_blocks, s=s, seed=3)
+    ls, status, _, _ = solve_with(A, S, 3, chains)
+    assert status == 0 and ls.blocks == s
+    y0 = np.random.default_rng(2).standard_normal(ls.y.shape[0])
+    together, alone = y0.copy(), y0.copy()
+    banded._chains_solve(ls, together)
+    for lo, hi in zip(ls.chain_lo, ls.chain_hi, strict=True):
+        banded._block_solve(ls, alone, lo, hi)
+    assert np.array_equal(together, alone)
+    Ti = np.linalg.inv(A[3:, 3:])  # and both are T^-1 y
+    assert np.abs(together - Ti @ y0).max() <= SOLVE_RTOL * np.abs(Ti @ y0).max()
