@@ -24,6 +24,14 @@ versions it was checked with (:data:`CHECKED`) and when the method it replaces i
 ``CABLELOOP_NUMBA_REFRESH=1`` in the environment turns it off. Every module that defines
 cached kernels imports this one, so the cache folder and the replacement are in place before
 any kernel is compiled or loaded.
+
+A cached library holds its machine code and, beside it, its LLVM bitcode, which Numba needs
+only to link the library into a function compiled later. Numba parses that bitcode on every
+load, to list the symbols the library defines: 0.06-0.09 s for the time loop (1.1 MB), a
+sixth of a short run's overhead. :func:`install` also replaces the library's
+``_unserialize`` with one that reads the defined symbols from the machine code's ELF symbol
+table (:func:`elf_defined_symbols`) and parses the bitcode on first use
+(:class:`_LazyShared`), which a run never makes.
 """
 
 from __future__ import annotations
@@ -31,11 +39,12 @@ from __future__ import annotations
 import hashlib
 import os
 import re
+import struct
 import tempfile
 from pathlib import Path
 
 import numba
-from numba.core import caching
+from numba.core import caching, codegen
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -55,6 +64,77 @@ def _load_overload(self, sig, target_context):
         return self._load_overload(sig, target_context)
 
 
+def elf_defined_symbols(obj: bytes) -> set[str] | None:
+    """Names of the functions and data objects an ELF64 little-endian relocatable object
+    defines (its ``.symtab``); None if ``obj`` is not one.  These are the names Numba
+    reads from a cached library's bitcode (``JitEngine._load_defined_symbols``), less
+    the private ones that have no symbol at all."""
+    if len(obj) < 64 or obj[:6] != b"\x7fELF\x02\x01":
+        return None
+    e_shoff, e_shentsize, e_shnum = (
+        struct.unpack_from("<Q", obj, 40)[0],
+        *struct.unpack_from("<HH", obj, 58),
+    )
+    if e_shentsize != 64:
+        return None
+    sections = [struct.unpack_from("<IIQQQQIIQQ", obj, e_shoff + i * 64) for i in range(e_shnum)]
+    names: set[str] = set()
+    for sh_type, sh_offset, sh_size, sh_link, sh_entsize in (
+        (sec[1], sec[4], sec[5], sec[6], sec[9]) for sec in sections
+    ):
+        if sh_type != 2 or sh_entsize != 24:  # SHT_SYMTAB, Elf64_Sym
+            continue
+        str_off = sections[sh_link][4]
+        for st_name, st_info, _, st_shndx, _, _ in struct.iter_unpack(
+            "<IBBHQQ", obj[sh_offset : sh_offset + sh_size]
+        ):
+            # defined (not SHN_UNDEF), a function or an object (STT_OBJECT 1, STT_FUNC 2)
+            if st_name and st_shndx != 0 and st_info & 0xF in (1, 2):
+                end = obj.index(b"\0", str_off + st_name)
+                names.add(obj[str_off + st_name : end].decode())
+    return names
+
+
+class _LazyShared:
+    """``CPUCodeLibrary._shared_module`` as a property: a library loaded from the cache
+    keeps its bitcode unparsed (``_lazy_bitcode``) until something asks for the module."""
+
+    def __get__(self, lib, owner=None):
+        if lib is None:
+            return self
+        d = lib.__dict__
+        if d.get("_shared_module_") is None and d.get("_lazy_bitcode") is not None:
+            import llvmlite.binding as ll
+
+            d["_shared_module_"] = ll.parse_bitcode(d.pop("_lazy_bitcode"))
+        return d.get("_shared_module_")
+
+    def __set__(self, lib, value):
+        lib.__dict__.pop("_lazy_bitcode", None)
+        lib.__dict__["_shared_module_"] = value
+
+
+_numba_unserialize = codegen.CPUCodeLibrary._unserialize
+
+
+def _unserialize(cls, codegen_, state):
+    """Numba's ``CPUCodeLibrary._unserialize`` with the bitcode of an object-code library
+    left unparsed (:class:`_LazyShared`) and its defined symbols read from the ELF."""
+    name, kind, data = state
+    names = elf_defined_symbols(data[0]) if kind == "object" else None
+    if names is None:
+        return _numba_unserialize.__func__(cls, codegen_, state)
+    object_code, shared_bitcode = data
+    self = codegen_.create_library(name)
+    assert isinstance(self, cls)
+    self.enable_object_caching()
+    self._set_compiled_object(object_code)
+    self.__dict__["_lazy_bitcode"] = shared_bitcode
+    self._finalize_final_module()
+    self._codegen._engine._defined_symbols |= names
+    return self
+
+
 def checked() -> bool:
     """Whether this Numba is one that the replacement was checked with."""
     m = re.match(r"(\d+)\.(\d+)", numba.__version__)
@@ -63,6 +143,8 @@ def checked() -> bool:
         and (int(m[1]), int(m[2])) in CHECKED
         and hasattr(caching.Cache, "_load_overload")
         and hasattr(caching.Cache, "_guard_against_spurious_io_errors")
+        and isinstance(codegen.CPUCodeLibrary.__dict__.get("_unserialize"), classmethod)
+        and hasattr(codegen.JitEngine, "_load_defined_symbols")
     )
 
 
@@ -119,6 +201,8 @@ def install() -> bool:
     if caching.Cache.load_overload is not _numba_load_overload or not enabled():
         return False
     caching.Cache.load_overload = _load_overload
+    codegen.CPUCodeLibrary._shared_module = _LazyShared()
+    codegen.CPUCodeLibrary._unserialize = classmethod(_unserialize)
     return True
 
 

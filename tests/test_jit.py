@@ -151,3 +151,69 @@ def test_numba_caches_in_a_folder_of_this_code_unless_told_otherwise(tmp_path):
     not_a_folder = tmp_path / "file"  # a cache home that cannot hold folders: Numba's default
     not_a_folder.write_text("")
     assert cache_dir_of_a_process(XDG_CACHE_HOME=str(not_a_folder)) == ""
+
+
+def test_elf_symbols_are_the_names_numba_reads_from_the_bitcode():
+    """A cached library's defined symbols are read from its machine code's ELF symbol table
+    instead of its parsed bitcode (jitcache._unserialize): both must give the same names,
+    or Numba could not find a loaded function's entry point."""
+    import llvmlite.binding as ll
+    from numba import njit
+
+    @njit(cache=False)
+    def g(x, xp, fp, out):  # a library with another one linked in
+        interp_sorted(x, xp, fp, out)
+        return out[0] * 2.0
+
+    g(np.zeros(1), np.arange(3.0), np.arange(3.0), np.zeros(1))
+    lib = next(iter(g.overloads.values())).library
+    _, kind, (obj, bitcode) = lib.serialize_using_object_code()
+    mod = ll.parse_bitcode(bitcode)
+    from_bitcode = {
+        v.name for vs in (mod.functions, mod.global_variables) for v in vs if not v.is_declaration
+    }
+    assert kind == "object" and len(from_bitcode) > 2
+    assert jitcache.elf_defined_symbols(obj) == from_bitcode
+    assert jitcache.elf_defined_symbols(b"not an object file") is None
+
+
+_LINK_CHILD = """
+import numpy as np
+from numba import njit
+from numba.core import codegen
+import jitcache
+from fem.kernels import interp_sorted
+x, xp, fp = np.linspace(-1, 4, 11), np.arange(4.0), np.array([0.0, 1.0, 4.0, 9.0])
+out = np.empty_like(x)
+interp_sorted(x, xp, fp, out)  # loaded from the cache (compiled there by the parent)
+lib = next(iter(interp_sorted.overloads.values())).library
+lazy = "_lazy_bitcode" in lib.__dict__
+
+@njit(cache=False)
+def twice(x, xp, fp, out):  # compiled now: links the cached library's bitcode in
+    interp_sorted(x, xp, fp, out)
+    return 2.0 * out
+
+right = np.array_equal(twice(x, xp, fp, out), 2.0 * np.interp(x, xp, fp))
+print(jitcache.enabled(), lazy, "_lazy_bitcode" in lib.__dict__, right)
+"""
+
+
+def test_a_cached_library_links_into_a_later_compilation():
+    """The fast load leaves a cached library's bitcode unparsed; a function compiled later
+    that calls the cached one still links it in (the bitcode parsed on that first use)."""
+    for refresh in ("", "1"):
+        r = subprocess.run(
+            [sys.executable, "-c", _LINK_CHILD],
+            cwd=ROOT,
+            env=dict(os.environ, CABLELOOP_NUMBA_REFRESH=refresh),
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
+        assert r.returncode == 0, r.stderr[-3000:]
+        enabled, lazy, still_lazy, right = r.stdout.split()
+        assert right == "True"
+        assert still_lazy == "False"
+        if jitcache.checked():
+            assert (enabled, lazy) == (("True", "True") if refresh == "" else ("False", "False"))
