@@ -536,4 +536,11 @@ def _main(argv: Sequence[str] | None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    code = main()
+    # The process ends here: the interpreter's last collections need not traverse its
+    # tens of thousands of objects (most of them Numba's), which all live to the end;
+    # 0.06-0.09 s of a short run's 0.6 s (docs/performance.md, start-up).
+    import gc
+
+    gc.freeze()
+    raise SystemExit(code)
