@@ -341,8 +341,19 @@ def compile_times() -> dict:
     return {"cold_start_s": out[0], "warm_start_s": out[1]}
 
 
+def _user_env(**changes: str) -> dict:
+    """The environment of a user's shell for a timed process: this one's, with ``changes``,
+    and with Python's bytecode cache on (its default).  The project's machine sets
+    PYTHONDONTWRITEBYTECODE=1, under which every process compiles this project's sources
+    again (0.04-0.05 s; the installed packages have their bytecode from pip)."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    return env | changes
+
+
 def _timed(args: list[str], env: dict | None = None) -> tuple[float, str]:
-    """Wall time of one fresh process (s) and its standard output."""
+    """Wall time of one fresh process (s) and its standard output (environment: ``env``,
+    by default :func:`_user_env`)."""
+    env = _user_env() if env is None else env
     t = time.perf_counter()
     r = subprocess.run(args, cwd=ROOT, env=env, capture_output=True, text=True, check=True)
     return time.perf_counter() - t, r.stdout
@@ -354,10 +365,11 @@ def start_up(reps: int = 5) -> dict:
 
     The overhead of a run is its process's wall time less the loop's (``wall_time`` of
     the run's summary, which includes loading the loop from Numba's cache). Fastest of
-    ``reps``, the two ways of loading in turn; the cache is warmed by one run first.
+    ``reps``, the two ways of loading in turn; Numba's cache and Python's bytecode cache
+    are warmed by one run first (:func:`_user_env`).
     """
     run = [sys.executable, "-m", "studies.run"]
-    base = dict(os.environ, CABLELOOP_NUMBA_REFRESH="")
+    base = _user_env(CABLELOOP_NUMBA_REFRESH="")
     ways = {"jit": base, "numba_refresh": dict(base, CABLELOOP_NUMBA_REFRESH="1")}
     res: dict = {"help_s": min(_timed([*run, "--help"], base)[0] for _ in range(reps))}
     with tempfile.TemporaryDirectory() as tmp:
