@@ -162,15 +162,19 @@ def step(m, ls, w, t0, dt, alpha, tol, max_it, modified):
     # loops latency-bound (the same bits; docs/performance.md).
     single = nrm.shape[0] == 1
     nrm[:, 4] = 0.0
+    # the predictor (constant acceleration) and the first iterate, in one pass; each
+    # correction below updates a1 and the next iterate in one pass too (the same
+    # operations in the same order as in separate passes: the same bits)
+    s4 = 0.0
     for i in range(n):
-        # the predictor (constant acceleration)
-        w.qp[i] = w.q[i] + dt * w.v[i] + dt * dt * (0.5 - beta) * w.a[i]
-        w.vp[i] = w.v[i] + dt * (1.0 - gamma) * w.a[i]
-        w.a1[i] = w.a[i]
+        qp = w.q[i] + dt * w.v[i] + dt * dt * (0.5 - beta) * w.a[i]
+        vp = w.v[i] + dt * (1.0 - gamma) * w.a[i]
+        a1 = w.a[i]
+        w.qp[i], w.vp[i], w.a1[i] = qp, vp, a1
+        w.q1[i] = qp + bdt2 * a1
+        w.v1[i] = vp + gdt * a1
+        s4 += w.r[i] * w.r[i]
     if single:
-        s4 = 0.0
-        for i in range(n):
-            s4 += w.r[i] * w.r[i]
         nrm[0, 4] = s4
     else:
         for i in range(n):
@@ -181,9 +185,6 @@ def step(m, ls, w, t0, dt, alpha, tol, max_it, modified):
     reuse = w.linear[0] != 0 and w.fact[0] == 1.0 and w.fact[1] == cc and w.fact[2] == ck
     res = np.inf
     for it in range(1, max_it + 1):
-        for i in range(n):
-            w.q1[i] = w.qp[i] + bdt2 * w.a1[i]
-            w.v1[i] = w.vp[i] + gdt * w.a1[i]
         matrices = (it == 1 or not modified) and not reuse
         if EVALUATE(m, t1, w.q1, w.v1, w.a1, w.f_int, w.f_ext, w.Ma, w.K, w.C, w.M, matrices):
             return DOMAIN, it - 1, res
@@ -229,7 +230,10 @@ def step(m, ls, w, t0, dt, alpha, tol, max_it, modified):
             w.fact[0], w.fact[1], w.fact[2] = 1.0, cc, ck
         SOLVE(ls, w.R, w.x)
         for i in range(n):
-            w.a1[i] -= w.x[i]
+            a1 = w.a1[i] - w.x[i]
+            w.a1[i] = a1
+            w.q1[i] = w.qp[i] + bdt2 * a1
+            w.v1[i] = w.vp[i] + gdt * a1
     return NOT_CONVERGED, max_it, res
 
 
