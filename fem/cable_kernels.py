@@ -18,6 +18,7 @@ from numba import njit
 import jitcache  # noqa: F401  (Numba's cache folder and fast load, before any kernel)
 from fem import drive, kernels
 from fem.drive import DriveData
+from fem.kernels import U
 
 # compiled without Numba's runtime (_nrt=False) unless a function allocates: no reference
 # counting of the arrays handed in (docs/theory.md, 4.2)
@@ -159,8 +160,8 @@ def audit_terms(m, t, q, v, energy, power):
         for k in range(Ns):
             e = e0 + k
             if 0 < k < Ns - 1:  # between interior nodes: constant h, no flux
-                di, dj = d0 + k - 1, d0 + k
-                h = m.node_s0[n0 + k + 1] - m.node_s0[n0 + k]
+                di, dj = U(d0 + k - 1), U(d0 + k)  # no wraparound (fem.kernels.U)
+                h = m.node_s0[U(n0 + k + 1)] - m.node_s0[U(n0 + k)]
                 eps = (q[dj] - q[di]) / h
                 deps = (v[dj] - v[di]) / h
                 vi, vj = v[di], v[dj]
@@ -308,14 +309,15 @@ def _assemble(m, t, q, v, a, f_int, f_ext, Ma, K, C, M):
         hmin = min(hmin, h0)
         _element_Ma(m, e0, h0, a, Ma)
         for k in range(1, Ns - 1):  # element e0 + k between DOFs d0 + k - 1 and d0 + k
-            di, dj = d0 + k - 1, d0 + k
-            h = m.node_s0[n0 + k + 1] - m.node_s0[n0 + k]
+            di, dj = U(d0 + k - 1), U(d0 + k)  # no wraparound (fem.kernels.U)
+            h = m.node_s0[U(n0 + k + 1)] - m.node_s0[U(n0 + k)]
             hmin = min(hmin, h)
             eps = (q[dj] - q[di]) / h
             N, _ = kernels.tension(eps, (v[dj] - v[di]) / h, EA, etaA, T0, slack)
             f_int[di] -= N
             f_int[dj] += N
-            pii, pij, pji, pjj = m.diag_pos[di], m.up_pos[di], m.low_pos[di], m.diag_pos[dj]
+            pii, pij = U(m.diag_pos[di]), U(m.up_pos[di])
+            pji, pjj = U(m.low_pos[di]), U(m.diag_pos[dj])
             if N > 0.0 or not slack:
                 ke = EA / h
                 ce = etaA / h
@@ -404,8 +406,8 @@ def _forces_light(m, t, q, v, a, f_int, f_ext, Ma):
         e0, n0, d0, Ns = m.span_e0[s], m.span_n0[s], m.span_d0[s], m.span_N[s]
         hmin = min(hmin, _forces_element(m, e0, q, v, a, f_int, Ma))
         for k in range(1, Ns - 1):
-            di, dj = d0 + k - 1, d0 + k
-            h = m.node_s0[n0 + k + 1] - m.node_s0[n0 + k]
+            di, dj = U(d0 + k - 1), U(d0 + k)  # no wraparound (fem.kernels.U)
+            h = m.node_s0[U(n0 + k + 1)] - m.node_s0[U(n0 + k)]
             hmin = min(hmin, h)
             eps = (q[dj] - q[di]) / h
             N, _ = kernels.tension(eps, (v[dj] - v[di]) / h, EA, etaA, T0, slack)
@@ -570,8 +572,8 @@ def record(m, t, q, v, a, row):
         for j in range(N):
             e = e0 + j
             if 0 < j < N - 1:
-                di, dj = d0 + j - 1, d0 + j
-                h = m.node_s0[n0 + j + 1] - m.node_s0[n0 + j]
+                di, dj = U(d0 + j - 1), U(d0 + j)  # no wraparound (fem.kernels.U)
+                h = m.node_s0[U(n0 + j + 1)] - m.node_s0[U(n0 + j)]
                 d = q[dj] - q[di]
                 eps = d / h
                 deps = (v[dj] - v[di]) / h

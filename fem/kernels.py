@@ -32,7 +32,7 @@ from fem import drive
 # compiled without Numba's runtime (_nrt=False) unless a function allocates: no reference
 # counting of the arrays handed in (docs/theory.md, 4.2)
 
-__all__ = ["node_fields", "element_state", "tension", "body_audit"]
+__all__ = ["U", "node_fields", "element_state", "tension", "body_audit"]
 
 
 @njit(cache=True, _nrt=True)
@@ -94,6 +94,13 @@ def interp_sorted(x, xp, fp, out):
             if r != r and fp[j] == fp[j + 1]:
                 r = fp[j]
         out[i] = r
+
+
+# The index type of the hot loops.  Numba maps a negative signed index to the array's end,
+# which costs a shift, a mask and an add for every access whose index it cannot prove
+# non-negative (an index read from an array, say); an unsigned index skips that.  A free
+# cast, for indices known to be >= 0 only (docs/performance.md, kernels).
+U = np.uint64
 
 
 @njit(cache=True, inline="always", _nrt=False)

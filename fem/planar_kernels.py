@@ -36,7 +36,7 @@ from numba import njit
 import jitcache  # noqa: F401  (Numba's cache folder and fast load, before any kernel)
 from fem import drive
 from fem.drive import DriveData
-from fem.kernels import body_audit, interp_sorted, tension
+from fem.kernels import U, body_audit, interp_sorted, tension
 
 # compiled without Numba's runtime (_nrt=False) unless a function allocates: no reference
 # counting of the arrays handed in (docs/theory.md, 4.2)
@@ -243,12 +243,14 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
             # law and tangents as the general path below, written out in this loop
             i, j = m.elem[e, 0], m.elem[e, 1]
             di, dj = m.node_dof[i, 0], m.node_dof[j, 0]
-            h = m.node_s0[j] - m.node_s0[i]
+            # unsigned indices: no negative-index wraparound (fem.kernels.U)
+            i0, i1, j0, j1 = U(di), U(di + 1), U(dj), U(dj + 1)
+            h = m.node_s0[U(j)] - m.node_s0[U(i)]
             if h <= 0.0:
                 return 1
-            s = m.elem_span[e]
-            dl, om = q[dj] - q[di], q[dj + 1] - q[di + 1]
-            ddl, dom = v[dj] - v[di], v[dj + 1] - v[di + 1]
+            s = U(m.elem_span[e])
+            dl, om = q[j0] - q[i0], q[j1] - q[i1]
+            ddl, dom = v[j0] - v[i0], v[j1] - v[i1]
             # chord() with dh = 0, with one division per length
             cx = h + dl
             l = math.sqrt(cx * cx + om * om)
@@ -271,8 +273,8 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
             D01 = 0.0
             D11 = 0.0
             if wet:
-                Vx = 0.5 * (v[di] + v[dj])
-                Vy = 0.5 * (v[di + 1] + v[dj + 1])
+                Vx = 0.5 * (v[i0] + v[j0])
+                Vy = 0.5 * (v[i1] + v[j1])
                 Fx, Fy, Vt, Vn = _drag_force(cn, ct, l, e1, e2, Vx, Vy)
                 # 2 c |V| l / 4: each node carries half, V is the mean of the two
                 an = 0.5 * cn * abs(Vn) * l
@@ -281,20 +283,20 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
                 D11 = an * e1 * e1 + at * e2 * e2
                 D01 = (at - an) * e1 * e2
             fu, fw = N * e1, N * e2
-            f_int[di] -= fu
-            f_int[di + 1] -= fw
-            f_int[dj] += fu
-            f_int[dj + 1] += fw
+            f_int[i0] -= fu
+            f_int[i1] -= fw
+            f_int[j0] += fu
+            f_int[j1] += fw
             lu, lw = qu + 0.5 * Fx, qw + 0.5 * Fy
-            f_ext[di] += lu
-            f_ext[di + 1] += lw
-            f_ext[dj] += lu
-            f_ext[dj + 1] += lw
+            f_ext[i0] += lu
+            f_ext[i1] += lw
+            f_ext[j0] += lu
+            f_ext[j1] += lw
             mh = mu * h
-            Ma[di] += mh * (mw * a[di] + mo * a[dj])
-            Ma[di + 1] += mh * (mw * a[di + 1] + mo * a[dj + 1])
-            Ma[dj] += mh * (mo * a[di] + mw * a[dj])
-            Ma[dj + 1] += mh * (mo * a[di + 1] + mw * a[dj + 1])
+            Ma[i0] += mh * (mw * a[i0] + mo * a[j0])
+            Ma[i1] += mh * (mw * a[i1] + mo * a[j1])
+            Ma[j0] += mh * (mo * a[i0] + mw * a[j0])
+            Ma[j1] += mh * (mo * a[i1] + mw * a[j1])
             if not matrices:
                 continue
             # local (u_i, w_i, u_j, w_j) = element slots (0, 2, 3, 5), B signs (-, -, +, +):
@@ -311,7 +313,8 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
             mdi, moi = mh * mw, mh * mo
             # same node (i, i) and (j, j): slots (0, 2) and (3, 5)
             for o in (0, 3):
-                p_uu, p_uw, p_wu, p_ww = sc[7 * o], sc[7 * o + 2], sc[7 * o + 12], sc[7 * o + 14]
+                p_uu, p_uw = U(sc[7 * o]), U(sc[7 * o + 2])
+                p_wu, p_ww = U(sc[7 * o + 12]), U(sc[7 * o + 14])
                 K[p_uu] += kuu
                 K[p_ww] += kww
                 K[p_uw] += kuw
@@ -325,7 +328,8 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
             # node pairs (i, j) and (j, i)
             for r0, c0 in ((0, 3), (3, 0)):
                 b0 = 6 * r0 + c0
-                p_uu, p_uw, p_wu, p_ww = sc[b0], sc[b0 + 2], sc[b0 + 12], sc[b0 + 14]
+                p_uu, p_uw = U(sc[b0]), U(sc[b0 + 2])
+                p_wu, p_ww = U(sc[b0 + 12]), U(sc[b0 + 14])
                 K[p_uu] -= kuu
                 K[p_ww] -= kww
                 K[p_uw] -= kuw
@@ -462,9 +466,10 @@ def audit(m, t, q, v, energy, power):
         if m.elem_plain[e]:
             # span-interior element (as in evaluate): h fixed, no flux
             di, dj = nd[i, 0], nd[j, 0]
-            h = ns0[j] - ns0[i]
-            delta, omega = q[dj] - q[di], q[dj + 1] - q[di + 1]
-            dui, duj, dwi, dwj = v[di], v[dj], v[di + 1], v[dj + 1]
+            i0, i1, j0, j1 = U(di), U(di + 1), U(dj), U(dj + 1)  # no wraparound (U)
+            h = ns0[U(j)] - ns0[U(i)]
+            delta, omega = q[j0] - q[i0], q[j1] - q[i1]
+            dui, duj, dwi, dwj = v[i0], v[j0], v[i1], v[j1]
             cx = h + delta
             l = math.sqrt(cx * cx + omega * omega)
             il, ih = 1.0 / l, 1.0 / h
@@ -479,9 +484,7 @@ def audit(m, t, q, v, energy, power):
                 + mu * mo * (dui * duj + dwi * dwj)
             )
             P0y, ex, ey = m.span_geom[s, 1], m.span_geom[s, 2], m.span_geom[s, 3]
-            ybar = P0y + 0.5 * (
-                (ns0[i] + q[di] + ns0[j] + q[dj]) * ey + (q[di + 1] + q[dj + 1]) * ex
-            )
+            ybar = P0y + 0.5 * ((ns0[U(i)] + q[i0] + ns0[U(j)] + q[j0]) * ey + (q[i1] + q[j1]) * ex)
             grav += m.span_wnet[s] * h * ybar
             cn, ct = m.span_drag[s, 0], m.span_drag[s, 1]
             if cn > 0.0 or ct > 0.0:
@@ -803,9 +806,10 @@ def record(m, t, q, v, a, row):
         for k in range(N):
             i, j = m.elem[e0 + k, 0], m.elem[e0 + k, 1]
             if m.elem_plain[e0 + k]:  # span-interior nodes: _node's values, read directly
-                di, dj = nd[i, 0], nd[j, 0]
-                ui, dui, wi, dwi, Si, dSi = q[di], v[di], q[di + 1], v[di + 1], ns0[i], 0.0
-                uj, duj, wj, dwj, Sj, dSj = q[dj], v[dj], q[dj + 1], v[dj + 1], ns0[j], 0.0
+                i0, i1 = U(nd[i, 0]), U(nd[i, 0] + 1)  # no wraparound (fem.kernels.U)
+                j0, j1 = U(nd[j, 0]), U(nd[j, 0] + 1)
+                ui, dui, wi, dwi, Si, dSi = q[i0], v[i0], q[i1], v[i1], ns0[U(i)], 0.0
+                uj, duj, wj, dwj, Sj, dSj = q[j0], v[j0], q[j1], v[j1], ns0[U(j)], 0.0
             else:
                 ui, dui, wi, dwi, Si, dSi = _node(nd, nc, ns, ns0, i, q, v)
                 uj, duj, wj, dwj, Sj, dSj = _node(nd, nc, ns, ns0, j, q, v)

@@ -33,6 +33,9 @@ from numba import njit
 
 import jitcache  # noqa: F401  (Numba's cache folder and fast load, before any kernel)
 
+# unsigned row indices in the recurrences: no negative-index wraparound (as fem.kernels.U)
+U = np.uint64
+
 # compiled without Numba's runtime (_nrt=False) unless a function allocates: no reference
 # counting of the arrays handed in (docs/theory.md, 4.2)
 
@@ -255,7 +258,11 @@ def _fill(ls, M, C, K, cc, ck):
     for k in range(L.shape[0]):
         for d in range(L.shape[1]):
             p = pos[k, d]
-            L[k, d] = M[p] + cc * C[p] + ck * K[p] if p >= 0 else 0.0
+            if p >= 0:
+                u = U(p)
+                L[k, d] = M[u] + cc * C[u] + ck * K[u]
+            else:
+                L[k, d] = 0.0
 
 
 @njit(cache=True, _nrt=False)
@@ -341,7 +348,7 @@ def _pivot1(L, lb, dinv, kb, first):
         lb[kb, 0, 0] = 0.0
     else:
         off = L[kb, 1]
-        lk = off * dinv[kb - 1, 0, 0]
+        lk = off * dinv[kb - U(1), 0, 0]
         lb[kb, 0, 0] = lk
         d -= lk * off
     if not (d != 0.0 and np.isfinite(d)):
@@ -354,20 +361,17 @@ def _pivot1(L, lb, dinv, kb, first):
 def _pivot2(L, lb, dinv, kb, first):
     """Block kb's pivot of a chain of 2 x 2 blocks, written out (as :func:`_pivot1`;
     returns -1, or the number of negative diagonal entries of D(k))."""
-    r = 2 * kb
-    t00, t10, t11 = L[r, 0], L[r + 1, 1], L[r + 1, 0]
+    r = U(2) * kb
+    r1 = r + U(1)
+    t00, t10, t11 = L[r, 0], L[r1, 1], L[r1, 0]
     t01 = t10
     if first:
         lb[kb, 0, 0], lb[kb, 0, 1], lb[kb, 1, 0], lb[kb, 1, 1] = 0.0, 0.0, 0.0, 0.0
     else:
         # T(k, k-1) entries: (r, r-2), (r, r-1), (r+1, r-2), (r+1, r-1)
-        a00, a01, a10, a11 = L[r, 2], L[r, 1], L[r + 1, 3], L[r + 1, 2]
-        e00, e01, e10, e11 = (
-            dinv[kb - 1, 0, 0],
-            dinv[kb - 1, 0, 1],
-            dinv[kb - 1, 1, 0],
-            dinv[kb - 1, 1, 1],
-        )
+        a00, a01, a10, a11 = L[r, 2], L[r, 1], L[r1, 3], L[r1, 2]
+        k0 = kb - U(1)
+        e00, e01, e10, e11 = dinv[k0, 0, 0], dinv[k0, 0, 1], dinv[k0, 1, 0], dinv[k0, 1, 1]
         l00 = a00 * e00 + a01 * e10
         l01 = a00 * e01 + a01 * e11
         l10 = a10 * e00 + a11 * e10
@@ -408,9 +412,9 @@ def _top_down(ls):
             if j >= (hi[c] - lo[c]) // s:
                 continue
             if s == 1:
-                k = _pivot1(L, lb, dinv, b0 + j, j == 0)
+                k = _pivot1(L, lb, dinv, U(b0 + j), j == 0)
             else:
-                k = _pivot2(L, lb, dinv, b0 + j, j == 0)
+                k = _pivot2(L, lb, dinv, U(b0 + j), j == 0)
             if k < 0:
                 return 1, bad
             bad += k
@@ -635,6 +639,22 @@ def _ends(ls, c):
     return ls.chain_lo[c] // s, (ls.chain_hi[c] - ls.chain_lo[c]) // s
 
 
+@njit(cache=True, inline="always", _nrt=False)
+def _fwd1(y, lb, k, p):
+    """One forward row of 1 x 1 blocks: y(k) - l(k) y(k-1), stored and returned."""
+    p = y[k] - lb[k, 0, 0] * p
+    y[k] = p
+    return p
+
+
+@njit(cache=True, inline="always", _nrt=False)
+def _back1(y, lb, dinv, k, k1, p):
+    """One backward row of 1 x 1 blocks (k1 = k + 1): D(k)^-1 y(k) - l(k+1) y(k+1)."""
+    p = y[k] * dinv[k, 0, 0] - lb[k1, 0, 0] * p
+    y[k] = p
+    return p
+
+
 @njit(cache=True, _nrt=False)
 def _chains1(ls, y, c0):
     """:func:`_block_solve` of 1 x 1 blocks on chains c0 .. c0 + 3 at once (LOCKSTEP).
@@ -642,41 +662,27 @@ def _chains1(ls, y, c0):
     Each chain's forward and backward recurrence is a chain of dependent multiply-adds;
     one chain after another, the processor waits for each.  Advanced in lockstep, one
     row of each chain in turn, the recurrences of different chains overlap.  Every
-    chain gets the same operations in the same order as alone: the same bits."""
+    chain gets the same operations in the same order as alone: the same bits.  Rows are
+    indexed unsigned (fem.kernels.U: no negative-index wraparound)."""
     lb, dinv = ls.lb, ls.dinv
     a0, n0 = _ends(ls, c0)
     a1, n1 = _ends(ls, c0 + 1)
     a2, n2 = _ends(ls, c0 + 2)
     a3, n3 = _ends(ls, c0 + 3)
     nmax = max(max(n0, n1), max(n2, n3))
-    p0 = y[a0] if n0 > 0 else 0.0
-    p1 = y[a1] if n1 > 0 else 0.0
-    p2 = y[a2] if n2 > 0 else 0.0
-    p3 = y[a3] if n3 > 0 else 0.0
-    nmin = min(min(n0, n1), min(n2, n3)) if n3 > 0 else min(min(n0, n1), n2) if n2 > 0 else 0
-    for j in range(1, nmin):  # the rows that every chain has, unguarded
-        p0 = y[a0 + j] - lb[a0 + j, 0, 0] * p0
-        y[a0 + j] = p0
-        p1 = y[a1 + j] - lb[a1 + j, 0, 0] * p1
-        y[a1 + j] = p1
-        p2 = y[a2 + j] - lb[a2 + j, 0, 0] * p2
-        y[a2 + j] = p2
-        if n3 > 0:
-            p3 = y[a3 + j] - lb[a3 + j, 0, 0] * p3
-            y[a3 + j] = p3
-    for j in range(max(1, nmin), nmax):  # forward: y(k) -= l(k) y(k-1)
+    p0 = y[U(a0)] if n0 > 0 else 0.0
+    p1 = y[U(a1)] if n1 > 0 else 0.0
+    p2 = y[U(a2)] if n2 > 0 else 0.0
+    p3 = y[U(a3)] if n3 > 0 else 0.0
+    for j in range(1, nmax):  # forward: y(k) -= l(k) y(k-1)
         if j < n0:
-            p0 = y[a0 + j] - lb[a0 + j, 0, 0] * p0
-            y[a0 + j] = p0
+            p0 = _fwd1(y, lb, U(a0 + j), p0)
         if j < n1:
-            p1 = y[a1 + j] - lb[a1 + j, 0, 0] * p1
-            y[a1 + j] = p1
+            p1 = _fwd1(y, lb, U(a1 + j), p1)
         if j < n2:
-            p2 = y[a2 + j] - lb[a2 + j, 0, 0] * p2
-            y[a2 + j] = p2
+            p2 = _fwd1(y, lb, U(a2 + j), p2)
         if j < n3:
-            p3 = y[a3 + j] - lb[a3 + j, 0, 0] * p3
-            y[a3 + j] = p3
+            p3 = _fwd1(y, lb, U(a3 + j), p3)
     if n0 > 0:
         p0 *= dinv[a0 + n0 - 1, 0, 0]
         y[a0 + n0 - 1] = p0
@@ -691,30 +697,23 @@ def _chains1(ls, y, c0):
         y[a3 + n3 - 1] = p3
     for j in range(1, nmax):  # backward: D^-1 y(k) - l(k+1) y(k+1), from each chain's end
         if j < n0:
-            k = a0 + n0 - 1 - j
-            p0 = y[k] * dinv[k, 0, 0] - lb[k + 1, 0, 0] * p0
-            y[k] = p0
+            p0 = _back1(y, lb, dinv, U(a0 + n0 - 1 - j), U(a0 + n0 - j), p0)
         if j < n1:
-            k = a1 + n1 - 1 - j
-            p1 = y[k] * dinv[k, 0, 0] - lb[k + 1, 0, 0] * p1
-            y[k] = p1
+            p1 = _back1(y, lb, dinv, U(a1 + n1 - 1 - j), U(a1 + n1 - j), p1)
         if j < n2:
-            k = a2 + n2 - 1 - j
-            p2 = y[k] * dinv[k, 0, 0] - lb[k + 1, 0, 0] * p2
-            y[k] = p2
+            p2 = _back1(y, lb, dinv, U(a2 + n2 - 1 - j), U(a2 + n2 - j), p2)
         if j < n3:
-            k = a3 + n3 - 1 - j
-            p3 = y[k] * dinv[k, 0, 0] - lb[k + 1, 0, 0] * p3
-            y[k] = p3
+            p3 = _back1(y, lb, dinv, U(a3 + n3 - 1 - j), U(a3 + n3 - j), p3)
 
 
 @njit(cache=True, inline="always", _nrt=False)
 def _fwd2(y, lb, kb, y0, y1):
     """One forward row of 2 x 2 blocks: y(k) - l(k) y(k-1), stored and returned."""
-    r = 2 * kb
+    r = U(2) * kb
+    r1 = r + U(1)
     n0 = y[r] - (lb[kb, 0, 0] * y0 + lb[kb, 0, 1] * y1)
-    n1 = y[r + 1] - (lb[kb, 1, 0] * y0 + lb[kb, 1, 1] * y1)
-    y[r], y[r + 1] = n0, n1
+    n1 = y[r1] - (lb[kb, 1, 0] * y0 + lb[kb, 1, 1] * y1)
+    y[r], y[r1] = n0, n1
     return n0, n1
 
 
@@ -729,13 +728,14 @@ def _last2(y, dinv, kb, y0, y1):
 
 
 @njit(cache=True, inline="always", _nrt=False)
-def _back2(y, lb, dinv, kb, z0, z1):
-    """One backward row of 2 x 2 blocks: D(k)^-1 y(k) - l(k+1)^T y(k+1)."""
-    r = 2 * kb
-    y0, y1 = y[r], y[r + 1]
-    n0 = dinv[kb, 0, 0] * y0 + dinv[kb, 0, 1] * y1 - (lb[kb + 1, 0, 0] * z0 + lb[kb + 1, 1, 0] * z1)
-    n1 = dinv[kb, 1, 0] * y0 + dinv[kb, 1, 1] * y1 - (lb[kb + 1, 0, 1] * z0 + lb[kb + 1, 1, 1] * z1)
-    y[r], y[r + 1] = n0, n1
+def _back2(y, lb, dinv, kb, kb1, z0, z1):
+    """One backward row of 2 x 2 blocks (kb1 = kb + 1): D(k)^-1 y(k) - l(k+1)^T y(k+1)."""
+    r = U(2) * kb
+    r1 = r + U(1)
+    y0, y1 = y[r], y[r1]
+    n0 = dinv[kb, 0, 0] * y0 + dinv[kb, 0, 1] * y1 - (lb[kb1, 0, 0] * z0 + lb[kb1, 1, 0] * z1)
+    n1 = dinv[kb, 1, 0] * y0 + dinv[kb, 1, 1] * y1 - (lb[kb1, 0, 1] * z0 + lb[kb1, 1, 1] * z1)
+    y[r], y[r1] = n0, n1
     return n0, n1
 
 
@@ -755,13 +755,13 @@ def _chains2(ls, y, c0):
     u3, v3 = (y[2 * a3], y[2 * a3 + 1]) if n3 > 0 else (0.0, 0.0)
     for j in range(1, nmax):
         if j < n0:
-            u0, v0 = _fwd2(y, lb, a0 + j, u0, v0)
+            u0, v0 = _fwd2(y, lb, U(a0 + j), u0, v0)
         if j < n1:
-            u1, v1 = _fwd2(y, lb, a1 + j, u1, v1)
+            u1, v1 = _fwd2(y, lb, U(a1 + j), u1, v1)
         if j < n2:
-            u2, v2 = _fwd2(y, lb, a2 + j, u2, v2)
+            u2, v2 = _fwd2(y, lb, U(a2 + j), u2, v2)
         if j < n3:
-            u3, v3 = _fwd2(y, lb, a3 + j, u3, v3)
+            u3, v3 = _fwd2(y, lb, U(a3 + j), u3, v3)
     if n0 > 0:
         u0, v0 = _last2(y, dinv, a0 + n0 - 1, u0, v0)
     if n1 > 0:
@@ -772,13 +772,13 @@ def _chains2(ls, y, c0):
         u3, v3 = _last2(y, dinv, a3 + n3 - 1, u3, v3)
     for j in range(1, nmax):
         if j < n0:
-            u0, v0 = _back2(y, lb, dinv, a0 + n0 - 1 - j, u0, v0)
+            u0, v0 = _back2(y, lb, dinv, U(a0 + n0 - 1 - j), U(a0 + n0 - j), u0, v0)
         if j < n1:
-            u1, v1 = _back2(y, lb, dinv, a1 + n1 - 1 - j, u1, v1)
+            u1, v1 = _back2(y, lb, dinv, U(a1 + n1 - 1 - j), U(a1 + n1 - j), u1, v1)
         if j < n2:
-            u2, v2 = _back2(y, lb, dinv, a2 + n2 - 1 - j, u2, v2)
+            u2, v2 = _back2(y, lb, dinv, U(a2 + n2 - 1 - j), U(a2 + n2 - j), u2, v2)
         if j < n3:
-            u3, v3 = _back2(y, lb, dinv, a3 + n3 - 1 - j, u3, v3)
+            u3, v3 = _back2(y, lb, dinv, U(a3 + n3 - 1 - j), U(a3 + n3 - j), u3, v3)
 
 
 @njit(cache=True, _nrt=False)
