@@ -504,6 +504,57 @@ def _corners(ls, b0, nbk, cr, P, D):
             cr[0, 1, i, j] = cr[1, 0, j, i]
 
 
+@njit(cache=True, inline="always", _nrt=False)
+def _corner_row1(lb, dinv, k, p, acc):
+    """One row of :func:`_corners`' 1 x 1 recurrence: P(k) = -l(k) P(k-1), flushed to
+    zero below 1e-150, and the sum of P(k)^2 / D(k)."""
+    p = -lb[k, 0, 0] * p
+    if abs(p) < 1e-150:
+        p = 0.0
+    return p, acc + p * p * dinv[k, 0, 0]
+
+
+@njit(cache=True, inline="always", _nrt=False)
+def _corner_end1(ls, c, a, n, p, acc):
+    """Chain c's end blocks of T^-1 from its recurrence's result (as :func:`_corners`)."""
+    if n > 0:
+        cr, dl = ls.corner[c], ls.dinv[a + n - 1, 0, 0]
+        cr[0, 0, 0, 0] = acc
+        cr[1, 1, 0, 0] = dl
+        cr[1, 0, 0, 0] = cr[0, 1, 0, 0] = dl * p
+
+
+@njit(cache=True, _nrt=False)
+def _corners1(ls, c0):
+    """:func:`_corners` of 1 x 1 blocks on chains c0 .. c0 + 3 at once (LOCKSTEP): each
+    chain's multiply chain in its own registers, so that they overlap (the same
+    operations in the same order for each chain: the same bits)."""
+    lb, dinv = ls.lb, ls.dinv
+    a0, n0 = _ends(ls, c0)
+    a1, n1 = _ends(ls, c0 + 1)
+    a2, n2 = _ends(ls, c0 + 2)
+    a3, n3 = _ends(ls, c0 + 3)
+    nmax = max(max(n0, n1), max(n2, n3))
+    p0 = p1 = p2 = p3 = 1.0
+    s0 = dinv[a0, 0, 0] if n0 > 0 else 0.0
+    s1 = dinv[a1, 0, 0] if n1 > 0 else 0.0
+    s2 = dinv[a2, 0, 0] if n2 > 0 else 0.0
+    s3 = dinv[a3, 0, 0] if n3 > 0 else 0.0
+    for j in range(1, nmax):
+        if j < n0:
+            p0, s0 = _corner_row1(lb, dinv, U(a0 + j), p0, s0)
+        if j < n1:
+            p1, s1 = _corner_row1(lb, dinv, U(a1 + j), p1, s1)
+        if j < n2:
+            p2, s2 = _corner_row1(lb, dinv, U(a2 + j), p2, s2)
+        if j < n3:
+            p3, s3 = _corner_row1(lb, dinv, U(a3 + j), p3, s3)
+    _corner_end1(ls, c0, a0, n0, p0, s0)
+    _corner_end1(ls, c0 + 1, a1, n1, p1, s1)
+    _corner_end1(ls, c0 + 2, a2, n2, p2, s2)
+    _corner_end1(ls, c0 + 3, a3, n3, p3, s3)
+
+
 @njit(cache=True, _nrt=False)
 def _corner_factor(ls, M, C, K, cc, ck):
     """Block LDL^T of a block tridiagonal T (blocks of ls.blocks DOFs) and the end blocks
@@ -545,7 +596,11 @@ def _corner_factor(ls, M, C, K, cc, ck):
                     dinv[kb, i, j] = T[i, j]
             if _invert(dinv[kb]) != 0:
                 return 1, bad
-        _corners(ls, b0, nbk, ls.corner[c], P, D)
+        if s != 1:  # chains of 1 x 1 blocks: _corners1 below, in lockstep
+            _corners(ls, b0, nbk, ls.corner[c], P, D)
+    if s == 1:
+        for c0 in range(0, ls.chain_lo.shape[0], LOCKSTEP):
+            _corners1(ls, c0)
     return 0, bad
 
 

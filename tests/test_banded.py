@@ -56,6 +56,7 @@ def solve_with(A, S, nb, chains):
     [
         (3, [5, 7], 1, False),  # the axial string
         (3, [1, 2, 30], 1, False),  # chains of one and two DOFs
+        (3, [5, 9, 1, 4, 7, 2], 1, False),  # more chains than advance in lockstep
         (3, [6, 9], 1, True),  # a border row inside a chain
         (4, [6, 9, 4], 3, False),  # the planar string's band
         (2, [10], 2, False),
