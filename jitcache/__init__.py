@@ -89,7 +89,7 @@ def elf_defined_symbols(obj: bytes) -> set[str] | None:
             "<IBBHQQ", obj[sh_offset : sh_offset + sh_size]
         ):
             # defined (not SHN_UNDEF), a function or an object (STT_OBJECT 1, STT_FUNC 2)
-            if st_name and st_shndx != 0 and st_info & 0xF in (1, 2):
+            if st_name and st_shndx != 0 and (st_info & 0xF) in (1, 2):
                 end = obj.index(b"\0", str_off + st_name)
                 names.add(obj[str_off + st_name : end].decode())
     return names
