@@ -17,7 +17,8 @@ Parts:
 4. cost per step against the number of DOFs (short runs, 1e2 ... 1e5 DOFs), fitted
    exponent;
 5. HDF5 overhead of writing every step's per-element fields at 512 elements per span,
-   and peak memory of that run at three run lengths (it must not grow);
+   against the same run writing its span channels only and against no file at all, and
+   peak memory of that run at three run lengths (it must not grow);
 6. Numba compile time with an empty cache (cold) and with the cache (warm);
 7. the planar model against the axial one on the validation case at 512 per span, each
    in a fresh process, three times alternating, and both models' kernel costs;
@@ -288,11 +289,13 @@ def scaling(sizes: Sequence[int], t_end: float = 0.1, backend: str = "compiled")
 
 
 def hdf5_overhead(n_elem: int = 512, t_end: float = 6.0, reps: int = 3) -> dict:
-    """Run time with every step's per-element fields written vs no file (``reps`` fresh
-    processes each, alternating, the fastest of each: one pair varies by up to 40 % on
-    this machine), and peak memory of that run against runs half and twice as long
-    (HDF5's caches fill in the first few thousand records, then stay: what matters is
-    that it stops growing)."""
+    """Run time with every step's per-element fields written, against the same run with
+    its span channels written to a file (``overhead``: what the per-element fields add)
+    and against no file at all (``overhead_vs_no_file``: the file's whole cost, its remesh
+    events and span channels included); ``reps`` fresh processes each, alternating, the
+    fastest of each (one pair varies by up to 40 % on this machine).  And peak memory of
+    that run against runs half and twice as long (HDF5's caches fill in the first few
+    thousand records, then stay: what matters is that it stops growing)."""
 
     def args(t: float, fields: str, out: str | None) -> list[str]:
         a = ["--worker", str(n_elem), "--t-end", str(t), "--every", "1", "--fields", fields]
@@ -300,18 +303,30 @@ def hdf5_overhead(n_elem: int = 512, t_end: float = 6.0, reps: int = 3) -> dict:
 
     with tempfile.TemporaryDirectory() as d:
         runs = _alternating(
-            {"base": args(t_end, "spans", None), "full": args(t_end, "full", f"{d}/b.h5")}, reps
+            {
+                "base": args(t_end, "spans", None),
+                "spans": args(t_end, "spans", f"{d}/a.h5"),
+                "full": args(t_end, "full", f"{d}/b.h5"),
+            },
+            reps,
         )
-        base, full = runs["base"], runs["full"]
+        base, spans, full = runs["base"], runs["spans"], runs["full"]
         half = _in_subprocess(args(t_end / 2, "full", f"{d}/c.h5"))
         double = _in_subprocess(args(2 * t_end, "full", f"{d}/e.h5"))
     b = min(r["wall"] for r in base)
+    sp = min(r["wall"] for r in spans)
     f = min(r["wall"] for r in full)
     return {
         "no_file_wall": b,
+        "span_fields_wall": sp,
         "full_fields_wall": f,
-        "overhead": f / b - 1.0,
-        "walls": {"no_file": [r["wall"] for r in base], "full_fields": [r["wall"] for r in full]},
+        "overhead": f / sp - 1.0,
+        "overhead_vs_no_file": f / b - 1.0,
+        "walls": {
+            "no_file": [r["wall"] for r in base],
+            "span_fields": [r["wall"] for r in spans],
+            "full_fields": [r["wall"] for r in full],
+        },
         "peak_rss_mb": max(r["peak_rss_mb"] for r in full),
         "peak_rss_mb_half_run": half["peak_rss_mb"],
         "peak_rss_mb_double_run": double["peak_rss_mb"],
@@ -646,7 +661,9 @@ def _table(res: dict) -> str:
         h = res["hdf5"]
         L.append(
             f"\nHDF5, every step, per-element fields at 512/span: +{100 * h['overhead']:.0f} % "
-            f"run time; peak RSS {h['peak_rss_mb_half_run']:.0f} / {h['peak_rss_mb']:.0f} / "
+            f"run time against the same file with span channels only (target <= 10), "
+            f"+{100 * h['overhead_vs_no_file']:.0f} % against no file; peak RSS "
+            f"{h['peak_rss_mb_half_run']:.0f} / {h['peak_rss_mb']:.0f} / "
             f"{h['peak_rss_mb_double_run']:.0f} MB for runs of 3 / 6 / 12 s"
         )
     if "compile" in res:
