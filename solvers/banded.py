@@ -186,7 +186,7 @@ def structure(
 def _band_solve(L, y, lo, hi, b):
     """In place: y[lo:hi] <- T^{-1} y[lo:hi] for one chain (factors in L)."""
     if b == 1:  # tridiagonal: forward, then backward with the pivots' inverses
-        prev = y[lo]  # the recurrences carry their last value in a register (see _block_solve)
+        prev = y[lo]  # the recurrences carry their last value in a register (see _chains1)
         for k in range(lo + 1, hi):
             prev = y[k] - L[k, 1] * prev
             y[k] = prev
@@ -428,21 +428,9 @@ def _corners(ls, b0, nbk, cr, P, D):
     T^-1(first, first) = sum_k P(k)^T D(k)^-1 P(k), T^-1(last, first) = D(last)^-1
     P(last), T^-1(last, last) = D(last)^-1.  P decays along the chain; entries below
     1e-150 are dropped (their terms are far below round-off, and denormals are slow)."""
-    s = ls.blocks
+    s = ls.blocks  # 2 or more: chains of 1 x 1 blocks take _corners1
     lb, dinv = ls.lb, ls.dinv
     kl = b0 + nbk - 1
-    if s == 1:
-        p = 1.0
-        acc = dinv[b0, 0, 0]
-        for kb in range(b0 + 1, b0 + nbk):
-            p = -lb[kb, 0, 0] * p
-            if abs(p) < 1e-150:
-                p = 0.0
-            acc += p * p * dinv[kb, 0, 0]
-        cr[0, 0, 0, 0] = acc
-        cr[1, 1, 0, 0] = dinv[kl, 0, 0]
-        cr[1, 0, 0, 0] = cr[0, 1, 0, 0] = dinv[kl, 0, 0] * p
-        return
     if s == 2:  # written out: the generic loops below, in the same order of operations
         p00, p01, p10, p11 = 1.0, 0.0, 0.0, 1.0
         a00, a01 = dinv[b0, 0, 0], dinv[b0, 0, 1]
@@ -606,55 +594,13 @@ def _corner_factor(ls, M, C, K, cc, ck):
 
 @njit(cache=True, _nrt=False)
 def _block_solve(ls, y, lo, hi):
-    """In place: y[lo:hi] <- T^{-1} y[lo:hi] with the block factors (one chain); the
-    1 x 1 and 2 x 2 blocks written out."""
+    """In place: y[lo:hi] <- T^{-1} y[lo:hi] with the block factors (one chain), blocks of
+    any size.  Chains of 1 x 1 and 2 x 2 blocks are solved by :func:`_chains_solve` (their
+    recurrences written out, in lockstep); this general loop gives them the same bits and
+    is the tests' reference for them."""
     s = ls.blocks
     b0, nbk = lo // s, (hi - lo) // s
     lb, dinv = ls.lb, ls.dinv
-    # The recurrences carry the previous block's values in registers instead of reading
-    # back what they just stored: the store-to-load round trip was on the critical path
-    # (axial, 512 per span: 13.6 -> 5.7 us for the three chains; same operations, same
-    # order, the same bits).
-    if s == 1:
-        prev = y[b0]
-        for kb in range(b0 + 1, b0 + nbk):
-            prev = y[kb] - lb[kb, 0, 0] * prev
-            y[kb] = prev
-        prev *= dinv[b0 + nbk - 1, 0, 0]
-        y[b0 + nbk - 1] = prev
-        for kb in range(b0 + nbk - 2, b0 - 1, -1):
-            prev = y[kb] * dinv[kb, 0, 0] - lb[kb + 1, 0, 0] * prev
-            y[kb] = prev
-        return
-    if s == 2:
-        y0, y1 = y[2 * b0], y[2 * b0 + 1]
-        for kb in range(b0 + 1, b0 + nbk):  # forward: y(k) -= l(k) y(k-1)
-            r = 2 * kb
-            n0 = y[r] - (lb[kb, 0, 0] * y0 + lb[kb, 0, 1] * y1)
-            n1 = y[r + 1] - (lb[kb, 1, 0] * y0 + lb[kb, 1, 1] * y1)
-            y[r], y[r + 1] = n0, n1
-            y0, y1 = n0, n1
-        kb = b0 + nbk - 1
-        r = 2 * kb
-        z0 = dinv[kb, 0, 0] * y0 + dinv[kb, 0, 1] * y1
-        z1 = dinv[kb, 1, 0] * y0 + dinv[kb, 1, 1] * y1
-        y[r], y[r + 1] = z0, z1
-        for kb in range(b0 + nbk - 2, b0 - 1, -1):  # D^-1 y(k) - l(k+1)^T y(k+1)
-            r = 2 * kb
-            y0, y1 = y[r], y[r + 1]
-            n0 = (
-                dinv[kb, 0, 0] * y0
-                + dinv[kb, 0, 1] * y1
-                - (lb[kb + 1, 0, 0] * z0 + lb[kb + 1, 1, 0] * z1)
-            )
-            n1 = (
-                dinv[kb, 1, 0] * y0
-                + dinv[kb, 1, 1] * y1
-                - (lb[kb + 1, 0, 1] * z0 + lb[kb + 1, 1, 1] * z1)
-            )
-            y[r], y[r + 1] = n0, n1
-            z0, z1 = n0, n1
-        return
     tmp = ls.work[3, 0]  # factor's scratch, free during a solve
     for kb in range(b0 + 1, b0 + nbk):
         r0 = kb * s
