@@ -30,15 +30,18 @@ REMESH_MOMENTUM_RTOL = 1e-10
 # elements with lumped loads converge as O(h^2); measured 1.9992 .. 2.0005 over 16..256.
 STATIC_ORDER_TOL = 0.1
 
-# The lumped chain's error in H (docs/verification.md, planar section): the links' chords
-# integrate the catenary's slope by the midpoint rule, which with Ernst's compliance gives
-# |dH/H| ~ lambda^2 / (24 + 2 lambda^2) (h/L)^2. Measured against that estimate: 0.97 of
-# it at 3500 N (lambda^2 = 0.24), 0.79 at 1500 N (lambda^2 = 3.0), 0.67 inclined; margin
-# 1.2 for the sag, whose extremum is interpolated between nodes.
-CATENARY_CONSTANT_MARGIN = 1.2
+# The lumped chain's error in H (docs/verification.md, planar section 1): the links' chords
+# integrate the catenary's horizontal extent by the midpoint rule, and Ernst's compliance
+# turns that length error into |dH/H| = lambda^2 / (24 + 2 lambda^2) (h/L)^2 to leading
+# order. Measured at 256 elements against it, sag and both end tensions: 0.997-1.003 at
+# 3500 N (lambda^2 = 0.23), 0.998-1.001 at 1500 N (2.24), 0.986-1.012 inclined (1.83);
+# 0.97-1.026 at 200 N inclined (17.7, not in the test). Margin 1.05: twice the largest
+# deviation tested, and tight enough to catch an error constant off by 5 %.
+CATENARY_CONSTANT_MARGIN = 1.05
 
-# Issue 10's target at 256 elements (measured 1.4e-7 at 3500 N; 1.2e-6 at 1500 N, where
-# lambda^2 = 3 makes the mesh constant 8x larger: see the bound above).
+# Issue 10's target at 256 elements. By the bound above it holds where lambda^2 <= 1.81,
+# on this 40 m span from T0 = 1650 N up: measured 1.4e-7 at 3500 N, 9.8e-7 at 1660 N,
+# 1.006e-6 at 1640 N, 1.2e-6 at 1500 N (lambda^2 = 2.24).
 CATENARY_RTOL_256 = 1e-6
 
 # Horizontal reaction at the held end against the H the exact catenary was built for:

@@ -63,6 +63,24 @@ def test_catenary_shallow_limit_and_from_tension():
         assert c.tension_start == pytest.approx(math.hypot(H, W * c.length / 2), rel=1e-12)
 
 
+@pytest.mark.parametrize("angle", [0.0, 0.5, -0.3])
+def test_catenary_converges_at_every_tension(angle):
+    """Newton stops at round-off on stiff spans too: at 1800 N on the rig's 40 m span one
+    ulp of x(L) moved H by more than the step test's 1e-13, and the iterates alternated
+    forever (fixed; the same tensions every 50 N from 200 to 6000 N).  Each solution closes
+    to round-off, and the solution given its H gives back its length (the inverse)."""
+    lx, ly = 40.0 * math.cos(angle), 40.0 * math.sin(angle)
+    for T0 in np.arange(200.0, 6001.0, 50.0):
+        c = ex.elastic_catenary(lx, ly, 40.0, W, EA, n_ref=T0)
+        x, y = c.position(c.length)
+        # round-off of 40 m: position() evaluates the closed form through NumPy, whose
+        # rounding differs from the solver's residual by a few ulps (measured <= 1e-13)
+        assert abs(x - lx) <= 1e-12 and abs(y - ly) <= 1e-12
+        back = ex.elastic_catenary_from_tension(lx, ly, c.H, W, EA, n_ref=T0)
+        # dL/dH of the span (its compliance, < 1e-4 m/N here) times H's round-off
+        assert back.length == pytest.approx(40.0, abs=1e-11)
+
+
 def test_catenary_slope_is_the_derivative_of_H():
     c = ex.elastic_catenary(40.0, 2.0, 40.05, W, EA, n_ref=100.0)
     dx = 1e-6

@@ -71,10 +71,13 @@ def test_static_sag_against_elastic_catenary(T0, angle):
     h = L / np.array(SAG_MESHES)
     for k in range(3):
         assert fitted_order(h, errs[:, k]) == pytest.approx(2.0, abs=tol.STATIC_ORDER_TOL)
-    # bound at 256 elements from the lumped chain's quadrature error (docs/verification.md)
-    lam2 = ex.irvine_lambda2(W, L, cat.H, EA, cat.effective_length())
-    bound = tol.CATENARY_CONSTANT_MARGIN * lam2 / (24.0 + 2.0 * lam2) * (h[-1] / L) ** 2
-    assert errs[-1].max() <= bound
+    # the error at 256 elements is the lumped chain's quadrature error, derived in
+    # docs/verification.md (planar 1): the constant, not only a bound
+    # (Irvine's lambda^2 of an inclined span takes its horizontal extent)
+    lam2 = ex.irvine_lambda2(W, L * math.cos(angle), cat.H, EA, cat.effective_length())
+    derived = lam2 / (24.0 + 2.0 * lam2) * (h[-1] / L) ** 2
+    margin = tol.CATENARY_CONSTANT_MARGIN
+    assert np.all(derived / margin <= errs[-1]) and np.all(errs[-1] <= margin * derived)
     if T0 == 3500.0:  # the target, on the rig's validation pretension
         assert errs[-1].max() <= tol.CATENARY_RTOL_256
 

@@ -181,6 +181,15 @@ def _parabolic_guess(lx: float, ly: float, length: float, w: float, EA: float, a
     return H, VA
 
 
+def _closed(r: np.ndarray, lx: float, ly: float, length: float) -> bool:
+    """The closure residual ``r`` (m) is round-off: within a few ulps of the span's size.
+
+    Newton's steps alone cannot tell: on a stiff span one ulp of x(L) moves H by more
+    than 1e-13 of itself (at 1800 N on the rig's 40 m span the iterates alternated
+    between two values 1.1e-13 apart, the residual +-7.1e-15 m, and never stopped)."""
+    return float(np.abs(r).max()) <= 8.0 * np.finfo(float).eps * max(lx, abs(ly), length)
+
+
 def elastic_catenary(
     lx: float, ly: float, length: float, w: float, EA: float, n_ref: float = 0.0
 ) -> Catenary:
@@ -203,7 +212,8 @@ def elastic_catenary(
     -------
     Catenary
         Solved by Newton's method on the two closure equations x(L) = lx, y(L) = ly
-        for (H, VA), to round-off.
+        for (H, VA), to round-off (a step below 1e-13 of the unknowns, or a residual of a
+        few ulps of the span's size, whichever comes first).
     """
     if not (lx > 0 and length > 0 and w > 0 and EA > 0):
         raise ValueError("elastic_catenary: lx, length, w and EA must be > 0")
@@ -212,6 +222,8 @@ def elastic_catenary(
     for _ in range(100):
         x, y, J = _end_and_jacobian(length, H, VA, w, EA, a)
         r = np.array([x - lx, y - ly])
+        if _closed(r, lx, ly, length):
+            break
         d = np.linalg.solve(J[:, :2], -r)
         # keep H positive: halve a step that would make it non-positive
         while H + d[0] <= 0.0:
@@ -240,6 +252,8 @@ def elastic_catenary_from_tension(
     for _ in range(100):
         x, y, J = _end_and_jacobian(L, H, VA, w, EA, a)
         r = np.array([x - lx, y - ly])
+        if _closed(r, lx, ly, L):
+            break
         d = np.linalg.solve(J[:, 1:], -r)
         VA, L = VA + d[0], L + d[1]
         if abs(d[1]) <= 1e-13 * L and abs(d[0]) <= 1e-13 * (abs(VA) + w * L):
