@@ -81,6 +81,22 @@ def test_catenary_converges_at_every_tension(angle):
         assert back.length == pytest.approx(40.0, abs=1e-11)
 
 
+@pytest.mark.parametrize("angle", [-1.4, -0.8, 0.3, 1.2])
+@pytest.mark.parametrize("length", [41.0, 45.0, 60.0, 100.0])
+def test_catenary_converges_on_slack_steep_spans(angle, length):
+    """A slack span, steep or not: started from its straight chord, the solution given H
+    used to be thrown far away by its first full Newton step (-1.4 rad, 45 m: lengths of
+    1e6 m, no convergence in 100 steps); halved steps bring it back.  The round trip
+    length -> H -> length closes."""
+    lx, ly = 40.0 * math.cos(angle), 40.0 * math.sin(angle)
+    c = ex.elastic_catenary(lx, ly, length, W, EA)
+    x, y = c.position(c.length)
+    assert abs(x - lx) <= 1e-12 and abs(y - ly) <= 1e-12  # as above
+    back = ex.elastic_catenary_from_tension(lx, ly, c.H, W, EA)
+    # a slack span's length is far less sensitive to H than a taut one's
+    assert back.length == pytest.approx(length, rel=1e-12)
+
+
 def test_catenary_slope_is_the_derivative_of_H():
     c = ex.elastic_catenary(40.0, 2.0, 40.05, W, EA, n_ref=100.0)
     dx = 1e-6

@@ -181,13 +181,54 @@ def _parabolic_guess(lx: float, ly: float, length: float, w: float, EA: float, a
     return H, VA
 
 
-def _closed(r: np.ndarray, lx: float, ly: float, length: float) -> bool:
-    """The closure residual ``r`` (m) is round-off: within a few ulps of the span's size.
+def _closure_newton(end_and_jacobian, z, cols, scale: np.ndarray, size, name: str) -> np.ndarray:
+    """Newton's method on the closure equations x(L) = lx, y(L) = ly of a catenary.
 
-    Newton's steps alone cannot tell: on a stiff span one ulp of x(L) moves H by more
-    than 1e-13 of itself (at 1800 N on the rig's 40 m span the iterates alternated
-    between two values 1.1e-13 apart, the residual +-7.1e-15 m, and never stopped)."""
-    return float(np.abs(r).max()) <= 8.0 * np.finfo(float).eps * max(lx, abs(ly), length)
+    ``end_and_jacobian(z)`` returns the residual (x(L) - lx, y(L) - ly) in m and its
+    Jacobian (2 x 3, columns H, VA, L) at the unknowns ``z``; ``cols`` picks the
+    Jacobian's columns of the two unknowns; ``scale`` the size each unknown's step is
+    compared with, beyond its own value; ``size(z)`` (m) the span's size (its chord or
+    its length, whichever is larger).
+
+    Far from the solution (a slack, steep span started from its chord) a full step can
+    throw the iterate away; it is halved until the residual falls.  The iteration ends
+    at round-off, whichever test sees it first:
+
+    * the residual is a few ulps of the span's size;
+    * a step below 1e-13 of the unknowns (quadratic convergence: the next one would be
+      round-off);
+    * the residual has stopped halving while below sqrt(eps) of the span's size: the
+      floor of its own rounding (cancellation in the closed form on steep or stiff spans).
+
+    Steps alone cannot tell: on a stiff span one ulp of x(L) moves H by more than 1e-13
+    of itself (at 1800 N on the rig's 40 m span the iterates alternated between two
+    values 1.1e-13 apart, the residual +-7.1e-15 m, and never stopped).  At the floor the
+    iterate with the smallest residual is returned.
+    """
+    eps = np.finfo(float).eps
+    r, J = end_and_jacobian(z)
+    res = math.hypot(r[0], r[1])
+    for _ in range(100):
+        near = math.sqrt(eps) * size(z)
+        if res <= 8.0 * eps * size(z):
+            return z
+        d = np.linalg.solve(J[:, cols], -r)
+        # keep H, or L, positive (the first unknown of either form)
+        while z[0] + d[0] <= 0.0:
+            d *= 0.5
+        for _ in range(60):  # the full step, unless it does not lower the residual
+            z_new = z + d
+            r_new, J_new = end_and_jacobian(z_new)
+            res_new = math.hypot(r_new[0], r_new[1])
+            if res_new < res or res < near:
+                break
+            d *= 0.5
+        if res_new > 0.5 * res and res < near:  # the floor: keep the better of the two
+            return z_new if res_new < res else z
+        if np.all(np.abs(d) <= 1e-13 * (np.abs(z_new) + scale)):
+            return z_new
+        z, r, J, res = z_new, r_new, J_new, res_new
+    raise RuntimeError(f"{name}: Newton did not converge (residual {res:.3g} m)")
 
 
 def elastic_catenary(
@@ -212,28 +253,21 @@ def elastic_catenary(
     -------
     Catenary
         Solved by Newton's method on the two closure equations x(L) = lx, y(L) = ly
-        for (H, VA), to round-off (a step below 1e-13 of the unknowns, or a residual of a
-        few ulps of the span's size, whichever comes first).
+        for (H, VA), to round-off (:func:`_closure_newton`).
     """
     if not (lx > 0 and length > 0 and w > 0 and EA > 0):
         raise ValueError("elastic_catenary: lx, length, w and EA must be > 0")
     a = 1.0 - n_ref / EA
-    H, VA = _parabolic_guess(lx, ly, length, w, EA, a)
-    for _ in range(100):
-        x, y, J = _end_and_jacobian(length, H, VA, w, EA, a)
-        r = np.array([x - lx, y - ly])
-        if _closed(r, lx, ly, length):
-            break
-        d = np.linalg.solve(J[:, :2], -r)
-        # keep H positive: halve a step that would make it non-positive
-        while H + d[0] <= 0.0:
-            d *= 0.5
-        H, VA = H + d[0], VA + d[1]
-        if abs(d[0]) <= 1e-13 * H and abs(d[1]) <= 1e-13 * (abs(VA) + w * length):
-            break  # quadratic convergence: the next step would be round-off
-    else:  # pragma: no cover - Newton on this smooth system converges in < 20 steps
-        raise RuntimeError("elastic_catenary: Newton did not converge")
-    return Catenary(lx, ly, length, w, EA, n_ref, H, VA)
+
+    def closure(z):
+        x, y, J = _end_and_jacobian(length, z[0], z[1], w, EA, a)
+        return np.array([x - lx, y - ly]), J
+
+    z0 = np.array(_parabolic_guess(lx, ly, length, w, EA, a))
+    size = max(lx, abs(ly), length)
+    scale = np.array([0.0, w * length])  # VA may pass through 0 (an inclined span)
+    H, VA = _closure_newton(closure, z0, [0, 1], scale, lambda z: size, "elastic_catenary")
+    return Catenary(lx, ly, length, w, EA, n_ref, float(H), float(VA))
 
 
 def elastic_catenary_from_tension(
@@ -247,20 +281,20 @@ def elastic_catenary_from_tension(
         raise ValueError("elastic_catenary_from_tension: lx, H, w and EA must be > 0")
     a = 1.0 - n_ref / EA
     chord = math.hypot(lx, ly)
-    L = chord / a  # a first guess: the straight chord
-    VA = 0.5 * w * L - H * ly / lx
-    for _ in range(100):
-        x, y, J = _end_and_jacobian(L, H, VA, w, EA, a)
-        r = np.array([x - lx, y - ly])
-        if _closed(r, lx, ly, L):
-            break
-        d = np.linalg.solve(J[:, 1:], -r)
-        VA, L = VA + d[0], L + d[1]
-        if abs(d[1]) <= 1e-13 * L and abs(d[0]) <= 1e-13 * (abs(VA) + w * L):
-            break
-    else:  # pragma: no cover
-        raise RuntimeError("elastic_catenary_from_tension: Newton did not converge")
-    return Catenary(lx, ly, L, w, EA, n_ref, H, VA)
+    L0 = chord / a  # a first guess: the straight chord
+
+    def closure(z):  # z = (L, VA): the length first, as it must stay positive
+        x, y, J = _end_and_jacobian(z[0], H, z[1], w, EA, a)
+        return np.array([x - lx, y - ly]), J
+
+    z0 = np.array([L0, 0.5 * w * L0 - H * ly / lx])
+    scale = np.array([0.0, w * L0])
+
+    def size(z):
+        return max(lx, abs(ly), z[0])
+
+    L, VA = _closure_newton(closure, z0, [2, 1], scale, size, "elastic_catenary_from_tension")
+    return Catenary(lx, ly, float(L), w, EA, n_ref, H, float(VA))
 
 
 def catenary_slope(c: Catenary) -> float:
