@@ -67,6 +67,22 @@ def test_tip_mass_roots_solve_the_frequency_equation():
     assert bar.frequencies(3) == pytest.approx(b[:3] * bar.c / bar.L, rel=1e-15)
 
 
+def test_tip_mass_roots_far_up_the_spectrum():
+    """Each root in its own branch (k pi, k pi + pi/2) up to 3e4 modes (the fixed offsets
+    of the bracket fell below one ulp beyond about 1e4 modes and brentq refused it).  The
+    residual of b tan b = ratio is no test there (tan's condition number grows as b^2):
+    the asymptote b_k -> k pi + ratio / (k pi) is."""
+    bar = axial.TipMassBar(E=6e9, rho=970.0, A=2.27e-4, L=10.0, m=50.0)
+    n = 30000
+    b, k = bar.betas(n), np.arange(n)
+    assert np.all((b > k * math.pi) & (b < (k + 0.5) * math.pi))
+    tail = slice(n - 100, n)
+    # b_k = k pi + e with e tan(e) ~ e^2 small: e = ratio / (k pi) (1 + O(1/k^2)), the
+    # O(1/k^2) below 1e-12 here; brentq stops within rtol |b| = 1e-15 |b|, about 7 ulps
+    e = b[tail] - k[tail] * math.pi
+    assert np.all(np.abs(e - bar.ratio / (k[tail] * math.pi)) <= 8 * np.spacing(b[tail]))
+
+
 def test_bad_input_names_the_field():
     with pytest.raises(ValueError, match="m = 0.0"):
         axial.TipMassBar(E=6e9, rho=970.0, A=2.27e-4, L=10.0, m=0.0)

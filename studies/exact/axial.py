@@ -251,12 +251,13 @@ class TipMassBar:
         def g(b: float) -> float:
             return b * math.tan(b) - ratio
 
-        return np.array(
-            [
-                brentq(g, k * math.pi + 1e-14, (k + 0.5) * math.pi - 1e-12, xtol=1e-15, rtol=1e-15)
-                for k in range(n)
-            ]
-        )
+        def bracket(k: int) -> tuple[float, float]:
+            # inside the branch by a few ulps too: beyond k ~ 1e4 the fixed offsets fall
+            # below one ulp, and the upper end landed on the pole's far side
+            lo, hi = k * math.pi, (k + 0.5) * math.pi
+            return lo + max(1e-14, 8.0 * math.ulp(hi)), hi - max(1e-12, 8.0 * math.ulp(hi))
+
+        return np.array([brentq(g, *bracket(k), xtol=1e-15, rtol=1e-15) for k in range(n)])
 
     def frequencies(self, n: int) -> np.ndarray:
         """The n lowest natural frequencies, rad/s, shape (n,)."""
