@@ -247,16 +247,32 @@ def _write_table(path: Path, res: ConvergenceResult) -> None:
         write_array(g, "wall_time", np.array(res.wall), "s", "wall time of each run", ("mesh",))
 
 
+# Pairwise orders spread wider than this around the fit: the errors are not yet a power
+# of h (a peak over time that jumps between samples, a transverse amplitude whose maximum
+# moves between cycles), and the fitted order is an average, not an order of convergence.
+IRREGULAR_SPREAD = 1.0
+
+
+def _irregular(pair: np.ndarray, above: np.ndarray) -> str:
+    """A warning for the table when the pairwise orders above the floor scatter."""
+    p = pair[above[: len(pair)] & above[1 : len(pair) + 1] & np.isfinite(pair)]
+    if len(p) < 2 or p.max() - p.min() <= IRREGULAR_SPREAD:
+        return ""
+    return f"; pairwise orders {p.min():.2f} .. {p.max():.2f}: not in the asymptotic range"
+
+
 def table(res: ConvergenceResult) -> str:
     """The printed convergence table."""
     lines = []
     for k, label, unit in res.quantities:
         vals = res.values[k]
         pair, fit = observed_orders(res.meshes, vals, floor_of(k))
-        n_fit = int(np.sum(np.abs(vals[:-1] - vals[-1]) > floor_of(k) * abs(vals[-1])))
+        above = np.abs(vals[:-1] - vals[-1]) > floor_of(k) * abs(vals[-1])
+        n_fit = int(np.sum(above))
         lines.append(
             f"\n{label} [{unit}]   (8-DOF paper model: {res.paper[k]:.7g}; fitted order "
-            f"{fit:.2f} over the {n_fit} meshes above the {floor_of(k):g} floor)"
+            f"{fit:.2f} over the {n_fit} meshes above the {floor_of(k):g} floor"
+            f"{_irregular(pair, above)})"
         )
         lines.append(f"  {'N':>5} {'value':>16} {'|Q_N - Q_fine|':>15} {'order':>7}")
         for i, N in enumerate(res.meshes):
