@@ -176,12 +176,20 @@ def chord(h, dh, delta, ddelta, omega, domega):
 
     Written without cancellation: ``l - h = (delta (2h + delta) + omega^2) / (l + h)``,
     and ``dl/dt - dh/dt = (c_x ddelta + c_y domega - c_y^2 dh / (c_x + l)) / l``; with
-    omega = 0 they reduce to the axial model's delta/h and (ddelta - eps dh)/h.
+    omega = 0 they reduce to the axial model's delta/h and (ddelta - eps dh)/h.  For a
+    chord turned back (c_x <= 0) ``c_y^2 / (c_x + l)`` is ``l - c_x`` (no cancellation
+    there; c_x + l is 0 when the chord lies along -x).  A chord of zero length (l = 0,
+    outside the domain: the callers return code 2) has no rate: deps = 0.
     """
     cx = h + delta
     l = math.sqrt(cx * cx + omega * omega)
     eps = (delta * (2.0 * h + delta) + omega * omega) / ((l + h) * h)
-    rel = (cx * ddelta + omega * domega - omega * omega * dh / (cx + l)) / l
+    if l <= 0.0:
+        return cx, l, eps, 0.0
+    if cx > 0.0:
+        rel = (cx * ddelta + omega * domega - omega * omega * dh / (cx + l)) / l
+    else:
+        rel = (cx * ddelta + omega * domega - (l - cx) * dh) / l
     deps = (rel - eps * dh) / h
     return cx, l, eps, deps
 
@@ -696,6 +704,15 @@ def after_step(m, t, q, v, a, events, n_ev, step, restart):
     Pu_before, Pu_after, Pw_before, Pw_after) if there is room; returns the new count.
     """
     drive.after_step(m.drive, t, v, a, step, restart)  # a sample of the controller, if due
+    return remesh_spans(m, q, v, a, events, n_ev, step)
+
+
+@njit(cache=True, _nrt=False)
+def remesh_spans(m, q, v, a, events, n_ev, step):
+    """The remeshes of :func:`after_step`: every span whose wheel-side element left the
+    band, with its event rows; returns the new event count.  Also called by the static
+    solve between Newton iterates (fem.planar_static), where material flows over the
+    wheels as the spans sag."""
     nd, ns, ns0 = m.node_dof, m.node_s, m.node_s0
     lo, hi = m.par[7], m.par[8]
     for s in range(m.span_e0.shape[0]):

@@ -15,6 +15,7 @@ angles.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -113,48 +114,131 @@ def static_equilibrium(
     q = np.zeros(model.ndof) if q0 is None else np.array(q0, dtype=float)
     for name, val in values.items():
         q[index[name]] = val
+    newton = _Newton(model, free, tol, max_iterations)
+    mesh = model.data.node_s0.copy()  # what the remeshes change
+    try:
+        q, _, res, r = newton.solve(q.copy())
+    except _Failed as direct:
+        model.data.node_s0[:] = mesh
+        q, _, res, r = _continuation(model, newton, q, direct)
+    reactions = {model.dof_names[i]: float(r[i]) for i in held}  # R = f_int - f_ext
+    return StaticState(q, newton.iterations, res, reactions, _span_results(model, q))
 
-    def norm(f_int, f_ext):
+
+class _Failed(ValueError):
+    """A Newton solve that did not reach the static state (the message says why)."""
+
+
+class _Newton:
+    """Newton's method on the free DOFs, with the spans remeshed between iterates."""
+
+    def __init__(self, model, free: np.ndarray, tol: float, max_iterations: int) -> None:
+        self.model, self.free, self.tol, self.max_iterations = model, free, tol, max_iterations
+        self.remeshes = 0
+        self.iterations = 0  # over every solve (the continuation's stages)
+
+    def norm(self, f_int: np.ndarray, f_ext: np.ndarray) -> tuple[float, np.ndarray]:
         r = f_int - f_ext
         scale = max(np.abs(f_int).max(), np.abs(f_ext).max(), 1.0)
-        return float(np.abs(r[free]).max()) / scale, r
+        return float(np.abs(r[self.free]).max()) / scale, r
 
-    code, f_int, f_ext, K = _residual(model, q)
-    if code:
-        raise ValueError("static_equilibrium: the starting state is outside the model's domain")
-    res, r = norm(f_int, f_ext)
-    it = 0
-    prev = np.inf
-    # converged at tol, or at the round-off floor: the residual stops falling (rate
-    # worse than 1/2) once it is below sqrt(tol) (it grows with the number of nodes)
-    while res > tol and not (res > 0.5 * prev and res < np.sqrt(tol)):
-        if it >= max_iterations:
-            raise ValueError(
-                f"static_equilibrium: Newton did not converge in {max_iterations} iterations "
-                f"(residual {res:.3g} of the force scale)"
-            )
-        it += 1
-        Kff = model.csc(K)[free][:, free]
-        dq = spla.spsolve(Kff.tocsc(), -r[free])
-        # full Newton steps (the residual may grow on the first one: the sag's stretch
-        # is second order in the step); shorter ones only to stay in the domain
-        step = 1.0
-        for _ in range(40):
-            trial = q.copy()
-            trial[free] += step * dq
-            code, fi, fe, Kt = _residual(model, trial)
-            if code == 0 and np.isfinite(fi).all():
-                res_t, r_t = norm(fi, fe)
-                break
-            step *= 0.5
-        else:
-            raise ValueError(
-                "static_equilibrium: every step along the Newton direction leaves the domain"
-            )
-        prev = res
-        q, f_int, f_ext, K, res, r = trial, fi, fe, Kt, res_t, r_t
-    reactions = {model.dof_names[i]: float(r[i]) for i in held}  # R = f_int - f_ext
-    return StaticState(q, it, res, reactions, _span_results(model, q))
+    def remesh(self, q: np.ndarray) -> bool:
+        """Remesh, in place, every span whose wheel-side element left the band: at rest
+        material flows over the free wheels as the spans sag (9.7 mm over W2 at 500 N),
+        more than a short span's end element holds on a fine mesh (span b, 1 m, has
+        7.8 mm elements at 128 per span).  True if a span was remeshed."""
+        from fem import planar_kernels as pk
+
+        z = np.zeros(self.model.ndof)
+        events = np.zeros((len(self.model.spans), 10))
+        n = pk.remesh_spans(self.model.data, q, z, z.copy(), events, 0, 0)
+        self.remeshes += n
+        return n > 0
+
+    def solve(self, q: np.ndarray):
+        """(q, iterations, residual, f_int - f_ext) at the static state from q."""
+        model, free, tol = self.model, self.free, self.tol
+        code, f_int, f_ext, K = _residual(model, q)
+        if code:
+            raise _Failed("the starting state is outside the model's domain")
+        res, r = self.norm(f_int, f_ext)
+        it = 0
+        prev = np.inf
+        # converged at tol, or at the round-off floor: the residual stops falling (rate
+        # worse than 1/2) once it is below sqrt(tol) (it grows with the number of nodes)
+        while res > tol and not (res > 0.5 * prev and res < np.sqrt(tol)):
+            if it >= self.max_iterations:
+                raise _Failed(
+                    f"Newton did not converge in {self.max_iterations} iterations "
+                    f"(residual {res:.3g} of the force scale)"
+                )
+            it += 1
+            self.iterations += 1
+            Kff = model.csc(K)[free][:, free]
+            with warnings.catch_warnings():  # a singular tangent is reported below
+                warnings.simplefilter("ignore", spla.MatrixRankWarning)
+                dq = spla.spsolve(Kff.tocsc(), -r[free])
+            if not np.isfinite(dq).all():
+                raise _Failed("the static tangent is singular (a span without tension?)")
+            # full Newton steps (the residual may grow on the first one: the sag's stretch
+            # is second order in the step); shorter ones only to stay in the domain
+            step = 1.0
+            for _ in range(40):
+                trial = q.copy()
+                trial[free] += step * dq
+                code, fi, fe, Kt = _residual(model, trial)
+                if code == 0 and np.isfinite(fi).all():
+                    break
+                step *= 0.5
+            else:
+                raise _Failed("every step along the Newton direction leaves the domain")
+            prev = res
+            if self.remesh(trial):  # a new mesh: its residual, and Newton goes on from it
+                code, fi, fe, Kt = _residual(model, trial)
+                if code or not np.isfinite(fi).all():
+                    raise _Failed("a remeshed span left the domain")
+                prev = np.inf
+            q, f_int, f_ext, K = trial, fi, fe, Kt
+            res, r = self.norm(f_int, f_ext)
+        return q, it, res, r
+
+
+def _continuation(model, newton: _Newton, q_start: np.ndarray, direct: _Failed):
+    """The static state reached by raising the weights (gravity and buoyancy) from zero
+    in steps, each solved from the last: for slack spans whose sag the first Newton step
+    from the straight cable overshoots (a 4 m sag at 100 N on the rig throws the end
+    element at a wheel to zero length).  The step grows by 1.5 after a success and
+    halves after a failure, down to 1/1024 of the weights."""
+    weights = [a for a in (model.data.span_wnet, model.data.f_grav) if np.any(a != 0.0)]
+    if not weights:
+        raise ValueError(f"static_equilibrium: {direct}") from None
+    full = [a.copy() for a in weights]
+    q, lam, dlam = q_start.copy(), 0.0, 0.25
+    sol = None
+    try:
+        while lam < 1.0:
+            target = min(1.0, lam + dlam)
+            for a, a1 in zip(weights, full, strict=True):
+                a[:] = target * a1
+            mesh = model.data.node_s0.copy()
+            try:
+                sol = newton.solve(q.copy())
+            except _Failed:
+                model.data.node_s0[:] = mesh  # q is the last state's, on its mesh
+                dlam *= 0.5
+                if dlam < 1.0 / 1024:
+                    raise ValueError(
+                        f"static_equilibrium: {direct} from the straight cable, and raising "
+                        f"the weights in steps stopped at {lam:.1%} of them: the spans may be "
+                        "too slack to carry their weight (a higher cable.pretension, or a "
+                        "coarser mesh at the wheels, mesh.element_length)"
+                    ) from None
+                continue
+            q, lam, dlam = sol[0], target, 1.5 * dlam
+    finally:
+        for a, a1 in zip(weights, full, strict=True):
+            a[:] = a1  # the model's own weights again, bit for bit
+    return sol
 
 
 def _span_results(model, q) -> dict[str, SpanStatic]:

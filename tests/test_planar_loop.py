@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import planar_tolerances as tol
+import pytest
 from planar_systems import PAPER
 
 from fem import config
@@ -31,9 +32,16 @@ OVER = ["mesh.elements_per_span=8", "solver.t_end=0.6", "output.every=5"]
 FLAT = ["environment.gravity=0", "cable.drag_normal=0", "cable.drag_tangential=0"]
 
 
-def test_planar_reproduces_the_axial_histories():
-    cfg_ax = config.load(PAPER, OVER)
-    cfg_pl = config.load(PAPER, [*OVER, "cable.kinematics=planar", *FLAT])
+SLACK = ["cable.pretension=0", "cable.slack=true"]
+
+
+@pytest.mark.parametrize("extra", [[], SLACK], ids=["pretensioned", "slack_from_zero"])
+def test_planar_reproduces_the_axial_histories(extra):
+    """Also with no pretension and a tension-only cable: its slack elements fold back
+    onto themselves along the span (the chord turned back, c_x < 0), where the chord
+    rate's c_y^2 / (c_x + l) is 0 / 0; that raised ZeroDivisionError in the planar run."""
+    cfg_ax = config.load(PAPER, [*OVER, *extra])
+    cfg_pl = config.load(PAPER, [*OVER, "cable.kinematics=planar", *FLAT, *extra])
     ax, i_ax = run(CableModel(cfg_ax), cfg_ax)
     pl, i_pl = run(PlanarModel(cfg_pl), cfg_pl)
     common = [k for k in ax if k in pl]
@@ -41,7 +49,10 @@ def test_planar_reproduces_the_axial_histories():
     for k in common:
         scale = max(np.abs(ax[k]).max(), 1e-30)
         assert np.abs(pl[k] - ax[k]).max() <= tol.HISTORY_RTOL * scale, k
-    assert i_pl.stats["iterations"] == i_ax.stats["iterations"]
+    # the same Newton corrections; with slack elements switching, a residual that
+    # differs at round-off met the tolerance one correction later once in 660
+    slack_margin = 2 if extra else 0
+    assert abs(i_pl.stats["iterations"] - i_ax.stats["iterations"]) <= slack_margin
     for s in ("a", "b", "upper"):
         assert np.abs(pl[f"spans/{s}/transverse_max"]).max() == 0.0
 

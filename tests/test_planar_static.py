@@ -251,3 +251,56 @@ def test_free_vehicle_sinks_as_a_point_load_on_a_string():
     m0 = towing_loop("vehicle.transverse=free", "mesh.elements_per_span=32")
     w0 = static_equilibrium(m0).q[m0.dof_names.index("vehicle.w")]
     assert w - w0 == pytest.approx(-F * 1.0 * 39.0 / (T * 40.0), rel=tol.POINT_LOAD_RTOL)
+
+
+# ------------------------------------ the static solve: remeshing and a gravity ramp
+
+
+def _wheel_elements_in_band(m, st):
+    """Every moving span's wheel-side elements within the remesh band of its mean."""
+    lo, hi = m.cfg.mesh.remesh_band
+    for s in m.spans:
+        S = st.spans[s.name].S
+        h, h_nom = np.diff(S), (S[-1] - S[0]) / (len(S) - 1)
+        for moving, k in ((s.moving_start, 0), (s.moving_end, -1)):
+            if moving:
+                assert lo * h_nom <= h[k] <= hi * h_nom, (s.name, k, h[k] / h_nom)
+
+
+def test_static_state_on_a_fine_mesh_remeshes_at_the_wheels():
+    """At 500 N the sag draws 9.7 mm of cable over W2 at rest, more than span b's (1 m)
+    elements hold at 128 per span (7.8 mm): Newton took the end element to zero length
+    and stopped ("every step ... leaves the domain").  Remeshed between iterates, the
+    fine mesh converges, its wheel elements in the band, and the upper sag continues the
+    coarse meshes' second-order sequence (which need no remesh)."""
+    sags = {}
+    for n in (16, 32, 64, 128):
+        m = towing_loop("cable.pretension=500", f"mesh.elements_per_span={n}")
+        st = static_equilibrium(m)
+        _wheel_elements_in_band(m, st)
+        sags[n] = st.spans["upper"].sag
+    # successive differences fall by 4 (second order); the fine pair by 4 within 20 %
+    # (the remeshed span b's elements are no longer the uniform ones of the coarse meshes,
+    # but span b is 1 m of the loop's 82 m)
+    r1 = (sags[32] - sags[16]) / (sags[64] - sags[32])
+    r2 = (sags[64] - sags[32]) / (sags[128] - sags[64])
+    assert r1 == pytest.approx(4.0, rel=0.1) and r2 == pytest.approx(4.0, rel=0.2)
+
+
+def test_static_state_of_a_slack_loop_by_raising_gravity():
+    """At 100 N the first Newton step from the straight cable (a 4.3 m sag) threw the
+    element at W2 to zero length, although the state exists (sag 1.53 m: the sag pulls
+    the carriages in).  The solve now raises the weights in steps; the same state comes
+    out of an independent ramp: models built with gravity 1, 2, ..., 9.81 m/s^2, each
+    solved from the last (its q0)."""
+    n = "mesh.elements_per_span=16"
+    st = static_equilibrium(towing_loop("cable.pretension=100", n))
+    q = None
+    for g in (1.0, 2.0, 3.5, 5.0, 7.0, 9.81):
+        m = towing_loop("cable.pretension=100", n, f"environment.gravity={g}")
+        ramp = static_equilibrium(m, q0=q)
+        q = ramp.q
+    assert st.spans["upper"].sag == pytest.approx(1.532, abs=1e-3)
+    # both converged to 1e-12 of the force scale; the states agree to the solve's
+    # resolution (the loop's slack carriages make q ill-conditioned: 1e-9 m, not 1e-12)
+    assert np.abs(st.q - ramp.q).max() <= 1e-8
