@@ -212,6 +212,36 @@ class CompressionWarning(UserWarning):
     """A cable modelled without slack (cable.slack = false) carried compression."""
 
 
+class RunsTouchWarning(UserWarning):
+    """The planar towing loop's upper run sagged onto its lower run (no contact is
+    modelled: the runs pass through each other)."""
+
+
+def _warn_runs_touch(summary: dict, cfg: Config) -> None:
+    """Warn when the upper run's largest sag reaches the lower run: the height of the
+    upper run's chord above the (horizontal) lower run at mid-tank, less how far the
+    lower run rises (it floats when submerged).  A check of heights, not of positions
+    along the tank: the lowest points of the two runs need not face each other."""
+    import warnings
+
+    if cfg.cable.kinematics != "planar" or cfg.system.kind != "towing_loop":
+        return
+    from fem.planar_model import towing_loop_geometry
+
+    geo = towing_loop_geometry(cfg)
+    gap = 0.5 * (geo["upper_start"][1] + geo["upper_end"][1])
+    rise = max([0.0] + [-summary[k] for k in ("sag_min_a", "sag_min_b") if k in summary])
+    sag = summary["sag_max_upper"]
+    if sag + rise >= gap:
+        warnings.warn(
+            f"the upper run sags {sag:.3g} m at most and the lower run rises {rise:.3g} m, "
+            f"with {gap:.3g} m between the runs: they would touch, and no contact is "
+            "modelled (raise cable.pretension)",
+            RunsTouchWarning,
+            stacklevel=3,
+        )
+
+
 def _warn_compression(summary: dict, data: dict) -> None:
     import warnings
 
@@ -377,6 +407,7 @@ def run(
     t, data = writer.histories()
     summary = summarize(t, data, cfg)
     _warn_compression(summary, data)
+    _warn_runs_touch(summary, cfg)
     if not keep:
         data = {}
     audit, status = None, "complete"
@@ -500,6 +531,7 @@ def _main(argv: Sequence[str] | None) -> int:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", AuditWarning)
             warnings.simplefilter("always", CompressionWarning)
+            warnings.simplefilter("always", RunsTouchWarning)
             res = run(
                 cfg,
                 args.out,
@@ -529,7 +561,7 @@ def _main(argv: Sequence[str] | None) -> int:
     for k, v in res.summary.items():
         print(f"  {k:<{width}}  {v:.6g}")
     for w in caught:
-        if issubclass(w.category, (AuditWarning, CompressionWarning)):
+        if issubclass(w.category, (AuditWarning, CompressionWarning, RunsTouchWarning)):
             print(f"warning: {w.message}", file=sys.stderr)
     audit_failed = [w for w in caught if issubclass(w.category, AuditWarning)]
     return 3 if audit_failed else 0

@@ -64,3 +64,27 @@ def test_planar_run_with_gravity_and_drag_closes_its_audit():
     work = np.abs(integ.aud.work).sum()
     assert abs(integ.audit_residual()) <= tol.LOOP_AUDIT_FRACTION * work
     assert integ.aud.work[-2] < 0.0  # the cable's hydrodynamic drag takes energy out
+
+
+def test_runs_that_touch_are_warned_of():
+    """No contact between the runs is modelled.  At 200 N the upper run's lowest node lies
+    below the lower run's highest (its static state, the positions themselves), and the
+    run says so; at 3500 N (sag 0.12 m, 0.75 m between the runs) it stays quiet."""
+    import warnings
+
+    from fem.planar_static import static_equilibrium
+    from studies.run import RunsTouchWarning
+    from studies.run import run as run_study
+
+    short = ["mesh.elements_per_span=8", "solver.t_end=0.05", "cable.kinematics=planar"]
+    for T0, touch in ((200.0, True), (3500.0, False)):
+        cfg = config.load(PAPER, [*short, f"cable.pretension={T0}", "cable.slack=true"])
+        st = static_equilibrium(PlanarModel(cfg))
+        lowest_upper = st.spans["upper"].y.min()
+        highest_lower = max(st.spans["a"].y.max(), st.spans["b"].y.max())
+        assert (lowest_upper <= highest_lower) == touch
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            run_study(cfg)
+        warned = [w for w in caught if issubclass(w.category, RunsTouchWarning)]
+        assert bool(warned) == touch, [str(w.message) for w in caught]
