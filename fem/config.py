@@ -45,6 +45,13 @@ __all__ = [
 ]
 
 
+# Largest integer a config takes (counts, seeds): what an int64 holds, with room.
+MAX_INT = 2**53
+# Most time steps of a run: 1e9 steps of the smallest model take hours and write
+# gigabytes; a step count beyond it is a typo in dt or t_end.
+MAX_STEPS = 10**9
+
+
 def _check(ok: bool, name: str, value: Any, allowed: str) -> None:
     if not ok:
         raise ValueError(f"{name} = {value!r}: must be {allowed}")
@@ -72,6 +79,9 @@ def _finite(obj: Any) -> None:
         for x in items:
             if isinstance(x, float) and not math.isfinite(x):
                 raise ValueError(f"{f.name} = {v!r}: must be finite (not nan or inf)")
+            # an integer the compiled loop cannot hold (int64) is no count of anything
+            if isinstance(x, int) and not isinstance(x, bool) and abs(x) > MAX_INT:
+                raise ValueError(f"{f.name} = {v!r}: must be at most {MAX_INT:.3g} in size")
 
 
 # Names become HDF5 group names (``spans/<name>/...``, ``<body>/position``) and parts of
@@ -380,9 +390,17 @@ class Solver:
             self.alpha,
             "in [-1/3, 0] (HHT, Hilber's convention)",
         )
+        _check(self.newton_tol < 1.0, "newton_tol", self.newton_tol, "< 1 (relative to the forces)")
         _check(self.max_iterations >= 1, "max_iterations", self.max_iterations, ">= 1")
         _check(self.dt <= self.t_end, "dt", self.dt, f"<= t_end = {self.t_end}")
         n = self.t_end / self.dt
+        _check(
+            n <= MAX_STEPS,
+            "dt",
+            self.dt,
+            f"at least t_end / {MAX_STEPS:.0e} = {self.t_end / MAX_STEPS:.3g} s (t_end / dt = "
+            f"{n:.3g} steps; at most {MAX_STEPS:.0e})",
+        )
         k = round(n)
         if abs(n - k) > STEP_COUNT_RTOL * k:
             lo, hi = max(1, math.floor(n)), math.ceil(n)

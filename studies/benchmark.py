@@ -745,7 +745,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         return 0
     try:
-        out = check_new_output(a.out, a.overwrite)
+        out = check_new_output(a.out, a.overwrite, hdf5=False)
     except (FileExistsError, ValueError) as exc:
         return error(exc)
     sizes = [2, 8, 32, 128] if a.quick else [2, 8, 32, 128, 512, 2048]

@@ -101,16 +101,23 @@ class ArgumentParser(argparse.ArgumentParser):
         )
 
 
-def check_new_output(path: str | Path, overwrite: bool, option: str = "--out") -> Path:
+def check_new_output(
+    path: str | Path, overwrite: bool, option: str = "--out", *, hdf5: bool = True
+) -> Path:
     """A study's output file: usable (see :func:`studies.results.check_output_file`), and
     replaced only with ``--overwrite``.  Touches nothing.
+
+    ``hdf5``: the study writes HDF5 there, so an existing file that is not HDF5 is refused
+    even with ``--overwrite`` (a mistyped ``--out notes.txt`` must not turn a text file
+    into results; ``studies.run`` refuses it too).  False for other outputs (the
+    benchmark's JSON).
 
     Raises ``FileExistsError`` or :class:`~studies.results.OutputPathError`.
     """
     from studies.results import check_output_file
 
     p = Path(path)
-    check_output_file(p, option=option, hdf5=p.suffix in (".h5", ".hdf5"))
+    check_output_file(p, option=option, hdf5=hdf5)
     if p.exists() and not overwrite:
         raise FileExistsError(
             f"{option} {p} exists (earlier results): pass --overwrite to replace it, or "

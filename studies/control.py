@@ -951,8 +951,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         check_new_output(cc.out, cc.overwrite)
     except USER_ERRORS as exc:
         return error(exc)
+    from studies.sweep import SchedulerUnreachable
+
     try:
         run(cc)
+    except SchedulerUnreachable as exc:  # bad input, as in studies.sweep: exit code 2
+        return error(f"{one_line(exc)} (nothing was written; {cc.out} is as it was)")
     except Exception as exc:
         return error(f"{one_line(exc)} (nothing was written; {cc.out} is as it was)", EXIT_FAILED)
     print(tables(cc.out))

@@ -337,6 +337,13 @@ class NoWorkersError(RuntimeError):
 
 # Seconds to wait for a Dask scheduler to answer before --scheduler is an error.
 CONNECT_TIMEOUT = 10.0
+
+
+class SchedulerUnreachable(OSError):
+    """No Dask scheduler answers at the given address: bad input (exit code 2), found
+    before anything is written."""
+
+
 # Seconds between two looks at the Dask cluster while waiting for cases.
 POLL_SECONDS = 0.5
 
@@ -363,7 +370,7 @@ class _DaskExecutor(_Executor):
         try:
             self._client = distributed.Client(address, timeout=CONNECT_TIMEOUT)
         except (OSError, TimeoutError, ValueError) as exc:
-            raise OSError(
+            raise SchedulerUnreachable(
                 f"--scheduler {address}: no Dask scheduler reachable ({one_line_text(exc)}); "
                 "start one with `dask scheduler` and its workers with `dask worker "
                 "ADDRESS` (docs/sweeps.md)"
@@ -628,23 +635,33 @@ def run(cfg: SweepConfig) -> SweepResult:
     if cfg.scheduler is None:  # the cases run here, `workers` at a time
         for c in todo:
             check_memory(c.config, parallel=workers or 1, what=f"case {c.label}")
+    # a Dask scheduler is reached before anything is written: one that does not answer
+    # leaves no folder behind
+    ex = make_executor(workers, cfg.scheduler, cfg.worker_timeout) if todo else None
     try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ValueError(f"out = {str(out)!r}: cannot create the folder ({exc.strerror})") from None
-    # one sweep per folder at a time: two would pick up the same unfinished cases
-    try:
-        lock = filelock.acquire(out / INDEX_NAME)
-    except filelock.FileLockedError:
-        raise filelock.FileLockedError(
-            11, f"another sweep is running in {out}: wait for it, or use another --out"
-        ) from None
-    except OSError as exc:
-        raise ValueError(f"out = {str(out)!r}: cannot write there ({exc.strerror})") from None
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ValueError(
+                f"out = {str(out)!r}: cannot create the folder ({exc.strerror})"
+            ) from None
+        # one sweep per folder at a time: two would pick up the same unfinished cases
+        try:
+            lock = filelock.acquire(out / INDEX_NAME)
+        except filelock.FileLockedError:
+            raise filelock.FileLockedError(
+                11, f"another sweep is running in {out}: wait for it, or use another --out"
+            ) from None
+        except OSError as exc:
+            raise ValueError(f"out = {str(out)!r}: cannot write there ({exc.strerror})") from None
+    except BaseException:
+        if ex is not None:
+            ex.shutdown(cancel=True)
+        raise
     interrupted = ""
     with lock:
         if todo:
-            interrupted = _run_cases(cfg, todo, done, workers, (KeyboardInterrupt, Terminated))
+            interrupted = _run_cases(cfg, todo, done, ex, (KeyboardInterrupt, Terminated))
         for c in todo:
             o = done.get(c.label)
             if o is None or o.state in ("failed", "interrupted"):
@@ -676,17 +693,17 @@ def _run_cases(
     cfg: SweepConfig,
     todo: list[Case],
     done: dict[str, CaseOutcome],
-    workers: int | None,
+    ex: CaseExecutor,
     stops: tuple[type[BaseException], ...],
 ) -> str:
-    """Run ``todo`` into ``done``; return the signal's name if the sweep was stopped."""
+    """Run ``todo`` into ``done`` on ``ex`` (shut down here); return the signal's name if
+    the sweep was stopped."""
     bar = None
     if cfg.progress:
         from tqdm import tqdm
 
         bar = tqdm(total=len(todo), desc="sweep", unit="case", disable=None)
     interrupted = ""
-    ex = make_executor(workers, cfg.scheduler, cfg.worker_timeout)
     futures: dict[Any, Case] = {}
     try:
         futures = {ex.submit(run_case, c): c for c in todo}

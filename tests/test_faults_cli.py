@@ -104,6 +104,12 @@ BAD_VALUES = [
     ("studies.run", ["--name", ""], "run name ''"),
     ("studies.run", ["--set", "solver.dt"], "expected KEY=VALUE"),
     ("studies.run", ["--config", "nowhere.toml"], "config file not found"),
+    # a step count no run can take (it overflowed in round(), a traceback) and integers
+    # the compiled loop cannot hold (an exit code 1 with "Python int too large")
+    ("studies.run", ["--set", "solver.t_end=1e308"], "steps; at most 1e+09"),
+    ("studies.run", ["--set", "solver.dt=5e-324"], "solver.dt = 5e-324"),
+    ("studies.run", ["--set", "output.every=99999999999999999999"], "output.every = 9999"),
+    ("studies.run", ["--set", "solver.newton_tol=2"], "solver.newton_tol = 2.0"),
 ]
 
 
@@ -126,21 +132,46 @@ def test_a_bad_option_value_names_what_to_change(module, args, named, capsys, tm
     assert named in err
 
 
-@pytest.mark.parametrize("module", ["studies.sweep", "studies.envelope"])
+@pytest.mark.parametrize("module", ["studies.sweep", "studies.envelope", "studies.control"])
 def test_a_scheduler_that_does_not_answer_is_a_clean_exit_2(module, capsys, tmp_path):
+    """Exit code 2 and nothing written: the sweep created its --out folder before it
+    tried the scheduler, and studies.control ended with exit code 1."""
     pytest.importorskip("distributed", reason="dask.distributed not installed")
     from studies import sweep
 
+    out = tmp_path / "new" / "o"
     sweep.CONNECT_TIMEOUT, old = 2.0, sweep.CONNECT_TIMEOUT  # nothing listens on port 9
     try:
-        args = ["--scheduler", "tcp://127.0.0.1:9", "--quiet", "--out", str(tmp_path / "o")]
+        args = ["--scheduler", "tcp://127.0.0.1:9", "--quiet", "--out", str(out)]
         if module == "studies.sweep":
             args += ["--grid", "load.speed=1,2", "--set", "system.model=paper"]
-        else:
+        elif module == "studies.envelope":
             args += ["--quick", "--elements", "4"]
+        else:
+            args += ["--quick"]
         code, err = _main(module, args, capsys)
     finally:
         sweep.CONNECT_TIMEOUT = old
     assert code == 2
     _one_line(err)
     assert "no Dask scheduler reachable" in err
+    assert not (tmp_path / "new").exists()
+
+
+@pytest.mark.parametrize(
+    "module",
+    ["studies.paper", "studies.convergence", "studies.envelope", "studies.campbell",
+     "studies.control", "studies.verification"],
+)  # fmt: skip
+def test_overwrite_does_not_turn_a_text_file_into_results(module, capsys, tmp_path):
+    """--out notes.txt --overwrite: studies.paper replaced the text file with its HDF5
+    results.  Every study that writes HDF5 now refuses a file that is not HDF5, as
+    studies.run does, and leaves it as it is."""
+    notes = tmp_path / "notes.txt"
+    notes.write_text("precious\n")
+    quick = [] if module == "studies.paper" else ["--quick"]  # paper has no --quick
+    code, err = _main(module, [*quick, "--quiet", "--overwrite", "--out", str(notes)], capsys)
+    assert code == 2
+    _one_line(err)
+    assert "not an HDF5 file" in err
+    assert notes.read_text() == "precious\n"
