@@ -24,6 +24,7 @@ of the tests) and the ``python`` backend (debugging).
 
 from __future__ import annotations
 
+import math
 import types as _types
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -68,11 +69,18 @@ class ConvergenceError(RuntimeError):
         self.t, self.residual, self.iterations = t, residual, iterations
         self.tol, self.reason = tol, reason
         why = f" ({reason})" if reason else ""
-        super().__init__(
-            f"Newton did not converge at t = {t:.6g} s: relative residual {residual:.3e} "
-            f"> tol {tol:.1e} after {iterations} iterations{why} (reduce solver.dt or raise "
-            f"solver.max_iterations)"
-        )
+        advice = "(reduce solver.dt or raise solver.max_iterations)"
+        if not math.isfinite(residual):  # an overflow: no step size helps
+            what = f"the residual is {residual} after {iterations} iterations{why}"
+            advice = "(the state overflowed: look for an input of extreme size)"
+        elif reason and residual == 0.0:  # stopped before a residual was measured
+            what = f"after {iterations} iterations{why}"
+        else:
+            what = (
+                f"relative residual {residual:.3e} > tol {tol:.1e} after {iterations} "
+                f"iterations{why}"
+            )
+        super().__init__(f"Newton did not converge at t = {t:.6g} s: {what} {advice}")
 
     def __reduce__(self):  # picklable, so that it crosses process boundaries (sweeps)
         return type(self), (self.t, self.residual, self.iterations, self.tol, self.reason)

@@ -395,9 +395,12 @@ def run(
         writer.close(complete=False, status=f"interrupted at t = {exc.t:.6g} s")
         raise
     except BaseException as exc:
+        # the failure's own time where it has one (a step that did not converge), else
+        # the end of the last chunk handed to the writer
+        t_fail = getattr(exc, "t", t_last)
         writer.close(
             complete=False,
-            status=f"failed at t = {t_last:.6g} s: {type(exc).__name__}: {exc}",
+            status=f"failed at t = {t_fail:.6g} s: {type(exc).__name__}: {exc}",
         )
         raise
     finally:

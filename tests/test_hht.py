@@ -361,6 +361,18 @@ def test_newton_divergence_on_softening_spring_raises():
     assert f"after {stepper.max_iterations} iterations" in msg
 
 
+def test_convergence_error_says_what_it_measured():
+    """A singular iteration matrix stops Newton before a residual is measured: the message
+    said "relative residual 0.000e+00 > tol"; a NaN residual is an overflow, for which a
+    smaller step is no advice."""
+    singular = str(ConvergenceError(0.5, 0.0, 3, 1e-8, reason="the iteration matrix is singular"))
+    assert "0.000e+00" not in singular and "singular" in singular and "after 3 iter" in singular
+    nan = str(ConvergenceError(0.5, float("nan"), 2, 1e-8))
+    assert "the residual is nan" in nan and "overflowed" in nan and "solver.dt" not in nan
+    plain = str(ConvergenceError(0.5, 2e-6, 20, 1e-8))
+    assert "relative residual 2.000e-06 > tol 1.0e-08" in plain and "solver.dt" in plain
+
+
 def test_alpha_outside_range_is_rejected():
     for alpha in (0.05, -0.34):
         with pytest.raises(ValueError, match="alpha"):
