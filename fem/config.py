@@ -878,6 +878,8 @@ def from_dict(data: dict[str, Any]) -> Config:
 def load(path: str | Path, overrides: typing.Sequence[str] = ()) -> Config:
     """Read a TOML config file and apply ``key.sub=value`` overrides."""
     path = Path(path)
+    if path.is_dir():
+        raise FileNotFoundError(f"config file {path} is a directory: give a TOML file")
     if not path.is_file():
         raise FileNotFoundError(f"config file not found: {path}")
     with path.open("rb") as fh:
@@ -885,6 +887,10 @@ def load(path: str | Path, overrides: typing.Sequence[str] = ()) -> Config:
             data = tomllib.load(fh)
         except tomllib.TOMLDecodeError as exc:
             raise ValueError(f"{path}: not valid TOML: {exc}") from None
+        except UnicodeDecodeError as exc:  # TOML is UTF-8
+            raise ValueError(
+                f"{path}: not valid TOML: not UTF-8 text (byte {exc.start}: {exc.reason})"
+            ) from None
     return from_dict(apply_overrides(data, overrides))
 
 
@@ -905,6 +911,11 @@ def apply_overrides(data: dict[str, Any], overrides: typing.Sequence[str]) -> di
             raise ValueError(f"--set {item!r}: expected KEY=VALUE, e.g. load.speed=3")
         key, text = item.split("=", 1)
         parts = key.strip().split(".")
+        if any(not p.strip() for p in parts):
+            raise ValueError(
+                f"--set {item!r}: the key {key.strip()!r} has an empty part; expected "
+                "SECTION.KEY=VALUE, e.g. load.speed=3"
+            )
         node = out
         for p in parts[:-1]:
             node = node.setdefault(p, {})

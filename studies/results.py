@@ -108,8 +108,8 @@ def check_run_name(name: str) -> None:
         or not name.isprintable()
     ):
         raise ValueError(
-            f"run name {name!r}: must be a single name (letters, digits, _-.), without '/', "
-            "not empty, '.' or '..' (--name)"
+            f"run name {name!r}: must be a single name of printable characters, without "
+            "'/' and without spaces at either end, not empty, '.' or '..' (--name)"
         )
 
 

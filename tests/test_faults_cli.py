@@ -110,6 +110,9 @@ BAD_VALUES = [
     ("studies.run", ["--set", "solver.dt=5e-324"], "solver.dt = 5e-324"),
     ("studies.run", ["--set", "output.every=99999999999999999999"], "output.every = 9999"),
     ("studies.run", ["--set", "solver.newton_tol=2"], "solver.newton_tol = 2.0"),
+    ("studies.run", ["--set", "vehicle..mass=1"], "'vehicle..mass' has an empty part"),
+    ("studies.run", ["--set", "=1"], "the key '' has an empty part"),
+    ("studies.run", ["--config", "."], "is a directory"),
 ]
 
 
@@ -175,3 +178,12 @@ def test_overwrite_does_not_turn_a_text_file_into_results(module, capsys, tmp_pa
     _one_line(err)
     assert "not an HDF5 file" in err
     assert notes.read_text() == "precious\n"
+
+
+def test_a_config_that_is_not_utf8_names_its_file(capsys, tmp_path):
+    bad = tmp_path / "latin1.toml"
+    bad.write_bytes("[vehicle]\nmass = 1200 # \xb0C\n".encode("latin-1"))
+    code, err = _main("studies.run", ["--config", str(bad), "--quiet"], capsys)
+    assert code == 2
+    _one_line(err)
+    assert str(bad) in err and "not UTF-8" in err
