@@ -86,6 +86,18 @@ class CampbellConfig:
         )
         check(self.modes_per_span >= 1, "modes_per_span", ">= 1")
         check(self.eigenpairs >= 4, "eigenpairs", ">= 4")
+        from studies.cli import refuse_study_keys
+
+        refuse_study_keys(
+            self.overrides,
+            {
+                "cable.pretension": "--pretension",
+                "tank.vehicle_start": "the diagram's vehicle positions",
+                "mesh.elements_per_span": "--elements",
+                "cable.kinematics": "planar for the transverse modes, axial for the axial",
+            },
+            "studies.campbell",
+        )
 
     @classmethod
     def quick(cls, **kw) -> CampbellConfig:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import NoReturn
 
@@ -124,6 +125,19 @@ def check_new_output(
             "give another file"
         )
     return p
+
+
+def refuse_study_keys(overrides: Sequence[str], keys: Mapping[str, str], study: str) -> None:
+    """A study sets some config keys itself, case by case, after the user's ``--set``
+    overrides: such an override would be silently replaced.  ``ValueError`` naming the
+    key and where its value comes from (``keys``: key -> the study's own option)."""
+    for item in overrides:
+        key = item.split("=", 1)[0].strip()
+        if key in keys:
+            raise ValueError(
+                f"--set {item!r}: {study} sets {key} itself, case by case ({keys[key]}); "
+                "it cannot be overridden"
+            )
 
 
 def file_note(path: str | Path) -> str:

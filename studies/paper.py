@@ -117,6 +117,18 @@ def deformation(summary: dict, cfg: config_mod.Config, key: str) -> float:
     return summary[key] + cfg.cable.pretension * L_a / cfg.cable.EA
 
 
+# What the cases set after --set, and from where.
+STUDY_KEYS = {
+    "load.speed": "the paper's cases",
+    "cable.pretension": "the paper's cases",
+    "mesh.elements_per_span": "--elements",
+    "system.model": "--model",
+    "cable.kinematics": "--model planar",
+    "output.every": "every step, for the figures",
+    "output.fields": "the span channels",
+}
+
+
 def validate(study: PaperStudy) -> dict[tuple[float, float], config_mod.Config]:
     """Every case's config, the output file and the memory, checked before anything
     runs or is touched; the configs by (V, T0).
@@ -125,9 +137,10 @@ def validate(study: PaperStudy) -> dict[tuple[float, float], config_mod.Config]:
     and ``study.overwrite`` is not set, :class:`~studies.results.OutputPathError` or
     :class:`~studies.resources.MemoryEstimateError`.
     """
-    from studies.cli import check_new_output
+    from studies.cli import check_new_output, refuse_study_keys
     from studies.resources import check_memory
 
+    refuse_study_keys(study.overrides, STUDY_KEYS, "studies.paper")
     cfgs = {}
     kind = (
         ['system.model="fe"', 'cable.kinematics="planar"']

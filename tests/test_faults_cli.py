@@ -113,6 +113,9 @@ BAD_VALUES = [
     ("studies.run", ["--set", "vehicle..mass=1"], "'vehicle..mass' has an empty part"),
     ("studies.run", ["--set", "=1"], "the key '' has an empty part"),
     ("studies.run", ["--config", "."], "is a directory"),
+    # keys a study sets itself, case by case: an override would be silently replaced
+    ("studies.paper", ["--set", "mesh.elements_per_span=1"], "sets mesh.elements_per_span"),
+    ("studies.campbell", ["--set", "cable.kinematics=axial"], "sets cable.kinematics itself"),
 ]
 
 
