@@ -321,7 +321,8 @@ class Drive:
             len(z) == len(f) and all(num(x) and math.isfinite(x) and 0.0 <= x < 1.0 for x in z),
             "shaper_damping",
             z,
-            f"an array of {len(f)} damping ratios in [0, 1), one per shaper_frequency",
+            f"an array of {len(f)} damping ratios in [0, 1), one per shaper_frequency"
+            + ("" if f else " ([] with shaper_frequency = []: both from the eigen-analysis)"),
         )
         object.__setattr__(self, "shaper_frequency", tuple(float(x) for x in f))
         object.__setattr__(self, "shaper_damping", tuple(float(x) for x in z))

@@ -486,7 +486,7 @@ class Drive:
         DOF and gain of the vehicle's speed; None if the system has none.
     modes : callable or None
         ``modes(n) -> [(frequency Hz, damping), ...]``, the n modes to shape from the
-        model's eigen-analysis; needed when ``drive.shaper_frequency = 0``.
+        model's eigen-analysis; needed when ``drive.shaper_frequency = []``.
     """
 
     def __init__(
