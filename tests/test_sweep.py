@@ -318,3 +318,27 @@ def test_dask_cluster_gives_the_same_summaries_as_the_pool(pool_sweep, tmp_path)
         assert _no_wall(o.summary) == pytest.approx(_no_wall(o0.summary), rel=SAME_RUN_RTOL)
         with h5py.File(c.path, "r") as f:
             assert f["run"].attrs["complete"]
+
+
+def test_the_python_snippet_of_sweeps_md_runs_as_a_script(tmp_path):
+    """docs/sweeps.md's "From Python" block, saved as a file and run with python (its
+    folder and workers made small): without its __main__ guard every spawned worker ran
+    the sweep again and all cases came back 'worker lost'."""
+    text = (Path(__file__).resolve().parents[1] / "docs" / "sweeps.md").read_text()
+    block = text.split("From Python the same thing is", 1)[1].split("```python\n", 1)[1]
+    code = block.split("```", 1)[0]
+    assert 'if __name__ == "__main__":' in code
+    out = tmp_path / "sweep"
+    code = code.replace('out="data/results/sweep_python"', f"out={str(out)!r}")
+    code = code.replace("workers=4", "workers=2")
+    script = tmp_path / "my_sweep.py"
+    script.write_text(code)
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, PYTHONPATH=str(root))
+    r = subprocess.run(
+        [sys.executable, str(script)], cwd=root, env=env, capture_output=True, text=True,
+        timeout=600,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "FAILED" not in r.stdout and "failed" not in r.stdout.lower(), r.stdout
+    assert len([p for p in out.glob("*.h5") if p.name != sweep.INDEX_NAME]) == 8

@@ -1157,7 +1157,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument(
         "--quick",
         action="store_true",
-        help="smaller meshes and fewer runs (about 20 s instead of 50 s)",
+        help="smaller meshes and fewer runs (about 20 s instead of 35 s, warm cache)",
     )
     p.add_argument(
         "--out",
@@ -1169,7 +1169,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument(
         "--no-planar",
         action="store_true",
-        help="leave out the planar cable's problems (about 2 min of the full study)",
+        help="leave out the planar cable's problems",
     )
     a = p.parse_args(argv)
     try:
