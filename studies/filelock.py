@@ -50,8 +50,14 @@ class FileLockedError(BlockingIOError):
 
 
 def lock_path(path: str | Path) -> Path:
-    """The sidecar lock file of ``path``: ``<path>.lock`` beside it."""
-    p = Path(path)
+    """The sidecar lock file of ``path``: ``<path>.lock`` beside the file itself.
+
+    A symbolic link is followed (to its final target, which need not exist yet): a link
+    and its target are one file, and must take one lock (through ``link.h5`` a second
+    writer took ``link.h5.lock`` and wrote into ``target.h5`` beside a live run, and with
+    HDF5's own locking off the file was left unreadable).  A hard link is another name
+    of the file and is not seen."""
+    p = Path(os.path.realpath(path))
     return p.with_name(p.name + ".lock")
 
 

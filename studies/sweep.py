@@ -768,10 +768,16 @@ def _summary_unit(key: str) -> str:
         return "N"
     if key == "final_displacement" or "elongation_" in key:
         return "m"
+    if key in ("audit_passed", "audit_relative"):
+        return "1"  # a flag, and a ratio to the run's energy scale
     if key.startswith("audit_"):
         return "J"
-    if key in ("wall_time", "final_time"):
+    if key in ("wall_time", "final_time") or key.startswith("first_slack_time_"):
         return "s"
+    if key.startswith(("angle_", "vehicle_transverse_angle")):
+        return "rad"
+    if key.startswith(("sag_", "transverse_", "vehicle_transverse_")):
+        return "m"
     return "1"
 
 

@@ -9,6 +9,7 @@ import control_tolerances as tol
 import h5py
 import numpy as np
 import pytest
+from xarray_check import open_tree
 
 from studies.verification import control as vc
 
@@ -118,6 +119,14 @@ def test_verification_study_writes_and_plots_problems_6_to_9(
         assert f["control/shaping/zv/measured"].shape == (3,)
         figs = vc.plot_control(f, tmp_path)
     assert all(p.is_file() and p.stat().st_size > 0 for p in figs)
+    # the group opens in xarray on named axes (modal_amplitude and the windup speeds had
+    # their time axis named and their run axis not: h5netcdf refused the whole file)
+    tree = open_tree(out)
+    amp = tree["control/critical/paper"]["modal_amplitude"]
+    assert amp.dims == ("factors", "time")
+    np.testing.assert_array_equal(amp["factors"].values, critical.factors)
+    for opt in wind.speeds:
+        assert tree[f"control/windup/{opt}"]["speed"].dims == ("fractions", "time")
 
 
 def test_control_study_writes_tables_and_figures(tmp_path):

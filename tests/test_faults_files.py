@@ -274,6 +274,31 @@ def test_a_lock_is_freed_when_its_holder_is_killed(tmp_path):
     assert not filelock.lock_path(target).exists()
 
 
+def test_a_symlink_takes_its_targets_lock(tmp_path):
+    """link.h5 -> target.h5: one file, one lock.  The sidecar was named after the path as
+    given, so a second writer came in through the link beside a live run (with HDF5's
+    own locking off the file was left unreadable)."""
+    target = tmp_path / "target.h5"
+    (tmp_path / "sub").mkdir()
+    link = tmp_path / "sub" / "link.h5"
+    link.symlink_to(target)  # the target need not exist yet
+    assert filelock.lock_path(link) == filelock.lock_path(target)
+    code = (
+        "import sys, time; from studies import filelock; filelock.acquire(sys.argv[1]); "
+        "print('locked', flush=True); time.sleep(60)"
+    )
+    p = subprocess.Popen(
+        [sys.executable, "-c", code, str(target)], cwd=ROOT, stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert p.stdout.readline().strip() == "locked"
+        with pytest.raises(filelock.FileLockedError, match=f"held by process {p.pid}"):
+            filelock.acquire(link)
+    finally:
+        p.kill()
+        p.wait()
+
+
 def test_the_lock_is_reentrant_within_a_process(tmp_path):
     target = tmp_path / "x.h5"
     with filelock.acquire(target), filelock.acquire(target):

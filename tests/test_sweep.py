@@ -342,3 +342,16 @@ def test_the_python_snippet_of_sweeps_md_runs_as_a_script(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     assert "FAILED" not in r.stdout and "failed" not in r.stdout.lower(), r.stdout
     assert len([p for p in out.glob("*.h5") if p.name != sweep.INDEX_NAME]) == 8
+
+
+def test_the_index_units_of_summary_figures():
+    """The sweep index's summary/ datasets carry units: the audit's flag and ratio are
+    dimensionless (they were J), times in s, the planar sag and transverse figures in m
+    and their angles in rad (they were 1)."""
+    expect = {
+        "audit_passed": "1", "audit_relative": "1", "audit_residual": "J",
+        "first_slack_time_a": "s", "final_time": "s", "slack_steps_a": "1",
+        "sag_max_upper": "m", "transverse_amplitude_a": "m", "vehicle_transverse_at_rest": "m",
+        "angle_start_max_upper": "rad", "max_tension_a": "N", "cruise_speed_min": "m/s",
+    }  # fmt: skip
+    assert {k: sweep._summary_unit(k) for k in expect} == expect

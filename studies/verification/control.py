@@ -658,11 +658,15 @@ def write_control(f, res: ControlResults) -> None:
     for s in res.shaping:
         h = g.create_group(f"shaping/{s.kind}")
         h.attrs.update(frequency=s.frequency, damping=s.damping)
-        ds(h, "ratios", s.ratios, "1", "mode frequency / shaper design frequency")
-        ds(h, "measured", s.measured, "1", "residual vibration, shaped over unshaped")
-        ds(h, "closed_form", s.closed, "1", "closed-form sensitivity")
-        ds(h, "curve_ratios", s.curve_ratios, "1", "ratios of the closed-form curve")
-        ds(h, "curve", s.curve, "1", "closed-form sensitivity curve")
+        r = ds(h, "ratios", s.ratios, "1", "mode frequency / shaper design frequency")
+        r.make_scale("ratios")
+        ds(h, "measured", s.measured, "1", "residual vibration, shaped over unshaped").dims[
+            0
+        ].attach_scale(r)
+        ds(h, "closed_form", s.closed, "1", "closed-form sensitivity").dims[0].attach_scale(r)
+        cr = ds(h, "curve_ratios", s.curve_ratios, "1", "ratios of the closed-form curve")
+        cr.make_scale("curve_ratios")
+        ds(h, "curve", s.curve, "1", "closed-form sensitivity curve").dims[0].attach_scale(cr)
     for c in res.critical:
         h = g.create_group(f"critical/{c.model}")
         h.attrs.update(
@@ -671,12 +675,19 @@ def write_control(f, res: ControlResults) -> None:
             kp_critical_continuous=c.kp_critical_continuous,
             frequency=c.frequency,
         )
-        ds(h, "factors", c.factors, "1", "kp / kp_critical of the runs")
-        ds(h, "predicted", c.predicted, "1/s", "Re lambda of the sampled loop")
-        ds(h, "measured", c.measured, "1/s", "growth rate of the simulated modal coordinate")
+        # every axis named (a netCDF reader refuses a variable with one axis named and one
+        # not): the runs along "factors", the modal coordinate's samples along "time"
+        fac = ds(h, "factors", c.factors, "1", "kp / kp_critical of the runs")
+        fac.make_scale("factors")
+        for name, y, unit, what in (
+            ("predicted", c.predicted, "1/s", "Re lambda of the sampled loop"),
+            ("measured", c.measured, "1/s", "growth rate of the simulated modal coordinate"),
+        ):
+            ds(h, name, y, unit, what).dims[0].attach_scale(fac)
         t = ds(h, "time", c.time, "s", "times of the modal coordinate")
         t.make_scale("time")
         m = ds(h, "modal_amplitude", c.histories, "1", "|eta(t)| / |eta(0)|, one row per run")
+        m.dims[0].attach_scale(fac)
         m.dims[1].attach_scale(t)
     s = res.step
     if s is not None:
@@ -695,20 +706,25 @@ def write_control(f, res: ControlResults) -> None:
     if w is not None:
         h = g.create_group("windup")
         h.attrs.update(zeta=w.zeta, wn=w.wn, bound_factor=w.bound_factor)
-        ds(h, "fractions", w.fractions, "1", "torque limit / peak feed-forward torque")
-        ds(h, "limits", w.limits, "N m", "torque limits")
+        # the limits along "fractions" (in this group: the options' groups below see it)
+        fr = ds(h, "fractions", w.fractions, "1", "torque limit / peak feed-forward torque")
+        fr.make_scale("fractions")
+        ds(h, "limits", w.limits, "N m", "torque limits").dims[0].attach_scale(fr)
         t = ds(h, "time", w.time, "s", "time")
         t.make_scale("time")
         ds(h, "reference", w.reference, "m/s", "reference speed").dims[0].attach_scale(t)
         for opt in w.overshoot:
             o = h.create_group(opt)
-            ds(o, "overshoot", w.overshoot[opt], "m/s", "max (v - v_ref)")
-            ds(o, "deficit", w.deficit[opt], "m/s", "v_ref - v when the first saturation ended")
-            ds(o, "error_integral", w.error_integral[opt], "m", "int (v_ref - v) dt")
-            ds(o, "deficit_area", w.deficit_area[opt], "m", "int max(v_ref - v, 0) dt")
-            ds(o, "speed", w.speeds[opt], "m/s", "vehicle speed, one row per limit").dims[
-                1
-            ].attach_scale(t)
+            for name, y, unit, what in (
+                ("overshoot", w.overshoot[opt], "m/s", "max (v - v_ref)"),
+                ("deficit", w.deficit[opt], "m/s", "v_ref - v when the first saturation ended"),
+                ("error_integral", w.error_integral[opt], "m", "int (v_ref - v) dt"),
+                ("deficit_area", w.deficit_area[opt], "m", "int max(v_ref - v, 0) dt"),
+            ):
+                ds(o, name, y, unit, what).dims[0].attach_scale(fr)
+            sp = ds(o, "speed", w.speeds[opt], "m/s", "vehicle speed, one row per limit")
+            sp.dims[0].attach_scale(fr)
+            sp.dims[1].attach_scale(t)
 
 
 def plot_control(f, fig_dir) -> list:
