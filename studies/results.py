@@ -113,11 +113,40 @@ def check_run_name(name: str) -> None:
         )
 
 
+def _exists(p: Path) -> bool:
+    try:
+        return p.exists()
+    except OSError:  # a component too long, say: it does not exist
+        return False
+
+
 def _existing_ancestor(path: Path) -> Path:
     p = path.absolute().parent
-    while not p.exists() and p != p.parent:
+    while not _exists(p) and p != p.parent:
         p = p.parent
     return p
+
+
+def _check_name_length(p: Path, option: str) -> None:
+    """Each path component within the filesystem's limit (255 bytes on most), the file's
+    name with room for its lock sidecar's ``.lock``: beyond it a check of the path raised
+    ``OSError: File name too long`` as a traceback."""
+    folder = _existing_ancestor(p)
+    try:
+        limit = os.pathconf(folder, "PC_NAME_MAX")
+    except (OSError, ValueError):
+        limit = 255
+    for part in p.parts[:-1]:
+        if len(os.fsencode(part)) > limit:
+            raise OutputPathError(
+                f"{option} {p}: the folder name {part[:20]}... is longer than {limit} bytes"
+            )
+    n = len(os.fsencode(p.name))
+    if n + len(".lock") > limit:
+        raise OutputPathError(
+            f"{option}: the file name is {n} bytes long; at most {limit - len('.lock')} "
+            f"(the filesystem allows {limit}, and the lock file beside it adds '.lock')"
+        )
 
 
 def check_output_file(path: str | Path, *, option: str = "--out", hdf5: bool = True) -> Path:
@@ -131,6 +160,7 @@ def check_output_file(path: str | Path, *, option: str = "--out", hdf5: bool = T
     import h5py
 
     p = Path(path)
+    _check_name_length(p, option)
     if p.is_dir():
         raise OutputPathError(f"{option} {p} is a directory: give a file name, e.g. {p}/run.h5")
     if p.exists():
@@ -1008,6 +1038,11 @@ def read_run(path: str | Path, name: str = "run") -> RunData:
         if name not in f:
             raise KeyError(f"{path} holds no run {name!r}; it has {list_runs(path)}")
         g = f[name]
+        if not isinstance(g, h5py.Group) or "time" not in g:  # as list_runs tells runs
+            raise KeyError(
+                f"{path}: {name!r} is not a run (a study's table or a dataset); runs there: "
+                f"{list_runs(path)}; read the rest with h5py or xarray (docs/hdf5.md)"
+            )
         n = _records(g)
         data: dict[str, np.ndarray] = {}
         units: dict[str, str] = {}

@@ -113,6 +113,10 @@ BAD_VALUES = [
     ("studies.run", ["--set", "vehicle..mass=1"], "'vehicle..mass' has an empty part"),
     ("studies.run", ["--set", "=1"], "the key '' has an empty part"),
     ("studies.run", ["--config", "."], "is a directory"),
+    # a name the filesystem refuses (a traceback: OSError File name too long), or whose
+    # lock sidecar it would refuse
+    ("studies.run", ["--out", "y" * 260 + ".h5"], "the file name is 263 bytes long"),
+    ("studies.run", ["--out", "y" * 252 + ".h5"], "the lock file beside it adds"),
     # keys a study sets itself, case by case: an override would be silently replaced
     ("studies.paper", ["--set", "mesh.elements_per_span=1"], "sets mesh.elements_per_span"),
     ("studies.campbell", ["--set", "cable.kinematics=axial"], "sets cable.kinematics itself"),

@@ -105,3 +105,18 @@ def test_run_file_opens_in_xarray(tmp_path):
     assert x["spans/a"].ds["tension"].attrs["description"] == "tension of each element"
     assert x.ds["time"].attrs["units"] == "s"
     assert x["remesh/b"].ds.sizes["event"] == b.sizes["event"]
+
+
+def test_read_run_of_a_group_that_is_no_run_says_so(tmp_path):
+    """A study's table (envelope, convergence, a sweep's cases) is no run: read_run said
+    KeyError "object 'time' doesn't exist"; now it names the runs there and the readers."""
+    path = tmp_path / "r.h5"
+    cfg = config.load("data/paper.toml", ["solver.t_end=0.01", "mesh.elements_per_span=4"])
+    run_mod.run(cfg, path)
+    with h5py.File(path, "a") as f:
+        f.create_group("envelope").create_dataset("min_tension", data=np.zeros(3))
+    with pytest.raises(KeyError, match=r"'envelope' is not a run .* runs there: \['run'\]"):
+        read_run(path, "envelope")
+    with pytest.raises(KeyError, match="holds no run 'nope'"):
+        read_run(path, "nope")
+    assert read_run(path, "run").complete
