@@ -107,6 +107,9 @@ def validate(cc: ConvergenceConfig) -> list[config_mod.Config]:
     kind = ['cable.kinematics="planar"'] if cc.model == "planar" else []
     cfgs = [_case(cc, [*kind, f"mesh.elements_per_span={N}"]) for N in cc.meshes]
     cfgs.append(_case(cc, ['system.model="paper"']))
+    from studies.summary import check_cruise
+
+    check_cruise(cfgs[0], "studies.convergence")
     check_new_output(cc.out, cc.overwrite)
     for c in cfgs:
         check_memory(c, what=f"the run with {c.mesh.elements_per_span} elements per span")

@@ -224,8 +224,10 @@ def validate(ec: EnvelopeConfig) -> None:
     :class:`~studies.results.OutputPathError`.
     """
     from studies.cli import check_new_output
+    from studies.summary import check_cruise
 
     _payload(ec, _jobs(ec))
+    check_cruise(_case_config(ec, []), "studies.envelope")
     check_new_output(ec.out, ec.overwrite)
 
 

@@ -30,6 +30,19 @@ def span_names(data: Mapping[str, np.ndarray]) -> list[str]:
     return names
 
 
+def check_cruise(cfg: Config, study: str) -> None:
+    """A study that reads the cruise figures (speed range, mean tensions) needs runs that
+    reach the cruise phase, which starts at ``load.ramp_time``: ``ValueError`` naming
+    the key before anything runs (such a run used to end the study with a bare KeyError
+    'cruise_speed_min', after the run was written)."""
+    t0, t_end = cfg.load.ramp_time, cfg.solver.t_end
+    if t_end < t0:
+        raise ValueError(
+            f"solver.t_end = {t_end!r}: {study} reads the cruise phase, which starts at "
+            f"load.ramp_time = {t0!r} s: the runs must reach it (t_end >= {t0!r})"
+        )
+
+
 def summarize(time: np.ndarray, data: Mapping[str, np.ndarray], cfg: Config) -> dict[str, float]:
     """Scalar summary of a run (SI units; keys documented in docs/hdf5.md)."""
     t0, t1 = cfg.load.ramp_time, cfg.load.ramp_time + cfg.load.hold_time

@@ -117,6 +117,9 @@ BAD_VALUES = [
     # lock sidecar it would refuse
     ("studies.run", ["--out", "y" * 260 + ".h5"], "the file name is 263 bytes long"),
     ("studies.run", ["--out", "y" * 252 + ".h5"], "the lock file beside it adds"),
+    # runs that end before the cruise phase the study reads (a KeyError after the runs)
+    ("studies.convergence", ["--quick", "--set", "solver.t_end=0.2"], "reads the cruise phase"),
+    ("studies.envelope", ["--quick", "--set", "solver.t_end=0.2"], "reads the cruise phase"),
     # keys a study sets itself, case by case: an override would be silently replaced
     ("studies.paper", ["--set", "mesh.elements_per_span=1"], "sets mesh.elements_per_span"),
     ("studies.campbell", ["--set", "cable.kinematics=axial"], "sets cable.kinematics itself"),
