@@ -355,10 +355,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument(
         "--n-max",
         type=int,
-        default=512,
-        help="finest elements per span, a power of 2 (default %(default)s)",
+        default=None,
+        help="finest elements per span, a power of 2 (default 512; 32 with --quick)",
     )
-    p.add_argument("--quick", action="store_true", help="stop at 32 elements per span")
+    p.add_argument(
+        "--quick", action="store_true", help="stop at 32 elements per span (or at --n-max)"
+    )
     p.add_overrides("config override for every run (repeatable)")
     p.add_argument(
         "--out",
@@ -378,7 +380,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         cc = ConvergenceConfig(
             base=a.config,
             model=a.model,
-            n_max=32 if a.quick else a.n_max,
+            n_max=a.n_max if a.n_max is not None else (32 if a.quick else 512),
             overrides=tuple(a.overrides),
             out=out,
             overwrite=a.overwrite,
