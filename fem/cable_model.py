@@ -374,6 +374,15 @@ class CableModel:
         return "an element length became zero or negative"
 
     # -- the Model protocol --------------------------------------------------------------
+    @property
+    def force_floor(self) -> np.ndarray:
+        """(ndof,) N: the pretension every cable DOF's equations carry even where it
+        cancels node by node, a floor of the force scale in Newton's test
+        (solvers.hht.step); 0 on the body DOFs, which come first."""
+        floor = np.zeros(self.ndof)
+        floor[self.n_body :] = abs(self.T0)
+        return floor
+
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Undeformed (uniform pretension), cable at rest, bodies at their initial velocity.
 

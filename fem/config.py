@@ -451,8 +451,14 @@ class Mesh:
             "'lumped', 'consistent', 'average' or 'paper'",
         )
         lo, hi = self.remesh_band
+        # a wider band lets the wheel element shrink towards zero length (or grow to many
+        # elements) before a remesh: at [1e-6, 1e6] Newton failed on a two-pulley loop,
+        # with a message about dt; [0.01, 100] runs and closes its audit
         _check(
-            0.0 < lo < 1.0 < hi, "remesh_band", self.remesh_band, "(lo, hi) with 0 < lo < 1 < hi"
+            0.01 <= lo < 1.0 < hi <= 100.0,
+            "remesh_band",
+            self.remesh_band,
+            "(lo, hi) with 0.01 <= lo < 1 < hi <= 100",
         )
 
 

@@ -554,6 +554,15 @@ class PlanarModel:
         return "an element's chord length reached zero"
 
     # -- protocol ----------------------------------------------------------------------
+    @property
+    def force_floor(self) -> np.ndarray:
+        """(ndof,) N: the pretension every cable DOF's equations carry even where it
+        cancels node by node, a floor of the force scale in Newton's test
+        (solvers.hht.step); 0 on the body DOFs, which come first."""
+        floor = np.zeros(self.ndof)
+        floor[self.n_body :] = abs(self.T0)
+        return floor
+
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         """The static equilibrium under pretension and gravity (fem.planar_static), the
         cable at rest, bodies at their configured initial velocities."""

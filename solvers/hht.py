@@ -114,7 +114,7 @@ class Work(NamedTuple):
     C: np.ndarray
     M: np.ndarray
     comp: np.ndarray  # (ndof,) int64: the connected subsystem of each DOF
-    norms: np.ndarray  # (n_comp, 5) scratch: squared norms per subsystem
+    norms: np.ndarray  # (n_comp, 6): squared norms per subsystem (5: its force floor)
     restart: np.ndarray  # (1,) int64: set by a model's after_step to restart the history
     # the factorisation held by the linear solver: (1 if valid, cc, ck) of S = M + cc C +
     # ck K; ``linear[0] = 1`` (the model's K, C, M are constant) lets a step reuse it
@@ -122,15 +122,28 @@ class Work(NamedTuple):
     linear: np.ndarray
 
 
-def work_arrays(ndof: int, nnz: int, comp: np.ndarray | None = None, linear: bool = False) -> Work:
+def work_arrays(
+    ndof: int,
+    nnz: int,
+    comp: np.ndarray | None = None,
+    linear: bool = False,
+    floor: np.ndarray | None = None,
+) -> Work:
     """A :class:`Work` of zeros for ``ndof`` DOFs and ``nnz`` pattern entries; ``comp``
     labels the subsystems that Newton's test treats apart (default: one); ``linear``:
-    the model's K, C and M are constant, so a factorisation is reused while dt is."""
+    the model's K, C and M are constant, so a factorisation is reused while dt is;
+    ``floor`` (ndof,): a force each DOF's equations carry even when they cancel (a
+    cable's pretension, N), whose largest over a subsystem is a floor of its scale in
+    Newton's test (``norms[:, 5]``, squared; see :func:`step`)."""
     vec = [np.zeros(ndof) for _ in range(15)]
     comp = np.zeros(ndof, dtype=np.int64) if comp is None else np.asarray(comp, dtype=np.int64)
     n_comp = int(comp.max()) + 1 if ndof else 1
+    norms = np.zeros((n_comp, 6))
+    if floor is not None and ndof:
+        for c, f in zip(comp, np.asarray(floor, dtype=float), strict=True):
+            norms[c, 5] = max(norms[c, 5], f * f)
     return Work(
-        *vec, np.zeros(nnz), np.zeros(nnz), np.zeros(nnz), comp, np.zeros((n_comp, 5)),
+        *vec, np.zeros(nnz), np.zeros(nnz), np.zeros(nnz), comp, norms,
         np.zeros(1, dtype=np.int64), np.zeros(3), np.full(1, int(linear), dtype=np.int64),
     )  # fmt: skip
 
@@ -154,8 +167,12 @@ def step(m, ls, w, t0, dt, alpha, tol, max_it, modified):
     predictor; converged when, in every subsystem (``w.comp``: the connected components
     of the pattern), ``|R| <= tol * scale`` after at least one correction, scale the
     largest of |M a|, |f_int|, |f_ext|, |alpha r_n| of that subsystem (2-norms: the
-    alpha-term dominates the stiff modes when omega dt >> 1).  A subsystem's answer thus
-    does not depend on the forces of another one it is not coupled to.  ``modified``:
+    alpha-term dominates the stiff modes when omega dt >> 1) and of its force floor
+    (``norms[c, 5]``: the pretension its cable carries, which cancels node by node; a
+    damped span held by anchors came to rest with every other term decaying to zero
+    while the residual kept the round-off of its element forces, ~eps T0, and Newton
+    failed).  A subsystem's answer thus does not depend on the forces of another one it
+    is not coupled to.  ``modified``:
     factorise once, on the first iteration.  Returns (status, corrections, relative
     residual: the largest over the subsystems); on status OK the result is in
     ``w.q1, w.v1, w.a1, w.r1``.
@@ -227,6 +244,7 @@ def step(m, ls, w, t0, dt, alpha, tol, max_it, modified):
                 np.sqrt(nrm[c, 1]),
                 np.sqrt(nrm[c, 2]),
                 abs(alpha) * np.sqrt(nrm[c, 4]),
+                np.sqrt(nrm[c, 5]),
             )
             res = max(res, np.sqrt(nrm[c, 3]) / max(scale, 1e-30))
         if res <= tol and it > 1:
@@ -470,7 +488,7 @@ class HHT:
         n = model.ndof
         vec = [np.zeros(n) for _ in range(15)]
         w = Work(
-            *vec, _Box(), _Box(), _Box(), np.zeros(n, dtype=np.int64), np.zeros((1, 5)),
+            *vec, _Box(), _Box(), _Box(), np.zeros(n, dtype=np.int64), np.zeros((1, 6)),
             np.zeros(1, dtype=np.int64), np.zeros(3), np.zeros(1, dtype=np.int64),
         )  # fmt: skip
         w.q[:], w.v[:], w.a[:], w.r[:] = state.q, state.v, state.a, state.r

@@ -354,7 +354,11 @@ class Integrator:
             raise ValueError(f"backend = {s.backend!r}: must be 'compiled' or 'python'")
         indptr, indices = model.pattern
         self.w = work_arrays(
-            model.ndof, len(indices), subsystems(model.pattern), getattr(model, "linear", False)
+            model.ndof,
+            len(indices),
+            subsystems(model.pattern),
+            getattr(model, "linear", False),
+            getattr(model, "force_floor", None),
         )
         q0, v0 = model.initial_state()
         self.w.q[:], self.w.v[:] = q0, v0

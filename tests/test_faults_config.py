@@ -70,6 +70,14 @@ def test_infinity_is_refused(section, key, value):
         config.load(PAPER, [f"{section}.{key}={'-' if value < 0 else ''}inf"])
 
 
+def test_a_band_too_wide_is_refused():
+    """[1e-6, 1e6] let the wheel element shrink towards zero before a remesh, and Newton
+    failed with a message about dt; the key is named now."""
+    with pytest.raises(ValueError, match=r"mesh\.remesh_band = \(1e-06, 1000000\.0\): must be"):
+        config.load(PAPER, ["mesh.remesh_band=[1e-6, 1e6]"])
+    assert config.load(PAPER, ["mesh.remesh_band=[0.01, 100]"]).mesh.remesh_band == (0.01, 100)
+
+
 def test_a_non_finite_remesh_band_is_refused():
     with pytest.raises(ValueError, match=r"mesh\.remesh_band = \(0\.5, inf\): must be finite"):
         config.load(PAPER, ["mesh.remesh_band=[0.5, inf]"])

@@ -222,3 +222,69 @@ def test_chunks_ahead_raise_the_thread_s_error_in_the_caller(monkeypatch):
             got.append(ch.step)
     assert len(got) == 2
     assert not chunks._thread.is_alive()
+
+
+SETTLE = """
+[system]
+kind = "custom"
+model = "fe"
+[cable]
+youngs_modulus = 6.0e9
+area = 2.27e-4
+density = 970.0
+retardation_time = {tr}
+pretension = 3500.0
+[solver]
+dt = 1.0e-4
+t_end = 0.5
+alpha = 0.0
+newton_tol = {tol}
+[mesh]
+elements_per_span = 16
+[output]
+every = 10
+[load]
+torque = "none"
+[[bodies]]
+name = "A"
+kind = "anchor"
+[[bodies]]
+name = "m"
+kind = "mass"
+mass = 5.0
+initial_velocity = 0.1
+[[bodies]]
+name = "B"
+kind = "anchor"
+[[spans]]
+name = "a"
+start = "A"
+end = "m"
+length = 4.0
+[[spans]]
+name = "b"
+start = "m"
+end = "B"
+length = 6.0
+"""
+
+
+# (a retardation time of 1e-2 s fails the audit at this dt: the viscous force's start is
+# impulsive and the trapezoidal work has an O(dt^2) error, 2e-2 J; docs/theory.md)
+@pytest.mark.parametrize(("tr", "tol"), [(1e-3, 1e-8), (1e-3, 1e-10), (1e-3, 1e-11)])
+def test_a_damped_span_held_by_anchors_comes_to_rest(tmp_path, tr, tol):
+    """A mass between two anchored spans under 3500 N, set moving and left to the cable's
+    damping.  Newton's scale was |M a|, |f_int|, |f_ext| of the subsystem, all of which
+    decay to zero at rest (the pretension cancels node by node), while the residual keeps
+    the round-off of the element forces, ~eps T0: the run failed at t = 0.04-0.18 s
+    ("relative residual 1.5e-08 > tol").  The pretension is now a floor of the scale.
+    The motion decays as the Kelvin-Voigt damping of the first mode says: each period
+    takes exp(-2 pi zeta) of it, zeta = omega tr / 2."""
+    path = tmp_path / "settle.toml"
+    path.write_text(SETTLE.format(tr=tr, tol=tol))
+    res = run(config.load(path))  # raised ConvergenceError
+    x = np.asarray(res.data["m/position"])
+    assert np.all(np.isfinite(x)) and res.summary["audit_passed"] == 1
+    # the mass's amplitude falls (zeta = omega tr / 2 of its mode: 0.3-3 of critical)
+    early, late = np.abs(x[: len(x) // 10]).max(), np.abs(x[-len(x) // 10 :]).max()
+    assert late < 1e-3 * early
