@@ -333,21 +333,29 @@ class Drive:
             "in (0, 0.5)",
         )
         if self.controller == "none":
-            # the limits and the sampling belong to a controller: refuse what would be ignored
+            # the gains, limits, sampling and sensor belong to a controller: refuse what
+            # would be ignored (measure, feedforward, anti_windup, ... ran without a word)
             for n, default in (
                 ("kp", 0.0),
                 ("ki", 0.0),
                 ("kd", 0.0),
                 ("noise", 0.0),
+                ("seed", 0),
                 ("sample_period", 0.0),
                 ("torque_limit", 0.0),
                 ("torque_rate_limit", 0.0),
+                ("measure", "vehicle"),
+                ("feedforward", True),
+                ("derivative_filter", 0.01),
+                ("anti_windup", "clamping"),
+                ("tracking_time", 0.0),
             ):
+                shown = _toml_value(default) if isinstance(default, bool | str) else default
                 _check(
                     getattr(self, n) == default,
                     n,
                     getattr(self, n),
-                    f"{default} unless drive.controller is 'pi' or 'pid'",
+                    f"{shown} unless drive.controller is 'pi' or 'pid'",
                 )
         if self.controller == "pi":
             _check(self.kd == 0.0, "kd", self.kd, "0 for controller 'pi' (use 'pid')")
@@ -764,6 +772,14 @@ class Config:
 def _check_drive(cfg: Config) -> None:
     """What [drive] needs of the other sections."""
     d = cfg.drive
+    # the 8-DOF model and the towing loop have their own vehicle: the key names a custom
+    # system's body (the 8-DOF model measured its vehicle whatever it said)
+    _check(
+        d.vehicle == "vehicle" or cfg.system.kind == "custom",
+        "drive.vehicle",
+        d.vehicle,
+        "'vehicle' (the towing loop's own; another name only for a custom system's body)",
+    )
     if not d.active:
         return
     _check(

@@ -39,7 +39,7 @@ import numpy as np
 from numba import njit
 
 import jitcache  # noqa: F401  (Numba's cache folder and fast load, before any kernel)
-from fem.config import Config
+from fem.config import MIN_RAMP_STEPS, Config
 from fem.model import Field
 
 # compiled without Numba's runtime (_nrt=False) unless a function allocates: no reference
@@ -226,9 +226,11 @@ def ei(frequency: float, damping: float = 0.0, tolerance: float = 0.05) -> Shape
     for z in np.linspace(damping / n, damping, n):
         x, _, ok, msg = fsolve(residuals, x, args=(z,), full_output=True, xtol=1e-13)
         if ok != 1 and max(abs(np.asarray(residuals(x, z)))) > 1e-10:
+            why = " ".join(msg.split())  # fsolve's message spans lines: one line here
             raise ValueError(
                 f"EI shaper at {frequency:g} Hz, damping {damping:g}, tolerance {Vt:g}: "
-                f"no solution near damping {z:.3g} ({msg.strip()})"
+                f"no solution near damping {z:.3g} ({why}); change drive.shaper_tolerance "
+                "or drive.shaper_damping, or use drive.shaper = 'zvd'"
             )
     A = np.array([x[0], x[1], 1.0 - x[0] - x[1]])
     t = np.array([0.0, x[2], x[3]]) / frequency
@@ -532,14 +534,26 @@ class Drive:
                         "drive.shaper_frequency = [] asks for the model's eigen-analysis, "
                         "which this model does not provide: give drive.shaper_frequency"
                     )
+                if vehicle is None:  # the modes are ranked by the vehicle's speed in them
+                    raise ValueError(
+                        "drive.shaper_frequency = []: the modes are ranked by their part in "
+                        f"the vehicle's speed, and the system has no mass body named "
+                        f"{dc.vehicle!r} (drive.vehicle); name the body or give "
+                        "drive.shaper_frequency"
+                    )
                 mode_list = modes(dc.shaper_modes)
             self.shaper = shaper(dc.shaper, mode_list, dc.shaper_tolerance)
-            if not self.shaper.duration < ld.ramp_time:
+            # the ramp the shaper convolves is what is left of load.ramp_time: it needs
+            # the steps of any ramp (fem.config.MIN_RAMP_STEPS; with 1e-7 s left the
+            # cruise came out at 0.043 m/s instead of 2)
+            base = ld.ramp_time - self.shaper.duration
+            if not base >= MIN_RAMP_STEPS * cfg.solver.dt * (1.0 - 1e-9):
                 raise ValueError(
                     f"drive.shaper = {dc.shaper!r} lasts {self.shaper.duration:.4g} s (modes "
-                    f"{', '.join(f'{f:.4g} Hz' for f, _ in self.shaper.modes)}): must be "
-                    f"shorter than load.ramp_time = {ld.ramp_time!r}, inside which the "
-                    "shaped ramp must end; lengthen the ramp"
+                    f"{', '.join(f'{f:.4g} Hz' for f, _ in self.shaper.modes)}): "
+                    f"load.ramp_time = {ld.ramp_time!r} must exceed it by at least "
+                    f"{MIN_RAMP_STEPS} time steps ({MIN_RAMP_STEPS * cfg.solver.dt:.4g} s), "
+                    "the ramp the shaper convolves; lengthen the ramp"
                 )
         dur = 0.0 if self.shaper is None else self.shaper.duration
         sampled = dc.controller != "none"

@@ -292,3 +292,48 @@ def test_a_config_passed_as_a_copy_is_still_validated():
     bad["solver"]["t_end"] = 5.9995
     with pytest.raises(ValueError, match="must divide"):
         config.from_dict(bad)
+
+
+# ------------------------------------------------- drive keys that would do nothing
+
+
+@pytest.mark.parametrize(
+    "setting",
+    ["drive.measure=wheel", "drive.feedforward=false", "drive.anti_windup=none",
+     "drive.tracking_time=1", "drive.seed=3", "drive.derivative_filter=0.5"],
+)  # fmt: skip
+def test_controller_keys_without_a_controller_are_refused(setting):
+    """Each of these ran without a controller and changed nothing (the same cruise
+    speed and torque as the plain feed-forward run)."""
+    key = setting.split("=")[0]
+    with pytest.raises(ValueError, match=rf"{key} = .*unless drive.controller is 'pi' or 'pid'"):
+        config.load(PAPER, [setting])
+
+
+def test_drive_vehicle_names_a_custom_systems_body_only():
+    """The 8-DOF model measured its vehicle whatever drive.vehicle said."""
+    with pytest.raises(ValueError, match="drive.vehicle = 'foo'"):
+        config.load(PAPER, ["system.model=paper", "drive.controller=pi", "drive.vehicle=foo"])
+
+
+def test_a_shaper_leaves_the_ramp_it_convolves_its_twenty_steps():
+    """load.ramp_time less the shaper's length is the ramp it convolves: 1e-7 s left ran
+    (cruise 0.043 m/s instead of 2), 5 steps failed the audit.  Refused, naming the key;
+    exactly 20 steps pass."""
+    from studies.run import build_model
+
+    zv = ['drive.shaper="zv"', "drive.shaper_frequency=[1.0]", "drive.shaper_damping=[0.0]"]
+    for ramp in (0.5000001, 0.505):  # the ZV shaper at 1 Hz lasts 0.5 s; dt = 1 ms
+        with pytest.raises(ValueError, match=rf"load.ramp_time = {ramp!r} must exceed it"):
+            build_model(config.load(PAPER, [*zv, f"load.ramp_time={ramp}"]))
+    build_model(config.load(PAPER, [*zv, "load.ramp_time=0.52"]))
+
+
+def test_automatic_shaper_modes_need_the_vehicle():
+    """The modes are ranked by their part in the vehicle's speed: with drive.vehicle naming
+    no body the elevator's shaper was tuned to an arbitrary 60.8 Hz mode."""
+    from studies.run import build_model
+
+    elevator = PAPER.parent / "examples" / "elevator.toml"
+    with pytest.raises(ValueError, match="no mass body named 'vehicle'"):
+        build_model(config.load(elevator, ['drive.shaper="zv"']))
