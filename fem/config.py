@@ -359,6 +359,48 @@ class Drive:
                 )
         if self.controller == "pi":
             _check(self.kd == 0.0, "kd", self.kd, "0 for controller 'pi' (use 'pid')")
+            _check(
+                self.derivative_filter == 0.01,
+                "derivative_filter",
+                self.derivative_filter,
+                "0.01 for controller 'pi' (it filters the 'pid' derivative)",
+            )
+        if self.anti_windup != "back_calculation":
+            _check(
+                self.tracking_time == 0.0,
+                "tracking_time",
+                self.tracking_time,
+                "0 unless drive.anti_windup = 'back_calculation'",
+            )
+        # the shaper's keys, where they would be ignored
+        if self.shaper == "none":
+            for n, default in (
+                ("shaper_frequency", ()),
+                ("shaper_damping", ()),
+                ("shaper_modes", 1),
+                ("shaper_tolerance", 0.05),
+            ):
+                _check(
+                    getattr(self, n) == default,
+                    n,
+                    list(getattr(self, n)) if isinstance(default, tuple) else getattr(self, n),
+                    f"{list(default) if isinstance(default, tuple) else default} unless "
+                    "drive.shaper is 'zv', 'zvd' or 'ei'",
+                )
+        elif self.shaper != "ei":
+            _check(
+                self.shaper_tolerance == 0.05,
+                "shaper_tolerance",
+                self.shaper_tolerance,
+                "0.05 unless drive.shaper = 'ei' (ZV and ZVD have no tolerance)",
+            )
+        if self.shaper_frequency:
+            _check(
+                self.shaper_modes == 1,
+                "shaper_modes",
+                self.shaper_modes,
+                "1 with drive.shaper_frequency given (one shaper per frequency listed)",
+            )
         if self.anti_windup == "back_calculation" and self.tracking_time == 0.0:
             _check(
                 self.ki > 0.0,

@@ -337,3 +337,22 @@ def test_automatic_shaper_modes_need_the_vehicle():
     elevator = PAPER.parent / "examples" / "elevator.toml"
     with pytest.raises(ValueError, match="no mass body named 'vehicle'"):
         build_model(config.load(elevator, ['drive.shaper="zv"']))
+
+
+@pytest.mark.parametrize(
+    ("settings", "key"),
+    [
+        (["drive.shaper_tolerance=0.1"], "shaper_tolerance"),  # no shaper
+        (["drive.shaper_modes=2"], "shaper_modes"),
+        (['drive.shaper="zv"', "drive.shaper_tolerance=0.1"], "shaper_tolerance"),  # EI's only
+        (['drive.shaper="zv"', "drive.shaper_frequency=[1.0]", "drive.shaper_damping=[0.0]",
+          "drive.shaper_modes=3"], "shaper_modes"),  # one shaper per frequency listed
+        (['drive.controller="pi"', "drive.kp=1", "drive.tracking_time=1"], "tracking_time"),
+        (['drive.controller="pi"', "drive.kp=1", "drive.derivative_filter=0.5"],
+         "derivative_filter"),
+    ],
+)  # fmt: skip
+def test_drive_keys_that_their_setting_ignores_are_refused(settings, key):
+    """Accepted before and without effect (a probe of every drive key found them)."""
+    with pytest.raises(ValueError, match=rf"drive\.{key} = .*: must be"):
+        config.load(PAPER, settings)
