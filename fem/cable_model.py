@@ -28,7 +28,7 @@ from fem import cable_kernels, kernels
 from fem import drive as drive_mod
 from fem.config import Config
 from fem.loading import FeedForwardTorque, feedforward_laws
-from fem.model import Channel, Evaluation, Field, Layout, span_fields
+from fem.model import Channel, Evaluation, Field, Layout, pretension_floor, span_fields
 from fem.topology import (
     body_arrays,
     check_body_arrays,
@@ -376,12 +376,8 @@ class CableModel:
     # -- the Model protocol --------------------------------------------------------------
     @property
     def force_floor(self) -> np.ndarray:
-        """(ndof,) N: the pretension every cable DOF's equations carry even where it
-        cancels node by node, a floor of the force scale in Newton's test
-        (solvers.hht.step); 0 on the body DOFs, which come first."""
-        floor = np.zeros(self.ndof)
-        floor[self.n_body :] = abs(self.T0)
-        return floor
+        """Newton's force floor: :func:`fem.model.pretension_floor`."""
+        return pretension_floor(self.ndof, self.n_body, self.T0)
 
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Undeformed (uniform pretension), cable at rest, bodies at their initial velocity.

@@ -149,6 +149,15 @@ class Layout:
         return out
 
 
+def pretension_floor(ndof: int, n_body: int, T0: float) -> np.ndarray:
+    """(ndof,) N: the pretension every cable DOF's equations carry even where it cancels
+    node by node, a floor of the force scale in Newton's test (solvers.hht.step); 0 on
+    the body DOFs, which come first in the continuum models."""
+    floor = np.zeros(ndof)
+    floor[n_body:] = abs(T0)
+    return floor
+
+
 def span_fields(name: str, n: int, full: bool) -> list[Field]:
     """Output channels of one span from its ``n`` element tensions (N) and elongations (m):
     always the span's extrema and its total elongation; per-element arrays if ``full``.

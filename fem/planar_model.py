@@ -30,7 +30,7 @@ from fem import planar_kernels as pk
 from fem.cable_model import MASS_WEIGHTS, RemeshEvent
 from fem.config import Body, Config, Span
 from fem.loading import FeedForwardTorque, feedforward_laws
-from fem.model import Field, Layout
+from fem.model import Field, Layout, pretension_floor
 from fem.topology import (
     body_arrays,
     check_body_arrays,
@@ -556,12 +556,8 @@ class PlanarModel:
     # -- protocol ----------------------------------------------------------------------
     @property
     def force_floor(self) -> np.ndarray:
-        """(ndof,) N: the pretension every cable DOF's equations carry even where it
-        cancels node by node, a floor of the force scale in Newton's test
-        (solvers.hht.step); 0 on the body DOFs, which come first."""
-        floor = np.zeros(self.ndof)
-        floor[self.n_body :] = abs(self.T0)
-        return floor
+        """Newton's force floor: :func:`fem.model.pretension_floor`."""
+        return pretension_floor(self.ndof, self.n_body, self.T0)
 
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         """The static equilibrium under pretension and gravity (fem.planar_static), the

@@ -140,8 +140,7 @@ def work_arrays(
     n_comp = int(comp.max()) + 1 if ndof else 1
     norms = np.zeros((n_comp, 6))
     if floor is not None and ndof:
-        for c, f in zip(comp, np.asarray(floor, dtype=float), strict=True):
-            norms[c, 5] = max(norms[c, 5], f * f)
+        np.maximum.at(norms[:, 5], comp, np.asarray(floor, dtype=float) ** 2)
     return Work(
         *vec, np.zeros(nnz), np.zeros(nnz), np.zeros(nnz), comp, norms,
         np.zeros(1, dtype=np.int64), np.zeros(3), np.full(1, int(linear), dtype=np.int64),

@@ -5,6 +5,7 @@ bitwise-identical reruns.  Item numbers refer to issue 9 (docs/reliability.md).
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import hashlib
 import os
@@ -251,8 +252,9 @@ def test_a_second_writer_stops_before_it_opens_the_file(tmp_path):
         assert list(f) == ["first"] and f["first"].attrs["complete"]
 
 
-def test_a_lock_is_freed_when_its_holder_is_killed(tmp_path):
-    target = tmp_path / "x.h5"
+@contextlib.contextmanager
+def _held_elsewhere(target: Path):
+    """Another process holding ``target``'s lock while the block runs; yields it."""
     code = (
         "import sys, time; from studies import filelock; filelock.acquire(sys.argv[1]); "
         "print('locked', flush=True); time.sleep(60)"
@@ -262,12 +264,18 @@ def test_a_lock_is_freed_when_its_holder_is_killed(tmp_path):
     )
     try:
         assert p.stdout.readline().strip() == "locked"
-        with pytest.raises(filelock.FileLockedError, match=f"held by process {p.pid}"):
-            filelock.acquire(target)
-        assert filelock.is_locked(target)
+        yield p
     finally:
         p.kill()
         p.wait()
+
+
+def test_a_lock_is_freed_when_its_holder_is_killed(tmp_path):
+    target = tmp_path / "x.h5"
+    with _held_elsewhere(target) as p:
+        with pytest.raises(filelock.FileLockedError, match=f"held by process {p.pid}"):
+            filelock.acquire(target)
+        assert filelock.is_locked(target)
     assert not filelock.is_locked(target)
     with filelock.acquire(target):
         assert filelock.is_locked(target)
@@ -283,20 +291,9 @@ def test_a_symlink_takes_its_targets_lock(tmp_path):
     link = tmp_path / "sub" / "link.h5"
     link.symlink_to(target)  # the target need not exist yet
     assert filelock.lock_path(link) == filelock.lock_path(target)
-    code = (
-        "import sys, time; from studies import filelock; filelock.acquire(sys.argv[1]); "
-        "print('locked', flush=True); time.sleep(60)"
-    )
-    p = subprocess.Popen(
-        [sys.executable, "-c", code, str(target)], cwd=ROOT, stdout=subprocess.PIPE, text=True
-    )
-    try:
-        assert p.stdout.readline().strip() == "locked"
+    with _held_elsewhere(target) as p:
         with pytest.raises(filelock.FileLockedError, match=f"held by process {p.pid}"):
             filelock.acquire(link)
-    finally:
-        p.kill()
-        p.wait()
 
 
 def test_the_lock_is_reentrant_within_a_process(tmp_path):
