@@ -3,9 +3,11 @@
 A package of its own: the models' kernels (fem/) and the time loop (solvers/) both import it
 before they define compiled functions, and neither imports the other.
 
-Where: :func:`use_code_cache` puts the cache in a folder named by a digest of the source of
-fem/ and solvers/ (:func:`cache_dir`), because Numba keys a cached function on its own file
-only (docs/theory.md, 4.2).
+Where: :func:`use_code_cache` puts the cache in a folder named by a digest of the compiled
+sources of fem/ and solvers/ (:func:`cache_dir`), because Numba keys a cached function on its
+own file only (docs/theory.md, 4.2); inside it, each source folder's entries are filed by the
+folder's name, not its absolute path (:class:`CodeCacheLocator`), so that every copy of the
+same code, wherever it is installed, loads the same machine code.
 
 Loading: the first time a process loads a function from Numba's cache, Numba "refreshes" its CPU
 target: it imports all of its lowering modules (``numba.np.arraymath`` among them, which
@@ -148,19 +150,69 @@ def checked() -> bool:
     )
 
 
+def _locator_list() -> list | None:
+    """Numba's list of cache locators (``CacheImpl._locator_classes``), if it has one."""
+    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
+    found = getattr(impl, "_locator_classes", None)
+    return found if isinstance(found, list) else None
+
+
 def enabled() -> bool:
     """Whether :func:`install` replaces Numba's cache loading in this process."""
     return checked() and os.environ.get("CABLELOOP_NUMBA_REFRESH", "") in ("", "0")
 
 
+def compiled_sources(root: Path = ROOT) -> list[Path]:
+    """The source files of fem/ and solvers/ that define compiled functions (those that
+    name ``njit``), in a fixed order: the files whose bytes Numba's machine code depends on.
+
+    A kernel takes globals only from these files (Numba freezes a global at compile time);
+    the modules it imports otherwise (fem.config, fem.model) lend it classes and Python
+    helpers only, which tests/test_jit.py checks."""
+    return [
+        path
+        for folder in ("fem", "solvers")
+        for path in sorted((root / folder).glob("*.py"))
+        if "njit" in path.read_text(encoding="utf-8")
+    ]
+
+
 def code_digest(root: Path = ROOT) -> str:
-    """A digest of the source of fem/ and solvers/ (every ``*.py``, names and bytes)."""
+    """A digest of the compiled sources (:func:`compiled_sources`: names and bytes).
+
+    A change in the configuration, the studies or the docs keeps the compiled cache; a
+    change in any kernel, in any file, makes a new one."""
     h = hashlib.sha1()
-    for folder in ("fem", "solvers"):
-        for path in sorted((root / folder).glob("*.py")):
-            h.update(path.name.encode())
-            h.update(path.read_bytes())
+    for path in compiled_sources(root):
+        h.update(f"{path.parent.name}/{path.name}".encode())
+        h.update(path.read_bytes())
     return h.hexdigest()[:12]
+
+
+class CodeCacheLocator(caching.UserProvidedCacheLocator):
+    """Numba's locator for a user-given cache folder, with the subfolder named by the source
+    file's place in this code (``fem``, ``solvers``) instead of a hash of its absolute
+    path: the cache of one version of the code serves every copy of it (a checkout, a
+    worktree, a ``pip install .`` into site-packages, a Dask worker's environment).
+
+    Numba's source stamp is a hash of the file's bytes, and its index keys hold the
+    function's bytecode and the machine, so nothing else ties an entry to a path."""
+
+    @classmethod
+    def get_suitable_cache_subpath(cls, py_file):
+        folder = Path(py_file).resolve().parent
+        if folder.name in ("fem", "solvers") and (folder.parent / "jitcache").is_dir():
+            return folder.name
+        return super().get_suitable_cache_subpath(py_file)
+
+    @classmethod
+    def from_function(cls, py_func, py_file):
+        # only inside this code's own cache folder (a user's NUMBA_CACHE_DIR keeps Numba's)
+        if not numba.config.CACHE_DIR or os.environ.get("CABLELOOP_NUMBA_CACHE") != (
+            numba.config.CACHE_DIR
+        ):
+            return None
+        return super().from_function(py_func, py_file)
 
 
 def cache_dir() -> Path:
@@ -181,6 +233,8 @@ def use_code_cache() -> str:
     processes started from this one agree.  A folder that cannot be written is not used.
     """
     if os.environ.get("NUMBA_CACHE_DIR"):
+        if os.environ["NUMBA_CACHE_DIR"] == os.environ.get("CABLELOOP_NUMBA_CACHE"):
+            _locate_by_code()  # a process started by one that chose this code's folder
         return os.environ["NUMBA_CACHE_DIR"]
     try:
         path = cache_dir()
@@ -189,9 +243,17 @@ def use_code_cache() -> str:
             pass
     except (OSError, RuntimeError, KeyError):  # no home folder, or none that can be written
         return ""
-    os.environ["NUMBA_CACHE_DIR"] = str(path)
+    os.environ["NUMBA_CACHE_DIR"] = os.environ["CABLELOOP_NUMBA_CACHE"] = str(path)
     numba.config.CACHE_DIR = str(path)
+    _locate_by_code()
     return str(path)
+
+
+def _locate_by_code() -> None:
+    """Put :class:`CodeCacheLocator` first among Numba's locators."""
+    found = _locator_list()
+    if found is not None and CodeCacheLocator not in found:
+        found.insert(0, CodeCacheLocator)
 
 
 def install() -> bool:

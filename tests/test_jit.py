@@ -111,21 +111,120 @@ def test_interp_sorted_is_np_interp_bit_for_bit():
     assert np.array_equal(out2, np.interp(x2, xp2, fp2))
 
 
-def test_code_digest_follows_every_source_file(tmp_path):
+def test_code_digest_follows_every_compiled_source_file_and_no_other(tmp_path):
     """Numba's cache folder is named by this digest (jitcache.cache_dir): a change in any
-    file of fem/ or solvers/ must change it, since Numba's own keys do not follow a change in
-    a function that a cached one calls from another file."""
+    file of fem/ or solvers/ that defines compiled code must change it, since Numba's own
+    keys do not follow a change in a function that a cached one calls from another file;
+    a change in a file without compiled code (the configuration) must keep it, or every
+    edit of a message would cost a full compile."""
     for folder in ("fem", "solvers"):
         (tmp_path / folder).mkdir()
         for f in (ROOT / folder).glob("*.py"):
             shutil.copy(f, tmp_path / folder / f.name)
     seen = {jitcache.code_digest(tmp_path)}
     assert seen == {jitcache.code_digest(ROOT)}
-    for name in ("fem/kernels.py", "solvers/banded.py"):
+    for name in ("fem/kernels.py", "solvers/banded.py", "fem/drive.py"):
         path = tmp_path / name
         path.write_text(path.read_text() + "\n# changed\n")
         seen.add(jitcache.code_digest(tmp_path))
-    assert len(seen) == 3
+    assert len(seen) == 4
+    config_py = tmp_path / "fem" / "config.py"
+    config_py.write_text(config_py.read_text() + "\n# changed\n")
+    assert jitcache.code_digest(tmp_path) in seen
+
+
+def _names_of_compiled_functions(module) -> set[str]:
+    """The global names that the compiled functions of ``module`` read (their bytecode's
+    ``co_names``, nested code objects included)."""
+    from numba.core.registry import CPUDispatcher
+
+    names: set[str] = set()
+
+    def walk(code) -> None:
+        names.update(code.co_names)
+        for const in code.co_consts:
+            if hasattr(const, "co_names"):
+                walk(const)
+
+    for value in vars(module).values():
+        if isinstance(value, CPUDispatcher) and value.py_func.__module__ == module.__name__:
+            walk(value.py_func.__code__)
+    return names
+
+
+def test_compiled_code_takes_no_constant_from_a_file_outside_the_digest():
+    """The digest leaves out files without compiled code; that is sound only if no kernel
+    reads a number, an array or a module attribute from one of them (Numba freezes such a
+    global into the machine code)."""
+    import importlib
+    import inspect
+    import types
+
+    compiled = {f"{p.parent.name}.{p.stem}" for p in jitcache.compiled_sources()}
+    assert {"fem.kernels", "fem.planar_kernels", "fem.drive", "solvers.loop"} <= compiled
+    assert "fem.config" not in compiled
+    for name in sorted(compiled):
+        module = importlib.import_module(name)
+        imported_from: dict[str, str] = {}
+        for line in inspect.getsource(module).splitlines():
+            words = line.split()
+            if len(words) >= 4 and words[0] == "from" and words[2] == "import":
+                for part in line.split(" import ", 1)[1].split("#")[0].split(","):
+                    part = part.strip().strip("()")
+                    if part:
+                        imported_from[part.split(" as ")[-1].strip()] = words[1]
+        for used in _names_of_compiled_functions(module):
+            value = vars(module).get(used)
+            origin = (
+                value.__name__
+                if isinstance(value, types.ModuleType)
+                else imported_from.get(used, name)
+            )
+            if not origin.startswith(("fem", "solvers")) or origin in compiled:
+                continue
+            assert not isinstance(value, (types.ModuleType, int, float, complex, np.ndarray)), (
+                f"a compiled function of {name} reads {used} from {origin}, which is outside "
+                "the compiled digest (jitcache.compiled_sources)"
+            )
+
+
+def test_one_cache_serves_every_copy_of_the_code(tmp_path):
+    """The cache's entries are filed by source folder name (jitcache.CodeCacheLocator), so
+    a copy of the code at another path (a worktree, site-packages) loads what this one
+    compiled instead of compiling again."""
+    copy = tmp_path / "elsewhere"
+    for folder in ("fem", "solvers", "jitcache"):
+        shutil.copytree(ROOT / folder, copy / folder, ignore=shutil.ignore_patterns("__pycache__"))
+    cache = tmp_path / "cache"
+    probe = (
+        "import numba, jitcache, sys\n"
+        "from fem.kernels import interp_sorted\n"
+        "import numpy as np\n"
+        "interp_sorted(np.zeros(2), np.arange(3.0), np.arange(3.0), np.empty(2))\n"
+        "st = interp_sorted.stats\n"
+        "print(st.cache_path, sum(st.cache_hits.values()), sum(st.cache_misses.values()))\n"
+    )
+
+    def child(where: Path) -> list[str]:
+        env = {k: v for k, v in os.environ.items() if not k.endswith("NUMBA_CACHE_DIR")}
+        env.pop("CABLELOOP_NUMBA_CACHE", None)
+        env["XDG_CACHE_HOME"] = str(cache)
+        r = subprocess.run(
+            [sys.executable, "-c", probe],
+            cwd=where,
+            env=env,
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        return r.stdout.split()
+
+    first, second = child(ROOT), child(copy)
+    assert (
+        first[0] == second[0] == str(cache / "cableloop" / "numba" / jitcache.code_digest() / "fem")
+    )
+    assert first[1:] == ["0", "1"]  # an empty cache: compiled
+    assert second[1:] == ["1", "0"]  # the copy loaded what the checkout compiled
 
 
 def test_numba_caches_in_a_folder_of_this_code_unless_told_otherwise(tmp_path):
