@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -62,3 +63,18 @@ def wave_speed(cfg: Config) -> float:  # m/s, c = sqrt(E / rho)
 def rms(e: np.ndarray) -> float:
     """Root mean square of ``e``."""
     return float(np.sqrt(np.mean(np.square(e))))
+
+
+@dataclass
+class Row:
+    """One line of the table: a quantity, its exact value, ours, the error and its order."""
+
+    problem: str
+    quantity: str
+    exact: float
+    ours: float
+    error: float  # relative if `relative`, else absolute in `unit`
+    relative: bool = True
+    order: float = float("nan")  # observed
+    expected: float = float("nan")  # expected order
+    unit: str = ""

@@ -25,7 +25,7 @@ import numpy as np
 
 from studies.exact.planar import ernst_modulus
 from studies.figures import save_figure
-from studies.verification.common import fitted_order
+from studies.verification.common import Row, fitted_order
 from studies.verification.planar_moving import MovingRun, moving_string
 from studies.verification.planar_parametric import ParametricRun, parametric_run
 from studies.verification.planar_statics import (
@@ -285,8 +285,6 @@ def run_planar(
 def _row(
     problem, quantity, exact, ours, error, relative=True, order=math.nan, expected=math.nan, unit=""
 ):
-    from studies.verification.study import Row
-
     return Row(
         problem,
         quantity,
@@ -301,7 +299,7 @@ def _row(
 
 
 def planar_rows(res: PlanarResults) -> list:
-    """The planar lines of the study's table (:class:`~studies.verification.study.Row`)."""
+    """The planar lines of the study's table (:class:`~studies.verification.common.Row`)."""
     rows = []
     for c in res.catenary:
         e, o, N = c.errors, c.orders, int(c.meshes[-1])

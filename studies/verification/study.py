@@ -21,7 +21,7 @@ import numpy as np
 from studies.exact.axial import airy_front
 from studies.exact.hht import spectral_radius
 from studies.figures import save_figure
-from studies.verification.common import fitted_order
+from studies.verification.common import Row, fitted_order
 from studies.verification.control import (
     ControlResults,
     control_rows,
@@ -195,21 +195,6 @@ class VerificationConfig:
             + (3 + len(self.critical_models) if self.control else 0)
             + (self.planar.n_tasks() if self.planar is not None else 0)
         )
-
-
-@dataclass
-class Row:
-    """One line of the table: a quantity, its exact value, ours, the error and its order."""
-
-    problem: str
-    quantity: str
-    exact: float
-    ours: float
-    error: float  # relative if `relative`, else absolute in `unit`
-    relative: bool = True
-    order: float = float("nan")  # observed
-    expected: float = float("nan")  # expected order
-    unit: str = ""
 
 
 @dataclass
