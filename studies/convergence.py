@@ -86,6 +86,16 @@ class ConvergenceResult:
     paper: dict[str, float]  # quantity -> value of the 8-DOF model
     wall: list[float] = field(default_factory=list)
     quantities: tuple[tuple[str, str, str], ...] = QUANTITIES
+    # run name (N0002 ..., paper) -> its status: "complete" or "complete, audit failed: ..."
+    status: dict[str, str] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)  # one line each, naming the run
+
+    @property
+    def failed_checks(self) -> list[str]:
+        """The runs that ended but whose results failed a check (the energy audit)."""
+        from studies.run import judged_failed
+
+        return [n for n, st in self.status.items() if judged_failed(st)]
 
 
 def _case(cc: ConvergenceConfig, extra: Sequence[str]) -> config_mod.Config:
@@ -136,10 +146,21 @@ def run(cc: ConvergenceConfig) -> ConvergenceResult:
         return _run(cc, cfgs, out, run_one, build_model)
 
 
+def _case_name(cfg: config_mod.Config, model: str) -> str:
+    """A run in a message: ``axial cable, V=2 m/s, T0=3500 N, N=64``."""
+    what = "8-DOF model" if cfg.system.model == "paper" else f"{model} cable"
+    mesh = "" if cfg.system.model == "paper" else f", N={cfg.mesh.elements_per_span}"
+    return f"{what}, V={cfg.load.speed:g} m/s, T0={cfg.cable.pretension:g} N{mesh}"
+
+
 def _run(cc: ConvergenceConfig, cfgs, out: Path, run_one, build_model) -> ConvergenceResult:
+    from studies.run import case_warnings
+
     quantities = cc.quantities
     values = {k: np.zeros(len(cc.meshes)) for k, _, _ in quantities}
     wall = []
+    status: dict[str, str] = {}
+    notes: list[str] = []
     bar = None
     if cc.progress:
         from tqdm import tqdm
@@ -147,7 +168,9 @@ def _run(cc: ConvergenceConfig, cfgs, out: Path, run_one, build_model) -> Conver
         bar = tqdm(total=len(cc.meshes) + 1, desc="convergence", unit="run", disable=None)
     for i, N in enumerate(cc.meshes):
         cfg = cfgs[i]
-        res = run_one(cfg, out, name=f"N{N:04d}", progress=cc.progress)
+        with case_warnings(_case_name(cfg, cc.model), notes):
+            res = run_one(cfg, out, name=f"N{N:04d}", progress=cc.progress)
+        status[f"N{N:04d}"] = res.status
         if cc.model == "planar":
             freq = _planar_frequencies(build_model(cfg))
         else:
@@ -158,14 +181,16 @@ def _run(cc: ConvergenceConfig, cfgs, out: Path, run_one, build_model) -> Conver
         if bar is not None:
             bar.update(1)
     cfg = cfgs[-1]
-    res = run_one(cfg, out, name="paper", progress=cc.progress)
+    with case_warnings(_case_name(cfg, cc.model), notes):
+        res = run_one(cfg, out, name="paper", progress=cc.progress)
+    status["paper"] = res.status
     paper = {k: res.summary.get(k, float("nan")) for k, _, _ in quantities if k != "f1"}
     paper["f1"] = _paper_frequency(cfg)
     paper["f1_transverse"] = float("nan")
     if bar is not None:
         bar.update(1)
         bar.close()
-    result = ConvergenceResult(cc.meshes, values, paper, wall, quantities)
+    result = ConvergenceResult(cc.meshes, values, paper, wall, quantities, status, notes)
     _write_table(out, result)
     return result
 
@@ -248,6 +273,14 @@ def _write_table(path: Path, res: ConvergenceResult) -> None:
             _, fit = observed_orders(res.meshes, res.values[k], floor_of(k))
             ds.attrs["observed_order"] = fit
         write_array(g, "wall_time", np.array(res.wall), "s", "wall time of each run", ("mesh",))
+        if res.status:  # each run's verdict beside the values it gave
+            names = [f"N{N:04d}" for N in res.meshes]
+            write_array(
+                g, "status", np.array([res.status[n] for n in names], dtype=object), "1",
+                "status of each run: complete, or complete, audit failed: ...", ("mesh",),
+            )  # fmt: skip
+            g.attrs["paper_status"] = res.status["paper"]
+            g.attrs["failed_checks"] = len(res.failed_checks)
 
 
 # Pairwise orders spread wider than this around the fit: the errors are not yet a power
@@ -265,7 +298,10 @@ def _irregular(pair: np.ndarray, above: np.ndarray) -> str:
 
 
 def table(res: ConvergenceResult) -> str:
-    """The printed convergence table."""
+    """The printed convergence table; a run whose results failed a check (the energy
+    audit) has it named at the end of its rows."""
+    from studies.run import short_verdict
+
     lines = []
     for k, label, unit in res.quantities:
         vals = res.values[k]
@@ -281,7 +317,8 @@ def table(res: ConvergenceResult) -> str:
         for i, N in enumerate(res.meshes):
             e = abs(vals[i] - vals[-1])
             p = f"{pair[i]:7.2f}" if i < len(pair) and np.isfinite(pair[i]) else "      -"
-            lines.append(f"  {N:>5} {vals[i]:>16.9g} {e:>15.3e} {p}")
+            bad = short_verdict(res.status.get(f"N{N:04d}", ""))
+            lines.append(f"  {N:>5} {vals[i]:>16.9g} {e:>15.3e} {p}{'  ' + bad if bad else ''}")
     return "\n".join(lines)
 
 
@@ -330,6 +367,11 @@ def plot(res: ConvergenceResult, path: str | Path) -> list[Path]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """The command line; exit codes: 0 done, 1 a run failed (the file keeps what was
+    written), 2 bad input, 3 every run ended but one or more failed a check of its
+    results (the energy audit): each named in a ``warning:`` line, the results written."""
+    import sys
+
     from studies.cli import (
         EXIT_FAILED,
         REFUSED,
@@ -339,6 +381,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         file_note,
         one_line,
     )
+    from studies.run import EXIT_CHECKS_FAILED
 
     p = ArgumentParser(
         prog="python -m studies.convergence",
@@ -402,7 +445,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         "wall time per run [s]: "
         + ", ".join(f"N={n}: {w:.1f}" for n, w in zip(res.meshes, res.wall, strict=True))
     )
-    return 0
+    for w in res.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    return EXIT_CHECKS_FAILED if res.failed_checks else 0
 
 
 if __name__ == "__main__":

@@ -33,6 +33,7 @@ import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -109,11 +110,23 @@ def _case_config(ec: EnvelopeConfig, extra: Sequence[str]) -> config_mod.Config:
     )
 
 
-def case_metrics(cfg: config_mod.Config) -> dict[str, float]:
-    """Run one case and return its envelope metrics (pure function of the config)."""
+def case_name(cfg: config_mod.Config) -> str:
+    """A case in a message: ``V=2 m/s, T0=1500 N, N=16``."""
+    return (
+        f"V={cfg.load.speed:g} m/s, T0={cfg.cable.pretension:g} N, N={cfg.mesh.elements_per_span}"
+    )
+
+
+def case_metrics(cfg: config_mod.Config, name: str | None = None) -> dict[str, Any]:
+    """Run one case and return its envelope metrics (pure function of the config), its
+    run's ``status`` (``complete``, or ``complete, audit failed: ...``) and its
+    ``warnings``, one line each naming the case (``name``, else :func:`case_name`)."""
+    from studies.run import case_warnings
     from studies.run import run as run_one
 
-    res = run_one(cfg)
+    notes: list[str] = []
+    with case_warnings(name or case_name(cfg), notes):
+        res = run_one(cfg)
     d, s = res.data, res.summary
     spans = ("b", "a", "upper")
     t_min = min(float(d[f"spans/{n}/tension_min"].min()) for n in spans)
@@ -130,12 +143,24 @@ def case_metrics(cfg: config_mod.Config) -> dict[str, float]:
         "slack_steps": float(sum(s[f"slack_steps_{n}"] for n in spans)),
         # the planar cable only (NaN for the axial)
         "sag_max_upper": float(s.get("sag_max_upper", float("nan"))),
+        "status": res.status,
+        "warnings": tuple(notes),
     }
 
 
-def _worker(args: tuple[str, tuple[str, ...]]) -> dict[str, float]:
-    base, sets = args
-    return case_metrics(config_mod.load(base, list(sets)))
+def _worker(args: tuple[str, tuple[str, ...], str]) -> dict[str, Any]:
+    base, sets, name = args
+    return case_metrics(config_mod.load(base, list(sets)), name)
+
+
+def _label(ec: EnvelopeConfig, key) -> str:
+    """A job's key in a message: ``V=2 m/s, T0=1500 N, N=16``, or a sensitivity case."""
+    N = f"N={ec.elements_per_span}"
+    if isinstance(key, tuple) and all(isinstance(x, float) for x in key):
+        return f"V={key[0]:g} m/s, T0={key[1]:g} N, {N}"
+    if key == "baseline":
+        return f"sensitivity baseline, {N}"
+    return f"sensitivity {key[0]} {key[1]}, {N}"
 
 
 def _payload(ec: EnvelopeConfig, jobs: dict) -> dict:
@@ -158,7 +183,7 @@ def _payload(ec: EnvelopeConfig, jobs: dict) -> dict:
         cfg = config_mod.load(ec.base, list(sets))
         if ec.scheduler is None:
             check_memory(cfg, parallel=ec.workers, what=f"case {key}")
-        payload[key] = (ec.base, sets)
+        payload[key] = (ec.base, sets, _label(ec, key))
     return payload
 
 
@@ -182,6 +207,8 @@ def _map(ec: EnvelopeConfig, jobs: dict, desc: str, failures: dict | None = None
                 k = futs[f]
                 try:
                     out[k] = f.result()
+                    for w in out[k]["warnings"]:  # from the worker, naming the case
+                        print(f"warning: {w}", file=sys.stderr)
                 except Exception as exc:  # a failed case is reported, the others go on
                     text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
                     msg = f"{type(exc).__name__}: {text}"
@@ -233,17 +260,23 @@ def validate(ec: EnvelopeConfig) -> None:
 
 def run(ec: EnvelopeConfig) -> dict[str, np.ndarray]:
     """The grid: arrays (n_speeds, n_pretensions) per metric, NaN where a case failed;
-    ``failed`` (bool) marks those cases and ``status`` (str) gives each case's error.
+    ``failed`` (bool) marks those cases and ``status`` (str) gives each case's error, or
+    the run's status (``complete``, or ``complete, audit failed: ...``);
+    ``failed_checks`` (bool) marks the cases that ran to the end but whose results failed a
+    check (:func:`studies.run.judged_failed`): their metrics are kept, but suspect.
 
     ``ec.out`` is written when every case has run (under a temporary name, then
     renamed: an envelope that fails part-way leaves the earlier file as it was).
     """
+    from studies.run import judged_failed
+
     validate(ec)
     failures: dict = {}
     res = _map(ec, _jobs(ec), "envelope", failures)
     shape = (len(ec.speeds), len(ec.pretensions))
     grid = {m: np.full(shape, np.nan) for m in ec.metrics}
     grid["failed"] = np.zeros(shape, dtype=bool)
+    grid["failed_checks"] = np.zeros(shape, dtype=bool)
     grid["status"] = np.full(shape, "complete", dtype=object)
     for i, V in enumerate(ec.speeds):
         for j, T0 in enumerate(ec.pretensions):
@@ -251,6 +284,8 @@ def run(ec: EnvelopeConfig) -> dict[str, np.ndarray]:
             if r is not None:
                 for m in ec.metrics:
                     grid[m][i, j] = r[m]
+                grid["status"][i, j] = r["status"]
+                grid["failed_checks"][i, j] = judged_failed(r["status"])
             else:
                 grid["failed"][i, j] = True
                 grid["status"][i, j] = f"failed: {failures.get((V, T0), 'unknown error')}"
@@ -297,6 +332,7 @@ def _write_file(path: Path, ec: EnvelopeConfig, grid: dict, units: dict) -> None
             g, "pretension", np.array(ec.pretensions), "N", "pretension T0", ("pretension",)
         )
         g.attrs["failed"] = int(grid["failed"].sum())
+        g.attrs["failed_checks"] = int(grid["failed_checks"].sum())
         g.attrs["complete"] = not grid["failed"].any()
         g.attrs["kinematics"] = "planar" if ec.planar else "axial"
         for m in ec.metrics:
@@ -308,6 +344,12 @@ def _write_file(path: Path, ec: EnvelopeConfig, grid: dict, units: dict) -> None
         ds = write_array(
             g, "failed", grid["failed"], "1", "True where the case failed (its metrics are NaN)",
             dims,
+        )  # fmt: skip
+        ds.attrs["axes"] = "speed, pretension"
+        ds = write_array(
+            g, "failed_checks", grid["failed_checks"], "1",
+            "True where the case ran to its end but its results failed a check (the energy "
+            "audit): metrics kept, but suspect; see 'status'", dims,
         )  # fmt: skip
         ds.attrs["axes"] = "speed, pretension"
         ds = write_array(g, "status", grid["status"], "1", "the case's status", dims)
@@ -361,6 +403,13 @@ def plot(ec: EnvelopeConfig, grid: dict[str, np.ndarray], path: str | Path) -> P
         failed = grid.get("failed")
         if failed is not None and failed.any():
             a_.plot(T[failed], V[failed], "x", color="r", ms=11, mew=2.5, label="case failed")
+        checks = grid.get("failed_checks")
+        if checks is not None and checks.any():
+            a_.plot(
+                T[checks], V[checks], "o", mfc="none", mec="orange", ms=13, mew=2.5,
+                label="audit failed (suspect)",
+            )  # fmt: skip
+        if (failed is not None and failed.any()) or (checks is not None and checks.any()):
             a_.legend(fontsize=8, loc="best")
             a_.margins(0.06)
         a_.set_title(title, fontsize=10)
@@ -372,6 +421,8 @@ def plot(ec: EnvelopeConfig, grid: dict[str, np.ndarray], path: str | Path) -> P
     )
     if failed is not None and failed.any():
         what += f"; x: {int(failed.sum())} failed case(s), no data"
+    if checks is not None and checks.any():
+        what += f"; o: {int(checks.sum())} case(s) failed the energy audit"
     fig.suptitle(what)
     return save_figure(fig, path)
 
@@ -434,15 +485,24 @@ def plot_tornado(sens: dict, path: str | Path) -> Path:
     return save_figure(fig, path)
 
 
-def _cell(x: float, fmt: str, failed: bool) -> str:
+def _cell(x: float, fmt: str, failed: bool, checks: bool = False) -> str:
+    """A table cell: FAILED (no data), the value, or the value with ``*`` (its case
+    failed a check of its results)."""
     width = len(fmt.format(0.0))
-    return f"{'FAILED':>{width}}" if failed else fmt.format(x)
+    if failed:
+        return f"{'FAILED':>{width}}"
+    if checks:
+        return f"{fmt.format(x).strip()}*".rjust(width)
+    return fmt.format(x)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line; 0 if every case ran, 1 if any failed (marked in the table, the
-    figure and the file), 2 on bad input."""
+    figure and the file), 2 on bad input, 3 if every case ran but one or more failed a
+    check of its results (the energy audit: ``*`` in the table, ``o`` in the figure,
+    ``failed_checks`` in the file; 1 wins over 3)."""
     from studies.cli import EXIT_FAILED, USER_ERRORS, ArgumentParser, error
+    from studies.run import EXIT_CHECKS_FAILED, judged_failed
 
     p = ArgumentParser(
         prog="python -m studies.envelope",
@@ -493,7 +553,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         grid = run(ec)
     except (*USER_ERRORS, OSError) as exc:  # OSError: no scheduler at the address
         return error(exc)
-    failed = grid["failed"]
+    failed, checks = grid["failed"], grid["failed_checks"]
     print(f"{'V [m/s]':>8} " + " ".join(f"{T:>8.0f}" for T in ec.pretensions) + "   (T0 [N])")
     for m, fmt in (
         ("min_tension", "{:>8.0f}"),
@@ -503,8 +563,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     ):
         print(f"\n{m}:")
         for i, V in enumerate(ec.speeds):
-            cells = (_cell(x, fmt, f) for x, f in zip(grid[m][i], failed[i], strict=True))
+            cells = (
+                _cell(x, fmt, f, c)
+                for x, f, c in zip(grid[m][i], failed[i], checks[i], strict=True)
+            )
             print(f"{V:>8.2f} " + " ".join(cells))
+    if checks.any():
+        print("\n*: the case ran to its end but failed the energy audit (status in the file)")
     print(
         f"\nleast pretension of the grid (capstan limit exp({ec.friction:g} * "
         f"{ec.wrap_angle:.3g}) = {ec.capstan_limit:.2f}):"
@@ -512,9 +577,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"{'V [m/s]':>8} {'no slack':>9} {'no slip':>9} {'neither':>9}")
     for i, (V, a1, a2, a3) in enumerate(least_pretension(ec, grid)):
         note = "   (a case of this speed failed)" if failed[i].any() else ""
+        if checks[i].any():
+            note += "   (a case of this speed failed the audit)"
         print(f"{V:>8.2f} {a1:>9.0f} {a2:>9.0f} {a3:>9.0f}{note}")
     figs = [plot(ec, grid, Path(ec.out).with_suffix(".png"))]
-    n_failed = int(failed.sum())
+    n_failed, n_checks = int(failed.sum()), int(checks.sum())
     if a.sensitivity:
         sens = sensitivity(ec)
         res = sens["results"]
@@ -537,15 +604,25 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f" {change(lo, 'max_tension_a')} {change(hi, 'max_tension_a')}"
             )
         n_failed += sum(r is None for r in res.values())
+        n_checks += sum(r is not None and judged_failed(r["status"]) for r in res.values())
         if base is not None:
             figs.append(plot_tornado(sens, Path(ec.out).with_name("sensitivity.png")))
     print(f"\nwrote {ec.out} and {', '.join(str(f) for f in figs)}")
     if n_failed:
+        also = f"; {n_checks} more failed the energy audit (*, o)" if n_checks else ""
         return error(
             f"{n_failed} case(s) failed (FAILED in the table, x in the figure, 'failed' in "
-            f"{ec.out}; their errors above)",
+            f"{ec.out}; their errors above){also}",
             EXIT_FAILED,
         )
+    if n_checks:
+        print(
+            f"warning: {n_checks} case(s) ran to the end but failed the energy audit (* in "
+            f"the table, o in the figure, 'failed_checks' and 'status' in {ec.out}; each "
+            "named above)",
+            file=sys.stderr,
+        )
+        return EXIT_CHECKS_FAILED
     return 0
 
 

@@ -166,7 +166,9 @@ def validate(study: PaperStudy) -> dict[tuple[float, float], config_mod.Config]:
 
 
 def run(study: PaperStudy) -> dict[str, dict]:
-    """Run every case; return summaries by run name (plus the configs).
+    """Run every case; return by run name its summary, histories, config, ``status``
+    (``complete``, or ``complete, audit failed: ...``: :func:`studies.run.judged_failed`)
+    and ``warnings`` (one line each, naming the case).
 
     The whole input is validated first (:func:`validate`); an existing ``study.out``
     is replaced (with ``study.overwrite``) only when the first run starts, and the file
@@ -183,7 +185,18 @@ def run(study: PaperStudy) -> dict[str, dict]:
         return _run(study, cfgs, out)
 
 
+def case_name(study: PaperStudy, V: float, T0: float) -> str:
+    """A run in a message: ``continuum model, V=2 m/s, T0=1500 N, N=64`` (the 8-DOF
+    model has no N)."""
+    mesh = "" if study.model == "paper" else f", N={study.elements_per_span}"
+    return f"{KINDS[study.model]}, V={V:g} m/s, T0={T0:g} N{mesh}"
+
+
+KINDS = {"paper": "8-DOF model", "fe": "continuum model", "planar": "planar cable"}
+
+
 def _run(study: PaperStudy, cfgs: dict, out: Path) -> dict[str, dict]:
+    from studies.run import case_warnings
     from studies.run import run as run_one
 
     results = {}
@@ -196,11 +209,20 @@ def _run(study: PaperStudy, cfgs: dict, out: Path) -> dict[str, dict]:
         )
     for V, T0 in cases(study.model):
         cfg = cfgs[(V, T0)]
-        res = run_one(cfg, out, name=_name(V, T0), progress=study.progress)
+        notes: list[str] = []
+        with case_warnings(case_name(study, V, T0), notes):
+            res = run_one(cfg, out, name=_name(V, T0), progress=study.progress)
         s = dict(res.summary)
         s["max_deformation"] = deformation(s, cfg, "max_elongation_a")
         s["cruise_mean_deformation"] = deformation(s, cfg, "cruise_mean_elongation_a")
-        results[_name(V, T0)] = {"summary": s, "time": res.time, "data": res.data, "config": cfg}
+        results[_name(V, T0)] = {
+            "summary": s,
+            "time": res.time,
+            "data": res.data,
+            "config": cfg,
+            "status": res.status,  # "complete", or "complete, audit failed: ..."
+            "warnings": notes,  # one line each, naming the case
+        }
         if bar is not None:
             bar.update(1)
     if bar is not None:
@@ -225,23 +247,48 @@ def _rows(results: dict) -> list[tuple[str, str, float, float]]:
     return rows
 
 
+_SUSPECT = "\n*: the run ended but failed the energy audit (its status in the file)"
+
+
+def _suspect(results: dict) -> set[str]:
+    """The case labels of :func:`_rows` whose run failed a check of its results."""
+    from studies.run import judged_failed
+
+    bad = {n for n, r in results.items() if judged_failed(r.get("status", "complete"))}
+    labels = set()
+    if _name(2.0, 3500.0) in bad:
+        labels.add("validation")
+    labels |= {f"case 1, V = {V:g}" for V in SPEEDS if _name(V, 3500.0) in bad}
+    labels |= {f"case 2, T0 = {T0:g}" for T0 in PRETENSIONS if _name(2.0, T0) in bad}
+    return labels
+
+
 def table(results: dict, fe: dict | None = None) -> str:
-    """Paper vs ours; with ``fe`` (continuum results) three columns: paper, 8-DOF, FE."""
+    """Paper vs ours; with ``fe`` (continuum results) three columns: paper, 8-DOF, FE.
+    A figure whose run failed its energy audit is marked ``*``."""
     if fe is None:
+        bad = _suspect(results)
         lines = [f"{'case':<18} {'quantity':<26} {'paper':>10} {'ours':>11} {'rel. diff':>9}"]
         for case, k, p, ours in _rows(results):
-            lines.append(f"{case:<18} {k:<26} {p:>10.5g} {ours:>11.6g} {(ours - p) / p:>+9.2%}")
-        return "\n".join(lines)
+            star = " *" if case in bad else ""
+            lines.append(
+                f"{case:<18} {k:<26} {p:>10.5g} {ours:>11.6g} {(ours - p) / p:>+9.2%}{star}"
+            )
+        return "\n".join(lines + ([_SUSPECT] if bad else []))
+    bad_a, bad_b = _suspect(results), _suspect(fe)
     lines = [
         f"{'case':<18} {'quantity':<26} {'paper':>9} {'8-DOF':>11} {'continuum':>11} "
         f"{'8-DOF/paper':>11} {'FE/paper':>9} {'8-DOF/FE':>9}"
     ]
     for (case, k, p, a), (_, _, _, b) in zip(_rows(results), _rows(fe), strict=True):
+        which = [m for m, bad in (("8-DOF", bad_a), ("FE", bad_b)) if case in bad]
+        star = f" * ({', '.join(which)})"
         lines.append(
             f"{case:<18} {k:<26} {p:>9.5g} {a:>11.6g} {b:>11.6g} "
             f"{(a - p) / p:>+11.2%} {(b - p) / p:>+9.2%} {(a - b) / b:>+9.3%}"
+            f"{star if case in bad_a | bad_b else ''}"
         )
-    return "\n".join(lines)
+    return "\n".join(lines + ([_SUSPECT] if bad_a | bad_b else []))
 
 
 def _time_panels(ax, titles) -> None:
@@ -305,7 +352,7 @@ def plot(results: dict, folder: str | Path, model: str) -> list[Path]:
         )
         _time_panels(ax, titles)
         what = "Case study 1: target speed" if case == "case1" else "Case study 2: pretension"
-        kind = {"paper": "8-DOF model", "fe": "continuum model", "planar": "planar cable"}[model]
+        kind = KINDS[model]
         fig.suptitle(f"{what} ({kind})")
         paths.append(save_figure(fig, folder / f"paper_{case}_{model}.png"))
     return paths
@@ -465,6 +512,12 @@ def plot_planar(planar: dict, folder: str | Path, axial: dict | None = None) -> 
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """The command line; exit codes: 0 done, 1 a run failed (the file keeps what was
+    written), 2 bad input, 3 every run ended but one or more failed a check of its
+    results (the energy audit): each named in a ``warning:`` line, the results written
+    and marked ``*`` in the table."""
+    import sys
+
     from studies.cli import (
         EXIT_FAILED,
         REFUSED,
@@ -474,6 +527,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         file_note,
         one_line,
     )
+    from studies.run import EXIT_CHECKS_FAILED, judged_failed
 
     p = ArgumentParser(
         prog="python -m studies.paper",
@@ -553,7 +607,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"\nThe paper's 16 (deformation, tension) pairs fit T = {c:.0f} N + {k:.0f} N/m * d "
         f"(largest residual {worst:.0f} N); EA / 80 m = {1.362e6 / 80:.0f} N/m."
     )
-    return 0
+    runs = [r for results in all_results.values() for r in results.values()]
+    for r in runs:
+        for w in r["warnings"]:
+            print(f"warning: {w}", file=sys.stderr)
+    return EXIT_CHECKS_FAILED if any(judged_failed(r["status"]) for r in runs) else 0
 
 
 if __name__ == "__main__":

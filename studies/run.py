@@ -9,9 +9,10 @@ other studies use.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time as _time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -24,7 +25,46 @@ if TYPE_CHECKING:  # numpy, Numba and h5py are imported where they are used: fas
 
     from solvers.loop import Audit
 
-__all__ = ["build_model", "make_stepper", "run", "RunResult", "main"]
+__all__ = [
+    "build_model",
+    "make_stepper",
+    "run",
+    "RunResult",
+    "main",
+    "judged_failed",
+    "verdict",
+    "short_verdict",
+    "case_warnings",
+    "RUN_WARNINGS",
+    "EXIT_CHECKS_FAILED",
+]
+
+# exit code of a command whose runs all reached their end, one or more of them failing a
+# check of its results (the energy audit): docs/reliability.md
+EXIT_CHECKS_FAILED = 3
+
+
+def judged_failed(status: str) -> bool:
+    """Did a run reach its end but fail a check of its results?
+
+    A run that completes is judged after its last step (the energy audit, and any other
+    check added there); its status is ``"complete"`` when it passed them all and
+    ``"complete, <verdict>"`` (``"complete, audit failed: ..."``) when it did not.  Any text
+    after ``"complete, "`` counts, so a new check needs no change here.
+    """
+    return status.startswith("complete, ")
+
+
+def verdict(status: str) -> str:
+    """The failed check of a judged run's status, ``"audit failed: ..."`` (``""`` when
+    :func:`judged_failed` is false)."""
+    return status.removeprefix("complete, ") if judged_failed(status) else ""
+
+
+def short_verdict(status: str) -> str:
+    """The short verdict for a table cell: ``"audit failed"`` of ``"complete, audit
+    failed: |residual| ..."``."""
+    return verdict(status).split(":", 1)[0].strip()
 
 
 def build_model(cfg: Config):
@@ -156,6 +196,7 @@ class RunResult:
     path: Path | None = None
     name: str = "run"
     remesh: list = field(default_factory=list)
+    status: str = "complete"  # as written in the run group: "complete" or "complete, ..."
 
 
 def _event_record(t: float, ev, with_lengths: bool) -> dict:
@@ -215,6 +256,38 @@ class CompressionWarning(UserWarning):
 class RunsTouchWarning(UserWarning):
     """The planar towing loop's upper run sagged onto its lower run (no contact is
     modelled: the runs pass through each other)."""
+
+
+# the warnings a run raises about its own results (subclasses included): a study that runs
+# many cases reports each as one line naming the case (:func:`case_warnings`)
+RUN_WARNINGS: tuple[type[Warning], ...] = (AuditWarning, CompressionWarning, RunsTouchWarning)
+
+
+@contextlib.contextmanager
+def case_warnings(case: str, into: list[str]) -> Iterator[None]:
+    """Collect the :data:`RUN_WARNINGS` raised inside as one line each that names the case.
+
+    Appends ``"case <case>: <message>"`` to ``into`` (the message says what to change,
+    e.g. a smaller ``solver.dt``); the study prints them, ``warning: `` before each, instead
+    of Python's ``file.py:116: AuditWarning: ...`` that names neither the case nor what to
+    do.  Other warnings are passed on as they were raised.
+    """
+    import warnings
+
+    pending: list = []
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                yield
+            finally:
+                pending = list(caught)
+    finally:  # a failed run's warnings too
+        for w in pending:
+            if issubclass(w.category, RUN_WARNINGS):
+                into.append(f"case {case}: {' '.join(str(w.message).split())}")
+            else:
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, source=w.source)
 
 
 def _warn_runs_touch(summary: dict, cfg: Config) -> None:
@@ -429,6 +502,7 @@ def run(
         path=None if out is None else Path(out),
         name=name,
         remesh=remesh,
+        status=status,
     )
 
 

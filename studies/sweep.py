@@ -479,10 +479,19 @@ class CaseOutcome:
     status: str  # the run group's status attribute, or the error
     summary: dict[str, float] = field(default_factory=dict)
     wall_time: float = 0.0  # s, of this sweep's run of the case (0 if skipped)
+    warnings: tuple[str, ...] = ()  # the run's warnings, one line each naming the case
 
     @property
     def complete(self) -> bool:
         return self.state in ("ran", "skipped")
+
+    @property
+    def failed_checks(self) -> bool:
+        """Complete, but its results failed a check (status ``complete, audit failed:
+        ...``; :func:`studies.run.judged_failed`)."""
+        from studies.run import judged_failed
+
+        return self.complete and judged_failed(self.status)
 
 
 def _file_state(path: Path) -> tuple[bool, str, dict[str, Any], str | None]:
@@ -518,31 +527,46 @@ def run_case(case: Case) -> CaseOutcome:
     one failed case must not stop the sweep.
     """
     from studies.resources import check_memory
+    from studies.run import case_warnings
     from studies.run import run as run_one
 
     path = Path(case.path)
     t0 = _time.perf_counter()
+    # the worker's warnings go back to the sweep, which prints them naming the case (in
+    # the worker they were Python's file:line lines on its stderr)
+    notes: list[str] = []
     try:
         check_memory(case.config, what=f"case {case.label}")  # on the machine that runs it
         # start afresh: a killed run may have left a file h5py cannot open, and HDF5
         # never reclaims the space of a deleted group
         path.unlink(missing_ok=True)
-        res = run_one(case.config, path, name=GROUP, overwrite=True, progress=False, keep=True)
+        with case_warnings(case_name(case), notes):
+            res = run_one(case.config, path, name=GROUP, overwrite=True, progress=False, keep=True)
     except Exception as exc:
         _, status, _, _ = _file_state(path)
         if not status.startswith("failed"):  # the run died before its file existed
             status = f"failed: {type(exc).__name__}: {exc}"
         return CaseOutcome(
-            label=case.label, state="failed", status=status, wall_time=_time.perf_counter() - t0
+            label=case.label,
+            state="failed",
+            status=status,
+            wall_time=_time.perf_counter() - t0,
+            warnings=tuple(notes),
         )
     summary = {k: (v.item() if hasattr(v, "item") else v) for k, v in res.summary.items()}
     return CaseOutcome(
         label=case.label,
         state="ran",
-        status="complete",
+        status=res.status,  # "complete", or "complete, audit failed: ..." as in its file
         summary=summary,
         wall_time=_time.perf_counter() - t0,
+        warnings=tuple(notes),
     )
+
+
+def case_name(case: Case) -> str:
+    """The case in a message: its grid values, ``load.speed=2, cable.pretension=3500``."""
+    return ", ".join(f"{k}={_label_value(v)}" for k, v in case.values)
 
 
 # --------------------------------------------------------------------------- the sweep
@@ -559,6 +583,11 @@ class SweepResult:
     @property
     def failed(self) -> list[CaseOutcome]:
         return [o for o in self.outcomes if o.state == "failed"]
+
+    @property
+    def failed_checks(self) -> list[CaseOutcome]:
+        """The complete cases whose results failed a check (the energy audit)."""
+        return [o for o in self.outcomes if o.failed_checks]
 
     def count(self, state: str) -> int:
         return sum(o.state == state for o in self.outcomes)
@@ -852,6 +881,8 @@ def _write_index(
         f.attrs["overrides"] = json.dumps(list(cfg.overrides))
         f.attrs["cases"] = len(all_cases)
         f.attrs["failed"] = sum(o.state == "failed" for o in outcomes)
+        # complete, but a check of the results failed (the status says which)
+        f.attrs["failed_checks"] = sum(o.failed_checks for o in outcomes)
         f.attrs["complete"] = all(o.complete for o in outcomes)
         f.attrs["interrupted"] = interrupted  # "", or the signal that stopped the sweep
         f.attrs["not_finished"] = sum(o.state in ("interrupted", "not run") for o in outcomes)
@@ -868,13 +899,19 @@ def _write_index(
         names = np.empty(shape, dtype=object)
         status = np.empty(shape, dtype=object)
         complete = np.zeros(shape, dtype=bool)
+        checks = np.zeros(shape, dtype=bool)
         walls = np.zeros(shape)
         for c, o in zip(all_cases, outcomes, strict=True):
             names[c.index], status[c.index] = c.path.name, o.status
             complete[c.index], walls[c.index] = o.complete, o.wall_time
+            checks[c.index] = o.failed_checks
         write_array(gc, "file", names, "1", f"case file in this folder (group {GROUP!r})", dims)
         write_array(gc, "status", status, "1", "the case's run status", dims)
         write_array(gc, "complete", complete, "1", "the case's run is complete", dims)
+        write_array(
+            gc, "failed_checks", checks, "1",
+            "complete, but its results failed a check (the energy audit): see status", dims,
+        )  # fmt: skip
         write_array(
             gc, "wall_time", walls, "s", "wall time of this sweep's run of the case (0: skipped)",
             dims,
@@ -897,6 +934,8 @@ def _write_index(
 
 def table(res: SweepResult) -> str:
     """The printed table: one row per case with its grid values, status and key results."""
+    from studies.run import short_verdict
+
     show = [k for k in TABLE_KEYS if any(k in o.summary for o in res.outcomes)]
     head = [*res.cfg.keys, "status", *show]
     rows = []
@@ -909,6 +948,8 @@ def table(res: SweepResult) -> str:
             "interrupted": "INTERRUPTED",
             "not run": "not run",
         }[o.state]
+        if o.failed_checks:  # "complete, AUDIT FAILED": the numbers are suspect
+            st += ", " + short_verdict(o.status).upper()
         nums = [
             f"{o.summary[k]:.6g}" if k in o.summary and math.isfinite(o.summary[k]) else "-"
             for k in show
@@ -928,6 +969,13 @@ def table(res: SweepResult) -> str:
     if failed:
         lines.append("\nfailed cases (files kept, marked incomplete; a rerun retries them):")
         lines += [f"  {c.path.name}: {o.status}" for c, o in failed]
+    judged = [(c, o) for c, o in zip(res.cases, res.outcomes, strict=True) if o.failed_checks]
+    if judged:
+        lines.append(
+            "\ncases that ran to the end but failed a check of their results (kept, marked "
+            "in their status; a rerun skips them: change the config, or delete the file):"
+        )
+        lines += [f"  {c.path.name}: {o.status}" for c, o in judged]
     return "\n".join(lines)
 
 
@@ -988,7 +1036,9 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line; returns 0 if every case is complete, 1 if any failed, 2 on bad input,
-    130 (SIGINT) or 143 (SIGTERM) when stopped (the index of what finished is written)."""
+    3 if every case is complete but one or more failed a check of its results (the energy
+    audit; 1 wins over 3), 130 (SIGINT) or 143 (SIGTERM) when stopped (the index of what
+    finished is written)."""
     from studies.cli import (
         EXIT_FAILED,
         EXIT_INTERRUPTED,
@@ -1027,13 +1077,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_TERMINATED if stop.signal == "SIGTERM" else EXIT_INTERRUPTED
     except (*USER_ERRORS, OSError) as exc:  # OSError: no config file, no scheduler
         return error(exc)
+    from studies.run import EXIT_CHECKS_FAILED
+
     print(table(res))
+    n_checks = len(res.failed_checks)
+    checks = f", {n_checks} failed a check of their results" if n_checks else ""
     print(
         f"\n{len(res.cases)} cases: {res.count('ran')} run, {res.count('skipped')} "
-        f"already complete, {res.count('failed')} failed  ({res.wall_time:.1f} s wall)"
+        f"already complete, {res.count('failed')} failed{checks}  ({res.wall_time:.1f} s wall)"
     )
     print(f"wrote {res.index}")
-    return EXIT_FAILED if res.failed else 0
+    for o in res.outcomes:
+        for w in o.warnings:
+            print(f"warning: {w}", file=sys.stderr)
+    if res.failed:
+        return EXIT_FAILED
+    return EXIT_CHECKS_FAILED if n_checks else 0
 
 
 if __name__ == "__main__":
