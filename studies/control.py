@@ -34,6 +34,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import sys
 import time as _time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -200,22 +201,27 @@ def strategy_overrides(
     return sets
 
 
-def case_metrics(base: str, sets: Sequence[str]) -> dict:
+def case_metrics(base: str, sets: Sequence[str], name: str = "") -> dict:
     """Run one case (pure function of its config) and return its metrics:
     ripple (relative), ripple_abs (m/s), peak_tension (N), peak_torque (N m), energy (J,
     net work of the drive), energy_positive (J, what the drive delivered), mean cruise
-    speed, a decimated vehicle-speed history, and the status."""
+    speed, a decimated vehicle-speed history, and the status (``ok``: the run ended);
+    ``run_status`` is the run's own (``complete``, or ``complete, audit failed: ...``) and
+    ``notes`` its warnings, one line each naming the case (``name``)."""
     import warnings
 
     from fem import config as config_mod
+    from studies.run import case_warnings
     from studies.run import run as run_one
 
     cfg = config_mod.load(base, list(sets))
     t0 = _time.perf_counter()
+    notes: list[str] = []
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            res = run_one(cfg)
+            with case_warnings(name or ", ".join(sets), notes):
+                res = run_one(cfg)
     except Exception as exc:  # an unstable gain: reported as such
         return {"status": f"failed: {type(exc).__name__}: {exc}", "wall": _time.perf_counter() - t0}
     s, d = res.summary, res.data
@@ -234,7 +240,9 @@ def case_metrics(base: str, sets: Sequence[str]) -> dict:
         "energy": float(res.audit.work["torque"]) if res.audit else float("nan"),
         "energy_positive": float(np.trapezoid(np.maximum(power, 0.0), res.time)),
         "audit_relative": float(s.get("audit_relative", float("nan"))),
-        "warnings": len(caught),
+        "warnings": len(caught) + len(notes),
+        "run_status": res.status,
+        "notes": tuple(notes),
         "time": res.time[::stride],
         "speed": d["vehicle/velocity"][::stride],
         "wall": _time.perf_counter() - t0,
@@ -260,6 +268,16 @@ class ControlResult:
     gain_critical: dict[float, float] = field(default_factory=dict)  # ki/kp -> kp_crit
     critical_mode: float = float("nan")  # Hz
     wall: float = 0.0
+    warnings: list[str] = field(default_factory=list)  # the runs', one line each naming it
+
+    @property
+    def failed_checks(self) -> int:
+        """Runs that ended but whose results failed a check (the energy audit)."""
+        return sum(
+            _failed_checks(m)
+            for part in (self.strategies, self.tradeoff, self.robustness, self.gain)
+            for m in part.values()
+        )
 
 
 def _modes(cc: ControlConfig, speed: float, ramp: float) -> list[tuple[float, float, float]]:
@@ -362,13 +380,17 @@ def run(cc: ControlConfig) -> ControlResult:
 
             bar = tqdm(total=len(distinct), desc=desc, unit="run", disable=None)
         done: dict[tuple, dict] = {}
-        futs = {pool.submit(case_metrics, cc.base, list(s)): s for s in distinct}
+        futs = {
+            pool.submit(case_metrics, cc.base, list(s), _case_label(cc, k)): s
+            for s, k in distinct.items()
+        }
         for fut in pool.as_completed(list(futs)):
             s = futs[fut]
             try:
                 done[s] = fut.result()
             except Exception as exc:  # the worker itself failed
                 done[s] = {"status": f"failed: {type(exc).__name__}: {exc}"}
+            res.warnings.extend(done[s].get("notes", ()))
             if bar is not None:
                 bar.update(1)
         if bar is not None:
@@ -434,6 +456,27 @@ def _run_cases(cc, res, jobs, tr_modes, base, execute) -> None:
 
 def _ok(m: dict | None) -> bool:
     return m is not None and m.get("status") == "ok"
+
+
+def _failed_checks(m: dict | None) -> bool:
+    """The run ended, but its results failed a check (the energy audit): its metrics are
+    kept, and marked."""
+    from studies.run import judged_failed
+
+    return _ok(m) and judged_failed(m.get("run_status", "complete"))
+
+
+def _case_label(cc: ControlConfig, key: tuple) -> str:
+    """A run in a message: ``strategy zv3, V=2 m/s, ramp 2 s, fe N=16``."""
+    model = "8-DOF model" if cc.model == "paper" else f"fe N={cc.elements_per_span}"
+    if key[0] == "strategies":
+        return f"strategy {key[1]}, V={key[2]:g} m/s, ramp 2 s, {model}"
+    if key[0] == "tradeoff":
+        return f"strategy {key[1]}, V=2 m/s, ramp {key[2]:g} s, {model}"
+    if key[0] == "gain":
+        return f"pi_vehicle kp={key[1]:g}, ki={key[2]:g}, V=2 m/s, ramp 2 s, {model}"
+    name, ramp, variant = key  # robustness
+    return f"strategy {name}, V=2 m/s, ramp {ramp:g} s, {variant}, {model}"
 
 
 def _reference_tension(res: ControlResult) -> float:
@@ -541,9 +584,15 @@ def _metric_arrays(g, get, shape) -> None:
                 A[idx] = m[key]
         _ds(g, key, A, unit, what)
     ok = np.zeros(shape, dtype=np.int8)
+    checks = np.zeros(shape, dtype=np.int8)
     for idx in np.ndindex(*shape):
         ok[idx] = int(_ok(get(idx)))
+        checks[idx] = int(_failed_checks(get(idx)))
     _ds(g, "ok", ok, "1", "1: the run completed")
+    _ds(
+        g, "failed_checks", checks, "1",
+        "1: the run completed but failed its energy audit (metrics kept, suspect)",
+    )  # fmt: skip
 
 
 def _write(path: Path, res: ControlResult) -> None:
@@ -562,6 +611,7 @@ def _write(path: Path, res: ControlResult) -> None:
         f.attrs["wall_time"] = res.wall
         f.attrs["targets"] = json.dumps(TARGETS)
         f.attrs["reference_tension"] = _reference_tension(res)
+        f.attrs["failed_checks"] = res.failed_checks  # runs that failed the energy audit
 
         g = f.create_group("modes")
         g.attrs["description"] = "oscillatory modes at cruise, ranked by the ramp's residual"
@@ -785,6 +835,12 @@ def tables(path: str | Path) -> str:
             f"Critical kp of the linearised loop ({g.attrs['critical_frequency']:.2f} Hz mode): "
             + ", ".join(f"ki/kp = {r:g}: {k:.0f}" for r, k in zip(cr, ck, strict=True))
         )
+        n_checks = int(f.attrs.get("failed_checks", 0))
+        if n_checks:
+            out.append(
+                f"\n{n_checks} run(s) ended but failed their energy audit (`failed_checks` in "
+                "each group): their figures above are suspect; a smaller dt resolves them"
+            )
     return "\n".join(out)
 
 
@@ -918,7 +974,9 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """The command line; exit codes: 0 done, 1 failed (the --out file as it was), 2 bad input."""
+    """The command line; exit codes: 0 done, 1 failed (the --out file as it was), 2 bad input,
+    3 done but one or more runs failed their energy audit (each named in a ``warning:``
+    line; ``failed_checks`` in the file)."""
     from studies.cli import (
         EXIT_FAILED,
         USER_ERRORS,
@@ -954,7 +1012,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from studies.sweep import SchedulerUnreachable
 
     try:
-        run(cc)
+        res = run(cc)
     except SchedulerUnreachable as exc:  # bad input, as in studies.sweep: exit code 2
         return error(f"{one_line(exc)} (nothing was written; {cc.out} is as it was)")
     except Exception as exc:
@@ -962,7 +1020,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(tables(cc.out))
     figs = plot(cc.out)
     print(f"\nwrote {cc.out} and {', '.join(str(f) for f in figs)}")
-    return 0
+    from studies.run import EXIT_CHECKS_FAILED
+
+    for w in res.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    return EXIT_CHECKS_FAILED if res.failed_checks else 0
 
 
 if __name__ == "__main__":

@@ -229,3 +229,38 @@ def test_paper_names_each_case_that_failed_its_audit_and_exits_3(tmp_path, capsy
         line for line in printed.splitlines() if line.startswith(("validation", "case 1", "case 2"))
     ]
     assert table_rows and all(line.endswith(" *") for line in table_rows)
+
+
+def test_control_marks_each_run_that_failed_its_audit_and_exits_3(tmp_path, capsys, monkeypatch):
+    """studies.control has no --set: its runs are made to fail the audit by adding the
+    tolerance to the settings it gives every run, on the smallest study it accepts."""
+    from studies import control as sc
+
+    small = dict(
+        model="paper", speeds=(2.0,), strategies=("feedforward",),
+        tradeoff_strategies=("feedforward",), ramp_times=(2.0,), robustness=(),
+        gain_kp=(2000.0,), gain_ki=(1000.0,),
+    )  # fmt: skip
+    monkeypatch.setattr(
+        sc.ControlConfig, "quick", classmethod(lambda cls, **kw: cls(**small, **kw))
+    )
+    base_sets = sc._base_sets
+    monkeypatch.setattr(
+        sc, "_base_sets", lambda cc: [*base_sets(cc), "output.audit_tolerance=1e-15"]
+    )
+    out = tmp_path / "control.h5"
+    assert sc.main(["--quick", "--workers", "1", "--quiet", "--out", str(out)]) == 3
+    printed, err = capsys.readouterr()
+    lines = _warnings(err)
+    # two distinct runs: feed-forward at the 2 s ramp (strategy and trade-off), and the gain
+    assert len(lines) == 2
+    assert any(ln.startswith("warning: case strategy feedforward, V=2 m/s") for ln in lines)
+    assert any(ln.startswith("warning: case pi_vehicle kp=2000, ki=1000") for ln in lines)
+    _one_line_per_case(err)
+    assert "ended but failed their energy audit" in printed
+    with h5py.File(out, "r") as f:
+        assert f.attrs["failed_checks"] == 3  # the shared run counts in both of its tables
+        for group in ("strategies", "tradeoff", "gain_map"):
+            assert (f[f"{group}/failed_checks"][()] == 1).all()
+            assert (f[f"{group}/ok"][()] == 1).all()  # the runs ended; metrics kept
+            assert np.isfinite(f[f"{group}/ripple"][()]).all()
