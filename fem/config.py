@@ -40,6 +40,7 @@ __all__ = [
     "apply_overrides",
     "from_dict",
     "load",
+    "loads",
     "to_dict",
     "to_toml",
 ]
@@ -941,21 +942,24 @@ def from_dict(data: dict[str, Any]) -> Config:
 
 
 def load(path: str | Path, overrides: typing.Sequence[str] = ()) -> Config:
-    """Read a TOML config file and apply ``key.sub=value`` overrides."""
-    path = Path(path)
-    if path.is_dir():
-        raise FileNotFoundError(f"config file {path} is a directory: give a TOML file")
-    if not path.is_file():
-        raise FileNotFoundError(f"config file not found: {path}")
-    with path.open("rb") as fh:
-        try:
-            data = tomllib.load(fh)
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"{path}: not valid TOML: {exc}") from None
-        except UnicodeDecodeError as exc:  # TOML is UTF-8
-            raise ValueError(
-                f"{path}: not valid TOML: not UTF-8 text (byte {exc.start}: {exc.reason})"
-            ) from None
+    """Read a TOML config and apply ``key.sub=value`` overrides.
+
+    ``path``: a file, or the name of a config shipped with the package (``"paper"``,
+    ``"examples/tip_mass"``) when no file has that name; :mod:`fem.configfile` says what
+    is refused (a directory, a FIFO, a device, a file over 10 MB) and how.
+    """
+    from fem import configfile
+
+    file, text = configfile.read(path)
+    return loads(text, overrides, source=str(file))
+
+
+def loads(text: str, overrides: typing.Sequence[str] = (), *, source: str = "config") -> Config:
+    """A config from its TOML text (``source`` names it in the messages), with overrides."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{source}: not valid TOML: {exc}") from None
     return from_dict(apply_overrides(data, overrides))
 
 

@@ -102,8 +102,8 @@ def measure_case(
         f'solver.backend="{backend}"',
         f'cable.kinematics="{kinematics}"',
     ]
-    cfg = config.load(ROOT / "data/paper.toml", sets)
-    run(config.load(ROOT / "data/paper.toml", [*sets, "solver.t_end=0.01"]))  # warm-up
+    cfg = config.load("paper", sets)
+    run(config.load("paper", [*sets, "solver.t_end=0.01"]))  # warm-up
     t0 = time.perf_counter()
     res = run(cfg, out, overwrite=True)
     wall = time.perf_counter() - t0
@@ -143,7 +143,7 @@ def kernel_costs(n_elem: int = 512, calls: int = 2000, kinematics: str = "axial"
     from studies.run import build_model
 
     sets = [f"mesh.elements_per_span={n_elem}", f'cable.kinematics="{kinematics}"']
-    cfg = config.load(ROOT / "data/paper.toml", sets)
+    cfg = config.load("paper", sets)
     model = build_model(cfg)
     integ = Integrator(model, Settings.from_config(cfg))
     integ.advance(1000)
@@ -239,9 +239,9 @@ def rk45_comparison() -> dict:
     from fem.paper_model import PaperModel
     from studies.run import run
 
-    cfg = config.load(ROOT / "data/paper.toml", ['system.model="paper"', "output.every=6000"])
+    cfg = config.load("paper", ['system.model="paper"', "output.every=6000"])
     model = PaperModel(cfg)
-    run(config.load(ROOT / "data/paper.toml", ['system.model="paper"', "solver.t_end=0.01"]))
+    run(config.load("paper", ['system.model="paper"', "solver.t_end=0.01"]))
     t0 = time.perf_counter()
     res = run(cfg)
     t_hht = time.perf_counter() - t0
@@ -337,7 +337,7 @@ def compile_times() -> dict:
     """Numba: first import + first run with an empty cache, then with the cache."""
     code = (
         "import time; t=time.perf_counter(); from fem import config; from studies.run import "
-        "run; run(config.load('data/paper.toml', ['solver.t_end=0.002', "
+        "run; run(config.load('paper', ['solver.t_end=0.002', "
         "'mesh.elements_per_span=4'])); print(time.perf_counter()-t)"
     )
     with tempfile.TemporaryDirectory() as cache:

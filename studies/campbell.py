@@ -55,7 +55,7 @@ SPANS = ("b", "a", "upper")
 
 @dataclass(frozen=True, kw_only=True)
 class CampbellConfig:
-    base: str = "data/paper.toml"
+    base: str = "paper"
     pretensions: tuple[float, ...] = (1500.0, 3500.0)  # N
     positions: tuple[float, ...] = tuple(np.linspace(1.0, 39.0, 20).tolist())  # m from W2
     speeds: tuple[float, ...] = tuple(np.linspace(0.0, 4.0, 9).tolist())  # m/s
@@ -559,7 +559,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         description="Campbell diagram of the planar towing loop: transverse and axial "
         "frequencies against vehicle position and transport speed.",
     )
-    p.add_argument("--config", default="data/paper.toml", help="base config (%(default)s)")
+    p.add_argument(
+        "--config",
+        default="paper",
+        help="base config (default %(default)s): a TOML file or a shipped config's name (paper, "
+        "examples/tip_mass, ...; docs/config.md)",
+    )
     p.add_argument(
         "--quick", action="store_true", help="9 positions, 3 speeds, 16 elements per span"
     )

@@ -29,6 +29,7 @@ __all__ = [
     "ArgumentParser",
     "Terminated",
     "raise_on_sigterm",
+    "version",
     "check_new_output",
     "error",
     "one_line",
@@ -83,14 +84,55 @@ def error(message: object, code: int = EXIT_USAGE) -> int:
     return code
 
 
+def version() -> str:
+    """The code's version: the checkout's ``pyproject.toml`` when these packages run from
+    a checkout (the code that runs, whatever an earlier ``pip install -e`` recorded),
+    else the installed distribution's, else ``"unknown"``."""
+    import tomllib
+    from importlib import metadata
+
+    pyproject = Path(__file__).resolve().parent.parent / "pyproject.toml"
+    try:
+        project = tomllib.loads(pyproject.read_text(encoding="utf-8")).get("project", {})
+        if project.get("name") == "cableloop" and isinstance(project.get("version"), str):
+            return project["version"]
+    except (OSError, ValueError):  # no checkout here (an installed copy)
+        pass
+    try:
+        return metadata.version("cableloop")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+# The name a study's parser shows (usage, errors) when the ``cableloop`` command runs it:
+# "cableloop run" rather than "python -m studies.run"; set by studies.console.
+_invoked_as: dict[str, str] = {}
+
+
+class _Version(argparse.Action):
+    """``--version``: the version is looked up only when asked (``--help`` stays fast)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, **kwargs) -> None:
+        kwargs.setdefault("help", "print the version of cableloop and exit")
+        super().__init__(option_strings, dest=dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None) -> NoReturn:
+        print(f"cableloop {version()}")  # on stdout, as argparse's own "version" action
+        parser.exit(0)
+
+
 class ArgumentParser(argparse.ArgumentParser):
     """argparse with the project's rules: options are spelled in full (no prefix
-    matching, so ``--quik`` and ``--over`` are errors, not guesses) and a usage error is
-    one line and exit code 2."""
+    matching, so ``--quik`` and ``--over`` are errors, not guesses), a usage error is
+    one line and exit code 2, and every command has ``--version``."""
 
     def __init__(self, *args, **kwargs) -> None:
         kwargs.setdefault("allow_abbrev", False)
+        prog = kwargs.get("prog")
+        if prog in _invoked_as:
+            kwargs["prog"] = _invoked_as[prog]
         super().__init__(*args, **kwargs)
+        self.add_argument("--version", action=_Version)
 
     def error(self, message: str) -> NoReturn:
         self.exit(EXIT_USAGE, f"error: {message} (see {self.prog} --help)\n")

@@ -95,7 +95,7 @@ ROBUSTNESS = (
 class ControlConfig:
     """What the study runs (SI units); :meth:`quick` gives the short version."""
 
-    base: str = "data/paper.toml"
+    base: str = "paper"
     model: str = "fe"  # "fe" (continuum) or "paper" (8-DOF)
     elements_per_span: int = 16
     dt: float = 1e-3  # s

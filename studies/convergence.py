@@ -56,7 +56,7 @@ PLANAR_QUANTITIES = (
 
 @dataclass(frozen=True, kw_only=True)
 class ConvergenceConfig:
-    base: str = "data/paper.toml"  # validation-case config
+    base: str = "paper"  # validation-case config
     model: str = "axial"  # continuum model: "axial" or "planar" (cable.kinematics)
     n_max: int = 512  # finest elements per span (a power of 2)
     overrides: tuple[str, ...] = ()  # --set KEY=VALUE applied to every run
@@ -344,7 +344,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         prog="python -m studies.convergence",
         description="Mesh convergence study of the continuum model.",
     )
-    p.add_argument("--config", default="data/paper.toml", help="base config (%(default)s)")
+    p.add_argument(
+        "--config",
+        default="paper",
+        help="base config (default %(default)s): a TOML file or a shipped config's name (paper, "
+        "examples/tip_mass, ...; docs/config.md)",
+    )
     p.add_argument(
         "--model",
         choices=("axial", "planar"),

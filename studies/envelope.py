@@ -44,7 +44,7 @@ __all__ = ["EnvelopeConfig", "case_metrics", "run", "least_pretension", "sensiti
 
 @dataclass(frozen=True, kw_only=True)
 class EnvelopeConfig:
-    base: str = "data/paper.toml"
+    base: str = "paper"
     speeds: tuple[float, ...] = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)  # m/s
     pretensions: tuple[float, ...] = tuple(float(x) for x in range(500, 5001, 500))  # N
     friction: float = 0.6  # wheel-cable friction coefficient
@@ -449,7 +449,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--config", default="data/paper.toml")
+    p.add_argument(
+        "--config",
+        default="paper",
+        help="base config (default %(default)s): a TOML file or a shipped config's name (paper, "
+        "examples/tip_mass, ...; docs/config.md)",
+    )
     p.add_argument("--quick", action="store_true", help="a 4 x 4 grid")
     p.add_argument("--sensitivity", action="store_true", help="also the tornado chart")
     p.add_argument("--friction", type=float, default=0.6)

@@ -77,7 +77,7 @@ PAPER = {
 
 @dataclass(frozen=True, kw_only=True)
 class PaperStudy:
-    base: str = "data/paper.toml"
+    base: str = "paper"
     model: str = "paper"  # "paper" (8-DOF), "fe" (continuum, axial) or "planar"
     elements_per_span: int = 64  # continuum mesh (converged: docs/validation.md)
     overrides: tuple[str, ...] = ()  # --set KEY=VALUE for every run (before the case's)
@@ -486,7 +486,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         "comma-separated list of them run side by side (fe,planar: axial and planar), or "
         "both (= paper,fe) (default %(default)s)",
     )
-    p.add_argument("--config", default="data/paper.toml")
+    p.add_argument(
+        "--config",
+        default="paper",
+        help="base config (default %(default)s): a TOML file or a shipped config's name (paper, "
+        "examples/tip_mass, ...; docs/config.md)",
+    )
     p.add_argument("--elements", type=int, default=64, help="elements per span (fe, planar)")
     p.add_argument(
         "--out",

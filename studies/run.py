@@ -446,8 +446,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--config",
-        default="data/paper.toml",
-        help="TOML config file (default: %(default)s); keys in docs/config.md",
+        default="paper",
+        help="TOML config file, a shipped config's name (paper, examples/tip_mass, ...) or - "
+        "for standard input (default: %(default)s); keys and names in docs/config.md",
     )
     p.add_overrides(
         "override a config value, e.g. load.speed=3 or cable.slack=true; may be given several times"
@@ -507,6 +508,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
+def _load_config(name: str, overrides: Sequence[str]) -> Config:
+    """``--config``: a file or a shipped name (:func:`fem.config.load`), or ``-``: the text
+    on standard input, read once (a single run: no other process reads it again)."""
+    if name != "-":
+        return config_mod.load(name, overrides)
+    from fem.configfile import read_stream
+
+    if sys.stdin is None:
+        raise ValueError("--config -: there is no standard input to read")
+    return config_mod.loads(read_stream(sys.stdin.buffer), overrides, source="standard input")
+
+
 def _main(argv: Sequence[str] | None) -> int:
     import warnings
 
@@ -519,7 +532,7 @@ def _main(argv: Sequence[str] | None) -> int:
     # the whole input first: nothing is built or written before it has passed
     try:
         check_run_name(args.name)
-        cfg = config_mod.load(args.config, args.overrides)
+        cfg = _load_config(args.config, args.overrides)
         check_output_file(args.out)
         before = run_state(args.out, args.name)
         if before is not None and not args.overwrite:

@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Any, Literal, Protocol
 
 from fem import config as config_mod
+from fem import configfile
 from fem.config import Config
 
 __all__ = [
@@ -155,7 +156,7 @@ class SweepConfig:
     ``(key, tuple of value texts)`` in axis order (the first axis varies slowest).
     """
 
-    base: str = "data/paper.toml"  # base config file (TOML)
+    base: str = "paper"  # base config: a TOML file or a shipped name (fem.configfile)
     grid: tuple[tuple[str, tuple[str, ...]], ...] = ()  # axes: (key, value texts)
     overrides: tuple[str, ...] = ()  # KEY=VALUE applied to every case, before the grid
     out: str = "data/results/sweep"  # folder of the case files and the index
@@ -256,6 +257,7 @@ def cases(cfg: SweepConfig) -> list[Case]:
     invalid, before anything runs; ``FileNotFoundError`` if the base config is missing.
     """
     out = Path(cfg.out).resolve()
+    configfile.resolve(cfg.base)  # a missing or unusable base is no case's fault
     result: list[Case] = []
     axes = [[(k, t) for t in texts] for k, texts in cfg.grid]
     ranges = [range(n) for n in cfg.shape]
@@ -847,8 +849,9 @@ def _write_index(
             "index of a parameter sweep (studies.sweep): arrays over the grid, axis i = axes[i]"
         )
         f.attrs["axes"] = json.dumps(list(cfg.keys))
-        f.attrs["base_config_file"] = str(cfg.base)
-        f.attrs["base_config"] = Path(cfg.base).read_text()
+        base_file, base_text = configfile.read(cfg.base)  # "paper" names a shipped file
+        f.attrs["base_config_file"] = str(base_file)
+        f.attrs["base_config"] = base_text
         f.attrs["overrides"] = json.dumps(list(cfg.overrides))
         f.attrs["cases"] = len(all_cases)
         f.attrs["failed"] = sum(o.state == "failed" for o in outcomes)
@@ -943,8 +946,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--config",
-        default="data/paper.toml",
-        help="base TOML config (default: %(default)s); keys in docs/config.md",
+        default="paper",
+        help="base TOML config or a shipped config's name (default: %(default)s); keys and "
+        "names in docs/config.md",
     )
     p.add_argument(
         "--grid",

@@ -14,14 +14,15 @@ import numpy as np
 
 from fem import config as config_mod
 from fem.config import Config
+from fem.configfile import SHIPPED
 
-ROOT = Path(__file__).resolve().parents[2]
-EXAMPLES = ROOT / "data" / "examples"
+# the shipped configs (fem/data: in the repository, links to data/): found from any folder
+EXAMPLES = SHIPPED / "examples"
 WAVE = EXAMPLES / "wave.toml"
 VEHICLE = EXAMPLES / "vehicle_between_spans.toml"
 TIP_MASS = EXAMPLES / "tip_mass.toml"
 FIXED_FIXED = EXAMPLES / "fixed_fixed.toml"
-PAPER = ROOT / "data" / "paper.toml"
+PAPER = SHIPPED / "paper.toml"
 
 # Newton tolerance of every time-domain run here: the default 1e-8 relative residual
 # leaves an error comparable to the smallest time-step errors measured (1e-7 relative).
