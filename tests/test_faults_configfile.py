@@ -342,3 +342,24 @@ def test_cableloop_without_a_known_command_is_one_line(args, words, capsys):
     assert console.main(args) == 2
     err = _one_line_error(capsys.readouterr().err)
     assert words in err
+
+
+def test_a_sweep_by_shipped_name_records_the_shipped_file(tmp_path, monkeypatch):
+    """The index kept the base's text with Path(base).read_text(): a name is no path."""
+    import h5py
+
+    from studies import sweep
+
+    monkeypatch.chdir(tmp_path)
+    cfg = sweep.SweepConfig(
+        grid=(("load.speed", ("1",)),),
+        overrides=('system.model="paper"', "solver.t_end=0.01"),
+        out="s",
+        workers=1,
+        progress=False,
+    )
+    assert cfg.base == "paper"  # the default, as --config's
+    sweep.run(cfg)
+    with h5py.File(tmp_path / "s" / "sweep.h5", "r") as f:
+        assert f.attrs["base_config"] == (DATA / "paper.toml").read_text()
+        assert f.attrs["base_config_file"] == str(configfile.SHIPPED / "paper.toml")
