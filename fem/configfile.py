@@ -77,10 +77,11 @@ def _refuse_kind(spec: object, mode: int) -> None:
         return
     kind = _KINDS.get(stat.S_IFMT(mode), "of an unknown kind")
     hint = "give a TOML file"
-    if stat.S_ISFIFO(mode) or stat.S_ISCHR(mode):
-        hint += " (`--config -` reads standard input, in studies.run and cableloop run)"
-    if str(spec) in ("/dev/stdin", "/dev/fd/0", "/proc/self/fd/0"):
+    stdin = str(spec) in ("/dev/stdin", "/dev/fd/0", "/proc/self/fd/0")
+    if stdin:
         kind = f"standard input, here {kind}"
+    if stdin or stat.S_ISFIFO(mode):  # what `-` is for
+        hint += " (`--config -` reads standard input, in studies.run and cableloop run)"
     raise ConfigFileError(f"config file {spec} is {kind}, not a regular file: {hint}")
 
 
