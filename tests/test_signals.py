@@ -51,13 +51,20 @@ def _compiled_loop(tmp_path_factory):
 
 def _wait_for_records(out: Path, proc: subprocess.Popen, timeout: float = 60.0) -> None:
     """Until the run is under way: its file exists (the writer holds HDF5's lock on it, so
-    it cannot be read before the run ends), plus a few chunks."""
+    it cannot be read before the run ends) and has grown twice, two chunks flushed (a
+    fixed wait found no records on a loaded machine, where a chunk can take seconds)."""
     t0 = time.monotonic()
     while not out.exists():
         assert proc.poll() is None, proc.communicate()
         assert time.monotonic() - t0 < timeout, "the run did not start"
         time.sleep(0.05)
-    time.sleep(1.0)
+    sizes = {out.stat().st_size}
+    while len(sizes) < 3:
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() - t0 < timeout, "the run wrote no chunks"
+        time.sleep(0.05)
+        sizes.add(out.stat().st_size)
+    time.sleep(0.3)
     assert proc.poll() is None, proc.communicate()
 
 
