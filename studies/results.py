@@ -396,6 +396,17 @@ def _hold_metadata(f: h5py.File) -> None:
     f.id.set_mdc_config(mdc)
 
 
+def _stored_status(path: Path, name: str) -> tuple[str, int] | None:
+    """``(status, records)`` of run ``name`` as the closed file holds them; None if they
+    cannot be read."""
+    try:
+        with h5py.File(path, "r") as f:
+            g = f[name]
+            return _text(g.attrs["status"]), int(g.attrs["records"])
+    except (OSError, RuntimeError, KeyError, ValueError, TypeError):
+        return None
+
+
 class RunWriter:
     """Record one run into group ``name`` of an HDF5 file.
 
@@ -610,13 +621,16 @@ class RunWriter:
         """Write the buffered records, in blocks of ``flush_every`` records or
         ``BLOCK_BYTES`` of values, whichever is more, and flush the file.
 
-        Two HDF5 flushes whatever the number of blocks: the data of all of them first,
-        then the attribute ``records`` that counts them, so ``records`` is advanced only
-        after the records are in the file.  (A process killed inside a flush can leave
-        HDF5's metadata inconsistent, so there are as few of them as that order allows.)
+        Each block is committed on its own: its data (and the remesh events up to its last
+        record) are written and flushed first, then the attribute ``records`` that counts
+        them, so ``records`` is advanced only after the records are in the file, and a
+        write that fails loses at most the block it was writing (one failed write used to
+        discard the whole flush: 73 of 3473 rows kept on a full disk).  Two HDF5 flushes
+        per block: a process killed inside a flush can leave HDF5's metadata
+        inconsistent, so there are no more of them than that order needs.
         If a write fails (a full disk), the run is closed with status ``failed:
         <reason>`` where that can still be written, and :class:`OutputError` is raised:
-        the records of the flushes before are kept.
+        the records of the blocks before are kept.
         """
         if self._failure is not None:
             raise self._failure
@@ -626,23 +640,25 @@ class RunWriter:
         for key, rows in self._buf.items():
             if rows.n != m:
                 raise ValueError(f"channel {key!r} missing from some records")
-        # one array per channel, written block by block from the cursor self._pos
-        self._pos = 0
+        # one array per channel, written block by block from the cursor self._pos; the
+        # cursor's row in the file is self._base + self._pos
+        self._base, self._pos = self.n, 0
         try:
             while self._pos < m:
                 k = min(self._block_rows(), m - self._pos)
                 # room for this block in the reserve, so a failed write can still be closed
                 self._lock.reserve(RESERVE_METADATA + self._block_bytes(k))
                 self._write_block(k)
+                last = self._pos + k == m
+                self._flush_remesh(None if last else float(self._tbuf.rows[self._pos + k - 1]))
+                self.file.flush()  # the data first, then the attribute that counts it
                 self._pos += k
-            self._flush_remesh()
-            self.file.flush()  # the data first, then the attribute that counts it
-            self.n += m
-            self.group.attrs["records"] = self.n
-            self._remesh.attrs["count"] = self._n_remesh
-            for span, rows in self._remesh_rows.items():
-                self._remesh[span].attrs["rows"] = rows
-            self.file.flush()
+                self.n = self._base + self._pos
+                self.group.attrs["records"] = self.n
+                self._remesh.attrs["count"] = sum(self._remesh_rows.values())
+                for span, rows in self._remesh_rows.items():
+                    self._remesh[span].attrs["rows"] = rows
+                self.file.flush()
         except (OSError, RuntimeError) as exc:  # h5py reports failed writes as either
             self._write_failed(exc)
         finally:
@@ -659,7 +675,7 @@ class RunWriter:
         """Disk space the next block of ``m`` records (from the cursor) takes: the chunks
         it starts, whole (HDF5 allocates chunks, not rows; a chunk the last block started
         is already allocated)."""
-        n, total = self.n + self._pos, 0
+        n, total = self._base + self._pos, 0
         for rows, chunk_bytes in self._chunking:
             total += (-(-(n + m) // rows) - -(-n // rows)) * chunk_bytes
         return total
@@ -668,33 +684,48 @@ class RunWriter:
         """Resize every dataset by the next ``m`` buffered records (from the cursor) and
         write them (not flushed: :meth:`flush` does that once for all its blocks)."""
         lo = self._pos
-        n = self.n + lo
+        n = self._base + lo
         _append_rows(self._time, (), n, self._tbuf.rows[lo : lo + m])
         for key, rows in self._buf.items():
             _append_rows(self._dsets[key], self._tails[key], n, rows.rows[lo : lo + m])
 
     def _write_failed(self, exc: BaseException) -> None:
-        """Close the file after a failed write, with a status that says so; raise."""
+        """Close the file after a failed write, with a status that says so; raise.
+
+        What the message says of the status is read back from the closed file: HDF5 may
+        write the status when it closes the file even where the flush after it failed (the
+        message used to say "its status could not be written" and the file had it)."""
         code, reason = _write_reason(exc)
         t_last = float(self._time[self.n - 1]) if self.n else float("nan")
         kept = f"kept {self.n} records, to t = {t_last:.6g} s" if self.n else "no records kept"
         status = f"failed: {reason} ({kept})"
         self._lock.free_reserve()  # the room HDF5 needs to write the metadata and close
-        written = True
         try:
             self.group.attrs["complete"] = False
             self.group.attrs["status"] = status
             self.group.attrs["records"] = self.n
             self.file.flush()
         except (OSError, RuntimeError):
-            written = False
-        self._close_file()
+            pass  # the close may still write it; read back below
+        self._close_file(release=False)
+        try:
+            found = _stored_status(self.path, self.name)
+        finally:
+            self._lock.release()
         self._closed = True
-        note = f"marked '{status}'" if written else f"its status could not be written ({kept})"
+        if found == (status, self.n):
+            note = f"marked '{status}'"
+        elif found is None:
+            note = f"its status could not be written, and the file cannot be read back ({kept})"
+        else:
+            note = (
+                f"its status could not be written ({kept}): the file says '{found[0]}', "
+                f"{found[1]} records"
+            )
         self._failure = OutputError(code, f"{reason} writing {self.path}: run {self.name!r} {note}")
         raise self._failure from None
 
-    def _close_file(self) -> None:
+    def _close_file(self, release: bool = True) -> None:
         self._dsets, self._buf, self._rbuf, self._remesh_dsets = {}, {}, {}, {}
         self._remesh_groups, self._remesh_elements = {}, {}
         self._time = self.group = self._remesh = None  # type: ignore[assignment]
@@ -703,7 +734,8 @@ class RunWriter:
                 self.file.close()
         except (OSError, RuntimeError):
             pass
-        self._lock.release()
+        if release:
+            self._lock.release()
 
     @property
     def failed(self) -> bool:
@@ -740,10 +772,16 @@ class RunWriter:
         )
         self._n_remesh += 1
 
-    def _flush_remesh(self) -> None:
-        for span, rows in self._rbuf.items():
-            if not rows:
+    def _flush_remesh(self, upto: float | None = None) -> None:
+        """Write the buffered remesh events, those at or before ``upto`` (s) if given: the
+        events of the records a block commits go with that block."""
+        for span, pending in self._rbuf.items():
+            if not pending:
                 continue
+            j = len(pending) if upto is None else sum(1 for r in pending if r[0] <= upto)
+            if j == 0:
+                continue
+            rows = pending[:j]
             n_el = len(rows[0][1])
             n = self._remesh_rows.get(span, 0)
             g = self._remesh_groups.get(span)
@@ -798,7 +836,7 @@ class RunWriter:
                     )
                 _append_rows(ds, tail, n, values)
             self._remesh_rows[span] = n + m
-            rows.clear()
+            del pending[:j]
 
     def close(
         self, *, complete: bool, status: str = "", summary: dict[str, float] | None = None

@@ -1,0 +1,221 @@
+"""Fault suite, results files, second round (issue 22, items 11-13): a second writer
+through a hard link, a full disk in the middle of a flush, damaged attributes of a run.
+docs/reliability.md lists the guarantees these tests check."""
+
+from __future__ import annotations
+
+import errno
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from fem.model import Channel
+from studies import results
+from studies import run as run_mod
+from studies.results import OutputError, RunWriter, read_run, run_state
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "data" / "paper.toml"
+# the 8-DOF model over 0.2 s, every step recorded: a run of 201 records in a second
+FAST = ['system.model="paper"', "solver.t_end=0.2", "output.every=1"]
+
+
+def _cli(module: str, *args: str, env: dict | None = None, timeout: float = 120):
+    """Run ``python -m module args`` from the repository root; (code, stdout, stderr)."""
+    r = subprocess.run(
+        [sys.executable, "-m", module, *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        env=None if env is None else os.environ | env,
+        timeout=timeout,
+        check=False,
+    )
+    return r.returncode, r.stdout, r.stderr
+
+
+def _one_line_error(err: str) -> str:
+    assert err.startswith("error: "), err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    return err
+
+
+def _run(out: Path, name: str = "run") -> None:
+    from fem import config
+
+    run_mod.run(config.load(PAPER, FAST), out, name=name)
+
+
+# ------------------------------------------------------------ 12: a full disk in a flush
+
+ROWS = 100  # records per block in the writer tests below (flush_every, BLOCK_BYTES cut)
+
+
+def _writer_with_one_big_flush(path: Path) -> RunWriter:
+    """A writer whose flush of 1000 records goes in blocks of ROWS records."""
+    return RunWriter(path, "run", config_text="", flush_every=ROWS, flush_bytes=1 << 40)
+
+
+def _append(w: RunWriter, n: int) -> np.ndarray:
+    t = 1e-3 * np.arange(n)
+    w.append_block(
+        t,
+        {
+            "x": Channel(np.sin(t) + 2.0, "m", "a scalar"),
+            "f": Channel(np.outer(t, np.arange(1, 5)) + 1.0, "N", "an array", "element"),
+        },
+    )
+    return t
+
+
+@pytest.mark.parametrize("where", ["write", "data flush"])
+def test_a_failed_block_keeps_every_block_written_before_it(tmp_path, monkeypatch, where):
+    # the issue's case: one failed write discarded the whole flush (96 of 3473 rows kept)
+    monkeypatch.setattr(results, "BLOCK_BYTES", 1)  # blocks of flush_every records
+    out = tmp_path / "r.h5"
+    w = _writer_with_one_big_flush(out)
+    calls = {"n": 0}
+    fail_at = 4  # the 4th block fails: 3 blocks of ROWS records reached the file before it
+    enospc = OSError(errno.ENOSPC, "No space left on device")
+    if where == "write":
+        orig = RunWriter._write_block
+
+        def write_block(self, m):
+            calls["n"] += 1
+            if calls["n"] == fail_at:
+                raise enospc
+            return orig(self, m)
+
+        monkeypatch.setattr(RunWriter, "_write_block", write_block)
+    else:  # the data's flush after the block was written (what a real full disk gave)
+        orig_flush = h5py.File.flush
+
+        def flush(self):
+            calls["n"] += 1
+            # the writer's flushes: 2 per block (the data, then the count)
+            if calls["n"] == 2 * (fail_at - 1) + 1:
+                raise RuntimeError("Can't flush cache (errno = 28, error message = 'No space')")
+            return orig_flush(self)
+
+        monkeypatch.setattr(h5py.File, "flush", flush)
+    t = 1e-3 * np.arange(1000)
+    with pytest.raises(OutputError, match="no space left on device"):
+        _append(w, 1000)  # one flush of 10 blocks
+    kept = (fail_at - 1) * ROWS
+    r = read_run(out)
+    assert r.attrs["records"] == kept and len(r.time) == kept
+    assert r.status == (
+        f"failed: no space left on device (kept {kept} records, to t = {t[kept - 1]:.6g} s)"
+    )
+    np.testing.assert_array_equal(r.time, t[:kept])
+    np.testing.assert_array_equal(r["x"], np.sin(t[:kept]) + 2.0)
+    np.testing.assert_array_equal(r["f"], np.outer(t[:kept], np.arange(1, 5)) + 1.0)
+
+
+def test_remesh_events_are_kept_with_the_records_of_their_block(tmp_path, monkeypatch):
+    monkeypatch.setattr(results, "BLOCK_BYTES", 1)
+    out = tmp_path / "r.h5"
+    w = _writer_with_one_big_flush(out)
+    for t_ev in (0.05, 0.15, 0.25, 0.35):  # one in each of the first four blocks (0.1 s each)
+        w.remesh_event(t_ev, "a", np.ones(3), np.ones(3), (1.0, 1.0))
+    orig, calls = RunWriter._write_block, {"n": 0}
+
+    def write_block(self, m):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return orig(self, m)
+
+    monkeypatch.setattr(RunWriter, "_write_block", write_block)
+    with pytest.raises(OutputError):
+        _append(w, 1000)
+    r = read_run(out)
+    assert len(r.time) == 2 * ROWS  # to t = 0.199 s
+    assert [ev["time"] for ev in r.remesh] == [0.05, 0.15]  # the events of those records
+
+
+@pytest.fixture
+def small_tmpfs(tmp_path):
+    """An 8 MiB tmpfs (root and CAP_SYS_ADMIN; skipped where it cannot be mounted)."""
+    mnt = tmp_path / "small"
+    mnt.mkdir()
+    r = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=8m", "tmpfs", str(mnt)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip() or r.returncode}")
+    yield mnt
+    subprocess.run(["umount", str(mnt)], check=False)
+
+
+def test_a_real_full_disk_keeps_all_but_the_block_being_written(small_tmpfs):
+    out = small_tmpfs / "run.h5"
+    code, _, err = _cli(
+        "studies.run", "--out", str(out), "--quiet", "--set", "output.every=1",
+        "--set", 'output.fields="full"',
+    )  # fmt: skip
+    assert code == 1, err
+    err = _one_line_error(err)
+    r = read_run(out)
+    n = r.attrs["records"]
+    assert r.status.startswith(f"failed: no space left on device (kept {n} records")
+    # rows HDF5 had given the datasets (their extents) when the disk filled, counted from
+    # the file, and the largest block a flush writes (results.BLOCK_BYTES of values)
+    with h5py.File(out, "r") as f:
+        g = f["run"]
+        per_record = []
+        g.visititems(
+            lambda k, o: (
+                per_record.append(o)
+                if isinstance(o, h5py.Dataset) and not o.is_scale and not k.startswith("remesh/")
+                else None
+            )
+        )
+        extent = min(ds.shape[0] for ds in per_record)
+        record_bytes = sum(ds.dtype.itemsize * int(np.prod(ds.shape[1:])) for ds in per_record)
+    block = max(200, results.BLOCK_BYTES // record_bytes)
+    assert extent - block <= n <= extent  # it kept 96 of 3473 rows before
+    np.testing.assert_allclose(r.time, 1e-3 * np.arange(n), rtol=0, atol=1e-9)
+    assert np.all(r["spans/a/tension"] > 0)  # data, not a block of zeros
+    # the message says what the file says (it said "could not be written" and quoted it)
+    assert f"marked '{r.status}'" in err and "could not be written" not in err
+
+
+def test_the_message_says_what_the_file_holds_when_only_the_close_wrote_the_status(
+    tmp_path, monkeypatch
+):
+    # the flush after the status fails, but closing the file writes it: the message said
+    # "its status could not be written" beside the status the file then had
+    out = tmp_path / "r.h5"
+    w = RunWriter(out, "run", config_text="", flush_every=ROWS)
+    _append(w, 3 * ROWS)  # flushed: 300 records kept
+    orig_write, orig_flush = RunWriter._write_block, h5py.File.flush
+    state = {"failed": False}
+
+    def write_block(self, m):
+        state["failed"] = True
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    def flush(self):
+        if state["failed"]:
+            raise RuntimeError("Can't flush cache (errno = 28)")
+        return orig_flush(self)
+
+    monkeypatch.setattr(RunWriter, "_write_block", write_block)
+    monkeypatch.setattr(h5py.File, "flush", flush)
+    with pytest.raises(OutputError) as info:
+        _append(w, ROWS)
+    monkeypatch.setattr(h5py.File, "flush", orig_flush)
+    state["failed"] = False
+    s = run_state(out)
+    assert s["status"] == "failed: no space left on device (kept 300 records, to t = 0.299 s)"
+    assert str(info.value).endswith(f"run 'run' marked '{s['status']}'")
+    del orig_write
