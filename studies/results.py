@@ -40,6 +40,7 @@ from studies import filelock
 
 __all__ = [
     "write_array",
+    "DamagedResultsError",
     "OutputError",
     "OutputPathError",
     "RunWriter",
@@ -91,7 +92,7 @@ def provenance() -> dict[str, str]:
     }
 
 
-from studies.errors import OutputError, OutputPathError  # noqa: E402
+from studies.errors import DamagedResultsError, OutputError, OutputPathError  # noqa: E402
 
 
 def check_run_name(name: str) -> None:
@@ -990,61 +991,190 @@ class RunData:
         return self.data[key]
 
 
-def list_runs(path: str | Path) -> list[str]:
-    """Names of the run groups in a results file."""
-    with h5py.File(path, "r") as f:
-        return sorted(k for k in f if isinstance(f[k], h5py.Group) and "time" in f[k])
+def _first_line(exc: BaseException) -> str:
+    lines = [x.strip() for x in str(exc).splitlines() if x.strip()]
+    return lines[0] if lines else type(exc).__name__
 
 
-def _records(g: h5py.Group) -> int:
-    """How many records of a run group are data: its ``records`` attribute.
-
-    Files written before the attribute was kept at every flush have it only when they
-    were closed; for those the shortest dataset is the best bound there is.
-    """
-    if "records" in g.attrs:
-        return int(g.attrs["records"])
-    lengths = [g["time"].shape[0]]
-    g.visititems(
-        lambda k, o: (
-            lengths.append(o.shape[0])
-            if isinstance(o, h5py.Dataset) and o.ndim >= 1 and not k.startswith("remesh/")
-            else None
-        )
+def _being_written(p: Path) -> filelock.FileLockedError:
+    return filelock.FileLockedError(
+        errno.EWOULDBLOCK,
+        f"{p} is being written by another process, whose HDF5 lock keeps readers out: read "
+        "it when the run is done (studies.results.run_state tells how far it is)",
+        str(p),
     )
-    return min(lengths)
+
+
+def _open_for_reading(p: Path, run: str | None) -> h5py.File:
+    """``p`` opened read-only.  ``FileNotFoundError`` if there is no such file,
+    :class:`studies.filelock.FileLockedError` if a writer of another process holds it (and
+    with it HDF5's lock), :class:`DamagedResultsError` if HDF5 cannot open it."""
+    if not p.is_file():
+        raise FileNotFoundError(errno.ENOENT, f"{p}: no such results file", str(p))
+    try:
+        return h5py.File(p, "r")
+    except OSError as exc:
+        if filelock.is_locked(p):
+            raise _being_written(p) from None
+        problem = "not an HDF5 file" if not h5py.is_hdf5(p) else "HDF5 cannot open it"
+        raise DamagedResultsError(p, run, f"{problem} ({_first_line(exc)})") from None
+
+
+def list_runs(path: str | Path) -> list[str]:
+    """Names of the run groups in a results file.
+
+    Raises :class:`DamagedResultsError` naming the file if HDF5 cannot read its groups
+    (a file that two writers wrote at once gave h5py's "wrong B-tree signature")."""
+    p = Path(path)
+    with _open_for_reading(p, None) as f:
+        try:
+            return sorted(k for k in f if isinstance(f[k], h5py.Group) and "time" in f[k])
+        except (OSError, RuntimeError, KeyError) as exc:
+            raise DamagedResultsError(
+                p, None, f"its list of runs cannot be read ({_first_line(exc)})"
+            ) from None
+
+
+def _per_record(g: h5py.Group) -> dict[str, h5py.Dataset]:
+    """The datasets of run group ``g`` that hold one row per record: ``time`` and every
+    dataset outside ``remesh/`` and ``summary`` that is not a dimension scale (what
+    :func:`read_run` returns, cut to ``records``)."""
+    found = {"time": g["time"]}
+
+    def visit(key: str, obj: Any) -> None:
+        if (
+            isinstance(obj, h5py.Dataset)
+            and not key.startswith(("remesh/", "summary"))
+            and key != "time"
+            and obj.attrs.get("CLASS", b"") != b"DIMENSION_SCALE"
+        ):
+            found[key] = obj
+
+    g.visititems(visit)
+    return found
+
+
+def _shown(v: Any) -> str:
+    """An attribute's value for a message: short, without NumPy's type names."""
+    if isinstance(v, np.generic):
+        v = v.item()
+    text = repr(v)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _records(path: Path, name: str, g: h5py.Group) -> int:
+    """How many records of run group ``g`` are data: its ``records`` attribute, checked
+    against the run's other attributes and its datasets.
+
+    Raises :class:`DamagedResultsError` naming the file, the run and the attribute if the
+    run is not as a writer leaves it: ``status`` or ``complete`` missing or of the wrong
+    kind, ``complete`` true beside a status that is not, ``records`` missing, not a whole
+    number, negative or beyond the rows a dataset holds.  Files written before the
+    attribute was kept at every flush lack it only while ``running`` (their writer was
+    killed); for those the shortest dataset of records is the best bound there is.
+    """
+
+    def damaged(problem: str) -> DamagedResultsError:
+        return DamagedResultsError(path, name, problem)
+
+    attrs = g.attrs
+    try:
+        lengths = {k: ds.shape[0] for k, ds in _per_record(g).items() if ds.ndim >= 1}
+    except (OSError, RuntimeError, KeyError) as exc:
+        raise damaged(f"its datasets cannot be read ({_first_line(exc)})") from None
+    if "status" not in attrs:
+        raise damaged("it has no attribute 'status' (every run has one, docs/hdf5.md)")
+    status = attrs["status"]
+    if not isinstance(status, (str, bytes)):
+        raise damaged(f"attribute 'status' = {_shown(status)} is not text")
+    status = _text(status)
+    if "complete" not in attrs:
+        raise damaged("it has no attribute 'complete' (every run has one, docs/hdf5.md)")
+    complete = attrs["complete"]
+    if not (
+        isinstance(complete, (bool, np.bool_))
+        or (isinstance(complete, (int, np.integer)) and complete in (0, 1))
+    ):
+        raise damaged(f"attribute 'complete' = {_shown(complete)} is not true or false")
+    if bool(complete) and not status.startswith("complete"):
+        raise damaged(f"attribute 'complete' is true, but its status is {status!r}")
+    if "records" not in attrs:
+        if status != "running" or bool(complete):
+            raise damaged(
+                "it has no attribute 'records' (the count of its records, which every "
+                f"run that was closed has; status {status!r})"
+            )
+        return min(lengths.values())
+    v = attrs["records"]
+    if not isinstance(v, (int, np.integer)) or isinstance(v, (bool, np.bool_)):
+        raise damaged(f"attribute 'records' = {_shown(v)} is not a whole number of records")
+    n = int(v)
+    shortest = min(lengths, key=lengths.get)
+    if not 0 <= n <= lengths[shortest]:
+        raise damaged(
+            f"attribute 'records' = {n}, but dataset {shortest!r} holds {lengths[shortest]} rows"
+        )
+    return n
 
 
 def run_state(path: str | Path, name: str = "run") -> dict[str, Any] | None:
     """Status of run ``name`` in ``path`` without reading its data, or None if the file
-    or the run is not there (or the file cannot be read).
+    or the run is not there.
 
     Returns a dict with ``complete``, ``status``, ``records``, ``t_last`` (s, NaN if no
-    record), ``created`` and ``abandoned`` (status ``running`` but no process is writing
-    it: the writer was killed before it could record why).
+    record), ``created``, ``writing`` (a process holds the file's lock now: the run may be
+    being written), ``abandoned`` (status ``running`` but no process is writing it: the
+    writer was killed before it could record why) and ``damaged`` (what is wrong with the
+    run or the file, "" if nothing; :func:`read_run` refuses such a run).  A file that a
+    writer of another process holds, with HDF5's locking on, is read without HDF5's lock:
+    the writer keeps its changes in memory between flushes, so the file shows its last
+    flush.  If even that cannot be read (in the middle of a flush), ``status`` says that
+    the file is being written and ``records`` is 0.  A damaged run or file is never
+    ``complete``: its ``status`` is ``damaged: <what is wrong>``.
     """
     p = Path(path)
     if not p.is_file():
         return None
+    writing = filelock.is_locked(p)
+
+    def state(status: str, damaged: str = "", **values: Any) -> dict[str, Any]:
+        base = {"complete": False, "status": status, "records": 0, "t_last": float("nan")}
+        base |= {"created": "", "writing": writing, "abandoned": False, "damaged": damaged}
+        return base | values
+
     try:
-        with h5py.File(p, "r") as f:
+        try:
+            f = h5py.File(p, "r")
+        except OSError:
+            if not writing:
+                raise
+            f = h5py.File(p, "r", locking=False)  # HDF5's lock of the writer: read around it
+        with f:
             if name not in f or not isinstance(f[name], h5py.Group):
                 return None
             g = f[name]
-            n = _records(g) if "time" in g else 0
+            n = _records(p, name, g) if "time" in g else 0
             t = g["time"][n - 1] if n else np.nan
-            status = str(g.attrs.get("status", ""))
-            return {
-                "complete": bool(g.attrs.get("complete", False)),
-                "status": status,
-                "records": n,
-                "t_last": float(t),
-                "created": str(g.attrs.get("created", "")),
+            status = _text(g.attrs.get("status", ""))
+            return state(
+                status,
+                complete=bool(g.attrs.get("complete", False)),
+                records=n,
+                t_last=float(t),
+                created=_text(g.attrs.get("created", "")),
                 # 'running' with nobody holding the file: its process was killed
-                "abandoned": status == "running" and not filelock.is_locked(p),
-            }
-    except (OSError, RuntimeError):
-        return None
+                abandoned=status == "running" and not writing,
+            )
+    except DamagedResultsError as exc:
+        if writing:  # a flush under way, seen half done
+            return state("being written by another process, which is flushing it")
+        return state(f"damaged: {exc.problem}", exc.problem)
+    except (OSError, RuntimeError, KeyError) as exc:
+        if writing:
+            return state("being written by another process, which is flushing it")
+        problem = "not an HDF5 file" if not h5py.is_hdf5(p) else "HDF5 cannot read it"
+        problem = f"{problem} ({_first_line(exc)})"
+        return state(f"damaged: {problem}", problem)
 
 
 def mark_failed(path: str | Path, name: str, status: str) -> bool:
@@ -1071,67 +1201,84 @@ def read_run(path: str | Path, name: str = "run") -> RunData:
 
     Every per-record dataset is cut to the run's ``records`` attribute: rows beyond it
     are not data (a block whose write was cut off), whatever the dataset's length.
+
+    Raises ``KeyError`` if the file holds no run ``name``, ``FileNotFoundError``,
+    :class:`studies.filelock.FileLockedError` while another process writes the file (with
+    HDF5's locking on), and :class:`DamagedResultsError` naming the file, the run and what
+    is wrong if HDF5 cannot read it or its attributes are not as a writer leaves them
+    (``records`` missing, not a whole number or beyond the data, ``status`` missing,
+    ``complete`` beside another status): a damaged run is never read as complete.
     """
-    with h5py.File(path, "r") as f:
-        if name not in f:
-            raise KeyError(f"{path} holds no run {name!r}; it has {list_runs(path)}")
-        g = f[name]
-        if not isinstance(g, h5py.Group) or "time" not in g:  # as list_runs tells runs
-            raise KeyError(
-                f"{path}: {name!r} is not a run (a study's table or a dataset); runs there: "
-                f"{list_runs(path)}; read the rest with h5py or xarray (docs/hdf5.md)"
-            )
-        n = _records(g)
-        data: dict[str, np.ndarray] = {}
-        units: dict[str, str] = {}
-        descriptions: dict[str, str] = {}
-        dims: dict[str, str] = {}
+    p = Path(path)
+    with _open_for_reading(p, name) as f:
+        try:
+            return _read_group(p, f, name)
+        except (OSError, RuntimeError) as exc:
+            problem = f"HDF5 cannot read it ({_first_line(exc)})"
+            raise DamagedResultsError(p, name, problem) from None
 
-        def visit(key: str, obj: Any) -> None:
-            if (
-                isinstance(obj, h5py.Dataset)
-                and not key.startswith(("remesh/", "summary"))
-                and key != "time"
-                and obj.attrs.get("CLASS", b"") != b"DIMENSION_SCALE"
-            ):
-                data[key] = obj[:n]
-                units[key] = _text(obj.attrs.get("units", ""))
-                descriptions[key] = _text(obj.attrs.get("description", ""))
-                if obj.ndim == 2 and len(obj.dims[1]):
-                    dims[key] = obj.dims[1][0].name.rsplit("/", 1)[-1]
 
-        g.visititems(visit)
-        remesh = []
-        for span, e in g["remesh"].items() if "remesh" in g else ():
-            if "event_time" not in e:
-                continue
-            k = int(e.attrs.get("rows", e["event_time"].shape[0]))
-            before, after = e["lengths_before"][:k], e["lengths_after"][:k]
-            P0, P1 = e["momentum_before"][:k], e["momentum_after"][:k]
-            for i, t in enumerate(e["event_time"][:k]):
-                remesh.append(
-                    {
-                        "time": float(t),
-                        "span": span,
-                        "lengths_before": before[i],
-                        "lengths_after": after[i],
-                        "momentum_before": P0[i],
-                        "momentum_after": P1[i],
-                    }
-                )
-        remesh.sort(key=lambda ev: ev["time"])  # stable: same-time events keep span order
-        summary = dict(g["summary"].attrs) if "summary" in g else {}
-        return RunData(
-            name=name,
-            time=g["time"][:n],
-            data=data,
-            units=units,
-            attrs=dict(g.attrs),
-            summary=summary,
-            remesh=remesh,
-            descriptions=descriptions,
-            dims=dims,
+def _read_group(path: Path, f: h5py.File, name: str) -> RunData:
+    """Run ``name`` of the open file ``f`` (:func:`read_run`)."""
+    if name not in f:
+        raise KeyError(f"{path} holds no run {name!r}; it has {list_runs(path)}")
+    g = f[name]
+    if not isinstance(g, h5py.Group) or "time" not in g:  # as list_runs tells runs
+        raise KeyError(
+            f"{path}: {name!r} is not a run (a study's table or a dataset); runs there: "
+            f"{list_runs(path)}; read the rest with h5py or xarray (docs/hdf5.md)"
         )
+    n = _records(path, name, g)
+    data: dict[str, np.ndarray] = {}
+    units: dict[str, str] = {}
+    descriptions: dict[str, str] = {}
+    dims: dict[str, str] = {}
+
+    def visit(key: str, obj: Any) -> None:
+        if (
+            isinstance(obj, h5py.Dataset)
+            and not key.startswith(("remesh/", "summary"))
+            and key != "time"
+            and obj.attrs.get("CLASS", b"") != b"DIMENSION_SCALE"
+        ):
+            data[key] = obj[:n]
+            units[key] = _text(obj.attrs.get("units", ""))
+            descriptions[key] = _text(obj.attrs.get("description", ""))
+            if obj.ndim == 2 and len(obj.dims[1]):
+                dims[key] = obj.dims[1][0].name.rsplit("/", 1)[-1]
+
+    g.visititems(visit)
+    remesh = []
+    for span, e in g["remesh"].items() if "remesh" in g else ():
+        if "event_time" not in e:
+            continue
+        k = int(e.attrs.get("rows", e["event_time"].shape[0]))
+        before, after = e["lengths_before"][:k], e["lengths_after"][:k]
+        P0, P1 = e["momentum_before"][:k], e["momentum_after"][:k]
+        for i, t in enumerate(e["event_time"][:k]):
+            remesh.append(
+                {
+                    "time": float(t),
+                    "span": span,
+                    "lengths_before": before[i],
+                    "lengths_after": after[i],
+                    "momentum_before": P0[i],
+                    "momentum_after": P1[i],
+                }
+            )
+    remesh.sort(key=lambda ev: ev["time"])  # stable: same-time events keep span order
+    summary = dict(g["summary"].attrs) if "summary" in g else {}
+    return RunData(
+        name=name,
+        time=g["time"][:n],
+        data=data,
+        units=units,
+        attrs=dict(g.attrs),
+        summary=summary,
+        remesh=remesh,
+        descriptions=descriptions,
+        dims=dims,
+    )
 
 
 def _text(v: Any) -> str:

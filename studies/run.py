@@ -510,7 +510,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _main(argv: Sequence[str] | None) -> int:
     import warnings
 
-    from studies.cli import EXIT_FAILED, USER_ERRORS, error, one_line
+    from studies.cli import EXIT_FAILED, REFUSED, USER_ERRORS, error, one_line
 
     args = _parser().parse_args(argv)  # before the heavy imports: a fast --help
     from studies.resources import check_memory
@@ -522,7 +522,14 @@ def _main(argv: Sequence[str] | None) -> int:
         cfg = config_mod.load(args.config, args.overrides)
         check_output_file(args.out)
         before = run_state(args.out, args.name)
-        if before is not None and not args.overwrite:
+        if before is not None and before["damaged"] and not args.overwrite:
+            raise ValueError(
+                f"{args.out}: run {args.name!r} cannot be read, the file is damaged "
+                f"({before['damaged']}): pass --overwrite to replace the run, or give "
+                "another --out"
+            )
+        # (a file another process writes: its writer's lock refuses this run, below)
+        if before is not None and not args.overwrite and not before["writing"]:
             raise FileExistsError(
                 f"{args.out} already holds run {args.name!r}; pass --overwrite to replace "
                 "it, or give another --name"
@@ -552,8 +559,10 @@ def _main(argv: Sequence[str] | None) -> int:
     except Exception as exc:
         after = run_state(args.out, args.name)
         started = after is not None and after != before
-        if isinstance(exc, USER_ERRORS) and not started:
-            return error(exc)  # refused before the run began (a lock held, say)
+        # refused before the run began (a lock held, say); another process's writer
+        # changes the file meanwhile, but a refused lock is always before this run began
+        if isinstance(exc, USER_ERRORS) and (not started or isinstance(exc, REFUSED)):
+            return error(exc)
         what = "out of memory" if isinstance(exc, MemoryError) else one_line(exc)
         return error(f"{what} {_what_was_written(args.out, args.name, before)}", EXIT_FAILED)
     print(

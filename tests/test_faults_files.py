@@ -184,6 +184,7 @@ def test_the_reader_trusts_records_not_the_dataset_length(tmp_path):
     with h5py.File(out, "a") as f:  # as a block cut off by a full disk leaves it
         g = f["run"]
         g.attrs["status"] = "running"
+        g.attrs["complete"] = False  # (a run that says both is damaged: item 13 of issue 22)
         # (a closed run's time is a fixed-size scale, docs/hdf5.md; the data stay resizable)
         for ds in [g["spans/a/tension_max"], g["vehicle/position"]]:
             ds.resize((n + 200, *ds.shape[1:]))  # 200 rows of zeros beyond the data

@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 
 from fem.model import Channel
-from studies import results
+from studies import filelock, results
 from studies import run as run_mod
-from studies.results import OutputError, RunWriter, read_run, run_state
+from studies.errors import DamagedResultsError
+from studies.results import OutputError, RunWriter, list_runs, read_run, run_state
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "data" / "paper.toml"
@@ -219,3 +220,147 @@ def test_the_message_says_what_the_file_holds_when_only_the_close_wrote_the_stat
     assert s["status"] == "failed: no space left on device (kept 300 records, to t = 0.299 s)"
     assert str(info.value).endswith(f"run 'run' marked '{s['status']}'")
     del orig_write
+
+
+# ------------------------------------------------------------ 13: reading damaged files
+
+# the continuum model, 4 elements per span over 0.2 s: 201 records, an element axis of 4
+CONTINUUM = ["solver.t_end=0.2", "output.every=1", "mesh.elements_per_span=4"]
+
+
+@pytest.fixture(scope="module")
+def complete_run(tmp_path_factory) -> tuple[Path, results.RunData]:
+    """A complete run of the continuum model, and what read_run gives of it."""
+    from fem import config
+
+    out = tmp_path_factory.mktemp("complete") / "run.h5"
+    run_mod.run(config.load(PAPER, CONTINUUM), out)
+    return out, read_run(out)
+
+
+def _damaged_copy(complete_run, tmp_path: Path, **attrs) -> Path:
+    """A copy of the complete run with attributes set (None: deleted)."""
+    src, _ = complete_run
+    out = tmp_path / "damaged.h5"
+    out.write_bytes(src.read_bytes())
+    with h5py.File(out, "a") as f:
+        for k, v in attrs.items():
+            if v is None:
+                del f["run"].attrs[k]
+            else:
+                f["run"].attrs[k] = v
+    return out
+
+
+def test_the_fixture_run_has_more_records_than_elements(complete_run):
+    _, ref = complete_run
+    assert ref.complete and len(ref.time) == 201
+    assert ref["spans/a/tension"].shape == (201, 4)  # the element axis the fallback took
+
+
+@pytest.mark.parametrize(
+    ("attrs", "problem"),
+    [
+        ({"records": None, "status": None}, "no attribute 'status'"),
+        ({"records": None}, "no attribute 'records'"),
+        ({"records": 1e9}, "attribute 'records' = 1000000000.0 is not a whole number"),
+        ({"records": "lots"}, "attribute 'records' = 'lots' is not a whole number"),
+        ({"records": 10**9}, "attribute 'records' = 1000000000, but dataset 'time' holds 201"),
+        ({"records": -1}, "attribute 'records' = -1, but dataset"),
+        ({"records": True}, "attribute 'records' = True is not a whole number"),
+        ({"records": np.arange(3)}, "attribute 'records' = array([0, 1, 2]) is not a whole"),
+        ({"status": 7}, "attribute 'status' = 7 is not text"),
+        ({"complete": None}, "no attribute 'complete'"),
+        ({"complete": "yes"}, "attribute 'complete' = 'yes' is not true or false"),
+        ({"status": "running"}, "attribute 'complete' is true, but its status is 'running'"),
+    ],
+    ids=lambda v: v if isinstance(v, str) else "-".join(f"{k}={v[k]!r}" for k in v)[:30],
+)
+def test_a_damaged_run_is_named_and_never_read_as_complete(complete_run, tmp_path, attrs, problem):
+    out = _damaged_copy(complete_run, tmp_path, **attrs)
+    with pytest.raises(DamagedResultsError) as info:
+        read_run(out)
+    assert str(info.value) == f"{out}, run 'run' is damaged: " + str(info.value.problem)
+    assert problem in info.value.problem
+    s = run_state(out)  # the status of a damaged run, without a traceback
+    assert s is not None and not s["complete"] and problem in s["damaged"]
+    assert s["status"] == f"damaged: {s['damaged']}"
+
+
+def test_an_abandoned_old_run_without_records_reads_every_record(complete_run, tmp_path):
+    # a writer of before the count was kept at every flush, killed: status 'running', no
+    # 'records'; the reader took the shortest dataset, the element axis (16 of 601)
+    _, ref = complete_run
+    out = _damaged_copy(complete_run, tmp_path, records=None, status="running", complete=False)
+    r = read_run(out)
+    assert not r.complete and len(r.time) == len(ref.time)
+    np.testing.assert_array_equal(r["spans/a/tension"], ref["spans/a/tension"])
+    assert run_state(out)["records"] == len(ref.time)
+
+
+def test_a_structurally_damaged_file_is_named(complete_run, tmp_path):
+    # what two writers left (h5py: "wrong B-tree signature"): the group B-tree's signature
+    src, _ = complete_run
+    data = bytearray(src.read_bytes())
+    at = data.find(b"TREE")
+    data[at : at + 4] = b"XXXX"
+    out = tmp_path / "broken.h5"
+    out.write_bytes(bytes(data))
+    with pytest.raises(DamagedResultsError, match=f"^{out} is damaged: .*B-tree"):
+        list_runs(out)
+    with pytest.raises(DamagedResultsError, match=f"^{out}, run 'run' is damaged: "):
+        read_run(out)
+    s = run_state(out)
+    assert not s["complete"] and "B-tree" in s["damaged"]
+
+
+def test_the_command_refuses_a_damaged_run_and_overwrite_replaces_it(complete_run, tmp_path):
+    out = _damaged_copy(complete_run, tmp_path, records=1e9)  # a traceback before
+    args = ("studies.run", "--out", str(out), "--quiet", *[f"--set={s}" for s in FAST])
+    code, _, err = _cli(*args)
+    assert code == 2
+    err = _one_line_error(err)
+    assert f"{out}: run 'run' cannot be read, the file is damaged" in err
+    assert "'records' = 1000000000.0" in err and "--overwrite" in err
+    code, _, err = _cli(*args, "--overwrite")  # how a user recovers: replace the run
+    assert code == 0, err
+    r = read_run(out)
+    assert r.complete and r.attrs["records"] == len(r.time) == 201
+
+
+_WRITER = """
+import sys, time
+import numpy as np
+from fem.model import Channel
+from studies.results import RunWriter
+w = RunWriter(sys.argv[1], "run", config_text="", flush_every=10)
+w.append_block(np.arange(30.0), {"x": Channel(np.ones(30), "m", "x")})
+w.flush()
+print("written", flush=True)
+time.sleep(60)
+"""
+
+
+def _writer_elsewhere(out: Path) -> subprocess.Popen:
+    p = subprocess.Popen(
+        [sys.executable, "-c", _WRITER, str(out)], cwd=ROOT, stdout=subprocess.PIPE, text=True
+    )
+    assert p.stdout.readline().strip() == "written"
+    return p
+
+
+def test_the_state_of_a_run_being_written_says_so(tmp_path):
+    out = tmp_path / "live.h5"
+    p = _writer_elsewhere(out)  # HDF5's own locking on: it kept readers out
+    try:
+        s = run_state(out)
+        assert s is not None, "a run being written read as no run at all"
+        assert s["writing"] and not s["abandoned"] and not s["complete"]
+        assert s["status"] == "running" and s["records"] == 30 and s["t_last"] == 29.0
+        with pytest.raises(filelock.FileLockedError, match="is being written by another"):
+            read_run(out)
+    finally:
+        p.kill()
+        p.wait()
+    s = run_state(out)
+    assert s["status"] == "running" and s["abandoned"] and not s["writing"]
