@@ -21,6 +21,22 @@ the file's metadata can still be written.
 
 Within one process the lock is re-entrant: a study that holds the lock of its output file
 for all its runs lets each run's writer take it again.
+
+A hard link is another name of the same file, with its own ``<name>.lock``: two writers, on
+``x.h5`` and on a hard link ``y.h5``, both got their sidecar and destroyed the file ("wrong
+B-tree signature", every earlier run lost).  So the holder also locks the file's identity,
+its device and inode: ``flock`` on a second sidecar named after them, in a lock folder of
+this user on this host (:func:`identity_dir`: ``$CABLELOOP_LOCK_DIR``, else
+``$XDG_RUNTIME_DIR/cableloop-locks``, else ``/tmp/cableloop-locks-<uid>``), taken before
+the HDF5 file is opened and again once the writer has created it (a new file has no inode
+before; until then the path's lock covers it).  It holds the holder's line and the name it
+writes through.  The same protocol as the path's sidecar (deleted by its holder while held,
+retaken if replaced) leaves nothing behind; a sidecar a killed holder left is free (the
+kernel dropped its ``flock``) and is taken over, so no stale lock can block a writer.
+Rejected: a lock on the HDF5 file itself.  ``flock`` on it conflicts with HDF5's own
+``flock`` in the same process (measured: h5py then fails to open the file, "unable to lock
+file, errno = 11"), and a POSIX ``fcntl`` lock is dropped whenever the process closes any
+descriptor of the file, which h5py does (measured: a second process then gets the lock).
 """
 
 from __future__ import annotations
@@ -28,10 +44,11 @@ from __future__ import annotations
 import errno
 import os
 import socket
+import stat
 import time
 from pathlib import Path
 
-__all__ = ["FileLock", "FileLockedError", "acquire", "is_locked", "lock_path"]
+__all__ = ["FileLock", "FileLockedError", "acquire", "identity_dir", "is_locked", "lock_path"]
 
 try:  # POSIX; elsewhere only the O_EXCL sidecar is used
     import fcntl
@@ -88,6 +105,69 @@ def _refuse(target: Path, sidecar: Path, holder: str, how: str) -> FileLockedErr
     )
 
 
+def identity_dir() -> Path | None:
+    """The folder of this user's identity locks (module docstring), made if missing; None
+    if it cannot be used (then only the path's lock is taken).  It must be a folder of this
+    user that nobody else can write (a name in a shared folder could be planted)."""
+    env = os.environ.get("CABLELOOP_LOCK_DIR")
+    if env:
+        folder = Path(env)
+    elif os.environ.get("XDG_RUNTIME_DIR") and os.path.isdir(os.environ["XDG_RUNTIME_DIR"]):
+        folder = Path(os.environ["XDG_RUNTIME_DIR"]) / "cableloop-locks"
+    else:
+        folder = Path("/tmp") / f"cableloop-locks-{os.geteuid()}"
+    try:
+        folder.mkdir(mode=0o700, parents=bool(env), exist_ok=True)
+        st = os.lstat(folder)
+    except OSError:
+        return None
+    if not stat.S_ISDIR(st.st_mode) or st.st_uid != os.geteuid() or st.st_mode & 0o022:
+        return None
+    return folder
+
+
+def _identity_path(st: os.stat_result) -> Path | None:
+    folder = identity_dir()
+    if folder is None:
+        return None
+    host = "".join(c if c.isalnum() or c in ".-" else "_" for c in socket.gethostname())
+    return folder / f"{host}-dev{st.st_dev:x}-ino{st.st_ino}.lock"
+
+
+def _lock_identity(sidecar: Path, text: bytes) -> int | None:
+    """``flock`` the identity sidecar ``sidecar`` (the path sidecar's protocol); its fd, or
+    None if this folder cannot take a lock.  Raises ``BlockingIOError`` (with the holder's
+    text as ``filename``) if another open file holds it."""
+    for _ in range(100):  # retried only when the sidecar was replaced meanwhile
+        try:
+            fd = os.open(sidecar, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o600)
+        except OSError:
+            return None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            try:
+                held = os.pread(fd, 4096, 0).decode(errors="replace")
+            except OSError:
+                held = ""
+            os.close(fd)
+            raise BlockingIOError(errno.EWOULDBLOCK, "held", held) from None
+        except OSError:
+            os.close(fd)
+            return None
+        try:
+            same = os.path.samestat(os.fstat(fd), os.stat(sidecar))
+        except FileNotFoundError:
+            same = False
+        if not same:  # its holder deleted it after we opened it
+            os.close(fd)
+            continue
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, text, 0)
+        return fd
+    return None  # pragma: no cover - a sidecar replaced 100 times in a row
+
+
 class FileLock:
     """An exclusive lock on ``<target>.lock``; see the module docstring.
 
@@ -101,6 +181,8 @@ class FileLock:
         self.mode = ""  # "flock" or "excl"
         self.count = 0
         self._reserved = 0
+        # the identity lock: the fd of its sidecar, the sidecar and the (dev, ino) it locks
+        self._id_fd, self._id_path, self._id_key = -1, None, None
 
     # -- taking and dropping ------------------------------------------------------
     def _acquire(self) -> None:
@@ -166,14 +248,71 @@ class FileLock:
             self.fd, self.mode = fd, "excl"
             return
 
+    def cover(self) -> None:
+        """Lock the identity (device and inode) of the file now at the target's path, if
+        there is one and it is not the identity already locked (module docstring): call it
+        once a writer has created the file.
+
+        Raises :class:`FileLockedError` naming the holder and the name it writes through
+        if another process (or another lock of this one) writes that file."""
+        if fcntl is None:
+            return
+        try:
+            st = os.stat(self.target)
+        except OSError:
+            return  # no file yet: the path's lock covers its creation
+        key = (st.st_dev, st.st_ino)
+        if key == self._id_key:
+            return
+        sidecar = _identity_path(st)
+        if sidecar is None:
+            return
+        text = f"{os.getpid()} on {socket.gethostname()}\n{os.path.realpath(self.target)}\n"
+        try:
+            fd = _lock_identity(sidecar, text.encode())
+        except BlockingIOError as exc:
+            holder, _, name = str(exc.filename or "").partition("\n")
+            name = name.strip()
+            via = f", through {name}" if name else ""
+            who = f" (held by process {holder.strip()}{via})" if holder.strip() else ""
+            raise FileLockedError(
+                errno.EWOULDBLOCK,
+                f"{self.target} is being written by another process{who}: the same file "
+                "under another name (a hard link); wait for it to finish, or write to "
+                "another file",
+                str(sidecar),
+            ) from None
+        if fd is None:
+            return
+        self._drop_identity()  # a file replaced under the path: its old identity is free
+        self._id_fd, self._id_path, self._id_key = fd, sidecar, key
+
+    def _drop_identity(self) -> None:
+        if self._id_fd < 0:
+            return
+        try:
+            self._id_path.unlink(missing_ok=True)  # while still holding it
+        except OSError:
+            pass
+        try:
+            os.close(self._id_fd)
+        except OSError:
+            pass
+        self._id_fd, self._id_path, self._id_key = -1, None, None
+
     def release(self) -> None:
-        """Drop one hold; the last one deletes the sidecar and frees the lock."""
+        """Drop one hold; the last one deletes the sidecars and frees the lock."""
         if self.count <= 0:
             return
         self.count -= 1
         if self.count:
             return
-        _HELD.pop(_key(self.target), None)
+        self._drop()
+
+    def _drop(self) -> None:
+        if _HELD.get(_key(self.target)) is self:
+            del _HELD[_key(self.target)]
+        self._drop_identity()
         try:
             self.path.unlink(missing_ok=True)  # while still holding it (module docstring)
         except OSError:
@@ -248,7 +387,14 @@ def acquire(target: str | Path) -> FileLock:
     if lock is None or lock.count == 0:
         lock = FileLock(target)
         lock._acquire()
+        try:
+            lock.cover()
+        except BaseException:
+            lock._drop()
+            raise
         _HELD[_key(target)] = lock
+    else:
+        lock.cover()  # the file may have been replaced since (a study deletes its output)
     lock.count += 1
     return lock
 
@@ -278,6 +424,29 @@ def is_locked(target: str | Path, *, probe: bool = False) -> bool:
     held = _HELD.get(_key(target))
     if held is not None and held.count > 0:
         return True
+    return _path_locked(target, probe) or _identity_locked(target)
+
+
+def _identity_locked(target: Path) -> bool:
+    """Does a process hold the identity lock of the file at ``target`` (written through
+    another name, a hard link)?  Only this user's locks are seen (module docstring)."""
+    if fcntl is None:
+        return False
+    try:
+        sidecar = _identity_path(os.stat(target))
+        fd = os.open(sidecar, os.O_RDONLY | os.O_NOFOLLOW) if sidecar is not None else -1
+    except OSError:
+        return False
+    if fd < 0:
+        return False
+    try:
+        listed = _proc_locks_hold(os.fstat(fd))
+        return listed if listed is not None else _probe(fd)
+    finally:
+        os.close(fd)
+
+
+def _path_locked(target: Path, probe: bool) -> bool:
     sidecar = lock_path(target)
     try:
         fd = os.open(sidecar, os.O_RDONLY)

@@ -487,6 +487,7 @@ class RunWriter:
             raise OutputPathError(
                 f"--out {self.path}: cannot open it as HDF5 ({str(exc).splitlines()[0]})"
             ) from None
+        self._lock.cover()  # the file's identity: a new file has one only now (filelock)
         _hold_metadata(self.file)
         if name in self.file:
             if not overwrite:

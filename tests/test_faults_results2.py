@@ -364,3 +364,104 @@ def test_the_state_of_a_run_being_written_says_so(tmp_path):
         p.wait()
     s = run_state(out)
     assert s["status"] == "running" and s["abandoned"] and not s["writing"]
+
+
+# ------------------------------------------------------------ 11: a hard link, two writers
+
+NO_HDF5_LOCKS = {"HDF5_USE_FILE_LOCKING": "FALSE"}  # HDF5's own locking off, as on NFS
+
+
+def _run_through(out: Path, name: str) -> tuple[int, str]:
+    code, _, err = _cli(
+        "studies.run", "--out", str(out), "--name", name, "--quiet",
+        *[f"--set={s}" for s in FAST], env=NO_HDF5_LOCKS,
+    )  # fmt: skip
+    return code, err
+
+
+def _first_run_and_a_link(tmp_path: Path) -> tuple[Path, Path, results.RunData]:
+    x, y = tmp_path / "x.h5", tmp_path / "y.h5"
+    _run(x, "first")
+    os.link(x, y)
+    return x, y, read_run(x, "first")
+
+
+@pytest.mark.parametrize("first_name", ["x", "y"])
+def test_a_second_writer_through_a_hard_link_is_refused(tmp_path, monkeypatch, first_name):
+    # the issue's case: both exited 0, then "wrong B-tree signature" and every run lost
+    monkeypatch.setenv("HDF5_USE_FILE_LOCKING", "FALSE")
+    x, y, first = _first_run_and_a_link(tmp_path)
+    held, other = (x, y) if first_name == "x" else (y, x)
+    w = RunWriter(held, "second", config_text="")
+    try:
+        w.append_block(np.arange(3.0), {"x": Channel(np.ones(3), "m", "x")})
+        w.flush()
+        assert filelock.is_locked(other)  # the run is not abandoned, whatever name is read
+        s = run_state(other, "second")
+        assert s["writing"] and not s["abandoned"] and s["records"] == 3
+        code, err = _run_through(other, "third")
+    finally:
+        w.close(complete=True)
+    assert code == 2
+    err = _one_line_error(err)
+    assert f"{other} is being written by another process (held by process {os.getpid()}" in err
+    assert f"through {held}" in err and "hard link" in err
+    assert list_runs(x) == ["first", "second"]  # the file is whole, with every run
+    again = read_run(y, "first")
+    assert again.complete and again.attrs["records"] == len(first.time) == 201
+    np.testing.assert_array_equal(again["vehicle/position"], first["vehicle/position"])
+    assert read_run(x, "second").complete
+
+
+_HOLDER = """
+import sys, time
+from studies.results import RunWriter
+w = RunWriter(sys.argv[1], "live", config_text="")
+print("open", flush=True)
+time.sleep(60)
+"""
+
+
+def _holder(path: Path) -> subprocess.Popen:
+    p = subprocess.Popen(
+        [sys.executable, "-c", _HOLDER, str(path)],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        text=True,
+        env=os.environ | NO_HDF5_LOCKS,
+    )
+    assert p.stdout.readline().strip() == "open"
+    return p
+
+
+def test_a_new_file_is_locked_by_identity_once_created(tmp_path, monkeypatch):
+    # a file that did not exist has no inode to lock before its writer creates it
+    monkeypatch.setenv("HDF5_USE_FILE_LOCKING", "FALSE")
+    x, y = tmp_path / "x.h5", tmp_path / "y.h5"
+    p = _holder(x)  # creates x.h5
+    try:
+        os.link(x, y)
+        with pytest.raises(filelock.FileLockedError, match=f"through {x}.*hard link"):
+            RunWriter(y, "second", config_text="")
+    finally:
+        p.kill()
+        p.wait()
+    # the killed holder left its sidecars; the kernel dropped its locks: nothing blocks
+    sidecar = filelock._identity_path(os.stat(x))
+    assert sidecar is not None and sidecar.exists()
+    RunWriter(y, "after", config_text="").close(complete=True)
+    assert not sidecar.exists() and not filelock.lock_path(y).exists()  # none left behind
+    assert run_state(x, "live")["abandoned"]
+
+
+def test_the_identity_lock_folder_is_private(tmp_path, monkeypatch):
+    # a folder others can write could hold a planted name: it is not used, the path's
+    # lock still is
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    shared.chmod(0o777)
+    monkeypatch.setenv("CABLELOOP_LOCK_DIR", str(shared))
+    assert filelock.identity_dir() is None
+    own = tmp_path / "own"
+    monkeypatch.setenv("CABLELOOP_LOCK_DIR", str(own))
+    assert filelock.identity_dir() == own and (own.stat().st_mode & 0o777) == 0o700
