@@ -397,6 +397,16 @@ def _hold_metadata(f: h5py.File) -> None:
     f.id.set_mdc_config(mdc)
 
 
+def _same_rows(got: np.ndarray, want: np.ndarray) -> int:
+    """How many leading rows of ``got`` (read back) equal ``want`` (NaN equal to NaN)."""
+    g = min(len(got), len(want))
+    if g == 0:
+        return 0
+    a, b = got[:g].reshape(g, -1), want[:g].reshape(g, -1)
+    same = ((a == b) | ((a != a) & (b != b))).all(axis=1)
+    return g if same.all() else int(np.argmin(same))
+
+
 def _stored_status(path: Path, name: str) -> tuple[str, int] | None:
     """``(status, records)`` of run ``name`` as the closed file holds them; None if they
     cannot be read."""
@@ -467,6 +477,10 @@ class RunWriter:
         self.flush_seconds = flush_seconds
         self.flush_bytes = flush_bytes
         self._record_bytes = 0
+        # the block written but not yet flushed (records), and its remesh events per span
+        # (first row, times): what a failed flush may still keep (_recover_block)
+        self._base = self._pos = self._pending = 0
+        self._block_events: dict[str, tuple[int, list[float]]] = {}
         self._last_flush = time.monotonic()
         self._tbuf = _Rows((), np.dtype("f8"))
         self._buf: dict[str, _Rows] = {}
@@ -650,10 +664,13 @@ class RunWriter:
                 k = min(self._block_rows(), m - self._pos)
                 # room for this block in the reserve, so a failed write can still be closed
                 self._lock.reserve(RESERVE_METADATA + self._block_bytes(k))
+                self._block_events = {}
                 self._write_block(k)
                 last = self._pos + k == m
                 self._flush_remesh(None if last else float(self._tbuf.rows[self._pos + k - 1]))
+                self._pending = k
                 self.file.flush()  # the data first, then the attribute that counts it
+                self._pending = 0
                 self._pos += k
                 self.n = self._base + self._pos
                 self.group.attrs["records"] = self.n
@@ -698,11 +715,18 @@ class RunWriter:
         write the status when it closes the file even where the flush after it failed (the
         message used to say "its status could not be written" and the file had it)."""
         code, reason = _write_reason(exc)
+        self._lock.free_reserve()  # the room HDF5 needs to write the metadata and close
+        remesh_rows = self._recover_block()
         t_last = float(self._time[self.n - 1]) if self.n else float("nan")
         kept = f"kept {self.n} records, to t = {t_last:.6g} s" if self.n else "no records kept"
         status = f"failed: {reason} ({kept})"
-        self._lock.free_reserve()  # the room HDF5 needs to write the metadata and close
         try:
+            for span, rows in remesh_rows.items():
+                self._remesh[span].attrs["rows"] = rows
+            if remesh_rows:
+                self._remesh.attrs["count"] = sum(
+                    int(g.attrs.get("rows", 0)) for g in self._remesh.values()
+                )
             self.group.attrs["complete"] = False
             self.group.attrs["status"] = status
             self.group.attrs["records"] = self.n
@@ -726,6 +750,40 @@ class RunWriter:
             )
         self._failure = OutputError(code, f"{reason} writing {self.path}: run {self.name!r} {note}")
         raise self._failure from None
+
+    def _recover_block(self) -> dict[str, int]:
+        """After a failed flush of a written block (the reserve given back): flush again,
+        and keep the block's leading records that read back as written (every dataset,
+        row by row) in ``self.n``.  Returns the remesh ``rows`` of each span that gained
+        events with them.
+
+        On a full disk HDF5's flush fails in the middle of a block it has written (its
+        chunks and extents; measured, 1297 rows of 2 MiB on an 8 MiB tmpfs), and the
+        reserve then makes room for them.  Records are kept only as read back: a chunk
+        that HDF5 dropped after the failed write reads as its fill value, not as data."""
+        k, self._pending = self._pending, 0
+        if not k:
+            return {}
+        lo, n0 = self._pos, self._base + self._pos
+        try:
+            self.file.flush()
+            good = k
+            pairs = [(self._time, self._tbuf)]
+            pairs += [(self._dsets[key], rows) for key, rows in self._buf.items()]
+            for ds, rows in pairs:
+                good = min(good, _same_rows(ds[n0 : n0 + good], rows.rows[lo : lo + good]))
+                if not good:
+                    return {}
+            t_kept = float(self._tbuf.rows[lo + good - 1])
+            remesh_rows = {}
+            for span, (first, times) in self._block_events.items():
+                got = self._remesh[span]["event_time"][first : first + len(times)]
+                same = [a == b and b <= t_kept for a, b in zip(got, times, strict=False)]
+                remesh_rows[span] = first + (same.index(False) if False in same else len(same))
+        except (OSError, RuntimeError):
+            return {}
+        self.n = n0 + good
+        return remesh_rows
 
     def _close_file(self, release: bool = True) -> None:
         self._dsets, self._buf, self._rbuf, self._remesh_dsets = {}, {}, {}, {}
@@ -838,6 +896,7 @@ class RunWriter:
                     )
                 _append_rows(ds, tail, n, values)
             self._remesh_rows[span] = n + m
+            self._block_events[span] = (n, [float(r[0]) for r in rows])
             del pending[:j]
 
     def close(

@@ -74,16 +74,27 @@ def _append(w: RunWriter, n: int) -> np.ndarray:
     return t
 
 
-@pytest.mark.parametrize("where", ["write", "data flush"])
-def test_a_failed_block_keeps_every_block_written_before_it(tmp_path, monkeypatch, where):
+# where the 4th block of a flush fails, and the records kept: 3 blocks of ROWS before it,
+# and of the 4th (written, its flush failed, flushed again once the reserve is given back)
+# its rows that read back as written
+FAILURES = {
+    "its write": 3 * ROWS,
+    "its flush": 4 * ROWS,
+    "its flush, twice": 3 * ROWS,  # the flush after the reserve was given back fails too
+    "its flush, a chunk lost": 3 * ROWS + 50,  # rows from 350 of one dataset read as 0
+}
+
+
+@pytest.mark.parametrize("where", FAILURES)
+def test_a_failed_block_keeps_every_record_that_reached_the_file(tmp_path, monkeypatch, where):
     # the case: one failed write discarded the whole flush (96 of 3473 rows kept)
     monkeypatch.setattr(results, "BLOCK_BYTES", 1)  # blocks of flush_every records
     out = tmp_path / "r.h5"
     w = _writer_with_one_big_flush(out)
     calls = {"n": 0}
-    fail_at = 4  # the 4th block fails: 3 blocks of ROWS records reached the file before it
+    fail_at = 4
     enospc = OSError(errno.ENOSPC, "No space left on device")
-    if where == "write":
+    if where == "its write":
         orig = RunWriter._write_block
 
         def write_block(self, m):
@@ -95,11 +106,15 @@ def test_a_failed_block_keeps_every_block_written_before_it(tmp_path, monkeypatc
         monkeypatch.setattr(RunWriter, "_write_block", write_block)
     else:  # the data's flush after the block was written (what a real full disk gave)
         orig_flush = h5py.File.flush
+        # the writer's flushes: 2 per block (the data, then the count), then the retry
+        first = 2 * (fail_at - 1) + 1
+        failing = {first, first + 1} if where.endswith("twice") else {first}
 
         def flush(self):
             calls["n"] += 1
-            # the writer's flushes: 2 per block (the data, then the count)
-            if calls["n"] == 2 * (fail_at - 1) + 1:
+            if calls["n"] in failing:
+                if where.endswith("lost"):
+                    self["run/x"][3 * ROWS + 50 : 4 * ROWS] = 0.0  # a chunk HDF5 dropped
                 raise RuntimeError("Can't flush cache (errno = 28, error message = 'No space')")
             return orig_flush(self)
 
@@ -107,7 +122,7 @@ def test_a_failed_block_keeps_every_block_written_before_it(tmp_path, monkeypatc
     t = 1e-3 * np.arange(1000)
     with pytest.raises(OutputError, match="no space left on device"):
         _append(w, 1000)  # one flush of 10 blocks
-    kept = (fail_at - 1) * ROWS
+    kept = FAILURES[where]
     r = read_run(out)
     assert r.attrs["records"] == kept and len(r.time) == kept
     assert r.status == (
