@@ -640,13 +640,14 @@ class RunWriter:
         Each block is committed on its own: its data (and the remesh events up to its last
         record) are written and flushed first, then the attribute ``records`` that counts
         them, so ``records`` is advanced only after the records are in the file, and a
-        write that fails loses at most the block it was writing (one failed write used to
-        discard the whole flush: 73 of 3473 rows kept on a full disk).  Two HDF5 flushes
-        per block: a process killed inside a flush can leave HDF5's metadata
-        inconsistent, so there are no more of them than that order needs.
+        write that fails loses no block before it (one failed write used to discard the
+        whole flush: 73 of 3473 rows kept on a full disk).  Two HDF5 flushes per block: a
+        process killed inside a flush can leave HDF5's metadata inconsistent, so there are
+        no more of them than that order needs.
         If a write fails (a full disk), the run is closed with status ``failed:
         <reason>`` where that can still be written, and :class:`OutputError` is raised:
-        the records of the blocks before are kept.
+        the records of the blocks before are kept, and those of a block whose flush
+        failed as far as they read back (:meth:`_recover_block`).
         """
         if self._failure is not None:
             raise self._failure
@@ -701,7 +702,7 @@ class RunWriter:
 
     def _write_block(self, m: int) -> None:
         """Resize every dataset by the next ``m`` buffered records (from the cursor) and
-        write them (not flushed: :meth:`flush` does that once for all its blocks)."""
+        write them (not flushed: :meth:`flush` does that, block by block)."""
         lo = self._pos
         n = self._base + lo
         _append_rows(self._time, (), n, self._tbuf.rows[lo : lo + m])
@@ -1177,6 +1178,10 @@ def _records(path: Path, name: str, g: h5py.Group) -> int:
     return n
 
 
+# run_state's status of a file whose writer is in the middle of a flush (read around its lock)
+_MID_FLUSH = "being written, in the middle of a flush: ask again"
+
+
 def run_state(path: str | Path, name: str = "run") -> dict[str, Any] | None:
     """Status of run ``name`` in ``path`` without reading its data, or None if the file
     or the run is not there.
@@ -1227,11 +1232,11 @@ def run_state(path: str | Path, name: str = "run") -> dict[str, Any] | None:
             )
     except DamagedResultsError as exc:
         if writing:  # a flush under way, seen half done
-            return state("being written by another process, which is flushing it")
+            return state(_MID_FLUSH)
         return state(f"damaged: {exc.problem}", exc.problem)
     except (OSError, RuntimeError, KeyError) as exc:
         if writing:
-            return state("being written by another process, which is flushing it")
+            return state(_MID_FLUSH)
         problem = "not an HDF5 file" if not h5py.is_hdf5(p) else "HDF5 cannot read it"
         problem = f"{problem} ({_first_line(exc)})"
         return state(f"damaged: {problem}", problem)
