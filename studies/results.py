@@ -40,6 +40,7 @@ from studies import filelock
 
 __all__ = [
     "write_array",
+    "DamagedResultsError",
     "OutputError",
     "OutputPathError",
     "RunWriter",
@@ -91,7 +92,7 @@ def provenance() -> dict[str, str]:
     }
 
 
-from studies.errors import OutputError, OutputPathError  # noqa: E402
+from studies.errors import DamagedResultsError, OutputError, OutputPathError  # noqa: E402
 
 
 def check_run_name(name: str) -> None:
@@ -396,6 +397,27 @@ def _hold_metadata(f: h5py.File) -> None:
     f.id.set_mdc_config(mdc)
 
 
+def _same_rows(got: np.ndarray, want: np.ndarray) -> int:
+    """How many leading rows of ``got`` (read back) equal ``want`` (NaN equal to NaN)."""
+    g = min(len(got), len(want))
+    if g == 0:
+        return 0
+    a, b = got[:g].reshape(g, -1), want[:g].reshape(g, -1)
+    same = ((a == b) | ((a != a) & (b != b))).all(axis=1)
+    return g if same.all() else int(np.argmin(same))
+
+
+def _stored_status(path: Path, name: str) -> tuple[str, int] | None:
+    """``(status, records)`` of run ``name`` as the closed file holds them; None if they
+    cannot be read."""
+    try:
+        with h5py.File(path, "r") as f:
+            g = f[name]
+            return _text(g.attrs["status"]), int(g.attrs["records"])
+    except (OSError, RuntimeError, KeyError, ValueError, TypeError):
+        return None
+
+
 class RunWriter:
     """Record one run into group ``name`` of an HDF5 file.
 
@@ -455,6 +477,10 @@ class RunWriter:
         self.flush_seconds = flush_seconds
         self.flush_bytes = flush_bytes
         self._record_bytes = 0
+        # the block written but not yet flushed (records), and its remesh events per span
+        # (first row, times): what a failed flush may still keep (_recover_block)
+        self._base = self._pos = self._pending = 0
+        self._block_events: dict[str, tuple[int, list[float]]] = {}
         self._last_flush = time.monotonic()
         self._tbuf = _Rows((), np.dtype("f8"))
         self._buf: dict[str, _Rows] = {}
@@ -475,6 +501,7 @@ class RunWriter:
             raise OutputPathError(
                 f"--out {self.path}: cannot open it as HDF5 ({str(exc).splitlines()[0]})"
             ) from None
+        self._lock.cover()  # the file's identity: a new file has one only now (filelock)
         _hold_metadata(self.file)
         if name in self.file:
             if not overwrite:
@@ -610,13 +637,17 @@ class RunWriter:
         """Write the buffered records, in blocks of ``flush_every`` records or
         ``BLOCK_BYTES`` of values, whichever is more, and flush the file.
 
-        Two HDF5 flushes whatever the number of blocks: the data of all of them first,
-        then the attribute ``records`` that counts them, so ``records`` is advanced only
-        after the records are in the file.  (A process killed inside a flush can leave
-        HDF5's metadata inconsistent, so there are as few of them as that order allows.)
+        Each block is committed on its own: its data (and the remesh events up to its last
+        record) are written and flushed first, then the attribute ``records`` that counts
+        them, so ``records`` is advanced only after the records are in the file, and a
+        write that fails loses no block before it (one failed write used to discard the
+        whole flush: 73 of 3473 rows kept on a full disk).  Two HDF5 flushes per block: a
+        process killed inside a flush can leave HDF5's metadata inconsistent, so there are
+        no more of them than that order needs.
         If a write fails (a full disk), the run is closed with status ``failed:
         <reason>`` where that can still be written, and :class:`OutputError` is raised:
-        the records of the flushes before are kept.
+        the records of the blocks before are kept, and those of a block whose flush
+        failed as far as they read back (:meth:`_recover_block`).
         """
         if self._failure is not None:
             raise self._failure
@@ -626,23 +657,28 @@ class RunWriter:
         for key, rows in self._buf.items():
             if rows.n != m:
                 raise ValueError(f"channel {key!r} missing from some records")
-        # one array per channel, written block by block from the cursor self._pos
-        self._pos = 0
+        # one array per channel, written block by block from the cursor self._pos; the
+        # cursor's row in the file is self._base + self._pos
+        self._base, self._pos = self.n, 0
         try:
             while self._pos < m:
                 k = min(self._block_rows(), m - self._pos)
                 # room for this block in the reserve, so a failed write can still be closed
                 self._lock.reserve(RESERVE_METADATA + self._block_bytes(k))
+                self._block_events = {}
                 self._write_block(k)
+                last = self._pos + k == m
+                self._flush_remesh(None if last else float(self._tbuf.rows[self._pos + k - 1]))
+                self._pending = k
+                self.file.flush()  # the data first, then the attribute that counts it
+                self._pending = 0
                 self._pos += k
-            self._flush_remesh()
-            self.file.flush()  # the data first, then the attribute that counts it
-            self.n += m
-            self.group.attrs["records"] = self.n
-            self._remesh.attrs["count"] = self._n_remesh
-            for span, rows in self._remesh_rows.items():
-                self._remesh[span].attrs["rows"] = rows
-            self.file.flush()
+                self.n = self._base + self._pos
+                self.group.attrs["records"] = self.n
+                self._remesh.attrs["count"] = sum(self._remesh_rows.values())
+                for span, rows in self._remesh_rows.items():
+                    self._remesh[span].attrs["rows"] = rows
+                self.file.flush()
         except (OSError, RuntimeError) as exc:  # h5py reports failed writes as either
             self._write_failed(exc)
         finally:
@@ -659,42 +695,98 @@ class RunWriter:
         """Disk space the next block of ``m`` records (from the cursor) takes: the chunks
         it starts, whole (HDF5 allocates chunks, not rows; a chunk the last block started
         is already allocated)."""
-        n, total = self.n + self._pos, 0
+        n, total = self._base + self._pos, 0
         for rows, chunk_bytes in self._chunking:
             total += (-(-(n + m) // rows) - -(-n // rows)) * chunk_bytes
         return total
 
     def _write_block(self, m: int) -> None:
         """Resize every dataset by the next ``m`` buffered records (from the cursor) and
-        write them (not flushed: :meth:`flush` does that once for all its blocks)."""
+        write them (not flushed: :meth:`flush` does that, block by block)."""
         lo = self._pos
-        n = self.n + lo
+        n = self._base + lo
         _append_rows(self._time, (), n, self._tbuf.rows[lo : lo + m])
         for key, rows in self._buf.items():
             _append_rows(self._dsets[key], self._tails[key], n, rows.rows[lo : lo + m])
 
     def _write_failed(self, exc: BaseException) -> None:
-        """Close the file after a failed write, with a status that says so; raise."""
+        """Close the file after a failed write, with a status that says so; raise.
+
+        What the message says of the status is read back from the closed file: HDF5 may
+        write the status when it closes the file even where the flush after it failed (the
+        message used to say "its status could not be written" and the file had it)."""
         code, reason = _write_reason(exc)
+        self._lock.free_reserve()  # the room HDF5 needs to write the metadata and close
+        remesh_rows = self._recover_block()
         t_last = float(self._time[self.n - 1]) if self.n else float("nan")
         kept = f"kept {self.n} records, to t = {t_last:.6g} s" if self.n else "no records kept"
         status = f"failed: {reason} ({kept})"
-        self._lock.free_reserve()  # the room HDF5 needs to write the metadata and close
-        written = True
         try:
+            for span, rows in remesh_rows.items():
+                self._remesh[span].attrs["rows"] = rows
+            if remesh_rows:
+                self._remesh.attrs["count"] = sum(
+                    int(g.attrs.get("rows", 0)) for g in self._remesh.values()
+                )
             self.group.attrs["complete"] = False
             self.group.attrs["status"] = status
             self.group.attrs["records"] = self.n
             self.file.flush()
         except (OSError, RuntimeError):
-            written = False
-        self._close_file()
+            pass  # the close may still write it; read back below
+        self._close_file(release=False)
+        try:
+            found = _stored_status(self.path, self.name)
+        finally:
+            self._lock.release()
         self._closed = True
-        note = f"marked '{status}'" if written else f"its status could not be written ({kept})"
+        if found == (status, self.n):
+            note = f"marked '{status}'"
+        elif found is None:
+            note = f"its status could not be written, and the file cannot be read back ({kept})"
+        else:
+            note = (
+                f"its status could not be written ({kept}): the file says '{found[0]}', "
+                f"{found[1]} records"
+            )
         self._failure = OutputError(code, f"{reason} writing {self.path}: run {self.name!r} {note}")
         raise self._failure from None
 
-    def _close_file(self) -> None:
+    def _recover_block(self) -> dict[str, int]:
+        """After a failed flush of a written block (the reserve given back): flush again,
+        and keep the block's leading records that read back as written (every dataset,
+        row by row) in ``self.n``.  Returns the remesh ``rows`` of each span that gained
+        events with them.
+
+        On a full disk HDF5's flush fails in the middle of a block it has written (its
+        chunks and extents; measured, 1297 rows of 2 MiB on an 8 MiB tmpfs), and the
+        reserve then makes room for them.  Records are kept only as read back: a chunk
+        that HDF5 dropped after the failed write reads as its fill value, not as data."""
+        k, self._pending = self._pending, 0
+        if not k:
+            return {}
+        lo, n0 = self._pos, self._base + self._pos
+        try:
+            self.file.flush()
+            good = k
+            pairs = [(self._time, self._tbuf)]
+            pairs += [(self._dsets[key], rows) for key, rows in self._buf.items()]
+            for ds, rows in pairs:
+                good = min(good, _same_rows(ds[n0 : n0 + good], rows.rows[lo : lo + good]))
+                if not good:
+                    return {}
+            t_kept = float(self._tbuf.rows[lo + good - 1])
+            remesh_rows = {}
+            for span, (first, times) in self._block_events.items():
+                got = self._remesh[span]["event_time"][first : first + len(times)]
+                same = [a == b and b <= t_kept for a, b in zip(got, times, strict=False)]
+                remesh_rows[span] = first + (same.index(False) if False in same else len(same))
+        except (OSError, RuntimeError):
+            return {}
+        self.n = n0 + good
+        return remesh_rows
+
+    def _close_file(self, release: bool = True) -> None:
         self._dsets, self._buf, self._rbuf, self._remesh_dsets = {}, {}, {}, {}
         self._remesh_groups, self._remesh_elements = {}, {}
         self._time = self.group = self._remesh = None  # type: ignore[assignment]
@@ -703,7 +795,8 @@ class RunWriter:
                 self.file.close()
         except (OSError, RuntimeError):
             pass
-        self._lock.release()
+        if release:
+            self._lock.release()
 
     @property
     def failed(self) -> bool:
@@ -740,10 +833,16 @@ class RunWriter:
         )
         self._n_remesh += 1
 
-    def _flush_remesh(self) -> None:
-        for span, rows in self._rbuf.items():
-            if not rows:
+    def _flush_remesh(self, upto: float | None = None) -> None:
+        """Write the buffered remesh events, those at or before ``upto`` (s) if given: the
+        events of the records a block commits go with that block."""
+        for span, pending in self._rbuf.items():
+            if not pending:
                 continue
+            j = len(pending) if upto is None else sum(1 for r in pending if r[0] <= upto)
+            if j == 0:
+                continue
+            rows = pending[:j]
             n_el = len(rows[0][1])
             n = self._remesh_rows.get(span, 0)
             g = self._remesh_groups.get(span)
@@ -798,7 +897,8 @@ class RunWriter:
                     )
                 _append_rows(ds, tail, n, values)
             self._remesh_rows[span] = n + m
-            rows.clear()
+            self._block_events[span] = (n, [float(r[0]) for r in rows])
+            del pending[:j]
 
     def close(
         self, *, complete: bool, status: str = "", summary: dict[str, float] | None = None
@@ -952,61 +1052,194 @@ class RunData:
         return self.data[key]
 
 
-def list_runs(path: str | Path) -> list[str]:
-    """Names of the run groups in a results file."""
-    with h5py.File(path, "r") as f:
-        return sorted(k for k in f if isinstance(f[k], h5py.Group) and "time" in f[k])
+def _first_line(exc: BaseException) -> str:
+    lines = [x.strip() for x in str(exc).splitlines() if x.strip()]
+    return lines[0] if lines else type(exc).__name__
 
 
-def _records(g: h5py.Group) -> int:
-    """How many records of a run group are data: its ``records`` attribute.
-
-    Files written before the attribute was kept at every flush have it only when they
-    were closed; for those the shortest dataset is the best bound there is.
-    """
-    if "records" in g.attrs:
-        return int(g.attrs["records"])
-    lengths = [g["time"].shape[0]]
-    g.visititems(
-        lambda k, o: (
-            lengths.append(o.shape[0])
-            if isinstance(o, h5py.Dataset) and o.ndim >= 1 and not k.startswith("remesh/")
-            else None
-        )
+def _being_written(p: Path) -> filelock.FileLockedError:
+    return filelock.FileLockedError(
+        errno.EWOULDBLOCK,
+        f"{p} is being written by another process, whose HDF5 lock keeps readers out: read "
+        "it when the run is done (studies.results.run_state tells how far it is)",
+        str(p),
     )
-    return min(lengths)
+
+
+def _open_for_reading(p: Path, run: str | None) -> h5py.File:
+    """``p`` opened read-only.  ``FileNotFoundError`` if there is no such file,
+    :class:`studies.filelock.FileLockedError` if a writer of another process holds it (and
+    with it HDF5's lock), :class:`DamagedResultsError` if HDF5 cannot open it."""
+    if not p.is_file():
+        raise FileNotFoundError(errno.ENOENT, f"{p}: no such results file", str(p))
+    try:
+        return h5py.File(p, "r")
+    except OSError as exc:
+        if filelock.is_locked(p):
+            raise _being_written(p) from None
+        problem = "not an HDF5 file" if not h5py.is_hdf5(p) else "HDF5 cannot open it"
+        raise DamagedResultsError(p, run, f"{problem} ({_first_line(exc)})") from None
+
+
+def list_runs(path: str | Path) -> list[str]:
+    """Names of the run groups in a results file.
+
+    Raises :class:`DamagedResultsError` naming the file if HDF5 cannot read its groups
+    (a file that two writers wrote at once gave h5py's "wrong B-tree signature")."""
+    p = Path(path)
+    with _open_for_reading(p, None) as f:
+        try:
+            return sorted(k for k in f if isinstance(f[k], h5py.Group) and "time" in f[k])
+        except (OSError, RuntimeError, KeyError) as exc:
+            raise DamagedResultsError(
+                p, None, f"its list of runs cannot be read ({_first_line(exc)})"
+            ) from None
+
+
+def _per_record(g: h5py.Group) -> dict[str, h5py.Dataset]:
+    """The datasets of run group ``g`` that hold one row per record: ``time`` and every
+    dataset outside ``remesh/`` and ``summary`` that is not a dimension scale (what
+    :func:`read_run` returns, cut to ``records``)."""
+    found = {"time": g["time"]}
+
+    def visit(key: str, obj: Any) -> None:
+        if (
+            isinstance(obj, h5py.Dataset)
+            and not key.startswith(("remesh/", "summary"))
+            and key != "time"
+            and obj.attrs.get("CLASS", b"") != b"DIMENSION_SCALE"
+        ):
+            found[key] = obj
+
+    g.visititems(visit)
+    return found
+
+
+def _shown(v: Any) -> str:
+    """An attribute's value for a message: short, without NumPy's type names."""
+    if isinstance(v, np.generic):
+        v = v.item()
+    text = repr(v)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _records(path: Path, name: str, g: h5py.Group) -> int:
+    """How many records of run group ``g`` are data: its ``records`` attribute, checked
+    against the run's other attributes and its datasets.
+
+    Raises :class:`DamagedResultsError` naming the file, the run and the attribute if the
+    run is not as a writer leaves it: ``status`` or ``complete`` missing or of the wrong
+    kind, ``complete`` true beside a status that is not, ``records`` missing, not a whole
+    number, negative or beyond the rows a dataset holds.  Files written before the
+    attribute was kept at every flush lack it only while ``running`` (their writer was
+    killed); for those the shortest dataset of records is the best bound there is.
+    """
+
+    def damaged(problem: str) -> DamagedResultsError:
+        return DamagedResultsError(path, name, problem)
+
+    attrs = g.attrs
+    try:
+        lengths = {k: ds.shape[0] for k, ds in _per_record(g).items() if ds.ndim >= 1}
+    except (OSError, RuntimeError, KeyError) as exc:
+        raise damaged(f"its datasets cannot be read ({_first_line(exc)})") from None
+    if "status" not in attrs:
+        raise damaged("it has no attribute 'status' (every run has one, docs/hdf5.md)")
+    status = attrs["status"]
+    if not isinstance(status, (str, bytes)):
+        raise damaged(f"attribute 'status' = {_shown(status)} is not text")
+    status = _text(status)
+    if "complete" not in attrs:
+        raise damaged("it has no attribute 'complete' (every run has one, docs/hdf5.md)")
+    complete = attrs["complete"]
+    if not (
+        isinstance(complete, (bool, np.bool_))
+        or (isinstance(complete, (int, np.integer)) and complete in (0, 1))
+    ):
+        raise damaged(f"attribute 'complete' = {_shown(complete)} is not true or false")
+    if bool(complete) and not status.startswith("complete"):
+        raise damaged(f"attribute 'complete' is true, but its status is {status!r}")
+    if "records" not in attrs:
+        if status != "running" or bool(complete):
+            raise damaged(
+                "it has no attribute 'records' (the count of its records, which every "
+                f"run that was closed has; status {status!r})"
+            )
+        return min(lengths.values())
+    v = attrs["records"]
+    if not isinstance(v, (int, np.integer)) or isinstance(v, (bool, np.bool_)):
+        raise damaged(f"attribute 'records' = {_shown(v)} is not a whole number of records")
+    n = int(v)
+    shortest = min(lengths, key=lengths.get)
+    if not 0 <= n <= lengths[shortest]:
+        raise damaged(
+            f"attribute 'records' = {n}, but dataset {shortest!r} holds {lengths[shortest]} rows"
+        )
+    return n
+
+
+# run_state's status of a file whose writer is in the middle of a flush (read around its lock)
+_MID_FLUSH = "being written, in the middle of a flush: ask again"
 
 
 def run_state(path: str | Path, name: str = "run") -> dict[str, Any] | None:
     """Status of run ``name`` in ``path`` without reading its data, or None if the file
-    or the run is not there (or the file cannot be read).
+    or the run is not there.
 
     Returns a dict with ``complete``, ``status``, ``records``, ``t_last`` (s, NaN if no
-    record), ``created`` and ``abandoned`` (status ``running`` but no process is writing
-    it: the writer was killed before it could record why).
+    record), ``created``, ``writing`` (a process holds the file's lock now: the run may be
+    being written), ``abandoned`` (status ``running`` but no process is writing it: the
+    writer was killed before it could record why) and ``damaged`` (what is wrong with the
+    run or the file, "" if nothing; :func:`read_run` refuses such a run).  A file that a
+    writer of another process holds, with HDF5's locking on, is read without HDF5's lock:
+    the writer keeps its changes in memory between flushes, so the file shows its last
+    flush.  If even that cannot be read (in the middle of a flush), ``status`` says that
+    the file is being written and ``records`` is 0.  A damaged run or file is never
+    ``complete``: its ``status`` is ``damaged: <what is wrong>``.
     """
     p = Path(path)
     if not p.is_file():
         return None
+    writing = filelock.is_locked(p)
+
+    def state(status: str, damaged: str = "", **values: Any) -> dict[str, Any]:
+        base = {"complete": False, "status": status, "records": 0, "t_last": float("nan")}
+        base |= {"created": "", "writing": writing, "abandoned": False, "damaged": damaged}
+        return base | values
+
     try:
-        with h5py.File(p, "r") as f:
+        try:
+            f = h5py.File(p, "r")
+        except OSError:
+            if not writing:
+                raise
+            f = h5py.File(p, "r", locking=False)  # HDF5's lock of the writer: read around it
+        with f:
             if name not in f or not isinstance(f[name], h5py.Group):
                 return None
             g = f[name]
-            n = _records(g) if "time" in g else 0
+            n = _records(p, name, g) if "time" in g else 0
             t = g["time"][n - 1] if n else np.nan
-            status = str(g.attrs.get("status", ""))
-            return {
-                "complete": bool(g.attrs.get("complete", False)),
-                "status": status,
-                "records": n,
-                "t_last": float(t),
-                "created": str(g.attrs.get("created", "")),
+            status = _text(g.attrs.get("status", ""))
+            return state(
+                status,
+                complete=bool(g.attrs.get("complete", False)),
+                records=n,
+                t_last=float(t),
+                created=_text(g.attrs.get("created", "")),
                 # 'running' with nobody holding the file: its process was killed
-                "abandoned": status == "running" and not filelock.is_locked(p),
-            }
-    except (OSError, RuntimeError):
-        return None
+                abandoned=status == "running" and not writing,
+            )
+    except DamagedResultsError as exc:
+        if writing:  # a flush under way, seen half done
+            return state(_MID_FLUSH)
+        return state(f"damaged: {exc.problem}", exc.problem)
+    except (OSError, RuntimeError, KeyError) as exc:
+        if writing:
+            return state(_MID_FLUSH)
+        problem = "not an HDF5 file" if not h5py.is_hdf5(p) else "HDF5 cannot read it"
+        problem = f"{problem} ({_first_line(exc)})"
+        return state(f"damaged: {problem}", problem)
 
 
 def mark_failed(path: str | Path, name: str, status: str) -> bool:
@@ -1033,67 +1266,84 @@ def read_run(path: str | Path, name: str = "run") -> RunData:
 
     Every per-record dataset is cut to the run's ``records`` attribute: rows beyond it
     are not data (a block whose write was cut off), whatever the dataset's length.
+
+    Raises ``KeyError`` if the file holds no run ``name``, ``FileNotFoundError``,
+    :class:`studies.filelock.FileLockedError` while another process writes the file (with
+    HDF5's locking on), and :class:`DamagedResultsError` naming the file, the run and what
+    is wrong if HDF5 cannot read it or its attributes are not as a writer leaves them
+    (``records`` missing, not a whole number or beyond the data, ``status`` missing,
+    ``complete`` beside another status): a damaged run is never read as complete.
     """
-    with h5py.File(path, "r") as f:
-        if name not in f:
-            raise KeyError(f"{path} holds no run {name!r}; it has {list_runs(path)}")
-        g = f[name]
-        if not isinstance(g, h5py.Group) or "time" not in g:  # as list_runs tells runs
-            raise KeyError(
-                f"{path}: {name!r} is not a run (a study's table or a dataset); runs there: "
-                f"{list_runs(path)}; read the rest with h5py or xarray (docs/hdf5.md)"
-            )
-        n = _records(g)
-        data: dict[str, np.ndarray] = {}
-        units: dict[str, str] = {}
-        descriptions: dict[str, str] = {}
-        dims: dict[str, str] = {}
+    p = Path(path)
+    with _open_for_reading(p, name) as f:
+        try:
+            return _read_group(p, f, name)
+        except (OSError, RuntimeError) as exc:
+            problem = f"HDF5 cannot read it ({_first_line(exc)})"
+            raise DamagedResultsError(p, name, problem) from None
 
-        def visit(key: str, obj: Any) -> None:
-            if (
-                isinstance(obj, h5py.Dataset)
-                and not key.startswith(("remesh/", "summary"))
-                and key != "time"
-                and obj.attrs.get("CLASS", b"") != b"DIMENSION_SCALE"
-            ):
-                data[key] = obj[:n]
-                units[key] = _text(obj.attrs.get("units", ""))
-                descriptions[key] = _text(obj.attrs.get("description", ""))
-                if obj.ndim == 2 and len(obj.dims[1]):
-                    dims[key] = obj.dims[1][0].name.rsplit("/", 1)[-1]
 
-        g.visititems(visit)
-        remesh = []
-        for span, e in g["remesh"].items() if "remesh" in g else ():
-            if "event_time" not in e:
-                continue
-            k = int(e.attrs.get("rows", e["event_time"].shape[0]))
-            before, after = e["lengths_before"][:k], e["lengths_after"][:k]
-            P0, P1 = e["momentum_before"][:k], e["momentum_after"][:k]
-            for i, t in enumerate(e["event_time"][:k]):
-                remesh.append(
-                    {
-                        "time": float(t),
-                        "span": span,
-                        "lengths_before": before[i],
-                        "lengths_after": after[i],
-                        "momentum_before": P0[i],
-                        "momentum_after": P1[i],
-                    }
-                )
-        remesh.sort(key=lambda ev: ev["time"])  # stable: same-time events keep span order
-        summary = dict(g["summary"].attrs) if "summary" in g else {}
-        return RunData(
-            name=name,
-            time=g["time"][:n],
-            data=data,
-            units=units,
-            attrs=dict(g.attrs),
-            summary=summary,
-            remesh=remesh,
-            descriptions=descriptions,
-            dims=dims,
+def _read_group(path: Path, f: h5py.File, name: str) -> RunData:
+    """Run ``name`` of the open file ``f`` (:func:`read_run`)."""
+    if name not in f:
+        raise KeyError(f"{path} holds no run {name!r}; it has {list_runs(path)}")
+    g = f[name]
+    if not isinstance(g, h5py.Group) or "time" not in g:  # as list_runs tells runs
+        raise KeyError(
+            f"{path}: {name!r} is not a run (a study's table or a dataset); runs there: "
+            f"{list_runs(path)}; read the rest with h5py or xarray (docs/hdf5.md)"
         )
+    n = _records(path, name, g)
+    data: dict[str, np.ndarray] = {}
+    units: dict[str, str] = {}
+    descriptions: dict[str, str] = {}
+    dims: dict[str, str] = {}
+
+    def visit(key: str, obj: Any) -> None:
+        if (
+            isinstance(obj, h5py.Dataset)
+            and not key.startswith(("remesh/", "summary"))
+            and key != "time"
+            and obj.attrs.get("CLASS", b"") != b"DIMENSION_SCALE"
+        ):
+            data[key] = obj[:n]
+            units[key] = _text(obj.attrs.get("units", ""))
+            descriptions[key] = _text(obj.attrs.get("description", ""))
+            if obj.ndim == 2 and len(obj.dims[1]):
+                dims[key] = obj.dims[1][0].name.rsplit("/", 1)[-1]
+
+    g.visititems(visit)
+    remesh = []
+    for span, e in g["remesh"].items() if "remesh" in g else ():
+        if "event_time" not in e:
+            continue
+        k = int(e.attrs.get("rows", e["event_time"].shape[0]))
+        before, after = e["lengths_before"][:k], e["lengths_after"][:k]
+        P0, P1 = e["momentum_before"][:k], e["momentum_after"][:k]
+        for i, t in enumerate(e["event_time"][:k]):
+            remesh.append(
+                {
+                    "time": float(t),
+                    "span": span,
+                    "lengths_before": before[i],
+                    "lengths_after": after[i],
+                    "momentum_before": P0[i],
+                    "momentum_after": P1[i],
+                }
+            )
+    remesh.sort(key=lambda ev: ev["time"])  # stable: same-time events keep span order
+    summary = dict(g["summary"].attrs) if "summary" in g else {}
+    return RunData(
+        name=name,
+        time=g["time"][:n],
+        data=data,
+        units=units,
+        attrs=dict(g.attrs),
+        summary=summary,
+        remesh=remesh,
+        descriptions=descriptions,
+        dims=dims,
+    )
 
 
 def _text(v: Any) -> str:
