@@ -6,7 +6,8 @@ configs (``data/``), as a reader would run it from the repository's root, and mu
 
 * ``studies.run`` and ``cableloop run`` commands run at 4 elements per span (appended as a
   last ``--set``, so every key the command sets itself still applies): fast;
-* every other study runs exactly as written: marked slow;
+* every other study runs exactly as written: marked slow (the benchmark's commands, minutes
+  each, are marked benchmark: ``python -m pytest -m benchmark``);
 * a Dask command naming a scheduler that is not there must be refused in one line (exit 2);
 * the set-up commands and the test suite's own commands are left to CI, which runs them.
 
@@ -146,9 +147,14 @@ def _run(words: list[str], cwd: Path, timeout: float) -> subprocess.CompletedPro
 
 
 def _params(which: str):
-    marks = [pytest.mark.slow] if which == "slow" else []
+    def marks(c: Command) -> list:
+        if which != "slow":
+            return []
+        # the benchmark measures for minutes: run with -m benchmark (docs/performance.md)
+        return [pytest.mark.benchmark] if "studies.benchmark" in c.words else [pytest.mark.slow]
+
     return [
-        pytest.param(c, id=f"{c.where}", marks=marks)
+        pytest.param(c, id=f"{c.where}", marks=marks(c))
         for c in documented_commands()
         if kind(c) == which
     ]
