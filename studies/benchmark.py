@@ -45,6 +45,8 @@ from pathlib import Path
 
 import numpy as np
 
+from studies.cli import interruptible
+
 __all__ = [
     "opensees_comparison",
     "measure_case",
@@ -711,8 +713,9 @@ def _table(res: dict) -> str:
     return "\n".join(L)
 
 
+@interruptible
 def main(argv: Sequence[str] | None = None) -> int:
-    from studies.cli import ArgumentParser, check_new_output, error
+    from studies.cli import ArgumentParser, check_new_output, error, report_on_interrupt
 
     p = ArgumentParser(
         prog="python -m studies.benchmark",
@@ -748,6 +751,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         out = check_new_output(a.out, a.overwrite, hdf5=False)
     except (FileExistsError, ValueError) as exc:
         return error(exc)
+    report_on_interrupt(out, run_by_run=False)
     sizes = [2, 8, 32, 128] if a.quick else [2, 8, 32, 128, 512, 2048]
     res: dict = {"cases": []}
     for n in sizes:

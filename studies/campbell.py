@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from fem import config as config_mod
+from studies.cli import interruptible
 from studies.figures import save_figure
 
 __all__ = [
@@ -551,8 +552,16 @@ def plot(path: str | Path, fig: str | Path | None = None) -> Path:
     return fig_path
 
 
+@interruptible
 def main(argv: Sequence[str] | None = None) -> int:
-    from studies.cli import EXIT_FAILED, USER_ERRORS, ArgumentParser, error, one_line
+    from studies.cli import (
+        EXIT_FAILED,
+        USER_ERRORS,
+        ArgumentParser,
+        error,
+        one_line,
+        report_on_interrupt,
+    )
 
     p = ArgumentParser(
         prog="python -m studies.campbell",
@@ -604,6 +613,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         check_new_output(cc.out, cc.overwrite)
     except USER_ERRORS as exc:
         return error(exc)
+    report_on_interrupt(cc.out, run_by_run=False)
     try:
         res = run(cc)
     except Exception as exc:

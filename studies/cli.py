@@ -10,8 +10,10 @@ SIGTERM.
 from __future__ import annotations
 
 import argparse
+import functools
+import os
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import NoReturn
 
@@ -31,7 +33,9 @@ __all__ = [
     "raise_on_sigterm",
     "check_new_output",
     "error",
+    "interruptible",
     "one_line",
+    "report_on_interrupt",
 ]
 
 EXIT_FAILED = 1
@@ -60,15 +64,154 @@ class Terminated(BaseException):
     BaseException, like KeyboardInterrupt: no ``except Exception`` swallows it)."""
 
 
+# Signals received by :func:`raise_on_signal`'s handler and not yet acted on.  Python runs
+# a handler between any two bytecodes, also inside a finalizer or a weakref callback, where
+# the exception it raises is printed and dropped ("Exception ignored in ..."): the signal
+# is remembered here, the next run stops at its first chunk (``studies.run``) and
+# :func:`interruptible` reports it when the command ends.
+_PENDING: list[int] = []
+
+
+def pending_signal() -> int | None:
+    """The first signal received and not yet acted on (see :func:`interruptible`)."""
+    return _PENDING[0] if _PENDING else None
+
+
+def _raise_on_signal(signum: int, frame: object) -> None:
+    import signal
+
+    _PENDING.append(signum)
+    if signum == signal.SIGINT:
+        raise KeyboardInterrupt
+    raise Terminated("SIGTERM")
+
+
+def _drop_signals(hook: Callable[[object], object], unraisable: object) -> None:
+    """``sys.unraisablehook`` while :func:`interruptible` runs: a signal's exception that
+    Python drops (raised inside a finalizer) is not printed as a traceback; it is in
+    ``_PENDING``, and the command reports it."""
+    if not isinstance(getattr(unraisable, "exc_value", None), KeyboardInterrupt | Terminated):
+        hook(unraisable)
+
+
 def raise_on_sigterm() -> None:
     """From now on SIGTERM raises :class:`Terminated` in the main thread (for a command
     that cleans up on SIGTERM as on Ctrl-C)."""
     import signal
 
-    def handler(signum: int, frame: object) -> None:
-        raise Terminated("SIGTERM")
+    signal.signal(signal.SIGTERM, _raise_on_signal)
 
-    signal.signal(signal.SIGTERM, handler)
+
+def _stat(path: Path) -> tuple[int, int, int] | None:
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return st.st_ino, st.st_size, st.st_mtime_ns
+
+
+# The outputs of the command that :func:`interruptible` is running, as registered by
+# :func:`report_on_interrupt`: (path, written run by run, the file as it was then).
+_OUTPUTS: list[tuple[Path, bool, tuple[int, int, int] | None]] = []
+
+
+def report_on_interrupt(path: str | Path, *, run_by_run: bool) -> None:
+    """Name an output of the running command for the line that :func:`interruptible`
+    prints when a signal stops it; call it once the input is validated, before anything
+    is written.
+
+    ``run_by_run``: the study writes each run into ``path`` as it finishes
+    (``studies.convergence``, ``studies.paper``): the line says what the file holds,
+    read from it.  Otherwise the file is written whole at the end (the envelope, the
+    control, Campbell and verification studies, a sweep's index): the line says whether
+    it is as it was.
+    """
+    p = Path(path)
+    _OUTPUTS.append((p, run_by_run, _stat(p)))
+
+
+def _output_note(path: Path, run_by_run: bool, before: tuple[int, int, int] | None) -> str:
+    """What an interrupted command left in one output, read from the disk."""
+    now = _stat(path)
+    if now == before:
+        return f"{path} is as it was" if before is not None else f"nothing was written to {path}"
+    if now is None:  # --overwrite deleted it before the first run
+        return f"the earlier {path} was removed (--overwrite) and nothing was written to it"
+    if run_by_run:
+        return file_note(path)[1:-1]
+    return f"{path} was written"
+
+
+def interrupt_message(exc: BaseException) -> tuple[str, int]:
+    """The line and the exit code (128 + the signal number) of a command stopped by
+    ``exc``: a :class:`studies.run.Interrupted` (which says when its run stopped), a
+    :class:`Terminated` or a ``KeyboardInterrupt``; with what each output registered by
+    :func:`report_on_interrupt` holds."""
+    import signal
+
+    signum = getattr(exc, "signum", None)
+    if signum is None:
+        signum = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
+    text = str(exc) if str(exc).startswith("interrupted by ") else ""
+    text = text or f"interrupted by {signal.Signals(signum).name}"
+    notes = [_output_note(*o) for o in _OUTPUTS] or ["nothing was written"]
+    return f"{one_line(text)} ({'; '.join(notes)})", 128 + int(signum)
+
+
+def interruptible(main: Callable[[Sequence[str] | None], int]) -> Callable[..., int]:
+    """A command's ``main`` that SIGINT (Ctrl-C) and SIGTERM stop with one line on
+    stderr and exit code 130 or 143, with no traceback, wherever they arrive.
+
+    SIGTERM raises :class:`Terminated` in the main thread, as SIGINT raises
+    ``KeyboardInterrupt``; a run in progress catches both itself, stops after its chunk
+    and is marked interrupted (:func:`studies.run.run`), so that every finished run is
+    kept in its file.  A signal whose exception Python dropped (raised inside a
+    finalizer) is remembered: the next run stops at its first chunk, and the command
+    still ends with the line and the signal's exit code.  The line names the signal and
+    what each output registered with :func:`report_on_interrupt` holds.  A second signal
+    while the command stops is ignored: the line is printed once.  The handlers are
+    restored on return (tests call ``main`` in-process).
+    """
+
+    @functools.wraps(main)
+    def wrapper(argv: Sequence[str] | None = None) -> int:
+        import signal
+        import threading
+
+        if threading.current_thread() is not threading.main_thread():
+            return main(argv)  # signals are delivered to the main thread only
+        old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+        _OUTPUTS.clear()
+        _PENDING.clear()
+        hook = sys.unraisablehook
+        sys.unraisablehook = functools.partial(_drop_signals, hook)
+        raise_on_sigterm()
+        if old[signal.SIGINT] is signal.default_int_handler:  # not where SIGINT is ignored
+            signal.signal(signal.SIGINT, _raise_on_signal)
+        try:
+            code = main(argv)
+            if _PENDING and code not in (EXIT_INTERRUPTED, EXIT_TERMINATED):
+                # the signal's exception was dropped inside a finalizer: the command went
+                # on, and still says that it was stopped
+                line, code = interrupt_message(
+                    Terminated("SIGTERM") if _PENDING[0] == signal.SIGTERM else KeyboardInterrupt()
+                )
+                print(line, file=sys.stderr)
+            return code
+        except (KeyboardInterrupt, Terminated) as exc:
+            for s in old:
+                signal.signal(s, signal.SIG_IGN)  # a second Ctrl-C: the line is printed once
+            line, code = interrupt_message(exc)
+            print(line, file=sys.stderr)
+            return code
+        finally:
+            for s, h in old.items():
+                signal.signal(s, h if h is not None else signal.SIG_DFL)
+            sys.unraisablehook = hook
+            _OUTPUTS.clear()
+            _PENDING.clear()
+
+    return wrapper
 
 
 def one_line(text: object) -> str:

@@ -41,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from studies.cli import interruptible
 from studies.figures import save_figure
 
 __all__ = [
@@ -917,6 +918,7 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
 # ------------------------------------------------------------------------------- CLI
 
 
+@interruptible
 def main(argv: Sequence[str] | None = None) -> int:
     """The command line; exit codes: 0 done, 1 failed (the --out file as it was), 2 bad input."""
     from studies.cli import (
@@ -926,6 +928,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         check_new_output,
         error,
         one_line,
+        report_on_interrupt,
     )
 
     p = ArgumentParser(
@@ -951,6 +954,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         check_new_output(cc.out, cc.overwrite)
     except USER_ERRORS as exc:
         return error(exc)
+    report_on_interrupt(cc.out, run_by_run=False)
     from studies.sweep import SchedulerUnreachable
 
     try:

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from fem import config as config_mod
+from studies.cli import interruptible
 
 __all__ = [
     "ConvergenceConfig",
@@ -329,6 +330,7 @@ def plot(res: ConvergenceResult, path: str | Path) -> list[Path]:
     return [p1, p2]
 
 
+@interruptible
 def main(argv: Sequence[str] | None = None) -> int:
     from studies.cli import (
         EXIT_FAILED,
@@ -338,6 +340,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         error,
         file_note,
         one_line,
+        report_on_interrupt,
     )
 
     p = ArgumentParser(
@@ -389,6 +392,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         validate(cc)
     except USER_ERRORS as exc:
         return error(exc)
+    report_on_interrupt(cc.out, run_by_run=True)
     try:
         res = run(cc)
     except REFUSED as exc:  # refused before the study started (a lock held)

@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from fem import config as config_mod
+from studies.cli import interruptible
 from studies.figures import save_figure
 
 __all__ = ["EnvelopeConfig", "case_metrics", "run", "least_pretension", "sensitivity", "main"]
@@ -439,10 +440,17 @@ def _cell(x: float, fmt: str, failed: bool) -> str:
     return f"{'FAILED':>{width}}" if failed else fmt.format(x)
 
 
+@interruptible
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line; 0 if every case ran, 1 if any failed (marked in the table, the
     figure and the file), 2 on bad input."""
-    from studies.cli import EXIT_FAILED, USER_ERRORS, ArgumentParser, error
+    from studies.cli import (
+        EXIT_FAILED,
+        USER_ERRORS,
+        ArgumentParser,
+        error,
+        report_on_interrupt,
+    )
 
     p = ArgumentParser(
         prog="python -m studies.envelope",
@@ -490,6 +498,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             **kw,
         )
         validate(ec)
+        report_on_interrupt(ec.out, run_by_run=False)
         grid = run(ec)
     except (*USER_ERRORS, OSError) as exc:  # OSError: no scheduler at the address
         return error(exc)

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from fem import config as config_mod
+from studies.cli import interruptible
 from studies.figures import save_figure
 
 __all__ = [
@@ -464,6 +465,7 @@ def plot_planar(planar: dict, folder: str | Path, axial: dict | None = None) -> 
     return save_figure(fig, Path(folder) / "paper_planar.png")
 
 
+@interruptible
 def main(argv: Sequence[str] | None = None) -> int:
     from studies.cli import (
         EXIT_FAILED,
@@ -473,6 +475,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         error,
         file_note,
         one_line,
+        report_on_interrupt,
     )
 
     p = ArgumentParser(
@@ -524,6 +527,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             validate(study)
     except USER_ERRORS as exc:
         return error(exc)
+    for study in studies.values():
+        report_on_interrupt(study.out, run_by_run=True)
     all_results = {}
     # the planar comparison plots the axial runs: run the models in MODELS order
     for model, study in sorted(studies.items(), key=lambda kv: MODELS.index(kv[0])):

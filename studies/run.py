@@ -85,6 +85,10 @@ class _Signals:
         import signal
         import threading
 
+        from studies.cli import pending_signal
+
+        # a study's signal whose exception was dropped (inside a finalizer) stops this run
+        self.received = pending_signal()
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
                 self._old[sig] = signal.signal(sig, self._handler)
@@ -395,6 +399,13 @@ def run(
         writer.close(complete=False, status=f"interrupted at t = {exc.t:.6g} s")
         raise
     except BaseException as exc:
+        from studies.cli import Terminated
+
+        if isinstance(exc, KeyboardInterrupt | Terminated):
+            # a signal before the loop caught signals itself (a study's Ctrl-C while
+            # this run was being set up): stopped, not failed
+            writer.close(complete=False, status=f"interrupted at t = {t_last:.6g} s")
+            raise
         # the failure's own time where it has one (a step that did not converge), else
         # the end of the last chunk handed to the writer
         t_fail = getattr(exc, "t", t_last)

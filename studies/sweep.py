@@ -39,6 +39,7 @@ from typing import Any, Literal, Protocol
 
 from fem import config as config_mod
 from fem.config import Config
+from studies.cli import interruptible
 
 __all__ = [
     "GROUP",
@@ -603,7 +604,7 @@ def run(cfg: SweepConfig) -> SweepResult:
     finished is written, and :class:`SweepInterrupted` is raised.
     """
     from studies import filelock
-    from studies.cli import Terminated
+    from studies.cli import Terminated, pending_signal
     from studies.resources import check_memory
     from studies.results import mark_failed
 
@@ -635,6 +636,8 @@ def run(cfg: SweepConfig) -> SweepResult:
     if cfg.scheduler is None:  # the cases run here, `workers` at a time
         for c in todo:
             check_memory(c.config, parallel=workers or 1, what=f"case {c.label}")
+    if pending_signal():  # a signal whose exception was dropped inside a finalizer
+        raise Terminated("SIGTERM") if pending_signal() == signal.SIGTERM else KeyboardInterrupt
     # a Dask scheduler is reached before anything is written: one that does not answer
     # leaves no folder behind
     ex = make_executor(workers, cfg.scheduler, cfg.worker_timeout) if todo else None
@@ -986,6 +989,7 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+@interruptible
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line; returns 0 if every case is complete, 1 if any failed, 2 on bad input,
     130 (SIGINT) or 143 (SIGTERM) when stopped (the index of what finished is written)."""
@@ -996,6 +1000,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         USER_ERRORS,
         error,
         raise_on_sigterm,
+        report_on_interrupt,
     )
 
     a = _parser().parse_args(argv)
@@ -1012,6 +1017,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
     except USER_ERRORS as exc:
         return error(exc)
+    report_on_interrupt(Path(cfg.out) / INDEX_NAME, run_by_run=False)
     if threading_main():
         raise_on_sigterm()
     try:

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from studies.cli import interruptible
 from studies.exact.axial import airy_front
 from studies.exact.hht import spectral_radius
 from studies.figures import save_figure
@@ -1139,6 +1140,7 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
 # ----------------------------------------------------------------------------- CLI
 
 
+@interruptible
 def main(argv: Sequence[str] | None = None) -> int:
     from studies.cli import (
         EXIT_FAILED,
@@ -1147,6 +1149,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         check_new_output,
         error,
         one_line,
+        report_on_interrupt,
     )
 
     p = ArgumentParser(
@@ -1180,6 +1183,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         check_new_output(vc.out, vc.overwrite)
     except USER_ERRORS as exc:
         return error(exc)
+    report_on_interrupt(vc.out, run_by_run=False)
     try:
         res = run(vc)
     except Exception as exc:

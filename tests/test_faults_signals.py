@@ -1,0 +1,191 @@
+"""Fault suite, signals and early refusals of the studies' command lines (issue 22, items
+10, 19, 20, 21; docs/reliability.md).
+
+Ctrl-C (SIGINT) or SIGTERM stops every command with one line on stderr, exit code 130 or
+143, no traceback, every finished run kept in its file and the run under way marked
+interrupted.  The studies that run one run after another into a file are signalled as real
+processes once a run of theirs is complete in the file; the others are stopped in-process,
+by a real signal raised from inside their run (nothing to poll for: they write nothing
+before they end).
+"""
+
+from __future__ import annotations
+
+import importlib
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import fault_tolerances as ftol
+import h5py
+import pytest
+
+from fem import config as config_mod
+from studies import sweep
+from studies.results import run_state
+
+ROOT = Path(__file__).resolve().parents[1]
+SIGNALS = [(signal.SIGINT, 130), (signal.SIGTERM, 143)]
+SIGNAL_IDS = ["SIGINT", "SIGTERM"]
+# runs of 100 s of the validation case at 2-8 elements per span, about 1-3 s each here:
+# the second run is still under way when the first one is seen complete
+LONG_RUNS = ["--set", "solver.t_end=100"]
+
+
+def _default_sigint() -> None:
+    """In the child: SIGINT at its default (a pytest started in the background by a
+    non-interactive shell ignores SIGINT, and its children would inherit that)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+@pytest.fixture
+def python_sigint():
+    """SIGINT raises KeyboardInterrupt in this process too, whatever started pytest."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
+def _complete_runs(path: Path) -> list[str]:
+    """The complete run groups of a study file that is being written (read without
+    HDF5's lock; an unreadable moment reads as none)."""
+    try:
+        with h5py.File(path, "r", locking=False) as f:
+            return [k for k in f if isinstance(f[k], h5py.Group) and f[k].attrs.get("complete")]
+    except (OSError, KeyError, RuntimeError):
+        return []
+
+
+def _wait_for_a_complete_run(path: Path, proc: subprocess.Popen) -> list[str]:
+    end = time.monotonic() + ftol.START_DEADLINE
+    while time.monotonic() < end:
+        done = _complete_runs(path) if path.exists() else []
+        if done:
+            return done
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.05)
+    pytest.fail(f"no run of {path} was complete after {ftol.START_DEADLINE} s")
+
+
+def _assert_one_line(stderr: str, sig: signal.Signals) -> str:
+    assert "Traceback" not in stderr, stderr
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1, stderr
+    assert lines[0].startswith(f"interrupted by {sig.name}"), stderr
+    return lines[0]
+
+
+@pytest.mark.parametrize(("sig", "code"), SIGNALS, ids=SIGNAL_IDS)
+@pytest.mark.parametrize(
+    ("module", "args"),
+    [
+        ("studies.convergence", ["--n-max", "8"]),
+        ("studies.paper", []),  # the 8-DOF model's four cases
+    ],
+    ids=["convergence", "paper"],
+)
+def test_a_stopped_study_keeps_its_finished_runs_and_says_so(tmp_path, module, args, sig, code):
+    """It used to end in a traceback of studies.run.Interrupted with exit code 1 (SIGINT
+    during a run; SIGTERM between runs killed it silently)."""
+    out = tmp_path / "study.h5"
+    cmd = [sys.executable, "-m", module, *args, *LONG_RUNS, "--quiet", "--out", str(out)]
+    proc = subprocess.Popen(
+        cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=_default_sigint,
+    )  # fmt: skip
+    first = _wait_for_a_complete_run(out, proc)
+    proc.send_signal(sig)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == code, stderr
+    line = _assert_one_line(stderr, sig)
+    with h5py.File(out, "r") as f:
+        names = [k for k in f if isinstance(f[k], h5py.Group) and "time" in f[k]]
+    states = {n: run_state(out, n) for n in names}
+    complete = [n for n, s in states.items() if s["complete"]]
+    assert set(first) <= set(complete)  # every run finished before the signal is kept
+    stopped = [n for n, s in states.items() if not s["complete"]]
+    # at most the one run under way, marked as stopped, not failed
+    assert len(stopped) <= 1, states
+    for n in stopped:
+        assert states[n]["status"].startswith("interrupted at t = "), states[n]
+    # the line says what the file holds, as read from it
+    assert f"{out} holds {len(complete)} complete run" in line, line
+
+
+def _signal_inside(monkeypatch, module, name: str, sig: signal.Signals) -> None:
+    """``module.name`` raises a real ``sig`` in this process when called (as a Ctrl-C
+    or a ``kill`` would arrive while the study runs)."""
+
+    def stop(*args, **kwargs):
+        signal.raise_signal(sig)
+        time.sleep(1.0)  # the handler runs at the next bytecode, well before this ends
+        raise AssertionError(f"{sig.name} was not acted on")
+
+    monkeypatch.setattr(module, name, stop)
+
+
+@pytest.mark.parametrize(("sig", "code"), SIGNALS, ids=SIGNAL_IDS)
+@pytest.mark.parametrize(
+    ("module", "attr", "args"),
+    [
+        ("studies.envelope", "run", ["--quick", "--elements", "4"]),
+        ("studies.control", "run", ["--quick"]),
+        ("studies.campbell", "run", ["--quick"]),
+        ("studies.verification.study", "run", ["--quick"]),
+        ("studies.benchmark", "_in_subprocess", ["--quick"]),
+    ],
+    ids=["envelope", "control", "campbell", "verification", "benchmark"],
+)
+def test_a_signal_during_a_study_that_writes_at_the_end_is_one_line(
+    tmp_path, monkeypatch, capsys, python_sigint, module, attr, args, sig, code
+):
+    """Ctrl-C gave a KeyboardInterrupt traceback; SIGTERM killed the process with no
+    word (exit -15).  The earlier --out file is left as it was."""
+    mod = importlib.import_module(module)
+    out = tmp_path / ("earlier.json" if module == "studies.benchmark" else "earlier.h5")
+    if module == "studies.benchmark":
+        out.write_text("{}")
+    else:
+        with h5py.File(out, "w") as f:
+            f.attrs["earlier"] = 1
+    before = out.read_bytes()
+    handler = signal.getsignal(signal.SIGTERM)
+    _signal_inside(monkeypatch, mod, attr, sig)
+    quiet = [] if module == "studies.benchmark" else ["--quiet"]
+    got = mod.main([*args, *quiet, "--overwrite", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert got == code, err
+    if module == "studies.benchmark":  # it says what it measures as it goes
+        err = "".join(x for x in err.splitlines(True) if not x.startswith("  running "))
+    line = _assert_one_line(err, sig)
+    assert f"{out} is as it was" in line, line
+    assert out.read_bytes() == before
+    assert signal.getsignal(signal.SIGTERM) is handler  # given back to this process
+
+
+@pytest.mark.parametrize(("sig", "code"), SIGNALS, ids=SIGNAL_IDS)
+def test_a_signal_while_the_sweep_validates_its_grid_is_one_line(
+    tmp_path, monkeypatch, capsys, python_sigint, sig, code
+):
+    """Item 10: a Ctrl-C while a large grid was being validated gave a traceback."""
+    calls = {"n": 0}
+    real = config_mod.from_dict
+
+    def from_dict(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 50:  # in the middle of the grid
+            signal.raise_signal(sig)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(config_mod, "from_dict", from_dict)
+    out = tmp_path / "sweep"
+    args = ["--grid", f"load.speed={','.join(str(1 + i / 100) for i in range(200))}"]
+    got = sweep.main([*args, "--set", "system.model=paper", "--quiet", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert got == code, err
+    line = _assert_one_line(err, sig)
+    assert "nothing was written" in line, line
+    assert calls["n"] < 200  # it stopped there, and ran nothing
+    assert not out.exists()
