@@ -572,6 +572,31 @@ print(json.dumps({"walls": ts, "final_displacement": r.summary["final_displaceme
 """
 
 
+def check_revision(rev: str) -> str:
+    """The commit that ``rev`` names in the git repository at ``ROOT``, found in a few
+    milliseconds before the benchmark starts (it used to fail at ``git archive``, minutes
+    in, after every other part had run).
+
+    Raises ``ValueError`` naming ``--against`` when git is missing, ``ROOT`` is not a git
+    repository, or ``rev`` names no commit there.
+    """
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "--verify", "--quiet", "--end-of-options", f"{rev}^{{commit}}"],
+            cwd=ROOT, capture_output=True, text=True, timeout=60, check=False,
+        )  # fmt: skip
+    except FileNotFoundError:
+        raise ValueError(f"--against {rev}: needs git, which is not installed") from None
+    if out.returncode == 0:
+        return out.stdout.strip()
+    if out.stderr.strip():  # not a repository, say (a bad revision is --quiet)
+        raise ValueError(f"--against {rev}: {ROOT}: {out.stderr.strip().splitlines()[0]}")
+    raise ValueError(
+        f"--against {rev}: no such revision in the git repository at {ROOT}; give a "
+        "commit, branch or tag (git log --oneline lists them)"
+    )
+
+
 def against_revision(rev: str, n_elem: int = 512, reps: int = 3) -> dict:
     """The validation case at ``n_elem`` per span on git revision ``rev`` (its compiled
     backend) and on this tree, alternately in fresh processes; best of ``reps`` each."""
@@ -586,9 +611,10 @@ def against_revision(rev: str, n_elem: int = 512, reps: int = 3) -> dict:
             raise RuntimeError(f"revision run in {root} failed:\n{out.stderr[-2000:]}")
         return json.loads(out.stdout.strip().splitlines()[-1])
 
+    commit = check_revision(rev)
     with tempfile.TemporaryDirectory() as d:
         archive = subprocess.run(
-            ["git", "archive", rev], cwd=ROOT, capture_output=True, check=True
+            ["git", "archive", commit], cwd=ROOT, capture_output=True, check=True
         ).stdout
         subprocess.run(["tar", "-x", "-C", d], input=archive, check=True)
         old, new = [], []
@@ -749,6 +775,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     try:
         out = check_new_output(a.out, a.overwrite, hdf5=False)
+        if a.against is not None:
+            check_revision(a.against)
     except (FileExistsError, ValueError) as exc:
         return error(exc)
     report_on_interrupt(out, run_by_run=False)

@@ -162,7 +162,9 @@ class SweepConfig:
     out: str = "data/results/sweep"  # folder of the case files and the index
     workers: int | None = None  # local processes; None: os.cpu_count()
     scheduler: str | None = None  # Dask scheduler address (tcp://host:8786); None: local
-    worker_timeout: float = 60.0  # s a Dask cluster may have no worker before cases fail
+    # s a Dask cluster may have no worker before cases fail; None: WORKER_TIMEOUT.  Only
+    # with a scheduler: the local pool never waits for a worker (a dead one fails its case)
+    worker_timeout: float | None = None
     progress: bool = True  # tqdm bar over the cases
 
     def __post_init__(self) -> None:
@@ -217,7 +219,7 @@ class SweepConfig:
             )
         if self.scheduler is not None and not str(self.scheduler).strip():
             raise ValueError("scheduler = '': must be an address such as tcp://host:8786")
-        if (
+        if self.worker_timeout is not None and (
             isinstance(self.worker_timeout, bool)
             or not isinstance(self.worker_timeout, int | float)
             or not math.isfinite(self.worker_timeout)
@@ -226,6 +228,12 @@ class SweepConfig:
             raise ValueError(
                 f"worker_timeout = {self.worker_timeout!r}: must be a number of seconds > 0 "
                 "(--worker-timeout)"
+            )
+        if self.worker_timeout is not None and self.scheduler is None:
+            raise ValueError(
+                f"worker_timeout = {self.worker_timeout!r} (--worker-timeout): only with a "
+                "Dask cluster (--scheduler ADDRESS); local workers are not waited for (a dead "
+                "one fails its case at once), so leave it out"
             )
         if not str(self.out).strip():
             raise ValueError("out = '': must be a folder")
@@ -344,6 +352,9 @@ class SchedulerUnreachable(OSError):
     """No Dask scheduler answers at the given address: bad input (exit code 2), found
     before anything is written."""
 
+
+# Seconds a Dask cluster may have no worker before the cases left fail (--worker-timeout).
+WORKER_TIMEOUT = 60.0
 
 # Seconds between two looks at the Dask cluster while waiting for cases.
 POLL_SECONDS = 0.5
@@ -640,7 +651,8 @@ def run(cfg: SweepConfig) -> SweepResult:
         raise Terminated("SIGTERM") if pending_signal() == signal.SIGTERM else KeyboardInterrupt
     # a Dask scheduler is reached before anything is written: one that does not answer
     # leaves no folder behind
-    ex = make_executor(workers, cfg.scheduler, cfg.worker_timeout) if todo else None
+    timeout = WORKER_TIMEOUT if cfg.worker_timeout is None else cfg.worker_timeout
+    ex = make_executor(workers, cfg.scheduler, timeout) if todo else None
     try:
         try:
             out.mkdir(parents=True, exist_ok=True)
@@ -975,10 +987,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--worker-timeout",
         type=float,
-        default=60.0,
+        default=None,
         metavar="SECONDS",
-        help="with --scheduler: fail the remaining cases when the cluster has had no "
-        "worker for this long (default: %(default)g s)",
+        help="with --scheduler only: fail the remaining cases when the cluster has had no "
+        f"worker for this long (default: {WORKER_TIMEOUT:g} s)",
     )
     p.add_argument(
         "--out",

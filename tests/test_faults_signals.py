@@ -189,3 +189,58 @@ def test_a_signal_while_the_sweep_validates_its_grid_is_one_line(
     assert "nothing was written" in line, line
     assert calls["n"] < 200  # it stopped there, and ran nothing
     assert not out.exists()
+
+
+# ------------------------------------------------------------------ items 20, 21
+
+
+def _one_line_error(err: str) -> str:
+    assert err.startswith("error: ") and err.count("\n") == 1, err
+    assert "Traceback" not in err
+    return err
+
+
+def test_a_worker_timeout_without_a_scheduler_is_refused(tmp_path, capsys, monkeypatch):
+    """Item 20: --worker-timeout 5 without --scheduler was silently ignored (the local
+    pool never waits for a worker)."""
+    ran = []
+    monkeypatch.setattr(sweep, "run", lambda cfg: ran.append(cfg))
+    out = tmp_path / "sweep"
+    args = ["--grid", "load.speed=1,2", "--worker-timeout", "5", "--quiet", "--out", str(out)]
+    got = sweep.main(args)
+    err = _one_line_error(capsys.readouterr().err)
+    assert got == 2
+    assert "--worker-timeout" in err and "--scheduler" in err, err
+    assert not ran and not out.exists()
+    with pytest.raises(ValueError, match="worker_timeout = 5.*--scheduler"):
+        sweep.SweepConfig(grid={"load.speed": (1, 2)}, worker_timeout=5.0)
+    # the default, and a timeout given with a scheduler, are accepted
+    assert sweep.SweepConfig(grid={"load.speed": (1, 2)}).worker_timeout is None
+    c = sweep.SweepConfig(grid={"load.speed": (1,)}, scheduler="tcp://h:1", worker_timeout=5)
+    assert c.worker_timeout == 5
+
+
+def test_benchmark_against_a_revision_that_does_not_exist_stops_before_anything(
+    tmp_path, capsys, monkeypatch
+):
+    """Item 21: --against nonexistentrev ran the whole benchmark (minutes) before git
+    archive failed on it."""
+    from studies import benchmark
+
+    def measured(*args, **kwargs):
+        raise AssertionError("the benchmark started measuring")
+
+    monkeypatch.setattr(benchmark, "_in_subprocess", measured)
+    out = tmp_path / "bench.json"
+    t0 = time.monotonic()
+    got = benchmark.main(["--quick", "--against", "nonexistentrev", "--out", str(out)])
+    err = _one_line_error(capsys.readouterr().err)
+    assert got == 2
+    assert "--against nonexistentrev" in err and "no such revision" in err, err
+    assert time.monotonic() - t0 < 30.0  # git rev-parse: milliseconds; the benchmark: minutes
+    assert not out.exists()
+    # a revision that exists is the commit git names for it
+    head = subprocess.run(
+        ["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout.strip()
+    assert benchmark.check_revision("HEAD") == head
