@@ -14,6 +14,7 @@ with ``system.kind = "custom"``; see ``docs/config.md``.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import tomllib
 import types
@@ -40,6 +41,7 @@ __all__ = [
     "apply_overrides",
     "from_dict",
     "load",
+    "read",
     "to_dict",
     "to_toml",
 ]
@@ -891,11 +893,29 @@ def _type_name(tp: Any) -> str:
     return getattr(tp, "__name__", str(tp))
 
 
-def _build(cls: type, data: dict[str, Any], path: str) -> Any:
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    # typing.get_type_hints evaluates every annotation string anew: two thirds of the time
+    # of a config's loading, once per section (a 125 000-case sweep loads 125 000 configs)
+    return typing.get_type_hints(cls)
+
+
+@functools.cache
+def _field_names(cls: type) -> frozenset[str]:
+    return frozenset(f.name for f in dataclasses.fields(cls))
+
+
+@functools.cache
+def _default_table(name: str) -> dict[str, Any]:
+    # read-only: _build merges it into a new dict
+    return dataclasses.asdict(_DEFAULT_SECTIONS[name]) if name in _DEFAULT_SECTIONS else {}
+
+
+def _build(cls: type, data: dict[str, Any], path: str, sections: dict | None = None) -> Any:
     if not isinstance(data, dict):
         raise ValueError(f"{path} = {data!r}: must be a table")
-    hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
+    hints = _hints(cls)
+    names = _field_names(cls)
     unknown = sorted(set(data) - names)
     if unknown:
         raise ValueError(
@@ -908,8 +928,17 @@ def _build(cls: type, data: dict[str, Any], path: str) -> Any:
         tp = hints[name]
         key = f"{path}.{name}" if path else name
         if dataclasses.is_dataclass(tp):
-            base = dataclasses.asdict(_DEFAULT_SECTIONS[name]) if name in _DEFAULT_SECTIONS else {}
-            kwargs[name] = _build(tp, {**base, **value} if isinstance(value, dict) else value, key)
+            table = {**_default_table(name), **value} if isinstance(value, dict) else value
+            if sections is None or not isinstance(value, dict):
+                kwargs[name] = _build(tp, table, key)
+                continue
+            # a section's checks read that section only: the table given before is the
+            # same section (the checks across sections are Config's and run every time).
+            # Keyed by identity, the table held with it so that its id stays its own
+            memo = (key, id(value))
+            if memo not in sections:
+                sections[memo] = (value, _build(tp, table, key))
+            kwargs[name] = sections[memo][1]
         elif typing.get_origin(tp) is tuple and typing.get_args(tp)[0] in (Body, Span):
             item = typing.get_args(tp)[0]
             if not isinstance(value, list):
@@ -920,6 +949,13 @@ def _build(cls: type, data: dict[str, Any], path: str) -> Any:
             if not ok:
                 raise ValueError(f"{key} = {value!r}: must be {_type_name(tp)}")
             kwargs[name] = cv
+    if sections is not None:  # a section not given is its default, built once too
+        for name in names - kwargs.keys():
+            if dataclasses.is_dataclass(hints[name]):
+                memo = (name, None)
+                if memo not in sections:
+                    sections[memo] = (None, _build(hints[name], _default_table(name), name))
+                kwargs[name] = sections[memo][1]
     try:
         return cls(**kwargs)
     except ValueError as exc:
@@ -932,16 +968,28 @@ def _build(cls: type, data: dict[str, Any], path: str) -> Any:
 _DEFAULT_SECTIONS: dict[str, Any] = {}
 
 
-def from_dict(data: dict[str, Any]) -> Config:
+def from_dict(data: dict[str, Any], *, sections: dict | None = None) -> Config:
     """Build a validated :class:`Config` from a nested dict (as read from TOML).
 
     Sections that are given only in part keep the defaults for the keys they omit.
+
+    ``sections``: a dict shared by calls that build many configs from the same tables
+    (the cases of a sweep, which share every table their grid values leave alone), in
+    which the sections built are kept: a section whose table (the same dict object) was
+    built before is taken from it, not validated again.  The checks across sections
+    (:class:`Config`'s own) run every time, and the result equals the one without it.
+    The tables must not be changed while the dict is in use.
     """
-    return _build(Config, data, "")
+    return _build(Config, data, "", sections)
 
 
 def load(path: str | Path, overrides: typing.Sequence[str] = ()) -> Config:
     """Read a TOML config file and apply ``key.sub=value`` overrides."""
+    return from_dict(apply_overrides(read(path), overrides))
+
+
+def read(path: str | Path) -> dict[str, Any]:
+    """The tables of a TOML config file, not yet validated (:func:`from_dict` does)."""
     path = Path(path)
     if path.is_dir():
         raise FileNotFoundError(f"config file {path} is a directory: give a TOML file")
@@ -956,7 +1004,7 @@ def load(path: str | Path, overrides: typing.Sequence[str] = ()) -> Config:
             raise ValueError(
                 f"{path}: not valid TOML: not UTF-8 text (byte {exc.start}: {exc.reason})"
             ) from None
-    return from_dict(apply_overrides(data, overrides))
+    return data
 
 
 def _parse_value(text: str) -> Any:

@@ -156,6 +156,18 @@ def estimate_memory(cfg: Config) -> MemoryEstimate:
     )
 
 
+def memory_key(cfg: Config) -> tuple:
+    """The sections of ``cfg`` that :func:`estimate_memory` reads: two configs with equal
+    keys have equal estimates (a sweep checks each distinct key once, not each of its
+    125 000 cases).  Left out: ``vehicle``, ``cable``, ``load``, ``environment`` and
+    ``drive`` (the towing loop's bodies are counted by kind and by whether a carriage has
+    mass, never by the vehicle's mass, the pretension or the drive)."""
+    return (
+        cfg.system, cfg.tank, cfg.towing_wheel, cfg.guide_wheel, cfg.mesh, cfg.output,
+        cfg.solver, cfg.bodies, cfg.spans,
+    )  # fmt: skip
+
+
 def _meminfo_available(path: str = "/proc/meminfo") -> int | None:
     try:
         with open(path) as fh:

@@ -263,27 +263,96 @@ def cases(cfg: SweepConfig) -> list[Case]:
 
     Raises ``ValueError`` naming the case and the key if any case's config is
     invalid, before anything runs; ``FileNotFoundError`` if the base config is missing.
+
+    Each case's config is what ``config.load(base, overrides + its grid values)`` gives,
+    but the base file is read once, each grid value parsed once, each table of the config
+    made once for each combination of the grid values that go into it, and each section
+    validated once for each such table (``config.from_dict``'s ``sections``): only the
+    checks across sections run for every case.  A case with a grid value that cannot be
+    set on its own, or grid keys of which one is inside another, is loaded in full.
     """
     out = Path(cfg.out).resolve()
     result: list[Case] = []
-    axes = [[(k, t) for t in texts] for k, texts in cfg.grid]
-    ranges = [range(n) for n in cfg.shape]
-    for index, point in zip(itertools.product(*ranges), itertools.product(*axes), strict=True):
-        sets = [*cfg.overrides, *(f"{k}={t}" for k, t in point)]
-        values = tuple((k, _parse_value(t)) for k, t in point)
-        label = _file_label(values)
+    keys = cfg.keys
+    # per axis: the value parsed (as --set parses it), its part of the file name, and
+    # whether setting it alone on the base config is refused (then the case is loaded
+    # in full, which raises the error the case would have raised)
+    parsed = [[_parse_value(t) for t in texts] for _, texts in cfg.grid]
+    labels = [
+        [_file_label([(k, v)]) for v in values] for k, values in zip(keys, parsed, strict=True)
+    ]
+    paths = [k.split(".") for k in keys]
+    nested = any(a != b and a[: len(b)] == b for a in paths for b in paths)
+    base = _grid_base(cfg)
+    refused = [
+        [base is None or nested or not _settable(base, f"{k}={t}") for t in texts]
+        for k, texts in cfg.grid
+    ]
+    # the top-level tables the grid sets, in the order it first sets them, and the axes
+    # that go into each
+    tops = list(dict.fromkeys(p[0] for p in paths))
+    into = [[a for a, p in enumerate(paths) if p[0] == top] for top in tops]
+    tables: dict[tuple, Any] = {}  # (table, its axes' indices) -> the table
+    sections: dict = {}  # the sections built so far (config.from_dict)
+    for index in itertools.product(*(range(n) for n in cfg.shape)):
+        values = tuple((keys[a], parsed[a][i]) for a, i in enumerate(index))
+        label = "__".join(labels[a][i] for a, i in enumerate(index))
         try:
-            c = config_mod.load(cfg.base, sets)
+            if any(refused[a][i] for a, i in enumerate(index)):
+                sets = [*cfg.overrides, *(f"{k}={cfg.grid[a][1][i]}" for a, (k, i) in
+                        enumerate(zip(keys, index, strict=True)))]  # fmt: skip
+                c = config_mod.load(cfg.base, sets)
+            else:
+                data = dict(base)
+                for top, axes in zip(tops, into, strict=True):
+                    memo = (top, tuple(index[a] for a in axes))
+                    if memo not in tables:
+                        part = {top: base[top]} if top in base else {}
+                        for a in axes:
+                            part = _set_path(part, paths[a], parsed[a][index[a]])
+                        tables[memo] = part[top]
+                    data[top] = tables[memo]
+                c = config_mod.from_dict(data, sections=sections)
         except ValueError as exc:
             raise ValueError(f"case {label}: {exc}") from None
         result.append(
             Case(index=index, values=values, label=label, path=out / f"{label}.h5", config=c)
         )
-    labels = [c.label for c in result]
-    if len(set(labels)) != len(labels):  # only after sanitising unusual characters
-        dup = next(lab for lab in labels if labels.count(lab) > 1)
+    names = [c.label for c in result]
+    if len(set(names)) != len(names):  # only after sanitising unusual characters
+        seen: set[str] = set()
+        dup = next(lab for lab in names if lab in seen or seen.add(lab))
         raise ValueError(f"two cases share the file name {dup}.h5; use distinct values")
     return result
+
+
+def _grid_base(cfg: SweepConfig) -> dict[str, Any] | None:
+    """The base config's tables with the overrides set, or None if that fails (every
+    case is then loaded in full, and the first says why)."""
+    try:
+        return config_mod.apply_overrides(config_mod.read(cfg.base), cfg.overrides)
+    except (ValueError, OSError):
+        return None
+
+
+def _settable(base: dict[str, Any], item: str) -> bool:
+    try:
+        config_mod.apply_overrides(base, [item])
+    except ValueError:
+        return False
+    return True
+
+
+def _set_path(data: dict[str, Any], parts: list[str], value: Any) -> dict[str, Any]:
+    """``data`` with ``value`` at the dotted key ``parts``, as ``config.apply_overrides``
+    sets it, copying only the tables on the way (the others are shared, unchanged)."""
+    top = node = dict(data)
+    for p in parts[:-1]:
+        child = node.get(p, {})
+        node[p] = child = dict(child)  # a table: _settable checked it against the base
+        node = child
+    node[parts[-1]] = value
+    return top
 
 
 # --------------------------------------------------------------------------- executors
@@ -616,7 +685,7 @@ def run(cfg: SweepConfig) -> SweepResult:
     """
     from studies import filelock
     from studies.cli import Terminated, pending_signal
-    from studies.resources import check_memory
+    from studies.resources import available_memory, check_memory, memory_key
     from studies.results import mark_failed
 
     wall0 = _time.perf_counter()
@@ -645,8 +714,14 @@ def run(cfg: SweepConfig) -> SweepResult:
         )
     workers = None if cfg.scheduler else min(cfg.workers or os.cpu_count() or 1, len(todo) or 1)
     if cfg.scheduler is None:  # the cases run here, `workers` at a time
-        for c in todo:
-            check_memory(c.config, parallel=workers or 1, what=f"case {c.label}")
+        avail, checked = available_memory(), set()
+        for c in todo:  # a case like one checked before needs as much memory
+            key = memory_key(c.config)
+            if key not in checked:
+                check_memory(
+                    c.config, available=avail, parallel=workers or 1, what=f"case {c.label}"
+                )
+                checked.add(key)
     if pending_signal():  # a signal whose exception was dropped inside a finalizer
         raise Terminated("SIGTERM") if pending_signal() == signal.SIGTERM else KeyboardInterrupt
     # a Dask scheduler is reached before anything is written: one that does not answer

@@ -12,6 +12,7 @@ before they end).
 from __future__ import annotations
 
 import importlib
+import math
 import signal
 import subprocess
 import sys
@@ -244,3 +245,105 @@ def test_benchmark_against_a_revision_that_does_not_exist_stops_before_anything(
         ["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True
     ).stdout.strip()
     assert benchmark.check_revision("HEAD") == head
+
+
+# ------------------------------------------------------------------ item 10: the grid
+
+
+def _reference_cases(cfg: sweep.SweepConfig) -> list[tuple[str, object]]:
+    """(label, config or the error message) of every case, loaded one by one in full as
+    the sweep did before (config.load of the base file with every --set of the case)."""
+    import itertools
+
+    out = []
+    for point in itertools.product(*([(k, t) for t in texts] for k, texts in cfg.grid)):
+        label = "__".join(
+            f"{k}={sweep._label_value(sweep._parse_value(t))}".replace("/", "_") for k, t in point
+        )
+        try:
+            c = config_mod.load(cfg.base, [*cfg.overrides, *(f"{k}={t}" for k, t in point)])
+        except ValueError as exc:
+            c = f"case {label}: {exc}"
+        out.append((label, c))
+    return out
+
+
+GRIDS = {
+    # five sections, one of them ([drive]) absent from the base file
+    "sections": dict(
+        grid=(
+            ("load.speed", ("1", "2.5")),
+            ("cable.pretension", ("1500", "3500")),
+            ("mesh.elements_per_span", ("4", "6")),
+            ("output.fields", ("spans", "full")),
+            ("drive.vehicle", ("vehicle",)),
+        ),
+        overrides=("system.model=fe", "solver.t_end=3"),
+    ),
+    # two axes in one section, and the 8-DOF model
+    "one section": dict(
+        grid=(("load.speed", ("1", "2")), ("load.ramp_time", ("1", "2"))),
+        overrides=("system.model=paper",),
+    ),
+}
+
+
+@pytest.mark.parametrize("name", GRIDS)
+def test_the_grid_s_configs_are_those_loaded_one_by_one(name, tmp_path):
+    cfg = sweep.SweepConfig(**GRIDS[name], out=str(tmp_path / "s"))
+    got = sweep.cases(cfg)
+    ref = _reference_cases(cfg)
+    assert [c.label for c in got] == [lab for lab, _ in ref]
+    assert [c.config for c in got] == [c for _, c in ref]
+    assert all(c.path == (tmp_path / "s" / f"{c.label}.h5").resolve() for c in got)
+
+
+@pytest.mark.parametrize(
+    ("grid", "overrides"),
+    [
+        # a bad value of one section, after good cases
+        ((("load.speed", ("1", "2")), ("mesh.elements_per_span", ("4", "1"))), ()),
+        # a good grid is accepted whole
+        ((("mesh.elements_per_span", ("6", "8")), ("load.speed", ("1",))), ()),
+        # 6.0 is no integer, though 6 == 6.0 in Python (a cache by value would take it)
+        ((("mesh.elements_per_span", ("4", "6.0")),), ()),
+        # sections valid on their own, refused together: a 2 s ramp is 10 steps of 0.2 s
+        ((("load.ramp_time", ("2", "4")), ("solver.dt", ("1e-3", "0.2"))), ()),
+        # a value that cannot be set at all (a section is no value), and a bad override
+        ((("load.speed", ("1", "2")), ("vehicle", ("3",))), ()),
+        ((("load.speed", ("1", "2")),), ("cable.EA=-1",)),
+        ((("load.speed", ("1", "fast")),), ()),
+    ],
+)
+def test_a_bad_case_is_refused_with_the_message_of_loading_it_alone(grid, overrides, tmp_path):
+    cfg = sweep.SweepConfig(grid=grid, overrides=overrides, out=str(tmp_path / "s"))
+    first_error = next((c for _, c in _reference_cases(cfg) if isinstance(c, str)), None)
+    if first_error is None:  # the reference accepts them all: so must the sweep
+        assert len(sweep.cases(cfg)) == math.prod(cfg.shape)
+        return
+    with pytest.raises(ValueError) as info:
+        sweep.cases(cfg)
+    assert str(info.value) == first_error
+
+
+def test_a_large_grid_is_validated_in_well_under_a_millisecond_per_case(tmp_path):
+    """Item 10: 125 000 cases took over 90 s (16 ms per case measured here on a busy
+    machine: the base file parsed, the annotations evaluated and every section validated
+    anew for each case); now each table is made and validated once."""
+    n = 20  # 8000 cases
+    grid = (
+        ("load.speed", tuple(str(1 + i / 20) for i in range(n))),
+        ("cable.pretension", tuple(str(1000 + 10 * i) for i in range(n))),
+        ("mesh.elements_per_span", tuple(str(4 + i) for i in range(n))),
+    )
+    cfg = sweep.SweepConfig(grid=grid, out=str(tmp_path / "s"))
+    t0 = time.process_time()
+    got = sweep.cases(cfg)
+    per_case = (time.process_time() - t0) / len(got)
+    # 0.1-0.2 ms of CPU per case measured, on 2 cores shared by 9 jobs; 1 ms leaves room
+    # for a slower machine, and is 16 times less than before
+    assert per_case < 1e-3, per_case
+    # spot checks against loading in full (all of them: the tests above, smaller grids)
+    for c in got[:: len(got) // 7]:
+        sets = [f"{k}={v}" for k, v in c.values]
+        assert c.config == config_mod.load(cfg.base, sets)
