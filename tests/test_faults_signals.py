@@ -347,3 +347,32 @@ def test_a_large_grid_is_validated_in_well_under_a_millisecond_per_case(tmp_path
     for c in got[:: len(got) // 7]:
         sets = [f"{k}={v}" for k, v in c.values]
         assert c.config == config_mod.load(cfg.base, sets)
+
+
+def test_the_memory_estimate_reads_only_the_sections_of_its_key():
+    """The sweep estimates the memory of each distinct resources.memory_key once: a
+    section left out of the key must not change the estimate (each of their numbers is
+    scaled here), and one in it does."""
+    import dataclasses
+
+    from studies.resources import estimate_memory, memory_key
+
+    base = config_mod.load(ROOT / "data/paper.toml", ["mesh.elements_per_span=64"])
+    ref = estimate_memory(base)
+    for section in ("vehicle", "cable", "load", "environment", "drive"):
+        table = getattr(base, section)
+        for f in dataclasses.fields(table):
+            v = getattr(table, f.name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or v == 0:
+                continue
+            try:
+                cfg = dataclasses.replace(
+                    base, **{section: dataclasses.replace(table, **{f.name: 1.5 * v})}
+                )
+            except (ValueError, TypeError):  # out of range once scaled: not a config
+                continue
+            assert memory_key(cfg) == memory_key(base)
+            assert estimate_memory(cfg) == ref, f"{section}.{f.name}"
+    finer = config_mod.load(ROOT / "data/paper.toml", ["mesh.elements_per_span=128"])
+    assert memory_key(finer) != memory_key(base)
+    assert estimate_memory(finer).total > ref.total
