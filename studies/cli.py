@@ -70,6 +70,7 @@ class Terminated(BaseException):
 # is remembered here, the next run stops at its first chunk (``studies.run``) and
 # :func:`interruptible` reports it when the command ends.
 _PENDING: list[int] = []
+_ACTIVE: list[int] = [0]  # how many interruptible commands are running (nested in tests)
 
 
 def pending_signal() -> int | None:
@@ -80,7 +81,8 @@ def pending_signal() -> int | None:
 def _raise_on_signal(signum: int, frame: object) -> None:
     import signal
 
-    _PENDING.append(signum)
+    if _ACTIVE[0]:  # only a command that reports it when it ends remembers it
+        _PENDING.append(signum)
     if signum == signal.SIGINT:
         raise KeyboardInterrupt
     raise Terminated("SIGTERM")
@@ -183,6 +185,7 @@ def interruptible(main: Callable[[Sequence[str] | None], int]) -> Callable[..., 
         old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
         _OUTPUTS.clear()
         _PENDING.clear()
+        _ACTIVE[0] += 1
         hook = sys.unraisablehook
         sys.unraisablehook = functools.partial(_drop_signals, hook)
         raise_on_sigterm()
@@ -208,6 +211,7 @@ def interruptible(main: Callable[[Sequence[str] | None], int]) -> Callable[..., 
             for s, h in old.items():
                 signal.signal(s, h if h is not None else signal.SIG_DFL)
             sys.unraisablehook = hook
+            _ACTIVE[0] -= 1
             _OUTPUTS.clear()
             _PENDING.clear()
 

@@ -376,3 +376,35 @@ def test_the_memory_estimate_reads_only_the_sections_of_its_key():
     finer = config_mod.load(ROOT / "data/paper.toml", ["mesh.elements_per_span=128"])
     assert memory_key(finer) != memory_key(base)
     assert estimate_memory(finer).total > ref.total
+
+
+class _SignalsWhenCollected:
+    """Raises SIGINT from its finalizer, where Python prints the KeyboardInterrupt as
+    "Exception ignored in ..." and drops it: the study goes on (seen once in
+    studies.paper, which then ran its last cases and exited 0)."""
+
+    def __del__(self) -> None:
+        signal.raise_signal(signal.SIGINT)
+
+
+def test_a_signal_dropped_inside_a_finalizer_still_stops_the_study(tmp_path, capsys, python_sigint):
+    from studies.cli import interruptible
+    from studies.run import run
+
+    out = tmp_path / "run.h5"
+    cfg = config_mod.load(ROOT / "data/paper.toml", ["system.model=paper", "solver.t_end=1000"])
+
+    @interruptible
+    def main(argv=None) -> int:
+        _SignalsWhenCollected()  # collected at once: the signal arrives, its error is dropped
+        run(cfg, out)  # the next run stops at its first chunk
+        return 0
+
+    assert main([]) == 130
+    err = capsys.readouterr().err
+    assert "Exception ignored" not in err
+    _assert_one_line(err, signal.SIGINT)
+    state = run_state(out, "run")
+    # stopped after the chunks under way when it started (three at most, of about 0.2 s
+    # of wall time: 30 s of this model's time each here), far from its 1000 s
+    assert state["status"].startswith("interrupted at t = ") and state["t_last"] < 300.0, state
