@@ -895,7 +895,7 @@ def _type_name(tp: Any) -> str:
 
 @functools.cache
 def _hints(cls: type) -> dict[str, Any]:
-    # typing.get_type_hints evaluates every annotation string anew: two thirds of the time
+    # typing.get_type_hints evaluates every annotation string anew: 40 % of the time
     # of a config's loading, once per section (a 125 000-case sweep loads 125 000 configs)
     return typing.get_type_hints(cls)
 

@@ -64,11 +64,11 @@ class Terminated(BaseException):
     BaseException, like KeyboardInterrupt: no ``except Exception`` swallows it)."""
 
 
-# Signals received by :func:`raise_on_signal`'s handler and not yet acted on.  Python runs
-# a handler between any two bytecodes, also inside a finalizer or a weakref callback, where
-# the exception it raises is printed and dropped ("Exception ignored in ..."): the signal
-# is remembered here, the next run stops at its first chunk (``studies.run``) and
-# :func:`interruptible` reports it when the command ends.
+# Signals received by the handler that raise_on_sigterm and interruptible install, not yet
+# acted on.  Python runs a handler between any two bytecodes, also inside a finalizer or a
+# weakref callback, where the exception it raises is printed and dropped ("Exception
+# ignored in ..."): the signal is remembered here, the next run stops at its first chunk
+# (studies.run) and interruptible reports it when the command ends.
 _PENDING: list[int] = []
 _ACTIVE: list[int] = [0]  # how many interruptible commands are running (nested in tests)
 

@@ -299,9 +299,8 @@ def cases(cfg: SweepConfig) -> list[Case]:
         label = "__".join(labels[a][i] for a, i in enumerate(index))
         try:
             if any(refused[a][i] for a, i in enumerate(index)):
-                sets = [*cfg.overrides, *(f"{k}={cfg.grid[a][1][i]}" for a, (k, i) in
-                        enumerate(zip(keys, index, strict=True)))]  # fmt: skip
-                c = config_mod.load(cfg.base, sets)
+                texts = (f"{keys[a]}={cfg.grid[a][1][i]}" for a, i in enumerate(index))
+                c = config_mod.load(cfg.base, [*cfg.overrides, *texts])
             else:
                 data = dict(base)
                 for top, axes in zip(tops, into, strict=True):
