@@ -312,6 +312,9 @@ def test_the_grid_s_configs_are_those_loaded_one_by_one(name, tmp_path):
         # a value that cannot be set at all (a section is no value), and a bad override
         ((("load.speed", ("1", "2")), ("vehicle", ("3",))), ()),
         ((("load.speed", ("1", "2")),), ("cable.EA=-1",)),
+        # a key under a value that is no table (loaded in full), and keys nested in others
+        ((("vehicle.mass", ("900", "1000")),), ("vehicle=3",)),
+        ((("load.speed", ("1", "2")), ("load", ("3",))), ()),
         ((("load.speed", ("1", "fast")),), ()),
     ],
 )
