@@ -30,9 +30,9 @@ from studies.results import run_state
 ROOT = Path(__file__).resolve().parents[1]
 SIGNALS = [(signal.SIGINT, 130), (signal.SIGTERM, 143)]
 SIGNAL_IDS = ["SIGINT", "SIGTERM"]
-# runs of 100 s of the validation case at 2-8 elements per span, about 1-3 s each here:
+# runs of 40 s of the validation case at 2-8 elements per span, about 1 s each here:
 # the second run is still under way when the first one is seen complete
-LONG_RUNS = ["--set", "solver.t_end=100"]
+LONG_RUNS = ["--set", "solver.t_end=40"]
 
 
 def _default_sigint() -> None:
