@@ -42,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
+from studies.cli import interruptible
 from studies.figures import save_figure
 
 __all__ = [
@@ -973,6 +974,7 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
 # ------------------------------------------------------------------------------- CLI
 
 
+@interruptible
 def main(argv: Sequence[str] | None = None) -> int:
     """The command line; exit codes: 0 done, 1 failed (the --out file as it was), 2 bad input,
     3 done but one or more runs failed their energy audit (each named in a ``warning:``
@@ -984,6 +986,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         check_new_output,
         error,
         one_line,
+        report_on_interrupt,
     )
 
     p = ArgumentParser(
@@ -1009,6 +1012,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         check_new_output(cc.out, cc.overwrite)
     except USER_ERRORS as exc:
         return error(exc)
+    report_on_interrupt(cc.out, run_by_run=False)
     from studies.sweep import SchedulerUnreachable
 
     try:

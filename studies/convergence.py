@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from fem import config as config_mod
+from studies.cli import interruptible
 
 __all__ = [
     "ConvergenceConfig",
@@ -366,6 +367,7 @@ def plot(res: ConvergenceResult, path: str | Path) -> list[Path]:
     return [p1, p2]
 
 
+@interruptible
 def main(argv: Sequence[str] | None = None) -> int:
     """The command line; exit codes: 0 done, 1 a run failed (the file keeps what was
     written), 2 bad input, 3 every run ended but one or more failed a check of its
@@ -380,6 +382,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         error,
         file_note,
         one_line,
+        report_on_interrupt,
     )
     from studies.run import EXIT_CHECKS_FAILED
 
@@ -437,6 +440,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         validate(cc)
     except USER_ERRORS as exc:
         return error(exc)
+    report_on_interrupt(cc.out, run_by_run=True)
     try:
         res = run(cc)
     except REFUSED as exc:  # refused before the study started (a lock held)

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from fem import config as config_mod
+from studies.cli import interruptible
 from studies.figures import save_figure
 
 __all__ = ["EnvelopeConfig", "case_metrics", "run", "least_pretension", "sensitivity", "main"]
@@ -496,12 +497,19 @@ def _cell(x: float, fmt: str, failed: bool, checks: bool = False) -> str:
     return fmt.format(x)
 
 
+@interruptible
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line; 0 if every case ran, 1 if any failed (marked in the table, the
     figure and the file), 2 on bad input, 3 if every case ran but one or more failed a
     check of its results (the energy audit: ``*`` in the table, ``o`` in the figure,
     ``failed_checks`` in the file; 1 wins over 3)."""
-    from studies.cli import EXIT_FAILED, USER_ERRORS, ArgumentParser, error
+    from studies.cli import (
+        EXIT_FAILED,
+        USER_ERRORS,
+        ArgumentParser,
+        error,
+        report_on_interrupt,
+    )
     from studies.run import EXIT_CHECKS_FAILED, judged_failed
 
     p = ArgumentParser(
@@ -555,6 +563,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             **kw,
         )
         validate(ec)
+        report_on_interrupt(ec.out, run_by_run=False)
         grid = run(ec)
     except (*USER_ERRORS, OSError) as exc:  # OSError: no scheduler at the address
         return error(exc)

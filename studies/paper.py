@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from fem import config as config_mod
+from studies.cli import interruptible
 from studies.figures import save_figure
 
 __all__ = [
@@ -511,6 +512,7 @@ def plot_planar(planar: dict, folder: str | Path, axial: dict | None = None) -> 
     return save_figure(fig, Path(folder) / "paper_planar.png")
 
 
+@interruptible
 def main(argv: Sequence[str] | None = None) -> int:
     """The command line; exit codes: 0 done, 1 a run failed (the file keeps what was
     written), 2 bad input, 3 every run ended but one or more failed a check of its
@@ -526,6 +528,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         error,
         file_note,
         one_line,
+        report_on_interrupt,
     )
     from studies.run import EXIT_CHECKS_FAILED, judged_failed
 
@@ -583,6 +586,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             validate(study)
     except USER_ERRORS as exc:
         return error(exc)
+    for study in studies.values():
+        report_on_interrupt(study.out, run_by_run=True)
     all_results = {}
     # the planar comparison plots the axial runs: run the models in MODELS order
     for model, study in sorted(studies.items(), key=lambda kv: MODELS.index(kv[0])):

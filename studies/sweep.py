@@ -40,6 +40,7 @@ from typing import Any, Literal, Protocol
 from fem import config as config_mod
 from fem import configfile
 from fem.config import Config
+from studies.cli import interruptible
 
 __all__ = [
     "GROUP",
@@ -162,7 +163,9 @@ class SweepConfig:
     out: str = "data/results/sweep"  # folder of the case files and the index
     workers: int | None = None  # local processes; None: os.cpu_count()
     scheduler: str | None = None  # Dask scheduler address (tcp://host:8786); None: local
-    worker_timeout: float = 60.0  # s a Dask cluster may have no worker before cases fail
+    # s a Dask cluster may have no worker before cases fail; None: WORKER_TIMEOUT.  Only
+    # with a scheduler: the local pool never waits for a worker (a dead one fails its case)
+    worker_timeout: float | None = None
     progress: bool = True  # tqdm bar over the cases
 
     def __post_init__(self) -> None:
@@ -217,7 +220,7 @@ class SweepConfig:
             )
         if self.scheduler is not None and not str(self.scheduler).strip():
             raise ValueError("scheduler = '': must be an address such as tcp://host:8786")
-        if (
+        if self.worker_timeout is not None and (
             isinstance(self.worker_timeout, bool)
             or not isinstance(self.worker_timeout, int | float)
             or not math.isfinite(self.worker_timeout)
@@ -226,6 +229,12 @@ class SweepConfig:
             raise ValueError(
                 f"worker_timeout = {self.worker_timeout!r}: must be a number of seconds > 0 "
                 "(--worker-timeout)"
+            )
+        if self.worker_timeout is not None and self.scheduler is None:
+            raise ValueError(
+                f"worker_timeout = {self.worker_timeout!r} (--worker-timeout): only with a "
+                "Dask cluster (--scheduler ADDRESS); local workers are not waited for (a dead "
+                "one fails its case at once), so leave it out"
             )
         if not str(self.out).strip():
             raise ValueError("out = '': must be a folder")
@@ -255,28 +264,96 @@ def cases(cfg: SweepConfig) -> list[Case]:
 
     Raises ``ValueError`` naming the case and the key if any case's config is
     invalid, before anything runs; ``FileNotFoundError`` if the base config is missing.
+
+    Each case's config is what ``config.load(base, overrides + its grid values)`` gives,
+    but the base file is read once, each grid value parsed once, each table of the config
+    made once for each combination of the grid values that go into it, and each section
+    validated once for each such table (``config.from_dict``'s ``sections``): only the
+    checks across sections run for every case.  A case with a grid value that cannot be
+    set on its own, or grid keys of which one is inside another, is loaded in full.
     """
     out = Path(cfg.out).resolve()
     configfile.resolve(cfg.base)  # a missing or unusable base is no case's fault
     result: list[Case] = []
-    axes = [[(k, t) for t in texts] for k, texts in cfg.grid]
-    ranges = [range(n) for n in cfg.shape]
-    for index, point in zip(itertools.product(*ranges), itertools.product(*axes), strict=True):
-        sets = [*cfg.overrides, *(f"{k}={t}" for k, t in point)]
-        values = tuple((k, _parse_value(t)) for k, t in point)
-        label = _file_label(values)
+    keys = cfg.keys
+    # per axis: the value parsed (as --set parses it), its part of the file name, and
+    # whether setting it alone on the base config is refused (then the case is loaded
+    # in full, which raises the error the case would have raised)
+    parsed = [[_parse_value(t) for t in texts] for _, texts in cfg.grid]
+    labels = [
+        [_file_label([(k, v)]) for v in values] for k, values in zip(keys, parsed, strict=True)
+    ]
+    paths = [k.split(".") for k in keys]
+    nested = any(a != b and a[: len(b)] == b for a in paths for b in paths)
+    base = _grid_base(cfg)
+    refused = [
+        [base is None or nested or not _settable(base, f"{k}={t}") for t in texts]
+        for k, texts in cfg.grid
+    ]
+    # the top-level tables the grid sets, in the order it first sets them, and the axes
+    # that go into each
+    tops = list(dict.fromkeys(p[0] for p in paths))
+    into = [[a for a, p in enumerate(paths) if p[0] == top] for top in tops]
+    tables: dict[tuple, Any] = {}  # (table, its axes' indices) -> the table
+    sections: dict = {}  # the sections built so far (config.from_dict)
+    for index in itertools.product(*(range(n) for n in cfg.shape)):
+        values = tuple((keys[a], parsed[a][i]) for a, i in enumerate(index))
+        label = "__".join(labels[a][i] for a, i in enumerate(index))
         try:
-            c = config_mod.load(cfg.base, sets)
+            if any(refused[a][i] for a, i in enumerate(index)):
+                texts = (f"{keys[a]}={cfg.grid[a][1][i]}" for a, i in enumerate(index))
+                c = config_mod.load(cfg.base, [*cfg.overrides, *texts])
+            else:
+                data = dict(base)
+                for top, axes in zip(tops, into, strict=True):
+                    memo = (top, tuple(index[a] for a in axes))
+                    if memo not in tables:
+                        part = {top: base[top]} if top in base else {}
+                        for a in axes:
+                            part = _set_path(part, paths[a], parsed[a][index[a]])
+                        tables[memo] = part[top]
+                    data[top] = tables[memo]
+                c = config_mod.from_dict(data, sections=sections)
         except ValueError as exc:
             raise ValueError(f"case {label}: {exc}") from None
         result.append(
             Case(index=index, values=values, label=label, path=out / f"{label}.h5", config=c)
         )
-    labels = [c.label for c in result]
-    if len(set(labels)) != len(labels):  # only after sanitising unusual characters
-        dup = next(lab for lab in labels if labels.count(lab) > 1)
+    names = [c.label for c in result]
+    if len(set(names)) != len(names):  # only after sanitising unusual characters
+        seen: set[str] = set()
+        dup = next(lab for lab in names if lab in seen or seen.add(lab))
         raise ValueError(f"two cases share the file name {dup}.h5; use distinct values")
     return result
+
+
+def _grid_base(cfg: SweepConfig) -> dict[str, Any] | None:
+    """The base config's tables with the overrides set, or None if that fails (every
+    case is then loaded in full, and the first says why)."""
+    try:
+        return config_mod.apply_overrides(config_mod.read(cfg.base), cfg.overrides)
+    except (ValueError, OSError):
+        return None
+
+
+def _settable(base: dict[str, Any], item: str) -> bool:
+    try:
+        config_mod.apply_overrides(base, [item])
+    except ValueError:
+        return False
+    return True
+
+
+def _set_path(data: dict[str, Any], parts: list[str], value: Any) -> dict[str, Any]:
+    """``data`` with ``value`` at the dotted key ``parts``, as ``config.apply_overrides``
+    sets it, copying only the tables on the way (the others are shared, unchanged)."""
+    top = node = dict(data)
+    for p in parts[:-1]:
+        child = node.get(p, {})
+        node[p] = child = dict(child)  # a table: _settable checked it against the base
+        node = child
+    node[parts[-1]] = value
+    return top
 
 
 # --------------------------------------------------------------------------- executors
@@ -345,6 +422,9 @@ class SchedulerUnreachable(OSError):
     """No Dask scheduler answers at the given address: bad input (exit code 2), found
     before anything is written."""
 
+
+# Seconds a Dask cluster may have no worker before the cases left fail (--worker-timeout).
+WORKER_TIMEOUT = 60.0
 
 # Seconds between two looks at the Dask cluster while waiting for cases.
 POLL_SECONDS = 0.5
@@ -634,8 +714,8 @@ def run(cfg: SweepConfig) -> SweepResult:
     finished is written, and :class:`SweepInterrupted` is raised.
     """
     from studies import filelock
-    from studies.cli import Terminated
-    from studies.resources import check_memory
+    from studies.cli import Terminated, pending_signal
+    from studies.resources import available_memory, check_memory, memory_key
     from studies.results import mark_failed
 
     wall0 = _time.perf_counter()
@@ -664,11 +744,20 @@ def run(cfg: SweepConfig) -> SweepResult:
         )
     workers = None if cfg.scheduler else min(cfg.workers or os.cpu_count() or 1, len(todo) or 1)
     if cfg.scheduler is None:  # the cases run here, `workers` at a time
-        for c in todo:
-            check_memory(c.config, parallel=workers or 1, what=f"case {c.label}")
+        avail, checked = available_memory(), set()
+        for c in todo:  # a case like one checked before needs as much memory
+            key = memory_key(c.config)
+            if key not in checked:
+                check_memory(
+                    c.config, available=avail, parallel=workers or 1, what=f"case {c.label}"
+                )
+                checked.add(key)
+    if pending_signal():  # a signal whose exception was dropped inside a finalizer
+        raise Terminated("SIGTERM") if pending_signal() == signal.SIGTERM else KeyboardInterrupt
     # a Dask scheduler is reached before anything is written: one that does not answer
     # leaves no folder behind
-    ex = make_executor(workers, cfg.scheduler, cfg.worker_timeout) if todo else None
+    timeout = WORKER_TIMEOUT if cfg.worker_timeout is None else cfg.worker_timeout
+    ex = make_executor(workers, cfg.scheduler, timeout) if todo else None
     try:
         try:
             out.mkdir(parents=True, exist_ok=True)
@@ -1024,10 +1113,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--worker-timeout",
         type=float,
-        default=60.0,
+        default=None,
         metavar="SECONDS",
-        help="with --scheduler: fail the remaining cases when the cluster has had no "
-        "worker for this long (default: %(default)g s)",
+        help="with --scheduler only: fail the remaining cases when the cluster has had no "
+        f"worker for this long (default: {WORKER_TIMEOUT:g} s)",
     )
     p.add_argument(
         "--out",
@@ -1038,6 +1127,7 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+@interruptible
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line; returns 0 if every case is complete, 1 if any failed, 2 on bad input,
     3 if every case is complete but one or more failed a check of its results (the energy
@@ -1050,6 +1140,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         USER_ERRORS,
         error,
         raise_on_sigterm,
+        report_on_interrupt,
     )
 
     a = _parser().parse_args(argv)
@@ -1066,6 +1157,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
     except USER_ERRORS as exc:
         return error(exc)
+    report_on_interrupt(Path(cfg.out) / INDEX_NAME, run_by_run=False)
     if threading_main():
         raise_on_sigterm()
     try:
