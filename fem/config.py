@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import reprlib
 import tomllib
 import types
 import typing
@@ -47,14 +48,68 @@ __all__ = [
 
 # Largest integer a config takes (counts, seeds): what an int64 holds, with room.
 MAX_INT = 2**53
+# Most modes an input shaper is designed for (drive.shaper_frequency, drive.shaper_modes).
+# One shaper per mode, convolved: n modes give up to 2^n (ZV) or 3^n (ZVD, EI) impulses,
+# each a term of the shaped reference at every evaluation of the drive.  At 8 modes, the
+# 6561 impulses of ZVD (fewer once coincident times are merged, fem.drive.shaper) cost
+# seconds per 10^4 steps, and each mode lengthens the shaped move by half a period (ZV)
+# or a period (ZVD, EI) of its own; a drive is designed for the few lowest modes that the
+# vehicle's speed shows (three in docs/control.md).  Beyond 8 the run time doubles or
+# triples per mode (16 ZV modes took 20 s, 24 took 0.9 GB; 200 000 used the machine's
+# whole memory).
+MAX_SHAPER_MODES = 8
+# Most [[bodies]] and [[spans]] tables of a custom system.  Every body and span writes a
+# group of datasets to the results file (a mass body 3, a span about 9 to 13), and HDF5
+# attaches every dataset to the one time scale, whose list of them holds at most 4085
+# (measured: a chain of 1000 spans ran, then failed with an input/output error when its
+# run was closed; 100 spans, 1213 datasets, closed cleanly).  100 of each stay below
+# 2000 datasets; a cable system described table by table has a few dozen at most.
+MAX_BODIES = 100
+MAX_SPANS = 100
 # Most time steps of a run: 1e9 steps of the smallest model take hours and write
 # gigabytes; a step count beyond it is a typo in dt or t_end.
 MAX_STEPS = 10**9
 
 
+# Longest quotation of a user's value in an error message: a 2e6-entry array or a 50 MB
+# string made one-line errors of 9-50 MB (issue 22, item 14).  80 characters show what the
+# value starts with, which is enough to find it in the file.
+MAX_QUOTED = 80
+
+_REPR = reprlib.Repr()
+_REPR.maxlevel = 3
+_REPR.maxtuple = _REPR.maxlist = _REPR.maxdict = _REPR.maxset = 8
+_REPR.maxstring = _REPR.maxother = _REPR.maxlong = 60
+
+
+def quoted(value: Any) -> str:
+    """``repr(value)`` for an error message, cut to about :data:`MAX_QUOTED` characters with
+    the full size: ``'aaaa...aaaa' (50000000 characters)``, ``[1.0, 1.0, ...] (2000000
+    entries)``.  Never builds the full repr of a large or deeply nested value."""
+    try:
+        text = _REPR.repr(value)
+    except RecursionError:  # a user type's own __repr__
+        text = f"<{type(value).__name__}>"
+    size = ""
+    if isinstance(value, str | bytes) and len(value) > _REPR.maxstring:
+        size = f" ({len(value)} characters)"
+    elif isinstance(value, list | tuple | dict | set) and len(value) > _REPR.maxlist:
+        size = f" ({len(value)} entries)"
+    if len(text) > MAX_QUOTED:
+        text = text[: MAX_QUOTED - 3] + "..."
+    return text + size
+
+
+def _cut(text: str) -> str:
+    """Plain text (a key, a name) cut like :func:`quoted`."""
+    if len(text) <= MAX_QUOTED:
+        return text
+    return f"{text[: MAX_QUOTED - 3]}... ({len(text)} characters)"
+
+
 def _check(ok: bool, name: str, value: Any, allowed: str) -> None:
     if not ok:
-        raise ValueError(f"{name} = {value!r}: must be {allowed}")
+        raise ValueError(f"{name} = {quoted(value)}: must be {allowed}")
 
 
 def _positive(obj: Any, *names: str) -> None:
@@ -78,10 +133,10 @@ def _finite(obj: Any) -> None:
         items = v if isinstance(v, tuple) else (v,)
         for x in items:
             if isinstance(x, float) and not math.isfinite(x):
-                raise ValueError(f"{f.name} = {v!r}: must be finite (not nan or inf)")
+                raise ValueError(f"{f.name} = {quoted(v)}: must be finite (not nan or inf)")
             # an integer the compiled loop cannot hold (int64) is no count of anything
             if isinstance(x, int) and not isinstance(x, bool) and abs(x) > MAX_INT:
-                raise ValueError(f"{f.name} = {v!r}: must be at most {MAX_INT:.3g} in size")
+                raise ValueError(f"{f.name} = {quoted(v)}: must be at most {MAX_INT:.3g} in size")
 
 
 # Names become HDF5 group names (``spans/<name>/...``, ``<body>/position``) and parts of
@@ -280,6 +335,16 @@ class Drive:
     shaper_tolerance: float = 0.05  # EI: residual vibration allowed at the design frequency
 
     def __post_init__(self) -> None:
+        # first, before anything walks the arrays: their length is the cost of the shaper
+        for n in ("shaper_frequency", "shaper_damping"):
+            v = getattr(self, n)
+            _check(
+                len(v) <= MAX_SHAPER_MODES,
+                n,
+                v,
+                f"an array of at most {MAX_SHAPER_MODES} values (one shaper per mode, "
+                "convolved; fem.config.MAX_SHAPER_MODES)",
+            )
         _check(
             self.controller in ("none", "pi", "pid"),
             "controller",
@@ -308,7 +373,13 @@ class Drive:
             self.shaper,
             "'none', 'zv', 'zvd' or 'ei'",
         )
-        _check(self.shaper_modes >= 1, "shaper_modes", self.shaper_modes, ">= 1")
+        _check(
+            1 <= self.shaper_modes <= MAX_SHAPER_MODES,
+            "shaper_modes",
+            self.shaper_modes,
+            f"in [1, {MAX_SHAPER_MODES}] (one shaper per mode, convolved; "
+            "fem.config.MAX_SHAPER_MODES)",
+        )
         f, z = self.shaper_frequency, self.shaper_damping
         num = lambda x: isinstance(x, int | float) and not isinstance(x, bool)  # noqa: E731
         _check(
@@ -688,7 +759,7 @@ class Span:
             self.start != self.end,
             "end",
             self.end,
-            f"a body other than start = {self.start!r}: a span joins two bodies",
+            f"a body other than start = {quoted(self.start)}: a span joins two bodies",
         )
 
 
@@ -729,6 +800,8 @@ class Config:
     spans: tuple[Span, ...] = ()
 
     def __post_init__(self) -> None:
+        for n, most in (("bodies", MAX_BODIES), ("spans", MAX_SPANS)):
+            _check_count(n, len(getattr(self, n)), most)
         _finite(self)
         if self.cable.kinematics == "planar":
             _check(
@@ -769,7 +842,7 @@ class Config:
                         getattr(s, end) in names,
                         f"spans[{i}].{end}",
                         getattr(s, end),
-                        f"one of the body names {names}",
+                        f"one of the body names {quoted(names)}",
                     )
             for i, b in enumerate(self.bodies):
                 _check(
@@ -809,6 +882,14 @@ class Config:
                 "ramp, and a ramp of fewer steps is not resolved (raise ramp_time or lower "
                 "solver.dt)",
             )
+
+
+def _check_count(key: str, n: int, most: int) -> None:
+    if n > most:
+        raise ValueError(
+            f"{key}: {n} [[{key}]] tables; at most {most} (fem.config.MAX_{key.upper()}: "
+            "every one writes datasets to the results file, which HDF5 holds to about 4000)"
+        )
 
 
 def _check_drive(cfg: Config) -> None:
@@ -893,13 +974,14 @@ def _type_name(tp: Any) -> str:
 
 def _build(cls: type, data: dict[str, Any], path: str) -> Any:
     if not isinstance(data, dict):
-        raise ValueError(f"{path} = {data!r}: must be a table")
+        raise ValueError(f"{path} = {quoted(data)}: must be a table")
     hints = typing.get_type_hints(cls)
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - names)
     if unknown:
         raise ValueError(
-            f"{path + '.' if path else ''}{unknown[0]} = {data[unknown[0]]!r}: unknown key;"
+            f"{path + '.' if path else ''}{_cut(unknown[0])} = {quoted(data[unknown[0]])}: "
+            "unknown key;"
             f" allowed keys"
             f"{' of ' + path if path else ''} are {sorted(names)}"
         )
@@ -913,12 +995,14 @@ def _build(cls: type, data: dict[str, Any], path: str) -> Any:
         elif typing.get_origin(tp) is tuple and typing.get_args(tp)[0] in (Body, Span):
             item = typing.get_args(tp)[0]
             if not isinstance(value, list):
-                raise ValueError(f"{key} = {value!r}: must be an array of tables")
+                raise ValueError(f"{key} = {quoted(value)}: must be an array of tables")
+            # before the tables are built: 200 000 of them took seconds to refuse
+            _check_count(key, len(value), MAX_BODIES if item is Body else MAX_SPANS)
             kwargs[name] = tuple(_build(item, v, f"{key}[{i}]") for i, v in enumerate(value))
         else:
             ok, cv = _type_ok(value, tp)
             if not ok:
-                raise ValueError(f"{key} = {value!r}: must be {_type_name(tp)}")
+                raise ValueError(f"{key} = {quoted(value)}: must be {_type_name(tp)}")
             kwargs[name] = cv
     try:
         return cls(**kwargs)
@@ -932,11 +1016,41 @@ def _build(cls: type, data: dict[str, Any], path: str) -> Any:
 _DEFAULT_SECTIONS: dict[str, Any] = {}
 
 
+# Deepest nesting of arrays and tables a config may have: its own deepest value is three
+# levels down ([[bodies]], a table, a value), an array of arrays a fourth.  Deeper input is
+# no config, and at 3000-5000 levels the parser and the checks (which recurse once per
+# level) ended in a RecursionError traceback.
+MAX_DEPTH = 16
+_TOO_DEEP = (
+    f"arrays or tables nested too deeply (a config nests at most {MAX_DEPTH} levels; "
+    "fem.config.MAX_DEPTH)"
+)
+
+
+def _check_depth(data: Any, where: str) -> None:
+    """ValueError naming ``where`` and the key if ``data`` nests deeper than MAX_DEPTH
+    (walked without recursion, so that any depth is refused in one line)."""
+    nested = (dict, list, tuple)
+    stack = [(data, "", 1)]
+    while stack:
+        node, key, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            at = f" (at {_cut(key)})" if key else ""
+            raise ValueError(f"{where}: {_TOO_DEEP}{at}")
+        if isinstance(node, dict):
+            for k, v in node.items():
+                if isinstance(v, nested):
+                    stack.append((v, f"{key}.{k}" if key else str(k), depth + 1))
+        else:
+            stack.extend((v, key, depth + 1) for v in node if isinstance(v, nested))
+
+
 def from_dict(data: dict[str, Any]) -> Config:
     """Build a validated :class:`Config` from a nested dict (as read from TOML).
 
     Sections that are given only in part keep the defaults for the keys they omit.
     """
+    _check_depth(data, "config")
     return _build(Config, data, "")
 
 
@@ -956,6 +1070,9 @@ def load(path: str | Path, overrides: typing.Sequence[str] = ()) -> Config:
             raise ValueError(
                 f"{path}: not valid TOML: not UTF-8 text (byte {exc.start}: {exc.reason})"
             ) from None
+        except RecursionError:  # tomllib recurses once per level of nesting
+            raise ValueError(f"{path}: {_TOO_DEEP}") from None
+    _check_depth(data, str(path))
     return from_dict(apply_overrides(data, overrides))
 
 
@@ -964,6 +1081,8 @@ def _parse_value(text: str) -> Any:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text  # a bare word is a string
+    except RecursionError:
+        raise ValueError(f"value {quoted(text)}: {_TOO_DEEP}") from None
 
 
 def apply_overrides(data: dict[str, Any], overrides: typing.Sequence[str]) -> dict[str, Any]:
@@ -973,19 +1092,19 @@ def apply_overrides(data: dict[str, Any], overrides: typing.Sequence[str]) -> di
     out = copy.deepcopy(data)
     for item in overrides:
         if "=" not in item:
-            raise ValueError(f"--set {item!r}: expected KEY=VALUE, e.g. load.speed=3")
+            raise ValueError(f"--set {quoted(item)}: expected KEY=VALUE, e.g. load.speed=3")
         key, text = item.split("=", 1)
         parts = key.strip().split(".")
         if any(not p.strip() for p in parts):
             raise ValueError(
-                f"--set {item!r}: the key {key.strip()!r} has an empty part; expected "
+                f"--set {quoted(item)}: the key {quoted(key.strip())} has an empty part; expected "
                 "SECTION.KEY=VALUE, e.g. load.speed=3"
             )
         node = out
         for p in parts[:-1]:
             node = node.setdefault(p, {})
             if not isinstance(node, dict):
-                raise ValueError(f"--set {item!r}: {p} is not a section")
+                raise ValueError(f"--set {quoted(item)}: {_cut(p)} is not a section")
         node[parts[-1]] = _parse_value(text.strip())
     return out
 

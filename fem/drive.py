@@ -39,7 +39,7 @@ import numpy as np
 from numba import njit
 
 import jitcache  # noqa: F401  (Numba's cache folder and fast load, before any kernel)
-from fem.config import MIN_RAMP_STEPS, Config
+from fem.config import MAX_SHAPER_MODES, MIN_RAMP_STEPS, Config
 from fem.model import Field
 
 # compiled without Numba's runtime (_nrt=False) unless a function allocates: no reference
@@ -110,10 +110,25 @@ def speed_profile(t, V, tr, th):
 
 # ------------------------------------------------------------------------- shapers
 
+# Impulses of a convolved shaper that lie within this fraction of the time step of each
+# other are merged into one (their amplitudes summed, at their amplitude-weighted mean
+# time), after each convolution: n modes convolved give 2^n (ZV) or 3^n (ZVD, EI)
+# impulses otherwise, and every impulse is a term of the reference at every evaluation
+# (16 ZV modes took 20 s, 24 took 0.9 GB).  Merged, a shaper of duration D has at most
+# D / (MERGE_FRACTION dt) + 1 impulses.  The weighted mean keeps the train's first moment,
+# so the merged reference speed differs from the unmerged one by at most w^2 / 8 times
+# its second derivative, w = MERGE_FRACTION dt the width of a merged group (1.5e-9 of V
+# for the paper's 2 s ramp at dt = 1e-3 s), far below the time integration's own O(dt^2)
+# error; a mode's residual vibration changes by at most (omega w)^2 / 8 of the merged
+# amplitude, 1.2e-2 at the step's Nyquist frequency and 1.2e-4 a decade below it.
+# Coincident times (a mode listed twice, harmonics under ZVD) merge to round-off.
+MERGE_FRACTION = 0.1
+
 
 @dataclass(frozen=True)
 class Shaper:
-    """A train of impulses ``sum A_i delta(t - t_i)``, ``sum A_i = 1``, ``t_0 = 0``.
+    """A train of impulses ``sum A_i delta(t - t_i)``, ``sum A_i = 1``, ``t_0 = 0`` (within
+    the merge width of :meth:`merged`).
 
     ``modes``: the (frequency Hz, damping ratio) pairs it was designed for.
     """
@@ -144,11 +159,36 @@ class Shaper:
         return np.exp(-z * w * t[-1]) * np.abs(s)
 
     def convolve(self, other: Shaper) -> Shaper:
-        """The shaper that applies both (impulse trains convolved)."""
+        """The shaper that applies both (impulse trains convolved, every pair of impulses
+        kept: ``len(self) * len(other)`` of them; :meth:`merged` joins coincident ones)."""
         t = (self.times[:, None] + other.times[None, :]).ravel()
         A = (self.amplitudes[:, None] * other.amplitudes[None, :]).ravel()
         order = np.argsort(t, kind="stable")
         return Shaper(f"{self.kind}*{other.kind}", t[order], A[order], self.modes + other.modes)
+
+    def merged(self, width: float) -> Shaper:
+        """The shaper with each group of impulses that lie within ``width`` (s) of the
+        group's first merged into one: amplitudes summed, at their amplitude-weighted mean
+        time (the train's first moment kept; the amplitudes are positive).  Groups start
+        more than ``width`` apart, so at most ``duration / width + 1`` impulses remain;
+        ``width = 0`` merges equal times only."""
+        t, A = self.times, self.amplitudes
+        if len(t) < 2 or np.all(np.diff(t) > width):
+            return self
+        start = np.empty(len(t), dtype=bool)  # where a group begins
+        first = t[0]
+        start[0] = True
+        for i in range(1, len(t)):
+            start[i] = t[i] - first > width
+            if start[i]:
+                first = t[i]
+        group = np.cumsum(start) - 1
+        amp = np.bincount(group, weights=A)
+        at = np.bincount(group, weights=A * t) / amp
+        return Shaper(self.kind, at, amp, self.modes)
+
+    def __len__(self) -> int:
+        return len(self.times)
 
 
 def _check_mode(frequency: float, damping: float) -> None:
@@ -243,9 +283,18 @@ def ei(frequency: float, damping: float = 0.0, tolerance: float = 0.05) -> Shape
 
 
 def shaper(
-    kind: str, modes: Sequence[tuple[float, float]], tolerance: float = 0.05
+    kind: str,
+    modes: Sequence[tuple[float, float]],
+    tolerance: float = 0.05,
+    merge_width: float = 0.0,
 ) -> Shaper | None:
-    """The shaper ``kind`` ("zv", "zvd", "ei") for every mode, convolved; None for "none"."""
+    """The shaper ``kind`` ("zv", "zvd", "ei") for every mode, convolved; None for "none".
+
+    After each convolution the impulses within ``merge_width`` (s) of each other are
+    merged (:meth:`Shaper.merged`; the drive passes ``MERGE_FRACTION * dt``): the work and
+    the impulses are then bounded by the shaper's duration over ``merge_width``, not
+    exponential in the number of modes.  At most ``fem.config.MAX_SHAPER_MODES`` modes.
+    """
     if kind == "none":
         return None
     make = {"zv": zv, "zvd": zvd, "ei": lambda f, z: ei(f, z, tolerance)}
@@ -253,10 +302,17 @@ def shaper(
         raise ValueError(f"shaper = {kind!r}: must be 'none', 'zv', 'zvd' or 'ei'")
     if not modes:
         raise ValueError("shaper: no mode to shape")
+    if len(modes) > MAX_SHAPER_MODES:
+        raise ValueError(
+            f"shaper: {len(modes)} modes; at most {MAX_SHAPER_MODES} "
+            "(fem.config.MAX_SHAPER_MODES: one shaper per mode, convolved)"
+        )
+    if not (math.isfinite(merge_width) and merge_width >= 0.0):
+        raise ValueError(f"shaper merge_width = {merge_width!r}: must be >= 0 s")
     out = None
     for f, z in modes:
         s = make[kind](f, z)
-        out = s if out is None else out.convolve(s)
+        out = s if out is None else out.convolve(s).merged(merge_width)
     return out
 
 
@@ -542,7 +598,9 @@ class Drive:
                         "drive.shaper_frequency"
                     )
                 mode_list = modes(dc.shaper_modes)
-            self.shaper = shaper(dc.shaper, mode_list, dc.shaper_tolerance)
+            self.shaper = shaper(
+                dc.shaper, mode_list, dc.shaper_tolerance, MERGE_FRACTION * cfg.solver.dt
+            )
             # the ramp the shaper convolves is what is left of load.ramp_time: it needs
             # the steps of any ramp (fem.config.MIN_RAMP_STEPS; with 1e-7 s left the
             # cruise came out at 0.043 m/s instead of 2)

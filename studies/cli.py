@@ -71,10 +71,20 @@ def raise_on_sigterm() -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
+# Longest error line printed: the longest the project writes itself (an unknown key with
+# the allowed keys of [drive], the memory estimate) are under 400 characters.  A longer one
+# quotes a value that was not cut where it was raised (a 50 MB string made a 50 MB line).
+MAX_ERROR_CHARS = 1000
+
+
 def one_line(text: object) -> str:
-    """The first line of a message (HDF5's messages run over several)."""
+    """The first line of a message (HDF5's messages run over several), at most
+    :data:`MAX_ERROR_CHARS` characters (cut with its full length)."""
     lines = [s.strip() for s in str(text).strip().splitlines() if s.strip()]
-    return lines[0] if lines else type(text).__name__
+    line = lines[0] if lines else type(text).__name__
+    if len(line) > MAX_ERROR_CHARS:
+        line = f"{line[: MAX_ERROR_CHARS - 40]}... (message cut: {len(line)} characters)"
+    return line
 
 
 def error(message: object, code: int = EXIT_USAGE) -> int:

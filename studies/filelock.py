@@ -31,7 +31,7 @@ import socket
 import time
 from pathlib import Path
 
-__all__ = ["FileLock", "FileLockedError", "acquire", "is_locked", "lock_path"]
+__all__ = ["FileLock", "FileLockedError", "acquire", "is_locked", "lock_path", "symlink_loop"]
 
 try:  # POSIX; elsewhere only the O_EXCL sidecar is used
     import fcntl
@@ -49,6 +49,26 @@ class FileLockedError(BlockingIOError):
         return str(self.strerror)
 
 
+def symlink_loop(path: str | Path) -> Path | None:
+    """The first part of ``path`` (a folder on the way, or the file itself) that the
+    system cannot resolve for symbolic links leading round in a loop (``ELOOP``: a link to
+    itself, two links to each other, or more than 40 links in a row), None if none does.
+
+    ``Path.exists`` says False for such a part, as for a missing one: ``--out loop/x.h5``
+    under a link ``loop -> loop`` was then reported as "cannot write in <parent> (File
+    exists)", and ``Path.resolve`` raised RuntimeError.
+    """
+    parts = Path(path).absolute().parts
+    for i in range(1, len(parts) + 1):
+        q = Path(*parts[:i])
+        try:
+            os.stat(q)
+        except OSError as exc:
+            # past a part that is missing (or not a folder) nothing more exists
+            return q if exc.errno == errno.ELOOP else None
+    return None
+
+
 def lock_path(path: str | Path) -> Path:
     """The sidecar lock file of ``path``: ``<path>.lock`` beside the file itself.
 
@@ -57,6 +77,9 @@ def lock_path(path: str | Path) -> Path:
     writer took ``link.h5.lock`` and wrote into ``target.h5`` beside a live run, and with
     HDF5's own locking off the file was left unreadable).  A hard link is another name
     of the file and is not seen."""
+    loop = symlink_loop(path)
+    if loop is not None:  # realpath leaves such a link as it is: no file to take a lock on
+        raise OSError(errno.ELOOP, f"{loop} is a symbolic link loop", str(path))
     p = Path(os.path.realpath(path))
     return p.with_name(p.name + ".lock")
 

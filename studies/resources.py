@@ -24,7 +24,11 @@ The estimate (:func:`estimate_memory`) is a sum of terms, each with its own coun
 * ``output``: the records the writer buffers before a flush (``flush_every`` of them, or
   ``flush_bytes`` of values, or a chunk's), twice (the list of rows and the block made
   of it when it is written); with per-element fields, HDF5's buffers of whole dataset
-  chunks (``HDF5_CHUNK_BUFFERS``).
+  chunks (``HDF5_CHUNK_BUFFERS``);
+* ``drive``: what the drive allocates by the length of its lists and of the run
+  (:func:`drive_bytes`): the shaper's impulses, the sensor noise of every sample, and for
+  a shaper of the model's own modes (``drive.shaper_frequency = []``) the dense
+  eigen-analysis of the loop and the second model it is made of.
 """
 
 from __future__ import annotations
@@ -35,7 +39,13 @@ from pathlib import Path
 
 from fem.config import Config
 
-__all__ = ["MemoryEstimate", "MemoryEstimateError", "available_memory", "check_memory"]
+__all__ = [
+    "MemoryEstimate",
+    "MemoryEstimateError",
+    "available_memory",
+    "check_memory",
+    "drive_bytes",
+]
 
 GiB = 2**30
 MiB = 2**20
@@ -72,6 +82,20 @@ HDF5_CHUNK_BUFFERS = 6
 BYTES_PER_VALUE = 112
 
 
+# The drive (fem.drive.Drive).  A shaper of n modes is n single-mode shapers of 2 (ZV) or 3
+# (ZVD, EI) impulses convolved; before each merge the convolution holds the product of
+# the impulses so far and a mode's, with its times, amplitudes, sort order and groups:
+# about 96 bytes per impulse, at most 3^8 of them (fem.config.MAX_SHAPER_MODES).
+IMPULSE_BYTES = 96
+# A shaper of the model's own modes (fem.linearise.shaping_modes) builds a second model
+# at the cruise position and analyses the loop densely: K, C and M (n x n), the state
+# matrix A (2n x 2n) and its making, LAPACK's copy of it, the complex eigenvectors and
+# their inverse with its workspace, some 250 n^2 bytes counted array by array; 320 taken.
+# The modal residuals hold 2n x 4001 complex numbers (the reference at 4001 instants).
+EIGEN_BYTES_PER_DOF2 = 320
+EIGEN_BYTES_PER_DOF = 2 * 4001 * 16
+
+
 class MemoryEstimateError(ValueError):
     """The run would need more memory than this machine has available (a user error:
     make the run smaller)."""
@@ -87,17 +111,18 @@ class MemoryEstimate:
     model: int
     chunk: int
     output: int
+    drive: int = 0
 
     @property
     def total(self) -> int:
-        return self.base + self.model + self.chunk + self.output
+        return self.base + self.model + self.chunk + self.output + self.drive
 
     def describe(self) -> str:
         parts = [
             f"model {_size(self.model)}",
             f"records of a chunk {_size(self.chunk)}",
             f"output buffer {_size(self.output)}",
-        ]
+        ] + ([f"drive {_size(self.drive)}"] if self.drive >= MiB else [])
         return f"about {_size(self.total)} ({self.ndof:.3g} DOFs: {', '.join(parts)})"
 
 
@@ -121,13 +146,30 @@ def _counts(cfg: Config) -> tuple[int, int, int, list[int]]:
     return ndof, sum(per_span), sum(n + 1 for n in per_span), per_span
 
 
+def drive_bytes(cfg: Config, ndof: int) -> int:
+    """Bytes the drive of ``cfg`` allocates by its input (module docstring, ``drive``)."""
+    d = cfg.drive
+    total = 0
+    if d.shaper != "none":
+        n_modes = len(d.shaper_frequency) or d.shaper_modes
+        total += IMPULSE_BYTES * (2 if d.shaper == "zv" else 3) ** n_modes
+        if not d.shaper_frequency:
+            n = ndof + 2  # and the controller's states
+            total += EIGEN_BYTES_PER_DOF2 * n * n + EIGEN_BYTES_PER_DOF * n
+            total += BYTES_PER_DOF * ndof
+    if d.controller != "none" and d.noise > 0.0:  # one number per sample (fem.drive.Drive)
+        period = d.sample_period or cfg.solver.dt
+        total += 8 * (int(cfg.solver.t_end / period) + 3)
+    return total
+
+
 def estimate_memory(cfg: Config) -> MemoryEstimate:
     """The memory a run of ``cfg`` needs at its peak (bytes, by term)."""
     ndof, n_el, _, per_span = _counts(cfg)
     every, steps = cfg.output.every, cfg.solver.steps
     full = cfg.output.fields == "full"
     # scalar channels: a handful per body and per span, and the audit; generous
-    n_scalars = 64 + 12 * len(per_span)
+    n_scalars = 64 + 12 * len(per_span) + 8 * len(cfg.bodies)
     n_arrays = 4 * len(per_span) if full else 0
     width = n_scalars + (4 * n_el if full else 0)  # numbers in one record row
     # steps in a chunk: the first 16, then 0.2 s at the fastest step rate, and records of
@@ -153,6 +195,7 @@ def estimate_memory(cfg: Config) -> MemoryEstimate:
         model=BYTES_PER_DOF * ndof,
         chunk=chunk,
         output=output,
+        drive=drive_bytes(cfg, ndof),
     )
 
 
@@ -220,6 +263,12 @@ def check_memory(
         )
         if cfg.output.fields == "full" and est.output + est.chunk > est.model:
             fix = 'set output.fields = "spans" (per-element fields take most of it), or ' + fix
+        d = cfg.drive
+        if d.shaper != "none" and not d.shaper_frequency and est.drive > est.model:
+            fix = (
+                "give drive.shaper_frequency (the modes' eigen-analysis is dense, "
+                "n^2 in the DOFs), or " + fix
+            )
         if parallel > 1:
             fix += ", or fewer --workers"
         raise MemoryEstimateError(

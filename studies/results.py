@@ -44,6 +44,7 @@ __all__ = [
     "OutputPathError",
     "RunWriter",
     "RunData",
+    "check_no_symlink_loop",
     "check_output_file",
     "check_run_name",
     "read_run",
@@ -120,6 +121,18 @@ def _exists(p: Path) -> bool:
         return False
 
 
+def check_no_symlink_loop(path: str | Path, option: str = "--out") -> None:
+    """:class:`OutputPathError` naming ``option`` if ``path`` runs through a symbolic link
+    loop (:func:`studies.filelock.symlink_loop`)."""
+    loop = filelock.symlink_loop(path)
+    if loop is not None:
+        what = f"{option} {path}" + ("" if loop == Path(path).absolute() else f": {loop}")
+        raise OutputPathError(
+            f"{what} is a symbolic link loop (a link that leads back to itself, or too many "
+            "links in a row): give another path, or fix the link"
+        )
+
+
 def _existing_ancestor(path: Path) -> Path:
     p = path.absolute().parent
     while not _exists(p) and p != p.parent:
@@ -155,11 +168,13 @@ def check_output_file(path: str | Path, *, option: str = "--out", hdf5: bool = T
 
     Raises :class:`OutputPathError` naming ``option`` if it is a directory, an existing
     file that is not HDF5, or in a folder that cannot be written (a read-only
-    filesystem, no permission, a file where a folder should be).
+    filesystem, no permission, a file where a folder should be), or if the path runs
+    through a symbolic link loop.
     """
     import h5py
 
     p = Path(path)
+    check_no_symlink_loop(p, option)
     _check_name_length(p, option)
     if p.is_dir():
         raise OutputPathError(f"{option} {p} is a directory: give a file name, e.g. {p}/run.h5")

@@ -228,6 +228,9 @@ class SweepConfig:
             )
         if not str(self.out).strip():
             raise ValueError("out = '': must be a folder")
+        from studies.results import check_no_symlink_loop
+
+        check_no_symlink_loop(self.out)  # Path.resolve (cases) raised RuntimeError
 
     @property
     def keys(self) -> tuple[str, ...]:
