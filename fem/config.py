@@ -50,13 +50,13 @@ __all__ = [
 MAX_INT = 2**53
 # Most modes an input shaper is designed for (drive.shaper_frequency, drive.shaper_modes).
 # One shaper per mode, convolved: n modes give up to 2^n (ZV) or 3^n (ZVD, EI) impulses,
-# each a term of the shaped reference at every evaluation of the drive.  At 8 modes, the
-# 6561 impulses of ZVD (fewer once coincident times are merged, fem.drive.shaper) cost
-# seconds per 10^4 steps, and each mode lengthens the shaped move by half a period (ZV)
-# or a period (ZVD, EI) of its own; a drive is designed for the few lowest modes that the
-# vehicle's speed shows (three in docs/control.md).  Beyond 8 the run time doubles or
-# triples per mode (16 ZV modes took 20 s, 24 took 0.9 GB; 200 000 used the machine's
-# whole memory).
+# each a term of the shaped reference at every evaluation of the drive.  Measured at 8
+# ZVD modes (3 to 9.3 Hz): 3598 impulses once those within dt / 10 are merged
+# (fem.drive.shaper), and the 8-DOF model's 6000 steps took 2.65 s against 0.74 s with one
+# mode.  Each mode also lengthens the shaped move by half a period (ZV) or a period (ZVD,
+# EI) of its own, and a drive is designed for the few lowest modes that the vehicle's
+# speed shows (three in docs/control.md).  Beyond 8 the cost doubles or triples per mode
+# (unmerged, 16 ZV modes took 20 s, 24 took 0.9 GB; 200 000 used the machine's memory).
 MAX_SHAPER_MODES = 8
 # Most [[bodies]] and [[spans]] tables of a custom system.  Every body and span writes a
 # group of datasets to the results file (a mass body 3, a span about 9 to 13), and HDF5

@@ -90,10 +90,13 @@ IMPULSE_BYTES = 96
 # A shaper of the model's own modes (fem.linearise.shaping_modes) builds a second model
 # at the cruise position and analyses the loop densely: K, C and M (n x n), the state
 # matrix A (2n x 2n) and its making, LAPACK's copy of it, the complex eigenvectors and
-# their inverse with its workspace, some 250 n^2 bytes counted array by array; 320 taken.
-# The modal residuals hold 2n x 4001 complex numbers (the reference at 4001 instants).
-EIGEN_BYTES_PER_DOF2 = 320
-EIGEN_BYTES_PER_DOF = 2 * 4001 * 16
+# their inverse with its workspace; the modal residuals hold 2n x 4001 complex numbers
+# (the reference at 4001 instants, 128 KiB per DOF).  Measured with
+# scripts/measure_shaper_memory.py: the peak rose by 110, 298 and 346 MiB at 302, 602
+# and 902 DOFs (the first two fit 460 B n^2 + 230 KiB n); taken as 640 B n^2 + 256 KiB n,
+# 1.2, 1.3 and 2.1 times the measured rises.
+EIGEN_BYTES_PER_DOF2 = 640
+EIGEN_BYTES_PER_DOF = 256 * 1024
 
 
 class MemoryEstimateError(ValueError):
