@@ -115,16 +115,31 @@ class Cable:
     diameter: float = 0.017  # m, hydrodynamic diameter (drag); buoyancy uses the area
     drag_normal: float = 1.2  # normal drag coefficient (Morison, on the diameter)
     drag_tangential: float = 0.01  # tangential drag coefficient (on the perimeter pi d)
+    # largest strain T / EA a result is trusted at (the law is linear-elastic): above it
+    # the run is marked "complete, strain limit exceeded" (docs/config.md gives the source)
+    max_strain: float = 0.03
 
     def __post_init__(self) -> None:
         _finite(self)
-        _positive(self, "youngs_modulus", "area", "density", "diameter")
+        _positive(self, "youngs_modulus", "area", "density", "diameter", "max_strain")
         _non_negative(self, "retardation_time", "pretension", "drag_normal", "drag_tangential")
         _check(
             self.kinematics in ("axial", "planar"),
             "kinematics",
             self.kinematics,
             "'axial' or 'planar'",
+        )
+        # a pretension already beyond the limit cannot give a trusted answer: refused
+        # here rather than run and marked
+        limit = self.max_strain * self.EA
+        _check(
+            self.pretension <= limit,
+            "pretension",
+            self.pretension,
+            f"at most cable.max_strain x EA = {self.max_strain:g} x {self.EA:.4g} N = "
+            f"{limit:.4g} N: the cable would start at the strain T0 / EA = "
+            f"{self.pretension / self.EA:.3g}, beyond its linear-elastic range (lower the "
+            "pretension, or raise cable.max_strain if the rope is rated for it)",
         )
 
     @property

@@ -208,6 +208,13 @@ class AuditWarning(UserWarning):
     """A run ended, but its energy audit does not close within output.audit_tolerance."""
 
 
+class StrainWarning(AuditWarning):
+    """A run ended, but its peak strain T / EA exceeds ``cable.max_strain``: the answer
+    lies outside the linear-elastic law it was computed with.  An :class:`AuditWarning`,
+    so that whatever reports a failed audit (a study's status, ``studies.run``'s exit
+    code 3) reports this too."""
+
+
 class CompressionWarning(UserWarning):
     """A cable modelled without slack (cable.slack = false) carried compression."""
 
@@ -298,6 +305,41 @@ def _judge_audit(audit: Audit, data: dict, cfg: Config, summary: dict) -> str:
 
     warnings.warn(msg, AuditWarning, stacklevel=3)
     return "complete, " + msg
+
+
+def _judge_strain(time: np.ndarray, data: dict, cfg: Config, summary: dict) -> str | None:
+    """The strain verdict of a run: None within ``cable.max_strain``, else the status's
+    clause (and a :class:`StrainWarning`); adds ``max_strain`` and ``strain_passed`` to
+    ``summary``.
+
+    The strain is the largest element tension over EA (the total strain of the rope,
+    T = EA eps from its unstretched length), over the recorded steps of every span.
+    """
+    import warnings
+
+    import numpy as np
+
+    from studies.summary import span_names
+
+    EA, limit = cfg.cable.EA, cfg.cable.max_strain
+    peak, span, when = 0.0, None, float("nan")
+    for name in span_names(data):
+        tension = np.asarray(data[f"spans/{name}/tension_max"])
+        if len(tension) and (span is None or tension.max() / EA > peak):
+            k = int(np.argmax(tension))
+            peak, span, when = float(tension[k]) / EA, name, float(time[k])
+    summary["max_strain"] = peak
+    summary["strain_passed"] = int(peak <= limit)
+    if peak <= limit:
+        return None
+    msg = (
+        f"strain limit exceeded: peak strain {peak:.3g} (tension {peak * EA:.4g} N) at "
+        f"t = {when:.6g} s in span {span!r} > cable.max_strain = {limit:g}: the "
+        "linear-elastic law does not hold there (lower the loads or cable.pretension, use a "
+        "stiffer rope, or raise cable.max_strain if the rope is rated for it)"
+    )
+    warnings.warn(msg, StrainWarning, stacklevel=3)
+    return msg
 
 
 def run(
@@ -411,12 +453,15 @@ def run(
     summary = summarize(t, data, cfg)
     _warn_compression(summary, data)
     _warn_runs_touch(summary, cfg)
+    strain = _judge_strain(t, data, cfg, summary)
     if not keep:
         data = {}
     audit, status = None, "complete"
     if do_audit and last is not None:
         audit = audit_of(model, last[0], last[1], float(integ.aud.energy0[0]))
         status = _judge_audit(audit, data, cfg, summary)
+    if strain is not None:  # both verdicts in one status when both fail
+        status = f"{status}; {strain}" if status != "complete" else f"complete, {strain}"
     summary["wall_time"] = wall
     stats = integ.stats | {"wall_time": wall}
     writer.close(complete=True, summary=summary, status=status)
@@ -441,7 +486,8 @@ def _parser() -> argparse.ArgumentParser:
         epilog="Example: python -m studies.run --config data/paper.toml "
         "--set load.speed=3 --set system.model=paper --out run.h5. Exit codes: 0 complete, "
         "1 the run failed (what it wrote is kept, marked), 2 bad input (nothing written), "
-        "3 complete but the energy audit failed, 130/143 stopped by SIGINT/SIGTERM; "
+        "3 complete but the energy audit failed or the strain exceeded cable.max_strain, "
+        "130/143 stopped by SIGINT/SIGTERM; "
         "docs/reliability.md",
     )
     p.add_argument(
