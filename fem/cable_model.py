@@ -81,6 +81,8 @@ class CableModel:
         A towing loop or a custom topology with ``system.model = "fe"``.
     """
 
+    initial = "unloaded"  # the state initial_state gives (solver.initial; no static solve)
+
     def __init__(self, cfg: Config) -> None:
         if cfg.cable.kinematics != "axial":
             raise ValueError(

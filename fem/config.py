@@ -439,10 +439,27 @@ class Solver:
     max_iterations: int = 20
     newton: Literal["full", "modified"] = "modified"  # modified: one factorisation per step
     backend: Literal["compiled", "python"] = "compiled"  # python: the same loop, interpreted
+    # the state at t = 0: "static" (the planar cable's equilibrium under pretension,
+    # weights and the bodies' forces at t = 0), "unloaded" (straight spans at the uniform
+    # pretension, q = 0: the axial models' only start) or "auto" (initial_of below); a
+    # str, not a Literal, so that "given" is refused with its own reason (not available yet)
+    initial: str = "auto"
 
     def __post_init__(self) -> None:
         _finite(self)
         _positive(self, "dt", "t_end", "newton_tol")
+        if self.initial == "given":  # asked for in issue 22; refused until it exists
+            raise ValueError(
+                "initial = 'given': not available yet (there is no config key for a state "
+                "to start from); use 'static', 'unloaded' or 'auto', or start a model from "
+                "your own state in Python (studies.verification.planar_common.start_from)"
+            )
+        _check(
+            self.initial in ("auto", "static", "unloaded"),
+            "initial",
+            self.initial,
+            "'auto', 'static' or 'unloaded' (docs/config.md)",
+        )
         _check(self.newton in ("full", "modified"), "newton", self.newton, "'full' or 'modified'")
         _check(
             self.backend in ("python", "compiled"),
@@ -824,6 +841,34 @@ class Config:
                 "ramp, and a ramp of fewer steps is not resolved (raise ramp_time or lower "
                 "solver.dt)",
             )
+        _check(
+            self.solver.initial != "static" or self.cable.kinematics == "planar",
+            "solver.initial",
+            "static",
+            "'unloaded' or 'auto' unless cable.kinematics = 'planar' (the axial cable and "
+            "the 8-DOF model have no static solve: they start straight at the pretension)",
+        )
+
+
+def initial_of(cfg: Config) -> str:
+    """The initial state a run of ``cfg`` starts from, "static" or "unloaded":
+    ``solver.initial`` unless it is "auto", which is
+
+    * "unloaded" for the axial cable and the 8-DOF model (their only start);
+    * "static" for the planar towing loop (its spans hang at rest, as the validation case
+      starts);
+    * for a planar custom system, "static" with gravity (the spans' weight is carried at
+      rest) and "unloaded" without: the static state then differs from the unloaded one
+      only by loads out of balance at t = 0, which act suddenly, as in the axial model
+      (with gravity and the rope's drag off the two models give the same histories).
+    """
+    if cfg.solver.initial != "auto":
+        return cfg.solver.initial
+    if cfg.system.model != "fe" or cfg.cable.kinematics != "planar":
+        return "unloaded"
+    if cfg.system.kind == "towing_loop" or cfg.environment.gravity != 0.0:
+        return "static"
+    return "unloaded"
 
 
 def _check_drive(cfg: Config) -> None:

@@ -90,6 +90,7 @@ class PaperModel:
 
     ndof = 8
     dof_names = DOF_NAMES
+    initial = "unloaded"  # the state initial_state gives (solver.initial; no static solve)
 
     def __init__(self, cfg: Config) -> None:
         if cfg.system.kind != "towing_loop":

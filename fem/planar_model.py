@@ -10,7 +10,8 @@ DOF).  The element is a geometrically exact two-node string.  Loads: gravity,
 buoyancy of the submerged fraction of a span, Morison drag on the material velocity.
 Spans are remeshed as in the axial model; the transverse field is carried over by
 cubic (or linear) interpolation.  Runs start from the static equilibrium
-(:mod:`fem.planar_static`).
+(:mod:`fem.planar_static`) or unloaded, as ``solver.initial`` says
+(:func:`fem.config.initial_of`).
 
 The class provides what the time loop's protocol asks for (fem/model.py, docs/theory.md
 4.2): ``ndof, dof_names, pattern, n_body, chains, data, kernels, energy_names,
@@ -28,7 +29,7 @@ import scipy.sparse as sp
 
 from fem import planar_kernels as pk
 from fem.cable_model import MASS_WEIGHTS, RemeshEvent
-from fem.config import Body, Config, Span
+from fem.config import Body, Config, Span, initial_of
 from fem.loading import FeedForwardTorque, feedforward_laws
 from fem.model import Field, Layout, pretension_floor
 from fem.topology import (
@@ -276,6 +277,7 @@ class PlanarModel:
         self.layout = self._record_layout()
         self.record_width = self.layout.width
         self.linear = False  # geometrically nonlinear: K, M change with the state
+        self.initial = initial_of(cfg)  # "static" or "unloaded": what initial_state gives
         self._static = None
         if self.drive.on and self.drive.sampled:  # M^-1 b at the static state
             self.drive.set_mass(self.evaluate_all(0.0, *self.initial_state())[5])
@@ -560,19 +562,26 @@ class PlanarModel:
         return pretension_floor(self.ndof, self.n_body, self.T0)
 
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """The static equilibrium under pretension and gravity (fem.planar_static), the
-        cable at rest, bodies at their configured initial velocities."""
+        """The state at t = 0 (``self.initial``, :func:`fem.config.initial_of`): the static
+        equilibrium under pretension, gravity and the bodies' forces at t = 0
+        (fem.planar_static), or the unloaded state (straight spans at the uniform
+        pretension, q = 0, as the axial model starts); the cable at rest, bodies at their
+        configured initial velocities."""
         from fem.planar_static import static_equilibrium
 
-        if self._static is None:
-            self._static = static_equilibrium(self)
+        if self.initial == "unloaded":
+            q = np.zeros(self.ndof)
+        else:
+            if self._static is None:
+                self._static = static_equilibrium(self)
+            q = self._static.q.copy()
         v = np.zeros(self.ndof)
         for b in self.bodies:
             bd = self.body_dof[b.name]
             if b.initial_velocity:
                 v[bd["theta" if b.kind == "pulley" else "x"]] = b.initial_velocity
         self.drive.reset(v)  # a run starts here: the controller's state at t = 0
-        return self._static.q.copy(), v
+        return q, v
 
     # -- Python-side helpers (tests, analysis) -------------------------------------------
     def csc(self, data: np.ndarray) -> sp.csc_matrix:

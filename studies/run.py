@@ -156,6 +156,7 @@ class RunResult:
     path: Path | None = None
     name: str = "run"
     remesh: list = field(default_factory=list)
+    initial: str = ""  # the initial state: "static", "unloaded" (fem.config.initial_of)
 
 
 def _event_record(t: float, ev, with_lengths: bool) -> dict:
@@ -377,6 +378,8 @@ def run(
     from studies.summary import summarize
 
     model = model if model is not None else build_model(cfg)
+    # the state the run starts from, as the model says (a study may have set its own)
+    initial = getattr(model, "initial", config_mod.initial_of(cfg))
     settings = Settings.from_config(cfg)
     integ = Integrator(model, settings)
     writer = (
@@ -387,7 +390,7 @@ def run(
             name,
             config_text=config_mod.to_toml(cfg),
             overwrite=overwrite,
-            attrs={"model": cfg.system.model, "ndof": model.ndof},
+            attrs={"model": cfg.system.model, "ndof": model.ndof, "initial_state": initial},
         )
     )
     bar = None
@@ -474,6 +477,7 @@ def run(
         path=None if out is None else Path(out),
         name=name,
         remesh=remesh,
+        initial=initial,
     )
 
 
@@ -606,6 +610,7 @@ def _main(argv: Sequence[str] | None) -> int:
         f"wrote {args.out}:{args.name}  ({res.stats['steps']} steps, "
         f"{res.stats['wall_time']:.2f} s wall)"
     )
+    print(f"  initial state: {res.initial} (solver.initial = {cfg.solver.initial!r})")
     width = max(len(k) for k in res.summary)
     for k, v in res.summary.items():
         print(f"  {k:<{width}}  {v:.6g}")

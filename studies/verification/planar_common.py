@@ -18,6 +18,7 @@ def start_from(model, q0: np.ndarray, v0: np.ndarray):
     at rest (a free vibration starts from a given displacement and velocity)."""
     q0, v0 = np.array(q0, dtype=float), np.array(v0, dtype=float)
     model.initial_state = lambda: (q0.copy(), v0.copy())
+    model.initial = "given"  # what a run records as its initial state
     return model
 
 
