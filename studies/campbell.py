@@ -599,6 +599,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         for T0 in cc.pretensions:  # every state's config before anything runs
             for x in (*cc.positions, cc.speed_position):
                 cc.config(T0, x)
+        from studies.resources import check_memory
+
+        # every state has the same mesh: one estimate (the model, its static state and the
+        # eigen-solver's vectors), before any model is built
+        check_memory(
+            cc.config(cc.pretensions[0], cc.positions[0]),
+            modes=cc.eigenpairs,
+            what="each state of the diagram",
+            fix="use fewer elements (--elements)",
+        )
         from studies.cli import check_new_output
 
         check_new_output(cc.out, cc.overwrite)

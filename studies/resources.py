@@ -14,6 +14,9 @@ The estimate (:func:`estimate_memory`) is a sum of terms, each with its own coun
 * ``model``: bytes per degree of freedom while the continuum model is built and run
   (assembly pattern and scatter maps, the sparse matrices, the Cholesky factor, state
   vectors); measured with ``python scripts/measure_memory.py`` and taken with a margin;
+  for the planar cable bytes per element instead (two DOFs per node, a 6 x 6 element
+  matrix, and the static solve every run starts from: ``PLANAR_BYTES_PER_ELEMENT``), and
+  for a modal analysis (``modes``) the eigen-solver's vectors besides;
 * ``chunk``: the run loop (solvers.loop.Integrator) records a chunk of steps into one
   of ``CHUNK_BUFFERS`` buffers used in turn (one written, one waiting, one computed)
   and the caller copies what it writes: that many chunks' records plus one (the model's
@@ -70,6 +73,38 @@ FLUSH_BYTES = 64 * MiB
 HDF5_CHUNK_BUFFERS = 6
 # Python's own cost of one buffered value (a NumPy scalar or array object in a list).
 BYTES_PER_VALUE = 112
+# The planar cable (fem/planar_model.py) has two DOFs per node (u, w), six per element
+# (two nodes x (axial, carriage, transverse) slots), and its arrays grow with the elements.
+# Counted from the code and measured (scripts/measure_memory.py --kinematics planar, and
+# VmHWM reset per phase at 16384 and 65536 elements per span): building the pattern holds
+# six int64 arrays of the 6 x 6 element matrix's 36 entries at once (rows, columns, keys and
+# the scatter map's three temporaries: 6 x 36 x 8 = 1728 B; measured 1.83 KiB per element
+# with the small ones); the built model keeps 0.9-1.3 KiB per element (the scatter map, 288
+# B, the nodes' maps, K, C and M of ~12 nonzeros per element); the static solve
+# (fem.planar_static, where every planar run starts) holds two residuals' K, C and M (the
+# iterate's and the trial's), the free block sliced twice and SciPy's sparse LU of it:
+# 2.05-2.1 KiB per element above the built model.  The static solve is the peak: 2.7-2.8
+# KiB per element in a fresh process (4096 to 65536 elements per span), 3.25 KiB after
+# another run in the same process (tests/test_faults_memory.py); taken as 4 KiB.  The run
+# loop's banded factor and state vectors (~0.4 KiB per element) come after the static
+# solve's temporaries are freed.
+PLANAR_BYTES_PER_ELEMENT = 4096
+# Per planar span, the scalar channels of the record (fem.planar_kernels.SPAN_CHANNELS: 16)
+# and, with per-element fields, 4 numbers per element (tension, elongation, slack, length)
+# and 4 per node (x, y, w, S): 57 bytes of values per element (slack is 1 byte).
+PLANAR_SPAN_SCALARS = 16
+PLANAR_FIELDS_PER_ELEMENT = 8
+PLANAR_ARRAYS_PER_SPAN = 8
+PLANAR_VALUE_BYTES_PER_ELEMENT = 57
+
+
+# A modal analysis (studies.campbell: scipy.sparse.linalg.eigsh in shift-invert mode)
+# keeps a Lanczos basis of max(2k + 1, 20) vectors of the DOFs, its own sparse LU of
+# K - sigma M (the static solve's size, after that one is freed) and the k mode shapes
+# twice (the shapes and M times them): 8 bytes each.
+def lanczos_vectors(k: int) -> int:
+    """Vectors of the DOFs a k-mode eigen-solve holds (basis, shapes, M x shapes)."""
+    return max(2 * k + 1, 20) + 2 * k
 
 
 class MemoryEstimateError(ValueError):
@@ -93,11 +128,12 @@ class MemoryEstimate:
         return self.base + self.model + self.chunk + self.output
 
     def describe(self) -> str:
-        parts = [
-            f"model {_size(self.model)}",
-            f"records of a chunk {_size(self.chunk)}",
-            f"output buffer {_size(self.output)}",
-        ]
+        parts = [f"model {_size(self.model)}"]
+        if self.chunk or self.output:  # a modal analysis has neither
+            parts += [
+                f"records of a chunk {_size(self.chunk)}",
+                f"output buffer {_size(self.output)}",
+            ]
         return f"about {_size(self.total)} ({self.ndof:.3g} DOFs: {', '.join(parts)})"
 
 
@@ -107,7 +143,8 @@ def _size(n: float) -> str:
 
 def _counts(cfg: Config) -> tuple[int, int, int, list[int]]:
     """(DOFs, elements, nodes, elements of each span) of the model of ``cfg``, counted
-    from the config alone (nothing is allocated)."""
+    from the config alone (nothing is allocated): the planar cable has two DOFs per
+    interior node (u, w) and a free mass a transverse one."""
     if cfg.system.model == "paper":
         return 8, 6, 0, []
     from fem.topology import elements_of, system_of
@@ -117,19 +154,36 @@ def _counts(cfg: Config) -> tuple[int, int, int, list[int]]:
     body_dofs = sum(
         (b.kind == "mass") + (b.kind == "pulley") * (1 + (b.mass > 0.0)) for b in bodies
     )
-    ndof = body_dofs + sum(n - 1 for n in per_span)
+    per_node = 1
+    if cfg.cable.kinematics == "planar":
+        per_node = 2
+        loop = cfg.system.kind == "towing_loop"
+        for b in bodies:  # a free mass moves across its span too (PlanarModel._transverse)
+            free = cfg.vehicle.transverse if loop and b.name == "vehicle" else b.transverse
+            body_dofs += b.kind == "mass" and free == "free"
+    ndof = body_dofs + per_node * sum(n - 1 for n in per_span)
     return ndof, sum(per_span), sum(n + 1 for n in per_span), per_span
 
 
-def estimate_memory(cfg: Config) -> MemoryEstimate:
-    """The memory a run of ``cfg`` needs at its peak (bytes, by term)."""
+def estimate_memory(cfg: Config, *, modes: int = 0) -> MemoryEstimate:
+    """The memory a run of ``cfg`` needs at its peak (bytes, by term); with ``modes > 0``
+    that of a modal analysis of its static state instead (``modes`` eigenpairs, no run
+    loop and no records: studies.campbell)."""
     ndof, n_el, _, per_span = _counts(cfg)
     every, steps = cfg.output.every, cfg.solver.steps
     full = cfg.output.fields == "full"
+    planar = cfg.cable.kinematics == "planar" and cfg.system.model == "fe"
+    model = PLANAR_BYTES_PER_ELEMENT * n_el if planar else BYTES_PER_DOF * ndof
+    if modes > 0:
+        model += 8 * lanczos_vectors(modes) * ndof
+        return MemoryEstimate(
+            ndof=ndof, elements=n_el, base=BASE_BYTES, model=model, chunk=0, output=0
+        )
     # scalar channels: a handful per body and per span, and the audit; generous
-    n_scalars = 64 + 12 * len(per_span)
-    n_arrays = 4 * len(per_span) if full else 0
-    width = n_scalars + (4 * n_el if full else 0)  # numbers in one record row
+    n_scalars = 64 + (PLANAR_SPAN_SCALARS + 4 if planar else 12) * len(per_span)
+    per_element = PLANAR_FIELDS_PER_ELEMENT if planar else 4
+    n_arrays = (PLANAR_ARRAYS_PER_SPAN if planar else 4) * len(per_span) if full else 0
+    width = n_scalars + (per_element * n_el if full else 0)  # numbers in one record row
     # steps in a chunk: the first 16, then 0.2 s at the fastest step rate, and records of
     # at most CHUNK_BUFFER_BYTES (but 16 steps at least)
     by_time = max(CHUNK_FIRST_STEPS, int(CHUNK_SECONDS / (FASTEST_STEP_PER_DOF * ndof)))
@@ -138,19 +192,22 @@ def estimate_memory(cfg: Config) -> MemoryEstimate:
     chunk_rows = chunk_steps // every + 2
     events = chunk_steps * len(per_span) * EVENT_WIDTH
     chunk = (CHUNK_BUFFERS + 1) * 8 * (chunk_rows * width + events)
-    values = n_scalars * 8 + (25 * n_el if n_arrays else 0)  # 8 B each, slack 1 B
+    # 8 B each, slack 1 B
+    values = n_scalars * 8 + (
+        (PLANAR_VALUE_BYTES_PER_ELEMENT if planar else 25) * n_el if n_arrays else 0
+    )
     rows = min(FLUSH_EVERY, chunk_rows, max(1, FLUSH_BYTES // max(values, 1)))
     output = rows * (2 * values + (n_scalars + n_arrays) * BYTES_PER_VALUE)
     if full and per_span:  # HDF5's buffers of whole dataset chunks (RunWriter._dataset)
         from studies.results import dataset_chunk_rows
 
-        n_max = max(per_span)
+        n_max = max(per_span) + planar  # a planar span's node arrays: N + 1 values
         output += HDF5_CHUNK_BUFFERS * 8 * dataset_chunk_rows(n_max, FLUSH_EVERY) * n_max
     return MemoryEstimate(
         ndof=ndof,
         elements=n_el,
         base=BASE_BYTES,
-        model=BYTES_PER_DOF * ndof,
+        model=model,
         chunk=chunk,
         output=output,
     )
@@ -204,16 +261,24 @@ def available_memory() -> int | None:
 
 
 def check_memory(
-    cfg: Config, *, available: int | None = None, parallel: int = 1, what: str = "the run"
+    cfg: Config,
+    *,
+    available: int | None = None,
+    parallel: int = 1,
+    what: str = "the run",
+    modes: int = 0,
+    fix: str | None = None,
 ) -> MemoryEstimate:
     """Refuse a run that cannot fit: :class:`MemoryEstimateError` with the estimate if
     ``parallel`` runs of ``cfg`` at once need more than ``available`` bytes (default:
-    :func:`available_memory`; no check if it cannot be read).  Returns the estimate."""
-    est = estimate_memory(cfg)
+    :func:`available_memory`; no check if it cannot be read).  ``modes``: the modal
+    analysis of :func:`estimate_memory` instead of a run; ``fix``: what the message tells
+    the user to change (default: the mesh keys).  Returns the estimate."""
+    est = estimate_memory(cfg, modes=modes)
     avail = available_memory() if available is None else available
     if avail is not None and parallel * est.total > avail:
         times = f"{parallel} at once x " if parallel > 1 else ""
-        fix = (
+        fix = fix or (
             "use fewer elements (mesh.elements_per_span or mesh.element_length)"
             if cfg.system.model == "fe"
             else "make the run smaller"
