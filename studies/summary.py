@@ -93,10 +93,10 @@ _PLANAR_CHANNELS = ("sag", "transverse_max", "transverse_mid", "angle_start", "a
 
 
 def _planar_span(name: str, ch: Mapping[str, np.ndarray]) -> dict[str, float]:
-    """A planar span's summary: its sag at rest (the first record: runs start from the
-    static state) and its extremes, the largest transverse displacement, the transverse
-    amplitude (largest change of w at mid-span from its value at rest) and the extremes
-    of the end angles (m, rad)."""
+    """A planar span's summary: its sag at rest (the first record: the initial state,
+    static or unloaded, solver.initial) and its extremes, the largest transverse
+    displacement, the transverse amplitude (largest change of w at mid-span from its value
+    at rest) and the extremes of the end angles (m, rad)."""
     sag, mid = np.asarray(ch["sag"]), np.asarray(ch["transverse_mid"])
     out = {
         f"sag_at_rest_{name}": float(sag[0]),
