@@ -173,16 +173,31 @@ class Cable:
     diameter: float = 0.017  # m, hydrodynamic diameter (drag); buoyancy uses the area
     drag_normal: float = 1.2  # normal drag coefficient (Morison, on the diameter)
     drag_tangential: float = 0.01  # tangential drag coefficient (on the perimeter pi d)
+    # largest strain T / EA a result is trusted at (the law is linear-elastic): above it
+    # the run is marked "complete, strain limit exceeded" (docs/config.md gives the source)
+    max_strain: float = 0.03
 
     def __post_init__(self) -> None:
         _finite(self)
-        _positive(self, "youngs_modulus", "area", "density", "diameter")
+        _positive(self, "youngs_modulus", "area", "density", "diameter", "max_strain")
         _non_negative(self, "retardation_time", "pretension", "drag_normal", "drag_tangential")
         _check(
             self.kinematics in ("axial", "planar"),
             "kinematics",
             self.kinematics,
             "'axial' or 'planar'",
+        )
+        # a pretension already beyond the limit cannot give a trusted answer: refused
+        # here rather than run and marked
+        limit = self.max_strain * self.EA
+        _check(
+            self.pretension <= limit,
+            "pretension",
+            self.pretension,
+            f"at most cable.max_strain x EA = {self.max_strain:g} x {self.EA:.4g} N = "
+            f"{limit:.4g} N: the cable would start at the strain T0 / EA = "
+            f"{self.pretension / self.EA:.3g}, beyond its linear-elastic range (lower the "
+            "pretension, or raise cable.max_strain if the rope is rated for it)",
         )
 
     @property
@@ -498,10 +513,27 @@ class Solver:
     max_iterations: int = 20
     newton: Literal["full", "modified"] = "modified"  # modified: one factorisation per step
     backend: Literal["compiled", "python"] = "compiled"  # python: the same loop, interpreted
+    # the state at t = 0: "static" (the planar cable's equilibrium under pretension,
+    # weights and the bodies' forces at t = 0), "unloaded" (straight spans at the uniform
+    # pretension, q = 0: the axial models' only start) or "auto" (initial_of below); a
+    # str, not a Literal, so that "given" is refused with its own reason (not available yet)
+    initial: str = "auto"
 
     def __post_init__(self) -> None:
         _finite(self)
         _positive(self, "dt", "t_end", "newton_tol")
+        if self.initial == "given":  # asked for in issue 22; refused until it exists
+            raise ValueError(
+                "initial = 'given': not available yet (there is no config key for a state "
+                "to start from); use 'static', 'unloaded' or 'auto', or start a model from "
+                "your own state in Python (studies.verification.planar_common.start_from)"
+            )
+        _check(
+            self.initial in ("auto", "static", "unloaded"),
+            "initial",
+            self.initial,
+            "'auto', 'static' or 'unloaded' (docs/config.md)",
+        )
         _check(self.newton in ("full", "modified"), "newton", self.newton, "'full' or 'modified'")
         _check(
             self.backend in ("python", "compiled"),
@@ -885,6 +917,34 @@ class Config:
                 "ramp, and a ramp of fewer steps is not resolved (raise ramp_time or lower "
                 "solver.dt)",
             )
+        _check(
+            self.solver.initial != "static" or self.cable.kinematics == "planar",
+            "solver.initial",
+            "static",
+            "'unloaded' or 'auto' unless cable.kinematics = 'planar' (the axial cable and "
+            "the 8-DOF model have no static solve: they start straight at the pretension)",
+        )
+
+
+def initial_of(cfg: Config) -> str:
+    """The initial state a run of ``cfg`` starts from, "static" or "unloaded":
+    ``solver.initial`` unless it is "auto", which is
+
+    * "unloaded" for the axial cable and the 8-DOF model (their only start);
+    * "static" for the planar towing loop (its spans hang at rest, as the validation case
+      starts);
+    * for a planar custom system, "static" with gravity (the spans' weight is carried at
+      rest) and "unloaded" without: the static state then differs from the unloaded one
+      only by loads out of balance at t = 0, which act suddenly, as in the axial model
+      (with gravity and the rope's drag off the two models give the same histories).
+    """
+    if cfg.solver.initial != "auto":
+        return cfg.solver.initial
+    if cfg.system.model != "fe" or cfg.cable.kinematics != "planar":
+        return "unloaded"
+    if cfg.system.kind == "towing_loop" or cfg.environment.gravity != 0.0:
+        return "static"
+    return "unloaded"
 
 
 def _check_count(key: str, n: int, most: int) -> None:
