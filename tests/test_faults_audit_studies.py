@@ -125,7 +125,11 @@ def test_a_failed_case_wins_over_a_failed_audit(tmp_path, capfd):
 # --------------------------------------------------------------------------- envelope
 
 
-ENVELOPE_SETS = ("load.ramp_time=0.1", "load.hold_time=0.1", "solver.t_end=0.3")
+# the 0.1 s ramps to 3-4 m/s stretch span a by 3.3-4.5 %, past the default strain limit
+# (cable.max_strain, another verdict): raised here, where the audit's verdict is the subject
+ENVELOPE_SETS = (
+    "load.ramp_time=0.1", "load.hold_time=0.1", "solver.t_end=0.3", "cable.max_strain=0.1",
+)  # fmt: skip
 # with 4 elements per span the 16 quick cases close their audit to 2.6e-6 .. 2.1e-3 of their
 # energy scale (measured); this tolerance fails two or more and passes most
 ENVELOPE_TOLERANCE = 5e-4
