@@ -36,6 +36,7 @@ __all__ = [
     "Span",
     "System",
     "Tank",
+    "SHAPER_KEYS",
     "Vehicle",
     "apply_overrides",
     "from_dict",
@@ -810,6 +811,54 @@ class Config:
                 "solver.dt)",
             )
 
+    def with_(self, changes: typing.Mapping[str, Any]) -> Config:
+        """A copy of this config with ``changes`` applied, validated as a whole.
+
+        Parameters
+        ----------
+        changes : mapping
+            Dotted keys, as ``--set`` spells them (``"drive.shaper"``,
+            ``"tank.vehicle_start"``), to their new values; a section's name (``"drive"``)
+            to a dict of its keys, or to a section object.
+
+        Returns
+        -------
+        Config
+            The new config, built by :func:`from_dict` from this one's keys with the
+            changes: every rule is checked once, on the result, so a change that is valid
+            with the others given together is never refused half-way (as
+            ``dataclasses.replace`` of one section can be: ``replace(cfg.drive,
+            shaper="none")`` of a three-mode shaper was refused for its
+            ``shaper_modes = 3``). A bad key or value raises ``ValueError`` naming it.
+
+        Examples
+        --------
+        >>> cfg = Config().with_({"load.speed": 3.0, "solver.t_end": 7.0})
+        >>> cfg.load.speed, cfg.solver.steps
+        (3.0, 7000)
+        """
+        data = to_dict(self)
+        for key, value in changes.items():
+            if dataclasses.is_dataclass(value) or isinstance(value, tuple):
+                value = to_dict(value)  # as the loader reads it: tables and arrays
+            parts = str(key).split(".")
+            if any(not p for p in parts):
+                raise ValueError(f"{key!r}: a key has no empty part (SECTION.KEY, e.g. load.speed)")
+            node = data
+            for p in parts[:-1]:
+                node = node.setdefault(p, {})
+                if not isinstance(node, dict):
+                    raise ValueError(f"{key!r}: {p} is not a section")
+            if isinstance(value, dict) and isinstance(node.get(parts[-1]), dict):
+                node[parts[-1]] = {**node[parts[-1]], **value}
+            else:
+                node[parts[-1]] = value
+        return from_dict(data)
+
+
+# The shaper's keys: what turning it off resets (fem.linearise.cruise_config).
+SHAPER_KEYS = ("shaper", "shaper_modes", "shaper_frequency", "shaper_damping", "shaper_tolerance")
+
 
 def _check_drive(cfg: Config) -> None:
     """What [drive] needs of the other sections."""
@@ -838,6 +887,96 @@ def _check_drive(cfg: Config) -> None:
             d.sample_period,
             f"0 or a whole multiple of solver.dt = {cfg.solver.dt!r} (samples are taken at "
             "the ends of accepted steps)",
+        )
+    _check_sampling(cfg)
+    _check_shaper_frequencies(cfg)
+    if d.controller != "none":
+        # with every gain 0 the feedback is 0: the run is the feed-forward held at the
+        # samples (with feedforward = false the torque stays 0 and nothing moves)
+        gains = ("kp", "ki") if d.controller == "pi" else ("kp", "ki", "kd")
+        _check(
+            any(getattr(d, g) > 0.0 for g in gains),
+            "drive." + gains[0],
+            d.kp,
+            f"> 0, or {' or '.join(gains[1:])} > 0, with controller "
+            f"{d.controller!r} (with every gain 0 the controller does nothing: "
+            "controller = 'none' is the feed-forward alone)",
+        )
+
+
+# Fewest controller samples over a speed ramp.  The held torque samples the ramp's
+# feed-forward, a half sine that is zero at both ends; held over n samples it integrates
+# like the rectangle rule, which on that half sine equals the trapezoidal rule of
+# MIN_RAMP_STEPS: 0.21 % of the speed at 20 samples.
+MIN_RAMP_SAMPLES = MIN_RAMP_STEPS
+
+
+def _check_sampling(cfg: Config) -> None:
+    """The controller's sample period against the run and the ramp, and the
+    back-calculation's tracking time against the sample period."""
+    d, s, ld = cfg.drive, cfg.solver, cfg.load
+    if d.controller == "none":
+        return
+    Ts = d.sample_period if d.sample_period > 0.0 else s.dt
+    # the first sample is at t = 0, where the reference's torque is 0: a period of t_end
+    # or more holds the torque at 0 for the whole run (10 s of 6 moved nothing)
+    _check(
+        Ts < s.t_end * (1.0 - 1e-9),
+        "drive.sample_period",
+        d.sample_period,
+        f"< solver.t_end = {s.t_end!r} s (the torque is held from one sample to the next; "
+        "the first, at t = 0, holds 0)",
+    )
+    if ld.speed > 0.0:
+        _check(
+            ld.ramp_time >= MIN_RAMP_SAMPLES * Ts * (1.0 - 1e-9),
+            "drive.sample_period",
+            d.sample_period,
+            f"<= load.ramp_time / {MIN_RAMP_SAMPLES} = {ld.ramp_time / MIN_RAMP_SAMPLES:g} s "
+            f"(the held torque follows the ramp, which needs {MIN_RAMP_SAMPLES} samples: "
+            "lower the sample period or lengthen the ramp)",
+        )
+    if d.anti_windup == "back_calculation" and d.ki > 0.0:
+        # While the output is limited the integrator obeys z+ = z (1 - Ts / Tt) + ...:
+        # Ts / Tt <= 1 winds it back without overshoot; above 1 each correction overshoots
+        # and alternates in sign (measured at Ts / Tt = 2.5), above 2 it grows until the
+        # limit lets go, and Tt = 1e-9 s ended in a singular iteration matrix.
+        Tt = d.tracking_time if d.tracking_time > 0.0 else d.kp / d.ki
+        default = "" if d.tracking_time else f" (0 means kp / ki = {Tt:g} s)"
+        _check(
+            Tt >= Ts * (1.0 - 1e-9),
+            "drive.tracking_time",
+            d.tracking_time,
+            f">= the sample period {Ts:g} s{default}: the back-calculation corrects the "
+            "integrator by Ts / tracking_time of the excess each sample, and above 1 it "
+            "overshoots (1e-9 s failed the run)",
+        )
+
+
+# Fewest time steps (or samples) between a shaper's impulses.  ZV, ZVD and EI put them half
+# a damped period apart; the run evaluates the shaped torque once a step (a controller once
+# a sample): impulses closer than a step lie above the step's Nyquist frequency 1 / (2 dt),
+# and the shaping is lost.  Two steps apart keeps four steps in the mode's period.
+MIN_SHAPER_SPACING_STEPS = 2
+
+
+def _check_shaper_frequencies(cfg: Config) -> None:
+    d = cfg.drive
+    if d.shaper == "none" or not d.shaper_frequency:
+        return
+    Ts = d.sample_period if d.controller != "none" and d.sample_period > 0.0 else cfg.solver.dt
+    what = "drive.sample_period" if Ts != cfg.solver.dt else "solver.dt"
+    f_max = 1.0 / (2.0 * MIN_SHAPER_SPACING_STEPS * Ts)
+    for f, z in zip(d.shaper_frequency, d.shaper_damping, strict=True):
+        fd = f * math.sqrt(1.0 - z * z)
+        _check(
+            fd <= f_max * (1.0 + 1e-9),
+            "drive.shaper_frequency",
+            list(d.shaper_frequency),
+            f"at most {f_max:g} Hz = 1 / ({2 * MIN_SHAPER_SPACING_STEPS} {what}) each (the "
+            f"damped frequency f sqrt(1 - z^2); {f:g} Hz is not): a shaper's impulses are half a "
+            f"period apart, which must be {MIN_SHAPER_SPACING_STEPS} steps or more (closer "
+            f"than one, above the Nyquist frequency {0.5 / Ts:g} Hz, it shapes nothing)",
         )
 
 
@@ -990,8 +1129,9 @@ def apply_overrides(data: dict[str, Any], overrides: typing.Sequence[str]) -> di
     return out
 
 
-def to_dict(cfg: Config) -> dict[str, Any]:
-    """The resolved config as a nested dict (tuples as lists), for TOML or HDF5 attributes."""
+def to_dict(cfg: Any) -> Any:
+    """The resolved config as a nested dict (tuples as lists), for TOML or HDF5 attributes
+    (a section, a body or a tuple of them the same way)."""
 
     def conv(x: Any) -> Any:
         if dataclasses.is_dataclass(x):

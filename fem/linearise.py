@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fem.config import Config
+from fem.config import SHAPER_KEYS, Config, Drive
 
 __all__ = [
     "Linearisation",
@@ -281,19 +281,25 @@ def rigid_velocity(model, speed: float, q: np.ndarray | None = None) -> np.ndarr
 def cruise_config(cfg: Config) -> Config:
     """``cfg`` with the vehicle where it is halfway through the cruise (towing loop: its
     start moved by the reference travel to then; a custom system is unchanged) and the
-    shaper off (what the shaper is tuned on)."""
-    out = dataclasses.replace(cfg, drive=dataclasses.replace(cfg.drive, shaper="none"))
-    if cfg.system.kind != "towing_loop":
-        return out
-    ld = cfg.load
-    x_mid = ld.speed * (0.5 * ld.ramp_time + 0.5 * ld.hold_time)
-    s0 = cfg.tank.vehicle_start + x_mid
-    if not s0 < cfg.tank.length:
-        raise ValueError(
-            f"the cruise position {s0:.4g} m (tank.vehicle_start + {x_mid:.4g} m of travel) "
-            f"is outside the tank (length {cfg.tank.length:g} m)"
-        )
-    return dataclasses.replace(out, tank=dataclasses.replace(cfg.tank, vehicle_start=s0))
+    shaper off (what the shaper is tuned on).
+
+    The shaper is turned off with all its keys at their defaults (``SHAPER_KEYS``): with
+    ``shaper_modes = 3`` or an EI tolerance kept, the derived config was refused (the
+    README's three-mode ZV command failed so on every model).
+    """
+    off = Drive()
+    changes = {f"drive.{k}": getattr(off, k) for k in SHAPER_KEYS}
+    if cfg.system.kind == "towing_loop":
+        ld = cfg.load
+        x_mid = ld.speed * (0.5 * ld.ramp_time + 0.5 * ld.hold_time)
+        s0 = cfg.tank.vehicle_start + x_mid
+        if not s0 < cfg.tank.length:
+            raise ValueError(
+                f"the cruise position {s0:.4g} m (tank.vehicle_start + {x_mid:.4g} m of "
+                f"travel) is outside the tank (length {cfg.tank.length:g} m)"
+            )
+        changes["tank.vehicle_start"] = s0
+    return cfg.with_(changes)
 
 
 def cruise_linearisation(cfg: Config, build: Callable[[Config], object]):

@@ -413,7 +413,7 @@ def rigid_pi_step(
     compared with the step's closed forms delayed by ``t_r / 2``; the whole response with
     the closed form convolved with the ramp (``pi_ramp_response``).
     """
-    cfg = rigid_config(model, dt=dt)
+    cfg = rigid_config(model, dt=dt, kp=1.0)  # the plant only (a controller needs a gain)
     kp, ki = _gains(cfg, zeta, wn)
     t_r = 20 * dt
     cfg = dataclasses.replace(
@@ -484,7 +484,7 @@ def windup(
     ``1 - y(t)`` of the step response, and the overshoot is at most
     ``pi_step_overshoot(zeta)`` times the deficit.
     """
-    base = rigid_config(model, dt=dt)
+    base = rigid_config(model, dt=dt, kp=1.0)  # the plant only (a controller needs a gain)
     kp, ki = _gains(base, zeta, wn)
     ld = base.load
     peak = _J_eq(base) * ld.speed * math.pi / (2 * ld.ramp_time)  # r M_eff a_max, no drag
