@@ -810,6 +810,7 @@ class Config:
                 "ramp, and a ramp of fewer steps is not resolved (raise ramp_time or lower "
                 "solver.dt)",
             )
+        _check_used(self)
 
     def with_(self, changes: typing.Mapping[str, Any]) -> Config:
         """A copy of this config with ``changes`` applied, validated as a whole.
@@ -854,6 +855,94 @@ class Config:
             else:
                 node[parts[-1]] = value
         return from_dict(data)
+
+
+# Keys only the planar cable reads (cable.kinematics = "planar"), by section; custom
+# systems: the spans' angle and submerged fraction, the mass bodies' transverse and volume.
+PLANAR_KEYS: dict[str, tuple[str, ...]] = {
+    "environment": ("gravity", "water_density"),
+    "cable": ("diameter", "drag_normal", "drag_tangential"),
+    "tank": ("lower_submerged", "upper_submerged"),
+    "vehicle": ("transverse", "volume"),
+    "mesh": ("transverse_transfer", "transverse_momentum"),
+}
+PLANAR_SPAN_KEYS = ("angle", "submerged")
+PLANAR_BODY_KEYS = ("transverse", "volume")
+# the sections a custom system does not read: the towing loop's (its bodies and spans are
+# given instead)
+TOWING_LOOP_SECTIONS = ("tank", "towing_wheel", "guide_wheel", "vehicle")
+
+
+def _check_used(cfg: Config) -> None:
+    """A key its model ignores is an error, naming the key and the model that reads it.
+
+    As for the drive's keys, "set" means "not at its default": a file that spells out
+    every default (data/paper.toml) runs on every model, a changed value only on a model
+    that reads it (``environment.gravity``, ``cable.drag_normal``,
+    ``tank.lower_submerged``, ``vehicle.transverse`` and ``mesh.transverse_transfer``
+    changed nothing on the axial model).
+    """
+    base = types.SimpleNamespace(
+        **{
+            f.name: f.default_factory()
+            for f in dataclasses.fields(Config)
+            if f.default_factory is not dataclasses.MISSING
+        }
+    )  # the default sections (not a Config: that would check itself)
+
+    def refuse(obj: Any, ref: Any, where: str, keys: typing.Iterable[str], why: str) -> None:
+        """``ref``: the default section, or None for a body's or span's field defaults."""
+        fields = {f.name: f for f in dataclasses.fields(obj)}
+        for k in keys:
+            v = getattr(obj, k)
+            d = getattr(ref, k) if ref is not None else fields[k].default
+            if v != d:
+                shown = _toml_value(list(d) if isinstance(d, tuple) else d)
+                value = list(v) if isinstance(v, tuple) else v
+                raise ValueError(f"{where}{k} = {value!r}: must be {shown} (its default): {why}")
+
+    paper = cfg.system.model == "paper"
+    if paper:
+        model = "the 8-DOF model (system.model = 'paper')"
+    else:
+        model = "the axial cable (cable.kinematics = 'axial')"
+    if paper or cfg.cable.kinematics == "axial":
+        why = f"{model} ignores it; the planar cable reads it (cable.kinematics = 'planar')"
+        for sec, keys in PLANAR_KEYS.items():
+            refuse(getattr(cfg, sec), getattr(base, sec), f"{sec}.", keys, why)
+        for i, sp in enumerate(cfg.spans):
+            refuse(sp, None, f"spans[{i}].", PLANAR_SPAN_KEYS, why)
+        for i, b in enumerate(cfg.bodies):
+            refuse(b, None, f"bodies[{i}].", PLANAR_BODY_KEYS, why)
+    if paper:
+        why = "the 8-DOF model has no mesh; the continuum model reads it (system.model = 'fe')"
+        keys = [f.name for f in dataclasses.fields(Mesh)]
+        refuse(cfg.mesh, base.mesh, "mesh.", keys, why)
+    if cfg.system.kind == "custom":
+        why = (
+            "a custom system ignores the towing loop's sections (its [[bodies]] and "
+            "[[spans]] describe it)"
+        )
+        for sec in TOWING_LOOP_SECTIONS:
+            keys = [f.name for f in dataclasses.fields(getattr(cfg, sec))]
+            refuse(getattr(cfg, sec), getattr(base, sec), f"{sec}.", keys, why)
+
+
+def planar_only_keys() -> list[str]:
+    """The dotted keys of the sections that only the planar cable reads (:data:`PLANAR_KEYS`)."""
+    return [f"{sec}.{k}" for sec, keys in PLANAR_KEYS.items() for k in keys]
+
+
+def reset_overrides(keys: typing.Iterable[str]) -> list[str]:
+    """``--set`` strings (``"section.key=value"``) that put each dotted section key back to
+    its default: for a study that derives another model's config from the same overrides
+    (the axial frequencies of a planar study)."""
+    base = to_dict(Config())
+    out = []
+    for key in keys:
+        sec, k = key.split(".")
+        out.append(f"{key}={_toml_value(base[sec][k])}")
+    return out
 
 
 # The shaper's keys: what turning it off resets (fem.linearise.cruise_config).

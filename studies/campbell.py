@@ -118,6 +118,8 @@ class CampbellConfig:
         ]
         if planar:
             over.append('cable.kinematics="planar"')
+        else:  # the same rig's axial model, which refuses the planar cable's keys
+            over += config_mod.reset_overrides(config_mod.planar_only_keys())
         return config_mod.load(self.base, over)
 
 

@@ -280,10 +280,10 @@ def axial_map(ax, pl):
 def test_planar_reduces_to_axial_without_gravity(scheme):
     """With g = 0, no drag and w = 0 the planar forces, tangents, masses, energies and
     powers are the axial model's to round-off, and the transverse equations decouple."""
-    over = ["mesh.elements_per_span=6", f"mesh.mass_matrix={scheme}", "environment.gravity=0"]
-    over += ["cable.drag_normal=0", "cable.drag_tangential=0", "cable.retardation_time=2e-3"]
-    ax = CableModel(load(PAPER_PATH, over))
-    pl = towing_loop(*over)
+    over = ["mesh.elements_per_span=6", f"mesh.mass_matrix={scheme}", "cable.retardation_time=2e-3"]
+    flat = ["environment.gravity=0", "cable.drag_normal=0", "cable.drag_tangential=0"]
+    ax = CableModel(load(PAPER_PATH, over))  # the axial model refuses the planar keys
+    pl = towing_loop(*over, *flat)
     idx = axial_map(ax, pl)
     tr = np.setdiff1d(np.arange(pl.ndof), idx)
     qa, va = RNG.normal(size=ax.ndof) * 1e-2, RNG.normal(size=ax.ndof)
@@ -313,10 +313,10 @@ def test_planar_reduces_to_axial_without_gravity(scheme):
 
 
 def test_planar_record_reduces_to_axial_channels():
-    over = ["mesh.elements_per_span=6", "environment.gravity=0"]
-    over += ["cable.drag_normal=0", "cable.drag_tangential=0"]
-    ax = CableModel(load(PAPER_PATH, over))
-    pl = towing_loop(*over)
+    over = ["mesh.elements_per_span=6"]
+    flat = ["environment.gravity=0", "cable.drag_normal=0", "cable.drag_tangential=0"]
+    ax = CableModel(load(PAPER_PATH, over))  # the axial model refuses the planar keys
+    pl = towing_loop(*over, *flat)
     idx = axial_map(ax, pl)
     qa, va, aa = (RNG.normal(size=ax.ndof) * s for s in (1e-2, 1.0, 1.0))
     qp, vp, ap = np.zeros(pl.ndof), np.zeros(pl.ndof), np.zeros(pl.ndof)

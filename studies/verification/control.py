@@ -242,7 +242,8 @@ def critical_config(
     return load_config(
         PAPER,
         f"system.model={model!r}",
-        f"mesh.elements_per_span={elements}",
+        # the 8-DOF model has no mesh (a mesh key is an error there)
+        *([f"mesh.elements_per_span={elements}"] if model != "paper" else []),
         f"tank.vehicle_start={position!r}",
         "load.speed=0.0",
         f"solver.dt={dt!r}",
@@ -350,7 +351,8 @@ def rigid_config(model: str = "paper", *, elements: int = 4, dt: float = 1e-3, *
     vehicle speed."""
     sets = [
         f"system.model={model!r}",
-        f"mesh.elements_per_span={elements}",
+        # the 8-DOF model has no mesh (a mesh key is an error there)
+        *([f"mesh.elements_per_span={elements}"] if model != "paper" else []),
         "cable.youngs_modulus=1e13",
         "towing_wheel.carriage_stiffness=1e8",
         "guide_wheel.carriage_stiffness=1e8",
