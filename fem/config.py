@@ -41,6 +41,9 @@ __all__ = [
     "apply_overrides",
     "from_dict",
     "load",
+    "planar_only_keys",
+    "reference_travel",
+    "reset_overrides",
     "to_dict",
     "to_toml",
 ]
@@ -780,6 +783,10 @@ class Config:
                     "0 with cable.kinematics = 'axial' (a time-varying body force is a "
                     "planar-cable option)",
                 )
+            if self.cable.kinematics == "planar":  # the spans' angles place the bodies
+                from fem.topology import check_closure  # (it imports this module)
+
+                check_closure(self.spans)
             used = {s.start for s in self.spans} | {s.end for s in self.spans}
             for i, b in enumerate(self.bodies):
                 _check(
@@ -811,6 +818,7 @@ class Config:
                 "solver.dt)",
             )
         _check_used(self)
+        _check_travel(self)
 
     def with_(self, changes: typing.Mapping[str, Any]) -> Config:
         """A copy of this config with ``changes`` applied, validated as a whole.
@@ -855,6 +863,71 @@ class Config:
             else:
                 node[parts[-1]] = value
         return from_dict(data)
+
+
+def reference_travel(t: float, speed: float, ramp_time: float, hold_time: float) -> float:
+    """Distance (m) the speed profile of ``[load]`` has covered at time t (s): a cosine ramp
+    to ``speed``, the hold, the ramp down (the displacement of fem.drive.speed_profile)."""
+    V, tr, th = speed, ramp_time, hold_time
+    w = math.pi / tr
+    if t <= 0.0:
+        return 0.0
+    if t <= tr:
+        return 0.5 * V * (t - math.sin(w * t) / w)
+    if t <= tr + th:
+        return 0.5 * V * tr + V * (t - tr)
+    if t <= 2.0 * tr + th:
+        u = t - tr - th
+        return 0.5 * V * tr + V * th + 0.5 * V * (u + math.sin(w * u) / w)
+    return V * (tr + th)
+
+
+def _check_travel(cfg: Config) -> None:
+    """The towing loop's vehicle must not reach W1 within the run.
+
+    The vehicle travels toward W1 by the reference profile of ``[load]`` (the feed-forward
+    drives it there; a controller tracks it; a shaper delays it but ends at the same
+    place). Its clamp must stay a wheel radius short of W1's tangent point: W1's centre is
+    a radius above that point, so its rim reaches down to the cable's line within a radius
+    of it, and a vehicle there runs into the wheel. Past it the run failed with "Newton did
+    not converge ... reduce solver.dt" (the axial model at t_end = 60, hold_time = 56; the
+    planar one from vehicle_start = 39.99): the wrong advice.
+    """
+    ld, tk = cfg.load, cfg.tank
+    if cfg.system.kind != "towing_loop" or ld.torque == "none" or ld.speed <= 0.0:
+        return
+    r1 = cfg.towing_wheel.radius
+    limit = tk.length - r1  # m, the farthest the vehicle may go
+    room = limit - tk.vehicle_start
+    where = (
+        f"towing_wheel.radius = {r1:g} m short of W1's tangent point at tank.length = "
+        f"{tk.length:g} m (W1's rim is there)"
+    )
+    _check(
+        room > 0.0,
+        "tank.vehicle_start",
+        tk.vehicle_start,
+        f"at most {limit:g} m when [load] drives the vehicle toward W1: {where}",
+    )
+    t_end = cfg.solver.t_end
+    travel = reference_travel(t_end, ld.speed, ld.ramp_time, ld.hold_time)
+    if travel <= room + 1e-9 * tk.length:  # round-off of the lengths only
+        return
+    lo, hi = 0.0, t_end  # the profile's travel grows with t: bisect for when it is `room`
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if reference_travel(mid, ld.speed, ld.ramp_time, ld.hold_time) < room:
+            lo = mid
+        else:
+            hi = mid
+    start = limit - travel
+    fix = f"start it at most {start:.4g} m, or " if start > 0.0 else ""
+    raise ValueError(
+        f"tank.vehicle_start = {tk.vehicle_start!r}: the vehicle reaches the towing wheel W1 "
+        f"at t = {hi:.4g} s, before solver.t_end = {t_end:g} s ([load]'s speed profile carries "
+        f"it {travel:.4g} m by t_end, and {room:.4g} m takes it there); it must stay {where}: "
+        f"{fix}shorten load.hold_time, load.speed or solver.t_end"
+    )
 
 
 # Keys only the planar cable reads (cable.kinematics = "planar"), by section; custom

@@ -23,12 +23,13 @@ how a shaper's modes are chosen by default.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from fem.config import SHAPER_KEYS, Config, Drive
+from fem.config import SHAPER_KEYS, Config, Drive, reference_travel
 
 __all__ = [
     "Linearisation",
@@ -280,8 +281,8 @@ def rigid_velocity(model, speed: float, q: np.ndarray | None = None) -> np.ndarr
 
 def cruise_config(cfg: Config) -> Config:
     """``cfg`` with the vehicle where it is halfway through the cruise (towing loop: its
-    start moved by the reference travel to then; a custom system is unchanged) and the
-    shaper off (what the shaper is tuned on).
+    start moved by the reference travel to then, and its run cut to the ramp; a custom
+    system is unchanged) and the shaper off (what the shaper is tuned on).
 
     The shaper is turned off with all its keys at their defaults (``SHAPER_KEYS``): with
     ``shaper_modes = 3`` or an EI tolerance kept, the derived config was refused (the
@@ -293,12 +294,27 @@ def cruise_config(cfg: Config) -> Config:
         ld = cfg.load
         x_mid = ld.speed * (0.5 * ld.ramp_time + 0.5 * ld.hold_time)
         s0 = cfg.tank.vehicle_start + x_mid
-        if not s0 < cfg.tank.length:
+        # the model is linearised there, not run: its run is cut to the ramp the modes are
+        # ranked over (modal_residuals), whose travel from s0, V tr / 2, ends short of the
+        # whole profile's from the start (fem.config checks that one against W1)
+        dt = cfg.solver.dt
+        t_end = cfg.solver.t_end
+        if ld.speed > 0.0:
+            t_end = min(t_end, dt * math.floor(ld.ramp_time / dt + 1e-9))
+        end = s0 + reference_travel(t_end, ld.speed, ld.ramp_time, ld.hold_time)
+        limit = cfg.tank.length - cfg.towing_wheel.radius
+        if ld.torque == "none":  # nothing drives the vehicle: the tank's own bound
+            end, limit = s0, cfg.tank.length * (1.0 - 1e-12)
+        if not end <= limit:
             raise ValueError(
                 f"the cruise position {s0:.4g} m (tank.vehicle_start + {x_mid:.4g} m of "
-                f"travel) is outside the tank (length {cfg.tank.length:g} m)"
+                f"travel), where the loop is linearised (a shaper's modes, the control "
+                f"study), is too close to W1: a "
+                f"ramp from there ends at {end:.4g} m, past tank.length - towing_wheel.radius "
+                f"= {limit:.4g} m; give drive.shaper_frequency, or lengthen the tank"
             )
         changes["tank.vehicle_start"] = s0
+        changes["solver.t_end"] = t_end
     return cfg.with_(changes)
 
 

@@ -35,6 +35,7 @@ from fem.topology import (
     body_arrays,
     check_body_arrays,
     elements_of,
+    place_bodies,
     span_end_axial,
     system_of,
 )
@@ -125,20 +126,11 @@ def span_geometry(cfg: Config, spans: tuple[Span, ...]) -> dict[str, SpanGeometr
             "a": SpanGeometry((cfg.tank.vehicle_start, 0.0), 0.0, lo),
             "upper": SpanGeometry((float(T1[0]), float(T1[1])), ang_up, up),
         }
-    pos: dict[str, tuple[float, float]] = {}
-    out: dict[str, SpanGeometry] = {}
-    for s in spans:
-        ex, ey = math.cos(s.angle), math.sin(s.angle)
-        if s.start in pos:
-            o = pos[s.start]
-        elif s.end in pos:
-            o = (pos[s.end][0] - s.length * ex, pos[s.end][1] - s.length * ey)
-        else:
-            o = (0.0, 0.0)
-        pos.setdefault(s.start, o)
-        pos.setdefault(s.end, (o[0] + s.length * ex, o[1] + s.length * ey))
-        out[s.name] = SpanGeometry(o, s.angle, s.submerged)
-    return out
+    # breadth first through the bodies (fem.config has checked that the loops close): in
+    # the order given, a span whose two ends were placed by unconnected spans was put at
+    # the wrong one
+    pos = place_bodies(spans)[0]
+    return {s.name: SpanGeometry(pos[s.start], s.angle, s.submerged) for s in spans}
 
 
 @dataclass(frozen=True, slots=True)

@@ -109,12 +109,19 @@ class CampbellConfig:
         )
         return cls(**(q | kw))
 
-    def config(self, T0: float, position: float, planar: bool = True) -> config_mod.Config:
+    def config(
+        self, T0: float, position: float, planar: bool = True, at_rest: bool = True
+    ) -> config_mod.Config:
+        """The config of the state at ``position``; ``at_rest``: with the vehicle held there
+        (``load.speed = 0``: a diagram's state is static, and the run of the base config
+        from, say, 39 m would reach W1, which the config refuses), else the base config's
+        own run (its travel and profile)."""
         over = [
             *self.overrides,
             f"cable.pretension={T0!r}",
             f"tank.vehicle_start={position!r}",
             f"mesh.elements_per_span={self.elements_per_span}",
+            *(["load.speed=0.0"] if at_rest else []),
         ]
         if planar:
             over.append('cable.kinematics="planar"')
@@ -234,7 +241,7 @@ def run(cc: CampbellConfig) -> CampbellResult:
         c_up = math.sqrt(here["tension_upper"] / mu)
         ts = {s: np.tile(here[s], (len(V), 1)) for s in SPANS}
         ts["upper"] = ts["upper"] * (1.0 - (V / c_up) ** 2)[:, None]
-        base = cc.config(T0, cc.positions[0])
+        base = cc.config(T0, cc.positions[0], at_rest=False)
         r = PretensionResult(
             T0=T0,
             positions=np.asarray(cc.positions, float),
@@ -294,7 +301,7 @@ def write(path: Path, cc: CampbellConfig, res: CampbellResult) -> None:
         f.attrs["config"] = json.dumps(dataclasses.asdict(cc))
         for r in res.results:
             g = f.create_group(f"T{r.T0:g}")
-            base = cc.config(r.T0, cc.positions[0])
+            base = cc.config(r.T0, cc.positions[0], at_rest=False)
             ld = base.load
             x0 = base.tank.vehicle_start
             g.attrs.update(
@@ -601,6 +608,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         for T0 in cc.pretensions:  # every state's config before anything runs
             for x in (*cc.positions, cc.speed_position):
                 cc.config(T0, x)
+            cc.config(T0, cc.positions[0], at_rest=False)  # the base run: travel and profile
         from studies.cli import check_new_output
 
         check_new_output(cc.out, cc.overwrite)

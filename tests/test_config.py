@@ -125,7 +125,9 @@ def test_out_of_range_is_error_naming_key_and_value(paper_dict, section, key, va
         ("solver", "alpha", 0.0),
         ("solver", "alpha", -1.0 / 3.0),
         ("cable", "pretension", 0.0),
-        ("tank", "vehicle_start", 39.999),
+        # driven, the vehicle's 8 m must end a wheel radius short of W1: 40 - 0.4 - 8
+        # (issue 22, item 7; undriven, 39.99 is accepted: tests/test_faults_travel.py)
+        ("tank", "vehicle_start", 31.6),
     ],
 )
 def test_range_limits_are_accepted(paper_dict, section, key, value):

@@ -354,12 +354,19 @@ def test_a_cluster_that_loses_every_worker_is_reported_after_the_timeout(tmp_pat
 
 def test_an_envelope_with_failed_cases_exits_1_and_marks_them(tmp_path):
     out = tmp_path / "env.h5"
-    # the vehicle starts 0.4 m from W1: only the slowest speed ends before reaching it
+    # The vehicle starts 0.3 m short of W1's rim: only the slowest speed ends before it.
+    # The config refuses such runs up front (issue 22, item 7); here the sweep's own check
+    # is skipped, so that its workers, which check each case again, fail the fast cases:
+    # case failures the study did not foresee, as a Newton failure would be.
+    skip = (
+        "import sys; import fem.config as c; c._check_travel = lambda cfg: None; "
+        "from studies.envelope import main; raise SystemExit(main(sys.argv[1:]))"
+    )
     r = subprocess.run(
         [
             sys.executable,
-            "-m",
-            "studies.envelope",
+            "-c",
+            skip,
             "--quick",
             "--quiet",
             "--elements",
@@ -371,7 +378,7 @@ def test_an_envelope_with_failed_cases_exits_1_and_marks_them(tmp_path):
             "--set",
             "solver.t_end=0.3",
             "--set",
-            "tank.vehicle_start=39.6",
+            "tank.vehicle_start=39.3",
             "--out",
             str(out),
         ],

@@ -1,5 +1,7 @@
 """HDF5 results: layout, units, provenance, refusal to overwrite, failed runs kept."""
 
+import dataclasses
+
 import h5py
 import numpy as np
 import pytest
@@ -52,17 +54,12 @@ def test_refuses_to_overwrite(tmp_path):
 
 def test_failed_run_keeps_its_records_marked_incomplete(tmp_path):
     # the vehicle starts 0.5 m from W1 at 2 m/s: it reaches the wheel after about 1.4 s
-    # and no time step can continue that run
+    # and no time step can continue that run.  The config refuses such a run up front
+    # (issue 22, item 7): it is put together past that check here, as a run whose failure
+    # no check foresaw, to exercise what the loop and the writer do then
     out = tmp_path / "fail.h5"
-    cfg = config.load(
-        "data/paper.toml",
-        [
-            "tank.vehicle_start=39.5",
-            "mesh.elements_per_span=4",
-            "output.every=10",
-            'system.model="paper"',
-        ],
-    )
+    cfg = config.load("data/paper.toml", ["output.every=10", 'system.model="paper"'])
+    object.__setattr__(cfg, "tank", dataclasses.replace(cfg.tank, vehicle_start=39.5))
     with pytest.raises(Exception, match="did not converge|left the tank"):
         run_mod.run(cfg, out)
     r = read_run(out)
