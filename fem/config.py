@@ -44,6 +44,8 @@ __all__ = [
     "planar_only_keys",
     "reference_travel",
     "reset_overrides",
+    "shared_overrides",
+    "unread_keys",
     "to_dict",
     "to_toml",
 ]
@@ -1016,6 +1018,26 @@ def reset_overrides(keys: typing.Iterable[str]) -> list[str]:
         sec, k = key.split(".")
         out.append(f"{key}={_toml_value(base[sec][k])}")
     return out
+
+
+def unread_keys(model: str) -> set[str]:
+    """The dotted section keys that ``model`` ("paper", "fe" axial, "planar") ignores and
+    refuses when set: the planar cable's, and for "paper" the mesh too."""
+    if model == "planar":
+        return set()
+    mesh = {f"mesh.{f.name}" for f in dataclasses.fields(Mesh)} if model == "paper" else set()
+    return set(planar_only_keys()) | mesh
+
+
+def shared_overrides(model: str, models: typing.Sequence[str], overrides) -> list[str]:
+    """The ``--set`` of ``model`` in a study that runs ``models`` side by side (studies.paper
+    --model fe,planar, the convergence study's 8-DOF run): a key that only the others read
+    is put back to its default for this one, which would refuse it; a key that none of
+    them reads stays, and is refused."""
+    given = dict.fromkeys(o.split("=", 1)[0].strip() for o in overrides if "=" in o)
+    mine = unread_keys(model)
+    drop = [k for k in given if k in mine and any(k not in unread_keys(m) for m in models)]
+    return [*overrides, *reset_overrides(drop)]
 
 
 # The shaper's keys: what turning it off resets (fem.linearise.cruise_config).

@@ -153,7 +153,8 @@ class ControlConfig:
 def _base_sets(cc: ControlConfig) -> list[str]:
     return [
         f"system.model={cc.model!r}",
-        f"mesh.elements_per_span={cc.elements_per_span}",
+        # the 8-DOF model has no mesh (a mesh key is an error there)
+        *([f"mesh.elements_per_span={cc.elements_per_span}"] if cc.model != "paper" else []),
         f"solver.dt={cc.dt!r}",
         "output.every=1",
         'output.fields="spans"',

@@ -89,7 +89,12 @@ class ConvergenceResult:
 
 
 def _case(cc: ConvergenceConfig, extra: Sequence[str]) -> config_mod.Config:
-    base = ["output.every=1", 'output.fields="spans"', *cc.overrides, *extra]
+    # the 8-DOF run beside the continuum's: a --set only the continuum model reads (its
+    # mesh, the planar cable's keys) is not given to it (it would refuse it)
+    cont = "planar" if cc.model == "planar" else "fe"
+    model = "paper" if 'system.model="paper"' in extra else cont
+    over = config_mod.shared_overrides(model, [model, cont], cc.overrides)
+    base = ["output.every=1", 'output.fields="spans"', *over, *extra]
     return config_mod.load(cc.base, base)
 
 

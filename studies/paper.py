@@ -16,7 +16,6 @@ tension and cruise-speed ripple (:func:`planar_table`, :func:`plot_planar`).
 
 from __future__ import annotations
 
-import dataclasses
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -128,22 +127,6 @@ STUDY_KEYS = {
     "output.every": "every step, for the figures",
     "output.fields": "the span channels",
 }
-
-
-def shared_overrides(model: str, models: list[str], overrides) -> list[str]:
-    """The ``--set`` of ``model`` in a study of ``models`` side by side: a key that only
-    the others read (the planar cable's for ``fe`` and ``paper``, the mesh for ``paper``)
-    is put back to its default for this one, which would refuse it; a key none of them
-    reads stays, and is refused."""
-    planar = set(config_mod.planar_only_keys())
-    mesh = {f"mesh.{f.name}" for f in dataclasses.fields(config_mod.Mesh)}
-
-    def ignored(m: str) -> set[str]:
-        return set() if m == "planar" else planar | (mesh if m == "paper" else set())
-
-    given = dict.fromkeys(o.split("=", 1)[0].strip() for o in overrides if "=" in o)
-    drop = [k for k in given if k in ignored(model) and any(k not in ignored(m) for m in models)]
-    return [*overrides, *config_mod.reset_overrides(drop)]
 
 
 def validate(study: PaperStudy) -> dict[tuple[float, float], config_mod.Config]:
@@ -529,7 +512,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 base=a.config,
                 model=model,
                 elements_per_span=a.elements,
-                overrides=tuple(shared_overrides(model, list(outs), a.overrides)),
+                overrides=tuple(config_mod.shared_overrides(model, list(outs), a.overrides)),
                 out=out,
                 overwrite=a.overwrite,
                 progress=not a.quiet,

@@ -89,8 +89,9 @@ def test_a_custom_systems_planar_keys_are_refused_on_the_axial_cable():
 
 def test_studies_that_set_such_keys_deliberately_still_build(tmp_path):
     """studies.paper sets the mesh for the continuum models only, and a --set that only
-    the planar model of `--model fe,planar` reads is kept from the axial one; the
-    Campbell study's axial model drops the planar keys of its overrides."""
+    the planar model of `--model fe,planar` reads is kept from the axial one; so does the
+    convergence study for its 8-DOF run, and the Campbell study's axial model drops the
+    planar keys of its overrides."""
     from studies import paper
     from studies.campbell import CampbellConfig
 
@@ -100,7 +101,7 @@ def test_studies_that_set_such_keys_deliberately_still_build(tmp_path):
         (["paper", "fe", "planar"], ["environment.gravity=5", "mesh.mass_matrix=consistent"]),
     ):
         for m in models:
-            over = paper.shared_overrides(m, models, sets)
+            over = config.shared_overrides(m, models, sets)
             study = paper.PaperStudy(model=m, overrides=tuple(over), out=str(tmp_path / f"{m}.h5"))
             cfgs = paper.validate(study)
             cfg = next(iter(cfgs.values()))
@@ -109,10 +110,20 @@ def test_studies_that_set_such_keys_deliberately_still_build(tmp_path):
                 assert cfg.cable.drag_normal == (0.0 if m == "planar" else 1.2)
     # a key none of the models reads is still refused
     with pytest.raises(ValueError, match=r"environment\.gravity = 5\.0"):
-        over = paper.shared_overrides("fe", ["paper", "fe"], ["environment.gravity=5"])
+        over = config.shared_overrides("fe", ["paper", "fe"], ["environment.gravity=5"])
         paper.validate(
             paper.PaperStudy(model="fe", overrides=tuple(over), out=str(tmp_path / "x.h5"))
         )
+    # the convergence study's 8-DOF run beside the planar meshes
+    from studies import convergence
+
+    conv = convergence.ConvergenceConfig(
+        model="planar", overrides=("environment.gravity=5", "mesh.mass_matrix=consistent"),
+        out=str(tmp_path / "conv.h5"), progress=False,
+    )  # fmt: skip
+    *meshes, eight = convergence.validate(conv)
+    assert all(c.environment.gravity == 5.0 and c.mesh.mass_matrix == "consistent" for c in meshes)
+    assert eight.system.model == "paper" and eight.environment.gravity == 9.81
     cc = CampbellConfig(overrides=("environment.gravity=5",), out=str(tmp_path / "c.h5"))
     assert cc.config(3500.0, 5.0).environment.gravity == 5.0
     assert cc.config(3500.0, 5.0, planar=False).environment.gravity == 9.81
