@@ -44,6 +44,8 @@ __all__ = [
     "planar_only_keys",
     "reference_travel",
     "reset_overrides",
+    "shaper_frequency_error",
+    "shaper_frequency_limit",
     "shared_overrides",
     "unread_keys",
     "to_dict",
@@ -1144,24 +1146,39 @@ def _check_sampling(cfg: Config) -> None:
 MIN_SHAPER_SPACING_STEPS = 2
 
 
+def shaper_frequency_limit(cfg: Config) -> tuple[float, str]:
+    """The highest damped frequency (Hz) a shaper of ``cfg`` may be designed for, and the
+    key that sets it: its impulses, half a damped period apart, must be
+    ``MIN_SHAPER_SPACING_STEPS`` time steps (with a controller, samples) apart."""
+    d = cfg.drive
+    Ts = d.sample_period if d.controller != "none" and d.sample_period > 0.0 else cfg.solver.dt
+    what = "drive.sample_period" if Ts != cfg.solver.dt else "solver.dt"
+    return 1.0 / (2.0 * MIN_SHAPER_SPACING_STEPS * Ts), what
+
+
+def shaper_frequency_error(cfg: Config, frequency: float, damping: float) -> str | None:
+    """Why a shaper for the mode (``frequency`` Hz, ``damping``) shapes nothing the run
+    resolves, or None if it does (:func:`shaper_frequency_limit`)."""
+    f_max, what = shaper_frequency_limit(cfg)
+    if frequency * math.sqrt(1.0 - damping * damping) <= f_max * (1.0 + 1e-9):
+        return None
+    Ts = 1.0 / (2.0 * MIN_SHAPER_SPACING_STEPS * f_max)
+    return (
+        f"at most {f_max:g} Hz = 1 / ({2 * MIN_SHAPER_SPACING_STEPS} {what}) (the damped "
+        f"frequency f sqrt(1 - z^2); {frequency:g} Hz at damping {damping:g} is not): a "
+        f"shaper's impulses are half a period apart, which must be "
+        f"{MIN_SHAPER_SPACING_STEPS} steps or more (closer than one, above the Nyquist "
+        f"frequency {0.5 / Ts:g} Hz, it shapes nothing)"
+    )
+
+
 def _check_shaper_frequencies(cfg: Config) -> None:
     d = cfg.drive
     if d.shaper == "none" or not d.shaper_frequency:
         return
-    Ts = d.sample_period if d.controller != "none" and d.sample_period > 0.0 else cfg.solver.dt
-    what = "drive.sample_period" if Ts != cfg.solver.dt else "solver.dt"
-    f_max = 1.0 / (2.0 * MIN_SHAPER_SPACING_STEPS * Ts)
     for f, z in zip(d.shaper_frequency, d.shaper_damping, strict=True):
-        fd = f * math.sqrt(1.0 - z * z)
-        _check(
-            fd <= f_max * (1.0 + 1e-9),
-            "drive.shaper_frequency",
-            list(d.shaper_frequency),
-            f"at most {f_max:g} Hz = 1 / ({2 * MIN_SHAPER_SPACING_STEPS} {what}) each (the "
-            f"damped frequency f sqrt(1 - z^2); {f:g} Hz is not): a shaper's impulses are half a "
-            f"period apart, which must be {MIN_SHAPER_SPACING_STEPS} steps or more (closer "
-            f"than one, above the Nyquist frequency {0.5 / Ts:g} Hz, it shapes nothing)",
-        )
+        why = shaper_frequency_error(cfg, f, z)
+        _check(why is None, "drive.shaper_frequency", list(d.shaper_frequency), f"each {why}")
 
 
 # --------------------------------------------------------------------------- loading

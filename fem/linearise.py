@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fem.config import SHAPER_KEYS, Config, Drive, reference_travel
+from fem.config import SHAPER_KEYS, Config, Drive, reference_travel, shaper_frequency_error
 
 __all__ = [
     "Linearisation",
@@ -383,7 +383,15 @@ def shaping_modes(
             f"drive.shaper_modes = {n}: the loop has only {len(res)} oscillatory modes "
             f"damped less than {max_damping:g}"
         )
-    return [(float(m.frequency), float(m.damping)) for m, _ in res[:n]]
+    out = [(float(m.frequency), float(m.damping)) for m, _ in res[:n]]
+    for i, (f, z) in enumerate(out):
+        why = shaper_frequency_error(cfg, f, z)
+        if why is not None:  # shaping it would do nothing: say so, as for a listed one
+            raise ValueError(
+                f"drive.shaper_modes = {n}: mode {i + 1} of the eigen-analysis must be {why}; "
+                "shape fewer modes or lower the step"
+            )
+    return out
 
 
 def critical_gain(

@@ -114,6 +114,18 @@ def test_a_shaper_above_the_steps_resolution_is_refused(sets, f_max):
     assert math.isclose(spacing, 2 * Ts, rel_tol=1e-12)  # two steps (samples) apart
 
 
+def test_automatic_shaper_modes_above_the_steps_resolution_are_refused():
+    """The same bound for the modes the eigen-analysis picks: at dt = 0.1 s (2.5 Hz) the
+    8-DOF loop's first two modes (0.63, 2.39 Hz) are shaped, its third (3.54 Hz) is not."""
+    from studies.run import build_model
+
+    sets = ["solver.dt=0.1", "load.ramp_time=4.0", "solver.t_end=10.0", 'drive.shaper="zv"']
+    model = build_model(_paper(*sets, "drive.shaper_modes=2"))
+    assert max(f for f, _ in model.drive.shaper.modes) < 2.5
+    with pytest.raises(ValueError, match=r"shaper_modes = 3: mode 3 .* at most 2\.5 Hz"):
+        build_model(_paper(*sets, "drive.shaper_modes=3"))
+
+
 # ------------------------------------------------------------------------------ item 6
 
 
