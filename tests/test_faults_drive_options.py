@@ -189,6 +189,29 @@ def test_every_drive_option_builds_its_config_and_model(sets):
         assert len(sh.modes) == n and abs(sh.amplitudes.sum() - 1.0) < 1e-12
 
 
+@pytest.mark.parametrize("kinematics", ["axial", "planar"])
+@pytest.mark.parametrize(
+    "sets",
+    [['drive.shaper="zv"', "drive.shaper_modes=3"],
+     ['drive.shaper="ei"', "drive.shaper_tolerance=0.1", "drive.shaper_modes=2"]],
+)  # fmt: skip
+def test_the_continuum_models_build_automatic_shapers(kinematics, sets):
+    """The refusal was on every model: the continuum ones, axial and planar, build their
+    shapers too, on modes that are the 8-DOF model's (its coarse limit: 4 elements per
+    span measured within 0.8 % of it on the first three modes; 2 % leaves room for the
+    planar sag, and a wrong mode is 50 % off or more)."""
+    from studies.run import build_model
+
+    common = ["load.ramp_time=2.8", "solver.t_end=7.6", *sets]
+    ref = [f for f, _ in build_model(_paper(*common)).drive.shaper.modes]
+    cfg = config.load(
+        PAPER, [f"cable.kinematics={kinematics}", "mesh.elements_per_span=4", *common]
+    )
+    modes = [f for f, _ in build_model(cfg).drive.shaper.modes]
+    assert len(modes) == len(ref) == cfg.drive.shaper_modes
+    np.testing.assert_allclose(modes, ref, rtol=0.02)
+
+
 def test_with_revalidates_the_whole_config_once():
     """A derivation valid as a whole is accepted, however the sections depend on each
     other; an invalid one is refused naming the key, as the loader does."""
