@@ -585,6 +585,13 @@ class Body:
             "'guided' unless kind = 'mass'",
         )
         _check(
+            self.volume == 0.0 or self.transverse == "free",
+            "volume",
+            self.volume,
+            "0 unless transverse = 'free' (a guided mass is held on its line, its weight "
+            "and buoyancy carried by its guides: the volume is a free mass's)",
+        )
+        _check(
             self.kind in ("anchor", "mass", "pulley"),
             "kind",
             self.kind,
@@ -991,6 +998,12 @@ def _check_used(cfg: Config) -> None:
             refuse(sp, None, f"spans[{i}].", PLANAR_SPAN_KEYS, why)
         for i, b in enumerate(cfg.bodies):
             refuse(b, None, f"bodies[{i}].", PLANAR_BODY_KEYS, why)
+    elif cfg.system.kind == "towing_loop" and cfg.vehicle.transverse == "guided":
+        why = (
+            "a guided vehicle (vehicle.transverse = 'guided') is held on its line by its "
+            "guide ropes, which carry its weight and buoyancy: the volume is a free one's"
+        )
+        refuse(cfg.vehicle, base.vehicle, "vehicle.", ("volume",), why)
     if paper:
         why = "the 8-DOF model has no mesh; the continuum model reads it (system.model = 'fe')"
         keys = [f.name for f in dataclasses.fields(Mesh)]

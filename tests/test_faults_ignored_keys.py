@@ -61,9 +61,22 @@ def test_every_planar_only_key_is_refused_on_the_axial_model(key):
     them all (fem/planar_model.py) and the axial one none."""
     with pytest.raises(ValueError, match=rf"^{key} = .*: must be .*: the axial cable"):
         config.load(PAPER, [f"{key}={OTHER[key]}"])
-    config.load(PAPER, ["cable.kinematics=planar", f"{key}={OTHER[key]}"])
+    free = ['vehicle.transverse="free"'] if key == "vehicle.volume" else []  # a free one's
+    config.load(PAPER, ["cable.kinematics=planar", *free, f"{key}={OTHER[key]}"])
     config.load(PAPER, config.reset_overrides([key]))  # at its default: accepted
     assert sorted(OTHER) == sorted(config.planar_only_keys())
+
+
+def test_a_guided_vehicles_volume_is_refused_on_the_planar_cable():
+    """The planar model reads a vehicle's (or mass body's) volume for a free one only: a
+    guided one's weight and buoyancy are its guides'."""
+    planar = ["cable.kinematics=planar"]
+    with pytest.raises(ValueError, match=r"^vehicle\.volume = 3\.0: .*a guided vehicle"):
+        config.load(PAPER, [*planar, "vehicle.volume=3"])
+    config.load(PAPER, [*planar, "vehicle.volume=3", 'vehicle.transverse="free"'])
+    with pytest.raises(ValueError, match=r"volume = 0\.02: must be 0 unless transverse = 'free'"):
+        config.Body(name="M", kind="mass", mass=50.0, volume=0.02)
+    config.Body(name="M", kind="mass", mass=50.0, volume=0.02, transverse="free")
 
 
 def test_the_8dof_model_refuses_a_mesh():
