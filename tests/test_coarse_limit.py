@@ -57,7 +57,9 @@ def test_assembled_matrices_equal_the_8dof_model_at_any_vehicle_position(x3):
     s0 + x3, at rest) and the 8-DOF model evaluated at q[x3] = x3 have the same M, K, C:
     span stiffness EA / (l/2) and span mass mu l both follow the vehicle."""
     s0 = config.load(PAPER).tank.vehicle_start
-    fe = fe_model(f"tank.vehicle_start={s0 + x3}")
+    # held there (load.speed = 0: the speed profile would drive it into W1 from 31 m on,
+    # which the config refuses; it enters none of M, K, C)
+    fe = fe_model(f"tank.vehicle_start={s0 + x3}", "load.speed=0.0")
     pm = paper_model()
     z = np.zeros(fe.ndof)
     q = np.zeros(8)

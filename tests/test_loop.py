@@ -37,7 +37,8 @@ def _records(cfg, chunk: int) -> np.ndarray:
 def test_chunk_size_changes_nothing(model):
     # the loop's state lives in its arrays between chunks: any cut gives the same run,
     # bit for bit (remeshes, audit and records included)
-    cfg = config.load(PAPER, [*SHORT, f'system.model="{model}"'])
+    mesh = [] if model == "paper" else SHORT[:1]  # the 8-DOF model refuses a mesh
+    cfg = config.load(PAPER, [*mesh, *SHORT[1:], f'system.model="{model}"'])
     ref_rows, ref_work = _records(cfg, 1500)
     for chunk in (1, 6, 97):
         rows, work = _records(cfg, chunk)
