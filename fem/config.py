@@ -39,11 +39,19 @@ __all__ = [
     "System",
     "Tank",
     "Vehicle",
+    "SHAPER_KEYS",
     "apply_overrides",
     "from_dict",
     "load",
     "loads",
+    "planar_only_keys",
     "read",
+    "reference_travel",
+    "reset_overrides",
+    "shaper_frequency_error",
+    "shaper_frequency_limit",
+    "shared_overrides",
+    "unread_keys",
     "to_dict",
     "to_toml",
 ]
@@ -683,6 +691,13 @@ class Body:
             "'guided' unless kind = 'mass'",
         )
         _check(
+            self.volume == 0.0 or self.transverse == "free",
+            "volume",
+            self.volume,
+            "0 unless transverse = 'free' (a guided mass is held on its line, its weight "
+            "and buoyancy carried by its guides: the volume is a free mass's)",
+        )
+        _check(
             self.kind in ("anchor", "mass", "pulley"),
             "kind",
             self.kind,
@@ -887,6 +902,10 @@ class Config:
                     "0 with cable.kinematics = 'axial' (a time-varying body force is a "
                     "planar-cable option)",
                 )
+            if self.cable.kinematics == "planar":  # the spans' angles place the bodies
+                from fem.topology import check_closure  # (it imports this module)
+
+                check_closure(self.spans)
             used = {s.start for s in self.spans} | {s.end for s in self.spans}
             for i, b in enumerate(self.bodies):
                 _check(
@@ -924,6 +943,52 @@ class Config:
             "'unloaded' or 'auto' unless cable.kinematics = 'planar' (the axial cable and "
             "the 8-DOF model have no static solve: they start straight at the pretension)",
         )
+        _check_used(self)
+        _check_travel(self)
+
+    def with_(self, changes: typing.Mapping[str, Any]) -> Config:
+        """A copy of this config with ``changes`` applied, validated as a whole.
+
+        Parameters
+        ----------
+        changes : mapping
+            Dotted keys, as ``--set`` spells them (``"drive.shaper"``,
+            ``"tank.vehicle_start"``), to their new values; a section's name (``"drive"``)
+            to a dict of its keys, or to a section object.
+
+        Returns
+        -------
+        Config
+            The new config, built by :func:`from_dict` from this one's keys with the
+            changes: every rule is checked once, on the result, so a change that is valid
+            with the others given together is never refused half-way (as
+            ``dataclasses.replace`` of one section can be: ``replace(cfg.drive,
+            shaper="none")`` of a three-mode shaper was refused for its
+            ``shaper_modes = 3``). A bad key or value raises ``ValueError`` naming it.
+
+        Examples
+        --------
+        >>> cfg = Config().with_({"load.speed": 3.0, "solver.t_end": 7.0})
+        >>> cfg.load.speed, cfg.solver.steps
+        (3.0, 7000)
+        """
+        data = to_dict(self)
+        for key, value in changes.items():
+            if dataclasses.is_dataclass(value) or isinstance(value, tuple):
+                value = to_dict(value)  # as the loader reads it: tables and arrays
+            parts = str(key).split(".")
+            if any(not p for p in parts):
+                raise ValueError(f"{key!r}: a key has no empty part (SECTION.KEY, e.g. load.speed)")
+            node = data
+            for p in parts[:-1]:
+                node = node.setdefault(p, {})
+                if not isinstance(node, dict):
+                    raise ValueError(f"{key!r}: {p} is not a section")
+            if isinstance(value, dict) and isinstance(node.get(parts[-1]), dict):
+                node[parts[-1]] = {**node[parts[-1]], **value}
+            else:
+                node[parts[-1]] = value
+        return from_dict(data)
 
 
 def initial_of(cfg: Config) -> str:
@@ -955,6 +1020,189 @@ def _check_count(key: str, n: int, most: int) -> None:
         )
 
 
+def reference_travel(t: float, speed: float, ramp_time: float, hold_time: float) -> float:
+    """Distance (m) the speed profile of ``[load]`` has covered at time t (s): a cosine ramp
+    to ``speed``, the hold, the ramp down (the displacement of fem.drive.speed_profile)."""
+    V, tr, th = speed, ramp_time, hold_time
+    w = math.pi / tr
+    if t <= 0.0:
+        return 0.0
+    if t <= tr:
+        return 0.5 * V * (t - math.sin(w * t) / w)
+    if t <= tr + th:
+        return 0.5 * V * tr + V * (t - tr)
+    if t <= 2.0 * tr + th:
+        u = t - tr - th
+        return 0.5 * V * tr + V * th + 0.5 * V * (u + math.sin(w * u) / w)
+    return V * (tr + th)
+
+
+def _check_travel(cfg: Config) -> None:
+    """The towing loop's vehicle must not reach W1 within the run.
+
+    The vehicle travels toward W1 by the reference profile of ``[load]`` (the feed-forward
+    drives it there; a controller tracks it; a shaper delays it but ends at the same
+    place). Its clamp must stay a wheel radius short of W1's tangent point: W1's centre is
+    a radius above that point, so its rim reaches down to the cable's line within a radius
+    of it, and a vehicle there runs into the wheel. Past it the run failed with "Newton did
+    not converge ... reduce solver.dt" (the axial model at t_end = 60, hold_time = 56; the
+    planar one from vehicle_start = 39.99): the wrong advice.
+    """
+    ld, tk = cfg.load, cfg.tank
+    if cfg.system.kind != "towing_loop" or ld.torque == "none" or ld.speed <= 0.0:
+        return
+    r1 = cfg.towing_wheel.radius
+    limit = tk.length - r1  # m, the farthest the vehicle may go
+    room = limit - tk.vehicle_start
+    where = (
+        f"towing_wheel.radius = {r1:g} m short of W1's tangent point at tank.length = "
+        f"{tk.length:g} m (W1's rim is there)"
+    )
+    _check(
+        room > 0.0,
+        "tank.vehicle_start",
+        tk.vehicle_start,
+        f"at most {limit:g} m when [load] drives the vehicle toward W1: {where}",
+    )
+    t_end = cfg.solver.t_end
+    travel = reference_travel(t_end, ld.speed, ld.ramp_time, ld.hold_time)
+    if travel <= room + 1e-9 * tk.length:  # round-off of the lengths only
+        return
+    lo, hi = 0.0, t_end  # the profile's travel grows with t: bisect for when it is `room`
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if reference_travel(mid, ld.speed, ld.ramp_time, ld.hold_time) < room:
+            lo = mid
+        else:
+            hi = mid
+    start = limit - travel
+    fix = f"start it at most {start:.4g} m, or " if start > 0.0 else ""
+    raise ValueError(
+        f"tank.vehicle_start = {tk.vehicle_start!r}: the vehicle reaches the towing wheel W1 "
+        f"at t = {hi:.4g} s, before solver.t_end = {t_end:g} s ([load]'s speed profile carries "
+        f"it {travel:.4g} m by t_end, and {room:.4g} m takes it there); it must stay {where}: "
+        f"{fix}shorten load.hold_time, load.speed or solver.t_end"
+    )
+
+
+# Keys only the planar cable reads (cable.kinematics = "planar"), by section; custom
+# systems: the spans' angle and submerged fraction, the mass bodies' transverse and volume.
+PLANAR_KEYS: dict[str, tuple[str, ...]] = {
+    "environment": ("gravity", "water_density"),
+    "cable": ("diameter", "drag_normal", "drag_tangential"),
+    "tank": ("lower_submerged", "upper_submerged"),
+    "vehicle": ("transverse", "volume"),
+    "mesh": ("transverse_transfer", "transverse_momentum"),
+}
+PLANAR_SPAN_KEYS = ("angle", "submerged")
+PLANAR_BODY_KEYS = ("transverse", "volume")
+# the sections a custom system does not read: the towing loop's (its bodies and spans are
+# given instead)
+TOWING_LOOP_SECTIONS = ("tank", "towing_wheel", "guide_wheel", "vehicle")
+
+
+def _check_used(cfg: Config) -> None:
+    """A key its model ignores is an error, naming the key and the model that reads it.
+
+    As for the drive's keys, "set" means "not at its default": a file that spells out
+    every default (data/paper.toml) runs on every model, a changed value only on a model
+    that reads it (``environment.gravity``, ``cable.drag_normal``,
+    ``tank.lower_submerged``, ``vehicle.transverse`` and ``mesh.transverse_transfer``
+    changed nothing on the axial model).
+    """
+    base = types.SimpleNamespace(
+        **{
+            f.name: f.default_factory()
+            for f in dataclasses.fields(Config)
+            if f.default_factory is not dataclasses.MISSING
+        }
+    )  # the default sections (not a Config: that would check itself)
+
+    def refuse(obj: Any, ref: Any, where: str, keys: typing.Iterable[str], why: str) -> None:
+        """``ref``: the default section, or None for a body's or span's field defaults."""
+        fields = {f.name: f for f in dataclasses.fields(obj)}
+        for k in keys:
+            v = getattr(obj, k)
+            d = getattr(ref, k) if ref is not None else fields[k].default
+            if v != d:
+                shown = _toml_value(list(d) if isinstance(d, tuple) else d)
+                value = list(v) if isinstance(v, tuple) else v
+                raise ValueError(f"{where}{k} = {value!r}: must be {shown} (its default): {why}")
+
+    paper = cfg.system.model == "paper"
+    if paper:
+        model = "the 8-DOF model (system.model = 'paper')"
+    else:
+        model = "the axial cable (cable.kinematics = 'axial')"
+    if paper or cfg.cable.kinematics == "axial":
+        why = f"{model} ignores it; the planar cable reads it (cable.kinematics = 'planar')"
+        for sec, keys in PLANAR_KEYS.items():
+            refuse(getattr(cfg, sec), getattr(base, sec), f"{sec}.", keys, why)
+        for i, sp in enumerate(cfg.spans):
+            refuse(sp, None, f"spans[{i}].", PLANAR_SPAN_KEYS, why)
+        for i, b in enumerate(cfg.bodies):
+            refuse(b, None, f"bodies[{i}].", PLANAR_BODY_KEYS, why)
+    elif cfg.system.kind == "towing_loop" and cfg.vehicle.transverse == "guided":
+        why = (
+            "a guided vehicle (vehicle.transverse = 'guided') is held on its line by its "
+            "guide ropes, which carry its weight and buoyancy: the volume is a free one's"
+        )
+        refuse(cfg.vehicle, base.vehicle, "vehicle.", ("volume",), why)
+    if paper:
+        why = "the 8-DOF model has no mesh; the continuum model reads it (system.model = 'fe')"
+        keys = [f.name for f in dataclasses.fields(Mesh)]
+        refuse(cfg.mesh, base.mesh, "mesh.", keys, why)
+    if cfg.system.kind == "custom":
+        why = (
+            "a custom system ignores the towing loop's sections (its [[bodies]] and "
+            "[[spans]] describe it)"
+        )
+        for sec in TOWING_LOOP_SECTIONS:
+            keys = [f.name for f in dataclasses.fields(getattr(cfg, sec))]
+            refuse(getattr(cfg, sec), getattr(base, sec), f"{sec}.", keys, why)
+
+
+def planar_only_keys() -> list[str]:
+    """The dotted keys of the sections that only the planar cable reads (:data:`PLANAR_KEYS`)."""
+    return [f"{sec}.{k}" for sec, keys in PLANAR_KEYS.items() for k in keys]
+
+
+def reset_overrides(keys: typing.Iterable[str]) -> list[str]:
+    """``--set`` strings (``"section.key=value"``) that put each dotted section key back to
+    its default: for a study that derives another model's config from the same overrides
+    (the axial frequencies of a planar study)."""
+    base = to_dict(Config())
+    out = []
+    for key in keys:
+        sec, k = key.split(".")
+        out.append(f"{key}={_toml_value(base[sec][k])}")
+    return out
+
+
+def unread_keys(model: str) -> set[str]:
+    """The dotted section keys that ``model`` ("paper", "fe" axial, "planar") ignores and
+    refuses when set: the planar cable's, and for "paper" the mesh too."""
+    if model == "planar":
+        return set()
+    mesh = {f"mesh.{f.name}" for f in dataclasses.fields(Mesh)} if model == "paper" else set()
+    return set(planar_only_keys()) | mesh
+
+
+def shared_overrides(model: str, models: typing.Sequence[str], overrides) -> list[str]:
+    """The ``--set`` of ``model`` in a study that runs ``models`` side by side (studies.paper
+    --model fe,planar, the convergence study's 8-DOF run): a key that only the others read
+    is put back to its default for this one, which would refuse it; a key that none of
+    them reads stays, and is refused."""
+    given = dict.fromkeys(o.split("=", 1)[0].strip() for o in overrides if "=" in o)
+    mine = unread_keys(model)
+    drop = [k for k in given if k in mine and any(k not in unread_keys(m) for m in models)]
+    return [*overrides, *reset_overrides(drop)]
+
+
+# The shaper's keys: what turning it off resets (fem.linearise.cruise_config).
+SHAPER_KEYS = ("shaper", "shaper_modes", "shaper_frequency", "shaper_damping", "shaper_tolerance")
+
+
 def _check_drive(cfg: Config) -> None:
     """What [drive] needs of the other sections."""
     d = cfg.drive
@@ -983,6 +1231,111 @@ def _check_drive(cfg: Config) -> None:
             f"0 or a whole multiple of solver.dt = {cfg.solver.dt!r} (samples are taken at "
             "the ends of accepted steps)",
         )
+    _check_sampling(cfg)
+    _check_shaper_frequencies(cfg)
+    if d.controller != "none":
+        # with every gain 0 the feedback is 0: the run is the feed-forward held at the
+        # samples (with feedforward = false the torque stays 0 and nothing moves)
+        gains = ("kp", "ki") if d.controller == "pi" else ("kp", "ki", "kd")
+        _check(
+            any(getattr(d, g) > 0.0 for g in gains),
+            "drive." + gains[0],
+            d.kp,
+            f"> 0, or {' or '.join(gains[1:])} > 0, with controller "
+            f"{d.controller!r} (with every gain 0 the controller does nothing: "
+            "controller = 'none' is the feed-forward alone)",
+        )
+
+
+# Fewest controller samples over a speed ramp.  The held torque samples the ramp's
+# feed-forward, a half sine that is zero at both ends; held over n samples it integrates
+# like the rectangle rule, which on that half sine equals the trapezoidal rule of
+# MIN_RAMP_STEPS: 0.21 % of the speed at 20 samples.
+MIN_RAMP_SAMPLES = MIN_RAMP_STEPS
+
+
+def _check_sampling(cfg: Config) -> None:
+    """The controller's sample period against the run and the ramp, and the
+    back-calculation's tracking time against the sample period."""
+    d, s, ld = cfg.drive, cfg.solver, cfg.load
+    if d.controller == "none":
+        return
+    Ts = d.sample_period if d.sample_period > 0.0 else s.dt
+    # the first sample is at t = 0, where the reference's torque is 0: a period of t_end
+    # or more holds the torque at 0 for the whole run (10 s of 6 moved nothing)
+    _check(
+        Ts < s.t_end * (1.0 - 1e-9),
+        "drive.sample_period",
+        d.sample_period,
+        f"< solver.t_end = {s.t_end!r} s (the torque is held from one sample to the next; "
+        "the first, at t = 0, holds 0)",
+    )
+    if ld.speed > 0.0:
+        _check(
+            ld.ramp_time >= MIN_RAMP_SAMPLES * Ts * (1.0 - 1e-9),
+            "drive.sample_period",
+            d.sample_period,
+            f"<= load.ramp_time / {MIN_RAMP_SAMPLES} = {ld.ramp_time / MIN_RAMP_SAMPLES:g} s "
+            f"(the held torque follows the ramp, which needs {MIN_RAMP_SAMPLES} samples: "
+            "lower the sample period or lengthen the ramp)",
+        )
+    if d.anti_windup == "back_calculation" and d.ki > 0.0:
+        # While the output is limited the integrator obeys z+ = z (1 - Ts / Tt) + ...:
+        # Ts / Tt <= 1 winds it back without overshoot; above 1 each correction overshoots
+        # and alternates in sign (measured at Ts / Tt = 2.5), above 2 it grows until the
+        # limit lets go, and Tt = 1e-9 s ended in a singular iteration matrix.
+        Tt = d.tracking_time if d.tracking_time > 0.0 else d.kp / d.ki
+        default = "" if d.tracking_time else f" (0 means kp / ki = {Tt:g} s)"
+        _check(
+            Tt >= Ts * (1.0 - 1e-9),
+            "drive.tracking_time",
+            d.tracking_time,
+            f">= the sample period {Ts:g} s{default}: the back-calculation corrects the "
+            "integrator by Ts / tracking_time of the excess each sample, and above 1 it "
+            "overshoots (1e-9 s failed the run)",
+        )
+
+
+# Fewest time steps (or samples) between a shaper's impulses.  ZV, ZVD and EI put them half
+# a damped period apart; the run evaluates the shaped torque once a step (a controller once
+# a sample): impulses closer than a step lie above the step's Nyquist frequency 1 / (2 dt),
+# and the shaping is lost.  Two steps apart keeps four steps in the mode's period.
+MIN_SHAPER_SPACING_STEPS = 2
+
+
+def shaper_frequency_limit(cfg: Config) -> tuple[float, str]:
+    """The highest damped frequency (Hz) a shaper of ``cfg`` may be designed for, and the
+    key that sets it: its impulses, half a damped period apart, must be
+    ``MIN_SHAPER_SPACING_STEPS`` time steps (with a controller, samples) apart."""
+    d = cfg.drive
+    Ts = d.sample_period if d.controller != "none" and d.sample_period > 0.0 else cfg.solver.dt
+    what = "drive.sample_period" if Ts != cfg.solver.dt else "solver.dt"
+    return 1.0 / (2.0 * MIN_SHAPER_SPACING_STEPS * Ts), what
+
+
+def shaper_frequency_error(cfg: Config, frequency: float, damping: float) -> str | None:
+    """Why a shaper for the mode (``frequency`` Hz, ``damping``) shapes nothing the run
+    resolves, or None if it does (:func:`shaper_frequency_limit`)."""
+    f_max, what = shaper_frequency_limit(cfg)
+    if frequency * math.sqrt(1.0 - damping * damping) <= f_max * (1.0 + 1e-9):
+        return None
+    Ts = 1.0 / (2.0 * MIN_SHAPER_SPACING_STEPS * f_max)
+    return (
+        f"at most {f_max:g} Hz = 1 / ({2 * MIN_SHAPER_SPACING_STEPS} {what}) (the damped "
+        f"frequency f sqrt(1 - z^2); {frequency:g} Hz at damping {damping:g} is not): a "
+        f"shaper's impulses are half a period apart, which must be "
+        f"{MIN_SHAPER_SPACING_STEPS} steps or more (closer than one, above the Nyquist "
+        f"frequency {0.5 / Ts:g} Hz, it shapes nothing)"
+    )
+
+
+def _check_shaper_frequencies(cfg: Config) -> None:
+    d = cfg.drive
+    if d.shaper == "none" or not d.shaper_frequency:
+        return
+    for f, z in zip(d.shaper_frequency, d.shaper_damping, strict=True):
+        why = shaper_frequency_error(cfg, f, z)
+        _check(why is None, "drive.shaper_frequency", list(d.shaper_frequency), f"each {why}")
 
 
 # --------------------------------------------------------------------------- loading
@@ -1226,8 +1579,9 @@ def apply_overrides(data: dict[str, Any], overrides: typing.Sequence[str]) -> di
     return out
 
 
-def to_dict(cfg: Config) -> dict[str, Any]:
-    """The resolved config as a nested dict (tuples as lists), for TOML or HDF5 attributes."""
+def to_dict(cfg: Any) -> Any:
+    """The resolved config as a nested dict (tuples as lists), for TOML or HDF5 attributes
+    (a section, a body or a tuple of them the same way)."""
 
     def conv(x: Any) -> Any:
         if dataclasses.is_dataclass(x):

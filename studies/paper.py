@@ -156,7 +156,8 @@ def validate(study: PaperStudy) -> dict[tuple[float, float], config_mod.Config]:
                 *study.overrides,
                 f"load.speed={V}",
                 f"cable.pretension={T0}",
-                f"mesh.elements_per_span={study.elements_per_span}",
+                # the 8-DOF model has no mesh (a mesh key is an error there)
+                *([f"mesh.elements_per_span={study.elements_per_span}"] * (study.model != "paper")),
                 "output.every=1",
                 'output.fields="spans"',
             ],
@@ -573,7 +574,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 base=a.config,
                 model=model,
                 elements_per_span=a.elements,
-                overrides=tuple(a.overrides),
+                overrides=tuple(config_mod.shared_overrides(model, list(outs), a.overrides)),
                 out=out,
                 overwrite=a.overwrite,
                 progress=not a.quiet,

@@ -242,7 +242,8 @@ def critical_config(
     return load_config(
         PAPER,
         f"system.model={model!r}",
-        f"mesh.elements_per_span={elements}",
+        # the 8-DOF model has no mesh (a mesh key is an error there)
+        *([f"mesh.elements_per_span={elements}"] if model != "paper" else []),
         f"tank.vehicle_start={position!r}",
         "load.speed=0.0",
         f"solver.dt={dt!r}",
@@ -350,7 +351,8 @@ def rigid_config(model: str = "paper", *, elements: int = 4, dt: float = 1e-3, *
     vehicle speed."""
     sets = [
         f"system.model={model!r}",
-        f"mesh.elements_per_span={elements}",
+        # the 8-DOF model has no mesh (a mesh key is an error there)
+        *([f"mesh.elements_per_span={elements}"] if model != "paper" else []),
         "cable.youngs_modulus=1e13",
         "towing_wheel.carriage_stiffness=1e8",
         "guide_wheel.carriage_stiffness=1e8",
@@ -413,7 +415,7 @@ def rigid_pi_step(
     compared with the step's closed forms delayed by ``t_r / 2``; the whole response with
     the closed form convolved with the ramp (``pi_ramp_response``).
     """
-    cfg = rigid_config(model, dt=dt)
+    cfg = rigid_config(model, dt=dt, kp=1.0)  # the plant only (a controller needs a gain)
     kp, ki = _gains(cfg, zeta, wn)
     t_r = 20 * dt
     cfg = dataclasses.replace(
@@ -484,7 +486,7 @@ def windup(
     ``1 - y(t)`` of the step response, and the overshoot is at most
     ``pi_step_overshoot(zeta)`` times the deficit.
     """
-    base = rigid_config(model, dt=dt)
+    base = rigid_config(model, dt=dt, kp=1.0)  # the plant only (a controller needs a gain)
     kp, ki = _gains(base, zeta, wn)
     ld = base.load
     peak = _J_eq(base) * ld.speed * math.pi / (2 * ld.ramp_time)  # r M_eff a_max, no drag
