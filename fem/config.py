@@ -568,18 +568,38 @@ class Solver:
         )
         k = round(n)
         if abs(n - k) > STEP_COUNT_RTOL * k:
-            lo, hi = max(1, math.floor(n)), math.ceil(n)
-            near = min((self.t_end / lo, self.t_end / hi), key=lambda d: abs(d - self.dt))
             raise ValueError(
                 f"dt = {self.dt!r}: must divide t_end = {self.t_end!r} into a whole number of "
-                f"steps (it gives {n:.6g}); the nearest dt that does is {near!r} "
-                f"({round(self.t_end / near)} steps)"
+                f"steps (it gives {n:.6g}); {suggest_dt(self.dt, self.t_end)}"
             )
 
     @property
     def steps(self) -> int:
         """Number of time steps, t_end / dt (a whole number by construction)."""
         return round(self.t_end / self.dt)
+
+
+def _divides(dt: float, t_end: float) -> bool:
+    n = t_end / dt
+    return abs(n - round(n)) <= STEP_COUNT_RTOL * round(n) and round(n) >= 1
+
+
+def suggest_dt(dt: float, t_end: float) -> str:
+    """What to write instead of a ``dt`` that does not divide ``t_end``: the largest round
+    step (1, 2, 2.5, 4 or 5 times a power of ten) at most ``dt`` and above ``dt / 10`` that
+    does, else the nearest step that does, printed to 12 digits when those still divide."""
+    e = math.floor(math.log10(dt))
+    for exponent in range(e, e - 2, -1):
+        for m in (5.0, 4.0, 2.5, 2.0, 1.0):
+            cand = float(f"{m}e{exponent}")
+            if dt / 10.0 < cand <= dt * (1.0 + 1e-12) and _divides(cand, t_end):
+                return f"a round dt that does is {cand:g} ({round(t_end / cand)} steps)"
+    n = t_end / dt
+    lo, hi = max(1, math.floor(n)), math.ceil(n)
+    near = min((t_end / lo, t_end / hi), key=lambda d: abs(d - dt))
+    short = float(f"{near:.12g}")
+    near = short if _divides(short, t_end) else near
+    return f"the nearest dt that does is {near!r} ({round(t_end / near)} steps)"
 
 
 @dataclass(frozen=True, kw_only=True)

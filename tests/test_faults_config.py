@@ -8,6 +8,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import re
 import tomllib
 from pathlib import Path
 
@@ -262,7 +263,22 @@ def test_a_dt_that_does_not_divide_t_end_is_refused_with_the_nearest_that_does()
         config.load(PAPER, ["solver.dt=0.6", "solver.t_end=1.0", 'load.torque="none"'])
     msg = str(exc.value)
     assert msg.startswith("solver.dt = 0.6: must divide t_end = 1.0")
-    assert "nearest dt that does is 0.5 (2 steps)" in msg
+    assert "a round dt that does is 0.5 (2 steps)" in msg
+
+
+@pytest.mark.parametrize(
+    ("dt", "t_end", "suggested"),
+    [(7e-4, 7.6, 5e-4), (0.0007000350017500875, 7.0, 5e-4), (3e-4, 1.0, 2.5e-4), (0.07, 1.0, 0.05)],
+)
+def test_the_suggested_dt_is_round_and_divides_t_end(dt, t_end, suggested):
+    """issue 23: a suggested step printed as 0.0007000350017500875 was of no use to copy;
+    the suggestion is the largest round step at most dt that divides t_end, and it loads."""
+    with pytest.raises(ValueError) as exc:
+        config.load(PAPER, [f"solver.dt={dt!r}", f"solver.t_end={t_end!r}", "load.speed=0"])
+    text = re.search(r"a round dt that does is (\S+) \((\d+) steps\)", str(exc.value))
+    assert text and float(text[1]) == suggested == float(f"{suggested:.2g}")  # 2 digits
+    cfg = config.load(PAPER, [f"solver.dt={text[1]}", f"solver.t_end={t_end!r}", "load.speed=0"])
+    assert cfg.solver.steps == int(text[2])
 
 
 @pytest.mark.parametrize(("dt", "t_end"), [(1e-3, 6.0), (2.5e-5, 0.1), (0.1, 0.3), (1 / 3, 1.0)])
