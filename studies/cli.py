@@ -225,6 +225,15 @@ def interruptible(main: Callable[[Sequence[str] | None], int]) -> Callable[..., 
 MAX_ERROR_CHARS = 1000
 
 
+def default_workers() -> int:
+    """Local worker processes when ``--workers`` is not given: the CPUs this process may
+    use (every command follows this rule)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
 def one_line(text: object) -> str:
     """The first line of a message (HDF5's messages run over several), at most
     :data:`MAX_ERROR_CHARS` characters (cut with its full length)."""

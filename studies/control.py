@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from studies.cli import interruptible
+from studies.cli import default_workers, interruptible
 from studies.figures import save_figure
 
 __all__ = [
@@ -110,7 +110,7 @@ class ControlConfig:
     robustness: tuple[str, ...] = tuple(lab for lab, _ in ROBUSTNESS)  # variants; (): none
     gain_kp: tuple[float, ...] = (500.0, 1000.0, 1500.0, 2000.0, 2500.0, 3000.0, 3500.0, 4000.0)
     gain_ki: tuple[float, ...] = (0.0, 500.0, 1000.0, 2000.0, 4000.0)
-    workers: int = 2
+    workers: int = field(default_factory=default_workers)  # local processes: the CPUs
     scheduler: str | None = None  # Dask scheduler address; None: local processes
     out: str = "data/results/control.h5"
     overwrite: bool = False  # replace an existing ``out`` (else it is an error)
@@ -996,7 +996,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     p.add_argument("--quick", action="store_true", help="the 8-DOF model, fewer points")
     p.add_argument("--model", choices=("fe", "paper"), help="override the model")
-    p.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=default_workers(),
+        metavar="N",
+        help="local worker processes (default: the number of CPUs)",
+    )
     p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:8786)")
     p.add_argument("--out", default="data/results/control.h5", help="HDF5 file; figures beside it")
     p.add_argument("--overwrite", action="store_true", help="replace the --out file if it exists")

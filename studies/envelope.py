@@ -31,14 +31,14 @@ import math
 import os
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from fem import config as config_mod
-from studies.cli import interruptible
+from studies.cli import default_workers, interruptible
 from studies.figures import save_figure
 
 __all__ = ["EnvelopeConfig", "case_metrics", "run", "least_pretension", "sensitivity", "main"]
@@ -54,7 +54,7 @@ class EnvelopeConfig:
     elements_per_span: int = 16
     planar: bool = False  # the planar cable (cable.kinematics = "planar")
     overrides: tuple[str, ...] = ()
-    workers: int = 2
+    workers: int = field(default_factory=default_workers)  # local processes: the CPUs
     scheduler: str | None = None  # Dask scheduler address; None: local processes
     out: str = "data/results/envelope.h5"
     overwrite: bool = False  # replace an existing ``out`` (else it is an error)
@@ -525,7 +525,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     p.add_argument("--quick", action="store_true", help="a 4 x 4 grid")
     p.add_argument("--sensitivity", action="store_true", help="also the tornado chart")
-    p.add_argument("--friction", type=float, default=0.6)
+    p.add_argument(
+        "--friction",
+        type=float,
+        default=0.6,
+        metavar="MU",
+        help="cable-wheel friction coefficient of the capstan margin (default 0.6; a wet "
+        "rope 0.1-0.2)",
+    )
     p.add_argument("--wrap-angle", type=float, default=math.pi, help="rad")
     p.add_argument("--elements", type=int, default=16, help="elements per span")
     p.add_argument(
@@ -533,7 +540,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         action="store_true",
         help="the planar cable: slack and slip margins with sag included",
     )
-    p.add_argument("--workers", type=int, default=2, help="local processes")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=default_workers(),
+        metavar="N",
+        help="local worker processes (default: the number of CPUs)",
+    )
     p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:8786)")
     p.add_overrides("config override for every case (repeatable)")
     p.add_argument(
@@ -542,7 +555,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="HDF5 file (default data/results/envelope.h5; envelope_planar.h5 with --planar)",
     )
     p.add_argument("--overwrite", action="store_true", help="replace the --out file if it exists")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
     a = p.parse_args(argv)
     kw = {}
     if a.quick:

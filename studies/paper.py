@@ -565,7 +565,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument(
         "--overwrite", action="store_true", help="replace the output file(s) if they exist"
     )
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
     a = p.parse_args(argv)
     try:  # every model's input and output before any run
         outs = outputs(a.model, a.out)
