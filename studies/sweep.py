@@ -166,6 +166,9 @@ class SweepConfig:
     # s a Dask cluster may have no worker before cases fail; None: WORKER_TIMEOUT.  Only
     # with a scheduler: the local pool never waits for a worker (a dead one fails its case)
     worker_timeout: float | None = None
+    # run every case again, replacing complete files (of this config or another); else a
+    # rerun skips the complete cases of this config and refuses another config's
+    overwrite: bool = False
     progress: bool = True  # tqdm bar over the cases
 
     def __post_init__(self) -> None:
@@ -731,7 +734,7 @@ def run(cfg: SweepConfig) -> SweepResult:
     foreign: list[str] = []
     for c in all_cases:
         complete, status, summary, text = _file_state(c.path)
-        if complete:
+        if complete and not cfg.overwrite:
             if text is None or not _same_config(text, c.config):
                 foreign.append(c.path.name)
             else:
@@ -1126,6 +1129,12 @@ def _parser() -> argparse.ArgumentParser:
         default="data/results/sweep",
         help="folder of the case files and sweep.h5 (default: %(default)s)",
     )
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="run every case again, replacing its file (by default a rerun skips the "
+        "complete cases and refuses a folder holding another config's)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -1156,6 +1165,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             workers=a.workers,
             scheduler=a.scheduler,
             worker_timeout=a.worker_timeout,
+            overwrite=a.overwrite,
             progress=not a.quiet,
         )
     except USER_ERRORS as exc:

@@ -242,6 +242,22 @@ def test_a_folder_holding_another_config_is_refused(pool_sweep):
     assert _stamps(folder) == before
 
 
+def test_overwrite_runs_every_case_again_even_of_another_config(pool_sweep, tmp_path):
+    """issue 23: the sweep had no --overwrite; with it every case runs again and replaces
+    its file, a complete one and another config's alike (the config each file holds is
+    the new one)."""
+    folder = tmp_path / "copy"
+    shutil.copytree(pool_sweep.index.parent, folder)
+    other = (*FAST, "solver.dt=5e-4")
+    res = sweep.run(_cfg(folder, overrides=other, overwrite=True))
+    assert [o.state for o in res.outcomes] == ["ran"] * len(res.outcomes)
+    for c in sweep.cases(_cfg(folder, overrides=other)):
+        with h5py.File(c.path, "r") as f:
+            assert f["run"].attrs["complete"] and "dt = 0.0005" in f["run"].attrs["config"]
+    again = sweep.run(_cfg(folder, overrides=other))  # and a plain rerun then skips them
+    assert [o.state for o in again.outcomes] == ["skipped"] * len(res.outcomes)
+
+
 def test_a_failing_case_is_reported_and_the_others_complete(tmp_path, capsys):
     out = tmp_path / "fail"
     # max_iterations = 1 cannot converge (a Newton step needs a correction and a check)
