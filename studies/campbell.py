@@ -284,10 +284,11 @@ def write(path: Path, cc: CampbellConfig, res: CampbellResult) -> None:
 
     import h5py
 
-    from studies.results import provenance, write_array
+    from studies.results import mark_conventions, provenance, write_array
 
     with h5py.File(path, "w") as f:
         f.attrs.update(provenance())
+        mark_conventions(f)
         f.attrs["study"] = "studies.campbell"
         f.attrs["config"] = json.dumps(dataclasses.asdict(cc))
         for r in res.results:

@@ -557,11 +557,12 @@ def best_stable_feedback(res: ControlResult) -> tuple[float, float, float]:
 # ------------------------------------------------------------------------------ HDF5
 
 
-def _ds(g, name: str, data, units: str, description: str):
-    ds = g.create_dataset(name, data=np.asarray(data))
-    ds.attrs["units"] = units
-    ds.attrs["description"] = description
-    return ds
+def _ds(g, name: str, data, units: str, description: str, dims: tuple[str, ...] = ()):
+    """A dataset on the named dimensions ``dims`` (a 1-D one named like its dimension is
+    that dimension's coordinate): ``studies.results.write_array``."""
+    from studies.results import write_array
+
+    return write_array(g, name, data, units, description, dims)
 
 
 METRICS = (
@@ -575,23 +576,23 @@ METRICS = (
 )
 
 
-def _metric_arrays(g, get, shape) -> None:
+def _metric_arrays(g, get, shape, dims: tuple[str, str]) -> None:
     for key, unit, what in METRICS:
         A = np.full(shape, np.nan)
         for idx in np.ndindex(*shape):
             m = get(idx)
             if _ok(m):
                 A[idx] = m[key]
-        _ds(g, key, A, unit, what)
+        _ds(g, key, A, unit, what, dims)
     ok = np.zeros(shape, dtype=np.int8)
     checks = np.zeros(shape, dtype=np.int8)
     for idx in np.ndindex(*shape):
         ok[idx] = int(_ok(get(idx)))
         checks[idx] = int(_failed_checks(get(idx)))
-    _ds(g, "ok", ok, "1", "1: the run completed")
+    _ds(g, "ok", ok, "1", "1: the run completed", dims)
     _ds(
         g, "failed_checks", checks, "1",
-        "1: the run completed but failed its energy audit (metrics kept, suspect)",
+        "1: the run completed but failed its energy audit (metrics kept, suspect)", dims,
     )  # fmt: skip
 
 
@@ -599,13 +600,13 @@ def _write(path: Path, res: ControlResult) -> None:
     """Layout: docs/control.md ('Output')."""
     import h5py
 
-    from studies.results import provenance
+    from studies.results import mark_conventions, provenance
 
     cc = res.config
     path.parent.mkdir(parents=True, exist_ok=True)
-    sdt = h5py.string_dtype()
     with h5py.File(path, "w") as f:
         f.attrs.update(provenance())
+        mark_conventions(f)
         f.attrs["study"] = "studies.control"
         f.attrs["config"] = json.dumps(dataclasses.asdict(cc))
         f.attrs["wall_time"] = res.wall
@@ -618,33 +619,49 @@ def _write(path: Path, res: ControlResult) -> None:
         for V, ms in res.modes.items():
             h = g.create_group(f"V{V:g}")
             h.attrs["speed"] = V
-            _ds(h, "frequency", [m[0] for m in ms], "Hz", "undamped frequency |lambda| / 2 pi")
-            _ds(h, "damping", [m[1] for m in ms], "1", "damping ratio -Re lambda / |lambda|")
-            _ds(h, "residual", [m[2] for m in ms], "m/s", "vehicle-speed vibration at ramp end")
+            _ds(h, "mode", np.arange(len(ms)), "1", "rank of the mode", ("mode",))
+            for k, (key, unit, what) in enumerate(
+                (
+                    ("frequency", "Hz", "undamped frequency |lambda| / 2 pi"),
+                    ("damping", "1", "damping ratio -Re lambda / |lambda|"),
+                    ("residual", "m/s", "vehicle-speed vibration at ramp end"),
+                )
+            ):
+                _ds(h, key, [m[k] for m in ms], unit, what, ("mode",))
 
         g = f.create_group("strategies")
         names, speeds = list(cc.strategies), list(cc.speeds)
-        g.create_dataset("names", data=names, dtype=sdt)
-        g.create_dataset("descriptions", data=[STRATEGIES[n] for n in names], dtype=sdt)
-        _ds(g, "speed", speeds, "m/s", "cruise speeds")
+        _ds(g, "strategy", names, "1", "drive strategy", ("strategy",))
+        strategy = [STRATEGIES[n] for n in names]
+        _ds(g, "descriptions", strategy, "1", "what the strategy is", ("strategy",))
+        _ds(g, "speed", speeds, "m/s", "cruise speeds", ("speed",))
         _metric_arrays(
-            g, lambda i: res.strategies.get((names[i[0]], speeds[i[1]])), (len(names), len(speeds))
+            g,
+            lambda i: res.strategies.get((names[i[0]], speeds[i[1]])),
+            (len(names), len(speeds)),
+            ("strategy", "speed"),
         )
         h = g.create_group("histories")
         for n in names:
             m = res.strategies.get((n, 2.0))
             if _ok(m):
                 s = h.create_group(n)
-                t = _ds(s, "time", m["time"], "s", "time")
-                t.make_scale("time")
-                _ds(s, "speed", m["speed"], "m/s", "vehicle speed at 2 m/s").dims[0].attach_scale(t)
+                _ds(s, "time", m["time"], "s", "time", ("time",))
+                # not "speed": that is the coordinate of the strategies' tables, which
+                # xarray's tree gives to the groups below them
+                what = "vehicle speed at 2 m/s"
+                _ds(s, "vehicle_speed", m["speed"], "m/s", what, ("time",))
 
         g = f.create_group("tradeoff")
         tn, ramps = list(cc.tradeoff_strategies), list(cc.ramp_times)
-        g.create_dataset("names", data=tn, dtype=sdt)
-        _ds(g, "ramp_time", ramps, "s", "ramp time (the cruise follows it, 2 s long)")
+        _ds(g, "strategy", tn, "1", "drive strategy", ("strategy",))
+        ramp = ("ramp_time",)
+        _ds(g, "ramp_time", ramps, "s", "ramp time (the cruise follows it, 2 s long)", ramp)
         _metric_arrays(
-            g, lambda i: res.tradeoff.get((tn[i[0]], ramps[i[1]])), (len(tn), len(ramps))
+            g,
+            lambda i: res.tradeoff.get((tn[i[0]], ramps[i[1]])),
+            (len(tn), len(ramps)),
+            ("strategy", "ramp_time"),
         )
         _ds(
             g,
@@ -652,6 +669,7 @@ def _write(path: Path, res: ControlResult) -> None:
             [_least_ramp(res, n) for n in tn],
             "s",
             "shortest ramp of the grid meeting ripple, torque and tension targets",
+            ("strategy",),
         )
 
         if res.robustness:
@@ -659,35 +677,43 @@ def _write(path: Path, res: ControlResult) -> None:
             tags = {k[0] for k in res.robustness}
             rn = [n for n in names if n in tags] + sorted(t for t in tags if t not in names)
             labels = [lab for lab, _ in ROBUSTNESS if lab in cc.robustness]
-            g.create_dataset("names", data=rn, dtype=sdt)
-            g.create_dataset("variants", data=labels, dtype=sdt)
+            _ds(g, "strategy", rn, "1", "drive strategy (or design)", ("strategy",))
+            _ds(g, "variant", labels, "1", "perturbation of the loop", ("variant",))
             g.attrs["robust_ramp"] = res.robust_ramp
             _metric_arrays(
-                g, lambda i: res.robustness.get((rn[i[0]], labels[i[1]])), (len(rn), len(labels))
+                g,
+                lambda i: res.robustness.get((rn[i[0]], labels[i[1]])),
+                (len(rn), len(labels)),
+                ("strategy", "variant"),
             )
 
         g = f.create_group("gain_map")
         g.attrs["description"] = "PI on the vehicle speed + feed-forward, 2 m/s, 2 s ramp"
-        _ds(g, "kp", cc.gain_kp, "N m s/m", "proportional gain")
-        _ds(g, "ki", cc.gain_ki, "N m/m", "integral gain")
+        _ds(g, "kp", cc.gain_kp, "N m s/m", "proportional gain", ("kp",))
+        _ds(g, "ki", cc.gain_ki, "N m/m", "integral gain", ("ki",))
         _metric_arrays(
             g,
             lambda i: res.gain.get((cc.gain_kp[i[0]], cc.gain_ki[i[1]])),
             (len(cc.gain_kp), len(cc.gain_ki)),
+            ("kp", "ki"),
         )
-        _ds(g, "growth", res.gain_growth, "1/s", "largest Re lambda, linearised loop at cruise")
+        what = "largest Re lambda, linearised loop at cruise"
+        _ds(g, "growth", res.gain_growth, "1/s", what, ("kp", "ki"))
         kpf, kif, Gf = res.growth_fine
-        _ds(g, "kp_fine", kpf, "N m s/m", "fine grid of kp for the linearised loop")
-        _ds(g, "ki_fine", kif, "N m/m", "fine grid of ki for the linearised loop")
-        _ds(g, "growth_fine", Gf, "1/s", "largest Re lambda on the fine grid")
+        _ds(g, "kp_fine", kpf, "N m s/m", "fine grid of kp for the linearised loop", ("kp_fine",))
+        _ds(g, "ki_fine", kif, "N m/m", "fine grid of ki for the linearised loop", ("ki_fine",))
+        what = "largest Re lambda on the fine grid"
+        _ds(g, "growth_fine", Gf, "1/s", what, ("kp_fine", "ki_fine"))
         ratios = sorted(res.gain_critical)
-        _ds(g, "critical_ratio", ratios, "1/s", "ki / kp of the critical-gain curve")
+        crit = ("critical_ratio",)
+        _ds(g, "critical_ratio", ratios, "1/s", "ki / kp of the critical-gain curve", crit)
         _ds(
             g,
             "critical_kp",
             [res.gain_critical[r] for r in ratios],
             "N m s/m",
             "kp at which the linearised loop loses stability",
+            crit,
         )
         g.attrs["critical_frequency"] = res.critical_mode
         best = best_stable_feedback(res)
@@ -697,7 +723,7 @@ def _write(path: Path, res: ControlResult) -> None:
 
         rows = target_rows(res)
         g = f.create_group("targets")
-        g.create_dataset("names", data=[r["strategy"] for r in rows], dtype=sdt)
+        _ds(g, "strategy", [r["strategy"] for r in rows], "1", "strategy", ("strategy",))
         for key, unit in (
             ("ripple", "1"),
             ("peak_torque", "N m"),
@@ -705,9 +731,10 @@ def _write(path: Path, res: ControlResult) -> None:
             ("ripple_robust", "1"),
             ("least_ramp", "s"),
         ):
-            _ds(g, key, [r.get(key, np.nan) for r in rows], unit, key.replace("_", " "))
+            what = key.replace("_", " ")
+            _ds(g, key, [r.get(key, np.nan) for r in rows], unit, what, ("strategy",))
         for key in ("ripple_ok", "torque_ok", "tension_ok", "robust_ok"):
-            _ds(g, key, [int(r.get(key, False)) for r in rows], "1", "1: target met")
+            _ds(g, key, [int(r.get(key, False)) for r in rows], "1", "1: target met", ("strategy",))
 
 
 # ---------------------------------------------------------------------------- tables
@@ -731,7 +758,7 @@ def tables(path: str | Path) -> str:
         for fr, z, a in list(rows)[:6]:  # the rest leave less than 1e-6 m/s
             out.append(f"| {fr:.3f} | {z:.3f} | {a:.2e} |")
         g = f["strategies"]
-        names = [n.decode() for n in g["names"][()]]
+        names = [n.decode() for n in g["strategy"][()]]
         V = g["speed"][()]
         out.append(
             "\nStrategies at the paper's 2 s ramp (ripple peak to peak / V; tension: the "
@@ -751,7 +778,7 @@ def tables(path: str | Path) -> str:
                     f" | {g['peak_torque'][i, j]:.0f} | {g['energy_positive'][i, j] / 1e3:.3f} |"
                 )
         g = f["targets"]
-        tn = [n.decode() for n in g["names"][()]]
+        tn = [n.decode() for n in g["strategy"][()]]
         out.append(
             f"\nTargets at 2 m/s (ripple <= 0.3 %, torque <= {TARGETS['peak_torque']:.0f} "
             f"N m, tension <= {T_ref:.0f} N, ripple with stiffness +-20 % <= 0.6 %):\n"
@@ -774,7 +801,7 @@ def tables(path: str | Path) -> str:
                 f"{'-' if not np.isfinite(lr) else f'{lr:g}'} |"
             )
         g = f["tradeoff"]
-        tn = [n.decode() for n in g["names"][()]]
+        tn = [n.decode() for n in g["strategy"][()]]
         R = g["ramp_time"][()]
         out.append(
             "\nTrade-off at 2 m/s: ripple [%] / peak torque [N m] / peak tension [N] "
@@ -793,8 +820,8 @@ def tables(path: str | Path) -> str:
             out.append(f"| {n} | " + " | ".join(cells) + " |")
         if "robustness" in f:
             g = f["robustness"]
-            rn = [n.decode() for n in g["names"][()]]
-            labels = [v.decode() for v in g["variants"][()]]
+            rn = [n.decode() for n in g["strategy"][()]]
+            labels = [v.decode() for v in g["variant"][()]]
             out.append(
                 "\nRobustness at 2 m/s: ripple [%] (peak torque [N m]) of the nominal "
                 "design on a perturbed loop:\n"
@@ -871,10 +898,10 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
         # 1. speed histories and the strategy table at 2 m/s
         g = f["strategies"]
         fig, ax = plt.subplots(1, 2, figsize=(14, 4.8), constrained_layout=True)
-        order = [n.decode() for n in g["names"][()] if n.decode() in g["histories"]]
+        order = [n.decode() for n in g["strategy"][()] if n.decode() in g["histories"]]
         for n in order:
             s = g["histories"][n]
-            t, v = s["time"][()], s["speed"][()]
+            t, v = s["time"][()], s["vehicle_speed"][()]
             ax[0].plot(t, v, lw=1.0, color=_colour(n), label=n)
             ax[1].plot(t, (v / 2.0 - 1.0) * 100, lw=1.0, color=_colour(n), label=n)
         ax[0].set_xlabel("t [s]")
@@ -891,7 +918,7 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
 
         # 2. trade-off against the ramp time
         g = f["tradeoff"]
-        names = [n.decode() for n in g["names"][()]]
+        names = [n.decode() for n in g["strategy"][()]]
         R = g["ramp_time"][()]
         fig, ax = plt.subplots(1, 3, figsize=(16, 4.5), constrained_layout=True)
         for i, n in enumerate(names):
@@ -945,8 +972,8 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
         # 4. robustness
         if "robustness" in f:
             g = f["robustness"]
-            rn = [n.decode() for n in g["names"][()]]
-            labels = [v.decode() for v in g["variants"][()]]
+            rn = [n.decode() for n in g["strategy"][()]]
+            labels = [v.decode() for v in g["variant"][()]]
             fig, ax = plt.subplots(figsize=(12, 4.5), constrained_layout=True)
             w = 0.8 / len(rn)
             x = np.arange(len(labels))

@@ -318,12 +318,13 @@ def _write_file(path: Path, ec: EnvelopeConfig, grid: dict, units: dict) -> None
     with the grid's values (docs/hdf5.md)."""
     import h5py
 
-    from studies.results import provenance, write_array
+    from studies.results import mark_conventions, provenance, write_array
 
     dims = ("speed", "pretension")
     with h5py.File(path, "w") as f:
         g = f.create_group("envelope")
         g.attrs.update(provenance())
+        mark_conventions(f)
         g.attrs["capstan_limit"] = ec.capstan_limit
         g.attrs["friction"], g.attrs["wrap_angle"] = ec.friction, ec.wrap_angle
         g.attrs["config"] = config_mod.to_toml(_case_config(ec, []))

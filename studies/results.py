@@ -39,10 +39,13 @@ import numpy as np
 from studies import filelock
 
 __all__ = [
+    "CONVENTIONS",
     "write_array",
     "OutputError",
     "OutputPathError",
     "RunWriter",
+    "set_labels",
+    "mark_conventions",
     "RunData",
     "check_output_file",
     "check_run_name",
@@ -54,6 +57,26 @@ __all__ = [
 ]
 
 _PACKAGES = ("numpy", "scipy", "numba", "h5py", "scikit-sparse", "matplotlib")
+
+# The metadata conventions every file follows where they apply (docs/hdf5.md): CF 1.10's
+# ``units`` and ``long_name`` on each variable (which xarray's plots use to label axes),
+# ``coordinates`` for scalar coordinates, and this value as the root attribute
+# ``Conventions``; CF 1.8 is the first with groups.
+CONVENTIONS = "CF-1.10"
+
+
+def set_labels(obj: Any, units: str, description: str) -> None:
+    """Give a dataset (or an ``xarray`` variable's attrs dict) its ``units`` and its
+    ``description``, also as CF's ``long_name``."""
+    attrs = obj if isinstance(obj, dict) else obj.attrs
+    attrs["units"] = units
+    attrs["long_name"] = description
+    attrs["description"] = description
+
+
+def mark_conventions(f: h5py.File) -> None:
+    """The root attribute ``Conventions`` of a file the project writes."""
+    f.attrs["Conventions"] = CONVENTIONS
 
 
 @functools.lru_cache(maxsize=1)
@@ -247,7 +270,9 @@ def write_array(
     ``group`` or, as netCDF scopes dimensions, in one of its parent groups (the nearest).
     A dimension not found is made in ``group`` from ``coords[dims[k]]`` (``values``,
     ``(values, units)`` or ``(values, units, description)``) or, without one, the index
-    0..n-1.  A 1-D dataset named like its dimension (``name == dims[0]``) is that
+    0..n-1; a parent's scale is hard-linked into ``group`` under its name (no copy), so
+    that the group's coordinates are its own.  A 1-D dataset named like its dimension
+    (``name == dims[0]``) is that
     dimension's scale itself: a coordinate with its own units and description.  A
     dimension already defined must have the same length (netCDF forbids a child group
     redefining a parent's dimension with another length): ``ValueError`` otherwise.
@@ -259,14 +284,17 @@ def write_array(
     if data.ndim == 1 and dims[0] == name:  # a coordinate: the dimension scale itself
         _check_dim(group, name, data.shape[0], name, own=False)
         ds = group.create_dataset(name, data=data)
-        ds.attrs["units"] = units
-        ds.attrs["description"] = description
+        set_labels(ds, units, description)
         ds.make_scale(name)
         return ds
     scales = []
     for k, dim in enumerate(dims):
         n = data.shape[k]
         sc = _check_dim(group, dim, n, name)
+        if sc is not None and dim not in group:
+            # a parent's scale, also linked here: a group opened alone
+            # (``xr.open_dataset(path, group=...)``) then has it as a coordinate
+            group[dim] = sc
         if sc is None:
             value = (coords or {}).get(dim)
             unit, text = "1", f"the {dim} axis"
@@ -280,13 +308,11 @@ def write_array(
                     f"the axis {n} entries"
                 )
             sc = group.create_dataset(dim, data=values)
-            sc.attrs["units"] = unit
-            sc.attrs["description"] = text
+            set_labels(sc, unit, text)
             sc.make_scale(dim)
         scales.append(sc)
     ds = group.create_dataset(name, data=data)
-    ds.attrs["units"] = units
-    ds.attrs["description"] = description
+    set_labels(ds, units, description)
     for k, sc in enumerate(scales):
         ds.dims[k].attach_scale(sc)
     return ds
@@ -484,6 +510,7 @@ class RunWriter:
                 )
             del self.file[name]
         self.group = self.file.create_group(name)
+        mark_conventions(self.file)
         g = self.group
         g.attrs.update(provenance())
         g.attrs["config"] = config_text
@@ -498,9 +525,13 @@ class RunWriter:
             "time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(1024,),
             **_one_chunk_cache((1024,)),
         )  # fmt: skip
-        self._time.attrs["units"] = "s"
-        self._time.attrs["description"] = "output times"
+        set_labels(self._time, "s", "output times")
+        self._time.attrs["long_name"] = "time"
         self._time.make_scale("time")
+        # groups of records other than the run's, each with a hard link ``time`` to the
+        # run's scale: the coordinate of every group that xarray opens alone (netCDF
+        # scoping shows a parent's dimension in a group, not its coordinate variable)
+        self._time_groups: list[h5py.Group] = []
         # per dataset, fixed at its creation (h5py asks HDF5 each time it is read):
         # the shape of a record and (rows, bytes) of a chunk, the time's first
         self._tails: dict[str, tuple[int, ...]] = {}
@@ -526,8 +557,7 @@ class RunWriter:
                 )
             return sc
         sc = group.create_dataset(dim, data=np.arange(n, dtype=np.int64))
-        sc.attrs["units"] = "1"
-        sc.attrs["description"] = f"{dim} index, from the span's start"
+        set_labels(sc, "1", f"{dim} index, from the span's start")
         sc.make_scale(dim)
         return sc
 
@@ -548,9 +578,12 @@ class RunWriter:
                 chunks=(chunk_rows, *value.shape),
                 **_one_chunk_cache((chunk_rows, *value.shape), dtype.itemsize),
             )
-            ds.attrs["units"] = unit
-            ds.attrs["description"] = description
+            set_labels(ds, unit, description)
             ds.dims[0].attach_scale(self._time)
+            parent = ds.parent
+            if "time" not in parent:
+                parent["time"] = self._time
+                self._time_groups.append(parent)
             if value.ndim == 1:  # an array per record: its axis is a named dimension
                 ds.dims[1].attach_scale(self._scale(ds.parent, dim or "element", value.shape[0]))
             elif value.ndim > 1:
@@ -697,6 +730,7 @@ class RunWriter:
     def _close_file(self) -> None:
         self._dsets, self._buf, self._rbuf, self._remesh_dsets = {}, {}, {}, {}
         self._remesh_groups, self._remesh_elements = {}, {}
+        self._time_groups = []
         self._time = self.group = self._remesh = None  # type: ignore[assignment]
         try:
             if self.file.id.valid:
@@ -755,8 +789,7 @@ class RunWriter:
                         "event", shape=(0,), maxshape=(None,), dtype="i8", chunks=(256,),
                         **_one_chunk_cache((256,)),
                     )  # fmt: skip
-                    ev.attrs["units"] = "1"
-                    ev.attrs["description"] = "remesh event index"
+                    set_labels(ev, "1", "remesh event index")
                     ev.make_scale("event")
                     el = self._scale(g, "element", n_el)
                     meta = (
@@ -772,8 +805,7 @@ class RunWriter:
                             k, shape=(0, *shape), maxshape=(None, *shape), dtype="f8",
                             chunks=chunks, **_one_chunk_cache(chunks),
                         )  # fmt: skip
-                        ds.attrs["units"] = unit
-                        ds.attrs["description"] = description
+                        set_labels(ds, unit, description)
                         ds.dims[0].attach_scale(ev)
                         if shape:
                             ds.dims[1].attach_scale(el)
@@ -836,18 +868,21 @@ class RunWriter:
         from every dataset attached to it, for every variable it opens: measured, 15 s to
         open a planar run of 112 datasets in xarray, 1 s once sealed.  ``time`` is never
         missing: the new scale is attached first and renamed in one link move after the
-        old one has been moved aside.
+        old one has been moved aside; the other groups' links then point to it.
         """
         g, old = self.group, self._time
         new = g.create_dataset("time.sealed", data=old[: self.n])
-        new.attrs["units"] = old.attrs["units"]
-        new.attrs["description"] = old.attrs["description"]
+        for k in ("units", "long_name", "description"):
+            new.attrs[k] = old.attrs[k]
         new.make_scale("time")
         for ds in self._dsets.values():
             ds.dims[0].detach_scale(old)
             ds.dims[0].attach_scale(new)
         g.move("time", "time.growing")
         g.move("time.sealed", "time")
+        for sub in self._time_groups:
+            del sub["time"]
+            sub["time"] = new
         del g["time.growing"]
         self._time = new
 
@@ -876,20 +911,25 @@ class RunData:
     dims: dict[str, str] = field(default_factory=dict)  # array axis of each 2-D channel
 
     def to_xarray(self):
-        """The run as an ``xarray.DataTree`` (xarray is an optional extra): one node per
-        group of the file, ``time`` a coordinate of the root, array axes named
-        (``element``, ``node``), ``units`` and ``description`` kept as attributes; the
-        remesh events in ``remesh/<span>`` along ``event``; the summary as attributes."""
+        """The run as an ``xarray.DataTree`` (xarray is an optional extra), rooted at the
+        run: one node per group of the run (``tree["spans/a"]``), ``time`` a coordinate of
+        the root and of every group of records, array axes named (``element``,
+        ``node``), ``units``, ``long_name`` and ``description`` as attributes, and the root
+        attribute ``Conventions`` (as in the file); the remesh events in
+        ``remesh/<span>`` along ``event``; the summary as attributes."""
         import xarray as xr
 
+        def labels(units: str, description: str) -> dict[str, str]:
+            attrs: dict[str, str] = {}
+            set_labels(attrs, units, description)
+            return attrs
+
+        time = xr.Variable("time", self.time, labels("s", "output times") | {"long_name": "time"})
         groups: dict[str, dict] = {}
         for key, arr in self.data.items():
             group, _, var = key.rpartition("/")
             dims = ("time",) if arr.ndim == 1 else ("time", self.dims.get(key, "element"))
-            attrs = {
-                "units": self.units.get(key, ""),
-                "description": self.descriptions.get(key, ""),
-            }
+            attrs = labels(self.units.get(key, ""), self.descriptions.get(key, ""))
             groups.setdefault(group, {})[var] = xr.Variable(dims, arr, attrs=attrs)
         scalar = (str, int, float, np.integer, np.floating)
         root_attrs = {
@@ -898,12 +938,13 @@ class RunData:
         root_attrs = {k: (int(v) if isinstance(v, bool) else v) for k, v in root_attrs.items()}
         root = xr.Dataset(
             groups.pop("", {}),
-            coords={"time": ("time", self.time, {"units": "s", "description": "time"})},
-            attrs={k: v for k, v in root_attrs.items() if isinstance(v, scalar)},
+            coords={"time": time},
+            attrs={k: v for k, v in root_attrs.items() if isinstance(v, scalar)}
+            | {"Conventions": CONVENTIONS},
         )
         tree = xr.DataTree(root)
         for group, variables in sorted(groups.items()):
-            tree[group] = xr.DataTree(xr.Dataset(variables))
+            tree[group] = xr.DataTree(xr.Dataset(variables, coords={"time": time}))
         by_span: dict[str, list] = {}
         for ev in self.remesh:
             by_span.setdefault(ev["span"], []).append(ev)
@@ -911,20 +952,24 @@ class RunData:
             tree[f"remesh/{span}"] = xr.DataTree(
                 xr.Dataset(
                     {
-                        "event_time": ("event", [e["time"] for e in evs], {"units": "s"}),
+                        "event_time": (
+                            "event", [e["time"] for e in evs], labels("s", "time of the remesh"),
+                        ),
                         "lengths_before": (
                             ("event", "element"), np.array([e["lengths_before"] for e in evs]),
-                            {"units": "m"},
+                            labels("m", "element reference lengths before"),
                         ),
                         "lengths_after": (
                             ("event", "element"), np.array([e["lengths_after"] for e in evs]),
-                            {"units": "m"},
+                            labels("m", "element reference lengths after"),
                         ),
                         "momentum_before": (
-                            "event", [e["momentum_before"] for e in evs], {"units": "kg m/s"},
+                            "event", [e["momentum_before"] for e in evs],
+                            labels("kg m/s", "axial momentum of the span before"),
                         ),
                         "momentum_after": (
-                            "event", [e["momentum_after"] for e in evs], {"units": "kg m/s"},
+                            "event", [e["momentum_after"] for e in evs],
+                            labels("kg m/s", "axial momentum of the span after"),
                         ),
                     }
                 )

@@ -866,7 +866,7 @@ def _write_index(
     import h5py
     import numpy as np
 
-    from studies.results import provenance, write_array
+    from studies.results import mark_conventions, provenance, write_array
 
     shape = cfg.shape
     dims = tuple(cfg.keys)
@@ -874,6 +874,7 @@ def _write_index(
     tmp = path.with_name(path.name + ".tmp")
     with h5py.File(tmp, "w") as f:
         f.attrs.update(provenance())
+        mark_conventions(f)
         f.attrs["description"] = (
             "index of a parameter sweep (studies.sweep): arrays over the grid, axis i = axes[i]"
         )

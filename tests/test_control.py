@@ -121,7 +121,7 @@ def test_verification_study_writes_and_plots_problems_6_to_9(
     assert all(p.is_file() and p.stat().st_size > 0 for p in figs)
     # the group opens in xarray on named axes (modal_amplitude and the windup speeds had
     # their time axis named and their run axis not: h5netcdf refused the whole file)
-    tree = open_tree(out)
+    tree = open_tree(out, root=False)  # the group only: the study's file has the root
     amp = tree["control/critical/paper"]["modal_amplitude"]
     assert amp.dims == ("factors", "time")
     np.testing.assert_array_equal(amp["factors"].values, critical.factors)
@@ -162,7 +162,16 @@ def test_control_study_writes_tables_and_figures(tmp_path):
         assert f["strategies/ripple"].shape == (3, 1)
         assert f["tradeoff/peak_torque"].attrs["units"] == "N m"
         assert f["gain_map/growth_fine"].ndim == 2
-        assert "zv3 @ 2.8 s" in [n.decode() for n in f["targets/names"][()]]
+        assert "zv3 @ 2.8 s" in [n.decode() for n in f["targets/strategy"][()]]
+    # issue 23: it opens in xarray without a warning, every axis named (it had 15
+    # phony_dim_*), the strategies a coordinate of their tables
+    tree = open_tree(out)
+    ripple = tree["strategies"]["ripple"]
+    assert ripple.dims == ("strategy", "speed")
+    assert float(ripple.sel(strategy="feedforward", speed=2.0)) == ff["ripple"]
+    assert tree["tradeoff"]["peak_torque"].dims == ("strategy", "ramp_time")
+    assert tree["gain_map"]["growth_fine"].dims == ("kp_fine", "ki_fine")
+    assert tree["strategies/histories/zv3"]["vehicle_speed"].dims == ("time",)
     text = sc.tables(out)
     assert "Targets at 2 m/s" in text and "Gain map" in text
     figs = sc.plot(out)

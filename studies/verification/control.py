@@ -646,27 +646,20 @@ def control_rows(res: ControlResults, Row) -> list:
 
 def write_control(f, res: ControlResults) -> None:
     """Group ``control`` of the verification file (layout: docs/verification.md)."""
-
-    def ds(g, name, data, units, description):
-        d = g.create_dataset(name, data=np.asarray(data))
-        d.attrs["units"] = units
-        d.attrs["description"] = description
-        return d
+    from studies.results import write_array
 
     g = f.create_group("control")
     g.attrs["description"] = "drive control: shaping, critical gain, rigid PI step, anti-windup"
     for s in res.shaping:
         h = g.create_group(f"shaping/{s.kind}")
         h.attrs.update(frequency=s.frequency, damping=s.damping)
-        r = ds(h, "ratios", s.ratios, "1", "mode frequency / shaper design frequency")
-        r.make_scale("ratios")
-        ds(h, "measured", s.measured, "1", "residual vibration, shaped over unshaped").dims[
-            0
-        ].attach_scale(r)
-        ds(h, "closed_form", s.closed, "1", "closed-form sensitivity").dims[0].attach_scale(r)
-        cr = ds(h, "curve_ratios", s.curve_ratios, "1", "ratios of the closed-form curve")
-        cr.make_scale("curve_ratios")
-        ds(h, "curve", s.curve, "1", "closed-form sensitivity curve").dims[0].attach_scale(cr)
+        r = ("ratios",)
+        write_array(h, "ratios", s.ratios, "1", "mode frequency / shaper design frequency", r)
+        write_array(h, "measured", s.measured, "1", "residual vibration, shaped over unshaped", r)
+        write_array(h, "closed_form", s.closed, "1", "closed-form sensitivity", r)
+        cr = ("curve_ratios",)
+        write_array(h, "curve_ratios", s.curve_ratios, "1", "ratios of the closed-form curve", cr)
+        write_array(h, "curve", s.curve, "1", "closed-form sensitivity curve", cr)
     for c in res.critical:
         h = g.create_group(f"critical/{c.model}")
         h.attrs.update(
@@ -677,18 +670,17 @@ def write_control(f, res: ControlResults) -> None:
         )
         # every axis named (a netCDF reader refuses a variable with one axis named and one
         # not): the runs along "factors", the modal coordinate's samples along "time"
-        fac = ds(h, "factors", c.factors, "1", "kp / kp_critical of the runs")
-        fac.make_scale("factors")
+        write_array(h, "factors", c.factors, "1", "kp / kp_critical of the runs", ("factors",))
         for name, y, unit, what in (
             ("predicted", c.predicted, "1/s", "Re lambda of the sampled loop"),
             ("measured", c.measured, "1/s", "growth rate of the simulated modal coordinate"),
         ):
-            ds(h, name, y, unit, what).dims[0].attach_scale(fac)
-        t = ds(h, "time", c.time, "s", "times of the modal coordinate")
-        t.make_scale("time")
-        m = ds(h, "modal_amplitude", c.histories, "1", "|eta(t)| / |eta(0)|, one row per run")
-        m.dims[0].attach_scale(fac)
-        m.dims[1].attach_scale(t)
+            write_array(h, name, y, unit, what, ("factors",))
+        write_array(h, "time", c.time, "s", "times of the modal coordinate", ("time",))
+        write_array(
+            h, "modal_amplitude", c.histories, "1", "|eta(t)| / |eta(0)|, one row per run",
+            ("factors", "time"),
+        )  # fmt: skip
     s = res.step
     if s is not None:
         h = g.create_group("rigid_step")
@@ -698,21 +690,19 @@ def write_control(f, res: ControlResults) -> None:
             peak_time_exact=s.peak_time_exact, settling_time=s.settling_time,
             settling_time_exact=s.settling_time_exact,
         )  # fmt: skip
-        t = ds(h, "time", s.time, "s", "time after the step")
-        t.make_scale("time")
+        write_array(h, "time", s.time, "s", "time after the step", ("time",))
         for name, y, what in (("response", s.response, "v / V"), ("exact", s.exact, "closed form")):
-            ds(h, name, y, "1", what).dims[0].attach_scale(t)
+            write_array(h, name, y, "1", what, ("time",))
     w = res.windup
     if w is not None:
         h = g.create_group("windup")
         h.attrs.update(zeta=w.zeta, wn=w.wn, bound_factor=w.bound_factor)
         # the limits along "fractions" (in this group: the options' groups below see it)
-        fr = ds(h, "fractions", w.fractions, "1", "torque limit / peak feed-forward torque")
-        fr.make_scale("fractions")
-        ds(h, "limits", w.limits, "N m", "torque limits").dims[0].attach_scale(fr)
-        t = ds(h, "time", w.time, "s", "time")
-        t.make_scale("time")
-        ds(h, "reference", w.reference, "m/s", "reference speed").dims[0].attach_scale(t)
+        fr = ("fractions",)
+        write_array(h, "fractions", w.fractions, "1", "torque limit / peak feed-forward torque", fr)
+        write_array(h, "limits", w.limits, "N m", "torque limits", fr)
+        write_array(h, "time", w.time, "s", "time", ("time",))
+        write_array(h, "reference", w.reference, "m/s", "reference speed", ("time",))
         for opt in w.overshoot:
             o = h.create_group(opt)
             for name, y, unit, what in (
@@ -721,10 +711,11 @@ def write_control(f, res: ControlResults) -> None:
                 ("error_integral", w.error_integral[opt], "m", "int (v_ref - v) dt"),
                 ("deficit_area", w.deficit_area[opt], "m", "int max(v_ref - v, 0) dt"),
             ):
-                ds(o, name, y, unit, what).dims[0].attach_scale(fr)
-            sp = ds(o, "speed", w.speeds[opt], "m/s", "vehicle speed, one row per limit")
-            sp.dims[0].attach_scale(fr)
-            sp.dims[1].attach_scale(t)
+                write_array(o, name, y, unit, what, fr)
+            write_array(
+                o, "speed", w.speeds[opt], "m/s", "vehicle speed, one row per limit",
+                ("fractions", "time"),
+            )  # fmt: skip
 
 
 def plot_control(f, fig_dir) -> list:

@@ -621,10 +621,11 @@ def _write(path: Path, vc: VerificationConfig, res: VerificationResult) -> None:
     """Layout: docs/verification.md (section 'Output')."""
     import h5py
 
-    from studies.results import provenance
+    from studies.results import mark_conventions, provenance
 
     with h5py.File(path, "w") as f:
         f.attrs.update(provenance())
+        mark_conventions(f)
         f.attrs["study"] = "studies.verification"
         f.attrs["config"] = json.dumps(dataclasses.asdict(vc))
         f.attrs["wall_time"] = json.dumps(res.wall)
