@@ -440,6 +440,12 @@ class RunWriter:
         ``flush_seconds`` of wall time or ``flush_bytes`` of buffered values, whichever
         comes first: what an interrupted run is guaranteed to keep, and a bound on the
         memory the buffer takes (studies.resources counts on it).
+    coords : dict
+        Scalar coordinates of the run, ``name -> (value, units, description)``: a sweep's
+        grid values.  Each is a 0-d dataset of the run group, hard-linked into every group
+        of records and named in each record dataset's CF ``coordinates`` attribute, so
+        that xarray gives it to every variable (and ``xr.open_mfdataset`` can stack runs
+        along it).
     """
 
     def __init__(
@@ -453,8 +459,10 @@ class RunWriter:
         flush_every: int = 200,
         flush_seconds: float = 2.0,
         flush_bytes: int = FLUSH_BYTES,
+        coords: dict[str, tuple[Any, str, str]] | None = None,
     ) -> None:
         check_run_name(name)
+        self._coords = dict(coords or {})
         self.path = check_output_file(path)
         self.name = name
         self._closed = False
@@ -532,6 +540,11 @@ class RunWriter:
         # run's scale: the coordinate of every group that xarray opens alone (netCDF
         # scoping shows a parent's dimension in a group, not its coordinate variable)
         self._time_groups: list[h5py.Group] = []
+        self._coord_dsets = [
+            write_array(g, k, value, units, text)
+            for k, (value, units, text) in self._coords.items()
+        ]
+        self._coord_names = " ".join(self._coords)
         # per dataset, fixed at its creation (h5py asks HDF5 each time it is read):
         # the shape of a record and (rows, bytes) of a chunk, the time's first
         self._tails: dict[str, tuple[int, ...]] = {}
@@ -584,6 +597,10 @@ class RunWriter:
             if "time" not in parent:
                 parent["time"] = self._time
                 self._time_groups.append(parent)
+                for c in self._coord_dsets:
+                    parent[c.name.rsplit("/", 1)[-1]] = c
+            if self._coord_names:
+                ds.attrs["coordinates"] = self._coord_names
             if value.ndim == 1:  # an array per record: its axis is a named dimension
                 ds.dims[1].attach_scale(self._scale(ds.parent, dim or "element", value.shape[0]))
             elif value.ndim > 1:
@@ -913,7 +930,8 @@ class RunData:
     def to_xarray(self):
         """The run as an ``xarray.DataTree`` (xarray is an optional extra), rooted at the
         run: one node per group of the run (``tree["spans/a"]``), ``time`` a coordinate of
-        the root and of every group of records, array axes named (``element``,
+        the root that every node inherits (``tree["spans/a"].to_dataset()`` has it), array
+        axes named (``element``,
         ``node``), ``units``, ``long_name`` and ``description`` as attributes, and the root
         attribute ``Conventions`` (as in the file); the remesh events in
         ``remesh/<span>`` along ``event``; the summary as attributes."""
@@ -944,7 +962,7 @@ class RunData:
         )
         tree = xr.DataTree(root)
         for group, variables in sorted(groups.items()):
-            tree[group] = xr.DataTree(xr.Dataset(variables, coords={"time": time}))
+            tree[group] = xr.DataTree(xr.Dataset(variables))
         by_span: dict[str, list] = {}
         for ev in self.remesh:
             by_span.setdefault(ev["span"], []).append(ev)

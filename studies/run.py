@@ -382,6 +382,7 @@ def run(
     progress: bool = False,
     model=None,
     keep: bool = True,
+    coords: dict[str, tuple[Any, str, str]] | None = None,
 ) -> RunResult:
     """Simulate ``cfg`` and record every ``cfg.output.every``-th step.
 
@@ -397,6 +398,9 @@ def run(
     keep : bool
         Also return the histories as arrays: all of them when in memory, the per-step
         scalars (not the per-element arrays) when written to a file.
+    coords : dict
+        Scalar coordinates of the run in its file, ``name -> (value, units,
+        description)`` (:class:`studies.results.RunWriter`): a sweep's grid values.
 
     A run that fails (Newton even after step halving, a bad state, a signal) leaves its
     file readable with ``complete = False``, every record up to the failure, and
@@ -419,6 +423,7 @@ def run(
             config_text=config_mod.to_toml(cfg),
             overwrite=overwrite,
             attrs={"model": cfg.system.model, "ndof": model.ndof},
+            coords=coords,
         )
     )
     bar = None

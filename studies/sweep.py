@@ -543,7 +543,10 @@ def run_case(case: Case) -> CaseOutcome:
         # never reclaims the space of a deleted group
         path.unlink(missing_ok=True)
         with case_warnings(case_name(case), notes):
-            res = run_one(case.config, path, name=GROUP, overwrite=True, progress=False, keep=True)
+            res = run_one(
+                case.config, path, name=GROUP, overwrite=True, progress=False, keep=True,
+                coords=case_coords(case),
+            )  # fmt: skip
     except Exception as exc:
         _, status, _, _ = _file_state(path)
         if not status.startswith("failed"):  # the run died before its file existed
@@ -564,6 +567,16 @@ def run_case(case: Case) -> CaseOutcome:
         wall_time=_time.perf_counter() - t0,
         warnings=tuple(notes),
     )
+
+
+def case_coords(case: Case) -> dict[str, tuple[Any, str, str]]:
+    """The case's grid values as scalar coordinates of its run (``RunWriter(coords=)``),
+    one per grid key, typed as the index's axes (a float, a bool, or the value's text),
+    so that ``xr.open_mfdataset`` stacks the case files along the grid (docs/sweeps.md)."""
+    return {
+        k: (_axis_array([v])[0], key_unit(k), f"grid value of the config key {k}")
+        for k, v in case.values
+    }
 
 
 def case_name(case: Case) -> str:

@@ -8,10 +8,12 @@ cruise summaries exist.
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import sys
 import tomllib
+import warnings
 from pathlib import Path
 
 import h5py
@@ -195,6 +197,47 @@ def test_index_and_case_files_open_in_xarray_on_the_grid(pool_sweep):
         assert str(tree["cases"]["file"].sel(v).item()) == c.path.name
     run = open_tree(pool_sweep.cases[0].path)["run"]
     assert run["vehicle"]["position"].dims == ("time",)
+
+
+def _sweeps_md_block() -> str:
+    """The ``open_mfdataset`` example of docs/sweeps.md, as it is printed there."""
+    text = (ROOT / "docs" / "sweeps.md").read_text()
+    (block,) = [b for b in re.findall(r"```python\n(.*?)```", text, re.S) if "mfdataset" in b]
+    return block
+
+
+def test_case_files_stack_along_the_grid_as_sweeps_md_shows(pool_sweep):
+    """Issue 23: the case files' runs carry their grid values as scalar coordinates, and
+    docs/sweeps.md's ``xr.open_mfdataset`` call (run here as printed, every warning an
+    error) stacks them into arrays over the grid whose cells are the files' records."""
+    xr = pytest.importorskip("xarray")
+    pytest.importorskip("dask")
+    block = _sweeps_md_block()
+    line = 'folder = Path("data/results/sweep")  # the sweep\'s --out\n'
+    assert line in block
+    env: dict = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        folder = pool_sweep.index.parent
+        exec(block.replace(line, f"folder = Path({str(folder)!r})\n"), env)
+        a = env["a"].load()
+        env["a"].close()
+    assert a["tension_max"].dims == ("load.speed", "cable.pretension", "time")
+    np.testing.assert_array_equal(a["load.speed"], SPEEDS)
+    np.testing.assert_array_equal(a["cable.pretension"], PRETENSIONS)
+    assert env["peak"].dims == ("load.speed", "cable.pretension")
+    for c in pool_sweep.cases:  # each cell is its case file's record, read with h5py
+        v = dict(c.values)
+        with h5py.File(c.path, "r") as f:
+            stored = f["run/spans/a/tension_max"][()]
+            assert f["run/load.speed"][()] == v["load.speed"]
+            coords = f["run/spans/a/tension_max"].attrs["coordinates"]
+            assert coords == "load.speed cable.pretension"
+        np.testing.assert_array_equal(a["tension_max"].sel(v).values, stored)
+        with xr.open_dataset(c.path, group="run/vehicle", engine="h5netcdf") as ds:
+            assert float(ds["load.speed"]) == v["load.speed"]
+            assert float(ds["cable.pretension"]) == v["cable.pretension"]
+            assert {"load.speed", "cable.pretension", "time"} <= set(ds.coords)
 
 
 def test_table_lists_every_case_with_its_status_and_results(pool_sweep):
