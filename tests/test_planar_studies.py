@@ -9,6 +9,7 @@ import h5py
 import numpy as np
 import pytest
 from planar_systems import PAPER
+from xarray_check import open_tree
 
 from fem import config
 from fem.planar_model import PlanarModel
@@ -104,6 +105,9 @@ def test_campbell_study_file_and_figure(tmp_path):
         assert _scale(g["transverse_a"]) == ["position", "mode"]
         assert g["transverse_a"].attrs["units"] == "Hz"
         assert g["crossing_span"].asstr()[()].tolist().count("a") >= 1
+    # issue 23: opens in xarray under the strict check (CF labels, no warning)
+    tree = open_tree(out)
+    np.testing.assert_array_equal(tree["T1500"]["transverse_a"].values, r.transverse["a"])
     assert campbell.plot(out).stat().st_size > 0
     assert "crossing: span a" in campbell.table(res)
 
