@@ -1117,6 +1117,7 @@ def read_run(path: str | Path, name: str = "run") -> RunData:
                 isinstance(obj, h5py.Dataset)
                 and not key.startswith(("remesh/", "summary"))
                 and key != "time"
+                and obj.ndim > 0  # not a scalar coordinate (a sweep's grid value)
                 and obj.attrs.get("CLASS", b"") != b"DIMENSION_SCALE"
             ):
                 data[key] = obj[:n]

@@ -23,6 +23,7 @@ from xarray_check import open_tree
 
 from fem import config as config_mod
 from studies import sweep
+from studies.results import read_run
 from studies.sweep import SweepConfig
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -234,6 +235,10 @@ def test_case_files_stack_along_the_grid_as_sweeps_md_shows(pool_sweep):
             coords = f["run/spans/a/tension_max"].attrs["coordinates"]
             assert coords == "load.speed cable.pretension"
         np.testing.assert_array_equal(a["tension_max"].sel(v).values, stored)
+        # the project's reader takes the scalar coordinates for what they are, not records
+        r = read_run(c.path, sweep.GROUP)
+        np.testing.assert_array_equal(r["spans/a/tension_max"], stored)
+        assert not any(k.endswith("load.speed") for k in r.data)
         with xr.open_dataset(c.path, group="run/vehicle", engine="h5netcdf") as ds:
             assert float(ds["load.speed"]) == v["load.speed"]
             assert float(ds["cable.pretension"]) == v["cable.pretension"]
