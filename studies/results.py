@@ -272,8 +272,8 @@ def write_array(
     ``(values, units)`` or ``(values, units, description)``) or, without one, the index
     0..n-1; a parent's scale is hard-linked into ``group`` under its name (no copy), so
     that the group's coordinates are its own.  A 1-D dataset named like its dimension
-    (``name == dims[0]``) is that
-    dimension's scale itself: a coordinate with its own units and description.  A
+    (``name == dims[0]``) is that dimension's scale itself: a coordinate with its own
+    units and description.  A
     dimension already defined must have the same length (netCDF forbids a child group
     redefining a parent's dimension with another length): ``ValueError`` otherwise.
     A scalar takes no dims.
@@ -931,10 +931,9 @@ class RunData:
         """The run as an ``xarray.DataTree`` (xarray is an optional extra), rooted at the
         run: one node per group of the run (``tree["spans/a"]``), ``time`` a coordinate of
         the root that every node inherits (``tree["spans/a"].to_dataset()`` has it), array
-        axes named (``element``,
-        ``node``), ``units``, ``long_name`` and ``description`` as attributes, and the root
-        attribute ``Conventions`` (as in the file); the remesh events in
-        ``remesh/<span>`` along ``event``; the summary as attributes."""
+        axes named (``element``, ``node``), ``units``, ``long_name`` and ``description``
+        as attributes, and the root attribute ``Conventions`` (as in the file); the
+        remesh events in ``remesh/<span>`` along ``event``; the summary as attributes."""
         import xarray as xr
 
         def labels(units: str, description: str) -> dict[str, str]:

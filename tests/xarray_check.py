@@ -23,7 +23,8 @@ def open_tree(path, *, root: bool = True):
     """The file at ``path`` as an ``xarray.DataTree``, loaded into memory and closed.
 
     ``root = False``: a file holding one writer's group only, whose root attributes are
-    no writer's concern (no ``Conventions``).  Skips the test when xarray or h5netcdf (the optional ``xarray`` extra) is missing.
+    no writer's concern (no ``Conventions``).  Skips the test when xarray or h5netcdf
+    (the optional ``xarray`` extra) is missing.
     """
     xr = pytest.importorskip("xarray")
     pytest.importorskip("h5netcdf")
