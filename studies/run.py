@@ -429,6 +429,7 @@ def run(
     progress: bool = False,
     model=None,
     keep: bool = True,
+    coords: dict[str, tuple[Any, str, str]] | None = None,
 ) -> RunResult:
     """Simulate ``cfg`` and record every ``cfg.output.every``-th step.
 
@@ -444,6 +445,9 @@ def run(
     keep : bool
         Also return the histories as arrays: all of them when in memory, the per-step
         scalars (not the per-element arrays) when written to a file.
+    coords : dict
+        Scalar coordinates of the run in its file, ``name -> (value, units,
+        description)`` (:class:`studies.results.RunWriter`): a sweep's grid values.
 
     A run that fails (Newton even after step halving, a bad state, a signal) leaves its
     file readable with ``complete = False``, every record up to the failure, and
@@ -468,6 +472,7 @@ def run(
             config_text=config_mod.to_toml(cfg),
             overwrite=overwrite,
             attrs={"model": cfg.system.model, "ndof": model.ndof, "initial_state": initial},
+            coords=coords,
         )
     )
     bar = None

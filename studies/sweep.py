@@ -629,7 +629,10 @@ def run_case(case: Case) -> CaseOutcome:
         # never reclaims the space of a deleted group
         path.unlink(missing_ok=True)
         with case_warnings(case_name(case), notes):
-            res = run_one(case.config, path, name=GROUP, overwrite=True, progress=False, keep=True)
+            res = run_one(
+                case.config, path, name=GROUP, overwrite=True, progress=False, keep=True,
+                coords=case_coords(case),
+            )  # fmt: skip
     except Exception as exc:
         _, status, _, _ = _file_state(path)
         if not status.startswith("failed"):  # the run died before its file existed
@@ -650,6 +653,16 @@ def run_case(case: Case) -> CaseOutcome:
         wall_time=_time.perf_counter() - t0,
         warnings=tuple(notes),
     )
+
+
+def case_coords(case: Case) -> dict[str, tuple[Any, str, str]]:
+    """The case's grid values as scalar coordinates of its run (``RunWriter(coords=)``),
+    one per grid key, typed as the index's axes (a float, a bool, or the value's text),
+    so that ``xr.open_mfdataset`` stacks the case files along the grid (docs/sweeps.md)."""
+    return {
+        k: (_axis_array([v])[0], key_unit(k), f"grid value of the config key {k}")
+        for k, v in case.values
+    }
 
 
 def case_name(case: Case) -> str:
@@ -961,7 +974,7 @@ def _write_index(
     import h5py
     import numpy as np
 
-    from studies.results import provenance, write_array
+    from studies.results import mark_conventions, provenance, write_array
 
     shape = cfg.shape
     dims = tuple(cfg.keys)
@@ -969,6 +982,7 @@ def _write_index(
     tmp = path.with_name(path.name + ".tmp")
     with h5py.File(tmp, "w") as f:
         f.attrs.update(provenance())
+        mark_conventions(f)
         f.attrs["description"] = (
             "index of a parameter sweep (studies.sweep): arrays over the grid, axis i = axes[i]"
         )
