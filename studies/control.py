@@ -854,13 +854,46 @@ def _colour(name: str) -> str:
     return f"C{i + (3 if ' @ ' in name else 0)}"
 
 
+# the cruise window's y range: the curves' extent there, and never less than this (%), so
+# that the 0.3 % band stays readable when every curve is inside it
+CRUISE_MIN_RANGE = 0.5
+# the gain map's colour scale ends at the upper fence of a box plot (Tukey: Q3 + 1.5 IQR):
+# one corner of the map (low kp, high ki) lies far above the rest and would otherwise take
+# the whole scale; the cells above the fence are marked and their values written
+FENCE_IQR = 1.5
+
+
+def _cruise_limits(curves: Sequence[np.ndarray]) -> tuple[float, float]:
+    """y limits (%) holding every curve of the cruise window whole, with a margin."""
+    vals = np.concatenate([c[np.isfinite(c)] for c in curves] + [np.zeros(1)])
+    lo, hi = float(vals.min()), float(vals.max())
+    pad = max(0.05 * (hi - lo), 0.5 * max(CRUISE_MIN_RANGE - (hi - lo), 0.0))
+    return lo - pad, hi + pad
+
+
+def robust_limits(values: np.ndarray, k: float = FENCE_IQR) -> tuple[float, float]:
+    """(vmin, vmax) of a colour scale robust to outliers: the smallest value and the
+    smaller of the largest and the upper fence Q3 + k (Q3 - Q1); the values above vmax are
+    outliers, off the scale, for the figure to mark (NaNs are ignored)."""
+    v = values[np.isfinite(values)]
+    if not len(v):
+        return 0.0, 1.0
+    q1, q3 = np.percentile(v, [25.0, 75.0])
+    vmin, vmax = float(v.min()), float(min(v.max(), q3 + k * (q3 - q1)))
+    return vmin, vmax if vmax > vmin else vmin + 1.0
+
+
 def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
-    """Figures from the study file (not from memory)."""
+    """Figures from the study file (not from memory); legends name the strategies as
+    :func:`studies.figures.label` does ("ZV, 3 modes", not ``zv3``)."""
     import h5py
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.colors import Normalize
+
+    from studies.figures import label
 
     path = Path(path)
     fig_dir = Path(fig_dir) if fig_dir is not None else path.parent
@@ -872,21 +905,24 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
         g = f["strategies"]
         fig, ax = plt.subplots(1, 2, figsize=(14, 4.8), constrained_layout=True)
         order = [n.decode() for n in g["names"][()] if n.decode() in g["histories"]]
+        window = []
         for n in order:
             s = g["histories"][n]
             t, v = s["time"][()], s["speed"][()]
-            ax[0].plot(t, v, lw=1.0, color=_colour(n), label=n)
-            ax[1].plot(t, (v / 2.0 - 1.0) * 100, lw=1.0, color=_colour(n), label=n)
+            ax[0].plot(t, v, lw=1.0, color=_colour(n), label=label(n))
+            dev = (v / 2.0 - 1.0) * 100
+            ax[1].plot(t, dev, lw=1.0, color=_colour(n), label=label(n))
+            window.append(dev[(t >= 2.0) & (t <= 4.0)])
         ax[0].set_xlabel("t [s]")
         ax[0].set_ylabel("vehicle speed [m/s]")
         ax[0].set_title("2 m/s, 2 s ramp", fontsize=10)
         ax[0].legend(fontsize=8)
         ax[1].set_xlim(2.0, 4.0)
-        ax[1].set_ylim(-2.0, 3.0)
-        ax[1].axhspan(-0.15, 0.15, color="0.85", label="0.3 % band")
+        ax[1].set_ylim(*_cruise_limits(window))
+        ax[1].axhspan(-0.15, 0.15, color="0.85", label="0.3 % band", zorder=0)
         ax[1].set_xlabel("t [s]")
         ax[1].set_ylabel("v / V - 1 [%]")
-        ax[1].set_title("the cruise window", fontsize=10)
+        ax[1].set_title("the cruise window (grey: the 0.3 % target band)", fontsize=10)
         figs.append(save_figure(fig, fig_dir / "control_speed.png"))
 
         # 2. trade-off against the ramp time
@@ -897,42 +933,69 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
         for i, n in enumerate(names):
             ok = g["ok"][i].astype(bool)
             c = _colour(n)
-            ax[0].semilogy(R[ok], 100 * g["ripple"][i][ok], "o-", color=c, label=n)
-            ax[1].plot(R[ok], g["peak_torque"][i][ok], "o-", color=c, label=n)
-            ax[2].plot(R[ok], g["peak_tension"][i][ok], "o-", color=c, label=n)
-        ax[0].axhline(100 * TARGETS["ripple"], color="k", ls=":", label="target 0.3 %")
-        ax[1].axhline(TARGETS["peak_torque"], color="k", ls=":", label="1.2 x 1026 N m")
-        ax[2].axhline(T_ref, color="k", ls=":", label="feed-forward, 2 s")
-        for a, lab in zip(
-            ax, ("cruise ripple [%]", "peak torque [N m]", "peak tension [N]"), strict=True
-        ):
+            ax[0].semilogy(R[ok], 100 * g["ripple"][i][ok], "o-", color=c, label=label(n))
+            ax[1].plot(R[ok], g["peak_torque"][i][ok], "o-", color=c, label=label(n))
+            ax[2].plot(R[ok], g["peak_tension"][i][ok], "o-", color=c, label=label(n))
+        # the strategies in one legend below the panels (inside, it hid points), each
+        # panel's target in its own
+        fig.legend(*ax[0].get_legend_handles_labels(), loc="outside lower center",
+                   ncol=len(names), fontsize=8)  # fmt: skip
+        targets = (
+            (100 * TARGETS["ripple"], "target 0.3 %"),
+            (TARGETS["peak_torque"], "target 1.2 x 1026 N m"),
+            (T_ref, "feed-forward's at 2 s"),
+        )
+        for a, lab, (y, what) in zip(
+            ax, ("cruise ripple [%]", "peak torque [N m]", "peak tension [N]"), targets,
+            strict=True,
+        ):  # fmt: skip
+            line = a.axhline(y, color="k", ls=":", label=what)
+            a.legend(handles=[line], fontsize=8, loc="upper right")
             a.axvline(2.0, color="0.6", lw=0.8)
             a.set_xlabel("ramp time [s] (the paper's: 2 s)")
             a.set_ylabel(lab)
-        ax[0].legend(fontsize=8)
         ax[0].set_title("2 m/s: what each strategy needs of the ramp", fontsize=10)
         figs.append(save_figure(fig, fig_dir / "control_tradeoff.png"))
 
         # 3. gain map
         g = f["gain_map"]
         kp, ki = g["kp"][()], g["ki"][()]
-        rip = 100 * g["ripple"][()]
+        rip = np.where(g["ok"][()] == 1, 100 * g["ripple"][()], np.nan)
         fig, ax = plt.subplots(1, 2, figsize=(13, 4.8), constrained_layout=True)
+        vmin, vmax = robust_limits(rip)
+        off = np.isfinite(rip) & (rip > vmax)
         im = ax[0].pcolormesh(
-            ki, kp, np.where(g["ok"][()] == 1, rip, np.nan), shading="nearest", cmap="viridis"
+            ki, kp, rip, shading="nearest", cmap="viridis", norm=Normalize(vmin, vmax)
         )
-        fig.colorbar(im, ax=ax[0], label="cruise ripple [%] (simulated)")
+        fig.colorbar(
+            im, ax=ax[0], extend="max" if off.any() else "neither",
+            label="cruise ripple [%] (simulated; each cell's value written)",
+        )  # fmt: skip
+        for i, j in np.ndindex(*rip.shape):
+            if not np.isfinite(rip[i, j]):
+                ax[0].text(ki[j], kp[i], "failed", ha="center", va="center", fontsize=7)
+                continue
+            light = im.norm(min(rip[i, j], vmax)) < 0.6  # dark cells get white text
+            ax[0].text(
+                ki[j], kp[i], f"{rip[i, j]:.2f}" + (" (off scale)" if off[i, j] else ""),
+                ha="center", va="center", fontsize=7, color="w" if light else "k",
+                fontweight="bold" if off[i, j] else "normal",
+                gid="off_scale" if off[i, j] else None,
+            )  # fmt: skip
         kpf, kif, Gf = g["kp_fine"][()], g["ki_fine"][()], g["growth_fine"][()]
         for a in ax:
-            cs = a.contour(kif, kpf, Gf, levels=[0.0], colors="r")
+            a.contour(kif, kpf, Gf, levels=[0.0], colors="r")
         ax[0].plot([], [], "r-", label="stability limit of the linearised loop")
         ax[0].set_xlabel("ki [N m/m]")
         ax[0].set_ylabel("kp [N m s/m]")
-        ax[0].set_title("PI on the vehicle speed + feed-forward, 2 m/s", fontsize=10)
-        ax[0].legend(fontsize=8)
+        title = "PI on the vehicle speed + feed-forward, 2 m/s"
+        if off.any():
+            title += f"\nbold: {int(off.sum())} outlier(s) above the colour scale's end, "
+            title += f"{vmax:.2f} % (Q3 + {FENCE_IQR:g} IQR)"
+        ax[0].set_title(title, fontsize=10)
+        ax[0].legend(fontsize=8, loc="upper right")
         lim = float(np.abs(Gf).max())
         im = ax[1].pcolormesh(kif, kpf, Gf, shading="nearest", cmap="coolwarm", vmin=-lim, vmax=lim)
-        del cs
         fig.colorbar(im, ax=ax[1], label="largest Re(lambda) [1/s]")
         ax[1].set_xlabel("ki [N m/m]")
         ax[1].set_ylabel("kp [N m s/m]")
@@ -947,24 +1010,42 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
             g = f["robustness"]
             rn = [n.decode() for n in g["names"][()]]
             labels = [v.decode() for v in g["variants"][()]]
-            fig, ax = plt.subplots(figsize=(12, 4.5), constrained_layout=True)
+            fig, ax = plt.subplots(figsize=(12, 4.8), constrained_layout=True)
             w = 0.8 / len(rn)
             x = np.arange(len(labels))
+            ok = g["ok"][()] == 1
+            checks = g["failed_checks"][()] == 1 if "failed_checks" in g else np.zeros_like(ok)
             for i, n in enumerate(rn):
                 ax.bar(
                     x + i * w,
-                    100 * np.where(g["ok"][i] == 1, g["ripple"][i], np.nan),
+                    100 * np.where(ok[i], g["ripple"][i], np.nan),
                     w,
-                    label=n,
+                    label=label(n),
                     color=_colour(n),
+                    hatch=["//" if c else "" for c in checks[i]],
+                    edgecolor="k" if checks[i].any() else None,
+                    linewidth=0.0,
                 )
             ax.axhline(100 * TARGETS["ripple_robust"], color="k", ls=":", label="0.6 %")
             ax.set_yscale("log")
+            # a run that did not reach its end has no bar: say so where the bar would be
+            for i, j in zip(*np.nonzero(~ok), strict=True):
+                ax.text(
+                    x[j] + i * w, 0.03, "did not finish", transform=ax.get_xaxis_transform(),
+                    rotation=90, ha="center", va="bottom", fontsize=8, color=_colour(rn[i]),
+                    gid="failed_run",
+                )  # fmt: skip
             ax.set_xticks(x + 0.4 - w / 2, labels)
             ax.set_ylabel("cruise ripple [%]")
-            ax.set_title(
-                "designed on the nominal loop, run on a perturbed one (2 m/s)", fontsize=10
-            )
+            title = "designed on the nominal loop, run on a perturbed one (2 m/s)"
+            if (~ok).any():
+                title += (
+                    f"; {int((~ok).sum())} run(s) did not finish (no bar: the loop went "
+                    "unstable or the solver failed)"
+                )
+            if checks.any():
+                title += f"; hatched: {int(checks.sum())} failed the energy audit"
+            ax.set_title(title, fontsize=10)
             ax.legend(fontsize=8, ncol=5, loc="upper center", bbox_to_anchor=(0.5, -0.12))
             figs.append(save_figure(fig, fig_dir / "control_robustness.png"))
     return figs

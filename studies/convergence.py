@@ -322,8 +322,20 @@ def table(res: ConvergenceResult) -> str:
     return "\n".join(lines)
 
 
+def _mesh_axis(ax, N: np.ndarray) -> None:
+    """x: elements per span on a log2 scale, ticked at the meshes and labelled 2, 4, ...
+    (not 2^1, 2^2, ...)."""
+    from matplotlib.ticker import FixedLocator, NullLocator, ScalarFormatter
+
+    ax.set_xscale("log", base=2)
+    ax.xaxis.set_major_locator(FixedLocator(N))
+    ax.xaxis.set_major_formatter(ScalarFormatter())
+    ax.xaxis.set_minor_locator(NullLocator())
+
+
 def plot(res: ConvergenceResult, path: str | Path) -> list[Path]:
-    """Each quantity vs N (8-DOF model marked), and the errors with fitted slopes."""
+    """Each quantity vs N (8-DOF model marked), and the errors with fitted slopes (y on
+    a decimal log scale: 1e-3, not 2^-10)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -333,14 +345,17 @@ def plot(res: ConvergenceResult, path: str | Path) -> list[Path]:
     N = np.array(res.meshes)
     rows = (len(res.quantities) + 2) // 3
     fig, axes = plt.subplots(rows, 3, figsize=(12, 3.25 * rows), constrained_layout=True)
-    for ax, (k, label, unit) in zip(axes.flat, res.quantities, strict=True):
-        ax.semilogx(N, res.values[k], "o-", base=2, label="continuum, N per span")
+    for ax, (k, label, unit) in zip(axes.flat, res.quantities, strict=False):
+        ax.plot(N, res.values[k], "o-", label="continuum, N per span")
         ax.plot([2], [res.paper[k]], "s", ms=9, mfc="none", color="C3", label="8-DOF paper model")
         ax.axhline(res.paper[k], color="C3", lw=0.8, ls="--")
+        _mesh_axis(ax, N)
         ax.set_title(label, fontsize=10)
         ax.set_xlabel("elements per span N")
         ax.set_ylabel(unit)
         ax.ticklabel_format(axis="y", useOffset=False, style="plain")
+    for ax in list(axes.flat)[len(res.quantities) :]:
+        ax.set_visible(False)
     axes.flat[0].legend(fontsize=8)
     fig.suptitle("Validation case (V = 2 m/s, T0 = 3500 N): quantities vs mesh")
     p1 = path.with_name(path.stem + "_values.png")
@@ -353,9 +368,11 @@ def plot(res: ConvergenceResult, path: str | Path) -> list[Path]:
         err = np.abs(vals[:-1] - vals[-1]) / max(abs(vals[-1]), 1e-30)
         ok = err > 0
         _, fit = observed_orders(res.meshes, vals, floor_of(k))
-        ax.loglog(N[:-1][ok], err[ok], "o-", base=2, label=f"{label} (slope -{fit:.2f})")
+        ax.plot(N[:-1][ok], err[ok], "o-", label=f"{label} (slope -{fit:.2f})")
     ref = N[:-1].astype(float)
-    ax.loglog(ref, 0.5 * (ref / ref[0]) ** -2.0, "k:", base=2, label="slope -2")
+    ax.plot(ref, 0.5 * (ref / ref[0]) ** -2.0, "k:", label="slope -2")
+    ax.set_yscale("log")  # base 10: errors read as 1e-3, 1e-6, ...
+    _mesh_axis(ax, N[:-1])
     ax.set_xlabel("elements per span N")
     ax.set_ylabel("|Q_N - Q_finest| / |Q_finest|")
     ax.set_title("Observed convergence (relative difference to the finest mesh)")

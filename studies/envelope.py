@@ -143,9 +143,23 @@ def case_metrics(cfg: config_mod.Config, name: str | None = None) -> dict[str, A
         "slack_steps": float(sum(s[f"slack_steps_{n}"] for n in spans)),
         # the planar cable only (NaN for the axial)
         "sag_max_upper": float(s.get("sag_max_upper", float("nan"))),
+        "touch_margin": _touch_margin(s, cfg),
         "status": res.status,
         "warnings": tuple(notes),
     }
+
+
+def _touch_margin(summary: dict, cfg: config_mod.Config) -> float:
+    """The planar towing loop's clearance between its runs, m: the gap less the upper
+    run's largest sag and the lower run's rise (studies.run.runs_gap); <= 0: the runs
+    would touch.  NaN for the axial cable."""
+    from studies.run import runs_gap
+
+    runs = runs_gap(summary, cfg)
+    if runs is None:
+        return float("nan")
+    sag, rise, gap = runs
+    return gap - sag - rise
 
 
 def _worker(args: tuple[str, tuple[str, ...], str]) -> dict[str, Any]:
@@ -232,7 +246,7 @@ METRICS = (
     "final_displacement",
     "slack_steps",
 )
-PLANAR_METRICS = ("sag_max_upper",)
+PLANAR_METRICS = ("sag_max_upper", "touch_margin")
 
 
 def _jobs(ec: EnvelopeConfig) -> dict:
@@ -304,6 +318,7 @@ def _write(ec: EnvelopeConfig, grid: dict[str, np.ndarray]) -> None:
         "final_displacement": "m",
         "slack_steps": "1",
         "sag_max_upper": "m",
+        "touch_margin": "m",
     }
     tmp = path.with_name(path.name + ".tmp")
     try:
@@ -369,15 +384,41 @@ def least_pretension(ec: EnvelopeConfig, grid: dict[str, np.ndarray]) -> list[tu
     return rows
 
 
+TOUCH_GID = "runs_touch"  # the artists marking where the planar runs would touch
+
+
+def _mark_touch(a_, T: np.ndarray, V: np.ndarray, margin: np.ndarray) -> None:
+    """Wash out and hatch the cases where the planar runs would touch (clearance <= 0):
+    the region when the grid can be contoured, else the cases as points."""
+    touch = np.isfinite(margin) & (margin <= 0.0)
+    if not touch.any():
+        return
+    if min(margin.shape) >= 2 and np.isfinite(margin).sum() >= 4:
+        cs = a_.contourf(
+            T, V, margin, levels=[-np.inf, 0.0], colors=[(1.0, 1.0, 1.0, 0.45)],
+            hatches=["xx"],
+        )  # fmt: skip
+        cs.set_edgecolor("0.15")
+        cs.set_gid(TOUCH_GID)
+        a_.contour(T, V, margin, levels=[0.0], colors="k", linewidths=1.2, linestyles="--")
+    else:
+        a_.plot(T[touch], V[touch], "s", mfc="none", mec="k", ms=10, mew=1.5, gid=TOUCH_GID)
+
+
 def plot(ec: EnvelopeConfig, grid: dict[str, np.ndarray], path: str | Path) -> Path:
+    """The envelope's panels over (pretension, speed): minimum tension, capstan ratio,
+    cruise ripple; with the planar cable also the clearance between the runs, and on every
+    panel the cases where the runs would touch hatched (white, ``gid`` :data:`TOUCH_GID`):
+    no contact is modelled, so those cases' figures are not the rig's."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
 
     T, V = np.meshgrid(np.array(ec.pretensions), np.array(ec.speeds))
-    fig, ax = plt.subplots(1, 3, figsize=(15, 4.6), constrained_layout=True)
-    panels = (
+    margin = grid.get("touch_margin") if ec.planar else None
+    panels = [
         ("min_tension", "minimum tension over the run [N] (red: 1 N)", [1.0]),
         (
             "capstan_ratio",
@@ -385,7 +426,15 @@ def plot(ec: EnvelopeConfig, grid: dict[str, np.ndarray], path: str | Path) -> P
             [ec.capstan_limit],
         ),
         ("ripple", "cruise speed ripple [m/s]", None),
-    )
+    ]
+    if margin is not None:
+        panels.append(("touch_margin", "clearance between the runs [m] (red: 0, touch)", [0.0]))
+    if len(panels) == 4:
+        fig, ax = plt.subplots(2, 2, figsize=(11, 8.6), constrained_layout=True)
+        ax = ax.ravel()
+    else:
+        fig, ax = plt.subplots(1, 3, figsize=(15, 4.6), constrained_layout=True)
+    touching = margin is not None and bool((np.isfinite(margin) & (margin <= 0.0)).any())
     for a_, (m, title, lines) in zip(ax, panels, strict=True):
         z = np.log10(grid[m]) if m == "capstan_ratio" else grid[m]
         if m == "capstan_ratio":
@@ -400,17 +449,26 @@ def plot(ec: EnvelopeConfig, grid: dict[str, np.ndarray], path: str | Path) -> P
                 a_.contour(T, V, z, levels=lv, colors="r", linewidths=2)
         else:  # too few cases to contour: the values as points
             a_.scatter(T[finite], V[finite], c=z[finite], cmap="viridis")
+        handles = []
+        if touching:
+            _mark_touch(a_, T, V, margin)
+            handles.append(
+                Patch(facecolor="0.9", edgecolor="0.15", hatch="xx", label="runs would touch")
+            )
         failed = grid.get("failed")
         if failed is not None and failed.any():
-            a_.plot(T[failed], V[failed], "x", color="r", ms=11, mew=2.5, label="case failed")
+            (h,) = a_.plot(T[failed], V[failed], "x", color="r", ms=11, mew=2.5)
+            h.set_label("case failed")
+            handles.append(h)
         checks = grid.get("failed_checks")
         if checks is not None and checks.any():
-            a_.plot(
+            (h,) = a_.plot(
                 T[checks], V[checks], "o", mfc="none", mec="orange", ms=13, mew=2.5,
                 label="audit failed (suspect)",
             )  # fmt: skip
-        if (failed is not None and failed.any()) or (checks is not None and checks.any()):
-            a_.legend(fontsize=8, loc="best")
+            handles.append(h)
+        if handles:
+            a_.legend(handles=handles, fontsize=8, loc="best")
             a_.margins(0.06)
         a_.set_title(title, fontsize=10)
         a_.set_xlabel("pretension T0 [N]")
@@ -419,6 +477,9 @@ def plot(ec: EnvelopeConfig, grid: dict[str, np.ndarray], path: str | Path) -> P
         f"Operating envelope ({'planar cable' if ec.planar else 'continuum model'}, "
         "tension-only cable); red: the limit"
     )
+    if touching:
+        n = int((np.isfinite(margin) & (margin <= 0.0)).sum())
+        what += f"\nhatched: {n} case(s) where the runs would touch (no contact is modelled)"
     if failed is not None and failed.any():
         what += f"; x: {int(failed.sum())} failed case(s), no data"
     if checks is not None and checks.any():

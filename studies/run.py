@@ -290,21 +290,31 @@ def case_warnings(case: str, into: list[str]) -> Iterator[None]:
                 warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, source=w.source)
 
 
-def _warn_runs_touch(summary: dict, cfg: Config) -> None:
-    """Warn when the upper run's largest sag reaches the lower run: the height of the
-    upper run's chord above the (horizontal) lower run at mid-tank, less how far the
-    lower run rises (it floats when submerged).  A check of heights, not of positions
-    along the tank: the lowest points of the two runs need not face each other."""
-    import warnings
-
+def runs_gap(summary: dict, cfg: Config) -> tuple[float, float, float] | None:
+    """(sag, rise, gap) of the planar towing loop's runs, m: the upper run's largest sag,
+    how far the lower run rises (it floats when submerged) and the height of the upper
+    run's chord above the (horizontal) lower run at mid-tank; the runs would touch when
+    ``sag + rise >= gap``.  None for other systems and the axial cable.  A check of
+    heights, not of positions along the tank: the lowest points of the two runs need not
+    face each other."""
     if cfg.cable.kinematics != "planar" or cfg.system.kind != "towing_loop":
-        return
+        return None
     from fem.planar_model import towing_loop_geometry
 
     geo = towing_loop_geometry(cfg)
     gap = 0.5 * (geo["upper_start"][1] + geo["upper_end"][1])
     rise = max([0.0] + [-summary[k] for k in ("sag_min_a", "sag_min_b") if k in summary])
-    sag = summary["sag_max_upper"]
+    return float(summary["sag_max_upper"]), float(rise), float(gap)
+
+
+def _warn_runs_touch(summary: dict, cfg: Config) -> None:
+    """Warn when the upper run's largest sag reaches the lower run (:func:`runs_gap`)."""
+    import warnings
+
+    runs = runs_gap(summary, cfg)
+    if runs is None:
+        return
+    sag, rise, gap = runs
     if sag + rise >= gap:
         warnings.warn(
             f"the upper run sags {sag:.3g} m at most and the lower run rises {rise:.3g} m, "
@@ -537,6 +547,14 @@ def _parser() -> argparse.ArgumentParser:
         help="replace an existing run of the same name in the file",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--plot",
+        action="store_true",
+        help="also draw the run, read back from --out, into <out stem>_<name>.png beside it "
+        "(run.h5: run_run.png): vehicle speed (a custom system: its bodies' positions and "
+        "velocities), span tensions and elongations, and the planar spans' shapes at a few "
+        'times (these need output.fields = "full", the default)',
+    )
     return p
 
 
@@ -592,6 +610,27 @@ def _load_config(name: str, overrides: Sequence[str]) -> Config:
     if sys.stdin is None:
         raise ValueError("--config -: there is no standard input to read")
     return config_mod.loads(read_stream(sys.stdin.buffer), overrides, source="standard input")
+
+
+def _plot(out: str, name: str) -> bool:
+    """``--plot``: the figure of the run just written, drawn from its file
+    (:func:`studies.figures.plot_run`); what it could not draw is said on stderr.  False
+    (and one ``error:`` line) when no figure could be written: the run stays as written."""
+    from studies.cli import error, one_line
+    from studies.figures import plot_run, run_figure_path
+
+    try:
+        png, notes = plot_run(out, name)
+    except Exception as exc:  # a full disk, a folder made read-only meanwhile
+        error(
+            f"--plot: could not write {run_figure_path(out, name)}: {one_line(exc)} (the run "
+            f"{out}:{name} is written and complete)"
+        )
+        return False
+    print(f"wrote {png}")
+    for note in notes:
+        print(f"note: {note}", file=sys.stderr)
+    return True
 
 
 def _main(argv: Sequence[str] | None) -> int:
@@ -650,10 +689,13 @@ def _main(argv: Sequence[str] | None) -> int:
     width = max(len(k) for k in res.summary)
     for k, v in res.summary.items():
         print(f"  {k:<{width}}  {v:.6g}")
+    plotted = _plot(args.out, args.name) if args.plot else True
     for w in caught:
         if issubclass(w.category, (AuditWarning, CompressionWarning, RunsTouchWarning)):
             print(f"warning: {w.message}", file=sys.stderr)
     audit_failed = [w for w in caught if issubclass(w.category, AuditWarning)]
+    if not plotted:
+        return EXIT_FAILED
     return 3 if audit_failed else 0
 
 

@@ -1035,7 +1035,29 @@ def _parser() -> argparse.ArgumentParser:
         help="folder of the case files and sweep.h5 (default: %(default)s)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--plot",
+        action="store_true",
+        help="also draw the index into sweep.png beside sweep.h5: the summary figures (max "
+        "tension of span a, cruise ripple, final displacement, peak torque, those present) "
+        "against the first --grid axis, one line per value of the others",
+    )
     return p
+
+
+def _plot_index(index: Path) -> bool:
+    """``--plot``: the index's figure (:func:`studies.figures.plot_index`), drawn from
+    ``sweep.h5``; False (and one ``error:`` line) when it could not be written."""
+    from studies.cli import error, one_line
+    from studies.figures import plot_index
+
+    try:
+        png = plot_index(index)
+    except Exception as exc:  # a full disk, a folder made read-only meanwhile
+        error(f"--plot: could not draw {index}: {one_line(exc)} (the sweep's files are written)")
+        return False
+    print(f"wrote {png}")
+    return True
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -1091,10 +1113,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"already complete, {res.count('failed')} failed{checks}  ({res.wall_time:.1f} s wall)"
     )
     print(f"wrote {res.index}")
+    plotted = _plot_index(res.index) if a.plot else True
     for o in res.outcomes:
         for w in o.warnings:
             print(f"warning: {w}", file=sys.stderr)
-    if res.failed:
+    if res.failed or not plotted:
         return EXIT_FAILED
     return EXIT_CHECKS_FAILED if n_checks else 0
 
