@@ -977,7 +977,7 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
                 continue
             light = im.norm(min(rip[i, j], vmax)) < 0.6  # dark cells get white text
             ax[0].text(
-                ki[j], kp[i], f"{rip[i, j]:.2f}" + (" (off scale)" if off[i, j] else ""),
+                ki[j], kp[i], f"{rip[i, j]:.2f}",
                 ha="center", va="center", fontsize=7, color="w" if light else "k",
                 fontweight="bold" if off[i, j] else "normal",
                 gid="off_scale" if off[i, j] else None,
@@ -993,7 +993,8 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
             title += f"\nbold: {int(off.sum())} outlier(s) above the colour scale's end, "
             title += f"{vmax:.2f} % (Q3 + {FENCE_IQR:g} IQR)"
         ax[0].set_title(title, fontsize=10)
-        ax[0].legend(fontsize=8, loc="upper right")
+        # below the map: inside, it hid a cell's value
+        ax[0].legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.13))
         lim = float(np.abs(Gf).max())
         im = ax[1].pcolormesh(kif, kpf, Gf, shading="nearest", cmap="coolwarm", vmin=-lim, vmax=lim)
         fig.colorbar(im, ax=ax[1], label="largest Re(lambda) [1/s]")

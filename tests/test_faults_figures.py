@@ -199,7 +199,8 @@ def test_gain_map_colour_scale_is_not_taken_by_one_outlier(control_figs):
     others = np.delete(rip.ravel(), np.ravel_multi_index(OUTLIER, rip.shape))
     assert others.max() <= mesh.norm.vmax < rip[OUTLIER]
     marked = [t.get_text() for t in ax.texts if t.get_gid() == "off_scale"]
-    assert marked == [f"{rip[OUTLIER]:.2f} (off scale)"]
+    assert marked == [f"{rip[OUTLIER]:.2f}"]
+    assert "1 outlier(s) above the colour scale's end" in ax.get_title()
 
 
 def test_robust_limits_keep_a_map_without_outliers_whole():
