@@ -150,9 +150,11 @@ def run_figure(run: RunData, title: str = "") -> tuple[Figure, list[str]]:
     panels.append(("span tensions", "tension [N]", [(s, f"span {s}") for s in spans]))
     elong = [(f"spans/{s}/elongation", f"span {s}") for s in spans]
     panels.append(("span elongations", "elongation [m]", [e for e in elong if e[0] in d]))
-    shaped = [s for s in spans if f"spans/{s}/x" in d and f"spans/{s}/y" in d]
+    shaped = [s for s in spans if f"spans/{s}/x" in d and f"spans/{s}/y" in d] if len(t) else []
+    if not len(t):
+        notes.append("the run holds no records: its panels are empty")
     planar = any(f"spans/{s}/sag" in d for s in spans)
-    if planar and not shaped:
+    if planar and not shaped and len(t):
         notes.append(
             "span shapes not drawn: the run recorded no node positions (output.fields = "
             '"spans"); rerun with --set output.fields="full" to draw them'

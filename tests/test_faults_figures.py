@@ -510,3 +510,20 @@ def test_index_figure_leaves_failed_cases_as_gaps(tmp_path):
     plt.close(fig)
     with pytest.raises(ValueError, match="no summary"):
         figures.index_figure(tmp_path / "sweep.h5", keys=["no_such_key"])
+
+
+def test_run_figure_of_a_run_without_records_says_so(tmp_path):
+    """A run cut off before its first record (read back with zero rows) is drawn empty,
+    with a note, not an IndexError from picking the shapes' times."""
+    from studies import run as sr
+    from studies.results import read_run
+
+    out = tmp_path / "p.h5"
+    assert sr.main([*SHORT, "--set", 'cable.kinematics="planar"', "--out", str(out)]) == 0
+    run = read_run(out)
+    run.time = run.time[:0]
+    run.data = {k: v[:0] for k, v in run.data.items()}
+    fig, notes = figures.run_figure(run)
+    assert notes == ["the run holds no records: its panels are empty"]
+    assert not [t for t in _titles(fig) if t.startswith("span shapes")]
+    plt.close(fig)
