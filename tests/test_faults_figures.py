@@ -427,7 +427,7 @@ def test_run_without_plot_writes_no_figure(tmp_path):
     from studies import run as sr
 
     out = tmp_path / "r.h5"
-    assert sr.main([*SHORT, "--set", "system.model=paper", "--out", str(out)]) == 0
+    assert sr.main([*SHORT, "--out", str(out)]) == 0
     assert not list(tmp_path.glob("*.png"))
 
 
