@@ -97,6 +97,18 @@ def test_state_is_named_with_units_between_records():
         snap["tip/speed"]
 
 
+def test_with_derives_a_config_validated_as_a_whole():
+    """docs/api.md: cfg.with_ applies its changes together (a PI drive turned off with its
+    gains, which dataclasses.replace of the drive section alone refuses)."""
+    import dataclasses
+
+    cfg = config.load(PAPER, ["drive.controller=pi", "drive.kp=2500", "drive.ki=1250"])
+    off = cfg.with_({"drive.controller": "none", "drive.kp": 0.0, "drive.ki": 0.0})
+    assert off.drive.controller == "none" and off.load == cfg.load
+    with pytest.raises(ValueError):
+        dataclasses.replace(cfg.drive, controller="none")  # keys that do nothing alone
+
+
 def test_bad_use_is_refused_naming_what_to_change():
     sim = Simulation(_tip())
     with pytest.raises(ValueError, match="no body 'car'; the bodies are: ground, tip"):
