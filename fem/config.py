@@ -923,7 +923,7 @@ class Config:
                     "planar-cable option)",
                 )
             if self.cable.kinematics == "planar":  # the spans' angles place the bodies
-                from fem.topology import check_closure  # (it imports this module)
+                from fem.placement import check_closure
 
                 check_closure(self.spans)
             used = {s.start for s in self.spans} | {s.end for s in self.spans}

@@ -196,7 +196,11 @@ def test_upper_run_sign_matters():
 @pytest.mark.parametrize("T0", [0.0, 1500.0, 3500.0, 4500.0, 1.0e5])
 @pytest.mark.parametrize("s0", [1.0, 20.0])
 def test_initial_state_is_static_equilibrium(T0, s0):
-    cfg = paper_cfg(f"cable.pretension={T0!r}", f"tank.vehicle_start={s0!r}", "load.torque=none")
+    # 1e5 N is 7.3 % strain, past the default strain limit: raised, the statics is the test
+    cfg = paper_cfg(
+        f"cable.pretension={T0!r}", f"tank.vehicle_start={s0!r}", "load.torque=none",
+        "cable.max_strain=0.1",
+    )  # fmt: skip
     model = PaperModel(cfg)
     q0, v0 = model.initial_state()
     ev = model.evaluate(0.0, q0, v0)
