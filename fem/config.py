@@ -116,11 +116,16 @@ class Cable:
     diameter: float = 0.017  # m, hydrodynamic diameter (drag); buoyancy uses the area
     drag_normal: float = 1.2  # normal drag coefficient (Morison, on the diameter)
     drag_tangential: float = 0.01  # tangential drag coefficient (on the perimeter pi d)
+    # planar cable: Morison added-mass coefficients of the submerged cable, on the water
+    # displaced by the diameter, rho_w pi d^2 / 4 per length (docs/theory.md, 5.12)
+    added_mass_normal: float = 1.0  # across the span (BRIEF 7: 0.227 kg/m, the rope's own)
+    added_mass_tangential: float = 0.0  # along the span (BRIEF 7: about 0)
 
     def __post_init__(self) -> None:
         _finite(self)
         _positive(self, "youngs_modulus", "area", "density", "diameter")
         _non_negative(self, "retardation_time", "pretension", "drag_normal", "drag_tangential")
+        _non_negative(self, "added_mass_normal", "added_mass_tangential")
         _check(
             self.kinematics in ("axial", "planar"),
             "kinematics",
@@ -177,11 +182,14 @@ class Vehicle:
     # DOF with the vehicle's mass, weight and buoyancy)
     transverse: Literal["guided", "free"] = "guided"
     volume: float = 1.2  # m^3, displaced volume (buoyancy; 1.2 m^3 is neutral in fresh water)
+    # kg, the water's added mass along the line of travel: inertia in the dynamics and the
+    # feed-forward, no weight (every model; a free vehicle's transverse DOF does not take it)
+    added_mass: float = 0.0
 
     def __post_init__(self) -> None:
         _finite(self)
         _positive(self, "mass")
-        _non_negative(self, "drag_coefficient", "volume")
+        _non_negative(self, "drag_coefficient", "volume", "added_mass")
         _check(
             self.transverse in ("guided", "free"),
             "transverse",

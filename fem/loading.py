@@ -65,10 +65,13 @@ def quadratic_drag(c: float, v: float) -> tuple[float, float]:
     return c * v * abs(v), 2.0 * c * abs(v)
 
 
-def feedforward_laws(cfg, bodies, spans, body_dof, mu: float) -> dict[int, FeedForwardTorque]:
+def feedforward_laws(
+    cfg, bodies, spans, body_dof, mu: float, extra_mass: float = 0.0
+) -> dict[int, FeedForwardTorque]:
     """The feed-forward torque law of each driven pulley of a continuum model, keyed by its
     rotation DOF: the rigid loop's inverse dynamics (every mass, the cable mu sum L and
-    every wheel's J / r^2; the bodies' drag)."""
+    every wheel's J / r^2; the bodies' drag).  ``extra_mass`` (kg): more inertia on the
+    line, the planar cable's tangential added mass (0 adds nothing, to the bit)."""
     driven = [b for b in bodies if b.kind == "pulley" and b.torque == "feedforward"]
     if not driven:
         return {}
@@ -78,6 +81,7 @@ def feedforward_laws(cfg, bodies, spans, body_dof, mu: float) -> dict[int, FeedF
         sum(b.mass for b in bodies if b.kind == "mass")
         + mu * sum(s.length for s in spans)
         + sum(b.inertia / b.radius**2 for b in bodies if b.kind == "pulley")
+        + extra_mass
     )
     drag = sum(b.drag_coefficient for b in bodies)
     return {

@@ -58,6 +58,7 @@ def effective_mass(cfg: Config) -> float:
     tw, gw = cfg.towing_wheel, cfg.guide_wheel
     return (
         cfg.vehicle.mass
+        + cfg.vehicle.added_mass
         + cfg.cable.mu * L_loop
         + tw.inertia / tw.radius**2
         + gw.inertia / gw.radius**2
@@ -105,7 +106,9 @@ class PaperModel:
         self.Bt = self.B.T.copy()
         self.k_tension = np.array([tw.carriage_stiffness, gw.carriage_stiffness])
         self.c_tension = np.array([tw.carriage_damping, gw.carriage_damping])
-        self.m_body = np.array([tw.carriage_mass, gw.carriage_mass, cfg.vehicle.mass])
+        self.m_body = np.array(
+            [tw.carriage_mass, gw.carriage_mass, cfg.vehicle.mass + cfg.vehicle.added_mass]
+        )
         self.J = np.array([tw.inertia, gw.inertia])
         self.drag = cfg.vehicle.drag_coefficient
         self.torque = feedforward_torque(cfg)
@@ -220,7 +223,7 @@ class PaperModel:
             [
                 tw.carriage_mass,
                 gw.carriage_mass,
-                cfg.vehicle.mass,
+                cfg.vehicle.mass + cfg.vehicle.added_mass,
                 tw.inertia,
                 gw.inertia,
                 tw.radius,

@@ -102,6 +102,8 @@ class PlanarData(NamedTuple):
     span_geom: np.ndarray  # (n_spans, 4): P0x, P0y (m), ex, ey (axis unit vector)
     span_wnet: np.ndarray  # (n_spans,) weight minus buoyancy per reference length, N/m
     span_drag: np.ndarray  # (n_spans, 2) normal, tangential drag factors, N s^2/m^3
+    # (n_spans, 2) Morison added mass per reference length along / across the axis, kg/m
+    span_added: np.ndarray
     m_diag: np.ndarray  # (ndof,) body masses and inertias
     k_diag: np.ndarray  # (ndof,) body springs
     c_diag: np.ndarray  # (ndof,) body dampers
@@ -305,6 +307,15 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
             Ma[i1] += mh * (mw * a[i1] + mo * a[j1])
             Ma[j0] += mh * (mo * a[i0] + mw * a[j0])
             Ma[j1] += mh * (mo * a[i1] + mw * a[j1])
+            # the water's added mass, on the material acceleration in span axes (theory
+            # 5.12); a separate term, so that a span without it runs as before to the bit
+            hu, hw = m.span_added[s, 0] * h, m.span_added[s, 1] * h
+            added = hu != 0.0 or hw != 0.0
+            if added:
+                Ma[i0] += hu * (mw * a[i0] + mo * a[j0])
+                Ma[i1] += hw * (mw * a[i1] + mo * a[j1])
+                Ma[j0] += hu * (mo * a[i0] + mw * a[j0])
+                Ma[j1] += hw * (mo * a[i1] + mw * a[j1])
             if not matrices:
                 continue
             # local (u_i, w_i, u_j, w_j) = element slots (0, 2, 3, 5), B signs (-, -, +, +):
@@ -333,6 +344,9 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
                 C[p_wu] += cuw + D01
                 M[p_uu] += mdi
                 M[p_ww] += mdi
+                if added:
+                    M[p_uu] += hu * mw
+                    M[p_ww] += hw * mw
             # node pairs (i, j) and (j, i)
             for r0, c0 in ((0, 3), (3, 0)):
                 b0 = 6 * r0 + c0
@@ -349,6 +363,9 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
                 if moi != 0.0:  # zero for the lumped mass
                     M[p_uu] += moi
                     M[p_ww] += moi
+                    if added:
+                        M[p_uu] += hu * mo
+                        M[p_ww] += hw * mo
             continue
         i, j = m.elem[e, 0], m.elem[e, 1]
         s = m.elem_span[e]
@@ -393,6 +410,8 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
         aui, _, awi, _, _, _ = _node(nd, nc, ns, ns0, i, a, a)
         auj, _, awj, _, _, _ = _node(nd, nc, ns, ns0, j, a, a)
         mh = mu * h
+        hu, hw = m.span_added[s, 0] * h, m.span_added[s, 1] * h
+        added = hu != 0.0 or hw != 0.0
         for b in range(6):
             d = dofs[b]
             if d < 0:
@@ -402,10 +421,14 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
             if b % 3 < 2:
                 f_ext[d] += c_node * (qu + 0.5 * Fx)
                 acc = mw * aui + mo * auj if b < 3 else mo * aui + mw * auj
+                ha = hu
             else:
                 f_ext[d] += c_node * (qw + 0.5 * Fy)
                 acc = mw * awi + mo * awj if b < 3 else mo * awi + mw * awj
+                ha = hw
             Ma[d] += c_node * mh * acc
+            if added:
+                Ma[d] += c_node * ha * acc
             if not matrices:
                 continue
             for c in range(6):
@@ -416,6 +439,9 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
                 c_node2 = m.node_c[i, c] if c < 3 else m.node_c[j, c - 3]
                 if ra == rc:
                     M[p] += mh * (mw if (b < 3) == (c < 3) else mo) * c_node * c_node2
+                    if added:
+                        ha2 = hu if ra else hw
+                        M[p] += ha2 * (mw if (b < 3) == (c < 3) else mo) * c_node * c_node2
                 if taut:
                     gg = g[b] * g[c]
                     ce = etaA / h
@@ -448,6 +474,14 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
 
 
 # -------------------------------------------------------------------------- audit
+
+
+@njit(cache=True, inline="always", _nrt=False)
+def _added_form(mau, maw, mw, mo, dui, duj, dwi, dwj):
+    """The element's added-mass form on its nodal velocities, per reference length: the
+    water's kinetic energy is h times it (mass ``ma h [[w, o], [o, w]]`` per direction)."""
+    form = 0.5 * mw * (mau * (dui * dui + duj * duj) + maw * (dwi * dwi + dwj * dwj))
+    return form + mo * (mau * dui * duj + maw * dwi * dwj)
 
 
 @njit(cache=True, _nrt=False)
@@ -491,6 +525,9 @@ def audit(m, t, q, v, energy, power):
                 0.5 * mu * mw * (dui * dui + duj * duj + dwi * dwi + dwj * dwj)
                 + mu * mo * (dui * duj + dwi * dwj)
             )
+            mau, maw = m.span_added[s, 0], m.span_added[s, 1]
+            if mau != 0.0 or maw != 0.0:  # the water's, as in evaluate (theory 5.12)
+                kin += h * _added_form(mau, maw, mw, mo, dui, duj, dwi, dwj)
             P0y, ex, ey = m.span_geom[s, 1], m.span_geom[s, 2], m.span_geom[s, 3]
             ybar = P0y + 0.5 * ((ns0[U(i)] + q[i0] + ns0[U(j)] + q[j0]) * ey + (q[i1] + q[j1]) * ex)
             grav += m.span_wnet[s] * h * ybar
@@ -517,6 +554,9 @@ def audit(m, t, q, v, energy, power):
         # times dh/dt, 1/2 v^T (dM/dt) v (material flowing over the wheels)
         form = 0.5 * mu * (mw * (dui * dui + duj * duj + dwi * dwi + dwj * dwj))
         form += mu * mo * (dui * duj + dwi * dwj)
+        mau, maw = m.span_added[s, 0], m.span_added[s, 1]
+        if mau != 0.0 or maw != 0.0:  # the water's, carried with the span's material too
+            form += _added_form(mau, maw, mw, mo, dui, duj, dwi, dwj)
         kin += h * form
         flux += (Wd - N * X) * dh + dh * form
         P0y, ex, ey = m.span_geom[s, 1], m.span_geom[s, 2], m.span_geom[s, 3]

@@ -291,6 +291,25 @@ class PlanarModel:
             return self.cfg.vehicle.volume
         return b.volume
 
+    def _dry_mass(self, b: Body) -> float:
+        """The body's own mass: the towing loop's vehicle carries its added mass
+        (``vehicle.added_mass``) along its line of travel only, as inertia, not weight."""
+        if self.cfg.system.kind == "towing_loop" and b.name == "vehicle":
+            return self.cfg.vehicle.mass
+        return b.mass
+
+    def added_mass(self) -> np.ndarray:
+        """Per span (n_spans, 2) the Morison added mass per reference length, kg/m: along
+        the span's axis and across it, ``C_a rho_w pi d^2 / 4`` times the span's submerged
+        fraction (docs/theory.md, 5.12)."""
+        c = self.cfg.cable
+        disp = self.rho_w * math.pi * c.diameter**2 / 4.0  # kg/m, water of the diameter
+        out = np.zeros((len(self.spans), 2))
+        for k, s in enumerate(self.spans):
+            f = self.geometry[s.name].submerged
+            out[k] = (c.added_mass_tangential * disp * f, c.added_mass_normal * disp * f)
+        return out
+
     def _normal(self, span: str) -> tuple[float, float]:
         ex, ey = self.geometry[span].axis
         return -ey, ex
@@ -323,16 +342,23 @@ class PlanarModel:
             bd = self.body_dof[b.name]
             if "w" in bd:
                 i = bd["w"]
-                self.m_diag[i] = b.mass
+                self.m_diag[i] = self._dry_mass(b)
                 up = self._free_axis[b.name][1]  # the DOF's direction . y
-                self.f_grav[i] = (self.rho_w * self._volume(b) - b.mass) * self.g * up
+                self.f_grav[i] = (self.rho_w * self._volume(b) - self._dry_mass(b)) * self.g * up
         check_body_arrays(
             self.n_body, self.m_diag, self.k_diag, self.c_diag, self.f_const, self.drag, self.f_grav
         )
 
     def _torque_law(self) -> dict[int, FeedForwardTorque]:
         """Feed-forward torque for each driven pulley (rigid-loop inverse dynamics)."""
-        return feedforward_laws(self.cfg, self.bodies, self.span_cfgs, self.body_dof, self.mu)
+        # the rigid loop carries the water's tangential added mass of the submerged spans
+        # (zero by default: BRIEF 7); the spans are built before the torque laws
+        ma_t = sum(
+            ma[0] * s.length for ma, s in zip(self.added_mass(), self.span_cfgs, strict=True)
+        )
+        return feedforward_laws(
+            self.cfg, self.bodies, self.span_cfgs, self.body_dof, self.mu, extra_mass=ma_t
+        )
 
     def _drive(self):
         """The drive of the driven pulley (fem.drive), as the axial model's."""
@@ -411,6 +437,7 @@ class PlanarModel:
             geom,
             wnet,
             dragf,
+            self.added_mass(),
             self.m_diag,
             self.k_diag,
             self.c_diag,

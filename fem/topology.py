@@ -47,7 +47,9 @@ def towing_loop(cfg: Config) -> tuple[tuple[Body, ...], tuple[Span, ...]]:
         Body(
             name="vehicle",
             kind="mass",
-            mass=cfg.vehicle.mass,
+            # the water's added mass is inertia along the line of travel, not weight: a
+            # free vehicle's transverse DOF and its weight take cfg.vehicle.mass alone
+            mass=cfg.vehicle.mass + cfg.vehicle.added_mass,
             drag_coefficient=cfg.vehicle.drag_coefficient,
         ),
     )
