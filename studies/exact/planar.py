@@ -39,6 +39,7 @@ __all__ = [
     "ernst_modulus",
     "taut_string_frequency",
     "moving_string_frequency",
+    "added_mass_moving_string_frequency",
     "moving_string_mode",
     "irvine_lambda2",
     "irvine_symmetric_root",
@@ -322,6 +323,32 @@ def ernst_modulus(E: float, w: float, L: float, EA: float, T: float) -> float:
 def taut_string_frequency(n: int | np.ndarray, T: float, mu: float, L: float):
     """Natural frequencies n c / (2L) of a taut string fixed at both ends, Hz."""
     return np.asarray(n) * math.sqrt(T / mu) / (2.0 * L)
+
+
+def added_mass_moving_string_frequency(
+    n: int | np.ndarray, T: float, m: float, m_a: float, v: float, L: float, model: str
+):
+    """Angular frequencies (rad/s) of a string of mass m and added mass m_a per length,
+    tension T, moving at v between supports fixed in space a distance L apart
+    (docs/theory.md, 5.12).  ``model = "material"``: the added mass on the material
+    acceleration, (m + m_a)(w_tt + 2 v w_xt + v^2 w_xx) = T w_xx, which is Wickert and Mote
+    with c_w^2 = T / (m + m_a): ``n pi / L (c_w^2 - v^2) / c_w``.  ``model = "local"``: on
+    the acceleration at a point fixed in the still water (slender-body theory),
+    (m + m_a) w_tt + 2 m v w_xt + (m v^2 - T) w_xx = 0:
+    ``n pi / L (T - m v^2) / sqrt(m^2 v^2 + (m + m_a)(T - m v^2))``.
+    """
+    M = m + m_a
+    n = np.asarray(n)
+    if model == "material":
+        if not v * v * M < T:
+            raise ValueError(f"v = {v}: must be below sqrt(T / (m + m_a)) = {math.sqrt(T / M)}")
+        return n * math.pi / L * (T - M * v * v) / math.sqrt(M * T)
+    if model == "local":
+        P = T - m * v * v
+        if not P > 0.0:
+            raise ValueError(f"v = {v}: must be below sqrt(T / m) = {math.sqrt(T / m)}")
+        return n * math.pi / L * P / math.sqrt(m * m * v * v + M * P)
+    raise ValueError(f"model = {model!r}: must be 'material' or 'local'")
 
 
 def moving_string_frequency(n: int | np.ndarray, c: float, v: float, L: float):

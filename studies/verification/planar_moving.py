@@ -21,6 +21,7 @@ part of the mode.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -53,6 +54,16 @@ def belt_config(elements: int, dt: float, t_end: float, *overrides: str) -> Conf
         f"solver.t_end={float(t_end)!r}",
         *overrides,
     )
+
+
+def _submerge(cfg: Config, fraction: float) -> Config:
+    """``cfg`` with span ``s`` submerged by ``fraction`` (unchanged if 0)."""
+    if fraction == 0.0:
+        return cfg
+    spans = tuple(
+        dataclasses.replace(s, submerged=fraction) if s.name == "s" else s for s in cfg.spans
+    )
+    return dataclasses.replace(cfg, spans=spans)
 
 
 def trapezoidal_inverse(Omega: np.ndarray | float, dt: float) -> np.ndarray:
@@ -105,7 +116,7 @@ class MovingRun:
     elements: int
     speed_ratio: float  # V / c
     mass_matrix: str
-    c: float  # m/s, transverse wave speed sqrt(T0 / mu)
+    c: float  # m/s, transverse wave speed sqrt(T0 / (mu + m_a)), m_a the added mass
     V: float  # m/s
     L: float  # m
     dt: float  # s
@@ -161,6 +172,7 @@ def moving_string(
     transport_courant: float = 0.05,
     tol: float = 1e-9,
     overrides: Sequence[str] = (),
+    submerged: float = 0.0,
     tick: Callable[[], None] | None = None,
 ) -> MovingRun:
     """Free vibration of the belt's span ``s`` at V = ``speed_ratio`` c, started in
@@ -174,14 +186,21 @@ def moving_string(
     elements and 400 steps per period for V/c = 0.66 unless V dt / h <= 0.06).  Samples
     ``samples_per_period`` times per period of the highest mode.  Stations are
     fractions of L; ``overrides`` are further config settings (``key=value``).
+    ``submerged`` puts that fraction of span ``s`` under water: no gravity and no drag in
+    the belt, so only the added mass m_a (``cable.added_mass_normal``) acts, and the exact
+    modes are those of the string of mass mu + m_a (docs/theory.md, 5.12).
     """
     if not 0.0 <= speed_ratio < 1.0:
         raise ValueError(f"speed_ratio = {speed_ratio!r}: must be in [0, 1) (V < c)")
-    probe = load_config(PLANAR_BELT)
+    from fem.planar_model import PlanarModel
+
+    probe = _submerge(load_config(PLANAR_BELT, *overrides), submerged)
     T0, mu = probe.cable.pretension, probe.cable.mu
     L = next(s.length for s in probe.spans if s.name == "s")
     r = next(b.radius for b in probe.bodies if b.name == "in")
-    c = math.sqrt(T0 / mu)
+    pm = PlanarModel(probe)
+    ma = float(pm.added_mass()[pm.span_index("s"), 1])  # kg/m across the span
+    c = math.sqrt(T0 / mu) if ma == 0.0 else math.sqrt(T0 / (mu + ma))
     V = speed_ratio * c
     modes = np.asarray(sorted(modes), dtype=int)
     om = np.asarray(moving_string_frequency(modes, c, V, L), dtype=float)
@@ -194,9 +213,7 @@ def moving_string(
     dt = t_end / n_steps
     every = max(1, int(round(2.0 * math.pi / om[-1] / dt / samples_per_period)))
     cfg = belt_config(elements, dt, t_end, f'mesh.mass_matrix="{mass_matrix}"', *overrides)
-
-    from fem.planar_model import PlanarModel
-
+    cfg = _submerge(cfg, submerged)
     model = PlanarModel(cfg)
     q0, v0 = np.zeros(model.ndof), np.zeros(model.ndof)
     for b in ("in", "out"):
