@@ -11,7 +11,8 @@ transverse motion is that span's transverse mode (n = 1, 2, ... in order of freq
 the axial frequencies are the axial model's (:meth:`fem.cable_model.CableModel.
 natural_frequencies`).  Transport speed V moves the frequencies as docs/theory.md 5.10
 derives: the upper run, between two tangent points fixed in space, by the factor
-(1 - V^2/c^2) of Wickert and Mote (c^2 = T / mu of the span; verified in
+(1 - V^2/c^2) of Wickert and Mote (c^2 = T / (mu + m_a) of the span, m_a its added mass
+under water, theory 5.12; verified in
 docs/verification.md, planar problem 4); spans a and b, between a tangent point and the
 vehicle (a material point), not at all at their current length (a wave's round trip takes
 2 l / c with l the mean length over it); the axial modes by O(V^2 / c_axial^2) ~ 3e-6.
@@ -163,6 +164,15 @@ def loop_frequencies(cc: CampbellConfig, T0: float, position: float) -> dict:
     return out
 
 
+def _transverse_mass(cc: CampbellConfig, T0: float, span: str) -> float:
+    """Mass per length of ``span`` across its axis, kg/m: the cable's and, under water, the
+    added mass (docs/theory.md, 5.12), which Wickert and Mote's c^2 = T / m takes."""
+    from fem.planar_model import PlanarModel
+
+    model = PlanarModel(cc.config(T0, cc.speed_position))
+    return model.mu + float(model.added_mass()[model.span_index(span), 1])
+
+
 def crossings(x: np.ndarray, f: np.ndarray, e: np.ndarray) -> list[tuple[float, float]]:
     """Where the curve f(x) crosses the excitation e(x) (both sampled at x; NaN gaps
     skipped): (x, f) by linear interpolation between the samples that bracket it."""
@@ -228,8 +238,7 @@ def run(cc: CampbellConfig) -> CampbellResult:
         if bar is not None:
             bar.update(1)
         V = np.asarray(cc.speeds, float)
-        mu = cc.config(T0, cc.speed_position).cable.mu
-        c_up = math.sqrt(here["tension_upper"] / mu)
+        c_up = math.sqrt(here["tension_upper"] / _transverse_mass(cc, T0, "upper"))
         ts = {s: np.tile(here[s], (len(V), 1)) for s in SPANS}
         ts["upper"] = ts["upper"] * (1.0 - (V / c_up) ** 2)[:, None]
         base = cc.config(T0, cc.positions[0])

@@ -68,12 +68,14 @@ def test_campbell_span_frequencies_are_the_taut_strings():
     """At a vehicle position, each span's first transverse mode (classified by its
     kinetic energy) is the taut string's c / (2 L) of that span at its static tension, to
     the mesh's dispersion and the sag's coupling; the upper run's falls by 1 - V^2/c^2
-    with transport speed."""
+    with transport speed.  The submerged spans a and b carry the water's added mass
+    (issue 24: m_a = rho_w pi d^2 / 4 = 0.227 kg/m), the upper run in air none."""
     cc = campbell.CampbellConfig(pretensions=(3500.0,), elements_per_span=32, eigenpairs=16)
     x = 15.0
     r = campbell.loop_frequencies(cc, 3500.0, x)
-    for span, L in (("b", x), ("a", 40.0 - x), ("upper", 40.0)):
-        taut = math.sqrt(r[f"tension_{span}"] / MU) / (2 * L)
+    ma = 1000.0 * math.pi * 0.017**2 / 4.0
+    for span, L, m in (("b", x, MU + ma), ("a", 40.0 - x, MU + ma), ("upper", 40.0, MU)):
+        taut = math.sqrt(r[f"tension_{span}"] / m) / (2 * L)
         # lumped dispersion (pi/32)^2/24 = 4e-4; the upper run's sag lowers it 2.3e-3
         assert r[span][0] == pytest.approx(taut, rel=3e-3)
         assert r[span][1] == pytest.approx(2 * taut, rel=5e-3)
@@ -84,18 +86,21 @@ def test_campbell_study_file_and_figure(tmp_path):
     out = tmp_path / "c.h5"
     cc = campbell.CampbellConfig(
         pretensions=(1500.0,),
-        positions=(4.0, 7.0, 10.0),
+        positions=(14.0, 17.0, 20.0),
         speeds=(0.0, 4.0),
         elements_per_span=8,
-        eigenpairs=12,
+        # the submerged spans' modes, lowered by the added mass, fill 12 eigenpairs before
+        # the upper run's fourth
+        eigenpairs=16,
         out=str(out),
         progress=False,
     )
     res = campbell.run(cc)
     (r,) = res.results
-    # at 1500 N span a's first mode crosses twice the loop's first axial mode (docs)
+    # at 1500 N span a's first mode crosses twice the loop's first axial mode (docs: with
+    # the water's added mass at 16.7 m, at 6.8 m without it)
     hits = [c for c in r.crossings if c["span"] == "a" and c["excitation"] == "2 x axial mode"]
-    assert hits and 4.0 < hits[0]["position"] < 10.0
+    assert hits and 14.0 < hits[0]["position"] < 20.0
     c_up = math.sqrt(r.tension["upper"][0] / MU)
     ratio = r.transverse_speed["upper"][-1] / r.transverse_speed["upper"][0]
     assert np.allclose(ratio, 1 - (4.0 / c_up) ** 2, rtol=1e-3)
