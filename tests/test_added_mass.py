@@ -30,11 +30,24 @@ MA = 1000.0 * math.pi * D**2 / 4.0  # kg/m, C_a = 1 in fresh water: 0.227 (BRIEF
 MU = 970.0 * AREA  # kg/m, the rope's own mass (density times area, as fem.config)
 
 
-def test_brief_numbers():
-    """BRIEF 7: 0.227 kg/m, as much as the rope's 0.220, and a factor 0.70 on the
-    transverse frequencies."""
-    assert MA == pytest.approx(0.227, abs=5e-4)
-    assert math.sqrt(MU / (MU + MA)) == pytest.approx(0.70, abs=5e-3)
+def test_rig_added_mass_is_the_briefs():
+    """BRIEF 7: 0.227 kg/m on the submerged lower run (spans a and b), as much as the rope's
+    0.220, for a factor 0.70 on its transverse frequencies; none on the upper run in air,
+    and half of it on a lower run half under water."""
+    cfg = config.load(PAPER, ["cable.kinematics=planar", "mesh.elements_per_span=4"])
+    m = PlanarModel(cfg)
+    ma = m.added_mass()
+    for s, want in (("a", 0.227), ("b", 0.227), ("upper", 0.0)):
+        assert ma[m.span_index(s), 1] == pytest.approx(want, abs=5e-4)
+        assert ma[m.span_index(s), 0] == 0.0  # no tangential added mass by default
+    assert math.sqrt(m.mu / (m.mu + ma[m.span_index("a"), 1])) == pytest.approx(0.70, abs=5e-3)
+    half = PlanarModel(
+        config.load(
+            PAPER,
+            ["cable.kinematics=planar", "mesh.elements_per_span=4", "tank.lower_submerged=0.5"],
+        )
+    )
+    assert half.added_mass()[half.span_index("a"), 1] == pytest.approx(0.5 * MA, rel=1e-14)
 
 
 @pytest.mark.parametrize("scheme", ["lumped", "consistent"])
