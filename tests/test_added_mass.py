@@ -157,6 +157,56 @@ def test_added_mass_is_in_the_audits_kinetic_energy():
     assert e["kinetic"] == pytest.approx(0.5 * (cfg.cable.mu + MA) * 7 * h, rel=1e-12)
 
 
+def test_audit_power_identity_with_added_mass_in_both_directions():
+    """dE/dt along the motion equals the sum of the powers (tests/test_planar_kernels.py's
+    identity) with C_a = 1.5 and C_t = 0.4 on a system with every kind of node, a fully and
+    a partly submerged span (s2, 0.4 under water, ends on a pulley's tangent point: the
+    water's kinetic energy leaves with the material, in the flux); the kinetic energy is
+    1/2 v^T M v, M the dry one scaled per span and direction by (mu + f m_a) / mu."""
+    from planar_systems import mixed_system
+
+    rng = np.random.default_rng(24)
+    kw = {"added_mass_normal": 1.5, "added_mass_tangential": 0.4}
+    m = mixed_system(5, cable_kw=kw, mesh={"mass_matrix": "average"})
+    q, v = rng.normal(size=m.ndof) * 1e-2, rng.normal(size=m.ndof) * 0.3
+    t = 0.2
+    f_int, f_ext, _, _, _, M = m.evaluate_all(t, q, v)
+    a = np.linalg.solve(M.toarray(), f_ext - f_int)
+
+    def stored(tau):
+        e, _ = m.audit_dicts(t + tau, q + tau * v + 0.5 * tau**2 * a, v + tau * a)
+        return sum(e.values())
+
+    def central(dt):
+        return (stored(dt) - stored(-dt)) / (2 * dt)
+
+    # Richardson-combined central differences, as tests/test_planar_kernels.py
+    dEdt = (4.0 * central(5e-7) - central(1e-6)) / 3.0
+    e, p = m.audit_dicts(t, q, v)
+    assert p["flux"] != 0.0
+    assert dEdt == pytest.approx(sum(p.values()), rel=tol.POWER_IDENTITY_RTOL)
+    # the audit's kinetic energy (its own loop) is 1/2 v^T M v of evaluate's mass matrix
+    Mw = M.toarray()
+    assert e["kinetic"] == pytest.approx(0.5 * v @ Mw @ v, rel=1e-12)  # round-off of the sums
+    # and M is the dry one with each span's element masses scaled by (mu + f m) / mu per
+    # direction: on the span-interior DOFs (axial at even offsets, transverse at odd), row
+    # by row (the bodies' DOFs, where spans meet, are left out)
+    _, _, _, _, _, M_dry = mixed_system(
+        5, cable_kw={"added_mass_normal": 0.0}, mesh={"mass_matrix": "average"}
+    ).evaluate_all(t, q, v)
+    Md = M_dry.toarray()
+    scale = np.ones(m.ndof)
+    ma = m.added_mass()
+    for k, sp in enumerate(m.spans):
+        scale[sp.dofs[0::2]] += ma[k, 0] / m.mu
+        scale[sp.dofs[1::2]] += ma[k, 1] / m.mu
+    inner = np.arange(m.n_body, m.ndof)
+    got, want = Mw[np.ix_(inner, inner)], (scale[:, None] * Md)[np.ix_(inner, inner)]
+    # round-off: the added term is assembled apart from the cable's, a few ulps
+    assert np.abs(got - want).max() <= 1e-14 * np.abs(want).max()
+    assert np.abs(got - Md[np.ix_(inner, inner)]).max() > 0.1 * np.abs(want).max()
+
+
 def test_planar_run_in_water_with_added_mass_closes_its_audit():
     """The validation loop in water, 0.6 s at 8 elements: dE/dt = sum of the powers,
     with the water's kinetic energy stored and carried over the wheels (the flux)."""
