@@ -184,11 +184,16 @@ class Cable:
     # largest strain T / EA a result is trusted at (the law is linear-elastic): above it
     # the run is marked "complete, strain limit exceeded" (docs/config.md gives the source)
     max_strain: float = 0.03
+    # planar cable: Morison added-mass coefficients of the submerged cable, on the water
+    # displaced by the diameter, rho_w pi d^2 / 4 per length (docs/theory.md, 5.12)
+    added_mass_normal: float = 1.0  # across the span (BRIEF 7: 0.227 kg/m, the rope's own)
+    added_mass_tangential: float = 0.0  # along the span (BRIEF 7: about 0)
 
     def __post_init__(self) -> None:
         _finite(self)
         _positive(self, "youngs_modulus", "area", "density", "diameter", "max_strain")
         _non_negative(self, "retardation_time", "pretension", "drag_normal", "drag_tangential")
+        _non_negative(self, "added_mass_normal", "added_mass_tangential")
         _check(
             self.kinematics in ("axial", "planar"),
             "kinematics",
@@ -257,11 +262,14 @@ class Vehicle:
     # DOF with the vehicle's mass, weight and buoyancy)
     transverse: Literal["guided", "free"] = "guided"
     volume: float = 1.2  # m^3, displaced volume (buoyancy; 1.2 m^3 is neutral in fresh water)
+    # kg, the water's added mass along the line of travel: inertia in the dynamics and the
+    # feed-forward, no weight (every model; a free vehicle's transverse DOF does not take it)
+    added_mass: float = 0.0
 
     def __post_init__(self) -> None:
         _finite(self)
         _positive(self, "mass")
-        _non_negative(self, "drag_coefficient", "volume")
+        _non_negative(self, "drag_coefficient", "volume", "added_mass")
         _check(
             self.transverse in ("guided", "free"),
             "transverse",
@@ -1109,7 +1117,13 @@ def _check_travel(cfg: Config) -> None:
 # systems: the spans' angle and submerged fraction, the mass bodies' transverse and volume.
 PLANAR_KEYS: dict[str, tuple[str, ...]] = {
     "environment": ("gravity", "water_density"),
-    "cable": ("diameter", "drag_normal", "drag_tangential"),
+    "cable": (
+        "diameter",
+        "drag_normal",
+        "drag_tangential",
+        "added_mass_normal",
+        "added_mass_tangential",
+    ),
     "tank": ("lower_submerged", "upper_submerged"),
     "vehicle": ("transverse", "volume"),
     "mesh": ("transverse_transfer", "transverse_momentum"),
