@@ -540,9 +540,9 @@ class Solver:
         _positive(self, "dt", "t_end", "newton_tol")
         if self.initial == "given":  # asked for in issue 22; refused until it exists
             raise ValueError(
-                "initial = 'given': not available yet (there is no config key for a state "
-                "to start from); use 'static', 'unloaded' or 'auto', or start a model from "
-                "your own state in Python (studies.verification.planar_common.start_from)"
+                "initial = 'given': a state is given in Python, not in a config file "
+                "(studies.simulation.Simulation(cfg, initial=(q, v)), docs/api.md); here use "
+                "'static', 'unloaded' or 'auto'"
             )
         _check(
             self.initial in ("auto", "static", "unloaded"),

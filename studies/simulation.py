@@ -70,18 +70,36 @@ class Simulation:
     cfg : Config
         Any configuration :func:`studies.run.run` takes; ``solver.t_end`` is the latest
         time the run may reach.
+    initial : (q, v), optional
+        The state to start from (``solver.initial = "given"``): DOF vectors in the order
+        of :attr:`dof_names`, as :meth:`dofs` gives them; else ``solver.initial``'s.
     """
 
     #: steps per call of the compiled loop within :meth:`advance` (a bound on the records
     #: a call buffers; the loop itself does not care)
     CHUNK_STEPS = 20000
 
-    def __init__(self, cfg: Config) -> None:
+    def __init__(self, cfg: Config, *, initial: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        from fem.config import initial_of
         from solvers.loop import Integrator, Settings
         from studies.run import MemoryWriter, build_model
 
         self.cfg = cfg
         self.model = build_model(cfg)
+        #: the state at t = 0: "static", "unloaded" (solver.initial) or "given" (``initial``)
+        self.initial = initial_of(cfg)
+        if initial is not None:
+            q0, v0 = (np.array(x, dtype=float) for x in initial)
+            n = self.model.ndof
+            if q0.shape != (n,) or v0.shape != (n,):
+                raise ValueError(
+                    f"initial = (q, v) of shapes {q0.shape} and {v0.shape}: this model has "
+                    f"{n} DOFs (sim.dof_names; a state of the same config: sim.dofs())"
+                )
+            if not (np.isfinite(q0).all() and np.isfinite(v0).all()):
+                raise ValueError("initial = (q, v): every value must be finite")
+            self.model.initial_state = lambda: (q0.copy(), v0.copy())
+            self.initial = "given"
         self.settings = Settings.from_config(cfg)
         self._integ = Integrator(self.model, self.settings)
         self._writer = MemoryWriter()
@@ -200,6 +218,13 @@ class Simulation:
             units={k: c.unit for k, c in ch.items()},
         )
 
+    def dofs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of the DOF vectors (q, v) now, in the order of :attr:`dof_names`: what
+        ``Simulation(cfg, initial=(q, v))`` starts another run from (a restart, at t = 0
+        of its own clock: the loads of ``cfg`` start again from their t = 0)."""
+        w = self._integ.w
+        return w.q.copy(), w.v.copy()
+
     @property
     def dof_names(self) -> tuple[str, ...]:
         """The names of the model's degrees of freedom (``vehicle.x``, ``W1.theta``, ...)."""
@@ -232,7 +257,12 @@ class Simulation:
             time=t,
             data=data,
             units=units,
-            attrs={"complete": complete, "status": status, "model": self.cfg.system.model},
+            attrs={
+                "complete": complete,
+                "status": status,
+                "model": self.cfg.system.model,
+                "initial_state": self.initial,
+            },
             summary=summary,
             remesh=list(self._remesh),
             descriptions=descriptions,

@@ -109,14 +109,45 @@ def test_the_initial_state_is_recorded_and_printed(tmp_path, capsys):
         assert f["s"].attrs["initial_state"] == "static"
 
 
-def test_given_is_refused_as_not_available_yet(tmp_path, capsys):
-    with pytest.raises(ValueError, match="solver.initial = 'given': not available yet"):
+def test_given_in_a_config_file_points_to_the_python_api(tmp_path, capsys):
+    """A state to start from is given in Python (Simulation(cfg, initial=(q, v))), not in a
+    file: a file's solver.initial = "given" is refused, naming where to give it."""
+    with pytest.raises(ValueError, match="solver.initial = 'given': a state is given in Python"):
         config.load(PAPER, ["solver.initial=given"])
     out = tmp_path / "r.h5"
     assert main(["--out", str(out), "--quiet", "--set", "solver.initial=given"]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("error: solver.initial = 'given': not available yet")
+    assert err.startswith("error: solver.initial = 'given'") and "Simulation(cfg" in err
     assert err.count("\n") == 1 and not out.exists()
+
+
+def test_a_given_state_restarts_a_run():
+    """Simulation(cfg, initial=sim.dofs()): a run restarted from another's state at t1
+    follows the run that went on (the tip mass under a constant step force: no load depends
+    on the time; HHT with alpha = 0 takes the restart's acceleration from the equation of
+    motion, which the run that went on satisfies at t1 to Newton's tolerance)."""
+    import numpy as np
+
+    from studies.simulation import Simulation
+
+    tip = ROOT / "data" / "examples" / "tip_mass.toml"
+    cfg = config.load(tip, ["mesh.elements_per_span=6", "solver.t_end=0.04"])
+    first = Simulation(cfg)
+    first.set_force("tip", 500.0)
+    first.advance(0.02)
+    restart = Simulation(cfg, initial=first.dofs())
+    assert restart.initial == "given" and restart.result().attrs["initial_state"] == "given"
+    restart.set_force("tip", 500.0)
+    restart.advance(0.02)
+    first.advance(0.04)
+    x_on = first.result()["tip/position"]
+    x_re = restart.result()["tip/position"]
+    n = len(x_re)
+    scale = np.abs(x_on).max()
+    # 1e-6 of the motion: Newton's tolerance on each step's residual, over 200 steps
+    assert np.abs(x_re - x_on[-n:]).max() <= 1e-6 * scale
+    with pytest.raises(ValueError, match="this model has"):
+        Simulation(cfg, initial=(np.zeros(3), np.zeros(3)))
 
 
 @pytest.mark.parametrize(
