@@ -7,6 +7,7 @@ wheel is the inverse dynamics of the rigid loop,
 
     T(t) = r1 (M_eff a_ref(t) + c_d v_ref |v_ref|),
     M_eff = m3 + mu L_loop + J1 / r1^2 + J2 / r2^2,
+    c_d   = c_vehicle + c_rope,   c_rope = 1/2 rho_w C_t pi d L_sub   (planar cable only),
 
 so that a rigid cable would follow the profile exactly; the cable's compliance is
 what makes the vehicle deviate from it.
@@ -14,13 +15,14 @@ what makes the vehicle deviate from it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from fem.paper_kernels import speed_profile
 
-__all__ = ["SpeedProfile", "FeedForwardTorque", "quadratic_drag"]
+__all__ = ["SpeedProfile", "FeedForwardTorque", "quadratic_drag", "rope_drag_coefficient"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -65,10 +67,14 @@ def quadratic_drag(c: float, v: float) -> tuple[float, float]:
     return c * v * abs(v), 2.0 * c * abs(v)
 
 
-def feedforward_laws(cfg, bodies, spans, body_dof, mu: float) -> dict[int, FeedForwardTorque]:
+def feedforward_laws(
+    cfg, bodies, spans, body_dof, mu: float, *, rope_drag: float = 0.0
+) -> dict[int, FeedForwardTorque]:
     """The feed-forward torque law of each driven pulley of a continuum model, keyed by its
     rotation DOF: the rigid loop's inverse dynamics (every mass, the cable mu sum L and
-    every wheel's J / r^2; the bodies' drag)."""
+    every wheel's J / r^2; the bodies' drag and ``rope_drag``, N s^2/m^2, the cable's:
+    :func:`rope_drag_coefficient` for the planar cable, 0 for the axial one, which has no
+    water)."""
     driven = [b for b in bodies if b.kind == "pulley" and b.torque == "feedforward"]
     if not driven:
         return {}
@@ -79,10 +85,29 @@ def feedforward_laws(cfg, bodies, spans, body_dof, mu: float) -> dict[int, FeedF
         + mu * sum(s.length for s in spans)
         + sum(b.inertia / b.radius**2 for b in bodies if b.kind == "pulley")
     )
-    drag = sum(b.drag_coefficient for b in bodies)
+    drag = sum(b.drag_coefficient for b in bodies) + rope_drag
     return {
         body_dof[b.name]["theta"]: FeedForwardTorque(
             profile=profile, radius=b.radius, effective_mass=m_eff, drag_coefficient=drag
         )
         for b in driven
     }
+
+
+def rope_drag_coefficient(cfg, spans, submerged: dict[str, float]) -> float:
+    """The rope's tangential drag at the loop's speed, as ``c v|v|`` (N s^2/m^2).
+
+    The planar model's tangential drag is ``1/2 rho_w C_t (pi d) |V_t| V_t`` per unit current
+    length on a span's submerged fraction (fem.planar_kernels): a rigid loop moving at v has
+    ``V_t = v`` everywhere, so the whole rope's drag is ``c v|v|`` with
+    ``c = 1/2 rho_w C_t pi d sum_s f_s L_s`` (docs/theory.md, 6.1). The submerged length
+    ``sum f_s L_s`` does not change as the loop moves: the vehicle moves length from span b to
+    span a, both under water. The current length is the reference one at rest (the reference
+    state is at the pretension) to the sag's O((sag/L)^2) and the strain's O((T - T0)/EA).
+
+    ``spans``: the system's span configs (``length``, ``name``); ``submerged``: span name ->
+    its submerged fraction.
+    """
+    c = cfg.cable
+    per_length = 0.5 * cfg.environment.water_density * c.drag_tangential * math.pi * c.diameter
+    return per_length * sum(submerged[s.name] * s.length for s in spans)

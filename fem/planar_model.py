@@ -30,7 +30,7 @@ import scipy.sparse as sp
 from fem import planar_kernels as pk
 from fem.cable_model import MASS_WEIGHTS, RemeshEvent
 from fem.config import Body, Config, Span, initial_of
-from fem.loading import FeedForwardTorque, feedforward_laws
+from fem.loading import FeedForwardTorque, feedforward_laws, rope_drag_coefficient
 from fem.model import Field, Layout, pretension_floor
 from fem.topology import (
     body_arrays,
@@ -325,8 +325,13 @@ class PlanarModel:
         )
 
     def _torque_law(self) -> dict[int, FeedForwardTorque]:
-        """Feed-forward torque for each driven pulley (rigid-loop inverse dynamics)."""
-        return feedforward_laws(self.cfg, self.bodies, self.span_cfgs, self.body_dof, self.mu)
+        """Feed-forward torque for each driven pulley (rigid-loop inverse dynamics), with the
+        rope's tangential drag in water among the resistances (docs/theory.md, 6.1)."""
+        submerged = {name: g.submerged for name, g in self.geometry.items()}
+        rope = rope_drag_coefficient(self.cfg, self.span_cfgs, submerged)
+        return feedforward_laws(
+            self.cfg, self.bodies, self.span_cfgs, self.body_dof, self.mu, rope_drag=rope
+        )
 
     def _drive(self):
         """The drive of the driven pulley (fem.drive), as the axial model's."""
