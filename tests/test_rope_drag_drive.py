@@ -43,7 +43,17 @@ DRAG_RTOL = 1e-3
 # Issue 24's targets on the planar validation case in water.
 DISPLACEMENT_RTOL = 5e-3  # of the paper's 8.005 m
 RIPPLE_MAX = 3e-3  # peak to peak over the cruise, relative to V (docs/control.md)
+CRUISE_MEAN_RTOL = 2e-3  # the shaped cruise's mean speed, relative to V
+# The unshaped validation case rings at the loop's first mode (0.51 Hz, a period as long as
+# the 2 s cruise), which leaves the axial model's own cruise mean 0.197 % above V (the paper's
+# 1.2 %): the planar cable's is held to the axial one's instead. Its sag moves the mean by
+# +0.02 % (dry planar against axial, 1500 N, default mesh); 5e-4 of V is that twice over, and
+# far below the rope drag's -2.2 % without the feed-forward term.
+CRUISE_MEAN_VS_AXIAL = 5e-4
 PAPER_DISPLACEMENT = 8.005  # m, the paper's validation case (BRIEF section 5)
+
+# at 1500 N span a is compressed while braking, in both models (docs/validation.md, 5)
+COMPRESSED = pytest.mark.filterwarnings("ignore::studies.run.CompressionWarning")
 
 
 def _cruise_drag(res, cfg) -> tuple[float, float]:
@@ -61,6 +71,7 @@ def _cruise_drag(res, cfg) -> tuple[float, float]:
     return out[0], out[1]
 
 
+@COMPRESSED
 @pytest.mark.parametrize("pretension", [1500.0, 3500.0])
 def test_feedforward_drag_is_the_drag_the_planar_model_applies(pretension):
     """Runs the planar loop in water at a steady cruise and reads both drags' work rates from
@@ -116,22 +127,30 @@ def test_every_drive_mode_takes_the_rope_drag(drive):
     assert model.drive.data.par[fd.P_CD] == total
 
 
+@COMPRESSED
 @pytest.mark.parametrize("pretension", [1500.0, 3500.0])
 def test_planar_validation_in_water_travels_the_papers_distance(pretension):
-    """Issue 24: 7.75 m against 8.005 m before; within 0.5 % with the rope's drag."""
+    """Issue 24: 7.75 m against 8.005 m before; within 0.5 % with the rope's drag. The
+    cruise mean was 1.960 m/s against the axial model's 2.004."""
     cfg = config.load(PAPER, [*PLANAR, f"cable.pretension={pretension}"])
-    res = run(cfg)
-    d = res.summary["final_displacement"]
+    s = run(cfg).summary
+    d = s["final_displacement"]
     assert abs(d / PAPER_DISPLACEMENT - 1.0) <= DISPLACEMENT_RTOL, d
+    axial = run(config.load(PAPER, [*COARSE, f"cable.pretension={pretension}"])).summary
+    dv = s["cruise_speed_mean"] - axial["cruise_speed_mean"]
+    assert abs(dv) <= CRUISE_MEAN_VS_AXIAL * cfg.load.speed, dv
 
 
 def test_shaped_drive_ripple_on_the_planar_cable_in_water():
     """Issue 24: the three-mode ZV shaper gave 2.27 % ripple on the planar cable in water
-    (the cruise drifting down under the rope's drag), 0.0074 % on the axial model."""
+    (the cruise drifting down under the rope's drag), 0.0074 % on the axial model; its cruise
+    mean is within 0.2 % of V."""
     cfg = config.load(PAPER, [*PLANAR, *SHAPED])
     s = run(cfg).summary
     ripple = (s["cruise_speed_max"] - s["cruise_speed_min"]) / cfg.load.speed
     assert ripple <= RIPPLE_MAX, ripple
+    mean = s["cruise_speed_mean"] / cfg.load.speed - 1.0
+    assert abs(mean) <= CRUISE_MEAN_RTOL, mean  # was -2.95 %
 
 
 def test_axial_model_feedforward_unchanged(monkeypatch):
