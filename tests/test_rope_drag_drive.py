@@ -76,7 +76,7 @@ def _cruise_drag(res, cfg) -> tuple[float, float]:
 def test_feedforward_drag_is_the_drag_the_planar_model_applies(pretension):
     """Runs the planar loop in water at a steady cruise and reads both drags' work rates from
     the energy audit: the feed-forward's coefficient is their sum, the rope's part is the
-    submerged rope's. Today's feed-forward had the vehicle's 15.4 alone, 10.7 short."""
+    submerged rope's. Before issue 24 the feed-forward had the vehicle's 15.4 alone, 10.7 short."""
     cfg = config.load(PAPER, [*PLANAR, *SHAPED, f"cable.pretension={pretension}"])
     model = PlanarModel(cfg)
     res = run(cfg, model=model)
