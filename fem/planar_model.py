@@ -30,7 +30,7 @@ import scipy.sparse as sp
 from fem import planar_kernels as pk
 from fem.cable_model import MASS_WEIGHTS, RemeshEvent
 from fem.config import Body, Config, Span, initial_of
-from fem.loading import FeedForwardTorque, feedforward_laws
+from fem.loading import FeedForwardTorque, feedforward_laws, rope_drag_coefficient
 from fem.model import Field, Layout, pretension_floor
 from fem.topology import (
     body_arrays,
@@ -344,14 +344,23 @@ class PlanarModel:
         )
 
     def _torque_law(self) -> dict[int, FeedForwardTorque]:
-        """Feed-forward torque for each driven pulley (rigid-loop inverse dynamics)."""
+        """Feed-forward torque for each driven pulley (rigid-loop inverse dynamics), with the
+        rope's tangential drag in water among the resistances (docs/theory.md, 6.1)."""
         # the rigid loop carries the water's tangential added mass of the submerged spans
         # (zero by default: BRIEF 7); the spans are built before the torque laws
         ma_t = sum(
             ma[0] * s.length for ma, s in zip(self.added_mass(), self.span_cfgs, strict=True)
         )
+        submerged = {name: g.submerged for name, g in self.geometry.items()}
+        rope = rope_drag_coefficient(self.cfg, self.span_cfgs, submerged)
         return feedforward_laws(
-            self.cfg, self.bodies, self.span_cfgs, self.body_dof, self.mu, extra_mass=ma_t
+            self.cfg,
+            self.bodies,
+            self.span_cfgs,
+            self.body_dof,
+            self.mu,
+            extra_mass=ma_t,
+            rope_drag=rope,
         )
 
     def _drive(self):

@@ -79,7 +79,9 @@ class Simulation:
     #: a call buffers; the loop itself does not care)
     CHUNK_STEPS = 20000
 
-    def __init__(self, cfg: Config, *, initial: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+    def __init__(
+        self, cfg: Config, *, initial: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> None:
         from fem.config import initial_of
         from solvers.loop import Integrator, Settings
         from studies.run import MemoryWriter, build_model
