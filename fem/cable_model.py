@@ -28,7 +28,15 @@ from fem import cable_kernels, kernels
 from fem import drive as drive_mod
 from fem.config import Config
 from fem.loading import FeedForwardTorque, feedforward_laws
-from fem.model import Channel, Evaluation, Field, Layout, pretension_floor, span_fields
+from fem.model import (
+    Channel,
+    Evaluation,
+    Field,
+    Layout,
+    announce_compile,
+    pretension_floor,
+    span_fields,
+)
 from fem.topology import (
     body_arrays,
     check_body_arrays,
@@ -87,6 +95,7 @@ class CableModel:
                 f"cable.kinematics = {cfg.cable.kinematics!r}: CableModel is the axial cable; "
                 "the planar one is fem.planar_model.PlanarModel"
             )
+        announce_compile(cfg, "cable_kernels")
         self.cfg = cfg
         c = cfg.cable
         self.EA, self.etaA, self.T0, self.mu = c.EA, c.etaA, c.pretension, c.mu

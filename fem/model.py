@@ -34,7 +34,16 @@ import numpy as np
 if TYPE_CHECKING:
     import scipy.sparse as sp
 
-__all__ = ["Evaluation", "Model", "PatternModel", "Channel", "Field", "Layout", "span_fields"]
+__all__ = [
+    "Evaluation",
+    "Model",
+    "PatternModel",
+    "Channel",
+    "Field",
+    "Layout",
+    "span_fields",
+    "announce_compile",
+]
 
 
 @dataclass(frozen=True, slots=True)
@@ -179,3 +188,15 @@ def span_fields(name: str, n: int, full: bool) -> list[Field]:
             Field(p + "slack", "1", "1 where an element is slack", n, "i1"),
         ]
     return out
+
+
+def announce_compile(cfg, kernel_module: str) -> bool:
+    """Before a model of ``kernel_module`` (e.g. ``"cable_kernels"``) is built: say on stderr
+    that its kernels and run loop are about to be compiled, with the expected time, if they
+    are not in Numba's cache yet (:func:`jitcache.announce`: once per process and model).
+    The interpreted backend compiles no loop and is not announced.  True if it said so."""
+    if cfg.solver.backend != "compiled":
+        return False
+    import jitcache
+
+    return jitcache.announce(kernel_module)

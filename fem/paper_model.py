@@ -29,7 +29,7 @@ from fem import drive as drive_mod
 from fem import paper_kernels
 from fem.config import Config
 from fem.loading import FeedForwardTorque, SpeedProfile
-from fem.model import Channel, Evaluation, Field, Layout, span_fields
+from fem.model import Channel, Evaluation, Field, Layout, announce_compile, span_fields
 
 __all__ = ["PaperModel", "DOF_NAMES", "SEGMENT_NAMES", "effective_mass", "feedforward_torque"]
 
@@ -96,6 +96,7 @@ class PaperModel:
             raise ValueError(
                 f"system.kind = {cfg.system.kind!r}: the 8-DOF model needs 'towing_loop'"
             )
+        announce_compile(cfg, "paper_kernels")
         self.cfg = cfg
         c, tw, gw = cfg.cable, cfg.towing_wheel, cfg.guide_wheel
         self.T0 = c.pretension

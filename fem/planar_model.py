@@ -30,7 +30,7 @@ from fem import planar_kernels as pk
 from fem.cable_model import MASS_WEIGHTS, RemeshEvent
 from fem.config import Body, Config, Span
 from fem.loading import FeedForwardTorque, feedforward_laws
-from fem.model import Field, Layout, pretension_floor
+from fem.model import Field, Layout, announce_compile, pretension_floor
 from fem.topology import (
     body_arrays,
     check_body_arrays,
@@ -165,6 +165,7 @@ class PlanarModel:
     event_columns = EVENT_COLUMNS
 
     def __init__(self, cfg: Config) -> None:
+        announce_compile(cfg, "planar_kernels")
         self.cfg = cfg
         c, env = cfg.cable, cfg.environment
         self.EA, self.etaA, self.T0, self.mu = c.EA, c.etaA, c.pretension, c.mu

@@ -43,6 +43,7 @@ import os
 import re
 import struct
 import tempfile
+import time
 from pathlib import Path
 
 import numba
@@ -266,6 +267,139 @@ def install() -> bool:
     codegen.CPUCodeLibrary._shared_module = _LazyShared()
     codegen.CPUCodeLibrary._unserialize = classmethod(_unserialize)
     return True
+
+
+# ------------------------------------------------------------ the first run's compile notice
+
+#: the models' kernel modules: what the notice calls each, and its cold compile (s, an empty
+#: cache, the loop with its kernels and the banded solver) on a quiet 2-core machine (issue 23)
+MODELS = {
+    "paper_kernels": ("the 8-DOF paper model", 23.0),
+    "cable_kernels": ("the axial cable model", 91.0),
+    "planar_kernels": ("the planar cable model", 160.0),
+}
+
+_announced: dict[str, float] = {}  # kernel module -> when its notice was printed (perf_counter)
+_timed: set[str] = set()
+
+
+def loop_index(kernel_module: str):
+    """Numba's cache index file (``IndexDataCacheFile``) of the run loop compiled for a
+    model's kernel module (``run_chunk__<module>_<digest>``, :func:`solvers.loop.bound_loop`),
+    found by Numba's own locators, as a compiled loop would be; None if Numba cannot cache it.
+    """
+    import types
+
+    from solvers import loop
+
+    fn = types.FunctionType(loop.run_chunk.__code__, {}, "run_chunk")
+    fn.__qualname__ = f"run_chunk__{kernel_module}_{code_digest()}"
+    fn.__module__ = loop.run_chunk.__module__
+    try:
+        return caching.FunctionCache(fn)._cache_file
+    except (RuntimeError, OSError):  # no locator: no cache folder that can be written
+        return None
+
+
+def loop_in_cache(kernel_module: str) -> bool:
+    """Whether Numba's cache holds the run loop of a model (by its kernel module's name,
+    e.g. ``"planar_kernels"``) for this version of the code and this Numba: an index file
+    that lists at least one compiled version, of the loop's source as it is now.
+
+    A cheap look (one small file read, nothing compiled or loaded), made before a model is
+    built: the loop is the largest part of a first run's compile, and the model's kernels
+    were compiled by the same first run.  A run whose argument types differ from the ones
+    cached (a new kind of model data) still compiles without a notice."""
+    index = loop_index(kernel_module)
+    return index is not None and bool(index._load_index())
+
+
+def _times_file() -> Path:
+    """Where the compile times measured on this machine are kept (across code versions)."""
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "cableloop" / "compile_times.json"
+
+
+def measured_compile_time(kernel_module: str) -> float | None:
+    """The last cold compile of a model measured on this machine (s), if any."""
+    import json
+
+    try:
+        value = json.loads(_times_file().read_text(encoding="utf-8")).get(kernel_module)
+    except (OSError, ValueError, RuntimeError, KeyError, AttributeError):
+        return None
+    return float(value) if isinstance(value, (int, float)) and value > 0 else None
+
+
+def _store_compile_time(kernel_module: str, seconds: float) -> None:
+    import json
+
+    path = _times_file()
+    try:
+        try:
+            times = json.loads(path.read_text(encoding="utf-8"))
+            times = times if isinstance(times, dict) else {}
+        except (OSError, ValueError):
+            times = {}
+        times[kernel_module] = round(seconds, 1)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile("w", dir=path.parent, delete=False, suffix=".tmp") as f:
+            json.dump(times, f)
+        os.replace(f.name, path)  # whole, even with another process writing beside this one
+    except (OSError, RuntimeError, KeyError):
+        pass  # a cache that cannot be written keeps no times: the notice gives the default
+
+
+def compile_notice(kernel_module: str) -> str:
+    """The line :func:`announce` prints for a model's first compile."""
+    what, default = MODELS.get(kernel_module, (f"the model of {kernel_module}", 90.0))
+    seconds = measured_compile_time(kernel_module)
+    when = (
+        f"about {seconds:.0f} s as measured on this machine"
+        if seconds is not None
+        else f"about {default:.0f} s on a quiet 2-core machine"
+    )
+    where = numba.config.CACHE_DIR or "__pycache__ folders beside the sources"
+    return (
+        f"compiling {what} once for this version of the code ({when}; later runs load it "
+        f"in about a second); Numba's cache: {where}"
+    )
+
+
+def announce(kernel_module: str, stream=None) -> bool:
+    """Say on ``stream`` (stderr) that a model is about to be compiled, when its loop is not
+    in the cache (:func:`loop_in_cache`); once per process and model.  True if it said so.
+
+    The one place every model passes through before its first compile (the models'
+    constructors call it), whatever command builds it; a run's progress bar starts after
+    the compile (:func:`studies.run.run`)."""
+    import sys
+
+    if kernel_module in _announced or loop_in_cache(kernel_module):
+        return False
+    stream = sys.stderr if stream is None else stream
+    print(compile_notice(kernel_module), file=stream, flush=True)
+    _announced[kernel_module] = time.perf_counter()
+    return True
+
+
+def compiled(kernel_module: str) -> float | None:
+    """Note that the compile :func:`announce` announced for a model is done (its first chunk
+    has run): keep its time, from the notice to now, for the next notice on this machine.
+    The seconds, or None if nothing was announced for it (or its time was already kept)."""
+    t0 = _announced.get(kernel_module)
+    if t0 is None or kernel_module in _timed:
+        return None
+    _timed.add(kernel_module)
+    seconds = time.perf_counter() - t0
+    _store_compile_time(kernel_module, seconds)
+    return seconds
+
+
+def notices() -> int:
+    """How many compile notices this process has printed (a study's progress bar restarts
+    its clock after a run that compiled)."""
+    return len(_announced)
 
 
 use_code_cache()

@@ -213,10 +213,10 @@ def run(cc: CampbellConfig) -> CampbellResult:
     check_new_output(cc.out, cc.overwrite)
     bar = None
     if cc.progress:
-        from tqdm import tqdm
+        from studies.cli import progress_bar
 
         n = len(cc.pretensions) * (len(cc.positions) + 1)
-        bar = tqdm(total=n, desc="campbell", unit="state", disable=None)
+        bar = progress_bar(total=n, desc="campbell", unit="state")
     out = []
     for T0 in cc.pretensions:
         rows = []

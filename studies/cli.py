@@ -32,6 +32,7 @@ __all__ = [
     "check_new_output",
     "error",
     "one_line",
+    "progress_bar",
 ]
 
 EXIT_FAILED = 1
@@ -159,3 +160,29 @@ def file_note(path: str | Path) -> str:
     other = [f"{n!r} marked '{s['status']}'" for n, s in states.items() if s and not s["complete"]]
     parts = [f"{len(done)} complete run{'s' if len(done) != 1 else ''}"] + other
     return f"({p} holds {', '.join(parts)})"
+
+
+def progress_bar(**kwargs):
+    """A study's progress bar over its runs: tqdm's (on stderr, drawn on a terminal only,
+    ``disable=None``; ``kwargs`` as tqdm's), whose clock restarts after an update during
+    which this process announced a compile (:func:`jitcache.notices`), so that its rate and
+    ETA are those of the runs and not of a first run's compile."""
+    from tqdm import tqdm
+
+    import jitcache
+
+    class _Bar(tqdm):
+        def update(self, n=1):
+            seen = jitcache.notices()
+            if self.disable or seen == self._notices:
+                return super().update(n)
+            self._notices = seen
+            done = self.n + n
+            self.reset()  # the clock and tqdm's smoothed rate start again, from ``done``
+            self.initial = self.n = self.last_print_n = done
+            self.refresh()
+            return True
+
+    bar = _Bar(**(dict(disable=None) | kwargs))
+    bar._notices = jitcache.notices()
+    return bar

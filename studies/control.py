@@ -358,9 +358,9 @@ def run(cc: ControlConfig) -> ControlResult:
             distinct.setdefault(tuple(sets), key)
         bar = None
         if cc.progress:
-            from tqdm import tqdm
+            from studies.cli import progress_bar
 
-            bar = tqdm(total=len(distinct), desc=desc, unit="run", disable=None)
+            bar = progress_bar(total=len(distinct), desc=desc, unit="run")
         done: dict[tuple, dict] = {}
         futs = {pool.submit(case_metrics, cc.base, list(s)): s for s in distinct}
         for fut in pool.as_completed(list(futs)):

@@ -142,9 +142,9 @@ def _run(cc: ConvergenceConfig, cfgs, out: Path, run_one, build_model) -> Conver
     wall = []
     bar = None
     if cc.progress:
-        from tqdm import tqdm
+        from studies.cli import progress_bar
 
-        bar = tqdm(total=len(cc.meshes) + 1, desc="convergence", unit="run", disable=None)
+        bar = progress_bar(total=len(cc.meshes) + 1, desc="convergence", unit="run")
     for i, N in enumerate(cc.meshes):
         cfg = cfgs[i]
         res = run_one(cfg, out, name=f"N{N:04d}", progress=cc.progress)

@@ -169,9 +169,9 @@ def _map(ec: EnvelopeConfig, jobs: dict, desc: str, failures: dict | None = None
     payload = _payload(ec, jobs)
     bar = None
     if ec.progress:
-        from tqdm import tqdm
+        from studies.cli import progress_bar
 
-        bar = tqdm(total=len(jobs), desc=desc, unit="run", disable=None)
+        bar = progress_bar(total=len(jobs), desc=desc, unit="run")
     from studies.sweep import make_executor
 
     # local processes (spawned) or a Dask cluster: the same submit/as_completed protocol

@@ -189,11 +189,9 @@ def _run(study: PaperStudy, cfgs: dict, out: Path) -> dict[str, dict]:
     results = {}
     bar = None
     if study.progress:
-        from tqdm import tqdm
+        from studies.cli import progress_bar
 
-        bar = tqdm(
-            total=len(cases(study.model)), desc=f"paper ({study.model})", unit="run", disable=None
-        )
+        bar = progress_bar(total=len(cases(study.model)), desc=f"paper ({study.model})", unit="run")
     for V, T0 in cases(study.model):
         cfg = cfgs[(V, T0)]
         res = run_one(cfg, out, name=_name(V, T0), progress=study.progress)

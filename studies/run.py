@@ -349,14 +349,11 @@ def run(
         )
     )
     bar = None
-    if progress:  # on a terminal only: tqdm's disable=None is off when stderr is not a TTY
-        from tqdm import tqdm
-
-        bar = tqdm(
-            total=integ.n_steps, desc=f"{name}", unit="step", leave=False, mininterval=0.5,
-            disable=None,
-        )  # fmt: skip
-        t_end = f"{settings.t_end:.4g}"
+    t_end = f"{settings.t_end:.4g}"
+    # the loop's kernel module: after the first chunk, a compile announced at the model's
+    # construction (fem.model.announce_compile) is over and its time is kept
+    kernel_module = model.kernels[0].__module__.rsplit(".", 1)[-1]
+    first = True
     wall0 = _time.perf_counter()
     remesh: list[dict] = []  # kept here too: with a file writer there is no memory copy
     in_memory = isinstance(writer, MemoryWriter)
@@ -381,6 +378,22 @@ def run(
                 if len(chunk.t):  # the audit at the last record (the buffers are reused)
                     last = chunk.work[-1].copy(), chunk.energy[-1].copy()
                 writer.flush()  # what a killed run keeps: every record up to this chunk
+                if first:
+                    first = False
+                    import jitcache
+
+                    jitcache.compiled(kernel_module)
+                    if progress:
+                        # made after the first chunk, which holds the loop's compile (or its
+                        # load from the cache): the bar's clock, rate and ETA are the run's
+                        # alone.  On a terminal only: tqdm's disable=None is off when stderr
+                        # is not a TTY
+                        from tqdm import tqdm
+
+                        bar = tqdm(
+                            total=integ.n_steps, initial=chunk.step, desc=f"{name}",
+                            unit="step", leave=False, mininterval=0.5, disable=None,
+                        )  # fmt: skip
                 if bar is not None:  # simulated time beside tqdm's steps per second
                     bar.n = chunk.step
                     bar.set_postfix_str(f"t = {t_last:.4g} of {t_end} s", refresh=False)

@@ -700,9 +700,9 @@ def _run_cases(
     the sweep was stopped."""
     bar = None
     if cfg.progress:
-        from tqdm import tqdm
+        from studies.cli import progress_bar
 
-        bar = tqdm(total=len(todo), desc="sweep", unit="case", disable=None)
+        bar = progress_bar(total=len(todo), desc="sweep", unit="case")
     interrupted = ""
     futures: dict[Any, Case] = {}
     try:

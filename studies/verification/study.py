@@ -499,9 +499,9 @@ def run(vc: VerificationConfig) -> VerificationResult:
     out.parent.mkdir(parents=True, exist_ok=True)
     bar = None
     if vc.progress:
-        from tqdm import tqdm
+        from studies.cli import progress_bar
 
-        bar = tqdm(total=vc.n_tasks(), desc="verification", unit="run", disable=None)
+        bar = progress_bar(total=vc.n_tasks(), desc="verification", unit="run")
 
     def tick() -> None:
         if bar is not None:
