@@ -272,15 +272,18 @@ def install() -> bool:
 # ------------------------------------------------------------ the first run's compile notice
 
 #: the models' kernel modules: what the notice calls each, and its cold compile (s, an empty
-#: cache, the loop with its kernels and the banded solver) on a quiet 2-core machine (issue 23)
+#: cache: the loop with its kernels and the banded solver) on a 2-core machine: issue 23's
+#: figures, quiet, except the 8-DOF model's (23 s there with the banded solver already in the
+#: cache; 60 s of CPU with an empty one, docs/performance.md, first run)
 MODELS = {
-    "paper_kernels": ("the 8-DOF paper model", 23.0),
+    "paper_kernels": ("the 8-DOF paper model", 60.0),
     "cable_kernels": ("the axial cable model", 91.0),
     "planar_kernels": ("the planar cable model", 160.0),
 }
 
 _announced: dict[str, float] = {}  # kernel module -> when its notice was printed (perf_counter)
 _timed: set[str] = set()
+_found: set[str] = set()  # kernel modules whose loop was found in the cache by this process
 
 
 def loop_index(kernel_module: str):
@@ -357,7 +360,7 @@ def compile_notice(kernel_module: str) -> str:
     when = (
         f"about {seconds:.0f} s as measured on this machine"
         if seconds is not None
-        else f"about {default:.0f} s on a quiet 2-core machine"
+        else f"about {default:.0f} s on a 2-core machine"
     )
     where = numba.config.CACHE_DIR or "__pycache__ folders beside the sources"
     return (
@@ -375,7 +378,10 @@ def announce(kernel_module: str, stream=None) -> bool:
     the compile (:func:`studies.run.run`)."""
     import sys
 
-    if kernel_module in _announced or loop_in_cache(kernel_module):
+    if kernel_module in _announced or kernel_module in _found:
+        return False
+    if loop_in_cache(kernel_module):  # 2-20 ms: looked at once (a study builds many models)
+        _found.add(kernel_module)
         return False
     stream = sys.stderr if stream is None else stream
     print(compile_notice(kernel_module), file=stream, flush=True)

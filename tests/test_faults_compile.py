@@ -41,6 +41,7 @@ def private_cache(tmp_path, monkeypatch):
     monkeypatch.setattr(numba.config, "CACHE_DIR", str(folder))
     monkeypatch.setattr(jitcache, "_announced", {})
     monkeypatch.setattr(jitcache, "_timed", set())
+    monkeypatch.setattr(jitcache, "_found", set())
     return folder
 
 
