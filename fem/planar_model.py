@@ -31,7 +31,7 @@ from fem import planar_kernels as pk
 from fem.cable_model import MASS_WEIGHTS, RemeshEvent
 from fem.config import Body, Config, Span, initial_of
 from fem.loading import FeedForwardTorque, feedforward_laws, rope_drag_coefficient
-from fem.model import Field, Layout, pretension_floor
+from fem.model import Field, Layout, announce_compile, pretension_floor
 from fem.topology import (
     body_arrays,
     check_body_arrays,
@@ -158,6 +158,7 @@ class PlanarModel:
     event_columns = EVENT_COLUMNS
 
     def __init__(self, cfg: Config) -> None:
+        announce_compile(cfg, "planar_kernels")
         self.cfg = cfg
         c, env = cfg.cable, cfg.environment
         self.EA, self.etaA, self.T0, self.mu = c.EA, c.etaA, c.pretension, c.mu
