@@ -316,3 +316,19 @@ def test_a_cached_library_links_into_a_later_compilation():
         assert still_lazy == "False"
         if jitcache.checked():
             assert (enabled, lazy) == (("True", "True") if refresh == "" else ("False", "False"))
+
+
+def test_the_suite_compiles_every_models_loop_before_the_tests():
+    """tests/conftest.py compiles each model's loop before the workers start (a test that
+    met a compile waited minutes and saw the compile notice): it must know every kernel
+    module that a model's loop runs (those that define both ``evaluate`` and ``record``)."""
+    import importlib
+
+    from conftest import MODELS
+
+    loops = set()
+    for path in jitcache.compiled_sources():
+        module = importlib.import_module(f"{path.parent.name}.{path.stem}")
+        if hasattr(module, "evaluate") and hasattr(module, "record"):
+            loops.add(path.stem)
+    assert loops == {m for m, _ in MODELS}
