@@ -52,6 +52,8 @@ OTHER = {
     "vehicle.volume": "1.0",
     "mesh.transverse_transfer": '"linear"',
     "mesh.transverse_momentum": "true",
+    "cable.added_mass_normal": "0.5",
+    "cable.added_mass_tangential": "0.5",
 }
 
 
