@@ -402,13 +402,16 @@ def critical_gain(
     kp_max: float = 1e6,
     sampled: float | None = None,
     floor: float = 1e-6,
+    rtol: float = 1e-12,
 ) -> tuple[float, Mode | None]:
     """The smallest kp in [kp_min, kp_max] (ki = ratio kp) at which a closed-loop eigenvalue
     crosses into the right half plane: a scan on a geometric grid, then bisection on the
     largest real part; eigenvalues with |lambda| < ``floor`` (the rigid rotation's zero and
     the integrator's near-zero pair at small gains) are left out.  Returns (kp, the mode
     that crosses), or (inf, None) if the loop is stable over the range.  ``sampled``: the
-    sampled loop of that period instead of the continuous one.
+    sampled loop of that period instead of the continuous one.  ``rtol``: the bisection
+    stops when the bracket is narrower than ``rtol`` kp (a scan along the travel needs
+    no more than 1e-6: a position's kp is not known to better than the model).
     """
 
     def growth(kp: float) -> tuple[float, complex]:
@@ -434,7 +437,7 @@ def critical_gain(
             hi = mid
         else:
             lo = mid
-        if hi - lo < 1e-12 * hi:
+        if hi - lo < rtol * hi:
             break
     lv = growth(hi)[1]
     w = abs(lv)

@@ -110,6 +110,12 @@ class ControlConfig:
     robustness: tuple[str, ...] = tuple(lab for lab, _ in ROBUSTNESS)  # variants; (): none
     gain_kp: tuple[float, ...] = (500.0, 1000.0, 1500.0, 2000.0, 2500.0, 3000.0, 3500.0, 4000.0)
     gain_ki: tuple[float, ...] = (0.0, 500.0, 1000.0, 2000.0, 4000.0)
+    # the linearised loop along the travel (issue 24): positions of the 8-DOF model and of
+    # the continuum model, from the start of the cruise to its end
+    travel_points: int = 37  # about 1 m apart: the critical kp has a minimum per mode
+    travel_points_fe: int = 13
+    design_margin: float = 2.0  # gain margin of the fixed PI design over the whole travel
+    check_speeds: tuple[float, ...] = (1.0, 2.0, 4.0)  # m/s, its longest-cruise runs
     workers: int = field(default_factory=default_workers)  # local processes: the CPUs
     scheduler: str | None = None  # Dask scheduler address; None: local processes
     out: str = "data/results/control.h5"
@@ -133,6 +139,10 @@ class ControlConfig:
         check(2.0 in self.ramp_times, "ramp_times", "including the paper's 2.0 s")
         check(all(k > 0 for k in self.gain_kp), "gain_kp", "> 0")
         check(all(k >= 0 for k in self.gain_ki), "gain_ki", ">= 0")
+        check(self.travel_points >= 11, "travel_points", ">= 11 (positions along the travel)")
+        check(self.travel_points_fe >= 2, "travel_points_fe", ">= 2")
+        check(self.design_margin > 1.0, "design_margin", "> 1 (a gain margin)")
+        check(all(v > 0 for v in self.check_speeds), "check_speeds", "> 0 m/s")
         check(self.workers >= 1, "workers", ">= 1")
         labels = [lab for lab, _ in ROBUSTNESS]
         check(all(r in labels for r in self.robustness), "robustness", f"among {labels}")
@@ -145,6 +155,7 @@ class ControlConfig:
             ramp_times=(2.0, 2.4, 2.8, 3.2),
             gain_kp=(1000.0, 2000.0, 3000.0, 4000.0),
             gain_ki=(0.0, 1000.0, 3000.0),
+            travel_points_fe=5,  # the continuum model's eigenvalues cost 4 s a position
         )
         return cls(**(q | kw))
 
@@ -269,6 +280,12 @@ class ControlResult:
     growth_fine: tuple = ()  # (kp (n,), ki (m,), max Re (n, m)) on a fine grid
     gain_critical: dict[float, float] = field(default_factory=dict)  # ki/kp -> kp_crit
     critical_mode: float = float("nan")  # Hz
+    growth_cruise: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  # at cruise
+    worst_position: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  # m
+    cruise_position: float = float("nan")  # m from W2, where the modes are analysed
+    travel: dict[str, TravelAnalysis] = field(default_factory=dict)  # model -> analysis
+    design: tuple[float, float] = (float("nan"), float("nan"))  # (kp, ki), fixed PI
+    checks: dict[tuple[str, float], dict] = field(default_factory=dict)  # (design, V)
     wall: float = 0.0
     warnings: list[str] = field(default_factory=list)  # the runs', one line each naming it
 
@@ -295,33 +312,241 @@ def _modes(cc: ControlConfig, speed: float, ramp: float) -> list[tuple[float, fl
     return [(m.frequency, m.damping, a) for m, a in res if m.damping <= 0.7]
 
 
-def _gain_stability(cc: ControlConfig):
-    """Largest real part of the linearised closed loop (continuous controller) at cruise,
-    2 m/s, for every (kp, ki) of the map and on a fine grid over the same ranges; the
-    critical kp for each of a few ki/kp ratios and the frequency of the crossing mode."""
+def _gain_stability(cc: ControlConfig) -> tuple[np.ndarray, float]:
+    """Largest real part of the linearised closed loop (continuous controller) at the one
+    cruise position of the 2 m/s, 2 s profile, for every (kp, ki) of the map, and that
+    position (m from W2): what the map judged by before issue 24."""
     from fem import config as config_mod
-    from fem.linearise import critical_gain, cruise_linearisation
+    from fem.linearise import cruise_config, cruise_linearisation
     from studies.run import build_model
 
     sets = [*_base_sets(cc), *_profile_sets(2.0, 2.0), *strategy_overrides("pi_vehicle", cc)]
     cfg = config_mod.load(cc.base, sets)
     _, lin, _ = cruise_linearisation(cfg, build_model)
+    G = np.array([[growth_rate(lin, kp, ki) for ki in cc.gain_ki] for kp in cc.gain_kp])
+    return G, float(cruise_config(cfg).tank.vehicle_start)
 
-    def growth(kp, ki):
-        lam = lin.with_gains(kp, ki).eigenvalues()
-        return lam[np.abs(lam) > 1e-6].real.max()
 
-    G = np.array([[growth(kp, ki) for ki in cc.gain_ki] for kp in cc.gain_kp])
+# ------------------------------------------------------------------------- the travel
+
+
+MODEL_NAMES = {"paper": "8-DOF model", "fe": "continuum model"}
+DESIGN_RATIO = 0.5  # 1/s, ki / kp of the critical-gain scan and of the recommended design
+
+
+def travel_span(cc: ControlConfig) -> tuple[float, float]:
+    """(start, end) in m from W2 of the cruise over the travel: from where the vehicle
+    starts to cruise to where it stops, for the longest cruise the tank allows at each of
+    ``cc.check_speeds`` and 2 m/s (the reference profile, ``fem.config.reference_travel``:
+    a ramp covers V t_r / 2), their union: the positions the loop cruises through."""
+    from fem import config as config_mod
+
+    cfg = config_mod.load(cc.base, [])
+    ramp = 2.0
+    v_min = min((*cc.check_speeds, 2.0))
+    limit = cfg.tank.length - cfg.towing_wheel.radius  # fem.config: W1's rim
+    start = cfg.tank.vehicle_start + config_mod.reference_travel(ramp, v_min, ramp, 0.0)
+    return start, limit - 0.5 * v_min * ramp
+
+
+def travel_positions(cc: ControlConfig, n: int | None = None) -> np.ndarray:
+    """``n`` (default ``cc.travel_points``) vehicle positions (m from W2), evenly spaced
+    from the start of the cruise to its end (:func:`travel_span`)."""
+    start, end = travel_span(cc)
+    return np.linspace(start, end, cc.travel_points if n is None else n)
+
+
+def linearisation_at(cc: ControlConfig, model: str, position: float, speed: float = 2.0):
+    """The loop of ``model`` with PI on the vehicle speed linearised with the vehicle at
+    ``position`` (m from W2) in steady rigid motion at ``speed`` (drag linearised there)."""
+    from fem import config as config_mod
+    from fem.linearise import linearise, rigid_velocity
+    from studies.run import build_model
+
+    c2 = dataclasses.replace(cc, model=model)
+    sets = [
+        *_base_sets(c2),
+        *_profile_sets(speed, 2.0),
+        *strategy_overrides("pi_vehicle", c2),
+        f"tank.vehicle_start={float(position)!r}",
+        # linearised there, not run: a run of a few steps keeps the travel check satisfied
+        # to the end of the tank
+        f"solver.t_end={10 * cc.dt!r}",
+    ]
+    m = build_model(config_mod.load(cc.base, sets))
+    return linearise(m, None, rigid_velocity(m, speed))
+
+
+def growth_rate(lin, kp: float, ki: float, floor: float = 1e-6) -> float:
+    """Largest real part (1/s) of the closed loop's eigenvalues at (kp, ki), the rigid
+    rotation's zero (|lambda| < floor) left out."""
+    lam = lin.with_gains(kp, ki).eigenvalues()
+    return float(lam[np.abs(lam) > floor].real.max())
+
+
+def least_damping(lin, kp: float, ki: float, floor: float = 1e-6) -> float:
+    """The least damping ratio -Re lambda / |lambda| of the closed loop at (kp, ki) over
+    its eigenvalues (a real one counts as 1 or -1); below 0: unstable."""
+    lam = lin.with_gains(kp, ki).eigenvalues()
+    lam = lam[np.abs(lam) > floor]
+    return float((-lam.real / np.abs(lam)).min())
+
+
+@dataclass
+class TravelAnalysis:
+    """The linearised loop of one model along the travel (arrays over ``position``)."""
+
+    model: str
+    position: np.ndarray  # m from W2
+    critical_kp: np.ndarray  # N m s/m, at ki = DESIGN_RATIO kp
+    critical_frequency: np.ndarray  # Hz, the mode that crosses
+    min_kp: float = float("nan")  # N m s/m, the least critical kp, refined between points
+    min_position: float = float("nan")  # m, where it is
+    least_damping: dict[str, np.ndarray] = field(default_factory=dict)  # design -> (n,)
+    lins: list = field(default_factory=list, repr=False)
+
+
+def travel_analysis(
+    cc: ControlConfig, model: str, positions: Sequence[float], refine: bool = True
+) -> TravelAnalysis:
+    """Critical kp (ki = kp / 2) of the linearised loop at each position and its least
+    value over the travel, refined (``refine``) around each local minimum of the grid by
+    a bounded scalar search: the critical kp falls from the start, and has a minimum for
+    each mode that crosses in turn (3.8 Hz at 22 m, 4.6 Hz at 28 m on the paper's loop),
+    so that a grid alone would overstate the margin."""
+    from scipy.optimize import minimize_scalar
+
+    from fem.linearise import critical_gain
+
+    def crit(s: float, lin=None):
+        lin = linearisation_at(cc, model, s) if lin is None else lin
+        kc, mode = critical_gain(lin, DESIGN_RATIO, kp_min=10.0, kp_max=2e4, rtol=1e-7)
+        return lin, kc, (mode.frequency if mode is not None else float("nan"))
+
+    pos = np.asarray(positions, float)
+    out = [crit(s) for s in pos]
+    kc = np.array([o[1] for o in out])
+    ta = TravelAnalysis(model, pos, kc, np.array([o[2] for o in out]), lins=[o[0] for o in out])
+    i = int(np.argmin(kc))
+    ta.min_kp, ta.min_position = float(kc[i]), float(pos[i])
+    # every local minimum of the grid: the curve has several (one per crossing mode), and
+    # the least between two points may lie at another than the grid's least
+    for i in range(len(pos) if refine else 0):
+        if len(pos) < 3 or kc[i] > min(kc[max(i - 1, 0)], kc[min(i + 1, len(pos) - 1)]):
+            continue
+        lo, hi = pos[max(i - 1, 0)], pos[min(i + 1, len(pos) - 1)]
+        r = minimize_scalar(
+            lambda s: crit(s)[1], bounds=(lo, hi), method="bounded",
+            options={"xatol": 1e-3 * (hi - lo), "maxiter": 20},
+        )  # fmt: skip
+        if r.fun < ta.min_kp:
+            ta.min_kp, ta.min_position = float(r.fun), float(r.x)
+    return ta
+
+
+def fixed_design(analyses: Sequence[TravelAnalysis], margin: float) -> tuple[float, float]:
+    """(kp, ki) of the fixed PI design: the least critical kp over the travel and the
+    models divided by the gain margin, rounded down to 10 N m s/m, ki = kp / 2."""
+    kmin = min(a.min_kp for a in analyses)
+    kp = 10.0 * math.floor(kmin / margin / 10.0)
+    return kp, DESIGN_RATIO * kp
+
+
+def gain_stability_travel(cc: ControlConfig, lins: Sequence, positions: np.ndarray):
+    """The gain map judged over the travel: for each (kp, ki) of the map, the largest real
+    part over every analysed position and the position where it is largest (the worst);
+    the same over a fine grid of the map's ranges; the least critical kp over the travel
+    for a few ki / kp ratios and the frequency of the mode crossing at ki = kp / 2."""
+    from fem.linearise import critical_gain
+
+    def worst(kp, ki):
+        g = [growth_rate(lin, kp, ki) for lin in lins]
+        j = int(np.argmax(g))
+        return g[j], positions[j]
+
+    cells = [[worst(kp, ki) for ki in cc.gain_ki] for kp in cc.gain_kp]
+    G = np.array([[c[0] for c in row] for row in cells])
+    W = np.array([[c[1] for c in row] for row in cells])
     kpf = np.linspace(min(cc.gain_kp), max(cc.gain_kp), 41)
     kif = np.linspace(min(cc.gain_ki), max(cc.gain_ki), 31)
-    Gf = np.array([[growth(kp, ki) for ki in kif] for kp in kpf])
+    Gf = np.array([[worst(kp, ki)[0] for ki in kif] for kp in kpf])
     crit, freq = {}, float("nan")
     for r in (0.0, 0.5, 1.0, 2.0, 4.0):
-        kc, mode = critical_gain(lin, r, kp_max=2e4)
-        crit[r] = kc
-        if r == 0.5 and mode is not None:
-            freq = mode.frequency
-    return G, crit, freq, (kpf, kif, Gf)
+        best = (float("inf"), None)
+        for lin in lins:
+            kc, mode = critical_gain(lin, r, kp_min=10.0, kp_max=2e4, rtol=1e-7)
+            if kc < best[0]:
+                best = (kc, mode)
+        crit[r] = best[0]
+        if r == 0.5 and best[1] is not None:
+            freq = best[1].frequency
+    return G, W, crit, freq, (kpf, kif, Gf)
+
+
+def quarter_metrics(base: str, sets: Sequence[str], name: str = "") -> dict:
+    """Run one long-cruise case and return, per quarter of the cruise's travel (from the
+    end of the ramp up to the start of the ramp down, by the vehicle's position), the
+    ripple (peak to peak of the vehicle speed there, relative to V) and the peak tension
+    anywhere in the loop (N) while the vehicle is there; also the whole run's peak
+    tension and the quarters' edges (m from W2).  ``status``: ``ok`` if the run ended."""
+    import warnings
+
+    from fem import config as config_mod
+    from studies.run import case_warnings
+    from studies.run import run as run_one
+
+    cfg = config_mod.load(base, list(sets))
+    ld = cfg.load
+    notes: list[str] = []
+    s0 = cfg.tank.vehicle_start
+    a = s0 + config_mod.reference_travel(ld.ramp_time, ld.speed, ld.ramp_time, ld.hold_time)
+    b = a + ld.speed * ld.hold_time
+    edges = np.linspace(a, b, 5)
+    nan4 = np.full(4, np.nan)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # an unstable design strains the rope: expected
+            with case_warnings(name or ", ".join(sets), notes):
+                res = run_one(cfg)
+    except Exception as exc:  # an unstable design: reported as such
+        return {"status": f"failed: {type(exc).__name__}: {exc}", "edges": edges,
+                "ripple": nan4, "peak_tension": nan4, "run_peak_tension": float("nan")}  # fmt: skip
+    d, t = res.data, res.time
+    x = s0 + d["vehicle/position"]
+    v = d["vehicle/velocity"]
+    spans = sorted({k.split("/")[1] for k in d if k.startswith("spans/")})
+    T = np.max([d[f"spans/{n}/tension_max"] for n in spans], axis=0)
+    cruise = (t >= ld.ramp_time) & (t <= ld.ramp_time + ld.hold_time)
+    rip, ten = nan4.copy(), nan4.copy()
+    for q in range(4):
+        sel = cruise & (x >= edges[q]) & (x <= edges[q + 1])
+        if sel.any():
+            rip[q] = (v[sel].max() - v[sel].min()) / ld.speed
+            ten[q] = T[sel].max()
+    return {"status": "ok", "edges": edges, "ripple": rip, "peak_tension": ten,
+            "run_peak_tension": float(T.max())}  # fmt: skip
+
+
+def longest_hold(cc: ControlConfig, speed: float, ramp: float = 2.0) -> float:
+    """The longest cruise (s) the tank allows at ``speed`` after a ``ramp`` s ramp: the
+    profile's travel V (t_r + t_h) ends a wheel radius short of W1 (fem.config's check),
+    less 1 mm of travel for round-off."""
+    from fem import config as config_mod
+
+    cfg = config_mod.load(cc.base, [])
+    room = cfg.tank.length - cfg.towing_wheel.radius - cfg.tank.vehicle_start - 1e-3
+    # a whole number of steps (fem.config: dt divides t_end = 2 t_r + t_h)
+    return round(cc.dt * math.floor((room / speed - ramp) / cc.dt), 12)
+
+
+def check_sets(cc: ControlConfig, gains: tuple[float, float], speed: float) -> list[str]:
+    """The overrides of a long-cruise check of PI on the vehicle speed at ``gains``."""
+    c2 = dataclasses.replace(cc, pi_vehicle=gains)
+    return [
+        *_base_sets(cc),
+        *_profile_sets(speed, 2.0, longest_hold(cc, speed)),
+        *strategy_overrides("pi_vehicle", c2),
+    ]
 
 
 def run(cc: ControlConfig) -> ControlResult:
@@ -331,12 +556,22 @@ def run(cc: ControlConfig) -> ControlResult:
     ``cc.overwrite``; it is then replaced only when the study has finished (written under
     a temporary name and renamed), so a failed study leaves the earlier file as it was.
     """
+    from fem import config as config_mod
     from studies.cli import check_new_output
     from studies.sweep import make_executor
 
     out_path = check_new_output(cc.out, cc.overwrite)
     t_start = _time.perf_counter()
     res = ControlResult(config=cc)
+    # the loop along the travel first: the fixed design it gives is checked in the runs
+    for model, n in (("paper", cc.travel_points), ("fe", cc.travel_points_fe)):
+        # a coarse grid (the continuum model's in --quick) is not refined: it is a check
+        # on the 8-DOF model's, within 1 % of it
+        res.travel[model] = travel_analysis(cc, model, travel_positions(cc, n), n >= 11)
+    res.design = fixed_design(list(res.travel.values()), cc.design_margin)
+    for ta in res.travel.values():
+        for name, (kp, ki) in (("today", cc.pi_vehicle), ("recommended", res.design)):
+            ta.least_damping[name] = np.array([least_damping(lin, kp, ki) for lin in ta.lins])
     for V in cc.speeds:
         res.modes[V] = _modes(cc, V, 2.0)
     tr_modes = {r: _modes(cc, 2.0, r) for r in cc.ramp_times}
@@ -401,7 +636,27 @@ def run(cc: ControlConfig) -> ControlResult:
 
     with make_executor(cc.workers, cc.scheduler) as pool:
         _run_cases(cc, res, jobs, tr_modes, base, lambda todo, desc: execute(pool, todo, desc))
-    res.gain_growth, res.gain_critical, res.critical_mode, res.growth_fine = _gain_stability(cc)
+        checks = {
+            (name, V): check_sets(cc, gains, V)
+            for name, gains in (("recommended", res.design), ("today", cc.pi_vehicle))
+            for V in cc.check_speeds
+        }
+        for sets in checks.values():
+            config_mod.load(cc.base, sets)  # every config valid before anything runs
+        futs = {
+            pool.submit(quarter_metrics, cc.base, sets, f"{k[0]} PI, V={k[1]:g} m/s, longest"): k
+            for k, sets in checks.items()
+        }
+        for fut in pool.as_completed(list(futs)):
+            try:
+                res.checks[futs[fut]] = fut.result()
+            except Exception as exc:  # the worker itself failed
+                res.checks[futs[fut]] = {"status": f"failed: {type(exc).__name__}: {exc}"}
+    study = res.travel[cc.model]
+    G, W, crit, freq, fine = gain_stability_travel(cc, study.lins, study.position)
+    res.gain_growth, res.worst_position, res.gain_critical = G, W, crit
+    res.critical_mode, res.growth_fine = freq, fine
+    res.growth_cruise, res.cruise_position = _gain_stability(cc)
     res.wall = _time.perf_counter() - t_start
     import os
 
@@ -699,12 +954,18 @@ def _write(path: Path, res: ControlResult) -> None:
             (len(cc.gain_kp), len(cc.gain_ki)),
             ("kp", "ki"),
         )
-        what = "largest Re lambda, linearised loop at cruise"
+        what = "largest Re lambda of the linearised loop over every position of the travel"
         _ds(g, "growth", res.gain_growth, "1/s", what, ("kp", "ki"))
+        if res.worst_position.shape == res.gain_growth.shape:  # a study from run()
+            what = "vehicle position (from W2) where the linearised loop is least stable"
+            _ds(g, "worst_position", res.worst_position, "m", what, ("kp", "ki"))
+            what = "largest Re lambda of the linearised loop at the one cruise position"
+            _ds(g, "growth_cruise", res.growth_cruise, "1/s", what, ("kp", "ki"))
+            g.attrs["cruise_position"] = res.cruise_position
         kpf, kif, Gf = res.growth_fine
         _ds(g, "kp_fine", kpf, "N m s/m", "fine grid of kp for the linearised loop", ("kp_fine",))
         _ds(g, "ki_fine", kif, "N m/m", "fine grid of ki for the linearised loop", ("ki_fine",))
-        what = "largest Re lambda on the fine grid"
+        what = "largest Re lambda over the travel on the fine grid"
         _ds(g, "growth_fine", Gf, "1/s", what, ("kp_fine", "ki_fine"))
         ratios = sorted(res.gain_critical)
         crit = ("critical_ratio",)
@@ -714,7 +975,7 @@ def _write(path: Path, res: ControlResult) -> None:
             "critical_kp",
             [res.gain_critical[r] for r in ratios],
             "N m s/m",
-            "kp at which the linearised loop loses stability",
+            "least kp over the travel at which the linearised loop loses stability",
             crit,
         )
         g.attrs["critical_frequency"] = res.critical_mode
@@ -722,6 +983,9 @@ def _write(path: Path, res: ControlResult) -> None:
         g.attrs["best_stable_ripple"] = best[0]
         g.attrs["best_stable_kp"] = best[1]
         g.attrs["best_stable_ki"] = best[2]
+
+        if res.travel:
+            _write_travel(f, res)
 
         rows = target_rows(res)
         g = f.create_group("targets")
@@ -737,6 +1001,69 @@ def _write(path: Path, res: ControlResult) -> None:
             _ds(g, key, [r.get(key, np.nan) for r in rows], unit, what, ("strategy",))
         for key in ("ripple_ok", "torque_ok", "tension_ok", "robust_ok"):
             _ds(g, key, [int(r.get(key, False)) for r in rows], "1", "1: target met", ("strategy",))
+
+
+def _write_travel(f, res: ControlResult) -> None:
+    """Groups ``travel/<model>`` (on ``position``) and ``design`` (on ``design``, ``speed``
+    and ``quarter``): docs/control.md ('Output')."""
+    cc = res.config
+    g = f.create_group("travel")
+    g.attrs["description"] = (
+        "linearised loop with PI on the vehicle speed along the travel, steady motion at "
+        "2 m/s, ki = kp / 2"
+    )
+    pos = ("position",)
+    for model, ta in res.travel.items():
+        h = g.create_group(model)
+        h.attrs["model"] = MODEL_NAMES[model]
+        _ds(h, "position", ta.position, "m", "vehicle position from W2", pos)
+        what = "kp at which the linearised loop loses stability, ki = kp / 2"
+        _ds(h, "critical_kp", ta.critical_kp, "N m s/m", what, pos)
+        what = "undamped frequency of the mode that crosses"
+        _ds(h, "critical_frequency", ta.critical_frequency, "Hz", what, pos)
+        for name, gains in (("today", cc.pi_vehicle), ("recommended", res.design)):
+            what = f"least damping ratio of the closed loop, kp = {gains[0]:g}, ki = {gains[1]:g}"
+            _ds(h, f"least_damping_{name}", ta.least_damping[name], "1", what, pos)
+        h.attrs["min_critical_kp"] = ta.min_kp
+        h.attrs["min_critical_position"] = ta.min_position
+
+    g = f.create_group("design")
+    g.attrs["description"] = (
+        "fixed PI on the vehicle speed: the least critical kp over the travel and both "
+        "models over the gain margin, ki = kp / 2; checked over the longest cruise the tank "
+        "allows against today's gains"
+    )
+    kp_min = min(ta.min_kp for ta in res.travel.values())
+    g.attrs.update(
+        kp=res.design[0], ki=res.design[1], margin=cc.design_margin, min_critical_kp=kp_min,
+        achieved_margin=kp_min / res.design[0], today_kp=cc.pi_vehicle[0],
+        today_ki=cc.pi_vehicle[1],
+    )  # fmt: skip
+    names, speeds = ["recommended", "today"], list(cc.check_speeds)
+    _ds(g, "design", names, "1", "PI gains: the recommended fixed design, today's", ("design",))
+    _ds(g, "kp", [res.design[0], cc.pi_vehicle[0]], "N m s/m", "proportional gain", ("design",))
+    _ds(g, "ki", [res.design[1], cc.pi_vehicle[1]], "N m/m", "integral gain", ("design",))
+    _ds(g, "speed", speeds, "m/s", "cruise speed", ("speed",))
+    what = "cruise time of the longest run the tank allows"
+    _ds(g, "hold_time", [longest_hold(cc, V) for V in speeds], "s", what, ("speed",))
+    _ds(g, "quarter", [1, 2, 3, 4], "1", "quarter of the cruise's travel", ("quarter",))
+    shape = (len(names), len(speeds), 4)
+    dims = ("design", "speed", "quarter")
+    for key, unit, what in (
+        ("ripple", "1", "vehicle speed ripple, peak to peak in the quarter, relative to V"),
+        ("peak_tension", "N", "largest tension in the loop while the vehicle is in the quarter"),
+    ):
+        A = np.full(shape, np.nan)
+        for i, j in np.ndindex(*shape[:2]):
+            A[i, j] = res.checks.get((names[i], speeds[j]), {}).get(key, np.nan)
+        _ds(g, key, A, unit, what, dims)
+    E = np.full((len(speeds), 5), np.nan)
+    for j, V in enumerate(speeds):
+        E[j] = res.checks.get(("recommended", V), {}).get("edges", np.nan)
+    what = "edges of the quarters: vehicle position from W2"
+    _ds(g, "quarter_edges", E, "m", what, ("speed", "edge"))
+    ok = [[int(_ok(res.checks.get((n, V)))) for V in speeds] for n in names]
+    _ds(g, "ok", np.array(ok, dtype=np.int8), "1", "1: the run completed", ("design", "speed"))
 
 
 # ---------------------------------------------------------------------------- tables
@@ -842,7 +1169,8 @@ def tables(path: str | Path) -> str:
         kp, ki = g["kp"][()], g["ki"][()]
         out.append(
             "\nGain map, PI on the vehicle speed + feed-forward, 2 m/s: ripple [%] "
-            "(simulated); * : the linearised loop is unstable:\n"
+            "(simulated over the 2 s cruise); * : the linearised loop is unstable somewhere "
+            "on the travel:\n"
         )
         out.append("| kp \\ ki | " + " | ".join(f"{k:g}" for k in ki) + " |")
         out.append("|---|" + "---:|" * len(ki))
@@ -861,15 +1189,92 @@ def tables(path: str | Path) -> str:
         )
         cr, ck = g["critical_ratio"][()], g["critical_kp"][()]
         out.append(
-            f"Critical kp of the linearised loop ({g.attrs['critical_frequency']:.2f} Hz mode): "
+            f"Least critical kp over the travel ({g.attrs['critical_frequency']:.2f} Hz mode): "
             + ", ".join(f"ki/kp = {r:g}: {k:.0f}" for r, k in zip(cr, ck, strict=True))
         )
+        if "growth_cruise" in g:
+            x_c = float(g.attrs["cruise_position"])
+            hidden = [
+                f"kp = {kp[i]:g}, ki = {ki[j]:g} (worst at {g['worst_position'][i, j]:.1f} m)"
+                for i, j in np.ndindex(*g["growth"].shape)
+                if g["growth"][i, j] > 0 >= g["growth_cruise"][i, j]
+            ]
+            if hidden:
+                out.append(
+                    f"Stable at the cruise position {x_c:g} m but not over the travel: "
+                    + "; ".join(hidden)
+                )
+        if "travel" in f:
+            out.append(_travel_tables(f))
         n_checks = int(f.attrs.get("failed_checks", 0))
         if n_checks:
             out.append(
                 f"\n{n_checks} run(s) ended but failed their energy audit (`failed_checks` in "
                 "each group): their figures above are suspect; a smaller dt resolves them"
             )
+    return "\n".join(out)
+
+
+def _travel_tables(f) -> str:
+    """The travel's and the fixed design's tables (Markdown)."""
+    out = []
+    d = f["design"]
+    kp_d, ki_d = float(d.attrs["kp"]), float(d.attrs["ki"])
+    kp_t = float(d.attrs["today_kp"])
+    for model in f["travel"]:
+        h = f["travel"][model]
+        out.append(
+            f"\nThe linearised loop along the travel, {h.attrs['model']} (2 m/s, ki = kp / 2): "
+            f"critical kp, the crossing mode, the least damping ratio at today's gains (kp = "
+            f"{kp_t:g}) and at the recommended (kp = {kp_d:g}):\n"
+        )
+        out.append(
+            "| position [m] | critical kp [N m s/m] | mode [Hz] | least damping, today | "
+            "least damping, recommended |\n|---:|---:|---:|---:|---:|"
+        )
+        rows = zip(
+            h["position"][()], h["critical_kp"][()], h["critical_frequency"][()],
+            h["least_damping_today"][()], h["least_damping_recommended"][()], strict=True,
+        )  # fmt: skip
+        for x, k, fr, zt, zd in rows:
+            out.append(f"| {x:.2f} | {k:.0f} | {fr:.2f} | {zt:+.4f} | {zd:+.4f} |")
+        out.append(
+            f"\nLeast critical kp: {h.attrs['min_critical_kp']:.0f} N m s/m at "
+            f"{h.attrs['min_critical_position']:.2f} m"
+        )
+    out.append(
+        f"\nRecommended fixed PI: kp = {kp_d:g} N m s/m, ki = {ki_d:g} N m/m: the least "
+        f"critical kp over the travel and both models, {d.attrs['min_critical_kp']:.0f}, over "
+        f"a gain margin of {d.attrs['margin']:g} (achieved: {d.attrs['achieved_margin']:.2f}); "
+        f"today's kp = {kp_t:g} has a margin of {d.attrs['min_critical_kp'] / kp_t:.2f}"
+    )
+    out.append(
+        "\nThe longest cruise the tank allows: ripple [%] / peak tension [N] per quarter of "
+        "the cruise's travel:\n"
+    )
+    out.append(
+        "| design | V [m/s] | cruise [s] | Q1 | Q2 | Q3 | Q4 |\n|---|---:|---:|---:|---:|---:|---:|"
+    )
+    names = [n.decode() for n in d["design"][()]]
+    for i, n in enumerate(names):
+        for j, V in enumerate(d["speed"][()]):
+            head = f"| {n} (kp = {d['kp'][i]:g}) | {V:g} | {d['hold_time'][j]:.2f} |"
+            if not d["ok"][i, j]:
+                out.append(head + " failed | | | |")
+                continue
+            cells = [
+                f"{100 * d['ripple'][i, j, q]:.3g} / {d['peak_tension'][i, j, q]:.0f}"
+                for q in range(4)
+            ]
+            out.append(head + " " + " | ".join(cells) + " |")
+    E = d["quarter_edges"][()]
+    out.append(
+        "\nQuarters (m from W2): "
+        + "; ".join(
+            f"{V:g} m/s: " + ", ".join(f"{x:.1f}" for x in E[j])
+            for j, V in enumerate(d["speed"][()])
+        )
+    )
     return "\n".join(out)
 
 
@@ -1035,7 +1440,11 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
         )
         figs.append(save_figure(fig, fig_dir / "control_gain_map.png"))
 
-        # 4. robustness
+        # 4. the linearised loop along the travel and the fixed design's long cruises
+        if "travel" in f:
+            figs.append(_plot_travel(f, fig_dir, plt))
+
+        # 5. robustness
         if "robustness" in f:
             g = f["robustness"]
             rn = [n.decode() for n in g["strategy"][()]]
@@ -1079,6 +1488,54 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
             ax.legend(fontsize=8, ncol=5, loc="upper center", bbox_to_anchor=(0.5, -0.12))
             figs.append(save_figure(fig, fig_dir / "control_robustness.png"))
     return figs
+
+
+def _plot_travel(f, fig_dir: Path, plt) -> Path:
+    """Critical kp and least damping against the position, both models; ripple per
+    quarter of the longest cruise, the recommended design and today's."""
+    d = f["design"]
+    kp_d, kp_t = float(d.attrs["kp"]), float(d.attrs["today_kp"])
+    fig, ax = plt.subplots(1, 3, figsize=(17, 4.8), constrained_layout=True)
+    styles = {"paper": ("o-", "C0"), "fe": ("s--", "C1")}
+    for model in f["travel"]:
+        h = f["travel"][model]
+        mk, c = styles.get(model, ("x-", "C2"))
+        x = h["position"][()]
+        ax[0].plot(x, h["critical_kp"][()], mk, color=c, ms=4, label=h.attrs["model"])
+        for name, ls in (("today", "-"), ("recommended", ":")):
+            z = h[f"least_damping_{name}"][()]
+            lab = f"{h.attrs['model']}, {name} (kp = {kp_t if name == 'today' else kp_d:g})"
+            ax[1].plot(x, z, mk[0] + ls, color=c, ms=4, label=lab)
+    ax[0].axhline(kp_t, color="k", ls="-", lw=0.8, label=f"today's kp = {kp_t:g}")
+    ax[0].axhline(kp_d, color="k", ls=":", label=f"recommended kp = {kp_d:g}")
+    ax[0].set_xlabel("vehicle position from W2 [m]")
+    ax[0].set_ylabel("critical kp [N m s/m] (ki = kp / 2)")
+    ax[0].set_title("linearised loop, 2 m/s: where each gain loses stability", fontsize=10)
+    ax[0].legend(fontsize=8)
+    ax[1].axhline(0.0, color="r", lw=0.8)
+    ax[1].set_xlabel("vehicle position from W2 [m]")
+    ax[1].set_ylabel("least damping ratio of the closed loop")
+    ax[1].set_title("below the red line: unstable there", fontsize=10)
+    ax[1].legend(fontsize=8, loc="lower left")
+    names = [n.decode() for n in d["design"][()]]
+    speeds = d["speed"][()]
+    w = 0.8 / (len(names) * len(speeds))
+    k = 0
+    for i, n in enumerate(names):
+        for j, V in enumerate(speeds):
+            r = 100 * d["ripple"][i, j]
+            ax[2].bar(
+                np.arange(4) + k * w, r, w, label=f"{n} (kp = {d['kp'][i]:g}), {V:g} m/s",
+                color=f"C{j}", hatch="//" if n == "today" else "", edgecolor="k", lw=0.3,
+            )  # fmt: skip
+            k += 1
+    ax[2].set_yscale("log")
+    ax[2].set_xticks(np.arange(4) + 0.4 - w / 2, ["Q1", "Q2", "Q3", "Q4"])
+    ax[2].set_xlabel("quarter of the cruise's travel (Q1 nearest W2)")
+    ax[2].set_ylabel("vehicle speed ripple in the quarter [%]")
+    ax[2].set_title("the longest cruise the tank allows (hatched: today's gains)", fontsize=10)
+    ax[2].legend(fontsize=7, ncol=2)
+    return save_figure(fig, fig_dir / "control_travel.png")
 
 
 # ------------------------------------------------------------------------------- CLI

@@ -146,6 +146,8 @@ def test_control_study_writes_tables_and_figures(tmp_path):
         robustness=("stiffness -20 %",),
         gain_kp=(2000.0, 4000.0),
         gain_ki=(1000.0,),
+        travel_points_fe=2,
+        check_speeds=(2.0,),
     )
     res = sc.run(cc)
     ff = res.strategies[("feedforward", 2.0)]
@@ -156,8 +158,10 @@ def test_control_study_writes_tables_and_figures(tmp_path):
     assert sc._meets(res, res.tradeoff[("zv3", 2.8)])
     assert not sc._meets(res, res.tradeoff[("zv3", 2.0)])
     assert res.robust_ramp == 2.8 and ("zv3 @ 2.8 s", "stiffness -20 %") in res.robustness
-    # the gain map: the linearised loop is unstable at kp = 4000 (critical ~3600)
-    assert res.gain_growth[0, 0] < 0.0 < res.gain_growth[1, 0]
+    # the gain map: at the cruise position the linearised loop is unstable at kp = 4000
+    # only (critical ~3600); over the travel (issue 24: least critical kp 1080) at both
+    assert res.growth_cruise[0, 0] < 0.0 < res.growth_cruise[1, 0]
+    assert np.all(res.gain_growth > 0.0)
     with h5py.File(out, "r") as f:
         assert f["strategies/ripple"].shape == (3, 1)
         assert f["tradeoff/peak_torque"].attrs["units"] == "N m"
@@ -172,7 +176,13 @@ def test_control_study_writes_tables_and_figures(tmp_path):
     assert tree["tradeoff"]["peak_torque"].dims == ("strategy", "ramp_time")
     assert tree["gain_map"]["growth_fine"].dims == ("kp_fine", "ki_fine")
     assert tree["strategies/histories/zv3"]["vehicle_speed"].dims == ("time",)
+    # issue 24: the loop along the travel (both models) and the fixed design's checks
+    assert tree["travel/paper"]["critical_kp"].dims == ("position",)
+    assert tree["travel/fe"]["position"].size == 2
+    assert tree["design"]["ripple"].dims == ("design", "speed", "quarter")
+    assert tree["gain_map"]["worst_position"].dims == ("kp", "ki")
     text = sc.tables(out)
     assert "Targets at 2 m/s" in text and "Gain map" in text
+    assert "along the travel, 8-DOF model" in text and "Recommended fixed PI" in text
     figs = sc.plot(out)
-    assert len(figs) == 4 and all(p.stat().st_size > 0 for p in figs)
+    assert len(figs) == 5 and all(p.stat().st_size > 0 for p in figs)

@@ -243,7 +243,7 @@ def test_control_marks_each_run_that_failed_its_audit_and_exits_3(tmp_path, caps
     small = dict(
         model="paper", speeds=(2.0,), strategies=("feedforward",),
         tradeoff_strategies=("feedforward",), ramp_times=(2.0,), robustness=(),
-        gain_kp=(2000.0,), gain_ki=(1000.0,),
+        gain_kp=(2000.0,), gain_ki=(1000.0,), travel_points_fe=2, check_speeds=(2.0,),
     )  # fmt: skip
     monkeypatch.setattr(
         sc.ControlConfig, "quick", classmethod(lambda cls, **kw: cls(**small, **kw))
