@@ -1516,7 +1516,8 @@ def _plot_travel(f, fig_dir: Path, plt) -> Path:
     ax[1].set_xlabel("vehicle position from W2 [m]")
     ax[1].set_ylabel("least damping ratio of the closed loop")
     ax[1].set_title("below the red line: unstable there", fontsize=10)
-    ax[1].legend(fontsize=8, loc="lower left")
+    # below the panel: inside, it hid the curves' minima
+    ax[1].legend(fontsize=8, ncol=2, loc="upper center", bbox_to_anchor=(0.5, -0.13))
     names = [n.decode() for n in d["design"][()]]
     speeds = d["speed"][()]
     w = 0.8 / (len(names) * len(speeds))
