@@ -437,7 +437,9 @@ def travel_analysis(
         lo, hi = pos[max(i - 1, 0)], pos[min(i + 1, len(pos) - 1)]
         r = minimize_scalar(
             lambda s: crit(s)[1], bounds=(lo, hi), method="bounded",
-            options={"xatol": 1e-3 * (hi - lo), "maxiter": 20},
+            # 2 cm: the critical kp is flat at its minimum (+1.7 % 1 m either side of 22.3 m
+            # on the 8-DOF model: 2 cm off costs 1e-5)
+            options={"xatol": 0.02, "maxiter": 20},
         )  # fmt: skip
         if r.fun < ta.min_kp:
             ta.min_kp, ta.min_position = float(r.fun), float(r.x)
@@ -452,29 +454,56 @@ def fixed_design(analyses: Sequence[TravelAnalysis], margin: float) -> tuple[flo
     return kp, DESIGN_RATIO * kp
 
 
-def gain_stability_travel(cc: ControlConfig, lins: Sequence, positions: np.ndarray):
+def _weak_points(critical_kp: np.ndarray, worst: np.ndarray) -> np.ndarray:
+    """Indices of the positions where the loop is weakest: each local minimum of the
+    critical kp, and each position that is a coarse cell's worst."""
+    n = len(critical_kp)
+    idx = {int(i) for i in worst.ravel()}
+    for i in range(n):
+        lo, hi = max(i - 1, 0), min(i + 1, n - 1)
+        if critical_kp[i] <= min(critical_kp[lo], critical_kp[hi]):
+            idx.add(i)
+    return np.array(sorted(idx))
+
+
+def gain_stability_travel(
+    cc: ControlConfig, lins: Sequence, positions: np.ndarray, critical_kp: np.ndarray | None = None
+):
     """The gain map judged over the travel: for each (kp, ki) of the map, the largest real
     part over every analysed position and the position where it is largest (the worst);
     the same over a fine grid of the map's ranges; the least critical kp over the travel
-    for a few ki / kp ratios and the frequency of the mode crossing at ki = kp / 2."""
+    for a few ki / kp ratios and the frequency of the mode crossing at ki = kp / 2.
+
+    With ``critical_kp`` (ki = kp / 2, at ``positions``) the fine grid and the ratios are
+    judged at the weak points only (:func:`_weak_points`: the local minima of the critical
+    kp and the coarse cells' worst positions): on the continuum model every position costs
+    41 x 31 eigenvalue problems of order 101 for the fine grid alone (a minute each), and the
+    loop's stability limit is set where it is weakest.  The coarse cells are judged at every
+    position whatever.
+    """
     from fem.linearise import critical_gain
 
-    def worst(kp, ki):
-        g = [growth_rate(lin, kp, ki) for lin in lins]
+    def worst(kp, ki, subset):
+        g = [growth_rate(lins[i], kp, ki) for i in subset]
         j = int(np.argmax(g))
-        return g[j], positions[j]
+        return g[j], positions[subset[j]]
 
-    cells = [[worst(kp, ki) for ki in cc.gain_ki] for kp in cc.gain_kp]
+    every = np.arange(len(lins))
+    cells = [[worst(kp, ki, every) for ki in cc.gain_ki] for kp in cc.gain_kp]
     G = np.array([[c[0] for c in row] for row in cells])
     W = np.array([[c[1] for c in row] for row in cells])
+    weak = every
+    if critical_kp is not None:
+        W_idx = np.array([[int(np.argmin(np.abs(positions - w))) for w in row] for row in W])
+        weak = _weak_points(np.asarray(critical_kp), W_idx)
     kpf = np.linspace(min(cc.gain_kp), max(cc.gain_kp), 41)
     kif = np.linspace(min(cc.gain_ki), max(cc.gain_ki), 31)
-    Gf = np.array([[worst(kp, ki)[0] for ki in kif] for kp in kpf])
+    Gf = np.array([[worst(kp, ki, weak)[0] for ki in kif] for kp in kpf])
     crit, freq = {}, float("nan")
     for r in (0.0, 0.5, 1.0, 2.0, 4.0):
         best = (float("inf"), None)
-        for lin in lins:
-            kc, mode = critical_gain(lin, r, kp_min=10.0, kp_max=2e4, rtol=1e-7)
+        for i in weak:
+            kc, mode = critical_gain(lins[i], r, kp_min=10.0, kp_max=2e4, rtol=1e-7)
             if kc < best[0]:
                 best = (kc, mode)
         crit[r] = best[0]
@@ -653,7 +682,9 @@ def run(cc: ControlConfig) -> ControlResult:
             except Exception as exc:  # the worker itself failed
                 res.checks[futs[fut]] = {"status": f"failed: {type(exc).__name__}: {exc}"}
     study = res.travel[cc.model]
-    G, W, crit, freq, fine = gain_stability_travel(cc, study.lins, study.position)
+    G, W, crit, freq, fine = gain_stability_travel(
+        cc, study.lins, study.position, study.critical_kp
+    )
     res.gain_growth, res.worst_position, res.gain_critical = G, W, crit
     res.critical_mode, res.growth_fine = freq, fine
     res.growth_cruise, res.cruise_position = _gain_stability(cc)

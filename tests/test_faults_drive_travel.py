@@ -96,7 +96,13 @@ def test_gain_map_cell_stable_at_5_m_is_unstable_over_the_travel(cc, travel):
     c2 = sc.ControlConfig.quick(gain_kp=(500.0, 3500.0), gain_ki=(250.0, 1750.0))
     # every other position (19, 2 m apart): the judgement, not the grid, is under test
     lins, x = travel.lins[::2], travel.position[::2]
-    G, W, crit, _, _ = sc.gain_stability_travel(c2, lins, x)
+    G, W, crit, _, (_, _, Gf) = sc.gain_stability_travel(c2, lins, x)
+    # judged at the weak points only (the study's way): the same cells, crit and fine grid
+    Gw, Ww, critw, _, (_, _, Gfw) = sc.gain_stability_travel(c2, lins, x, travel.critical_kp[::2])
+    np.testing.assert_array_equal(Gw, G)
+    np.testing.assert_array_equal(Ww, W)
+    assert critw == crit
+    np.testing.assert_array_equal(Gfw, Gf)
     cruise, x_c = sc._gain_stability(c2)
     assert x_c == pytest.approx(5.0, rel=1e-12)
     assert cruise[1, 1] < 0.0 < G[1, 1]
