@@ -592,15 +592,6 @@ def run(cc: ControlConfig) -> ControlResult:
     out_path = check_new_output(cc.out, cc.overwrite)
     t_start = _time.perf_counter()
     res = ControlResult(config=cc)
-    # the loop along the travel first: the fixed design it gives is checked in the runs
-    for model, n in (("paper", cc.travel_points), ("fe", cc.travel_points_fe)):
-        # a coarse grid (the continuum model's in --quick) is not refined: it is a check
-        # on the 8-DOF model's, within 1 % of it
-        res.travel[model] = travel_analysis(cc, model, travel_positions(cc, n), n >= 11)
-    res.design = fixed_design(list(res.travel.values()), cc.design_margin)
-    for ta in res.travel.values():
-        for name, (kp, ki) in (("today", cc.pi_vehicle), ("recommended", res.design)):
-            ta.least_damping[name] = np.array([least_damping(lin, kp, ki) for lin in ta.lins])
     for V in cc.speeds:
         res.modes[V] = _modes(cc, V, 2.0)
     tr_modes = {r: _modes(cc, 2.0, r) for r in cc.ramp_times}
@@ -664,6 +655,8 @@ def run(cc: ControlConfig) -> ControlResult:
         return {key: done[tuple(sets)] for key, sets in todo.items()}
 
     with make_executor(cc.workers, cc.scheduler) as pool:
+        # inside: an unreachable scheduler is reported before the analysis, not after
+        _travel(cc, res)
         _run_cases(cc, res, jobs, tr_modes, base, lambda todo, desc: execute(pool, todo, desc))
         checks = {
             (name, V): check_sets(cc, gains, V)
@@ -698,6 +691,19 @@ def run(cc: ControlConfig) -> ControlResult:
     finally:
         tmp.unlink(missing_ok=True)
     return res
+
+
+def _travel(cc: ControlConfig, res: ControlResult) -> None:
+    """The loop of both models along the travel, the fixed design it gives and the least
+    damping at today's gains and at that design."""
+    for model, n in (("paper", cc.travel_points), ("fe", cc.travel_points_fe)):
+        # a coarse grid (the continuum model's in --quick) is not refined: it is a check
+        # on the 8-DOF model's, within 1 % of it
+        res.travel[model] = travel_analysis(cc, model, travel_positions(cc, n), n >= 11)
+    res.design = fixed_design(list(res.travel.values()), cc.design_margin)
+    for ta in res.travel.values():
+        for name, (kp, ki) in (("today", cc.pi_vehicle), ("recommended", res.design)):
+            ta.least_damping[name] = np.array([least_damping(lin, kp, ki) for lin in ta.lins])
 
 
 def _run_cases(cc, res, jobs, tr_modes, base, execute) -> None:
