@@ -565,7 +565,14 @@ def longest_hold(cc: ControlConfig, speed: float, ramp: float = 2.0) -> float:
     cfg = config_mod.load(cc.base, [])
     room = cfg.tank.length - cfg.towing_wheel.radius - cfg.tank.vehicle_start - 1e-3
     # a whole number of steps (fem.config: dt divides t_end = 2 t_r + t_h)
-    return round(cc.dt * math.floor((room / speed - ramp) / cc.dt), 12)
+    hold = round(cc.dt * math.floor((room / speed - ramp) / cc.dt), 12)
+    if hold < 0.0:
+        raise ValueError(
+            f"check_speeds: {speed:g} m/s has no cruise in the tank (two {ramp:g} s ramps "
+            f"cover {speed * ramp:.4g} m, the vehicle has {room:.4g} m); at most "
+            f"{room / ramp:.4g} m/s"
+        )
+    return hold
 
 
 def check_sets(cc: ControlConfig, gains: tuple[float, float], speed: float) -> list[str]:
@@ -622,6 +629,9 @@ def run(cc: ControlConfig) -> ControlResult:
                 *_profile_sets(2.0, 2.0),
                 *strategy_overrides("pi_vehicle", c2),
             ]
+
+    for V in cc.check_speeds:  # the long-cruise checks' profiles, before anything runs
+        config_mod.load(cc.base, check_sets(cc, cc.pi_vehicle, V))
 
     def execute(pool, todo: dict[tuple, list[str]], desc: str) -> dict[tuple, dict]:
         from fem import config as config_mod

@@ -29,7 +29,7 @@ def travel(cc):
     return sc.travel_analysis(cc, "paper", sc.travel_positions(cc))
 
 
-def test_the_analysed_positions_span_the_cruise_of_the_longest_runs(cc):
+def test_the_analysed_positions_span_the_cruise_of_the_longest_runs(cc, tmp_path):
     """From where the cruise starts at the slowest checked speed (1 m/s: the 2 s ramp
     covers V t_r / 2 = 1 m from vehicle_start = 1 m) to where it ends (a ramp short of
     W1's rim, 40 - 0.4 m), at least 11 positions."""
@@ -41,6 +41,10 @@ def test_the_analysed_positions_span_the_cruise_of_the_longest_runs(cc):
         sc.ControlConfig(travel_points=10)
     with pytest.raises(ValueError, match="design_margin"):
         sc.ControlConfig(design_margin=1.0)
+    # 38.6 m of room after two 2 s ramps: at most 19.3 m/s, refused before anything runs
+    with pytest.raises(ValueError, match="check_speeds: 20 m/s has no cruise"):
+        sc.run(sc.ControlConfig.quick(check_speeds=(20.0,), out=str(tmp_path / "c.h5")))
+    assert not (tmp_path / "c.h5").exists()
 
 
 def test_critical_kp_falls_along_the_travel_as_the_issue_measured(cc):
