@@ -11,7 +11,8 @@ configs (``data/``), as a reader would run it from the repository's root, and mu
 * a Dask command naming a scheduler that is not there must be refused in one line (exit 2);
 * the set-up commands and the test suite's own commands are left to CI, which runs them.
 
-Python snippets run in the same way, after the command that makes the file they read (a
+A command whose comment says ``exits N`` must exit N (a study that marks some of its cases
+as failing their checks exits 3, and says so). Python snippets run in the same way, after the command that makes the file they read (a
 guide whose snippets have a test of their own is named in :data:`COVERED`).
 """
 
@@ -52,6 +53,7 @@ FAST_MESH = "mesh.elements_per_span=4"
 class Command:
     where: str  # file:line
     text: str  # the command as documented (continuations joined, comment cut)
+    expect: int = 0  # the exit code its comment promises ("exits 3: ..."), else 0
 
     @property
     def words(self) -> list[str]:
@@ -82,8 +84,10 @@ def _commands_of(path: Path) -> list[Command]:
                 text = text[:-1].rstrip() + " " + lines[i].strip()
             words = shlex.split(text, comments=True)
             rel = path.relative_to(ROOT)
+            promised = re.search(r"#.*\bexits (\d+)", text)
             text = " ".join(w if w == "&&" else shlex.quote(w) for w in words)
-            out.append(Command(f"{rel}:{start + 1}", text))
+            expect = int(promised[1]) if promised else 0
+            out.append(Command(f"{rel}:{start + 1}", text, expect))
         i += 1
     return out
 
@@ -173,14 +177,14 @@ def test_the_commands_are_found():
 @pytest.mark.parametrize("cmd", _params("fast"))
 def test_a_documented_run_command_runs(cmd, scratch):
     r = _run(_fast_words(cmd), scratch, timeout=600)
-    assert r.returncode == 0, f"{cmd.where}: {cmd.text}\n{r.stderr[-2000:]}"
+    assert r.returncode == cmd.expect, f"{cmd.where}: {cmd.text}\n{r.stderr[-2000:]}"
     assert "Traceback" not in r.stderr
 
 
 @pytest.mark.parametrize("cmd", _params("slow"))
 def test_a_documented_study_command_runs(cmd, scratch):
     r = _run(cmd.words, scratch, timeout=3000)
-    assert r.returncode == 0, f"{cmd.where}: {cmd.text}\n{r.stderr[-2000:]}"
+    assert r.returncode == cmd.expect, f"{cmd.where}: {cmd.text}\n{r.stderr[-2000:]}"
     assert "Traceback" not in r.stderr
 
 
