@@ -12,8 +12,9 @@ configs (``data/``), as a reader would run it from the repository's root, and mu
 * the set-up commands and the test suite's own commands are left to CI, which runs them.
 
 A command whose comment says ``exits N`` must exit N (a study that marks some of its cases
-as failing their checks exits 3, and says so). Python snippets run in the same way, after the command that makes the file they read (a
-guide whose snippets have a test of their own is named in :data:`COVERED`).
+as failing their checks exits 3, and says so). Python snippets run in the same way, after the
+command that makes the file they read (a guide whose snippets have a test of their own is
+named in :data:`COVERED`).
 """
 
 from __future__ import annotations
