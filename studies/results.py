@@ -1377,21 +1377,14 @@ def _read_group(path: Path, f: h5py.File, name: str) -> RunData:
     descriptions: dict[str, str] = {}
     dims: dict[str, str] = {}
 
-    def visit(key: str, obj: Any) -> None:
-        if (
-            isinstance(obj, h5py.Dataset)
-            and not key.startswith(("remesh/", "summary"))
-            and key != "time"
-            and obj.ndim > 0  # not a scalar coordinate (a sweep's grid value)
-            and obj.attrs.get("CLASS", b"") != b"DIMENSION_SCALE"
-        ):
-            data[key] = obj[:n]
-            units[key] = _text(obj.attrs.get("units", ""))
-            descriptions[key] = _text(obj.attrs.get("description", ""))
-            if obj.ndim == 2 and len(obj.dims[1]):
-                dims[key] = obj.dims[1][0].name.rsplit("/", 1)[-1]
-
-    g.visititems(visit)
+    for key, obj in _per_record(g).items():
+        if key == "time":
+            continue
+        data[key] = obj[:n]
+        units[key] = _text(obj.attrs.get("units", ""))
+        descriptions[key] = _text(obj.attrs.get("description", ""))
+        if obj.ndim == 2 and len(obj.dims[1]):
+            dims[key] = obj.dims[1][0].name.rsplit("/", 1)[-1]
     remesh = []
     for span, e in g["remesh"].items() if "remesh" in g else ():
         if "event_time" not in e:
