@@ -310,6 +310,17 @@ class ArgumentParser(argparse.ArgumentParser):
             "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help=help
         )
 
+    def add_workers(self, default: int | None = None) -> None:
+        """The ``--workers N`` option: local worker processes, the CPUs when not given
+        (``default``: the value parsed then; None where the command resolves it itself)."""
+        self.add_argument(
+            "--workers",
+            type=int,
+            default=default,
+            metavar="N",
+            help="local worker processes (default: the number of CPUs)",
+        )
+
 
 def check_new_output(
     path: str | Path, overwrite: bool, option: str = "--out", *, hdf5: bool = True

@@ -1610,13 +1610,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     p.add_argument("--quick", action="store_true", help="the 8-DOF model, fewer points")
     p.add_argument("--model", choices=("fe", "paper"), help="override the model")
-    p.add_argument(
-        "--workers",
-        type=int,
-        default=default_workers(),
-        metavar="N",
-        help="local worker processes (default: the number of CPUs)",
-    )
+    p.add_workers(default_workers())
     p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:8786)")
     p.add_argument("--out", default="data/results/control.h5", help="HDF5 file; figures beside it")
     p.add_argument("--overwrite", action="store_true", help="replace the --out file if it exists")

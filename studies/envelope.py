@@ -602,13 +602,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         action="store_true",
         help="the planar cable: slack and slip margins with sag included",
     )
-    p.add_argument(
-        "--workers",
-        type=int,
-        default=default_workers(),
-        metavar="N",
-        help="local worker processes (default: the number of CPUs)",
-    )
+    p.add_workers(default_workers())
     p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:8786)")
     p.add_overrides("config override for every case (repeatable)")
     p.add_argument(

@@ -1117,13 +1117,7 @@ def _parser() -> argparse.ArgumentParser:
         "values); repeat for more axes, the grid is their product",
     )
     p.add_overrides("override for every case, e.g. system.model=paper (repeatable)")
-    p.add_argument(
-        "--workers",
-        type=int,
-        default=None,
-        metavar="N",
-        help="local worker processes (default: the number of CPUs)",
-    )
+    p.add_workers()  # None: SweepConfig takes the CPUs, and refuses it with a scheduler
     p.add_argument(
         "--scheduler",
         default=None,
