@@ -55,5 +55,6 @@ def compile_models() -> list[str]:
 def pytest_sessionstart(session):
     # once, in the process that starts the workers (pytest-xdist runs this hook in its
     # controller before it starts them; a worker has ``workerinput``)
-    if not hasattr(session.config, "workerinput"):
+    # CABLELOOP_PRECOMPILE=0 skips it (a test then compiles what it runs, and only that)
+    if not hasattr(session.config, "workerinput") and os.environ.get("CABLELOOP_PRECOMPILE") != "0":
         compile_models()
