@@ -200,18 +200,7 @@ class Cable:
             self.kinematics,
             "'axial' or 'planar'",
         )
-        # a pretension already beyond the limit cannot give a trusted answer: refused
-        # here rather than run and marked
-        limit = self.max_strain * self.EA
-        _check(
-            self.pretension <= limit,
-            "pretension",
-            self.pretension,
-            f"at most cable.max_strain x EA = {self.max_strain:g} x {self.EA:.4g} N = "
-            f"{limit:.4g} N: the cable would start at the strain T0 / EA = "
-            f"{self.pretension / self.EA:.3g}, beyond its linear-elastic range (lower the "
-            "pretension, or raise cable.max_strain if the rope is rated for it)",
-        )
+        # the rules across this section's fields are validate()'s (_cable_rules)
 
     @property
     def EA(self) -> float:  # N
@@ -292,12 +281,7 @@ class Tank:
         for n in ("lower_submerged", "upper_submerged"):
             v = getattr(self, n)
             _check(math.isfinite(v) and 0.0 <= v <= 1.0, n, v, "a fraction in [0, 1]")
-        _check(
-            math.isfinite(self.vehicle_start) and 0.0 < self.vehicle_start < self.length,
-            "vehicle_start",
-            self.vehicle_start,
-            f"inside the tank, 0 < vehicle_start < length = {self.length}",
-        )
+        # vehicle_start against length: validate() (_tank_rules)
 
 
 # Fewest time steps a speed ramp may take.  The feed-forward torque follows the ramp's
@@ -423,11 +407,10 @@ class Drive:
             "an array of frequencies > 0 Hz ([] : from the eigen-analysis)",
         )
         _check(
-            len(z) == len(f) and all(num(x) and math.isfinite(x) and 0.0 <= x < 1.0 for x in z),
+            all(num(x) and math.isfinite(x) and 0.0 <= x < 1.0 for x in z),
             "shaper_damping",
             z,
-            f"an array of {len(f)} damping ratios in [0, 1), one per shaper_frequency"
-            + ("" if f else " ([] with shaper_frequency = []: both from the eigen-analysis)"),
+            _damping_allowed(f),
         )
         object.__setattr__(self, "shaper_frequency", tuple(float(x) for x in f))
         object.__setattr__(self, "shaper_damping", tuple(float(x) for x in z))
@@ -437,82 +420,8 @@ class Drive:
             self.shaper_tolerance,
             "in (0, 0.5)",
         )
-        if self.controller == "none":
-            # the gains, limits, sampling and sensor belong to a controller: refuse what
-            # would be ignored (measure, feedforward, anti_windup, ... ran without a word)
-            for n, default in (
-                ("kp", 0.0),
-                ("ki", 0.0),
-                ("kd", 0.0),
-                ("noise", 0.0),
-                ("seed", 0),
-                ("sample_period", 0.0),
-                ("torque_limit", 0.0),
-                ("torque_rate_limit", 0.0),
-                ("measure", "vehicle"),
-                ("feedforward", True),
-                ("derivative_filter", 0.01),
-                ("anti_windup", "clamping"),
-                ("tracking_time", 0.0),
-            ):
-                shown = _toml_value(default) if isinstance(default, bool | str) else default
-                _check(
-                    getattr(self, n) == default,
-                    n,
-                    getattr(self, n),
-                    f"{shown} unless drive.controller is 'pi' or 'pid'",
-                )
-        if self.controller == "pi":
-            _check(self.kd == 0.0, "kd", self.kd, "0 for controller 'pi' (use 'pid')")
-            _check(
-                self.derivative_filter == 0.01,
-                "derivative_filter",
-                self.derivative_filter,
-                "0.01 for controller 'pi' (it filters the 'pid' derivative)",
-            )
-        if self.anti_windup != "back_calculation":
-            _check(
-                self.tracking_time == 0.0,
-                "tracking_time",
-                self.tracking_time,
-                "0 unless drive.anti_windup = 'back_calculation'",
-            )
-        # the shaper's keys, where they would be ignored
-        if self.shaper == "none":
-            for n, default in (
-                ("shaper_frequency", ()),
-                ("shaper_damping", ()),
-                ("shaper_modes", 1),
-                ("shaper_tolerance", 0.05),
-            ):
-                _check(
-                    getattr(self, n) == default,
-                    n,
-                    list(getattr(self, n)) if isinstance(default, tuple) else getattr(self, n),
-                    f"{list(default) if isinstance(default, tuple) else default} unless "
-                    "drive.shaper is 'zv', 'zvd' or 'ei'",
-                )
-        elif self.shaper != "ei":
-            _check(
-                self.shaper_tolerance == 0.05,
-                "shaper_tolerance",
-                self.shaper_tolerance,
-                "0.05 unless drive.shaper = 'ei' (ZV and ZVD have no tolerance)",
-            )
-        if self.shaper_frequency:
-            _check(
-                self.shaper_modes == 1,
-                "shaper_modes",
-                self.shaper_modes,
-                "1 with drive.shaper_frequency given (one shaper per frequency listed)",
-            )
-        if self.anti_windup == "back_calculation" and self.tracking_time == 0.0:
-            _check(
-                self.ki > 0.0,
-                "tracking_time",
-                self.tracking_time,
-                "> 0 when ki = 0 (its default is kp / ki)",
-            )
+        # the rules between these keys (what one key's value makes of another's) are
+        # validate()'s (_drive_rules): a derivation is checked once it is whole
 
     @property
     def active(self) -> bool:
@@ -565,21 +474,7 @@ class Solver:
         )
         _check(self.newton_tol < 1.0, "newton_tol", self.newton_tol, "< 1 (relative to the forces)")
         _check(self.max_iterations >= 1, "max_iterations", self.max_iterations, ">= 1")
-        _check(self.dt <= self.t_end, "dt", self.dt, f"<= t_end = {self.t_end}")
-        n = self.t_end / self.dt
-        _check(
-            n <= MAX_STEPS,
-            "dt",
-            self.dt,
-            f"at least t_end / {MAX_STEPS:.0e} = {self.t_end / MAX_STEPS:.3g} s (t_end / dt = "
-            f"{n:.3g} steps; at most {MAX_STEPS:.0e})",
-        )
-        k = round(n)
-        if abs(n - k) > STEP_COUNT_RTOL * k:
-            raise ValueError(
-                f"dt = {self.dt!r}: must divide t_end = {self.t_end!r} into a whole number of "
-                f"steps (it gives {n:.6g}); {suggest_dt(self.dt, self.t_end)}"
-            )
+        # dt against t_end: validate() (_solver_rules)
 
     @property
     def steps(self) -> int:
@@ -878,101 +773,7 @@ class Config:
     spans: tuple[Span, ...] = ()
 
     def __post_init__(self) -> None:
-        for n, most in (("bodies", MAX_BODIES), ("spans", MAX_SPANS)):
-            _check_count(n, len(getattr(self, n)), most)
-        _finite(self)
-        if self.cable.kinematics == "planar":
-            _check(
-                self.system.model == "fe",
-                "cable.kinematics",
-                "planar",
-                "used with system.model = 'fe' (the 8-DOF model is axial)",
-            )
-            _check(
-                self.mesh.mass_matrix != "paper",
-                "mesh.mass_matrix",
-                "paper",
-                "'lumped', 'consistent' or 'average' with cable.kinematics = 'planar'",
-            )
-        _check_drive(self)
-        if self.system.kind == "custom":
-            _check(
-                len(self.bodies) >= 1 and len(self.spans) >= 1,
-                "system.kind",
-                "custom",
-                "given with at least one [[bodies]] and one [[spans]] table",
-            )
-            _check(
-                self.system.model == "fe",
-                "system.model",
-                self.system.model,
-                "'fe' for a custom topology (the 8-DOF model is the towing loop only)",
-            )
-            names = [b.name for b in self.bodies]
-            for i, n in enumerate(names):
-                _check(n not in names[:i], f"bodies[{i}].name", n, "unique (given twice)")
-            span_names = [s.name for s in self.spans]
-            for i, n in enumerate(span_names):
-                _check(n not in span_names[:i], f"spans[{i}].name", n, "unique (given twice)")
-            for i, s in enumerate(self.spans):
-                for end in ("start", "end"):
-                    _check(
-                        getattr(s, end) in names,
-                        f"spans[{i}].{end}",
-                        getattr(s, end),
-                        f"one of the body names {quoted(names)}",
-                    )
-            for i, b in enumerate(self.bodies):
-                _check(
-                    b.force_amplitude == 0.0 or self.cable.kinematics == "planar",
-                    f"bodies[{i}].force_amplitude",
-                    b.force_amplitude,
-                    "0 with cable.kinematics = 'axial' (a time-varying body force is a "
-                    "planar-cable option)",
-                )
-            if self.cable.kinematics == "planar":  # the spans' angles place the bodies
-                from fem.placement import check_closure
-
-                check_closure(self.spans)
-            used = {s.start for s in self.spans} | {s.end for s in self.spans}
-            for i, b in enumerate(self.bodies):
-                _check(
-                    b.name in used,
-                    f"bodies[{i}].name",
-                    b.name,
-                    "the start or end of a span (this body is on no span: connect it or remove it)",
-                )
-        else:
-            _check(
-                not self.bodies and not self.spans,
-                "bodies/spans",
-                "given",
-                "absent unless system.kind = 'custom'",
-            )
-        driven = (
-            any(b.torque == "feedforward" for b in self.bodies)
-            if self.system.kind == "custom"
-            else self.load.torque == "feedforward"
-        )
-        if driven and self.load.speed > 0.0:
-            _check(
-                self.load.ramp_time >= MIN_RAMP_STEPS * self.solver.dt * (1.0 - 1e-9),
-                "load.ramp_time",
-                self.load.ramp_time,
-                f">= {MIN_RAMP_STEPS} time steps = {MIN_RAMP_STEPS * self.solver.dt:g} s "
-                f"(solver.dt = {self.solver.dt:g} s): the feed-forward torque follows the "
-                "ramp, and a ramp of fewer steps is not resolved (raise ramp_time or lower "
-                "solver.dt)",
-            )
-        _check(
-            self.solver.initial != "static" or self.cable.kinematics == "planar",
-            "solver.initial",
-            "static",
-            "'unloaded' or 'auto' unless cable.kinematics = 'planar' (the axial cable and "
-            "the 8-DOF model have no static solve: they start straight at the pretension)",
-        )
-        _check_used(self)
-        _check_travel(self)
+        validate(self)
 
     def with_(self, changes: typing.Mapping[str, Any]) -> Config:
         """A copy of this config with ``changes`` applied, validated as a whole.
@@ -988,11 +789,11 @@ class Config:
         -------
         Config
             The new config, built by :func:`from_dict` from this one's keys with the
-            changes: every rule is checked once, on the result, so a change that is valid
-            with the others given together is never refused half-way (as
-            ``dataclasses.replace`` of one section can be: ``replace(cfg.drive,
-            shaper="none")`` of a three-mode shaper was refused for its
-            ``shaper_modes = 3``). A bad key or value raises ``ValueError`` naming it.
+            changes: every rule between keys is checked once, on the result
+            (:func:`validate`), so a change that is valid with the others given together
+            is never refused half-way. ``dataclasses.replace`` of a section, then of the
+            config, is checked the same way. A bad key or value raises ``ValueError``
+            naming it.
 
         Examples
         --------
@@ -1017,6 +818,286 @@ class Config:
             else:
                 node[parts[-1]] = value
         return from_dict(data)
+
+
+# --------------------------------------------------------------------------- validation
+#
+# A section checks its own fields one by one (type, range) when it is built.  The rules
+# between fields, within a section or across sections, are checked here, in one pass over
+# the whole config, which Config.__post_init__ runs: every way of making a Config (the
+# loader, Config.with_, dataclasses.replace of the config) passes through it once the
+# config is whole, so that a derivation made in steps (a section replaced key by key) is
+# judged on its result, never on a half-made section.  The bodies and spans are records
+# built whole (a body's kind decides which of its keys mean anything): their rules stay in
+# their own __post_init__.
+
+
+def _damping_allowed(f: tuple) -> str:
+    return f"an array of {len(f)} damping ratios in [0, 1), one per shaper_frequency" + (
+        "" if f else " ([] with shaper_frequency = []: both from the eigen-analysis)"
+    )
+
+
+def _cable_rules(c: Cable) -> None:
+    # a pretension already beyond the limit cannot give a trusted answer: refused
+    # here rather than run and marked
+    limit = c.max_strain * c.EA
+    _check(
+        c.pretension <= limit,
+        "pretension",
+        c.pretension,
+        f"at most cable.max_strain x EA = {c.max_strain:g} x {c.EA:.4g} N = "
+        f"{limit:.4g} N: the cable would start at the strain T0 / EA = "
+        f"{c.pretension / c.EA:.3g}, beyond its linear-elastic range (lower the "
+        "pretension, or raise cable.max_strain if the rope is rated for it)",
+    )
+
+
+def _tank_rules(t: Tank) -> None:
+    _check(
+        math.isfinite(t.vehicle_start) and 0.0 < t.vehicle_start < t.length,
+        "vehicle_start",
+        t.vehicle_start,
+        f"inside the tank, 0 < vehicle_start < length = {t.length}",
+    )
+
+
+def _solver_rules(s: Solver) -> None:
+    _check(s.dt <= s.t_end, "dt", s.dt, f"<= t_end = {s.t_end}")
+    n = s.t_end / s.dt
+    _check(
+        n <= MAX_STEPS,
+        "dt",
+        s.dt,
+        f"at least t_end / {MAX_STEPS:.0e} = {s.t_end / MAX_STEPS:.3g} s (t_end / dt = "
+        f"{n:.3g} steps; at most {MAX_STEPS:.0e})",
+    )
+    k = round(n)
+    if abs(n - k) > STEP_COUNT_RTOL * k:
+        raise ValueError(
+            f"dt = {s.dt!r}: must divide t_end = {s.t_end!r} into a whole number of "
+            f"steps (it gives {n:.6g}); {suggest_dt(s.dt, s.t_end)}"
+        )
+
+
+def _drive_rules(d: Drive) -> None:
+    f, z = d.shaper_frequency, d.shaper_damping
+    _check(len(z) == len(f), "shaper_damping", z, _damping_allowed(f))
+    if d.controller == "none":
+        # the gains, limits, sampling and sensor belong to a controller: refuse what
+        # would be ignored (measure, feedforward, anti_windup, ... ran without a word)
+        for n, default in (
+            ("kp", 0.0),
+            ("ki", 0.0),
+            ("kd", 0.0),
+            ("noise", 0.0),
+            ("seed", 0),
+            ("sample_period", 0.0),
+            ("torque_limit", 0.0),
+            ("torque_rate_limit", 0.0),
+            ("measure", "vehicle"),
+            ("feedforward", True),
+            ("derivative_filter", 0.01),
+            ("anti_windup", "clamping"),
+            ("tracking_time", 0.0),
+        ):
+            shown = _toml_value(default) if isinstance(default, bool | str) else default
+            _check(
+                getattr(d, n) == default,
+                n,
+                getattr(d, n),
+                f"{shown} unless drive.controller is 'pi' or 'pid'",
+            )
+    if d.controller == "pi":
+        _check(d.kd == 0.0, "kd", d.kd, "0 for controller 'pi' (use 'pid')")
+        _check(
+            d.derivative_filter == 0.01,
+            "derivative_filter",
+            d.derivative_filter,
+            "0.01 for controller 'pi' (it filters the 'pid' derivative)",
+        )
+    if d.anti_windup != "back_calculation":
+        _check(
+            d.tracking_time == 0.0,
+            "tracking_time",
+            d.tracking_time,
+            "0 unless drive.anti_windup = 'back_calculation'",
+        )
+    # the shaper's keys, where they would be ignored
+    if d.shaper == "none":
+        for n, default in (
+            ("shaper_frequency", ()),
+            ("shaper_damping", ()),
+            ("shaper_modes", 1),
+            ("shaper_tolerance", 0.05),
+        ):
+            _check(
+                getattr(d, n) == default,
+                n,
+                list(getattr(d, n)) if isinstance(default, tuple) else getattr(d, n),
+                f"{list(default) if isinstance(default, tuple) else default} unless "
+                "drive.shaper is 'zv', 'zvd' or 'ei'",
+            )
+    elif d.shaper != "ei":
+        _check(
+            d.shaper_tolerance == 0.05,
+            "shaper_tolerance",
+            d.shaper_tolerance,
+            "0.05 unless drive.shaper = 'ei' (ZV and ZVD have no tolerance)",
+        )
+    if d.shaper_frequency:
+        _check(
+            d.shaper_modes == 1,
+            "shaper_modes",
+            d.shaper_modes,
+            "1 with drive.shaper_frequency given (one shaper per frequency listed)",
+        )
+    if d.anti_windup == "back_calculation" and d.tracking_time == 0.0:
+        _check(
+            d.ki > 0.0,
+            "tracking_time",
+            d.tracking_time,
+            "> 0 when ki = 0 (its default is kp / ki)",
+        )
+
+
+# The rules of one section, by section, in the order of Config's fields: their messages
+# name the key within the section and get the section's name in front, as a section's own
+# checks do when the loader builds it.
+_SECTION_RULES = (
+    ("tank", _tank_rules),
+    ("cable", _cable_rules),
+    ("drive", _drive_rules),
+    ("solver", _solver_rules),
+)
+
+
+def _across_rules(cfg: Config) -> None:
+    """The rules across sections."""
+    if cfg.cable.kinematics == "planar":
+        _check(
+            cfg.system.model == "fe",
+            "cable.kinematics",
+            "planar",
+            "used with system.model = 'fe' (the 8-DOF model is axial)",
+        )
+        _check(
+            cfg.mesh.mass_matrix != "paper",
+            "mesh.mass_matrix",
+            "paper",
+            "'lumped', 'consistent' or 'average' with cable.kinematics = 'planar'",
+        )
+    _check_drive(cfg)
+    if cfg.system.kind == "custom":
+        _check(
+            len(cfg.bodies) >= 1 and len(cfg.spans) >= 1,
+            "system.kind",
+            "custom",
+            "given with at least one [[bodies]] and one [[spans]] table",
+        )
+        _check(
+            cfg.system.model == "fe",
+            "system.model",
+            cfg.system.model,
+            "'fe' for a custom topology (the 8-DOF model is the towing loop only)",
+        )
+        names = [b.name for b in cfg.bodies]
+        for i, n in enumerate(names):
+            _check(n not in names[:i], f"bodies[{i}].name", n, "unique (given twice)")
+        span_names = [s.name for s in cfg.spans]
+        for i, n in enumerate(span_names):
+            _check(n not in span_names[:i], f"spans[{i}].name", n, "unique (given twice)")
+        for i, s in enumerate(cfg.spans):
+            for end in ("start", "end"):
+                _check(
+                    getattr(s, end) in names,
+                    f"spans[{i}].{end}",
+                    getattr(s, end),
+                    f"one of the body names {quoted(names)}",
+                )
+        for i, b in enumerate(cfg.bodies):
+            _check(
+                b.force_amplitude == 0.0 or cfg.cable.kinematics == "planar",
+                f"bodies[{i}].force_amplitude",
+                b.force_amplitude,
+                "0 with cable.kinematics = 'axial' (a time-varying body force is a "
+                "planar-cable option)",
+            )
+        if cfg.cable.kinematics == "planar":  # the spans' angles place the bodies
+            from fem.placement import check_closure
+
+            check_closure(cfg.spans)
+        used = {s.start for s in cfg.spans} | {s.end for s in cfg.spans}
+        for i, b in enumerate(cfg.bodies):
+            _check(
+                b.name in used,
+                f"bodies[{i}].name",
+                b.name,
+                "the start or end of a span (this body is on no span: connect it or remove it)",
+            )
+    else:
+        _check(
+            not cfg.bodies and not cfg.spans,
+            "bodies/spans",
+            "given",
+            "absent unless system.kind = 'custom'",
+        )
+    driven = (
+        any(b.torque == "feedforward" for b in cfg.bodies)
+        if cfg.system.kind == "custom"
+        else cfg.load.torque == "feedforward"
+    )
+    if driven and cfg.load.speed > 0.0:
+        _check(
+            cfg.load.ramp_time >= MIN_RAMP_STEPS * cfg.solver.dt * (1.0 - 1e-9),
+            "load.ramp_time",
+            cfg.load.ramp_time,
+            f">= {MIN_RAMP_STEPS} time steps = {MIN_RAMP_STEPS * cfg.solver.dt:g} s "
+            f"(solver.dt = {cfg.solver.dt:g} s): the feed-forward torque follows the "
+            "ramp, and a ramp of fewer steps is not resolved (raise ramp_time or lower "
+            "solver.dt)",
+        )
+    _check(
+        cfg.solver.initial != "static" or cfg.cable.kinematics == "planar",
+        "solver.initial",
+        "static",
+        "'unloaded' or 'auto' unless cable.kinematics = 'planar' (the axial cable and "
+        "the 8-DOF model have no static solve: they start straight at the pretension)",
+    )
+    _check_used(cfg)
+    _check_travel(cfg)
+
+
+def validate(cfg: Config) -> None:
+    """Check the rules between a config's fields, within a section and across sections.
+
+    Run by ``Config.__post_init__``, so by :func:`from_dict`, :func:`load`,
+    :meth:`Config.with_` and ``dataclasses.replace(cfg, ...)``: a section is built
+    checking its own fields only (types, ranges), and what one key's value makes of
+    another's is judged here, on the whole config.  A section may therefore be derived in
+    steps (``replace(cfg.drive, controller="none")``, then its gains set to 0) and is
+    judged once it is placed in a config.
+
+    Parameters
+    ----------
+    cfg : Config
+        The config to check (already built: its sections checked their own fields).
+
+    Raises
+    ------
+    ValueError
+        Naming the first key that breaks a rule (``section.key = value: must be ...``),
+        its value and what is allowed.
+    """
+    for n, most in (("bodies", MAX_BODIES), ("spans", MAX_SPANS)):
+        _check_count(n, len(getattr(cfg, n)), most)
+    _finite(cfg)
+    for name, rules in _SECTION_RULES:
+        try:
+            rules(getattr(cfg, name))
+        except ValueError as exc:
+            raise ValueError(f"{name}.{exc}") from None
+    _across_rules(cfg)
 
 
 def initial_of(cfg: Config) -> str:

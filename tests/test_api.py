@@ -99,14 +99,15 @@ def test_state_is_named_with_units_between_records():
 
 def test_with_derives_a_config_validated_as_a_whole():
     """docs/api.md: cfg.with_ applies its changes together (a PI drive turned off with its
-    gains, which dataclasses.replace of the drive section alone refuses)."""
+    gains); a drive section turned off alone is judged once it is in a config (issue 23)."""
     import dataclasses
 
     cfg = config.load(PAPER, ["drive.controller=pi", "drive.kp=2500", "drive.ki=1250"])
     off = cfg.with_({"drive.controller": "none", "drive.kp": 0.0, "drive.ki": 0.0})
     assert off.drive.controller == "none" and off.load == cfg.load
-    with pytest.raises(ValueError):
-        dataclasses.replace(cfg.drive, controller="none")  # keys that do nothing alone
+    half = dataclasses.replace(cfg.drive, controller="none")  # its gains do nothing alone
+    with pytest.raises(ValueError, match=r"^drive\.kp = 2500\.0: must be 0\.0 unless"):
+        dataclasses.replace(cfg, drive=half)
 
 
 def test_bad_use_is_refused_naming_what_to_change():
