@@ -750,8 +750,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         allow_abbrev=False,
     )
     p.add_argument("--quick", action="store_true", help="sizes up to 128, fewer parts")
-    p.add_argument("--out", default="data/results/benchmark.json", help="JSON results file")
+    p.add_argument(
+        "--out",
+        default="data/results/benchmark.json",
+        help="JSON results file (default %(default)s)",
+    )
     p.add_argument("--overwrite", action="store_true", help="replace the --out file if it exists")
+    p.add_quiet()
     p.add_argument("--against", metavar="REV", help="also time git revision REV at 512 per span")
     p.add_argument("--worker", type=int, help=argparse.SUPPRESS)
     p.add_argument("--t-end", type=float, default=6.0, help=argparse.SUPPRESS)
@@ -780,31 +785,36 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (FileExistsError, ValueError) as exc:
         return error(exc)
     report_on_interrupt(out, run_by_run=False)
+
+    def say(line: str) -> None:  # the part that starts, on stderr
+        if not a.quiet:
+            print(line, file=sys.stderr)
+
     sizes = [2, 8, 32, 128] if a.quick else [2, 8, 32, 128, 512, 2048]
     res: dict = {"cases": []}
     for n in sizes:
-        print(f"  running {n} elements per span ...", file=sys.stderr)
+        say(f"  running {n} elements per span ...")
         res["cases"].append(_in_subprocess(["--worker", str(n)]))
-    print("  kernel costs ...", file=sys.stderr)
+    say("  kernel costs ...")
     res["kernels"] = kernel_costs(128 if a.quick else 512)
-    print("  planar against axial ...", file=sys.stderr)
+    say("  planar against axial ...")
     res["planar"] = planar_against_axial(128 if a.quick else 512)
-    print("  8-DOF HHT vs RK45 ...", file=sys.stderr)
+    say("  8-DOF HHT vs RK45 ...")
     res["rk45"] = rk45_comparison()
-    print("  scaling ...", file=sys.stderr)
+    say("  scaling ...")
     sizes = [32, 128, 512, 2048] if a.quick else [32, 128, 512, 2048, 8192, 32768]
     res["scaling"] = scaling(sizes)
     if not a.quick:
-        print("  HDF5 overhead and memory ...", file=sys.stderr)
+        say("  HDF5 overhead and memory ...")
         res["hdf5"] = hdf5_overhead()
-    print("  OpenSees side by side ...", file=sys.stderr)
+    say("  OpenSees side by side ...")
     res["opensees"] = opensees_comparison((10, 40, 160) if a.quick else (10, 40, 160, 640, 2560))
-    print("  start-up ...", file=sys.stderr)
+    say("  start-up ...")
     res["start_up"] = start_up()
-    print("  Numba compile times ...", file=sys.stderr)
+    say("  Numba compile times ...")
     res["compile"] = compile_times()
     if a.against:
-        print(f"  against {a.against} ...", file=sys.stderr)
+        say(f"  against {a.against} ...")
         res["against"] = against_revision(a.against)
     print(_table(res))
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -611,10 +611,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument(
         "--out",
         default="data/results/campbell.h5",
-        help="HDF5 file (%(default)s); the figure beside it",
+        help="HDF5 file (default %(default)s); the figure beside it",
     )
     p.add_argument("--overwrite", action="store_true", help="replace the --out file if it exists")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_quiet()
     a = p.parse_args(argv)
     try:
         kw = dict(

@@ -310,6 +310,26 @@ class ArgumentParser(argparse.ArgumentParser):
             "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help=help
         )
 
+    def add_quiet(self) -> None:
+        """The ``--quiet`` option: no progress output (every command's meaning)."""
+        self.add_argument(
+            "--quiet",
+            action="store_true",
+            help="no progress output on stderr (bars, the parts as they start); the "
+            "results, the notes on them and errors still print",
+        )
+
+    def add_scheduler(self) -> None:
+        """The ``--scheduler ADDRESS`` option of the commands that run their cases on
+        Dask (``None``: local worker processes, ``--workers``)."""
+        self.add_argument(
+            "--scheduler",
+            default=None,
+            metavar="ADDRESS",
+            help="run on a Dask cluster, e.g. tcp://head-node:8786 (needs the [dask] extra; "
+            "default: local worker processes)",
+        )
+
     def add_workers(self, default: int | None = None) -> None:
         """The ``--workers N`` option: local worker processes, the CPUs when not given
         (``default``: the value parsed then; None where the command resolves it itself)."""

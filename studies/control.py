@@ -1609,12 +1609,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         description="Drive strategies for speed stability: table, figures, HDF5 (docs/control.md).",
     )
     p.add_argument("--quick", action="store_true", help="the 8-DOF model, fewer points")
-    p.add_argument("--model", choices=("fe", "paper"), help="override the model")
+    p.add_argument(
+        "--model",
+        choices=("fe", "paper"),
+        help="the model of every case: fe (continuum) or paper (8-DOF) (default fe; paper "
+        "with --quick)",
+    )
     p.add_workers(default_workers())
-    p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:8786)")
-    p.add_argument("--out", default="data/results/control.h5", help="HDF5 file; figures beside it")
+    p.add_scheduler()
+    p.add_argument(
+        "--out",
+        default="data/results/control.h5",
+        help="HDF5 file (default %(default)s); figures beside it",
+    )
     p.add_argument("--overwrite", action="store_true", help="replace the --out file if it exists")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_quiet()
     a = p.parse_args(argv)
     kw = dict(
         out=a.out, overwrite=a.overwrite, workers=a.workers, scheduler=a.scheduler,

@@ -442,7 +442,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--model planar)",
     )
     p.add_argument("--overwrite", action="store_true", help="replace the --out file if it exists")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_quiet()
     a = p.parse_args(argv)
     try:
         out = a.out or (

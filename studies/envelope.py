@@ -595,15 +595,24 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="cable-wheel friction coefficient of the capstan margin (default 0.6; a wet "
         "rope 0.1-0.2)",
     )
-    p.add_argument("--wrap-angle", type=float, default=math.pi, help="rad")
-    p.add_argument("--elements", type=int, default=16, help="elements per span")
+    p.add_argument(
+        "--wrap-angle",
+        type=float,
+        default=math.pi,
+        metavar="RAD",
+        help="the cable's wrap angle on the towing wheel, rad, in the capstan limit "
+        "exp(mu theta) (default pi: half a turn)",
+    )
+    p.add_argument(
+        "--elements", type=int, default=16, help="elements per span (default %(default)s)"
+    )
     p.add_argument(
         "--planar",
         action="store_true",
         help="the planar cable: slack and slip margins with sag included",
     )
     p.add_workers(default_workers())
-    p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:8786)")
+    p.add_scheduler()
     p.add_overrides("config override for every case (repeatable)")
     p.add_argument(
         "--out",
@@ -611,7 +620,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="HDF5 file (default data/results/envelope.h5; envelope_planar.h5 with --planar)",
     )
     p.add_argument("--overwrite", action="store_true", help="replace the --out file if it exists")
-    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_quiet()
     a = p.parse_args(argv)
     kw = {}
     if a.quick:

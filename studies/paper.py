@@ -548,7 +548,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="base config (default %(default)s): a TOML file or a shipped config's name (paper, "
         "examples/tip_mass, ...; docs/config.md)",
     )
-    p.add_argument("--elements", type=int, default=64, help="elements per span (fe, planar)")
+    p.add_argument(
+        "--elements",
+        type=int,
+        default=64,
+        help="elements per span (fe, planar; default %(default)s)",
+    )
     p.add_argument(
         "--out",
         default=None,
@@ -563,7 +568,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument(
         "--overwrite", action="store_true", help="replace the output file(s) if they exist"
     )
-    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_quiet()
     a = p.parse_args(argv)
     try:  # every model's input and output before any run
         outs = outputs(a.model, a.out)

@@ -618,14 +618,16 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", default="run.h5", help="HDF5 output file (default: %(default)s)")
     p.add_argument(
-        "--name", default="run", help="group name of the run in the file (one name, no '/')"
+        "--name",
+        default="run",
+        help="group name of the run in the file (one name, no '/'; default %(default)s)",
     )
     p.add_argument(
         "--overwrite",
         action="store_true",
         help="replace an existing run of the same name in the file",
     )
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_quiet()
     p.add_argument(
         "--plot",
         action="store_true",

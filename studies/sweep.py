@@ -1118,12 +1118,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_overrides("override for every case, e.g. system.model=paper (repeatable)")
     p.add_workers()  # None: SweepConfig takes the CPUs, and refuses it with a scheduler
-    p.add_argument(
-        "--scheduler",
-        default=None,
-        metavar="ADDRESS",
-        help="run on a Dask cluster, e.g. tcp://head-node:8786 (needs the [dask] extra)",
-    )
+    p.add_scheduler()
     p.add_argument(
         "--worker-timeout",
         type=float,
@@ -1143,7 +1138,7 @@ def _parser() -> argparse.ArgumentParser:
         help="run every case again, replacing its file (by default a rerun skips the "
         "complete cases and refuses a folder holding another config's)",
     )
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_quiet()
     p.add_argument(
         "--plot",
         action="store_true",

@@ -8,6 +8,7 @@ draws the figures from the file and :func:`main` is the command line
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
@@ -22,7 +23,7 @@ from studies.cli import interruptible
 from studies.exact.axial import airy_front
 from studies.exact.hht import spectral_radius
 from studies.figures import save_figure
-from studies.verification.common import Row, fitted_order
+from studies.verification.common import Row, check_towing_loop, fitted_order, towing_loop
 from studies.verification.control import (
     ControlResults,
     control_rows,
@@ -73,6 +74,10 @@ class VerificationConfig:
     out: str = "data/results/verification.h5"
     overwrite: bool = False  # replace an existing ``out`` (else it is an error)
     progress: bool = True
+    # the towing loop of problems 4 and 7-9 (--config, --set): a TOML file or a shipped
+    # config's name, and overrides; the exact problems keep their own systems
+    config: str = "paper"
+    overrides: tuple[str, ...] = ()
     # 1. wave transit
     wave_meshes: tuple[int, ...] = (128, 256, 512, 1024)  # elements, at wave_courant
     wave_courant: float = 0.5  # c dt / h of the mesh sweep
@@ -482,6 +487,7 @@ def run(vc: VerificationConfig) -> VerificationResult:
     from studies.cli import check_new_output
 
     out = check_new_output(vc.out, vc.overwrite)
+    check_towing_loop(vc.config, vc.overrides)
     out.parent.mkdir(parents=True, exist_ok=True)
     bar = None
     if vc.progress:
@@ -499,7 +505,9 @@ def run(vc: VerificationConfig) -> VerificationResult:
 
     res = VerificationResult(rows=[])
     t0 = _time.perf_counter()
+    loop = contextlib.ExitStack()
     try:
+        loop.enter_context(towing_loop(vc.config, vc.overrides))
         stage("wave transit")
         for n in vc.wave_meshes:
             res.wave.append(wave_transit(n, vc.wave_courant, speed_step=vc.wave_speed_step))
@@ -596,6 +604,7 @@ def run(vc: VerificationConfig) -> VerificationResult:
             res.wall.update(res.planar.wall)
         res.wall["total"] = _time.perf_counter() - t0
     finally:
+        loop.close()
         if bar is not None:
             bar.close()
     tmp = out.with_name(out.name + ".tmp")
@@ -1149,12 +1158,24 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="smaller meshes and fewer runs (about 20 s instead of 35 s, warm cache)",
     )
     p.add_argument(
+        "--config",
+        default="paper",
+        help="the towing loop of problems 4 (the loop's temporal order) and 7-9 (the "
+        "drive's control): a TOML file or a shipped config's name (default: %(default)s; "
+        "docs/config.md); the other problems are exact solutions of their own systems",
+    )
+    p.add_overrides(
+        "config override of that towing loop, e.g. cable.pretension=2500 (repeatable; the "
+        "problems set the solver, output, drive, speed profile, model and mesh size keys "
+        "themselves, which are refused)"
+    )
+    p.add_argument(
         "--out",
         default="data/results/verification.h5",
         help="HDF5 file, rewritten whole (default %(default)s); figures beside it",
     )
     p.add_argument("--overwrite", action="store_true", help="replace the --out file if it exists")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_quiet()
     p.add_argument(
         "--no-planar",
         action="store_true",
@@ -1162,11 +1183,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     a = p.parse_args(argv)
     try:
-        kw = dict(out=a.out, overwrite=a.overwrite, progress=not a.quiet)
+        kw = dict(out=a.out, overwrite=a.overwrite, progress=not a.quiet, config=a.config)
+        kw["overrides"] = tuple(a.overrides)
         if a.no_planar:
             kw["planar"] = None
         vc = VerificationConfig.quick(**kw) if a.quick else VerificationConfig(**kw)
         check_new_output(vc.out, vc.overwrite)
+        check_towing_loop(vc.config, vc.overrides)
     except USER_ERRORS as exc:
         return error(exc)
     report_on_interrupt(vc.out, run_by_run=False)
