@@ -250,11 +250,14 @@ METRICS = (
 PLANAR_METRICS = ("sag_max_upper", "touch_margin")
 
 
+# The grid's two axes, named by the config keys they set (as a sweep names its axes): the
+# file's dimensions and coordinates, the table's and the figure's labels.
+SPEED, PRETENSION = AXES = ("load.speed", "cable.pretension")
+
+
 def _jobs(ec: EnvelopeConfig) -> dict:
     return {
-        (V, T0): (f"load.speed={V}", f"cable.pretension={T0}")
-        for V in ec.speeds
-        for T0 in ec.pretensions
+        (V, T0): (f"{SPEED}={V}", f"{PRETENSION}={T0}") for V in ec.speeds for T0 in ec.pretensions
     }
 
 
@@ -330,13 +333,14 @@ def _write(ec: EnvelopeConfig, grid: dict[str, np.ndarray]) -> None:
 
 
 def _write_file(path: Path, ec: EnvelopeConfig, grid: dict, units: dict) -> None:
-    """Group ``envelope``: arrays over (``speed``, ``pretension``), two dimension scales
-    with the grid's values (docs/hdf5.md)."""
+    """Group ``envelope``: arrays over (``load.speed``, ``cable.pretension``), two dimension
+    scales with the grid's values, named by the config keys (docs/hdf5.md)."""
     import h5py
 
     from studies.results import mark_conventions, provenance, write_array
 
-    dims = ("speed", "pretension")
+    dims = AXES
+    axes = ", ".join(AXES)
     with h5py.File(path, "w") as f:
         g = f.create_group("envelope")
         g.attrs.update(provenance())
@@ -344,10 +348,14 @@ def _write_file(path: Path, ec: EnvelopeConfig, grid: dict, units: dict) -> None
         g.attrs["capstan_limit"] = ec.capstan_limit
         g.attrs["friction"], g.attrs["wrap_angle"] = ec.friction, ec.wrap_angle
         g.attrs["config"] = config_mod.to_toml(_case_config(ec, []))
-        write_array(g, "speed", np.array(ec.speeds), "m/s", "target speed V", ("speed",))
         write_array(
-            g, "pretension", np.array(ec.pretensions), "N", "pretension T0", ("pretension",)
-        )
+            g, SPEED, np.array(ec.speeds), "m/s", f"target speed V (config key {SPEED})",
+            (SPEED,),
+        )  # fmt: skip
+        write_array(
+            g, PRETENSION, np.array(ec.pretensions), "N",
+            f"pretension T0 (config key {PRETENSION})", (PRETENSION,),
+        )  # fmt: skip
         g.attrs["failed"] = int(grid["failed"].sum())
         g.attrs["failed_checks"] = int(grid["failed_checks"].sum())
         g.attrs["complete"] = not grid["failed"].any()
@@ -357,20 +365,20 @@ def _write_file(path: Path, ec: EnvelopeConfig, grid: dict, units: dict) -> None
                 g, m, grid[m], units[m], f"{m} per case; NaN where the case failed (see 'failed')",
                 dims,
             )  # fmt: skip
-            ds.attrs["axes"] = "speed, pretension"
+            ds.attrs["axes"] = axes
         ds = write_array(
             g, "failed", grid["failed"], "1", "True where the case failed (its metrics are NaN)",
             dims,
         )  # fmt: skip
-        ds.attrs["axes"] = "speed, pretension"
+        ds.attrs["axes"] = axes
         ds = write_array(
             g, "failed_checks", grid["failed_checks"], "1",
             "True where the case ran to its end but its results failed a check (the energy "
             "audit): metrics kept, but suspect; see 'status'", dims,
         )  # fmt: skip
-        ds.attrs["axes"] = "speed, pretension"
+        ds.attrs["axes"] = axes
         ds = write_array(g, "status", grid["status"], "1", "the case's status", dims)
-        ds.attrs["axes"] = "speed, pretension"
+        ds.attrs["axes"] = axes
 
 
 def least_pretension(ec: EnvelopeConfig, grid: dict[str, np.ndarray]) -> list[tuple]:
@@ -473,8 +481,8 @@ def plot(ec: EnvelopeConfig, grid: dict[str, np.ndarray], path: str | Path) -> P
             a_.legend(handles=handles, fontsize=8, loc="best")
             a_.margins(0.06)
         a_.set_title(title, fontsize=10)
-        a_.set_xlabel("pretension T0 [N]")
-        a_.set_ylabel("target speed V [m/s]")
+        a_.set_xlabel(f"pretension T0, {PRETENSION} [N]")
+        a_.set_ylabel(f"target speed V, {SPEED} [m/s]")
     what = (
         f"Operating envelope ({'planar cable' if ec.planar else 'continuum model'}, "
         "tension-only cable); red: the limit"
@@ -646,7 +654,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (*USER_ERRORS, OSError) as exc:  # OSError: no scheduler at the address
         return error(exc)
     failed, checks = grid["failed"], grid["failed_checks"]
-    print(f"{'V [m/s]':>8} " + " ".join(f"{T:>8.0f}" for T in ec.pretensions) + "   (T0 [N])")
+    print(
+        f"{SPEED + ' [m/s]':>17} " + " ".join(f"{T:>8.0f}" for T in ec.pretensions)
+        + f"   ({PRETENSION} [N])"
+    )  # fmt: skip
     for m, fmt in (
         ("min_tension", "{:>8.0f}"),
         ("capstan_ratio", "{:>8.2f}"),
@@ -659,19 +670,19 @@ def main(argv: Sequence[str] | None = None) -> int:
                 _cell(x, fmt, f, c)
                 for x, f, c in zip(grid[m][i], failed[i], checks[i], strict=True)
             )
-            print(f"{V:>8.2f} " + " ".join(cells))
+            print(f"{V:>17.2f} " + " ".join(cells))
     if checks.any():
         print("\n*: the case ran to its end but failed the energy audit (status in the file)")
     print(
         f"\nleast pretension of the grid (capstan limit exp({ec.friction:g} * "
         f"{ec.wrap_angle:.3g}) = {ec.capstan_limit:.2f}):"
     )
-    print(f"{'V [m/s]':>8} {'no slack':>9} {'no slip':>9} {'neither':>9}")
+    print(f"{SPEED + ' [m/s]':>17} {'no slack':>9} {'no slip':>9} {'neither':>9}")
     for i, (V, a1, a2, a3) in enumerate(least_pretension(ec, grid)):
         note = "   (a case of this speed failed)" if failed[i].any() else ""
         if checks[i].any():
             note += "   (a case of this speed failed the audit)"
-        print(f"{V:>8.2f} {a1:>9.0f} {a2:>9.0f} {a3:>9.0f}{note}")
+        print(f"{V:>17.2f} {a1:>9.0f} {a2:>9.0f} {a3:>9.0f}{note}")
     figs = [plot(ec, grid, Path(ec.out).with_suffix(".png"))]
     n_failed, n_checks = int(failed.sum()), int(checks.sum())
     if a.sensitivity:

@@ -307,7 +307,7 @@ def test_planar_envelope_marks_where_the_runs_would_touch(tmp_path, capture):
     ev.plot(ec, grid, tmp_path / "envelope_planar.png")
     fig = saved["envelope_planar.png"]
     assert len(fig.axes) >= 4
-    panels = [a for a in fig.axes if a.get_xlabel() == "pretension T0 [N]"]
+    panels = [a for a in fig.axes if a.get_xlabel() == "pretension T0, cable.pretension [N]"]
     assert [a for a in panels if a.get_title().startswith("clearance between the runs")]
     for a in panels:
         marks = [x for x in (*a.collections, *a.lines) if x.get_gid() == ev.TOUCH_GID]

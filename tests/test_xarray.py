@@ -43,7 +43,7 @@ def test_convergence_file_opens_along_mesh(tmp_path):
     assert tree["paper/vehicle"]["position"].size == read_run(out, "paper").time.size
 
 
-def test_envelope_file_opens_on_speed_and_pretension(tmp_path):
+def test_envelope_file_opens_on_its_config_keys(tmp_path):
     out = tmp_path / "e.h5"
     ec = envelope.EnvelopeConfig(
         speeds=(1.0, 2.0),
@@ -57,8 +57,10 @@ def test_envelope_file_opens_on_speed_and_pretension(tmp_path):
     grid = envelope.run(ec)
     g = open_tree(out)["envelope"]
     m = g["min_tension"]
-    assert m.dims == ("speed", "pretension") and g["speed"].attrs["units"] == "m/s"
-    np.testing.assert_array_equal(m.sel(speed=2.0).values, grid["min_tension"][1])
+    # the axes are named as the config keys that a sweep over the same grid names its own
+    assert m.dims == ("load.speed", "cable.pretension")
+    assert g["load.speed"].attrs["units"] == "m/s" and g["cable.pretension"].attrs["units"] == "N"
+    np.testing.assert_array_equal(m.sel({"load.speed": 2.0}).values, grid["min_tension"][1])
     assert g["failed"].dtype == bool and not g["failed"].any()
     assert (g["status"] == "complete").all()
 
