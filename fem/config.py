@@ -1544,7 +1544,7 @@ def _build(cls: type, data: dict[str, Any], path: str, sections: dict | None = N
                 kwargs[name] = _build(tp, table, key)
                 continue
             # a section's checks read that section only: the table given before is the
-            # same section (the checks across sections are Config's and run every time).
+            # same section (the rules between keys are validate()'s and run every time).
             # Keyed by identity, the table held with it so that its id stays its own
             memo = (key, id(value))
             if memo not in sections:
@@ -1618,8 +1618,8 @@ def from_dict(data: dict[str, Any], *, sections: dict | None = None) -> Config:
     ``sections``: a dict shared by calls that build many configs from the same tables
     (the cases of a sweep, which share every table their grid values leave alone), in
     which the sections built are kept: a section whose table (the same dict object) was
-    built before is taken from it, not validated again.  The checks across sections
-    (:class:`Config`'s own) run every time, and the result equals the one without it.
+    built before is taken from it, not checked again.  The rules between keys
+    (:func:`validate`) run every time, and the result equals the one without it.
     The tables must not be changed while the dict is in use.
     """
     _check_depth(data, "config")

@@ -97,7 +97,9 @@ ROBUSTNESS = (
 class ControlConfig:
     """What the study runs (SI units); :meth:`quick` gives the short version."""
 
-    base: str = "paper"
+    base: str = "paper"  # the loop's config: a TOML file or a shipped config's name
+    # --set overrides of it for every case, before the study's own (STUDY_KEYS refused)
+    overrides: tuple[str, ...] = ()
     model: str = "fe"  # "fe" (continuum) or "paper" (8-DOF)
     elements_per_span: int = 16
     dt: float = 1e-3  # s
@@ -146,6 +148,10 @@ class ControlConfig:
         check(self.workers >= 1, "workers", ">= 1")
         labels = [lab for lab, _ in ROBUSTNESS]
         check(all(r in labels for r in self.robustness), "robustness", f"among {labels}")
+        object.__setattr__(self, "overrides", tuple(self.overrides))
+        from studies.cli import refuse_study_keys
+
+        refuse_study_keys(self.overrides, study_keys(), "studies.control")
 
     @classmethod
     def quick(cls, **kw) -> ControlConfig:
@@ -163,8 +169,59 @@ class ControlConfig:
 # ------------------------------------------------------------------------- the cases
 
 
+def study_keys() -> dict[str, str]:
+    """What the study sets itself, case by case, after the user's ``--set``: an override
+    of one of these would be replaced without a word (key -> where its value comes from,
+    for :func:`studies.cli.refuse_study_keys`)."""
+    from fem import config as config_mod
+
+    return {
+        "system.model": "--model",
+        "mesh.elements_per_span": "ControlConfig.elements_per_span",
+        "tank.vehicle_start": "the positions along the travel",
+        **dict.fromkeys(("load.speed", "load.ramp_time", "load.hold_time"), "each case's profile"),
+        **dict.fromkeys(("solver.dt", "solver.t_end"), "ControlConfig.dt and the profiles"),
+        **dict.fromkeys(("output.every", "output.fields"), "what the metrics read"),
+        **{f"drive.{f.name}": "each strategy" for f in dataclasses.fields(config_mod.Drive)},
+        **{
+            f"{w}.{k}": "the robustness variants, relative to the paper's loop"
+            for w in ("towing_wheel", "guide_wheel")
+            for k in ("carriage_stiffness", "carriage_damping")
+        },
+    }
+
+
+MODELS = ("paper", "fe")  # the travel's linearisation runs both
+
+
+def check_config(cc: ControlConfig) -> None:
+    """The loop's config (``cc.base`` with ``cc.overrides``) for both models, before
+    anything runs: ``ValueError`` naming a bad key or value, or ``--config`` if it is not
+    a towing loop (the strategies drive its W1)."""
+    from fem import config as config_mod
+
+    kind = config_mod.load(cc.base, list(cc.overrides)).system.kind
+    if kind != "towing_loop":
+        raise ValueError(
+            f"--config {cc.base}: system.kind = {kind!r}; the control study drives the towing "
+            "loop's W1 (system.kind = 'towing_loop')"
+        )
+    for model in MODELS:
+        c2 = dataclasses.replace(cc, model=model)
+        config_mod.load(cc.base, [*_user_sets(c2), f"system.model={model!r}"])
+
+
+def _user_sets(cc: ControlConfig) -> list[str]:
+    # a continuum-only key (the mesh, the planar cable's) is for the continuum runs: the
+    # 8-DOF ones take it back to its default, which they accept
+    from fem import config as config_mod
+
+    return config_mod.shared_overrides(cc.model, MODELS, cc.overrides) if cc.overrides else []
+
+
 def _base_sets(cc: ControlConfig) -> list[str]:
     return [
+        *_user_sets(cc),
         f"system.model={cc.model!r}",
         # the 8-DOF model has no mesh (a mesh key is an error there)
         *([f"mesh.elements_per_span={cc.elements_per_span}"] if cc.model != "paper" else []),
@@ -341,7 +398,7 @@ def travel_span(cc: ControlConfig) -> tuple[float, float]:
     a ramp covers V t_r / 2), their union: the positions the loop cruises through."""
     from fem import config as config_mod
 
-    cfg = config_mod.load(cc.base, [])
+    cfg = config_mod.load(cc.base, _user_sets(cc))
     ramp = 2.0
     v_min = min((*cc.check_speeds, 2.0))
     limit = cfg.tank.length - cfg.towing_wheel.radius  # fem.config: W1's rim
@@ -562,7 +619,7 @@ def longest_hold(cc: ControlConfig, speed: float, ramp: float = 2.0) -> float:
     less 1 mm of travel for round-off."""
     from fem import config as config_mod
 
-    cfg = config_mod.load(cc.base, [])
+    cfg = config_mod.load(cc.base, _user_sets(cc))
     room = cfg.tank.length - cfg.towing_wheel.radius - cfg.tank.vehicle_start - 1e-3
     # a whole number of steps (fem.config: dt divides t_end = 2 t_r + t_h)
     hold = round(cc.dt * math.floor((room / speed - ramp) / cc.dt), 12)
@@ -597,6 +654,7 @@ def run(cc: ControlConfig) -> ControlResult:
     from studies.sweep import make_executor
 
     out_path = check_new_output(cc.out, cc.overwrite)
+    check_config(cc)
     t_start = _time.perf_counter()
     res = ControlResult(config=cc)
     for V in cc.speeds:
@@ -1610,6 +1668,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     p.add_argument("--quick", action="store_true", help="the 8-DOF model, fewer points")
     p.add_argument(
+        "--config",
+        default="paper",
+        help="the towing loop (default %(default)s): a TOML file or a shipped config's name "
+        "(docs/config.md)",
+    )
+    p.add_overrides(
+        "config override of the loop for every case, e.g. vehicle.mass=1000 (repeatable; the "
+        "study sets the drive, the speed profile, the step, the model and the mesh size, "
+        "the vehicle's start and the carriages' stiffness and damping itself: refused)"
+    )
+    p.add_argument(
         "--model",
         choices=("fe", "paper"),
         help="the model of every case: fe (continuum) or paper (8-DOF) (default fe; paper "
@@ -1627,13 +1696,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     a = p.parse_args(argv)
     kw = dict(
         out=a.out, overwrite=a.overwrite, workers=a.workers, scheduler=a.scheduler,
-        progress=not a.quiet,
+        progress=not a.quiet, base=a.config, overrides=tuple(a.overrides),
     )  # fmt: skip
     if a.model:
         kw["model"] = a.model
     try:
         cc = ControlConfig.quick(**kw) if a.quick else ControlConfig(**kw)
         check_new_output(cc.out, cc.overwrite)
+        check_config(cc)
     except USER_ERRORS as exc:
         return error(exc)
     report_on_interrupt(cc.out, run_by_run=False)

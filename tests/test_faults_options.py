@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib
 import json
 
@@ -66,9 +67,9 @@ def test_every_option_has_help_and_says_its_default(module, monkeypatch):
         assert options["--scheduler"].metavar == "ADDRESS"
     for name in ("--out", "--overwrite"):
         assert name in options, f"{module}: no {name}"
-    if module not in ("studies.benchmark", "studies.control"):
-        # a study built on a config takes a base config and overrides (benchmark: fixed
-        # timing cases; control: its strategies set the drive, docs/reliability.md)
+    if module != "studies.benchmark":
+        # a study built on a config takes a base config and overrides (the benchmark times
+        # fixed cases)
         assert "--config" in options and "--set" in options, module
 
 
@@ -162,3 +163,46 @@ def test_benchmark_quiet_prints_no_progress(quiet, tmp_path, monkeypatch, capsys
     if not quiet:
         assert "  running 2 elements per span ..." in cap.err.splitlines()
     assert json.loads(out.read_text())["cases"] == [{}, {}, {}, {}]
+
+
+# ----------------------------------------------------------------- control --config/--set
+
+
+def test_control_set_changes_the_loop_of_every_case():
+    from fem import config
+    from studies import control
+
+    cc = control.ControlConfig(overrides=("vehicle.mass=1000.0", "tank.length=50.0"))
+    cfg = config.load(cc.base, [*control._base_sets(cc), *control._profile_sets(2.0, 2.0)])
+    assert cfg.vehicle.mass == 1000.0 and cfg.tank.length == 50.0
+    assert cfg.system.model == "fe" and cfg.mesh.elements_per_span == cc.elements_per_span
+    # the travel the linearisation scans ends a wheel radius short of the longer tank's W1:
+    # 10 m further than paper.toml's 40 m tank
+    end, end0 = control.travel_span(cc)[1], control.travel_span(control.ControlConfig())[1]
+    assert abs(end - end0 - 10.0) < 1e-12  # the same formula, 10 m apart (round-off only)
+    # a continuum-only key set for the continuum runs: the 8-DOF ones take its default
+    cc = control.ControlConfig(overrides=('mesh.mass_matrix="consistent"',))
+    control.check_config(cc)
+    paper = dataclasses.replace(cc, model="paper")
+    assert config.load(cc.base, control._base_sets(paper)).mesh.mass_matrix == "lumped"
+    assert config.load(cc.base, control._base_sets(cc)).mesh.mass_matrix == "consistent"
+
+
+@pytest.mark.parametrize(
+    ("argv", "named"),
+    [
+        (["--set", "drive.kp=100"], "drive.kp"),
+        (["--set", "solver.dt=1e-3"], "solver.dt"),
+        (["--set", "towing_wheel.carriage_stiffness=2e4"], "towing_wheel.carriage_stiffness"),
+        (["--set", "nonsense.key=1"], "nonsense"),
+        (["--config", "examples/tip_mass"], "--config examples/tip_mass"),
+    ],
+)
+def test_control_refuses_what_it_cannot_take(argv, named, tmp_path, capsys):
+    from studies.control import main
+
+    out = tmp_path / "c.h5"
+    assert main([*argv, "--quick", "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and err.count("\n") == 1 and named in err
+    assert not list(tmp_path.iterdir())
