@@ -367,6 +367,12 @@ class Drive:
     shaper_frequency: tuple[float, ...] = ()
     shaper_damping: tuple[float, ...] = ()  # damping ratio of each, in [0, 1)
     shaper_tolerance: float = 0.05  # EI: residual vibration allowed at the design frequency
+    # what the feed-forward's rigid-loop inverse dynamics assume (issue 24), where the rig is
+    # not known: the vehicle's mass (kg; "vehicle": vehicle.mass, or the mass of the body
+    # drive.vehicle names) and the quadratic drag coefficient of every resistance together
+    # (N s^2/m^2, the bodies' and the rope's; "model": the model's own)
+    feedforward_mass: float | Literal["vehicle"] = "vehicle"
+    feedforward_drag: float | Literal["model"] = "model"
 
     def __post_init__(self) -> None:
         # first, before anything walks the arrays: their length is the cost of the shaper
@@ -436,6 +442,19 @@ class Drive:
             "shaper_tolerance",
             self.shaper_tolerance,
             "in (0, 0.5)",
+        )
+        m, c = self.feedforward_mass, self.feedforward_drag
+        _check(
+            m == "vehicle" or m > 0.0,
+            "feedforward_mass",
+            m,
+            '> 0 kg (the vehicle mass the feed-forward assumes), or "vehicle" (its own)',
+        )
+        _check(
+            c == "model" or c >= 0.0,
+            "feedforward_drag",
+            c,
+            '>= 0 N s^2/m^2 (the drag coefficient the feed-forward assumes), or "model"',
         )
         if self.controller == "none":
             # the gains, limits, sampling and sensor belong to a controller: refuse what
@@ -1248,6 +1267,7 @@ def _check_drive(cfg: Config) -> None:
         d.vehicle,
         "'vehicle' (the towing loop's own; another name only for a custom system's body)",
     )
+    _check_feedforward_model(cfg)
     if not d.active:
         return
     _check(
@@ -1279,6 +1299,31 @@ def _check_drive(cfg: Config) -> None:
             f"{d.controller!r} (with every gain 0 the controller does nothing: "
             "controller = 'none' is the feed-forward alone)",
         )
+
+
+def _check_feedforward_model(cfg: Config) -> None:
+    """drive.feedforward_mass and feedforward_drag need a feed-forward to change, and the
+    mass a vehicle to be."""
+    d = cfg.drive
+    for key, default in (("feedforward_mass", "vehicle"), ("feedforward_drag", "model")):
+        value = getattr(d, key)
+        if value == default:
+            continue
+        _check(
+            cfg.load.torque == "feedforward" and d.feedforward,
+            f"drive.{key}",
+            value,
+            f'"{default}" (its default) without a feed-forward torque (load.torque = '
+            "'feedforward' and drive.feedforward = true): nothing would use it",
+        )
+        if key == "feedforward_mass" and cfg.system.kind == "custom":
+            _check(
+                any(b.name == d.vehicle and b.kind == "mass" for b in cfg.bodies),
+                f"drive.{key}",
+                value,
+                f'"vehicle" unless drive.vehicle = {d.vehicle!r} names a mass body (the '
+                "vehicle whose mass it replaces)",
+            )
 
 
 # Fewest controller samples over a speed ramp.  The held torque samples the ramp's
@@ -1415,6 +1460,8 @@ def _type_ok(value: Any, tp: Any) -> tuple[bool, Any]:
 
 
 def _type_name(tp: Any) -> str:
+    if typing.get_origin(tp) in (types.UnionType, typing.Union):  # said "Union"
+        return " or ".join(_type_name(a) for a in typing.get_args(tp))
     if typing.get_origin(tp) is Literal:
         return "one of " + ", ".join(repr(a) for a in typing.get_args(tp))
     if typing.get_origin(tp) is tuple:

@@ -22,7 +22,13 @@ import numpy as np
 
 from fem.paper_kernels import speed_profile
 
-__all__ = ["SpeedProfile", "FeedForwardTorque", "quadratic_drag", "rope_drag_coefficient"]
+__all__ = [
+    "SpeedProfile",
+    "FeedForwardTorque",
+    "quadratic_drag",
+    "assumed_mass",
+    "rope_drag_coefficient",
+]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -82,25 +88,40 @@ def feedforward_laws(
     every wheel's J / r^2; the bodies' drag and ``rope_drag``, N s^2/m^2, the cable's:
     :func:`rope_drag_coefficient` for the planar cable, 0 for the axial one, which has no
     water).  ``extra_mass`` (kg): more inertia on the line, the planar cable's tangential
-    added mass (0 adds nothing, to the bit)."""
+    added mass (0 adds nothing, to the bit).  ``drive.feedforward_mass`` and
+    ``feedforward_drag`` replace the vehicle's mass and the whole drag coefficient in the law
+    (not in the model): a feed-forward designed for a loop that is not the rig's."""
     driven = [b for b in bodies if b.kind == "pulley" and b.torque == "feedforward"]
     if not driven:
         return {}
     ld = cfg.load
     profile = SpeedProfile(speed=ld.speed, ramp_time=ld.ramp_time, hold_time=ld.hold_time)
     m_eff = (
-        sum(b.mass for b in bodies if b.kind == "mass")
+        sum(assumed_mass(cfg, b) for b in bodies if b.kind == "mass")
         + mu * sum(s.length for s in spans)
         + sum(b.inertia / b.radius**2 for b in bodies if b.kind == "pulley")
         + extra_mass
     )
-    drag = sum(b.drag_coefficient for b in bodies) + rope_drag
+    drag = cfg.drive.feedforward_drag
+    if drag == "model":
+        drag = sum(b.drag_coefficient for b in bodies) + rope_drag
     return {
         body_dof[b.name]["theta"]: FeedForwardTorque(
             profile=profile, radius=b.radius, effective_mass=m_eff, drag_coefficient=drag
         )
         for b in driven
     }
+
+
+def assumed_mass(cfg, body) -> float:
+    """The mass (kg) the feed-forward assumes of a mass ``body``: its own, except the vehicle's
+    (the body ``drive.vehicle`` names) when ``drive.feedforward_mass`` is given, which
+    replaces the vehicle's dry mass (a towing loop's ``vehicle.added_mass``, the water's, is
+    kept: it follows the hull, not the payload)."""
+    m = cfg.drive.feedforward_mass
+    if m == "vehicle" or body.name != cfg.drive.vehicle:
+        return body.mass
+    return m + (cfg.vehicle.added_mass if cfg.system.kind == "towing_loop" else 0.0)
 
 
 def rope_drag_coefficient(cfg, spans, submerged: dict[str, float]) -> float:

@@ -31,7 +31,15 @@ from fem.config import Config
 from fem.loading import FeedForwardTorque, SpeedProfile
 from fem.model import Channel, Evaluation, Field, Layout, announce_compile, span_fields
 
-__all__ = ["PaperModel", "DOF_NAMES", "SEGMENT_NAMES", "effective_mass", "feedforward_torque"]
+__all__ = [
+    "PaperModel",
+    "DOF_NAMES",
+    "SEGMENT_NAMES",
+    "effective_mass",
+    "feedforward_mass",
+    "feedforward_drag",
+    "feedforward_torque",
+]
 
 DOF_NAMES = ("x1", "x2", "x3", "xa1", "xa2", "xa3", "theta_a", "theta_b")
 SEGMENT_NAMES = ("b1", "b2", "a1", "a2", "u1", "u2")
@@ -52,17 +60,34 @@ def segment_matrix(r1: float, r2: float) -> np.ndarray:
     return B
 
 
-def effective_mass(cfg: Config) -> float:
-    """Inertia of the rigid loop reduced to the cable line (kg)."""
+def effective_mass(cfg: Config, vehicle_mass: float | None = None) -> float:
+    """Inertia of the rigid loop reduced to the cable line (kg); ``vehicle_mass`` (kg) in
+    place of ``vehicle.mass`` when given."""
     L_loop = 2.0 * cfg.tank.length
     tw, gw = cfg.towing_wheel, cfg.guide_wheel
     return (
-        cfg.vehicle.mass
+        (cfg.vehicle.mass if vehicle_mass is None else vehicle_mass)
         + cfg.vehicle.added_mass
         + cfg.cable.mu * L_loop
         + tw.inertia / tw.radius**2
         + gw.inertia / gw.radius**2
     )
+
+
+def feedforward_mass(cfg: Config) -> float:
+    """The rigid loop's inertia (kg) as the feed-forward assumes it: :func:`effective_mass`
+    with ``drive.feedforward_mass`` for the vehicle's dry mass when it is given."""
+    m = cfg.drive.feedforward_mass
+    if m == "vehicle":
+        return effective_mass(cfg)
+    return effective_mass(cfg, m)
+
+
+def feedforward_drag(cfg: Config) -> float:
+    """The drag coefficient (N s^2/m^2) the feed-forward assumes: the vehicle's, or
+    ``drive.feedforward_drag`` when it is given."""
+    c = cfg.drive.feedforward_drag
+    return cfg.vehicle.drag_coefficient if c == "model" else c
 
 
 def feedforward_torque(cfg: Config) -> FeedForwardTorque | None:
@@ -75,8 +100,8 @@ def feedforward_torque(cfg: Config) -> FeedForwardTorque | None:
     return FeedForwardTorque(
         profile=profile,
         radius=cfg.towing_wheel.radius,
-        effective_mass=effective_mass(cfg),
-        drag_coefficient=cfg.vehicle.drag_coefficient,
+        effective_mass=feedforward_mass(cfg),
+        drag_coefficient=feedforward_drag(cfg),
     )
 
 
@@ -119,8 +144,8 @@ class PaperModel:
         self.drive = drive_mod.Drive(
             cfg,
             radius=tw.radius,
-            effective_mass=effective_mass(cfg),
-            drag=self.drag,
+            effective_mass=feedforward_mass(cfg),
+            drag=feedforward_drag(cfg),
             ndof=8,
             input_dof=TA,
             wheel=(TA, tw.radius),
@@ -244,7 +269,7 @@ class PaperModel:
                 ld.speed,
                 ld.ramp_time,
                 ld.hold_time,
-                effective_mass(cfg),
+                feedforward_mass(cfg),
                 float(self.torque is not None),
                 float(self.slack),
             ]
