@@ -28,5 +28,5 @@ fi
 export PIP_BREAK_SYSTEM_PACKAGES=1 PIP_ROOT_USER_ACTION=ignore PIP_DISABLE_PIP_VERSION_CHECK=1
 # scikit-sparse 0.5 needs SuiteSparse 7; Debian 12 ships 5.12, which 0.4.16 builds against.
 python -m pip install -q "scikit-sparse==0.4.16"
-python -m pip install -q -e ".[test,dask,cholmod,xarray,opensees]"
-python -c "import sksparse.cholmod, numba, h5py, xarray; print('setup: ok (CHOLMOD, numba, h5py, xarray importable)')"
+python -m pip install -q -e ".[test,dask,cholmod,xarray,opensees,sensitivity]"
+python -c "import sksparse.cholmod, numba, h5py, xarray, SALib; print('setup: ok (CHOLMOD, numba, h5py, xarray, SALib importable)')"

@@ -49,6 +49,16 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "studies.control",
         "drive strategies: ripple, torque, tension, gain map",
     ),
+    "robust": (
+        "studies.robust",
+        "studies.robust",
+        "drive designs against the worst corner of the uncertainty",
+    ),
+    "sensitivity": (
+        "studies.sensitivity",
+        "studies.sensitivity",
+        "Sobol' indices of ripple, tension and torque over the uncertainty",
+    ),
     "sweep": (
         "studies.sweep",
         "studies.sweep",
