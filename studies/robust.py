@@ -207,11 +207,13 @@ class RobustConfig:
 
     @classmethod
     def quick(cls, **kw) -> RobustConfig:
-        """A smaller space, no confirmation on the continuum model."""
+        """The default's last two ramps and its two best shapers, with the encoder's PI
+        (about 85 runs), no two-DOF check and no confirmation on the continuum model."""
         q = dict(
-            ramp_times=(3.2, 3.6, 4.0),
-            shapers=(("zv", 1), ("zvd", 1)),
-            feedback=(("none", 0.0, 0.0), ("pi_wheel", 30000.0, 15000.0)),
+            ramp_times=(4.4, 4.8),
+            shapers=(("zvd", 1), ("zv_box", 3)),
+            feedback=(("pi_wheel", 30000.0, 15000.0),),
+            two_dof=False,
             confirm=(),
         )
         return cls(**(q | kw))
@@ -906,7 +908,8 @@ def tables(path: str | Path) -> str:
 
 def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
     """``robust.png`` beside the file (or in ``fig_dir``): the worst-corner score of every
-    design family against the ramp time, and the chosen design's speed at its worst corner."""
+    design family against the ramp time, and the chosen design's speed over the cruise, at
+    its worst corner and nominal, on the continuum models."""
     import h5py
 
     from studies.figures import _pyplot, save_figure
@@ -936,13 +939,18 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
                 for where, ls in (("nominal", ":"), ("worst", "-")):
                     k = c[f"{name}/{where}"]
                     if "time" in k:
-                        a2.plot(k["time"][()], k["vehicle_speed"][()], ls, lw=0.9,
+                        t, v = k["time"][()], k["vehicle_speed"][()]
+                        # the cruise: after the ramp up, before the ramp down
+                        tr = c.attrs["ramp_time"]
+                        sel = (t >= tr) & (t <= t[-1] - tr)
+                        V = json.loads(f.attrs["config"])["speed"]
+                        a2.plot(t[sel], 100.0 * (v[sel] / V - 1.0), ls, lw=0.9,
                                 label=f"{name[8:]} {where}")  # fmt: skip
             a2.set_title(f"chosen: {c.attrs['label']}, {c.attrs['ramp_time']:g} s ramp", fontsize=8)
             if a2.lines:
                 a2.legend(fontsize=7)
         a2.set_xlabel("time [s]")
-        a2.set_ylabel("vehicle speed [m/s]")
+        a2.set_ylabel("vehicle speed in the cruise, v / V - 1 [%]")
     fig.tight_layout()
     return [save_figure(fig, fig_dir / "robust.png")]
 

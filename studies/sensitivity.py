@@ -56,9 +56,10 @@ OUTPUTS = {
     "peak_tension": ("N", "largest tension anywhere in the loop"),
     "peak_torque": ("N m", "largest |torque| on W1"),
 }
-# the robust study's two-degree-of-freedom drive (docs/control.md, "Robust design")
-DEFAULT_DESIGN = Design(ramp=4.0, shaper="zvd", modes=1, controller="pi_wheel", kp=30000.0,
-                        ki=15000.0)  # fmt: skip
+# the robust study's recommendation (docs/control.md, "Robust design"): ZV of the dominant
+# mode at three frequencies over its range in the box, PI on the encoder, 4.8 s ramp
+DEFAULT_DESIGN = Design(ramp=4.8, shaper="zv_box", modes=3, controller="pi_wheel",
+                        kp=30000.0, ki=15000.0)  # fmt: skip
 
 
 def require_salib():

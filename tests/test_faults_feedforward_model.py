@@ -138,4 +138,5 @@ def test_a_bad_feedforward_mass_on_the_command_line_is_one_line_and_exit_2(tmp_p
     assert run_mod.main(["--out", str(out), "--quiet", "--set=drive.feedforward_mass=0"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: drive.feedforward_mass = 0") and err.count("\n") == 1
+    assert "must be > 0 kg" in err  # the allowed values, not an unknown key
     assert not out.exists()

@@ -17,7 +17,7 @@ from studies.robust import Design, RobustConfig
 # the two-degree-of-freedom design the study recommends (docs/control.md, "Robust design")
 HOLD = 1.0  # s of cruise in the unit tests (the study's default is the whole travel)
 DT = 0.002  # s: the unit tests' step (the study's is 1 ms)
-TWO_DOF = Design(ramp=4.0, shaper="zvd", modes=1, controller="pi_wheel", kp=30000.0, ki=15000.0)
+TWO_DOF = Design(ramp=3.6, shaper="zvd", modes=1, controller="pi_wheel", kp=30000.0, ki=15000.0)
 
 
 def _tiny(tmp_path, **kw) -> RobustConfig:
