@@ -103,7 +103,6 @@ def test_the_worst_corner_of_the_search_is_brute_forces(tmp_path):
     assert "worst corner" in robust.tables(tmp_path / "r.h5")
 
 
-@pytest.mark.slow  # 9 runs of the longest cruise: 10-20 s on the shared machine
 def test_the_two_degree_of_freedom_drive_holds_the_speed_with_the_mass_unknown():
     """Issue 24: shaped feed-forward + PI, vehicle 960 and 1440 kg against the feed-forward's
     1200 kg, at 2 m/s over the whole cruise: ripple <= 0.3 %, mean speed within 0.5 %."""
@@ -135,7 +134,7 @@ def test_a_space_where_nothing_meets_chooses_nothing(tmp_path):
         assert f["designs/meets"][0] == 0 and f["designs/worst_corner"][0] == -1
 
 
-@pytest.mark.slow  # the command's pool and 4 runs of the longest cruise: 13 s
+@pytest.mark.slow  # the command's pool and 4 runs of the longest cruise: 6 s, 13 s loaded
 def test_no_design_that_meets_is_exit_3_with_the_file_written(tmp_path, capsys):
     out = tmp_path / "r.h5"
     # the 2 s ramp: no shaper of the quick space meets the torque and ripple targets there
@@ -161,6 +160,7 @@ def test_no_design_that_meets_is_exit_3_with_the_file_written(tmp_path, capsys):
         (["--ramps", "-1"], "error: --ramps = (-1.0,): must be"),
         (["--workers", "0"], "error: "),
         (["--quick", "--full"], "error: "),
+        (["--quik"], "error: unrecognized arguments: --quik"),
     ],
 )
 def test_bad_options_are_one_line_and_exit_2(tmp_path, capsys, argv, match):

@@ -83,7 +83,7 @@ def test_the_command_refuses_bad_options_with_one_line(tmp_path, capsys):
     assert not out.exists()
 
 
-@pytest.mark.slow  # 16 runs of the longest cruise through a process pool: 20 s here
+@pytest.mark.slow  # 16 runs of the longest cruise through a process pool: 7 s, 20 s loaded
 def test_the_study_writes_indices_of_a_tiny_sample(tmp_path):
     pytest.importorskip("SALib")
     import h5py
@@ -105,3 +105,15 @@ def test_the_study_writes_indices_of_a_tiny_sample(tmp_path):
         assert np.all(np.isfinite(f["indices/ST"][()]))
         assert np.all(np.abs(f["samples/point"][()]) <= 1.0)
     assert sens.plot(out)[0].exists()
+
+
+def test_without_salib_the_command_names_the_extra(tmp_path, capsys, monkeypatch):
+    import sys
+
+    for name in ("SALib", "SALib.sample", "SALib.analyze"):
+        monkeypatch.setitem(sys.modules, name, None)  # import fails as if not installed
+    out = tmp_path / "s.h5"
+    assert sens.main(["--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: SALib is needed") and "[sensitivity]" in err
+    assert err.count("\n") == 1 and not out.exists()
