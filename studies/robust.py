@@ -958,7 +958,8 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
 @interruptible
 def main(argv: Sequence[str] | None = None) -> int:
     """The command line; exit codes: 0 a design meets the targets, 1 failed (the --out
-    file as it was), 2 bad input, 3 no design of the space meets them at every corner."""
+    file as it was), 2 bad input, 3 no design of the space meets them at every corner, or
+    runs failed their energy audit (each counted in a ``warning:`` line)."""
     from studies.cli import (
         EXIT_FAILED,
         USER_ERRORS,
@@ -1033,10 +1034,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"warning: {len(res.warnings)} run warnings (in the file's attribute 'warnings')",
             file=sys.stderr,
         )
+    from studies.run import EXIT_CHECKS_FAILED
+
+    if res.failed_checks:  # as every multi-case study: the metrics are kept, suspect
+        print(
+            f"warning: {res.failed_checks} runs failed their energy audit (attribute "
+            "'failed_checks'; their metrics are suspect)",
+            file=sys.stderr,
+        )
     if res.chosen is None:
         print("error: no design of the space meets the targets at every corner", file=sys.stderr)
-        return 3
-    return 0
+    return EXIT_CHECKS_FAILED if res.chosen is None or res.failed_checks else 0
 
 
 if __name__ == "__main__":
