@@ -3,10 +3,11 @@ loop's uncertainty (issue 24).
 
     python -m studies.robust                 # the 8-DOF search, confirmed on the continuum
     python -m studies.robust --quick         # a smaller design space, no confirmation
-    python -m studies.robust --full --planar # the whole space; the planar cable too
+    python -m studies.robust --full --planar # the whole space (hours); the planar cable too
 
 The design space (:class:`Design`): the ramp time, the shaper (none, ZV, ZVD, EI of the
-1-3 modes of the nominal loop that the unshaped ramp excites most, the controller in it),
+1-3 modes of the nominal loop that the unshaped ramp excites most, the controller in it;
+"ZV box": ZV of the dominant mode at 2-3 frequencies over the range it takes in the box),
 and the feedback (none, PI on the drive wheel's encoder or on the vehicle's speed, with
 their gains).  The uncertainty box (:data:`PARAMETERS`): the tensioners' stiffness and
 damping +-20 %, the vehicle's mass +-20 % unknown to the feed-forward (which keeps the
