@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 import jitcache  # noqa: F401  (Numba's cache folder and fast load, before any kernel)
-from fem import drive, kernels
+from fem import drive, hoist, kernels
 from fem.drive import DriveData
 from fem.kernels import U
 
@@ -37,7 +37,7 @@ __all__ = [
 ]
 
 N_WORK = 7  # torque, applied_force, body_damping, drag, cable_damping, flux, remesh
-N_ENERGY = 3  # kinetic, strain, spring
+N_ENERGY = 4  # kinetic, strain, spring, gravity
 
 
 class Mesh(NamedTuple):
@@ -76,6 +76,7 @@ class Mesh(NamedTuple):
     body_torque: np.ndarray
     full: int  # 1: per-element fields in the records
     drive: DriveData  # the drive of the (first) driven pulley (fem.drive)
+    hoist: hoist.HoistData  # weight along the spans, the drums (fem.hoist, issue 26)
 
 
 # ----------------------------------------------------------------------- shared kernels
@@ -147,7 +148,7 @@ def _strain_density(eps, EA, T0, slack):
 
 @njit(cache=True, _nrt=False)
 def audit_terms(m, t, q, v, energy, power):
-    """Fill energy (kinetic, strain, spring) in J and power (torque, applied_force,
+    """Fill energy (kinetic, strain, spring, gravity) in J and power (torque, applied_force,
     body_damping, drag, cable_damping, flux) in W at (t, q, v) (docs/theory.md, 3.6)."""
     EA, etaA, T0, mu = m.par[0], m.par[1], m.par[2], m.par[3]
     slack, w, o = m.par[4] > 0.0, m.par[5], m.par[6]
@@ -194,7 +195,10 @@ def audit_terms(m, t, q, v, energy, power):
             kin += 0.5 * mu * L / (Ns - 1) * v2
             flux += 0.5 * mu * dL / (Ns - 1) * v2
     spring, body_kin, body_damp, applied, drag, torque = kernels.body_audit(m, t, q, v)
-    energy[0], energy[1], energy[2] = kin + body_kin, strain, spring
+    grav, grav_flux, hold = hoist.audit_terms(m, q, v)
+    flux += grav_flux
+    torque += hold
+    energy[0], energy[1], energy[2], energy[3] = kin + body_kin, strain, spring, grav
     power[0], power[1], power[2] = torque, applied, body_damp
     power[3], power[4], power[5] = drag, damp, flux
 
@@ -513,6 +517,7 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
         hmin = _assemble(m, t, q, v, a, f_int, f_ext, Ma, K, C, M)
     else:
         hmin = _forces_light(m, t, q, v, a, f_int, f_ext, Ma)
+    hoist.add_loads(m, q, f_ext)
     return DOMAIN if hmin <= 0.0 else 0
 
 
@@ -623,6 +628,7 @@ def record(m, t, q, v, a, row):
         row[k_tail + 1] = P
         k = k_len + (N if full else 0)
         L_total += L_span
+    k = hoist.record(m, q, v, row, k)
     row[k] = L_total
     row[k + 1] = mu * L_total
     drive.record(m.drive, t, row, k + 2)

@@ -24,9 +24,9 @@ import numpy as np
 if TYPE_CHECKING:
     import scipy.sparse as sp
 
-from fem import cable_kernels, kernels
+from fem import cable_kernels, hoist, kernels
 from fem import drive as drive_mod
-from fem.config import Config
+from fem.config import Config, initial_of
 from fem.loading import FeedForwardTorque, feedforward_laws
 from fem.model import (
     Channel,
@@ -48,7 +48,7 @@ from fem.topology import (
 __all__ = ["CableModel", "RemeshEvent", "MASS_WEIGHTS"]
 
 # the energy audit's columns (fem.cable_kernels.audit_terms fills them in this order)
-ENERGY_NAMES = ("kinetic", "strain", "spring")
+ENERGY_NAMES = ("kinetic", "strain", "spring", "gravity")
 POWER_NAMES = ("torque", "applied_force", "body_damping", "drag", "cable_damping", "flux")
 
 # (diagonal, off-diagonal) weights of the element mass matrix mu h [[w, o], [o, w]]
@@ -89,7 +89,7 @@ class CableModel:
         A towing loop or a custom topology with ``system.model = "fe"``.
     """
 
-    initial = "unloaded"  # the state initial_state gives (solver.initial; no static solve)
+    initial = "unloaded"  # the class default; an instance has initial_of(cfg) (issue 26)
 
     def __init__(self, cfg: Config) -> None:
         if cfg.cable.kinematics != "axial":
@@ -99,6 +99,9 @@ class CableModel:
             )
         announce_compile(cfg, "cable_kernels")
         self.cfg = cfg
+        self.initial = initial_of(cfg)  # "static" only for a custom system (issue 26)
+        self._static: np.ndarray | None = None
+        self.holding_torque: dict[str, float] = {}
         c = cfg.cable
         self.EA, self.etaA, self.T0, self.mu = c.EA, c.etaA, c.pretension, c.mu
         self.slack = bool(c.slack)
@@ -297,7 +300,58 @@ class CableModel:
             np.array(body_tq, dtype=i64),
             int(self.cfg.output.fields == "full"),
             self.drive.data,
+            self._hoist_data(),
         )
+
+    def _hoist_data(self) -> hoist.HoistData:
+        """Weight along the spans (issue 26) and the drums, for :mod:`fem.hoist`.
+
+        A span's axis is inclined by its ``angle`` (gravity in -y); ``w_net = (mu - rho_w
+        A f) g`` as in the planar model (f: the submerged fraction, smeared along the
+        span). Heights come from the bodies' placement through the spans (fem.placement):
+        any constant would close the audit, these make the potential that of the rig.
+        """
+        import math
+
+        from fem.placement import place_bodies
+
+        env, c = self.cfg.environment, self.cfg.cable
+        weight = self.cfg.system.kind == "custom" and env.gravity != 0.0
+        pos = place_bodies(self.span_cfgs)[0] if weight else {}
+        load = np.zeros(len(self.spans))
+        wy0 = np.zeros(len(self.spans))
+        for k, s in enumerate(self.span_cfgs):
+            sa = math.sin(s.angle)
+            if not weight or abs(sa) <= 1e-12:  # horizontal: no weight along the axis
+                continue
+            w_net = (self.mu - env.water_density * c.area * s.submerged) * env.gravity
+            load[k] = -w_net * sa
+            wy0[k] = w_net * pos[s.start][1]
+        self.span_load = load
+        i64 = np.int64
+        drums = self.drums
+        held = self._held()
+        return hoist.HoistData(
+            load,
+            wy0,
+            int(np.any(load != 0.0)),
+            np.array([d[1] for d in drums], dtype=i64),
+            np.array([d[2] for d in drums], dtype=i64),
+            np.array([d[0].stored_length for d in drums]),
+            np.array([self.span_cfgs[d[1]].length for d in drums]),
+            np.array(held, dtype=i64),
+            np.zeros(len(held)),  # set by static_state
+        )
+
+    @property
+    def drums(self) -> list[tuple]:
+        """(body, span index, 0 at the span's start / 1 at its end) of every drum."""
+        out = []
+        for b in self.bodies:
+            if b.kind == "pulley" and b.stored_length > 0.0:
+                k = next(i for i, s in enumerate(self.span_cfgs) if b.name in (s.start, s.end))
+                out.append((b, k, int(self.span_cfgs[k].end == b.name)))
+        return out
 
     def _neighbour_positions(self) -> tuple[np.ndarray, np.ndarray]:
         """CSC positions of (d, d + 1) and (d + 1, d) for every DOF d (-1: not stored)."""
@@ -348,6 +402,18 @@ class CableModel:
                         f"spans/{s.name}/element_length", "m", "reference length of each element", N
                     )
                 )
+        for b, _, _ in self.drums:
+            fields += [
+                Field(f"{b.name}/stored_length", "m", "rope stored on the drum"),
+                Field(f"{b.name}/free_length", "m", "reference length of the drum's span"),
+                Field(f"{b.name}/tension", "N", "tension at the drum's tangent point"),
+                Field(
+                    f"{b.name}/energy_flux",
+                    "W",
+                    "energy carried through the tangent point by the rope wound on or paid off",
+                ),
+                Field(f"{b.name}/paid_out", "m", "rope paid out since t = 0"),
+            ]
         fields += [
             Field("conservation/cable_length", "m", "total reference cable length"),
             Field("conservation/cable_mass", "kg", "total cable mass"),
@@ -391,19 +457,93 @@ class CableModel:
         return pretension_floor(self.ndof, self.n_body, self.T0)
 
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """Undeformed (uniform pretension), cable at rest, bodies at their initial velocity.
+        """The state at t = 0 (``self.initial``): undeformed (uniform pretension) or, for
+        "static", the equilibrium under the weights and the bodies' forces
+        (:meth:`static_state`); the cable at rest, bodies at their initial velocity.
 
         A body started with a velocity while the cable is at rest is a velocity step at
         its end of the span (the wave-transit problem of docs/verification.md).  Also
         resets the drive's controller to its state at t = 0.
         """
+        q = np.zeros(self.ndof)
+        if self.initial == "static":
+            if self._static is None:
+                self._static = self.static_state()
+            q = self._static.copy()
         v = np.zeros(self.ndof)
         for b in self.bodies:
             bd = self.body_dof[b.name]
             if b.initial_velocity:
                 v[bd["theta" if b.kind == "pulley" else "x"]] = b.initial_velocity
         self.drive.reset(v)  # a run starts here: the controller's state at t = 0
-        return np.zeros(self.ndof), v
+        return q, v
+
+    def static_state(self) -> np.ndarray:
+        """The static equilibrium at t = 0, cable at rest (issue 26), by Newton on K.
+
+        The driven pulleys (``torque = "feedforward"``) are held, as a drive holds its load
+        before it starts: the torque that holds each becomes a constant torque on it from
+        t = 0 on (added to the body's constant forces, :attr:`holding_torque` in N m), so
+        the run starts at rest; the feed-forward of [load] then adds the inverse dynamics
+        of the motion. Every other DOF is free. The axial model is linear in q but for the
+        lengths of the end elements at a wheel, which the held rotations keep: Newton
+        converges in one or two corrections.
+
+        Raises
+        ------
+        ValueError
+            If the free DOFs have no equilibrium (a rigid mode that the loads drive: an
+            undriven wheel between unequal weights).
+        """
+        import scipy.sparse.linalg as spla
+
+        held = self._held()
+        free = np.setdiff1d(np.arange(self.ndof), held)
+        q, v = np.zeros(self.ndof), np.zeros(self.ndof)
+        scale = max(self.T0, 1.0)
+        for _ in range(20):
+            f_int, f_ext, _, K, _, _ = self._evaluate(0.0, q, v)
+            r = f_int - f_ext
+            if np.max(np.abs(r[free]), initial=0.0) <= 1e-11 * max(scale, np.abs(f_ext).max()):
+                break
+            Kf = self._csc(K)[free][:, free].tocsc()
+            try:
+                dq = spla.splu(Kf).solve(-r[free])
+            except RuntimeError:
+                dq = np.full(len(free), np.nan)
+            if not np.all(np.isfinite(dq)):
+                raise ValueError(
+                    "solver.initial = 'static': the system has no static equilibrium at t = 0 "
+                    "(a free rigid motion under its weights: drive the wheel, torque = "
+                    "'feedforward', to hold it, or start with solver.initial = 'unloaded')"
+                )
+            q[free] += dq
+        else:
+            raise ValueError("solver.initial = 'static': Newton did not converge in 20 steps")
+        for b in self.bodies:
+            th = self.body_dof[b.name].get("theta")
+            if th in held:
+                self.f_const[th] += r[th]
+                self.holding_torque[b.name] = float(r[th])
+                # the weight of the rope a wheel winds on leaves its load: the holding
+                # torque follows it, -+ r^2 times the axial load per length of each span
+                # that starts (ends) at the wheel, whatever the wraps (docs/theory.md, 3.7)
+                loads = [
+                    self.span_load[k] * (1.0 if s.start == b.name else -1.0)
+                    for k, s in enumerate(self.span_cfgs)
+                    if b.name in (s.start, s.end)
+                ]
+                gain = -(b.radius**2) * float(sum(loads))
+                self._mesh.hoist.hold_gain[held.index(th)] = gain
+        return q
+
+    def _held(self) -> list[int]:
+        """The rotation DOFs of the driven pulleys: held in the static start."""
+        return [
+            self.body_dof[b.name]["theta"]
+            for b in self.bodies
+            if b.kind == "pulley" and b.torque == "feedforward"
+        ]
 
     def applied_torque(self, t: float) -> np.ndarray:
         """Torque on each DOF at t (N m): nonzero on the driven pulleys."""

@@ -702,9 +702,25 @@ class Body:
     initial_velocity: float = 0.0  # m/s (mass) or rad/s (pulley) at t = 0
     transverse: Literal["guided", "free"] = "guided"  # mass, planar cable only
     volume: float = 0.0  # m^3, displaced volume of a free mass (buoyancy)
+    # a drum (issue 26): a pulley on one span with rope wound on it; 0: an ordinary pulley
+    stored_length: float = 0.0  # m, rope on the drum at t = 0
+    min_length: float = 0.0  # m, drum: shortest free span (0: two elements of its mesh)
 
     def __post_init__(self) -> None:
         _finite(self)
+        _non_negative(self, "stored_length", "min_length")
+        _check(
+            self.stored_length == 0.0 or self.kind == "pulley",
+            "stored_length",
+            self.stored_length,
+            f"0 for a {self.kind}: only a pulley is a drum",
+        )
+        _check(
+            self.min_length == 0.0 or self.stored_length > 0.0,
+            "min_length",
+            self.min_length,
+            "0 unless stored_length > 0 (the minimum free length is a drum's)",
+        )
         _check(
             self.transverse in ("guided", "free"),
             "transverse",
@@ -930,10 +946,13 @@ class Config:
                     "0 with cable.kinematics = 'axial' (a time-varying body force is a "
                     "planar-cable option)",
                 )
-            if self.cable.kinematics == "planar":  # the spans' angles place the bodies
+            # the spans' angles place the bodies; an axial system whose spans are all at
+            # angle 0 is not placed (its loops were given before spans had an inclination)
+            if self.cable.kinematics == "planar" or any(s.angle != 0.0 for s in self.spans):
                 from fem.placement import check_closure
 
                 check_closure(self.spans)
+            _check_drums(self)
             used = {s.start for s in self.spans} | {s.end for s in self.spans}
             for i, b in enumerate(self.bodies):
                 _check(
@@ -965,11 +984,14 @@ class Config:
                 "solver.dt)",
             )
         _check(
-            self.solver.initial != "static" or self.cable.kinematics == "planar",
+            self.solver.initial != "static"
+            or self.cable.kinematics == "planar"
+            or (self.system.kind == "custom" and self.system.model == "fe"),
             "solver.initial",
             "static",
-            "'unloaded' or 'auto' unless cable.kinematics = 'planar' (the axial cable and "
-            "the 8-DOF model have no static solve: they start straight at the pretension)",
+            "'unloaded' or 'auto' unless cable.kinematics = 'planar' or system.kind = "
+            "'custom' (the axial towing loop and the 8-DOF model have no static solve: they "
+            "start straight at the pretension)",
         )
         _check_used(self)
         _check_travel(self)
@@ -1023,7 +1045,9 @@ def initial_of(cfg: Config) -> str:
     """The initial state a run of ``cfg`` starts from, "static" or "unloaded":
     ``solver.initial`` unless it is "auto", which is
 
-    * "unloaded" for the axial cable and the 8-DOF model (their only start);
+    * "unloaded" for the 8-DOF model and the axial towing loop (their only start), and
+      for an axial custom system without weight along its spans; "static" for one with
+      (an inclined span and gravity: :func:`axial_weight`);
     * "static" for the planar towing loop (its spans hang at rest, as the validation case
       starts);
     * for a planar custom system, "static" with gravity (the spans' weight is carried at
@@ -1033,11 +1057,97 @@ def initial_of(cfg: Config) -> str:
     """
     if cfg.solver.initial != "auto":
         return cfg.solver.initial
-    if cfg.system.model != "fe" or cfg.cable.kinematics != "planar":
+    if cfg.system.model != "fe":
         return "unloaded"
+    if cfg.cable.kinematics != "planar":
+        # an axial custom system with weight along a span starts where it hangs at rest
+        # (issue 26): unloaded, its weight would act suddenly at t = 0
+        return "static" if axial_weight(cfg) else "unloaded"
     if cfg.system.kind == "towing_loop" or cfg.environment.gravity != 0.0:
         return "static"
     return "unloaded"
+
+
+def axial_weight(cfg: Config) -> bool:
+    """Whether an axial custom system carries weight along a span: gravity on and a span
+    inclined (``angle`` not a multiple of pi), the issue-26 road."""
+    if cfg.system.kind != "custom" or cfg.environment.gravity == 0.0:
+        return False
+    return any(abs(math.sin(s.angle)) > 1e-12 for s in cfg.spans)
+
+
+def _span_elements(cfg: Config, span: Span) -> int:
+    """fem.topology.elements_of, which imports this module."""
+    if span.elements:
+        return span.elements
+    if cfg.mesh.element_length > 0.0:
+        return max(2, int(round(span.length / cfg.mesh.element_length)))
+    return cfg.mesh.elements_per_span
+
+
+def drum_hauls_in(span: Span, drum: str) -> bool:
+    """Whether a positive rotation of ``drum`` winds ``span`` on (shortens it): the span's
+    end at the drum with ``end_wrap = 1``, or its start with ``start_wrap = -1``."""
+    return span.end_wrap == 1 if span.end == drum else span.start_wrap == -1
+
+
+def _check_drums(cfg: Config) -> None:
+    """A drum (a pulley with ``stored_length``) is on one span, its minimum free length is at
+    least two of the span's initial elements and below the span's length, and a drum
+    driven along [load]'s profile neither winds the span below that minimum nor pays out
+    more than it stores within the run: refused with the time it would happen, found as
+    :func:`_check_travel` finds it (the profile's travel grows with t: bisection)."""
+    for i, b in enumerate(cfg.bodies):
+        if b.stored_length == 0.0:
+            continue
+        spans = [s for s in cfg.spans if b.name in (s.start, s.end)]
+        _check(
+            len(spans) == 1,
+            f"bodies[{i}].stored_length",
+            b.stored_length,
+            f"0 unless the pulley is on exactly one span (a drum): {b.name!r} is on {len(spans)}",
+        )
+        sp = spans[0]
+        n = _span_elements(cfg, sp)
+        two = 2.0 * sp.length / n
+        lmin = b.min_length if b.min_length > 0.0 else two
+        _check(
+            b.min_length == 0.0 or two * (1.0 - 1e-9) <= b.min_length < sp.length,
+            f"bodies[{i}].min_length",
+            b.min_length,
+            f"0 or in [{two:.6g}, {sp.length:.6g}) m: at least two elements of span "
+            f"{sp.name!r} ({n} elements of {sp.length / n:.6g} m at t = 0) and below its "
+            "length",
+        )
+        ld = cfg.load
+        if b.torque != "feedforward" or ld.speed <= 0.0:
+            continue
+        haul = drum_hauls_in(sp, b.name)
+        room = sp.length - lmin if haul else b.stored_length
+        t_end = cfg.solver.t_end
+        travel = reference_travel(t_end, ld.speed, ld.ramp_time, ld.hold_time)
+        if travel <= room * (1.0 + 1e-9):
+            continue
+        lo, hi = 0.0, t_end
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if reference_travel(mid, ld.speed, ld.ramp_time, ld.hold_time) < room:
+                lo = mid
+            else:
+                hi = mid
+        what = (
+            f"winds span {sp.name!r} in to its minimum length {lmin:.6g} m"
+            if haul
+            else f"pays out all of its stored {b.stored_length:.6g} m"
+        )
+        key = f"bodies[{i}].min_length" if haul else f"bodies[{i}].stored_length"
+        value = b.min_length if haul else b.stored_length
+        raise ValueError(
+            f"{key} = {value!r}: drum {b.name!r} {what} at t = {hi:.6g} s, before "
+            f"solver.t_end = {t_end:g} s ([load]'s speed profile moves {travel:.6g} m of rope "
+            f"by t_end, {room:.6g} m is available): shorten load.hold_time, load.speed or "
+            "solver.t_end" + ("" if haul else ", or store more rope")
+        )
 
 
 def _check_count(key: str, n: int, most: int) -> None:
@@ -1170,10 +1280,16 @@ def _check_used(cfg: Config) -> None:
         model = "the axial cable (cable.kinematics = 'axial')"
     if paper or cfg.cable.kinematics == "axial":
         why = f"{model} ignores it; the planar cable reads it (cable.kinematics = 'planar')"
+        # an axial custom system reads gravity along its spans, inclined by their angle
+        # (issue 26); the towing loop's runs are horizontal, so gravity does nothing there
+        axial_custom = not paper and cfg.system.kind == "custom"
         for sec, keys in PLANAR_KEYS.items():
+            if axial_custom and sec == "environment":
+                continue
             refuse(getattr(cfg, sec), getattr(base, sec), f"{sec}.", keys, why)
         for i, sp in enumerate(cfg.spans):
-            refuse(sp, None, f"spans[{i}].", PLANAR_SPAN_KEYS, why)
+            keys = () if axial_custom else PLANAR_SPAN_KEYS
+            refuse(sp, None, f"spans[{i}].", keys, why)
         for i, b in enumerate(cfg.bodies):
             refuse(b, None, f"bodies[{i}].", PLANAR_BODY_KEYS, why)
     elif cfg.system.kind == "towing_loop" and cfg.vehicle.transverse == "guided":

@@ -98,8 +98,12 @@ def test_a_custom_system_refuses_the_towing_loops_sections():
 
 def test_a_custom_systems_planar_keys_are_refused_on_the_axial_cable():
     flat = ["cable.drag_normal=1.2", "cable.drag_tangential=0.01", "environment.gravity=9.81"]
-    with pytest.raises(ValueError, match=r"^spans\[1\]\.angle = 3\.14159.*axial cable"):
-        config.load(BELT, ["cable.kinematics=axial", *flat])
+    # since issue 26 the axial cable reads a custom system's span angles (the weight along
+    # inclined spans) and gravity; the water's drag stays the planar cable's
+    cfg = config.load(BELT, ["cable.kinematics=axial", *flat])
+    assert cfg.spans[1].angle == pytest.approx(3.14159, abs=1e-5)
+    with pytest.raises(ValueError, match=r"^cable\.drag_normal = 2\.0: .*axial cable"):
+        config.load(BELT, ["cable.kinematics=axial", *flat, "cable.drag_normal=2"])
 
 
 def test_studies_that_set_such_keys_deliberately_still_build(tmp_path):

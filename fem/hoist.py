@@ -1,0 +1,186 @@
+"""Numba kernels of the axial model's weight along its spans and of its drums (issue 26).
+
+Gravity along a span (docs/theory.md, section 3.7): a span inclined at ``angle`` (its axis
+start -> end, counterclockwise from +x; gravity acts in -y) carries the axial load
+``-w_net sin(angle)`` per unit reference length, ``w_net = (mu - rho_w A f) g`` (f: the
+span's submerged fraction, as in the planar model), as consistent nodal loads: half an
+element's on each of its nodes, mapped to the DOFs like the node's displacement. Its
+potential is ``sum_e w_net h y_bar`` (``y_bar``: the element's mean height), and the
+material that crosses a tangent point carries potential with it: a flux term of the audit.
+
+A drum is a pulley on one span (:class:`fem.config.Body` ``stored_length``): its records
+are the rope stored on it, the span's free (reference) length and the energy flux carried
+through its tangent point.
+
+These functions take the axial model's :class:`fem.cable_kernels.Mesh` ``m`` and read
+``m.hoist``; :mod:`fem.cable_kernels` calls them, and nothing here imports it.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+import jitcache  # noqa: F401  (Numba's cache folder and fast load, before any kernel)
+from fem import kernels
+
+__all__ = ["HoistData", "add_loads", "audit_terms", "record", "DRUM_WIDTH"]
+
+DRUM_WIDTH = 5  # record channels per drum: stored, free length, tension, flux, paid out
+
+
+class HoistData(NamedTuple):
+    """Weight along the spans and the drums of an axial model (fem.cable_model)."""
+
+    span_load: np.ndarray  # (n_spans,) N/m, axial load per reference length, -w_net sin(a)
+    span_wy0: np.ndarray  # (n_spans,) N, w_net times the height of the span's S = 0 point
+    on: int  # 1: some span carries weight
+    drum_span: np.ndarray  # (n_drums,) the drum's span
+    drum_end: np.ndarray  # (n_drums,) 0: the drum is at the span's start, 1: at its end
+    drum_stored: np.ndarray  # (n_drums,) m, rope stored at t = 0
+    drum_length: np.ndarray  # (n_drums,) m, the span's reference length at t = 0
+    # the driven pulleys' holding torque that follows the weight of the rope they wind on
+    # or pay off (static start only): torque gain * theta on each, N m
+    hold_dof: np.ndarray  # (n_driven,) theta DOFs
+    hold_gain: np.ndarray  # (n_driven,) N m/rad, -r^2 sum of the axial loads of its spans
+
+
+@njit(cache=True, _nrt=False)
+def _node(m, n, q, v):
+    """(u, S, dS) of node n: displacement, reference coordinate and its rate."""
+    u = 0.0
+    S = m.node_s0[n]
+    dS = 0.0
+    for k in range(2):
+        d = m.node_dof[n, k]
+        if d >= 0:
+            u += m.node_u[n, k] * q[d]
+            S += m.node_s[n, k] * q[d]
+            dS += m.node_s[n, k] * v[d]
+    return u, S, dS
+
+
+@njit(cache=True, _nrt=False)
+def _add_nodal(m, n, f, f_ext):
+    """Add the axial nodal load f (N) of node n to the DOFs that move it."""
+    for k in range(2):
+        d = m.node_dof[n, k]
+        if d >= 0:
+            f_ext[d] += m.node_u[n, k] * f
+
+
+@njit(cache=True, _nrt=False)
+def add_loads(m, q, f_ext):
+    """Add each span's weight along its axis to ``f_ext``: half of ``load h`` on each node
+    of every element, the consistent load of linear elements for a uniform load."""
+    g = m.hoist
+    if g.on == 0:
+        return
+    for k in range(g.hold_dof.shape[0]):
+        d = g.hold_dof[k]
+        f_ext[d] += g.hold_gain[k] * q[d]
+    for s in range(m.span_e0.shape[0]):
+        w = g.span_load[s]
+        if w == 0.0:
+            continue
+        n0, Ns = m.span_n0[s], m.span_N[s]
+        for k in range(Ns):
+            _, Si, _ = _node(m, n0 + k, q, q)
+            _, Sj, _ = _node(m, n0 + k + 1, q, q)
+            half = 0.5 * w * (Sj - Si)
+            _add_nodal(m, n0 + k, half, f_ext)
+            _add_nodal(m, n0 + k + 1, half, f_ext)
+
+
+@njit(cache=True, _nrt=False)
+def _element_terms(m, s, k, q, v):
+    """(potential, flux) of element k of span s: ``h (w y0 - load xi_bar)`` and its rate
+    less the work of the nodal loads (the material that the element gains or loses at a
+    tangent point brings its potential)."""
+    g = m.hoist
+    n0 = m.span_n0[s]
+    ui, Si, dSi = _node(m, n0 + k, q, v)
+    uj, Sj, dSj = _node(m, n0 + k + 1, q, v)
+    h, dh = Sj - Si, dSj - dSi
+    xbar = 0.5 * (Si + ui + Sj + uj)  # the element's mean position on the axis, m
+    w0, load = g.span_wy0[s], g.span_load[s]
+    pot = h * (w0 - load * xbar)
+    flux = dh * (w0 - load * xbar) - load * h * 0.5 * (dSi + dSj)
+    return pot, flux
+
+
+@njit(cache=True, _nrt=False)
+def audit_terms(m, q, v):
+    """(potential, flux, holding power) of the weight along every span, J, W and W (docs/
+    theory.md, 3.7): the last is the power of the holding torques that follow it."""
+    g = m.hoist
+    pot = 0.0
+    flux = 0.0
+    hold = 0.0
+    if g.on == 0:
+        return pot, flux, hold
+    for k in range(g.hold_dof.shape[0]):
+        d = g.hold_dof[k]
+        hold += g.hold_gain[k] * q[d] * v[d]
+    for s in range(m.span_e0.shape[0]):
+        if g.span_load[s] == 0.0 and g.span_wy0[s] == 0.0:
+            continue
+        for k in range(m.span_N[s]):
+            p, f = _element_terms(m, s, k, q, v)
+            pot += p
+            flux += f
+    return pot, flux, hold
+
+
+@njit(cache=True, _nrt=False)
+def _drum_flux(m, s, k, q, v):
+    """Energy flux (W) through the tangent point of element k of span s: strain, kinetic
+    and potential energy carried by the material wound on or paid off (3.6, 3.7)."""
+    EA, etaA, T0, mu = m.par[0], m.par[1], m.par[2], m.par[3]
+    slack, w, o = m.par[4] > 0.0, m.par[5], m.par[6]
+    n0 = m.span_n0[s]
+    i, j = n0 + k, n0 + k + 1
+    ui, Si, dSi = _node(m, i, q, v)
+    uj, Sj, dSj = _node(m, j, q, v)
+    vi, _, _ = _node(m, i, v, v)
+    vj, _, _ = _node(m, j, v, v)
+    h, dh = Sj - Si, dSj - dSi
+    eps = (uj - ui) / h
+    deps = (vj - vi - eps * dh) / h
+    N, _ = kernels.tension(eps, deps, EA, etaA, T0, slack)
+    if slack and T0 + EA * eps <= 0.0:
+        wd = -0.5 * T0 * T0 / EA
+    else:
+        wd = T0 * eps + 0.5 * EA * eps * eps
+    form = 0.5 * mu * (w * (vi * vi + vj * vj) + 2.0 * o * vi * vj)
+    flux = (wd - N * eps) * dh + dh * form
+    if m.hoist.on != 0:
+        flux += _element_terms(m, s, k, q, v)[1]
+    return N, flux
+
+
+@njit(cache=True, _nrt=False)
+def record(m, q, v, row, k):
+    """Write each drum's channels from ``row[k]`` on; returns the next free index.
+
+    Per drum: the rope stored on it, the span's free reference length, the tension at
+    its tangent point, the energy flux through that point and the rope paid out since
+    t = 0 (m, m, N, W, m)."""
+    g = m.hoist
+    for d in range(g.drum_span.shape[0]):
+        s = g.drum_span[d]
+        n0, Ns = m.span_n0[s], m.span_N[s]
+        _, Sa, _ = _node(m, n0, q, v)
+        _, Sb, _ = _node(m, n0 + Ns, q, v)
+        paid = (Sb - Sa) - g.drum_length[d]
+        el = 0 if g.drum_end[d] == 0 else Ns - 1
+        N, flux = _drum_flux(m, s, el, q, v)
+        row[k] = g.drum_stored[d] - paid
+        row[k + 1] = Sb - Sa
+        row[k + 2] = N
+        row[k + 3] = flux
+        row[k + 4] = paid
+        k += DRUM_WIDTH
+    return k
