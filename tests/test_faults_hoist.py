@@ -1,0 +1,310 @@
+"""Issue 26: the rope's weight along inclined spans of the axial model, drums that wind a
+span on or pay it off, and the refusals that go with them (docs/reliability.md, "(issue
+26)"; docs/theory.md, 3.7).
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fem import config
+from fem.cable_model import CableModel
+from studies.exact.axial import TipMassBar
+
+ROOT = Path(__file__).resolve().parents[1]
+HOIST = ROOT / "data" / "examples" / "hoist.toml"
+DOWN = -math.pi / 2  # a span's axis straight down
+
+# the hoist example's rope (data/examples/hoist.toml): EA = 1.16e8 N, 9.4 kg/m
+E, A, RHO = 1.0e11, 1.16e-3, 8100.0
+MU = RHO * A
+G = 9.81
+
+
+def hanging(
+    length=50.0, n=5, mass=1000.0, submerged=0.0, top="anchor", wrap=-1, speed=0.0, sets=None
+) -> dict:
+    """A rope straight down from ``top`` (an anchor, or a drum on a fixed axle) to a skip
+    whose weight is its constant force (its coordinate points down the span); ``sets``:
+    dotted keys to change."""
+    sets = dict(sets or {})
+    if top == "anchor":
+        first = {"name": "top", "kind": "anchor"}
+    else:
+        first = {
+            "name": "top",
+            "kind": "pulley",
+            "radius": 1.0,
+            "inertia": 500.0,
+            "torque": "feedforward",
+            "stored_length": sets.pop("top.stored_length", 100.0),
+        }
+    d = {
+        "system": {"kind": "custom", "model": "fe"},
+        "cable": {
+            "youngs_modulus": E,
+            "area": A,
+            "density": RHO,
+            "retardation_time": 2.0e-3,
+            "pretension": mass * G,
+            "slack": False,
+        },
+        "environment": {"gravity": G},
+        "load": {"speed": speed, "ramp_time": 0.5, "hold_time": 0.5},
+        "solver": {"dt": 2.0e-3, "t_end": 1.5, "alpha": -0.05},
+        "mesh": {"elements_per_span": n},
+        "output": {"every": 5},
+        "bodies": [first, {"name": "skip", "kind": "mass", "mass": mass, "force": mass * G}],
+        "spans": [
+            {
+                "name": "rope",
+                "start": "top",
+                "end": "skip",
+                "length": length,
+                "angle": DOWN,
+                "submerged": submerged,
+                "start_wrap": wrap,
+            }
+        ],
+    }
+    for key, value in sets.items():
+        sec, k = key.split(".")
+        target = d["bodies"][0] if sec == "top" else d.setdefault(sec, {})
+        target[k] = value
+    return d
+
+
+def _run(d: dict):
+    from studies.run import run
+
+    return run(config.from_dict(d))
+
+
+# ------------------------------------------------------------------ weight along a span
+
+
+@pytest.mark.parametrize("submerged", [0.0, 0.5])
+def test_a_hanging_rope_carries_its_weight_linearly_with_depth(submerged):
+    """Statics: T(s) = T_end + w s with w = (mu - rho_w A f) g, exactly. Linear elements
+    with consistent loads give the exact nodal displacements of a uniform load, so each
+    element's (constant) tension is the exact one at its midpoint."""
+    L, n, M = 50.0, 5, 1000.0
+    model = CableModel(config.from_dict(hanging(L, n, M, submerged)))
+    assert model.initial == "static"  # "auto": a custom system with weight starts at rest
+    q, v = model.initial_state()
+    T = model.channels(0.0, q, v, np.zeros_like(q))["spans/rope/tension"].value
+    w = (MU - 1000.0 * A * submerged) * G
+    depth = L - (np.arange(n) + 0.5) * L / n  # element midpoints, above the skip
+    # round-off of the static solve and of the tension from strains of order 1e-4
+    np.testing.assert_allclose(T, M * G + w * depth, rtol=1e-10)
+    # and the start is at rest: M a = 0 there (no residual force on any DOF)
+    f_int, f_ext, *_ = model._evaluate(0.0, q, v)
+    assert np.abs(f_int - f_ext).max() <= 1e-9 * M * G
+
+
+def test_the_axial_and_planar_models_agree_on_a_vertical_span():
+    """The planar cable has had gravity all along: on a straight vertical span its static
+    tensions are the axial model's (the rope hangs straight, nothing transverse acts)."""
+    d = hanging(40.0, 4, 500.0)
+    axial = CableModel(config.from_dict(d))
+    q, v = axial.initial_state()
+    Ta = axial.channels(0.0, q, v, np.zeros_like(q))["spans/rope/tension"].value
+    from fem.planar_model import PlanarModel
+
+    d["cable"]["kinematics"] = "planar"
+    planar = PlanarModel(config.from_dict(d))
+    qp, vp = planar.initial_state()
+    row = np.zeros(planar.record_width)
+    planar.kernels[3](planar.data, 0.0, qp, vp, np.zeros_like(qp), row)
+    Tp = planar.layout.channels(row)["spans/rope/tension"].value
+    # the planar element is geometrically exact: its tension is that of the chord, which
+    # on a straight span is the axial strain to round-off of the static Newton solve
+    np.testing.assert_allclose(Ta, Tp, rtol=1e-9)
+
+
+def test_the_static_start_holds_a_hoist_at_rest():
+    """A drum with no motion asked of it ([load] speed 0): the static start and the holding
+    torque it hands to the drum keep everything at rest (before issue 26 the rope's weight
+    did not exist and a span's angle was refused on the axial cable)."""
+    res = _run(hanging(200.0, 6, top="drum"))
+    d = res.data
+    for k in ("skip/velocity", "top/rate"):
+        assert np.abs(d[k]).max() <= 1e-9  # round-off of the equilibrium: nothing drives
+    # the holding torque: the tension at the drum, skip plus all of the hanging rope
+    model = CableModel(config.from_dict(hanging(200.0, 6, top="drum")))
+    model.initial_state()
+    assert model.holding_torque["top"] == pytest.approx(1.0 * (1000.0 + MU * 200.0) * G, rel=1e-12)
+
+
+@pytest.mark.parametrize("wrap", [-1, 1], ids=["hoisting", "lowering"])
+def test_a_drum_winds_its_span_on_and_pays_it_out_and_the_audit_closes(wrap):
+    """The free span's length follows the drum (S_T = S_T0 - w r theta: the length changes
+    by w r theta, the stored length by as much the other way), the skip follows the speed
+    profile to within the rope's stretch (the holding torque follows the rope wound on),
+    and the energy audit, with the flux of strain, kinetic and potential energy through
+    the drum's tangent point, closes to the examples' bound (tests/test_examples.py)."""
+    # peak acceleration V pi / (2 t_r) = 3.1 m/s^2: the rope stays taut
+    sets = {"load.ramp_time": 1.0, "load.hold_time": 1.0, "solver.t_end": 3.0}
+    d = hanging(60.0, 6, top="drum", wrap=wrap, speed=2.0, sets=sets)
+    res = _run(d)
+    assert res.status == "complete"
+    D = res.data
+    r, L0, stored0 = 1.0, 60.0, 100.0
+    paid = wrap * r * D["top/angle"]
+    np.testing.assert_allclose(D["top/paid_out"], paid, atol=1e-9 * L0)  # round-off
+    np.testing.assert_allclose(D["top/free_length"], L0 + paid, atol=1e-9 * L0)
+    np.testing.assert_allclose(D["top/stored_length"], stored0 - paid, atol=1e-9 * L0)
+    assert abs(D["top/paid_out"][-1]) == pytest.approx(2.0 * 2.0, rel=0.02)  # V (t_r + t_h)
+    from fem.loading import SpeedProfile
+
+    prof = SpeedProfile(speed=2.0, ramp_time=1.0, hold_time=1.0)
+    ref = np.array([prof(t)[0] for t in res.time])
+    # the skip's coordinate points down: hoisting (wrap -1) moves it by -x_ref, lowering by
+    # +x_ref;
+    # it lags by the change of the rope's stretch (T L / EA: about 4 mm here) and the
+    # open-loop feed-forward's misses (the rope's inertia as its length changes)
+    x = D["skip/position"] - D["skip/position"][0]
+    assert np.abs(x - wrap * ref).max() <= 0.05
+    s = res.summary
+    assert abs(s["audit_residual"]) <= 1e-6 * s["audit_input_work"]
+    # the drum's flux is the audit's flux (the only tangent point)
+    assert np.abs(D["top/energy_flux"]).max() > 0.0
+
+
+def test_a_span_wound_down_to_two_elements_stays_stable():
+    """The mesh keeps its N elements as the span shrinks (docs/theory.md, 3.7): [load]
+    winds 35.8 m of a 40 m span on (the minimum, two of its 20 initial elements, is 4 m);
+    the open-loop feed-forward stops 0.38 m short, at 4.58 m, elements of 0.23 m. The span
+    remeshes all the way (85 times), nothing slackens or blows up, the audit closes."""
+    sets = {"load.ramp_time": 1.0, "load.hold_time": 7.95, "solver.t_end": 10.0}
+    res = _run(hanging(40.0, 20, top="drum", wrap=-1, speed=4.0, sets=sets))
+    D = res.data
+    assert res.status == "complete"
+    assert 4.0 < D["top/free_length"][-1] < 5.0  # within 1 m of two elements (4 m)
+    assert D["spans/rope/slack_count"].max() == 0
+    assert np.isfinite(D["spans/rope/tension_max"]).all()
+    # the peak tension is the static one plus the ramps' inertia (3.1 m/s^2 on 1.4 t)
+    assert D["spans/rope/tension_max"].max() < 2.0 * (1000.0 + MU * 40.0) * G
+    assert len(res.remesh) > 20
+    s = res.summary
+    assert abs(s["audit_residual"]) <= 1e-6 * s["audit_input_work"]  # measured 2.3e-9
+
+
+# ------------------------------------------------------------------------- the skip's bounce
+
+
+def test_the_skips_bounce_is_the_tip_mass_bars_at_each_length():
+    """The hoist's fundamental axial frequency with the drum held (an anchor at the top):
+    the tip-mass bar's beta tan beta = rho A L / M (studies/exact/axial.py), at three
+    lengths of the hoist's wind; the error falls at the scheme's second order in h."""
+    M = 1.0e4
+    for L in (100.0, 300.0, 520.0):
+        exact = TipMassBar(E=E, rho=RHO, A=A, L=L, m=M).frequencies(1)[0] / (2 * math.pi)
+        errs, hs = [], []
+        for n in (4, 8, 16):
+            model = CableModel(config.from_dict(hanging(L, n, M)))
+            q, _ = model.initial_state()
+            f = model.natural_frequencies(q, k=1)[0]
+            errs.append(abs(f - exact) / exact)
+            hs.append(L / n)
+        order = np.polyfit(np.log(hs), np.log(errs), 1)[0]
+        # lumped mass: O(h^2) with a constant that depends on rho A L / M; 1.8..2.2 leaves
+        # room for the next term on these coarse meshes, not for a first-order scheme
+        assert 1.8 <= order <= 2.2, (L, order, errs)
+        assert errs[-1] <= 2e-3, (L, errs)  # 16 elements: well below 1 %
+
+
+# ------------------------------------------------------------------------------ refusals
+
+
+def test_a_negative_drum_radius_is_refused():
+    with pytest.raises(ValueError, match=r"^bodies\[0\]\.radius = -1\.0: must be > 0"):
+        config.from_dict(hanging(top="drum", sets={"top.radius": -1.0}))
+
+
+def test_stored_length_is_a_drums_only():
+    d = hanging()
+    d["bodies"][1]["stored_length"] = 5.0
+    with pytest.raises(ValueError, match=r"stored_length = 5\.0: must be 0 for a mass"):
+        config.from_dict(d)
+    d = hanging(top="drum")
+    d["bodies"].append({"name": "skip2", "kind": "mass", "mass": 10.0})
+    d["spans"].append({"name": "rope2", "start": "top", "end": "skip2", "length": 5.0})
+    with pytest.raises(ValueError, match=r"^bodies\[0\]\.stored_length = 100\.0: .*exactly one"):
+        config.from_dict(d)
+
+
+def test_a_minimum_length_below_two_elements_is_refused():
+    # 50 m in 5 elements: two are 20 m
+    with pytest.raises(ValueError, match=r"^bodies\[0\]\.min_length = 10\.0: must be 0 or in "
+                       r"\[20, 50\) m: at least two elements"):  # fmt: skip
+        config.from_dict(hanging(top="drum", sets={"top.min_length": 10.0}))
+    config.from_dict(hanging(top="drum", sets={"top.min_length": 20.0}))
+
+
+def test_a_length_law_that_leaves_the_stored_length_is_refused_with_the_time():
+    """Lowering at 4 m/s (ramp 0.5 s, hold 0.5 s: 4 m in all) from a drum that stores 2.5 m:
+    the profile's travel V t_r / 2 + V (t - t_r) reaches 2.5 m at t = 0.875 s."""
+    d = hanging(top="drum", wrap=1, speed=4.0, sets={"top.stored_length": 2.5})
+    msg = (
+        r"^bodies\[0\]\.stored_length = 2\.5: drum 'top' pays out all of its stored 2\.5 m "
+        r"at t = 0\.875 s, before solver\.t_end"
+    )
+    with pytest.raises(ValueError, match=msg):
+        config.from_dict(d)
+    # hoisting 4 m of a 22 m span with a minimum of 20 m: 2 m wound on at t = 0.75 s
+    d = hanging(22.0, top="drum", wrap=-1, speed=4.0, sets={"top.min_length": 20.0})
+    msg = (
+        r"^bodies\[0\]\.min_length = 20\.0: drum 'top' winds span 'rope' in to its minimum "
+        r"length 20 m at t = 0\.75 s"
+    )
+    with pytest.raises(ValueError, match=msg):
+        config.from_dict(d)
+
+
+def test_an_inclination_that_the_loop_fixes_is_refused():
+    """A closed loop places its bodies: the last span's angle is fixed by the others, and
+    an axial loop whose angles do not close is refused naming that span's angle (a loop
+    left at angle 0 everywhere is not placed, as before issue 26)."""
+    d = hanging(top="drum")
+    d["bodies"] = [
+        {"name": "a", "kind": "anchor"},
+        {"name": "p", "kind": "pulley", "radius": 0.5, "inertia": 1.0},
+        {"name": "b", "kind": "anchor"},
+    ]
+    d["spans"] = [
+        {"name": "s1", "start": "a", "end": "p", "length": 10.0, "angle": DOWN},
+        {"name": "s2", "start": "p", "end": "b", "length": 10.0, "angle": 0.0},
+        {"name": "s3", "start": "b", "end": "a", "length": 10.0, "angle": math.pi / 2},
+    ]
+    with pytest.raises(
+        ValueError, match=r"^spans\[1\]\.angle = 0\.0: span 's2' closes a loop that does not close"
+    ):
+        config.from_dict(d)
+    for s in d["spans"]:
+        s["angle"] = 0.0
+    config.from_dict(d)
+
+
+def test_the_command_line_refuses_a_bad_drum_in_one_line_and_writes_nothing(tmp_path):
+    bad = tmp_path / "hoist.toml"
+    text = HOIST.read_text()
+    assert "length = 520.0" in text
+    bad.write_text(text.replace("length = 520.0", "length = 510.0"))  # 500 m wound on
+    out = tmp_path / "r.h5"
+    r = subprocess.run(
+        [sys.executable, "-m", "studies.run", "--config", str(bad), "--out", str(out)],
+        cwd=ROOT, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    # 500 m wound on leave 10 m, below two of the 52 elements of 510 m / 52
+    assert lines[0].startswith("error: bodies[0].min_length = 0.0: drum 'drum' winds"), lines
+    assert not out.exists()
