@@ -220,6 +220,95 @@ def test_the_skips_bounce_is_the_tip_mass_bars_at_each_length():
         assert errs[-1] <= 2e-3, (L, errs)  # 16 elements: well below 1 %
 
 
+# ------------------------------------------------------------ the string of varying length
+
+
+def _wound_string(n: int, wrap: int):
+    """A 10 m string from a drum to an anchor, no weight, no damping, EA = 1e6 N, 1 kg/m
+    (c = 1000 m/s: 10 transits in the run), wound on (wrap -1) or paid off (+1) at up to
+    20 m/s (V / c = 0.02); Courant number 1/2."""
+    from studies.run import run
+
+    L, c = 10.0, 1000.0
+    dt = 0.5 * (L / n) / c
+    steps = round(0.1 / dt)
+    d = {
+        "system": {"kind": "custom", "model": "fe"},
+        "cable": {
+            "youngs_modulus": 1.0e10,
+            "area": 1.0e-4,
+            "density": 1.0e4,
+            "retardation_time": 0.0,
+            "pretension": 2.0e4,
+            "slack": False,
+            "max_strain": 0.2,  # the test's waves reach 4 %: a linear string, on purpose
+        },
+        "load": {"speed": 20.0, "ramp_time": 0.02, "hold_time": 0.06},
+        "solver": {"dt": 0.1 / steps, "t_end": 0.1, "alpha": -0.05, "newton_tol": 1e-12},
+        "mesh": {"elements_per_span": n},
+        "output": {"every": 1, "fields": "full"},
+        "bodies": [
+            {
+                "name": "drum",
+                "kind": "pulley",
+                "radius": 0.5,
+                "inertia": 1.0,
+                "torque": "feedforward",
+                "stored_length": 50.0,
+            },
+            {"name": "end", "kind": "anchor"},
+        ],
+        "spans": [{"name": "rope", "start": "drum", "end": "end", "length": L, "start_wrap": wrap}],
+    }
+    return run(config.from_dict(d)), L, c
+
+
+# 8 elements of an undamped string with sharp fronts: the audit's trapezoidal rule misses
+# 2.6e-3 of the work there (1e-4 at 32; it falls as dt^2 = h^2), over the 1e-3 tolerance
+@pytest.mark.filterwarnings("ignore::studies.run.AuditWarning")
+@pytest.mark.filterwarnings("ignore::studies.run.CompressionWarning")
+@pytest.mark.parametrize("wrap", [-1, 1], ids=["retraction", "extension"])
+def test_axial_waves_of_a_wound_rope_converge_to_the_exact_varying_length_string(wrap):
+    """The code's displacement field against d'Alembert with the recursive mapping of the
+    moving boundary (studies.exact.axial.VaryingLengthString, docs/theory.md 3.8), driven by
+    the drum's recorded motion (its angle and rate, cubic Hermite between steps: O(dt^4)):
+    the end at the drum is the material coordinate X = b(t) = L + w r theta from the anchor,
+    its displacement g = w r theta. The error (largest over the nodes and 10 instants,
+    relative to the largest displacement) falls at the fitted order 1.23 in retraction and
+    1.61 in extension over 8..32 elements (1.32 and 1.41 over 8..64, 30 instants): between
+    the remesh transfer's first order for quantities integrated over a run and the
+    element's second (docs/theory.md, 3.5)."""
+    from scipy.interpolate import CubicHermiteSpline
+
+    from studies.exact.axial import VaryingLengthString
+
+    errs, hs = [], []
+    for n in (8, 16, 32):
+        res, L, c = _wound_string(n, wrap)
+        D, t = res.data, res.time
+        theta = CubicHermiteSpline(t, D["drum/angle"], D["drum/rate"])
+        r = 0.5
+
+        def end(s, theta=theta, r=r):
+            return wrap * r * float(theta(max(s, 0.0)))
+
+        exact = VaryingLengthString(c=c, b=lambda s, end=end, L=L: L + end(s), g=end)
+        el, h = D["spans/rope/segment_elongation"], D["spans/rope/element_length"]
+        err = umax = 0.0
+        for k in range(0, len(t), len(t) // 10):
+            # nodes from the anchor (u = 0) back to the drum
+            u = np.concatenate([[0.0], -np.cumsum(el[k][::-1])])
+            X = np.concatenate([[0.0], np.cumsum(h[k][::-1])])
+            ue = exact.u(X, t[k])
+            err, umax = max(err, np.abs(u - ue).max()), max(umax, np.abs(ue).max())
+        errs.append(err / umax)
+        hs.append(L / n)
+    order = np.polyfit(np.log(hs), np.log(errs), 1)[0]
+    # at least the remeshing's first order, at most the element's second
+    assert 1.1 <= order <= 2.1, (order, errs)
+    assert errs[-1] <= 4e-3, errs  # 32 elements: measured 2.1e-3 and 1.8e-3
+
+
 # ------------------------------------------------------------------------------ refusals
 
 

@@ -6,7 +6,10 @@
   :func:`front_width`, :func:`airy_half_delay`;
 - the lowest frequency of a point mass between two fixed-free spans, with the cable's
   mass and without it: :func:`vehicle_frequency_exact`, :func:`vehicle_frequency_massless`;
-- the fixed-free bar with a tip mass, by its modal series: :class:`TipMassBar`.
+- the fixed-free bar with a tip mass, by its modal series: :class:`TipMassBar`;
+- the axial waves of a string whose length varies by a prescribed law (a rope wound on or
+  paid off a drum), d'Alembert with the recursive mapping of the moving boundary (Zhu and
+  Zheng 2008): :class:`VaryingLengthString` (docs/theory.md, 3.8).
 
 Functions of numbers and numpy arrays only; the derivations are in docs/verification.md.
 """
@@ -14,6 +17,7 @@ Functions of numbers and numpy arrays only; the derivations are in docs/verifica
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,6 +34,7 @@ __all__ = [
     "vehicle_frequency_exact",
     "vehicle_frequency_massless",
     "TipMassBar",
+    "VaryingLengthString",
 ]
 
 
@@ -309,3 +314,56 @@ class TipMassBar:
             "projection": float(np.abs(proj / closed - 1.0).max()),
             "initial_tip": float(abs(u0) / (abs(force) * self.L / (self.E * self.A))),
         }
+
+
+# ------------------------------------------------------------ string of varying length
+
+
+@dataclass(frozen=True, kw_only=True)
+class VaryingLengthString:
+    """Axial waves of a string of varying length, exactly (docs/theory.md, 3.8).
+
+    Material coordinate X from the fixed end (an anchor, ``u(0, t) = 0``) to the moving end
+    ``X = b(t)``, a drum's tangent point, where the displacement is prescribed,
+    ``u(b(t), t) = g(t)``; ``u_tt = c^2 u_XX`` in between, at rest and unstrained for
+    ``t <= 0``. d'Alembert with the fixed end, ``u = phi(t - X/c) - phi(t + X/c)``; the moving
+    end gives the recursive mapping of W.D. Zhu and N.A. Zheng (J. Appl. Mech. 75, 2008):
+
+        phi(t + b(t)/c) = phi(t - b(t)/c) - g(t),
+
+    with ``phi = 0`` on ``[-b(0)/c, b(0)/c]`` (the string at rest). ``t + b(t)/c`` grows with t
+    while ``|b'| < c``, so each argument beyond ``b(0)/c`` has one ``t``, found by bisection,
+    and the mapping steps back by ``2 b/c`` each time.
+
+    Parameters
+    ----------
+    c : float
+        Wave speed ``sqrt(EA / mu)``, m/s.
+    b, g : callable
+        The end's material coordinate (m) and its displacement (m) as functions of t (s).
+    """
+
+    c: float
+    b: Callable[[float], float]
+    g: Callable[[float], float]
+
+    def phi(self, s: float) -> float:
+        """The wave function at argument s (s), m."""
+        from scipy.optimize import brentq
+
+        c = self.c
+        b0 = self.b(0.0)
+        total = 0.0
+        while s > b0 / c:  # phi(s) = phi(t - b/c) - g(t) with t + b(t)/c = s
+            t = brentq(lambda t, s=s: t + self.b(t) / c - s, 0.0, s, xtol=1e-15, rtol=1e-15)
+            total -= self.g(t)
+            s = t - self.b(t) / c
+        return total
+
+    def u(self, X: np.ndarray, t: float) -> np.ndarray:
+        """Displacement (m) at material coordinates X (m, from the fixed end) and time t."""
+        X = np.asarray(X, dtype=float)
+        c = self.c
+        return np.array([self.phi(t - x / c) - self.phi(t + x / c) for x in X.ravel()]).reshape(
+            X.shape
+        )
