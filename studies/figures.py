@@ -115,7 +115,8 @@ def run_figure(run: RunData, title: str = "") -> tuple[Figure, list[str]]:
     Panels, each over time: the vehicle's speed (a towing loop), else every mass body's
     position and velocity (a custom system), else every pulley's rate; each span's tension
     (its mean over the elements, the band between its smallest and largest) and its
-    elongation.  Below them, for the planar cable, the spans' shapes (node heights y
+    elongation; a drum's free and stored lengths and the energy flux through its tangent
+    point (issue 26).  Below them, for the planar cable, the spans' shapes (node heights y
     against x) at :data:`SHAPE_TIMES` times; they need the per-node records
     (``output.fields = "full"``, the default): without them the panel is left out and a
     note says so.
@@ -150,6 +151,13 @@ def run_figure(run: RunData, title: str = "") -> tuple[Figure, list[str]]:
     panels.append(("span tensions", "tension [N]", [(s, f"span {s}") for s in spans]))
     elong = [(f"spans/{s}/elongation", f"span {s}") for s in spans]
     panels.append(("span elongations", "elongation [m]", [e for e in elong if e[0] in d]))
+    drums = _groups_with(d, "stored_length", "free_length")  # issue 26
+    if drums:
+        lengths = [(f"{g}/{k}", f"{g} {k.replace('_', ' ')}") for g in drums for k in
+                   ("free_length", "stored_length")]  # fmt: skip
+        panels.append(("drum lengths", "length [m]", lengths))
+        flux = [(f"{g}/energy_flux", g) for g in drums if f"{g}/energy_flux" in d]
+        panels.append(("energy flux through the drum", "power [W]", flux))
     shaped = [s for s in spans if f"spans/{s}/x" in d and f"spans/{s}/y" in d] if len(t) else []
     if not len(t):
         notes.append("the run holds no records: its panels are empty")

@@ -214,10 +214,10 @@ def test_the_skips_bounce_is_the_tip_mass_bars_at_each_length():
             errs.append(abs(f - exact) / exact)
             hs.append(L / n)
         order = np.polyfit(np.log(hs), np.log(errs), 1)[0]
-        # lumped mass: O(h^2) with a constant that depends on rho A L / M; 1.8..2.2 leaves
-        # room for the next term on these coarse meshes, not for a first-order scheme
-        assert 1.8 <= order <= 2.2, (L, order, errs)
-        assert errs[-1] <= 2e-3, (L, errs)  # 16 elements: well below 1 %
+        # lumped mass: O(h^2) (measured 1.9987..1.9997); 1.9..2.1 leaves room for the next
+        # term on these coarse meshes, not for another order
+        assert 1.9 <= order <= 2.1, (L, order, errs)
+        assert errs[-1] <= 2e-4, (L, errs)  # 16 elements: measured 2.9e-5 .. 1.26e-4
 
 
 # ------------------------------------------------------------ the string of varying length
@@ -397,3 +397,19 @@ def test_the_command_line_refuses_a_bad_drum_in_one_line_and_writes_nothing(tmp_
     # 500 m wound on leave 10 m, below two of the 52 elements of 510 m / 52
     assert lines[0].startswith("error: bodies[0].min_length = 0.0: drum 'drum' winds"), lines
     assert not out.exists()
+
+
+def test_a_drum_runs_figure_shows_its_lengths_and_flux(tmp_path):
+    """studies.run --plot of a drum run: the free and stored lengths and the energy flux
+    through the drum have panels of their own, read back from the HDF5 file."""
+    from studies.figures import run_figure
+    from studies.results import read_run
+    from studies.run import run
+
+    path = tmp_path / "d.h5"
+    run(config.from_dict(hanging(60.0, 4, top="drum", speed=2.0)), str(path))
+    fig, _ = run_figure(read_run(path, "run"))
+    titles = [ax.get_title() for ax in fig.axes]
+    assert "drum lengths" in titles and "energy flux through the drum" in titles
+    ax = fig.axes[titles.index("drum lengths")]
+    assert [ln.get_label() for ln in ax.get_lines()] == ["top free length", "top stored length"]
