@@ -169,6 +169,8 @@ class CableModel:
         self.chains = [(int(s.dofs[0]), int(s.dofs[-1]) + 1) for s in self.spans]
         self._mesh = self.mesh_arrays()
         self.data = self._mesh
+        if self.initial == "static":  # now: its holding torques are part of the model's loads
+            self._static = self.static_state()
         # K, C, M constant in time: no tangent point (no element changes its length, no
         # remesh), no slack, no drag, no paper lumping (its mass follows the span ends)
         self.linear = (

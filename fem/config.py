@@ -1100,6 +1100,13 @@ def _check_drums(cfg: Config) -> None:
     for i, b in enumerate(cfg.bodies):
         if b.stored_length == 0.0:
             continue
+        _check(
+            cfg.cable.kinematics == "axial",
+            f"bodies[{i}].stored_length",
+            b.stored_length,
+            "0 with cable.kinematics = 'planar' (drums are the axial cable's: the planar "
+            "cable's spans of varying length are not done yet)",
+        )
         spans = [s for s in cfg.spans if b.name in (s.start, s.end)]
         _check(
             len(spans) == 1,

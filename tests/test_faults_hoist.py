@@ -413,3 +413,22 @@ def test_a_drum_runs_figure_shows_its_lengths_and_flux(tmp_path):
     assert "drum lengths" in titles and "energy flux through the drum" in titles
     ax = fig.axes[titles.index("drum lengths")]
     assert [ln.get_label() for ln in ax.get_lines()] == ["top free length", "top stored length"]
+
+
+def test_a_drum_on_the_planar_cable_is_refused():
+    d = hanging(top="drum")
+    d["cable"]["kinematics"] = "planar"
+    with pytest.raises(ValueError, match=r"^bodies\[0\]\.stored_length = 100\.0: must be 0 with "):
+        config.from_dict(d)
+
+
+def test_a_torque_set_from_python_keeps_the_holding_torque():
+    """studies.simulation adds a torque to the configuration's constant loads: the holding
+    torque of the static start is one of them, so a zero torque set from Python keeps the
+    hoist at rest."""
+    from studies.simulation import Simulation
+
+    sim = Simulation(config.from_dict(hanging(100.0, 4, top="drum")))
+    sim.set_torque("top", 0.0)
+    sim.step(50)
+    assert abs(sim.state["skip/velocity"]) <= 1e-9

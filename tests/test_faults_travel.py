@@ -128,8 +128,10 @@ def test_a_planar_loop_that_does_not_close_is_refused():
     axial = _belt(1.0)
     axial["cable"] = {"kinematics": "axial"}
     axial.pop("environment")
-    with pytest.raises(ValueError, match=r"spans\[1\]\.angle = 1\.0: must be 0\.0 .*axial"):
-        config.from_dict(axial)  # the axial cable has no geometry: the angle is refused
+    # since issue 26 the axial cable reads the angles (the weight along inclined spans):
+    # its loops must close too
+    with pytest.raises(ValueError, match=r"spans\[1\]\.angle = 1\.0: .*does not close"):
+        config.from_dict(axial)
 
 
 def test_spans_given_out_of_order_are_placed_through_their_bodies():
