@@ -518,7 +518,7 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
     else:
         hmin = _forces_light(m, t, q, v, a, f_int, f_ext, Ma)
     hoist.add_loads(m, q, f_ext)
-    return DOMAIN if hmin <= 0.0 else 0
+    return DOMAIN if hmin <= 0.0 or hoist.out_of_rope(m, q) else 0
 
 
 @njit(cache=True, _nrt=False)

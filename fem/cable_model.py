@@ -446,6 +446,16 @@ class CableModel:
 
     def domain_error(self, q: np.ndarray) -> str:
         """Why ``q`` is outside the model's domain (the loop's DOMAIN status)."""
+        _, (h, _, _, _) = self.fields(q, np.zeros_like(q))
+        for b, k, _ in self.drums:
+            span = self.spans[k]
+            free = float(h[span.elems].sum())
+            stored = b.stored_length - (free - self.span_cfgs[k].length)
+            if stored < 0.0:
+                return (
+                    f"drum {b.name!r} paid out more rope than it stores (stored_length = "
+                    f"{b.stored_length:g} m at t = 0; span {span.name!r} is {free:.6g} m long)"
+                )
         try:
             self._check_lengths(self.element_lengths(q))
         except ValueError as exc:

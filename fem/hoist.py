@@ -26,7 +26,7 @@ from numba import njit
 import jitcache  # noqa: F401  (Numba's cache folder and fast load, before any kernel)
 from fem import kernels
 
-__all__ = ["HoistData", "add_loads", "audit_terms", "record", "DRUM_WIDTH"]
+__all__ = ["HoistData", "add_loads", "audit_terms", "record", "out_of_rope", "DRUM_WIDTH"]
 
 DRUM_WIDTH = 5  # record channels per drum: stored, free length, tension, flux, paid out
 
@@ -184,3 +184,18 @@ def record(m, q, v, row, k):
         row[k + 4] = paid
         k += DRUM_WIDTH
     return k
+
+
+@njit(cache=True, _nrt=False)
+def out_of_rope(m, q):
+    """Whether some drum has paid out more rope than it stored (the run stops there: a drum
+    driven by [load] is refused before the run instead, fem.config)."""
+    g = m.hoist
+    for d in range(g.drum_span.shape[0]):
+        s = g.drum_span[d]
+        n0, Ns = m.span_n0[s], m.span_N[s]
+        _, Sa, _ = _node(m, n0, q, q)
+        _, Sb, _ = _node(m, n0 + Ns, q, q)
+        if g.drum_stored[d] - ((Sb - Sa) - g.drum_length[d]) < 0.0:
+            return True
+    return False

@@ -432,3 +432,34 @@ def test_a_torque_set_from_python_keeps_the_holding_torque():
     sim.set_torque("top", 0.0)
     sim.step(50)
     assert abs(sim.state["skip/velocity"]) <= 1e-9
+
+
+def test_an_undriven_drum_that_runs_out_of_rope_stops_the_run_saying_so():
+    """A drum with no drive is not checked before the run (its motion is not known): the
+    skip falls, the drum spins up and pays out; past its 0.5 m of stored rope the run stops
+    with a status that names the drum, not a Newton failure."""
+    d = hanging(20.0, 4, top="drum", wrap=1, sets={"top.stored_length": 0.5})
+    d["bodies"][0]["torque"] = "none"
+    d["solver"]["initial"] = "unloaded"  # an undriven drum has no static state
+    with pytest.raises(ValueError, match=r"drum 'top' paid out more rope than it stores") as e:
+        _run(d)  # in memory, a failed run raises with its status
+    # free fall pays out 0.5 m in sqrt(2 * 0.5 / g) = 0.32 s (the drum's inertia slows it)
+    t_fail = float(str(e.value).split("t = ")[1].split()[0])
+    assert 0.3 < t_fail < 1.0
+
+
+def test_the_hoist_example_winds_500_m_up_to_its_minimum():
+    """data/examples/hoist.toml, whole (30000 steps, about a second): the skip rises 500 m
+    along the profile (the drum's PI on its encoder), the span ends within 0.5 m of its
+    20 m minimum, the peak tension stays below twice the static one at the start, and the
+    audit closes (measured 3.4e-8)."""
+    from studies.run import run
+
+    res = run(config.load(HOIST))
+    D, s = res.data, res.summary
+    assert res.status == "complete"
+    assert D["drum/free_length"][-1] == pytest.approx(20.0, abs=0.5)  # measured 20.16 m
+    assert D["skip/position"][-1] - D["skip/position"][0] == pytest.approx(-500.0, abs=0.5)
+    static_top = 1.0e4 * G + MU * 520.0 * G
+    assert D["drum/tension"].max() < 1.2 * static_top  # measured 1.10: the ramps' inertia
+    assert abs(s["audit_residual"]) <= 1e-6 * s["audit_input_work"]
