@@ -463,3 +463,54 @@ def test_the_hoist_example_winds_500_m_up_to_its_minimum():
     static_top = 1.0e4 * G + MU * 520.0 * G
     assert D["drum/tension"].max() < 1.2 * static_top  # measured 1.10: the ramps' inertia
     assert abs(s["audit_residual"]) <= 1e-6 * s["audit_input_work"]
+
+
+@pytest.mark.filterwarnings("ignore::studies.run.CompressionWarning")
+def test_the_bounce_keeps_its_adiabatic_invariant_while_the_rope_is_wound_on():
+    """A slow change of length keeps a mode's energy over its frequency, E / omega (to
+    first order in the rate). The hoist, undamped (alpha = 0, no Kelvin-Voigt), its drum
+    heavy enough to be a fixed end (J / r^2 = 2.5e7 kg), the skip started bouncing at
+    0.3 m/s, winds 270 m on at 5 m/s: the bounce rises from 0.71 to 1.01 Hz over 40 cycles
+    of the constant-speed part. Per cycle, the bounce's amplitude is fitted to the skip's
+    velocity relative to the drum's rim (a sinusoid at the tip-mass bar's frequency at that
+    length plus a line), its energy is the mode's, ``1/2 M_n / sin^2(beta) (omega A)^2``
+    (studies.exact.axial.TipMassBar), and ``log E`` against ``log omega`` has slope 1
+    (measured 1.003; E grows 46 %): E constant (slope 0) or E omega (slope 2) would not pass."""
+    import tomllib
+
+    from studies.run import run
+
+    d = tomllib.loads(HOIST.read_text())
+    d.pop("drive")
+    d["cable"]["retardation_time"] = 0.0
+    d["bodies"][0]["inertia"] = 1.0e8
+    d["bodies"][1]["initial_velocity"] = 0.3
+    V, tr = 5.0, 5.0
+    th = 270.0 / V - tr
+    d["load"].update(speed=V, ramp_time=tr, hold_time=th)
+    d["solver"].update(alpha=0.0, t_end=2 * tr + th)
+    d["output"]["every"] = 5
+    res = run(config.from_dict(d))
+    D, t = res.data, res.time
+    vrel = D["skip/velocity"] + 2.0 * D["drum/rate"]  # r = 2 m; the skip's axis points down
+    rows = []
+    tt = tr + 1.0  # the constant-speed part: nothing drives the bounce there
+    while True:
+        bar = TipMassBar(E=E, rho=RHO, A=A, L=float(np.interp(tt, t, D["drum/free_length"])), m=1e4)
+        w = bar.frequencies(1)[0]
+        if tt + 2 * math.pi / w > tr + th:
+            break
+        sel = (t >= tt) & (t < tt + 2 * math.pi / w)
+        ts = t[sel] - tt
+        basis = np.column_stack([np.cos(w * ts), np.sin(w * ts), np.ones_like(ts), ts])
+        co = np.linalg.lstsq(basis, vrel[sel], rcond=None)[0]
+        b = bar.betas(1)
+        energy = 0.5 * bar.modal_masses(b)[0] / math.sin(b[0]) ** 2 * (co[0] ** 2 + co[1] ** 2)
+        rows.append((w, energy))
+        tt += 2 * math.pi / w
+    w, energy = np.array(rows).T
+    assert len(rows) >= 30 and energy.max() / energy.min() > 1.3
+    slope = np.polyfit(np.log(w), np.log(energy), 1)[0]
+    # the cycle-to-cycle scatter of the fitted energies is 2 % (the other modes, the
+    # remeshes); over 40 cycles the slope's standard error is about 0.02
+    assert slope == pytest.approx(1.0, abs=0.06)
