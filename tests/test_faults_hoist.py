@@ -1,0 +1,516 @@
+"""Issue 26: the rope's weight along inclined spans of the axial model, drums that wind a
+span on or pay it off, and the refusals that go with them (docs/reliability.md, "(issue
+26)"; docs/theory.md, 3.7).
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fem import config
+from fem.cable_model import CableModel
+from studies.exact.axial import TipMassBar
+
+ROOT = Path(__file__).resolve().parents[1]
+HOIST = ROOT / "data" / "examples" / "hoist.toml"
+DOWN = -math.pi / 2  # a span's axis straight down
+
+# the hoist example's rope (data/examples/hoist.toml): EA = 1.16e8 N, 9.4 kg/m
+E, A, RHO = 1.0e11, 1.16e-3, 8100.0
+MU = RHO * A
+G = 9.81
+
+
+def hanging(
+    length=50.0, n=5, mass=1000.0, submerged=0.0, top="anchor", wrap=-1, speed=0.0, sets=None
+) -> dict:
+    """A rope straight down from ``top`` (an anchor, or a drum on a fixed axle) to a skip
+    whose weight is its constant force (its coordinate points down the span); ``sets``:
+    dotted keys to change."""
+    sets = dict(sets or {})
+    if top == "anchor":
+        first = {"name": "top", "kind": "anchor"}
+    else:
+        first = {
+            "name": "top",
+            "kind": "pulley",
+            "radius": 1.0,
+            "inertia": 500.0,
+            "torque": "feedforward",
+            "stored_length": sets.pop("top.stored_length", 100.0),
+        }
+    d = {
+        "system": {"kind": "custom", "model": "fe"},
+        "cable": {
+            "youngs_modulus": E,
+            "area": A,
+            "density": RHO,
+            "retardation_time": 2.0e-3,
+            "pretension": mass * G,
+            "slack": False,
+        },
+        "environment": {"gravity": G},
+        "load": {"speed": speed, "ramp_time": 0.5, "hold_time": 0.5},
+        "solver": {"dt": 2.0e-3, "t_end": 1.5, "alpha": -0.05},
+        "mesh": {"elements_per_span": n},
+        "output": {"every": 5},
+        "bodies": [first, {"name": "skip", "kind": "mass", "mass": mass, "force": mass * G}],
+        "spans": [
+            {
+                "name": "rope",
+                "start": "top",
+                "end": "skip",
+                "length": length,
+                "angle": DOWN,
+                "submerged": submerged,
+                "start_wrap": wrap,
+            }
+        ],
+    }
+    for key, value in sets.items():
+        sec, k = key.split(".")
+        target = d["bodies"][0] if sec == "top" else d.setdefault(sec, {})
+        target[k] = value
+    return d
+
+
+def _run(d: dict):
+    from studies.run import run
+
+    return run(config.from_dict(d))
+
+
+# ------------------------------------------------------------------ weight along a span
+
+
+@pytest.mark.parametrize("submerged", [0.0, 0.5])
+def test_a_hanging_rope_carries_its_weight_linearly_with_depth(submerged):
+    """Statics: T(s) = T_end + w s with w = (mu - rho_w A f) g, exactly. Linear elements
+    with consistent loads give the exact nodal displacements of a uniform load, so each
+    element's (constant) tension is the exact one at its midpoint."""
+    L, n, M = 50.0, 5, 1000.0
+    model = CableModel(config.from_dict(hanging(L, n, M, submerged)))
+    assert model.initial == "static"  # "auto": a custom system with weight starts at rest
+    q, v = model.initial_state()
+    T = model.channels(0.0, q, v, np.zeros_like(q))["spans/rope/tension"].value
+    w = (MU - 1000.0 * A * submerged) * G
+    depth = L - (np.arange(n) + 0.5) * L / n  # element midpoints, above the skip
+    # round-off of the static solve and of the tension from strains of order 1e-4
+    np.testing.assert_allclose(T, M * G + w * depth, rtol=1e-10)
+    # and the start is at rest: M a = 0 there (no residual force on any DOF)
+    f_int, f_ext, *_ = model._evaluate(0.0, q, v)
+    assert np.abs(f_int - f_ext).max() <= 1e-9 * M * G
+
+
+def test_the_axial_and_planar_models_agree_on_a_vertical_span():
+    """The planar cable has had gravity all along: on a straight vertical span its static
+    tensions are the axial model's (the rope hangs straight, nothing transverse acts)."""
+    d = hanging(40.0, 4, 500.0)
+    axial = CableModel(config.from_dict(d))
+    q, v = axial.initial_state()
+    Ta = axial.channels(0.0, q, v, np.zeros_like(q))["spans/rope/tension"].value
+    from fem.planar_model import PlanarModel
+
+    d["cable"]["kinematics"] = "planar"
+    planar = PlanarModel(config.from_dict(d))
+    qp, vp = planar.initial_state()
+    row = np.zeros(planar.record_width)
+    planar.kernels[3](planar.data, 0.0, qp, vp, np.zeros_like(qp), row)
+    Tp = planar.layout.channels(row)["spans/rope/tension"].value
+    # the planar element is geometrically exact: its tension is that of the chord, which
+    # on a straight span is the axial strain to round-off of the static Newton solve
+    np.testing.assert_allclose(Ta, Tp, rtol=1e-9)
+
+
+def test_the_static_start_holds_a_hoist_at_rest():
+    """A drum with no motion asked of it ([load] speed 0): the static start and the holding
+    torque it hands to the drum keep everything at rest (before issue 26 the rope's weight
+    did not exist and a span's angle was refused on the axial cable)."""
+    res = _run(hanging(200.0, 6, top="drum"))
+    d = res.data
+    for k in ("skip/velocity", "top/rate"):
+        assert np.abs(d[k]).max() <= 1e-9  # round-off of the equilibrium: nothing drives
+    # the holding torque: the tension at the drum, skip plus all of the hanging rope
+    model = CableModel(config.from_dict(hanging(200.0, 6, top="drum")))
+    model.initial_state()
+    assert model.holding_torque["top"] == pytest.approx(1.0 * (1000.0 + MU * 200.0) * G, rel=1e-12)
+
+
+@pytest.mark.parametrize("wrap", [-1, 1], ids=["hoisting", "lowering"])
+def test_a_drum_winds_its_span_on_and_pays_it_out_and_the_audit_closes(wrap):
+    """The free span's length follows the drum (S_T = S_T0 - w r theta: the length changes
+    by w r theta, the stored length by as much the other way), the skip follows the speed
+    profile to within the rope's stretch (the holding torque follows the rope wound on),
+    and the energy audit, with the flux of strain, kinetic and potential energy through
+    the drum's tangent point, closes to the examples' bound (tests/test_examples.py)."""
+    # peak acceleration V pi / (2 t_r) = 3.1 m/s^2: the rope stays taut
+    sets = {"load.ramp_time": 1.0, "load.hold_time": 1.0, "solver.t_end": 3.0}
+    d = hanging(60.0, 6, top="drum", wrap=wrap, speed=2.0, sets=sets)
+    res = _run(d)
+    assert res.status == "complete"
+    D = res.data
+    r, L0, stored0 = 1.0, 60.0, 100.0
+    paid = wrap * r * D["top/angle"]
+    np.testing.assert_allclose(D["top/paid_out"], paid, atol=1e-9 * L0)  # round-off
+    np.testing.assert_allclose(D["top/free_length"], L0 + paid, atol=1e-9 * L0)
+    np.testing.assert_allclose(D["top/stored_length"], stored0 - paid, atol=1e-9 * L0)
+    assert abs(D["top/paid_out"][-1]) == pytest.approx(2.0 * 2.0, rel=0.02)  # V (t_r + t_h)
+    from fem.loading import SpeedProfile
+
+    prof = SpeedProfile(speed=2.0, ramp_time=1.0, hold_time=1.0)
+    ref = np.array([prof(t)[0] for t in res.time])
+    # the skip's coordinate points down: hoisting (wrap -1) moves it by -x_ref, lowering by
+    # +x_ref;
+    # it lags by the change of the rope's stretch (T L / EA: about 4 mm here) and the
+    # open-loop feed-forward's misses (the rope's inertia as its length changes)
+    x = D["skip/position"] - D["skip/position"][0]
+    assert np.abs(x - wrap * ref).max() <= 0.05
+    s = res.summary
+    assert abs(s["audit_residual"]) <= 1e-6 * s["audit_input_work"]
+    # the drum's flux is the audit's flux (the only tangent point)
+    assert np.abs(D["top/energy_flux"]).max() > 0.0
+
+
+def test_a_span_wound_down_to_two_elements_stays_stable():
+    """The mesh keeps its N elements as the span shrinks (docs/theory.md, 3.7): [load]
+    winds 35.8 m of a 40 m span on (the minimum, two of its 20 initial elements, is 4 m);
+    the open-loop feed-forward stops 0.38 m short, at 4.58 m, elements of 0.23 m. The span
+    remeshes all the way (85 times), nothing slackens or blows up, the audit closes."""
+    sets = {"load.ramp_time": 1.0, "load.hold_time": 7.95, "solver.t_end": 10.0}
+    res = _run(hanging(40.0, 20, top="drum", wrap=-1, speed=4.0, sets=sets))
+    D = res.data
+    assert res.status == "complete"
+    assert 4.0 < D["top/free_length"][-1] < 5.0  # within 1 m of two elements (4 m)
+    assert D["spans/rope/slack_count"].max() == 0
+    assert np.isfinite(D["spans/rope/tension_max"]).all()
+    # the peak tension is the static one plus the ramps' inertia (3.1 m/s^2 on 1.4 t)
+    assert D["spans/rope/tension_max"].max() < 2.0 * (1000.0 + MU * 40.0) * G
+    assert len(res.remesh) > 20
+    s = res.summary
+    assert abs(s["audit_residual"]) <= 1e-6 * s["audit_input_work"]  # measured 2.3e-9
+
+
+# ------------------------------------------------------------------------- the skip's bounce
+
+
+def test_the_skips_bounce_is_the_tip_mass_bars_at_each_length():
+    """The hoist's fundamental axial frequency with the drum held (an anchor at the top):
+    the tip-mass bar's beta tan beta = rho A L / M (studies/exact/axial.py), at three
+    lengths of the hoist's wind; the error falls at the scheme's second order in h."""
+    M = 1.0e4
+    for L in (100.0, 300.0, 520.0):
+        exact = TipMassBar(E=E, rho=RHO, A=A, L=L, m=M).frequencies(1)[0] / (2 * math.pi)
+        errs, hs = [], []
+        for n in (4, 8, 16):
+            model = CableModel(config.from_dict(hanging(L, n, M)))
+            q, _ = model.initial_state()
+            f = model.natural_frequencies(q, k=1)[0]
+            errs.append(abs(f - exact) / exact)
+            hs.append(L / n)
+        order = np.polyfit(np.log(hs), np.log(errs), 1)[0]
+        # lumped mass: O(h^2) (measured 1.9987..1.9997); 1.9..2.1 leaves room for the next
+        # term on these coarse meshes, not for another order
+        assert 1.9 <= order <= 2.1, (L, order, errs)
+        assert errs[-1] <= 2e-4, (L, errs)  # 16 elements: measured 2.9e-5 .. 1.26e-4
+
+
+# ------------------------------------------------------------ the string of varying length
+
+
+def _wound_string(n: int, wrap: int):
+    """A 10 m string from a drum to an anchor, no weight, no damping, EA = 1e6 N, 1 kg/m
+    (c = 1000 m/s: 10 transits in the run), wound on (wrap -1) or paid off (+1) at up to
+    20 m/s (V / c = 0.02); Courant number 1/2."""
+    from studies.run import run
+
+    L, c = 10.0, 1000.0
+    dt = 0.5 * (L / n) / c
+    steps = round(0.1 / dt)
+    d = {
+        "system": {"kind": "custom", "model": "fe"},
+        "cable": {
+            "youngs_modulus": 1.0e10,
+            "area": 1.0e-4,
+            "density": 1.0e4,
+            "retardation_time": 0.0,
+            "pretension": 2.0e4,
+            "slack": False,
+            "max_strain": 0.2,  # the test's waves reach 4 %: a linear string, on purpose
+        },
+        "load": {"speed": 20.0, "ramp_time": 0.02, "hold_time": 0.06},
+        "solver": {"dt": 0.1 / steps, "t_end": 0.1, "alpha": -0.05, "newton_tol": 1e-12},
+        "mesh": {"elements_per_span": n},
+        "output": {"every": 1, "fields": "full"},
+        "bodies": [
+            {
+                "name": "drum",
+                "kind": "pulley",
+                "radius": 0.5,
+                "inertia": 1.0,
+                "torque": "feedforward",
+                "stored_length": 50.0,
+            },
+            {"name": "end", "kind": "anchor"},
+        ],
+        "spans": [{"name": "rope", "start": "drum", "end": "end", "length": L, "start_wrap": wrap}],
+    }
+    return run(config.from_dict(d)), L, c
+
+
+# 8 elements of an undamped string with sharp fronts: the audit's trapezoidal rule misses
+# 2.6e-3 of the work there (1e-4 at 32; it falls as dt^2 = h^2), over the 1e-3 tolerance
+@pytest.mark.filterwarnings("ignore::studies.run.AuditWarning")
+@pytest.mark.filterwarnings("ignore::studies.run.CompressionWarning")
+@pytest.mark.parametrize("wrap", [-1, 1], ids=["retraction", "extension"])
+def test_axial_waves_of_a_wound_rope_converge_to_the_exact_varying_length_string(wrap):
+    """The code's displacement field against d'Alembert with the recursive mapping of the
+    moving boundary (studies.exact.axial.VaryingLengthString, docs/theory.md 3.8), driven by
+    the drum's recorded motion (its angle and rate, cubic Hermite between steps: O(dt^4)):
+    the end at the drum is the material coordinate X = b(t) = L + w r theta from the anchor,
+    its displacement g = w r theta. The error (largest over the nodes and 10 instants,
+    relative to the largest displacement) falls at the fitted order 1.23 in retraction and
+    1.61 in extension over 8..32 elements (1.32 and 1.41 over 8..64, 30 instants): between
+    the remesh transfer's first order for quantities integrated over a run and the
+    element's second (docs/theory.md, 3.5)."""
+    from scipy.interpolate import CubicHermiteSpline
+
+    from studies.exact.axial import VaryingLengthString
+
+    errs, hs = [], []
+    for n in (8, 16, 32):
+        res, L, c = _wound_string(n, wrap)
+        D, t = res.data, res.time
+        theta = CubicHermiteSpline(t, D["drum/angle"], D["drum/rate"])
+        r = 0.5
+
+        def end(s, theta=theta, r=r):
+            return wrap * r * float(theta(max(s, 0.0)))
+
+        exact = VaryingLengthString(c=c, b=lambda s, end=end, L=L: L + end(s), g=end)
+        el, h = D["spans/rope/segment_elongation"], D["spans/rope/element_length"]
+        err = umax = 0.0
+        for k in range(0, len(t), len(t) // 10):
+            # nodes from the anchor (u = 0) back to the drum
+            u = np.concatenate([[0.0], -np.cumsum(el[k][::-1])])
+            X = np.concatenate([[0.0], np.cumsum(h[k][::-1])])
+            ue = exact.u(X, t[k])
+            err, umax = max(err, np.abs(u - ue).max()), max(umax, np.abs(ue).max())
+        errs.append(err / umax)
+        hs.append(L / n)
+    order = np.polyfit(np.log(hs), np.log(errs), 1)[0]
+    # at least the remeshing's first order, at most the element's second
+    assert 1.1 <= order <= 2.1, (order, errs)
+    assert errs[-1] <= 4e-3, errs  # 32 elements: measured 2.1e-3 and 1.8e-3
+
+
+# ------------------------------------------------------------------------------ refusals
+
+
+def test_a_negative_drum_radius_is_refused():
+    with pytest.raises(ValueError, match=r"^bodies\[0\]\.radius = -1\.0: must be > 0"):
+        config.from_dict(hanging(top="drum", sets={"top.radius": -1.0}))
+
+
+def test_stored_length_is_a_drums_only():
+    d = hanging()
+    d["bodies"][1]["stored_length"] = 5.0
+    with pytest.raises(ValueError, match=r"stored_length = 5\.0: must be 0 for a mass"):
+        config.from_dict(d)
+    d = hanging(top="drum")
+    d["bodies"].append({"name": "skip2", "kind": "mass", "mass": 10.0})
+    d["spans"].append({"name": "rope2", "start": "top", "end": "skip2", "length": 5.0})
+    with pytest.raises(ValueError, match=r"^bodies\[0\]\.stored_length = 100\.0: .*exactly one"):
+        config.from_dict(d)
+
+
+def test_a_minimum_length_below_two_elements_is_refused():
+    # 50 m in 5 elements: two are 20 m
+    with pytest.raises(ValueError, match=r"^bodies\[0\]\.min_length = 10\.0: must be 0 or in "
+                       r"\[20, 50\) m: at least two elements"):  # fmt: skip
+        config.from_dict(hanging(top="drum", sets={"top.min_length": 10.0}))
+    config.from_dict(hanging(top="drum", sets={"top.min_length": 20.0}))
+
+
+def test_a_length_law_that_leaves_the_stored_length_is_refused_with_the_time():
+    """Lowering at 4 m/s (ramp 0.5 s, hold 0.5 s: 4 m in all) from a drum that stores 2.5 m:
+    the profile's travel V t_r / 2 + V (t - t_r) reaches 2.5 m at t = 0.875 s."""
+    d = hanging(top="drum", wrap=1, speed=4.0, sets={"top.stored_length": 2.5})
+    msg = (
+        r"^bodies\[0\]\.stored_length = 2\.5: drum 'top' pays out all of its stored 2\.5 m "
+        r"at t = 0\.875 s, before solver\.t_end"
+    )
+    with pytest.raises(ValueError, match=msg):
+        config.from_dict(d)
+    # hoisting 4 m of a 22 m span with a minimum of 20 m: 2 m wound on at t = 0.75 s
+    d = hanging(22.0, top="drum", wrap=-1, speed=4.0, sets={"top.min_length": 20.0})
+    msg = (
+        r"^bodies\[0\]\.min_length = 20\.0: drum 'top' winds span 'rope' in to its minimum "
+        r"length 20 m at t = 0\.75 s"
+    )
+    with pytest.raises(ValueError, match=msg):
+        config.from_dict(d)
+
+
+def test_an_inclination_that_the_loop_fixes_is_refused():
+    """A closed loop places its bodies: the last span's angle is fixed by the others, and
+    an axial loop whose angles do not close is refused naming that span's angle (a loop
+    left at angle 0 everywhere is not placed, as before issue 26)."""
+    d = hanging(top="drum")
+    d["bodies"] = [
+        {"name": "a", "kind": "anchor"},
+        {"name": "p", "kind": "pulley", "radius": 0.5, "inertia": 1.0},
+        {"name": "b", "kind": "anchor"},
+    ]
+    d["spans"] = [
+        {"name": "s1", "start": "a", "end": "p", "length": 10.0, "angle": DOWN},
+        {"name": "s2", "start": "p", "end": "b", "length": 10.0, "angle": 0.0},
+        {"name": "s3", "start": "b", "end": "a", "length": 10.0, "angle": math.pi / 2},
+    ]
+    with pytest.raises(
+        ValueError, match=r"^spans\[1\]\.angle = 0\.0: span 's2' closes a loop that does not close"
+    ):
+        config.from_dict(d)
+    for s in d["spans"]:
+        s["angle"] = 0.0
+    config.from_dict(d)
+
+
+def test_the_command_line_refuses_a_bad_drum_in_one_line_and_writes_nothing(tmp_path):
+    bad = tmp_path / "hoist.toml"
+    text = HOIST.read_text()
+    assert "length = 520.0" in text
+    bad.write_text(text.replace("length = 520.0", "length = 510.0"))  # 500 m wound on
+    out = tmp_path / "r.h5"
+    r = subprocess.run(
+        [sys.executable, "-m", "studies.run", "--config", str(bad), "--out", str(out)],
+        cwd=ROOT, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    # 500 m wound on leave 10 m, below two of the 52 elements of 510 m / 52
+    assert lines[0].startswith("error: bodies[0].min_length = 0.0: drum 'drum' winds"), lines
+    assert not out.exists()
+
+
+def test_a_drum_runs_figure_shows_its_lengths_and_flux(tmp_path):
+    """studies.run --plot of a drum run: the free and stored lengths and the energy flux
+    through the drum have panels of their own, read back from the HDF5 file."""
+    from studies.figures import run_figure
+    from studies.results import read_run
+    from studies.run import run
+
+    path = tmp_path / "d.h5"
+    run(config.from_dict(hanging(60.0, 4, top="drum", speed=2.0)), str(path))
+    fig, _ = run_figure(read_run(path, "run"))
+    titles = [ax.get_title() for ax in fig.axes]
+    assert "drum lengths" in titles and "energy flux through the drum" in titles
+    ax = fig.axes[titles.index("drum lengths")]
+    assert [ln.get_label() for ln in ax.get_lines()] == ["top free length", "top stored length"]
+
+
+def test_a_drum_on_the_planar_cable_is_refused():
+    d = hanging(top="drum")
+    d["cable"]["kinematics"] = "planar"
+    with pytest.raises(ValueError, match=r"^bodies\[0\]\.stored_length = 100\.0: must be 0 with "):
+        config.from_dict(d)
+
+
+def test_a_torque_set_from_python_keeps_the_holding_torque():
+    """studies.simulation adds a torque to the configuration's constant loads: the holding
+    torque of the static start is one of them, so a zero torque set from Python keeps the
+    hoist at rest."""
+    from studies.simulation import Simulation
+
+    sim = Simulation(config.from_dict(hanging(100.0, 4, top="drum")))
+    sim.set_torque("top", 0.0)
+    sim.step(50)
+    assert abs(sim.state["skip/velocity"]) <= 1e-9
+
+
+def test_an_undriven_drum_that_runs_out_of_rope_stops_the_run_saying_so():
+    """A drum with no drive is not checked before the run (its motion is not known): the
+    skip falls, the drum spins up and pays out; past its 0.5 m of stored rope the run stops
+    with a status that names the drum, not a Newton failure."""
+    d = hanging(20.0, 4, top="drum", wrap=1, sets={"top.stored_length": 0.5})
+    d["bodies"][0]["torque"] = "none"
+    d["solver"]["initial"] = "unloaded"  # an undriven drum has no static state
+    with pytest.raises(ValueError, match=r"drum 'top' paid out more rope than it stores") as e:
+        _run(d)  # in memory, a failed run raises with its status
+    # free fall pays out 0.5 m in sqrt(2 * 0.5 / g) = 0.32 s (the drum's inertia slows it)
+    t_fail = float(str(e.value).split("t = ")[1].split()[0])
+    assert 0.3 < t_fail < 1.0
+
+
+def test_the_hoist_example_winds_500_m_up_to_its_minimum():
+    """data/examples/hoist.toml, whole (30000 steps, about a second): the skip rises 500 m
+    along the profile (the drum's PI on its encoder), the span ends within 0.5 m of its
+    20 m minimum, the peak tension stays below twice the static one at the start, and the
+    audit closes (measured 3.4e-8)."""
+    from studies.run import run
+
+    res = run(config.load(HOIST))
+    D, s = res.data, res.summary
+    assert res.status == "complete"
+    assert D["drum/free_length"][-1] == pytest.approx(20.0, abs=0.5)  # measured 20.16 m
+    assert D["skip/position"][-1] - D["skip/position"][0] == pytest.approx(-500.0, abs=0.5)
+    static_top = 1.0e4 * G + MU * 520.0 * G
+    assert D["drum/tension"].max() < 1.2 * static_top  # measured 1.10: the ramps' inertia
+    assert abs(s["audit_residual"]) <= 1e-6 * s["audit_input_work"]
+
+
+@pytest.mark.filterwarnings("ignore::studies.run.CompressionWarning")
+def test_the_bounce_keeps_its_adiabatic_invariant_while_the_rope_is_wound_on():
+    """A slow change of length keeps a mode's energy over its frequency, E / omega (to
+    first order in the rate). The hoist, undamped (alpha = 0, no Kelvin-Voigt), its drum
+    heavy enough to be a fixed end (J / r^2 = 2.5e7 kg), the skip started bouncing at
+    0.3 m/s, winds 270 m on at 5 m/s: the bounce rises from 0.71 to 1.01 Hz over 40 cycles
+    of the constant-speed part. Per cycle, the bounce's amplitude is fitted to the skip's
+    velocity relative to the drum's rim (a sinusoid at the tip-mass bar's frequency at that
+    length plus a line), its energy is the mode's, ``1/2 M_n / sin^2(beta) (omega A)^2``
+    (studies.exact.axial.TipMassBar), and ``log E`` against ``log omega`` has slope 1
+    (measured 1.003; E grows 46 %): E constant (slope 0) or E omega (slope 2) would not pass."""
+    import tomllib
+
+    from studies.run import run
+
+    d = tomllib.loads(HOIST.read_text())
+    d.pop("drive")
+    d["cable"]["retardation_time"] = 0.0
+    d["bodies"][0]["inertia"] = 1.0e8
+    d["bodies"][1]["initial_velocity"] = 0.3
+    V, tr = 5.0, 5.0
+    th = 270.0 / V - tr
+    d["load"].update(speed=V, ramp_time=tr, hold_time=th)
+    d["solver"].update(alpha=0.0, t_end=2 * tr + th)
+    d["output"]["every"] = 5
+    res = run(config.from_dict(d))
+    D, t = res.data, res.time
+    vrel = D["skip/velocity"] + 2.0 * D["drum/rate"]  # r = 2 m; the skip's axis points down
+    rows = []
+    tt = tr + 1.0  # the constant-speed part: nothing drives the bounce there
+    while True:
+        bar = TipMassBar(E=E, rho=RHO, A=A, L=float(np.interp(tt, t, D["drum/free_length"])), m=1e4)
+        w = bar.frequencies(1)[0]
+        if tt + 2 * math.pi / w > tr + th:
+            break
+        sel = (t >= tt) & (t < tt + 2 * math.pi / w)
+        ts = t[sel] - tt
+        basis = np.column_stack([np.cos(w * ts), np.sin(w * ts), np.ones_like(ts), ts])
+        co = np.linalg.lstsq(basis, vrel[sel], rcond=None)[0]
+        b = bar.betas(1)
+        energy = 0.5 * bar.modal_masses(b)[0] / math.sin(b[0]) ** 2 * (co[0] ** 2 + co[1] ** 2)
+        rows.append((w, energy))
+        tt += 2 * math.pi / w
+    w, energy = np.array(rows).T
+    assert len(rows) >= 30 and energy.max() / energy.min() > 1.3
+    slope = np.polyfit(np.log(w), np.log(energy), 1)[0]
+    # the cycle-to-cycle scatter of the fitted energies is 2 % (the other modes, the
+    # remeshes); over 40 cycles the slope's standard error is about 0.02
+    assert slope == pytest.approx(1.0, abs=0.06)
