@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 import jitcache  # noqa: F401  (Numba's cache folder and fast load, before any kernel)
-from fem import drive, kernels
+from fem import drive, history, kernels
 from fem.drive import DriveData
 from fem.kernels import U
 
@@ -76,6 +76,8 @@ class Mesh(NamedTuple):
     body_torque: np.ndarray
     full: int  # 1: per-element fields in the records
     drive: DriveData  # the drive of the (first) driven pulley (fem.drive)
+    history: history.Loads  # tabulated forces and torques (fem.history; empty: none)
+    motion: history.Motions  # prescribed body speeds (fem.history; empty: none)
 
 
 # ----------------------------------------------------------------------- shared kernels
@@ -194,6 +196,8 @@ def audit_terms(m, t, q, v, energy, power):
             kin += 0.5 * mu * L / (Ns - 1) * v2
             flux += 0.5 * mu * dL / (Ns - 1) * v2
     spring, body_kin, body_damp, applied, drag, torque = kernels.body_audit(m, t, q, v)
+    if m.motion.dofs.shape[0] > 0:  # the reactions that hold prescribed speeds
+        applied += history.motion_power(m.motion, v)
     energy[0], energy[1], energy[2] = kin + body_kin, strain, spring
     power[0], power[1], power[2] = torque, applied, body_damp
     power[3], power[4], power[5] = drag, damp, flux
@@ -243,6 +247,7 @@ def _element(m, e, q, v):
 def _body_terms(m, t, q, v, f_int, f_ext):
     for i in range(f_ext.shape[0]):
         f_ext[i] = m.f_const[i]
+    history.add_forces(m.history, t, f_ext)
     for i in range(m.n_body):  # the body arrays are zero beyond the body DOFs
         f_int[i] += m.k_diag[i] * q[i] + m.c_diag[i] * v[i]
         if m.drag[i] != 0.0:
@@ -513,6 +518,7 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
         hmin = _assemble(m, t, q, v, a, f_int, f_ext, Ma, K, C, M)
     else:
         hmin = _forces_light(m, t, q, v, a, f_int, f_ext, Ma)
+    history.constrain(m.motion, t, v, a, f_int, f_ext, Ma, K, C, M, matrices)
     return DOMAIN if hmin <= 0.0 else 0
 
 
@@ -626,4 +632,5 @@ def record(m, t, q, v, a, row):
     row[k] = L_total
     row[k + 1] = mu * L_total
     drive.record(m.drive, t, row, k + 2)
+    history.record(m.motion, row)
     return 0

@@ -27,6 +27,7 @@ if TYPE_CHECKING:
 from fem import cable_kernels, kernels
 from fem import drive as drive_mod
 from fem.config import Config
+from fem.inputs import Inputs
 from fem.loading import FeedForwardTorque, feedforward_laws
 from fem.model import (
     Channel,
@@ -164,6 +165,7 @@ class CableModel:
             self.n_body, self.m_diag, self.k_diag, self.c_diag, self.f_const, self.drag
         )
         self.chains = [(int(s.dofs[0]), int(s.dofs[-1]) + 1) for s in self.spans]
+        self.inputs = Inputs.of(cfg, bodies, self.body_dof)
         self._mesh = self.mesh_arrays()
         self.data = self._mesh
         # K, C, M constant in time: no tangent point (no element changes its length, no
@@ -174,10 +176,27 @@ class CableModel:
             and not np.any(self.drag)
             and self.mass_scheme != "paper"
         )
-        self.layout = self._record_layout()
-        self.record_width = self.layout.width
+        self._set_layout()
         if self.drive.on and self.drive.sampled:  # M^-1 b for the torque's jumps
             self.drive.set_mass(self.mass_matrix(self.initial_state()[0]))
+
+    def _set_layout(self) -> None:
+        self.layout = self._record_layout()
+        self.record_width = self.layout.width
+        motion = self.data.motion
+        if len(motion.dofs):  # the reactions are the last channels of the row
+            motion.row0[0] = self.record_width - len(motion.dofs)
+
+    def refresh_inputs(self) -> None:
+        """Hand ``self.inputs`` (changed) to the kernels: new tables, the record's
+        reaction channels. The compiled loop is the same (the same types)."""
+        self._mesh = self.data = self.data._replace(
+            history=self.inputs.loads(), motion=self._motions()
+        )
+        self._set_layout()
+
+    def _motions(self):
+        return self.inputs.motions(self.pattern, self.diag_pos, self.m_diag, self.cfg.solver.dt)
 
     # -- set-up ----------------------------------------------------------------------
     def _build_pattern(self) -> None:
@@ -297,6 +316,8 @@ class CableModel:
             np.array(body_tq, dtype=i64),
             int(self.cfg.output.fields == "full"),
             self.drive.data,
+            self.inputs.loads(),
+            self._motions(),
         )
 
     def _neighbour_positions(self) -> tuple[np.ndarray, np.ndarray]:
@@ -352,7 +373,7 @@ class CableModel:
             Field("conservation/cable_length", "m", "total reference cable length"),
             Field("conservation/cable_mass", "kg", "total cable mass"),
         ]
-        return Layout(fields + self.drive.fields())
+        return Layout(fields + self.drive.fields() + self.inputs.fields())
 
     # -- kinematics --------------------------------------------------------------------
     def fields(self, q: np.ndarray, v: np.ndarray):
@@ -402,6 +423,7 @@ class CableModel:
             bd = self.body_dof[b.name]
             if b.initial_velocity:
                 v[bd["theta" if b.kind == "pulley" else "x"]] = b.initial_velocity
+        self.inputs.initial_velocity(v)  # a prescribed speed starts on its law
         self.drive.reset(v)  # a run starts here: the controller's state at t = 0
         return np.zeros(self.ndof), v
 

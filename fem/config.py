@@ -318,6 +318,9 @@ class Load:
     ramp_time: float = 2.0  # s, cosine ramp 0 -> V (and V -> 0 at the end)
     hold_time: float = 2.0  # s, cruise at V
     torque: Literal["feedforward", "none"] = "feedforward"
+    # a CSV file of tabulated forces, torques and prescribed speeds (fem.inputs): relative
+    # to the config file's folder in a file, else to the working folder; "": none
+    history: str = ""
 
     def __post_init__(self) -> None:
         _finite(self)
@@ -973,6 +976,16 @@ class Config:
         )
         _check_used(self)
         _check_travel(self)
+        if self.load.history:
+            _check(
+                self.system.model == "fe",
+                "load.history",
+                self.load.history,
+                "'' with system.model = 'paper' (tabulated inputs need the continuum model)",
+            )
+            from fem.inputs import check_config
+
+            check_config(self)
 
     def with_(self, changes: typing.Mapping[str, Any]) -> Config:
         """A copy of this config with ``changes`` applied, validated as a whole.
@@ -1568,6 +1581,10 @@ def read(path: str | Path) -> dict[str, Any]:
     file, text = configfile.read(path)
     data = _parse_toml(text, str(file))
     _check_depth(data, str(file))
+    load = data.get("load")
+    if isinstance(load, dict) and isinstance(load.get("history"), str) and load["history"]:
+        # a file the config names lives beside it, wherever the command runs
+        load["history"] = str(Path(file).parent / Path(load["history"]).expanduser())
     return data
 
 

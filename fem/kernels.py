@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit
 
 import jitcache  # noqa: F401  (Numba's cache folder and fast load, before any kernel)
-from fem import drive
+from fem import drive, history
 
 # compiled without Numba's runtime (_nrt=False) unless a function allocates: no reference
 # counting of the arrays handed in (docs/theory.md, 4.2)
@@ -147,6 +147,8 @@ def body_audit(m, t, q, v):
         damp -= m.c_diag[i] * v[i] ** 2
         applied += m.f_const[i] * v[i]
         drag -= m.drag[i] * abs(v[i]) ** 3
+    if m.history.dofs.shape[0] > 0:  # tabulated loads (fem.history)
+        applied += history.power(m.history, t, v)
     torque = 0.0
     for k in range(m.torque_dof.shape[0]):
         torque += drive.pulley_torque(m.drive, m.torque_par[k], t) * v[m.torque_dof[k]]

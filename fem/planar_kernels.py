@@ -36,6 +36,7 @@ from numba import njit
 import jitcache  # noqa: F401  (Numba's cache folder and fast load, before any kernel)
 from fem import drive
 from fem.drive import DriveData
+from fem.history import Loads, add_forces
 from fem.kernels import U, body_audit, interp_sorted, tension
 
 # compiled without Numba's runtime (_nrt=False) unless a function allocates: no reference
@@ -117,6 +118,7 @@ class PlanarData(NamedTuple):
     par: np.ndarray
     n_body: int
     drive: DriveData  # the drive of the (first) driven pulley (fem.drive)
+    history: Loads  # tabulated forces and torques (fem.history; empty: none)
 
 
 # ------------------------------------------------------------------- element pieces
@@ -470,6 +472,7 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
             M[p] += m.m_diag[k]
     for k in range(m.torque_dof.shape[0]):
         f_ext[m.torque_dof[k]] += _torque(m, k, t)
+    add_forces(m.history, t, f_ext)
     return 0
 
 

@@ -30,6 +30,7 @@ import scipy.sparse as sp
 from fem import planar_kernels as pk
 from fem.cable_model import MASS_WEIGHTS, RemeshEvent
 from fem.config import Body, Config, Span, initial_of
+from fem.inputs import Inputs
 from fem.loading import FeedForwardTorque, feedforward_laws, rope_drag_coefficient
 from fem.model import Field, Layout, announce_compile, pretension_floor
 from fem.topology import (
@@ -251,6 +252,7 @@ class PlanarModel:
         self._body_arrays()
         self.torque = self._torque_law()
         self.drive = self._drive()
+        self.inputs = Inputs.of(cfg, bodies, self.body_dof)
         self.data = self._data()
         self.kernels = (pk.evaluate, pk.audit, pk.after_step, pk.record)
         # harmonic body forces (a tensioner or anchor force varying in time): the kernels
@@ -274,6 +276,11 @@ class PlanarModel:
         self._static = None
         if self.drive.on and self.drive.sampled:  # M^-1 b at the static state
             self.drive.set_mass(self.evaluate_all(0.0, *self.initial_state())[5])
+
+    def refresh_inputs(self) -> None:
+        """Hand ``self.inputs`` (changed) to the kernels: new tables of loads (the
+        compiled loop is the same: the same types)."""
+        self.data = self.data._replace(history=self.inputs.loads())
 
     # -- set-up --------------------------------------------------------------------------
     def _transverse(self, b: Body) -> str:
@@ -453,6 +460,7 @@ class PlanarModel:
             par,
             self.n_body,
             self.drive.data,
+            self.inputs.loads(),
         )
 
     def _elem_flow(self) -> np.ndarray:

@@ -206,6 +206,70 @@ class Simulation:
         in addition to the configuration's drive; 0 removes it."""
         self._apply(self._body_dof(wheel, "theta"), torque, f"torque on {wheel!r}")
 
+    def set_history(self, body: str, kind: str, times, values) -> None:
+        """Apply a tabulated input on ``body`` from now on: ``kind`` ``"force"`` (N) or
+        ``"torque"`` (N m), added to the configuration's loads and to :meth:`set_force`'s,
+        or ``"speed"`` (the body's speed prescribed, as :meth:`prescribe`).
+
+        ``times`` (s, strictly increasing) and ``values`` (1-D, one per time) are
+        interpolated linearly inside the compiled loop, and must cover the rest of the
+        run, from :attr:`t` to :attr:`t_end` (a table is not held beyond its ends). A
+        second table for the same body and kind replaces the first.
+        """
+        from fem.inputs import Column, check_cover, check_times
+
+        if kind == "speed":
+            self.prescribe(body, speed=(times, values))
+            return
+        key = f"set_history({body!r}, {kind!r})"
+        self._inputs_of(key)
+        if kind not in ("force", "torque"):
+            raise ValueError(f"{key}: kind = {kind!r}: must be 'force', 'torque' or 'speed'")
+        t = np.array(times, dtype=float)
+        v = np.array(values, dtype=float)
+        name = f"{body}.{kind}"
+        check_times(t, v, key, name)
+        check_cover(t, self.t, self.t_end, key, name)
+        self.model.inputs.put(Column(body, kind, t, v), key)
+        self.model.refresh_inputs()
+
+    def prescribe(self, body: str, *, speed) -> None:
+        """Move ``body`` on a given speed law: a mass's velocity (m/s) or a wheel's angular
+        speed (rad/s), from the start of the run.
+
+        ``speed`` is a number (held), a callable of t (s) sampled at every step (linear in
+        between), or a pair (times, values) covering the run. The body's DOF is
+        eliminated from the Newton system, so the law holds to round-off at every step
+        (docs/theory.md, section 4.4); the force or torque that holds it is the record
+        channel ``<body>/reaction_force`` or ``<body>/reaction_torque`` and its work is in
+        the energy audit's applied-force term. Only before the first step: the run starts
+        on the law.
+        """
+        from fem.inputs import law_column
+        from solvers.loop import I_STARTED
+
+        key = f"prescribe({body!r}, speed=...)"
+        self._inputs_of(key)
+        if self._integ.ipar[I_STARTED] != 0:
+            raise ValueError(
+                f"{key}: a speed is prescribed before the first step (the run starts on its "
+                f"law); this run is at t = {self.t:.6g} s: build a new Simulation"
+            )
+        col = law_column(body, "speed", speed, self.settings.t0, self.t_end, self.dt, key)
+        inputs = self.model.inputs
+        inputs.put(col, key)
+        self.model.refresh_inputs()
+        inputs.initial_velocity(self._integ.w.v, self.settings.t0)
+
+    def _inputs_of(self, key: str):
+        inputs = getattr(self.model, "inputs", None)
+        if inputs is None:
+            raise ValueError(
+                f"{key}: tabulated inputs and prescribed speeds need a continuum model "
+                f"(system.model = 'fe'); this run's model is {self.cfg.system.model!r}"
+            )
+        return inputs
+
     # -- reading ------------------------------------------------------------------------
     @property
     def state(self) -> Snapshot:

@@ -1,0 +1,358 @@
+"""Time-history inputs: read, check and hand to the kernels (:mod:`fem.history`).
+
+An input is a column of values against times, for one body and one kind:
+
+* ``force`` (N) on a body's translation (a mass, a wheel's carriage), along its own
+  coordinate, as ``force`` and :meth:`studies.simulation.Simulation.set_force` apply it;
+* ``torque`` (N m) on a wheel, in its positive sense;
+* ``speed``: the body's velocity prescribed, m/s for a mass, rad/s for a wheel (its
+  angular speed; a wheel's carriage stays free).
+
+In a config, ``load.history`` names a CSV file (relative to the config file, or to the
+working folder for a config built in code or a ``--set``): a header row ``t,<body>.<kind>,
+...``, then one row per time (entry 1, 2, ... in the messages); a line starting with
+``#`` is a comment. The times increase strictly and
+cover the run (the first at most 0, the last at least ``solver.t_end``): a table that
+ends early is refused, not held. Between the times the values are interpolated linearly
+inside the compiled loop (docs/theory.md section 4.4).
+
+This module does no numerics beyond that bookkeeping: the interpolation, the elimination
+of a prescribed DOF and their audit terms are the compiled kernels' (:mod:`fem.history`).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["KINDS", "Column", "Inputs", "read_csv", "columns_of", "check_config"]
+
+KINDS = ("force", "torque", "speed")
+KEY = "load.history"
+# the constraint's mass term relative to its damping term (fem.history.constrain): it
+# moves the law by this time times an acceleration, far below any solver tolerance
+EPS_TIME = 1e-14  # s
+# the largest table: a sampled record of a long run (1e6 rows) is fine, a wrong file not
+MAX_ROWS = 10_000_000
+
+
+@dataclass(frozen=True)
+class Column:
+    """One input: ``body``'s ``kind`` against ``times`` (s), strictly increasing."""
+
+    body: str
+    kind: str
+    times: np.ndarray
+    values: np.ndarray
+
+    @property
+    def name(self) -> str:
+        return f"{self.body}.{self.kind}"
+
+
+def _bad(key: str, value: object, why: str) -> ValueError:
+    return ValueError(f"{key} = {value!r}: {why}")
+
+
+def check_times(times: np.ndarray, values: np.ndarray, key: str, name: str) -> None:
+    """ValueError naming ``key`` and the column unless times increase strictly and every
+    number is finite."""
+    if times.ndim != 1 or values.shape != times.shape or len(times) < 1:
+        raise ValueError(
+            f"{key}: {name}: times and values must be 1-D of one length >= 1 "
+            f"(got shapes {times.shape} and {values.shape})"
+        )
+    for what, arr in (("time", times), (name, values)):
+        bad = np.flatnonzero(~np.isfinite(arr))
+        if len(bad):
+            raise ValueError(
+                f"{key}: {name}: entry {bad[0] + 1} has {what} = {float(arr[bad[0]])!r}; "
+                "every time and value must be finite"
+            )
+    steps = np.diff(times)
+    if np.any(steps <= 0.0):
+        i = int(np.flatnonzero(steps <= 0.0)[0])
+        how = "repeated" if steps[i] == 0.0 else "decreasing"
+        raise ValueError(
+            f"{key}: {name}: the times must increase strictly; entry {i + 2} has t = "
+            f"{float(times[i + 1])!r} after t = {float(times[i])!r} ({how})"
+        )
+
+
+def check_cover(times: np.ndarray, t0: float, t_end: float, key: str, name: str) -> None:
+    """ValueError unless ``times`` cover [t0, t_end] (the table is never extrapolated)."""
+    tol = 1e-9 * max(1.0, abs(t_end))  # the round-off of times written in decimal
+    if times[0] > t0 + tol or times[-1] < t_end - tol:
+        raise ValueError(
+            f"{key}: {name}: the table covers t = {times[0]:.6g} ... {times[-1]:.6g} s, but "
+            f"the run needs {t0:.6g} ... {t_end:.6g} s (solver.t_end); extend the table "
+            "(it is not held beyond its ends)"
+        )
+
+
+def parse_name(name: str, key: str) -> tuple[str, str]:
+    """(body, kind) of a column name ``<body>.<kind>``."""
+    body, dot, kind = name.strip().rpartition(".")
+    if not dot or not body or kind not in KINDS:
+        raise ValueError(
+            f"{key}: column {name!r}: must be named <body>.<kind> with kind one of "
+            f"{', '.join(KINDS)} (e.g. vehicle.force, W1.torque, W1.speed)"
+        )
+    return body, kind
+
+
+def read_csv(path: str | Path, key: str = KEY) -> list[Column]:
+    """The columns of a CSV history file (module docstring); ValueError naming ``key``."""
+    p = Path(path)
+    if not p.is_file():
+        why = "is not a file" if p.exists() else "the file does not exist"
+        raise _bad(key, str(path), f"{why} (a CSV file: a header t,<body>.<kind>,...)")
+    try:
+        with open(p, newline="", encoding="utf-8-sig") as fh:
+            rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
+    except (OSError, UnicodeDecodeError) as exc:
+        raise _bad(key, str(path), f"cannot be read: {exc}") from None
+    if not rows:
+        raise _bad(key, str(path), "the file is empty (a header t,<body>.<kind>,... first)")
+    head = [h.strip() for h in rows[0]]
+    if head[0] != "t" or len(head) < 2:
+        raise _bad(
+            key, str(path), f"the header must be t,<body>.<kind>,... (got {','.join(head)!r})"
+        )
+    if len(rows) - 1 > MAX_ROWS:
+        raise _bad(key, str(path), f"more than {MAX_ROWS} rows")
+    for i, name in enumerate(head[1:]):
+        parse_name(name, key)
+        if name in head[1 : i + 1]:
+            raise _bad(key, str(path), f"column {name!r} is given twice")
+    data = np.empty((len(rows) - 1, len(head)))
+    for r, row in enumerate(rows[1:]):
+        if len(row) != len(head):
+            why = f"entry {r + 1} has {len(row)} fields, the header {len(head)}"
+            raise _bad(key, str(path), why)
+        for c, text in enumerate(row):
+            try:
+                data[r, c] = float(text)
+            except ValueError:
+                where = f"entry {r + 1}, column {head[c]!r}"
+                raise _bad(key, str(path), f"{where}: {text.strip()!r} is no number") from None
+    if len(data) == 0:
+        raise _bad(key, str(path), "the table has no rows below its header")
+    out = []
+    for c, name in enumerate(head[1:], start=1):
+        body, kind = parse_name(name, key)
+        check_times(data[:, 0], data[:, c], f"{key} = {str(path)!r}", name)
+        out.append(Column(body, kind, data[:, 0].copy(), data[:, c].copy()))
+    return out
+
+
+def body_dofs(bodies) -> dict[str, dict[str, str]]:
+    """For each body, the kinds of input it takes and the DOF each acts on (``x``,
+    ``theta``), as the continuum models number them (fem.cable_model)."""
+    out: dict[str, dict[str, str]] = {}
+    for b in bodies:
+        d: dict[str, str] = {}
+        if b.kind == "mass" or (b.kind == "pulley" and b.mass > 0.0):
+            d["force"] = "x"
+        if b.kind == "pulley":
+            d["torque"] = "theta"
+            d["speed"] = "theta"
+        elif b.kind == "mass":
+            d["speed"] = "x"
+        out[b.name] = d
+    return out
+
+
+def check_column(col: Column, bodies, key: str, planar: bool = False) -> str:
+    """The DOF name (``x``, ``theta``) ``col`` acts on; ValueError naming ``key`` if its
+    body does not exist or cannot take its kind."""
+    kinds = body_dofs(bodies)
+    if col.body not in kinds:
+        raise ValueError(
+            f"{key}: column {col.name!r}: no body {col.body!r}; the bodies are {', '.join(kinds)}"
+        )
+    if col.kind not in kinds[col.body]:
+        kind = next(b.kind for b in bodies if b.name == col.body)
+        why = {
+            "anchor": "an anchor does not move",
+            "mass": "a mass takes force and speed, not a torque",
+            "pulley": "a wheel on a fixed axle (mass = 0) takes torque and speed, not a force",
+        }[kind]
+        raise ValueError(f"{key}: column {col.name!r}: body {col.body!r} cannot take it ({why})")
+    if col.kind == "speed" and planar:
+        raise ValueError(
+            f"{key}: column {col.name!r}: prescribed speeds need cable.kinematics = 'axial' "
+            "(not yet for the planar cable); forces and torques work with both"
+        )
+    return kinds[col.body][col.kind]
+
+
+def columns_of(cfg) -> list[Column]:
+    """The columns of ``cfg.load.history`` (none if it is empty), checked (:func:`check_config`)."""
+    if not cfg.load.history:
+        return []
+    return check_config(cfg)
+
+
+def check_config(cfg) -> list[Column]:
+    """Read and check ``cfg.load.history`` against the config's bodies and run time;
+    returns its columns. ValueError naming ``load.history``."""
+    from fem.topology import system_of
+
+    cols = read_csv(cfg.load.history)
+    bodies, _ = system_of(cfg)
+    seen: dict[tuple[str, str], str] = {}
+    for col in cols:
+        dof = check_column(col, bodies, KEY, cfg.cable.kinematics == "planar")
+        check_cover(col.times, 0.0, cfg.solver.t_end, f"{KEY} = {cfg.load.history!r}", col.name)
+        if col.kind == "speed":
+            if (col.body, dof) in seen:
+                raise ValueError(f"{KEY}: {col.body!r} is given two laws")
+            seen[(col.body, dof)] = col.name
+            b = next(b for b in bodies if b.name == col.body)
+            if b.force_amplitude != 0.0:
+                raise ValueError(
+                    f"{KEY}: column {col.name!r}: body {col.body!r} has a harmonic force "
+                    "(force_amplitude): a prescribed speed would override it"
+                )
+    return cols
+
+
+def merged(cols: list[Column]) -> tuple[np.ndarray, np.ndarray]:
+    """One time column for all of ``cols`` (the union of their times) and their values
+    there, (n,) and (n, k): each column is piecewise linear, so its values at the union
+    of the knots interpolate to the same function."""
+    if not cols:
+        return np.zeros(1), np.zeros((1, 0))
+    times = np.unique(np.concatenate([c.times for c in cols]))
+    values = np.empty((len(times), len(cols)))
+    for j, c in enumerate(cols):
+        values[:, j] = np.interp(times, c.times, c.values)
+    return times, np.ascontiguousarray(values)
+
+
+@dataclass
+class Inputs:
+    """A model's inputs: its tabulated loads and prescribed speeds, by DOF.
+
+    The model builds the kernels' tuples from it (:meth:`loads`, :meth:`motions`) and
+    the record's reaction channels (:meth:`fields`); :class:`studies.simulation.Simulation`
+    changes it with :meth:`put`.
+    """
+
+    body_dof: dict[str, dict[str, int]]
+    bodies: tuple
+    planar: bool = False
+    columns: dict[str, Column] = field(default_factory=dict)
+    dofs: dict[str, int] = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, cfg, bodies, body_dof) -> Inputs:
+        inp = cls(body_dof, tuple(bodies), cfg.cable.kinematics == "planar")
+        for col in columns_of(cfg):
+            inp.put(col)
+        return inp
+
+    def put(self, col: Column, key: str = KEY) -> None:
+        """Add ``col`` or replace the column of the same name."""
+        dof = check_column(col, self.bodies, key, self.planar)
+        self.columns[col.name] = col
+        self.dofs[col.name] = int(self.body_dof[col.body][dof])
+
+    def _split(self, motion: bool) -> list[Column]:
+        return [c for c in self.columns.values() if (c.kind == "speed") == motion]
+
+    @property
+    def motion_columns(self) -> list[Column]:
+        return self._split(True)
+
+    def loads(self):
+        """The :class:`fem.history.Loads` of the forces and torques."""
+        from fem.history import Loads
+
+        cols = self._split(False)
+        times, values = merged(cols)
+        return Loads(times, values, np.array([self.dofs[c.name] for c in cols], dtype=np.int64))
+
+    def motions(self, pattern, diag_pos, m_diag, dt: float):
+        """The :class:`fem.history.Motions` of the prescribed speeds on a model's CSC
+        ``pattern`` (indptr, indices), diagonal positions and body masses."""
+        from fem.history import Motions
+
+        cols = self.motion_columns
+        times, values = merged(cols)
+        dofs = np.array([self.dofs[c.name] for c in cols], dtype=np.int64)
+        # the constraint's diagonal in S is (1 + alpha) gamma dt c, about the DOF's own
+        # mass: the iteration matrix keeps its scale (and its conditioning)
+        c = np.array([max(float(m_diag[d]), 1.0) / dt for d in dofs])
+        indptr, indices = (np.asarray(x, dtype=np.int64) for x in pattern)
+        col_of = np.repeat(np.arange(len(indptr) - 1), np.diff(indptr))
+        hit = np.isin(indices, dofs) | np.isin(col_of, dofs)
+        zero = np.flatnonzero(hit & (indices != col_of)).astype(np.int64)
+        return Motions(
+            times,
+            values,
+            dofs,
+            c,
+            c * EPS_TIME,
+            np.asarray(diag_pos, dtype=np.int64)[dofs].copy(),
+            zero,
+            np.zeros(len(dofs)),
+            np.zeros(1, dtype=np.int64),
+        )
+
+    def fields(self):
+        """The record's reaction channels (fem.model.Field), one per prescribed speed."""
+        from fem.model import Field
+
+        out = []
+        for c in self.motion_columns:
+            wheel = body_dofs(self.bodies)[c.body]["speed"] == "theta"
+            what, unit = ("torque", "N m") if wheel else ("force", "N")
+            out.append(
+                Field(f"{c.body}/reaction_{what}", unit, f"{what} that holds the prescribed speed")
+            )
+        return out
+
+    def initial_velocity(self, v: np.ndarray, t0: float = 0.0) -> None:
+        """Set the prescribed DOFs of ``v`` to their laws at ``t0`` (a consistent start)."""
+        from fem.history import at
+
+        cols = self.motion_columns
+        times, values = merged(cols)
+        for j, c in enumerate(cols):
+            v[self.dofs[c.name]] = at(times, values, j, float(t0))[0]
+
+
+def law_column(body: str, kind: str, law, t0: float, t_end: float, dt: float, key: str) -> Column:
+    """A :class:`Column` from a constant, a callable of t (sampled at every step from t0
+    to t_end: linear between steps) or a pair (times, values)."""
+    if callable(law):
+        n = int(round((t_end - t0) / dt))
+        times = t0 + dt * np.arange(n + 1)
+        try:
+            values = np.array([float(law(float(t))) for t in times])
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{key}: the callable must give a number for each t: {exc}") from None
+    elif isinstance(law, tuple | list) and len(law) == 2 and not isinstance(law[0], int | float):
+        times, values = (np.array(x, dtype=float) for x in law)
+    else:
+        try:
+            value = float(law)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"{key} = {law!r}: must be a number, a callable of t or a pair (times, values)"
+            ) from None
+        if not math.isfinite(value):
+            raise ValueError(f"{key} = {value!r}: must be finite")
+        times, values = np.array([t0, max(t_end, t0)]), np.array([value, value])
+        if times[1] == times[0]:
+            times, values = times[:1], values[:1]
+    name = f"{body}.{kind}"
+    check_times(times, values, key, name)
+    check_cover(times, t0, t_end, key, name)
+    return Column(body, kind, times, values)
