@@ -127,6 +127,28 @@ def test_a_ramp_force_is_interpolated_linearly_inside_the_step(tmp_path):
     assert tab.data["audit/work/applied_force"][-1] == pytest.approx(work, rel=1e-9)
 
 
+def test_a_history_force_acts_on_the_planar_cable_as_set_force(tmp_path):
+    """The planar kernels take the same tables: a tabulated 150 N pull on the vehicle and
+    set_force's 150 N give the same records to round-off, and the audit closes."""
+    cfg = config.load(
+        PAPER, ["cable.kinematics=planar", "mesh.elements_per_span=4", "solver.t_end=0.1"]
+    )
+    csv = _csv(tmp_path / "v.csv", "t,vehicle.force", [(0.0, 150.0), (0.1, 150.0)])
+    tab = Simulation(cfg.with_({"load.history": str(csv)})).run_to_end().result()
+    sim = Simulation(cfg)
+    sim.set_force("vehicle", 150.0)
+    ref = sim.run_to_end().result()
+    for key in ("vehicle/position", "spans/a/tension_mean", "W1/rate"):
+        np.testing.assert_allclose(tab.data[key], ref.data[key], rtol=1e-12, atol=1e-12)
+    _passed(tab)
+
+
+def test_a_history_on_the_8dof_model_is_refused(tmp_path):
+    csv = _csv(tmp_path / "v.csv", "t,vehicle.force", [(0.0, 1.0), (9.0, 1.0)])
+    with pytest.raises(ValueError, match="must be '' with system.model = 'paper'"):
+        config.load(PAPER, ["system.model=paper", f'load.history="{csv}"'])
+
+
 def test_set_history_replaces_and_covers_the_rest_of_the_run():
     """A table given from Python mid-run acts from then on, and must reach t_end."""
     sim = Simulation(_tip())
