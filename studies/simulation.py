@@ -20,6 +20,9 @@ An applied force enters the model's vector of constant body forces (``f_const``,
 tensioners' forces live) as an addition to the configuration's own, and holds until it is
 set again: between two calls the load is constant, so a force that follows the state is
 sampled once per call (a zero-order hold, as a sampled controller would apply it).
+A tabulated input (:meth:`Simulation.set_history`) is interpolated linearly inside the
+compiled loop instead, and :meth:`Simulation.prescribe` moves a body on a speed law, its DOF
+eliminated from the Newton system (:mod:`fem.history`, docs/theory.md section 4.4).
 """
 
 from __future__ import annotations
