@@ -62,8 +62,9 @@ def test_a_zero_history_changes_no_bit(tmp_path):
 
 def test_a_constant_history_force_is_the_constant_force(tmp_path):
     """200 N tabulated on the tip against 200 N from set_force and against the config's
-    force raised by 200 N: the same f_ext at every evaluation, so the same records to
-    round-off (3500 + 200 is exact in binary; 1e-12 allows a reordered sum)."""
+    force raised by 200 N: the same f_ext at every evaluation, so the same records
+    (measured: the same bits; 3500 + 200 is exact in binary; 1e-12 would allow a sum taken
+    in another order)."""
     csv = _csv(tmp_path / "c.csv", "t,tip.force", [(0.0, 200.0), (1.0, 200.0)])
     tab = run(_tip(f'load.history="{csv}"'))
     sim = Simulation(_tip())
@@ -89,10 +90,11 @@ def test_a_ramp_force_is_interpolated_linearly_inside_the_step(tmp_path):
     """A ramp tabulated at its two ends against two ways of stepping with set_force.
 
     HHT (alpha = 0 here) evaluates the load at the step's end, t_{n+1}: set_force(F(t_{n+1}))
-    before each step is the linear interpolation at the step times, the same records to
-    round-off. set_force(F(t_n)) is a zero-order hold, one step late: O(dt) off, and half
-    as far with half the step (measured 1.98-2.0). The audit closes with the ramp's work,
-    which equals the trapezoidal integral of F v over the records (a second method)."""
+    before each step is the linear interpolation at the step times: the same records
+    (measured: to the bit). set_force(F(t_n)) is a zero-order hold, one step late: O(dt)
+    off (measured 1.02e-2 of the largest displacement at dt = 1e-4 s), half as far with
+    half the step (ratio 2.000 measured). The audit closes with the ramp's work, which
+    equals the trapezoidal integral of F v over the records (a second method)."""
     csv = _csv(tmp_path / "ramp.csv", "t,tip.force", [(0.0, 0.0), (T_END, _ramp(T_END))])
 
     def tabulated(dt):
@@ -110,15 +112,16 @@ def test_a_ramp_force_is_interpolated_linearly_inside_the_step(tmp_path):
     x = tab.data["tip/position"]
     scale = np.abs(x).max()
     lead = stepped(1e-4, late=False)
-    # round-off of 200 steps (the interpolated force differs from F(t) in its last bits)
+    # allowed: the round-off of 200 steps, should the interpolated force and F(t_{n+1})
+    # differ in their last bits (the same formula here: no bit differs)
     np.testing.assert_allclose(lead.data["tip/position"], x, rtol=0, atol=1e-10 * scale)
     errs = []
     for dt in (1e-4, 5e-5):
         ref = tabulated(dt).data["tip/position"]
         zoh = stepped(dt, late=True).data["tip/position"]
         errs.append(np.abs(zoh - ref).max() / scale)
-    assert errs[0] > 1e-4  # the hold is measurably one step late ...
-    assert 1.8 < errs[0] / errs[1] < 2.2  # ... by O(dt)
+    assert errs[0] > 1e-3  # the hold is measurably one step late ...
+    assert 1.9 < errs[0] / errs[1] < 2.1  # ... by O(dt)
     _passed(tab)
     t, v = tab.time, tab.data["tip/velocity"]
     p = (3500.0 + _ramp(t)) * v  # the config's 3500 N and the ramp
