@@ -236,6 +236,29 @@ def test_a_constant_or_callable_speed_is_followed_exactly(tmp_path):
     _passed(res2)
 
 
+def test_a_prescribed_mass_speed_and_its_reaction_reproduce_each_other(tmp_path):
+    """The tip mass moved at 0.5 sin(500 t) m/s; the recorded reaction force, tabulated
+    at every step and applied to the free tip, gives back the motion (a second method).
+    The audit closes in both runs."""
+    law = lambda t: 0.5 * np.sin(500.0 * t)  # noqa: E731
+    sim = Simulation(_tip())
+    sim.prescribe("tip", speed=law)
+    held = sim.run_to_end().result()
+    t = held.time
+    # the elimination's mass term moves the law by 1e-14 s times the acceleration (250
+    # m/s^2 here, carried from step to step by alpha = 0's recurrence): measured 4.6e-12
+    np.testing.assert_allclose(held.data["tip/velocity"], law(t), rtol=0, atol=1e-11)
+    _passed(held)
+    reaction = held.data["tip/reaction_force"]
+    csv = _csv(tmp_path / "r.csv", "t,tip.force", np.c_[t, reaction])
+    free = run(_tip(f'load.history="{csv}"'))
+    err = np.abs(free.data["tip/velocity"] - law(t)).max()
+    # measured 4.6e-12 m/s: the law's own offset above (the force table is exact at the
+    # step ends, where HHT evaluates it with alpha = 0)
+    assert err < 1e-11, err
+    _passed(free)
+
+
 def test_prescribe_is_refused_after_the_start_and_on_bodies_that_cannot_move():
     sim = Simulation(_loop("load.torque=none"))
     with pytest.raises(ValueError, match="no body 'W9'"):
