@@ -213,6 +213,12 @@ def check_config(cfg) -> list[Column]:
             if (col.body, dof) in seen:
                 raise ValueError(f"{KEY}: {col.body!r} is given two laws")
             seen[(col.body, dof)] = col.name
+            if cfg.drive.active:
+                raise ValueError(
+                    f"{KEY}: column {col.name!r}: a prescribed speed with a drive controller "
+                    "or shaper (drive.controller, drive.shaper) is not supported: the drive's "
+                    "linearisation and sampling would see the eliminated DOF"
+                )
             b = next(b for b in bodies if b.name == col.body)
             if b.force_amplitude != 0.0:
                 raise ValueError(

@@ -258,6 +258,11 @@ class Simulation:
                 f"{key}: a speed is prescribed before the first step (the run starts on its "
                 f"law); this run is at t = {self.t:.6g} s: build a new Simulation"
             )
+        if self.cfg.drive.active:
+            raise ValueError(
+                f"{key}: a prescribed speed with a drive controller or shaper "
+                "(drive.controller, drive.shaper) is not supported"
+            )
         col = law_column(body, "speed", speed, self.settings.t0, self.t_end, self.dt, key)
         inputs = self.model.inputs
         inputs.put(col, key)

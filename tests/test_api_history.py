@@ -277,10 +277,14 @@ def test_prescribe_is_refused_after_the_start_and_on_bodies_that_cannot_move():
         tip.set_history("tip", "push", [0.0, 1.0], [0.0, 0.0])
 
 
-def test_a_prescribed_speed_on_the_planar_cable_is_refused(tmp_path):
+def test_a_prescribed_speed_on_the_planar_cable_or_with_a_controller_is_refused(tmp_path):
     csv = _csv(tmp_path / "w.csv", "t,W1.speed", [(0.0, 0.0), (9.0, 0.0)])
     with pytest.raises(ValueError, match="prescribed speeds need cable.kinematics = 'axial'"):
         config.load(PAPER, ["cable.kinematics=planar", f'load.history="{csv}"'])
+    with pytest.raises(ValueError, match="with a drive controller or shaper"):
+        config.load(
+            PAPER, ["drive.controller=pi", "drive.kp=500", "drive.ki=200", f'load.history="{csv}"']
+        )
 
 
 # ------------------------------------------------------------------ bad input
