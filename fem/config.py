@@ -985,7 +985,7 @@ class Config:
             )
             from fem.inputs import check_config
 
-            check_config(self)
+            check_config(self, input_bodies(self))
 
     def with_(self, changes: typing.Mapping[str, Any]) -> Config:
         """A copy of this config with ``changes`` applied, validated as a whole.
@@ -1030,6 +1030,19 @@ class Config:
             else:
                 node[parts[-1]] = value
         return from_dict(data)
+
+
+def input_bodies(cfg: Config) -> tuple[Body, ...]:
+    """The bodies that tabulated inputs may name, with the fields :mod:`fem.inputs` reads
+    (name, kind, mass, force_amplitude): a custom system's own; the towing loop's as
+    :func:`fem.topology.towing_loop` builds them (which imports this module, so it cannot
+    be called here)."""
+    if cfg.system.kind == "custom":
+        return cfg.bodies
+    return tuple(
+        Body(name=n, kind="pulley", radius=w.radius, inertia=w.inertia, mass=w.carriage_mass)
+        for n, w in (("W1", cfg.towing_wheel), ("W2", cfg.guide_wheel))
+    ) + (Body(name="vehicle", kind="mass", mass=cfg.vehicle.mass + cfg.vehicle.added_mass),)
 
 
 def initial_of(cfg: Config) -> str:

@@ -191,20 +191,19 @@ def check_column(col: Column, bodies, key: str, planar: bool = False) -> str:
     return kinds[col.body][col.kind]
 
 
-def columns_of(cfg) -> list[Column]:
+def columns_of(cfg, bodies) -> list[Column]:
     """The columns of ``cfg.load.history`` (none if it is empty), checked (:func:`check_config`)."""
     if not cfg.load.history:
         return []
-    return check_config(cfg)
+    return check_config(cfg, bodies)
 
 
-def check_config(cfg) -> list[Column]:
-    """Read and check ``cfg.load.history`` against the config's bodies and run time;
-    returns its columns. ValueError naming ``load.history``."""
-    from fem.topology import system_of
-
+def check_config(cfg, bodies) -> list[Column]:
+    """Read and check ``cfg.load.history`` against ``bodies`` (the system's, each with
+    ``name``, ``kind``, ``mass``, ``force_amplitude``: :class:`fem.config.Body` or
+    :func:`fem.config.input_bodies`) and the run time; returns its columns. ValueError
+    naming ``load.history``."""
     cols = read_csv(cfg.load.history)
-    bodies, _ = system_of(cfg)
     seen: dict[tuple[str, str], str] = {}
     for col in cols:
         dof = check_column(col, bodies, KEY, cfg.cable.kinematics == "planar")
@@ -259,7 +258,7 @@ class Inputs:
     @classmethod
     def of(cls, cfg, bodies, body_dof) -> Inputs:
         inp = cls(body_dof, tuple(bodies), cfg.cable.kinematics == "planar")
-        for col in columns_of(cfg):
+        for col in columns_of(cfg, bodies):
             inp.put(col)
         return inp
 

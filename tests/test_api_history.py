@@ -146,6 +146,20 @@ def test_a_history_force_acts_on_the_planar_cable_as_set_force(tmp_path):
     _passed(tab)
 
 
+@pytest.mark.parametrize("mass", [1.0, 590.0])
+def test_the_bodies_a_history_is_checked_against_are_the_models(mass):
+    """fem.config checks a table against input_bodies (it cannot import fem.topology):
+    they must be the towing loop's own (a carriage, mass > 0, takes a force)."""
+    from fem.topology import towing_loop
+
+    cfg = config.load(PAPER, [f"towing_wheel.carriage_mass={mass}"])
+
+    def key(bodies):
+        return [(b.name, b.kind, b.mass, b.force_amplitude) for b in bodies]
+
+    assert key(config.input_bodies(cfg)) == key(towing_loop(cfg)[0])
+
+
 def test_a_history_on_the_8dof_model_is_refused(tmp_path):
     csv = _csv(tmp_path / "v.csv", "t,vehicle.force", [(0.0, 1.0), (9.0, 1.0)])
     with pytest.raises(ValueError, match="must be '' with system.model = 'paper'"):
