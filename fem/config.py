@@ -323,6 +323,9 @@ class Load:
     history: str = ""
 
     def __post_init__(self) -> None:
+        if self.history:
+            # absolute from here on: a worker in another folder reads the same file
+            object.__setattr__(self, "history", str(Path(self.history).expanduser().absolute()))
         _finite(self)
         _non_negative(self, "speed", "hold_time")
         _positive(self, "ramp_time")
