@@ -344,6 +344,17 @@ def test_the_command_refuses_a_bad_history_in_one_line_and_writes_nothing(tmp_pa
     assert len(lines) == 1 and lines[0].startswith("error: load.history = "), p.stderr
     assert str(tmp_path / "f.csv") in lines[0] and "does not exist" in lines[0]
     assert not out.exists()
+    for text, why in (
+        ("t,tip.force\n0,nan\n1,0\n", "entry 1 has tip.force = nan"),
+        ("t,W1.torque\n0,0\n1,0\n", "column 'W1.torque': no body 'W1'"),
+    ):
+        (tmp_path / "f.csv").write_text(text)
+        p = subprocess.run(
+            [*cmd, "--out", str(out)], cwd=ROOT, env=env, capture_output=True, text=True
+        )
+        assert p.returncode == 2 and not out.exists(), p.stderr
+        assert p.stderr.startswith("error: load.history") and p.stderr.count("\n") == 1
+        assert why in p.stderr, p.stderr
     _csv(tmp_path / "f.csv", "t,tip.force", [(0.0, 10.0), (1.0, 10.0)])
     p = subprocess.run([*cmd, "--out", str(out)], cwd=ROOT, env=env, capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
