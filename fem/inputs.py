@@ -23,6 +23,7 @@ of a prescribed DOF and their audit terms are the compiled kernels' (:mod:`fem.h
 from __future__ import annotations
 
 import csv
+import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -106,11 +107,22 @@ def parse_name(name: str, key: str) -> tuple[str, str]:
 
 
 def read_csv(path: str | Path, key: str = KEY) -> list[Column]:
-    """The columns of a CSV history file (module docstring); ValueError naming ``key``."""
+    """The columns of a CSV history file (module docstring); ValueError naming ``key``.
+
+    A file read before and unchanged since (the same size and modification time) is not
+    read again: every case of a sweep validates its config, and a table is the same for
+    all of them."""
     p = Path(path)
     if not p.is_file():
         why = "is not a file" if p.exists() else "the file does not exist"
         raise _bad(key, str(path), f"{why} (a CSV file: a header t,<body>.<kind>,...)")
+    st = p.stat()
+    return list(_read_csv(str(p.absolute()), st.st_size, st.st_mtime_ns, key))
+
+
+@functools.lru_cache(maxsize=16)
+def _read_csv(path: str, size: int, mtime_ns: int, key: str) -> tuple[Column, ...]:
+    p = Path(path)
     try:
         with open(p, newline="", encoding="utf-8-sig") as fh:
             rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
@@ -146,8 +158,10 @@ def read_csv(path: str | Path, key: str = KEY) -> list[Column]:
     for c, name in enumerate(head[1:], start=1):
         body, kind = parse_name(name, key)
         check_times(data[:, 0], data[:, c], f"{key} = {str(path)!r}", name)
-        out.append(Column(body, kind, data[:, 0].copy(), data[:, c].copy()))
-    return out
+        times, values = data[:, 0].copy(), data[:, c].copy()
+        times.flags.writeable = values.flags.writeable = False  # shared by the cache
+        out.append(Column(body, kind, times, values))
+    return tuple(out)
 
 
 def body_dofs(bodies) -> dict[str, dict[str, str]]:

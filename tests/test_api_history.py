@@ -130,6 +130,21 @@ def test_a_ramp_force_is_interpolated_linearly_inside_the_step(tmp_path):
     assert tab.data["audit/work/applied_force"][-1] == pytest.approx(work, rel=1e-9)
 
 
+def test_a_history_torque_is_set_torque(tmp_path):
+    """A tabulated 40 N m on W1 of the paper's loop (beside its feed-forward) and
+    set_torque's 40 N m: the same records (measured: the same bits)."""
+    cfg = config.load(PAPER, ["mesh.elements_per_span=4", "solver.t_end=0.3"])
+    csv = _csv(tmp_path / "m.csv", "t,W1.torque", [(0.0, 40.0), (0.3, 40.0)])
+    tab = run(cfg.with_({"load.history": str(csv)}))
+    sim = Simulation(cfg)
+    sim.set_torque("W1", 40.0)
+    ref = sim.run_to_end().result()
+    for key in ("W1/rate", "vehicle/position", "spans/a/tension_mean", "audit/work/applied_force"):
+        np.testing.assert_allclose(tab.data[key], ref.data[key], rtol=1e-12, atol=1e-12)
+    assert tab.data["W1/rate"][-1] != run(cfg).data["W1/rate"][-1]  # it acts
+    _passed(tab)
+
+
 def test_a_history_force_acts_on_the_planar_cable_as_set_force(tmp_path):
     """The planar kernels take the same tables: a tabulated 150 N pull on the vehicle and
     set_force's 150 N give the same records to round-off, and the audit closes."""
