@@ -132,7 +132,9 @@ def test_a_ramp_force_is_interpolated_linearly_inside_the_step(tmp_path):
 
 def test_a_history_torque_is_set_torque(tmp_path):
     """A tabulated 40 N m on W1 of the paper's loop (beside its feed-forward) and
-    set_torque's 40 N m: the same records (measured: the same bits)."""
+    set_torque's 40 N m: the same records (measured: the same bits in the state
+    channels; the audit's applied work 1e-14 J apart, its power summed in another
+    order)."""
     cfg = config.load(PAPER, ["mesh.elements_per_span=4", "solver.t_end=0.3"])
     csv = _csv(tmp_path / "m.csv", "t,W1.torque", [(0.0, 40.0), (0.3, 40.0)])
     tab = run(cfg.with_({"load.history": str(csv)}))
