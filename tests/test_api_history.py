@@ -62,8 +62,8 @@ def test_a_zero_history_changes_no_bit(tmp_path):
 
 def test_a_constant_history_force_is_the_constant_force(tmp_path):
     """200 N tabulated on the tip against 200 N from set_force and against the config's
-    force raised by 200 N: the same f_ext at every evaluation, so the same records
-    (measured: the same bits; 3500 + 200 is exact in binary; 1e-12 would allow a sum taken
+    force raised by 200 N: the same f_ext at every evaluation, so the same positions,
+    velocities and tensions (measured: the same bits; 3500 + 200 is exact in binary; 1e-12 would allow a sum taken
     in another order)."""
     csv = _csv(tmp_path / "c.csv", "t,tip.force", [(0.0, 200.0), (1.0, 200.0)])
     tab = run(_tip(f'load.history="{csv}"'))
