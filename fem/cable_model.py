@@ -190,9 +190,10 @@ class CableModel:
     def refresh_inputs(self) -> None:
         """Hand ``self.inputs`` (changed) to the kernels: new tables, the record's
         reaction channels. The compiled loop is the same (the same types)."""
-        self._mesh = self.data = self.data._replace(
-            history=self.inputs.loads(), motion=self._motions()
-        )
+        old, motion = self.data.motion, self._motions()
+        if np.array_equal(old.dofs, motion.dofs):  # the last evaluation's, until the next
+            motion.reaction[:] = old.reaction
+        self._mesh = self.data = self.data._replace(history=self.inputs.loads(), motion=motion)
         self._set_layout()
 
     def _motions(self):

@@ -248,6 +248,10 @@ def test_a_constant_or_callable_speed_is_followed_exactly(tmp_path):
     step to round-off; the audit closes."""
     sim = Simulation(_loop("load.torque=none"))
     sim.prescribe("W1", speed=2.0)
+    sim.step(10)
+    held = sim.state["W1/reaction_torque"]
+    sim.set_history("vehicle", "force", [0.0, 0.5], [0.0, 0.0])  # new tables, same laws
+    assert sim.state["W1/reaction_torque"] == held != 0.0
     sim.run_to_end()
     res = sim.result()
     np.testing.assert_allclose(res.data["W1/rate"], 2.0, rtol=1e-13)
