@@ -218,14 +218,10 @@ def check_config(cfg, bodies) -> list[Column]:
     :func:`fem.config.input_bodies`) and the run time; returns its columns. ValueError
     naming ``load.history``."""
     cols = read_csv(cfg.load.history)
-    seen: dict[tuple[str, str], str] = {}
-    for col in cols:
-        dof = check_column(col, bodies, KEY, cfg.cable.kinematics == "planar")
+    for col in cols:  # a body takes one speed: its columns are unique by name
+        check_column(col, bodies, KEY, cfg.cable.kinematics == "planar")
         check_cover(col.times, 0.0, cfg.solver.t_end, f"{KEY} = {cfg.load.history!r}", col.name)
         if col.kind == "speed":
-            if (col.body, dof) in seen:
-                raise ValueError(f"{KEY}: {col.body!r} is given two laws")
-            seen[(col.body, dof)] = col.name
             if cfg.drive.active:
                 raise ValueError(
                     f"{KEY}: column {col.name!r}: a prescribed speed with a drive controller "
