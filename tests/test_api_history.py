@@ -63,8 +63,8 @@ def test_a_zero_history_changes_no_bit(tmp_path):
 def test_a_constant_history_force_is_the_constant_force(tmp_path):
     """200 N tabulated on the tip against 200 N from set_force and against the config's
     force raised by 200 N: the same f_ext at every evaluation, so the same positions,
-    velocities and tensions (measured: the same bits; 3500 + 200 is exact in binary; 1e-12 would allow a sum taken
-    in another order)."""
+    velocities and tensions (measured: the same bits; 3500 + 200 is exact in binary;
+    1e-12 would allow a sum taken in another order)."""
     csv = _csv(tmp_path / "c.csv", "t,tip.force", [(0.0, 200.0), (1.0, 200.0)])
     tab = run(_tip(f'load.history="{csv}"'))
     sim = Simulation(_tip())
@@ -240,6 +240,32 @@ def test_a_prescribed_wheel_speed_is_followed_and_its_reaction_is_the_drive_torq
     )
     _passed(res)
     assert res.data["audit/work/applied_force"][-1] > 0.1 * driven.data["audit/work/torque"][-1]
+
+
+def test_a_prescribed_wheel_speed_over_the_validation_run_with_its_remeshes():
+    """The whole validation run (6 s, 8 elements per span, 35 remeshes): W1's recorded
+    speed prescribed is followed to round-off and the vehicle to 2e-10 m (measured). The
+    reaction is the drive torque to 6e-10 of its peak (median, measured) except at the
+    records of a remesh: there the reaction is taken at the remeshed state, whose
+    wheel-side tension the transfer changed (up to 1.4e-4 of the peak measured), while the
+    drive's torque is its law's."""
+    base = ["mesh.elements_per_span=8", "solver.t_end=6.0", "solver.alpha=0.0", "output.every=1"]
+    driven = run(config.load(PAPER, base))
+    t, w = driven.time, driven.data["W1/rate"]
+    sim = Simulation(config.load(PAPER, [*base, "load.torque=none"]))
+    sim.prescribe("W1", speed=(t, w))
+    res = sim.run_to_end().result()
+    assert len(res.remesh) == len(driven.remesh) > 10
+    np.testing.assert_allclose(res.data["W1/rate"], w, rtol=0, atol=1e-13 * np.abs(w).max())
+    np.testing.assert_allclose(
+        res.data["vehicle/position"], driven.data["vehicle/position"], rtol=0, atol=1e-8
+    )
+    tau = driven.data["W1/torque"]
+    err = np.abs(res.data["W1/reaction_torque"] - tau) / np.abs(tau).max()
+    at_remesh = np.isin(t, [r["time"] for r in res.remesh])
+    assert np.median(err) < 1e-8 and err[~at_remesh].max() < 1e-6, err[~at_remesh].max()
+    assert err.max() < 1e-3
+    _passed(res)
 
 
 def test_a_constant_or_callable_speed_is_followed_exactly(tmp_path):
