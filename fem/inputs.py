@@ -181,7 +181,7 @@ def body_dofs(bodies) -> dict[str, dict[str, str]]:
     return out
 
 
-def check_column(col: Column, bodies, key: str, planar: bool = False) -> str:
+def check_column(col: Column, bodies, key: str) -> str:
     """The DOF name (``x``, ``theta``) ``col`` acts on; ValueError naming ``key`` if its
     body does not exist or cannot take its kind."""
     kinds = body_dofs(bodies)
@@ -197,11 +197,6 @@ def check_column(col: Column, bodies, key: str, planar: bool = False) -> str:
             "pulley": "a wheel on a fixed axle (mass = 0) takes torque and speed, not a force",
         }[kind]
         raise ValueError(f"{key}: column {col.name!r}: body {col.body!r} cannot take it ({why})")
-    if col.kind == "speed" and planar:
-        raise ValueError(
-            f"{key}: column {col.name!r}: prescribed speeds need cable.kinematics = 'axial' "
-            "(not yet for the planar cable); forces and torques work with both"
-        )
     return kinds[col.body][col.kind]
 
 
@@ -219,7 +214,7 @@ def check_config(cfg, bodies) -> list[Column]:
     naming ``load.history``."""
     cols = read_csv(cfg.load.history)
     for col in cols:  # a body takes one speed: its columns are unique by name
-        check_column(col, bodies, KEY, cfg.cable.kinematics == "planar")
+        check_column(col, bodies, KEY)
         check_cover(col.times, 0.0, cfg.solver.t_end, f"{KEY} = {cfg.load.history!r}", col.name)
         if col.kind == "speed":
             if cfg.drive.active:
@@ -261,20 +256,19 @@ class Inputs:
 
     body_dof: dict[str, dict[str, int]]
     bodies: tuple
-    planar: bool = False
     columns: dict[str, Column] = field(default_factory=dict)
     dofs: dict[str, int] = field(default_factory=dict)
 
     @classmethod
     def of(cls, cfg, bodies, body_dof) -> Inputs:
-        inp = cls(body_dof, tuple(bodies), cfg.cable.kinematics == "planar")
+        inp = cls(body_dof, tuple(bodies))
         for col in columns_of(cfg, bodies):
             inp.put(col)
         return inp
 
     def put(self, col: Column, key: str = KEY) -> None:
         """Add ``col`` or replace the column of the same name."""
-        dof = check_column(col, self.bodies, key, self.planar)
+        dof = check_column(col, self.bodies, key)
         self.columns[col.name] = col
         self.dofs[col.name] = int(self.body_dof[col.body][dof])
 
@@ -319,6 +313,18 @@ class Inputs:
             np.zeros(len(dofs)),
             np.zeros(1, dtype=np.int64),
         )
+
+    @staticmethod
+    def empty_motions():
+        """A :class:`fem.history.Motions` without laws (the types of any other)."""
+        from fem.history import Motions
+
+        i64 = np.int64
+        e = np.zeros(0)
+        return Motions(
+            np.zeros(1), np.zeros((1, 0)), np.zeros(0, i64), e, e.copy(), np.zeros(0, i64),
+            np.zeros(0, i64), e.copy(), np.zeros(1, i64),
+        )  # fmt: skip
 
     def fields(self):
         """The record's reaction channels (fem.model.Field), one per prescribed speed."""

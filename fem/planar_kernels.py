@@ -36,7 +36,8 @@ from numba import njit
 import jitcache  # noqa: F401  (Numba's cache folder and fast load, before any kernel)
 from fem import drive
 from fem.drive import DriveData
-from fem.history import Loads, add_forces
+from fem.history import Loads, Motions, add_forces, constrain, motion_power
+from fem.history import record as record_reactions
 from fem.kernels import U, body_audit, interp_sorted, tension
 
 # compiled without Numba's runtime (_nrt=False) unless a function allocates: no reference
@@ -119,6 +120,7 @@ class PlanarData(NamedTuple):
     n_body: int
     drive: DriveData  # the drive of the (first) driven pulley (fem.drive)
     history: Loads  # tabulated forces and torques (fem.history; empty: none)
+    motion: Motions  # prescribed body speeds (fem.history; empty: none)
 
 
 # ------------------------------------------------------------------- element pieces
@@ -473,6 +475,7 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
     for k in range(m.torque_dof.shape[0]):
         f_ext[m.torque_dof[k]] += _torque(m, k, t)
     add_forces(m.history, t, f_ext)
+    constrain(m.motion, t, v, a, f_int, f_ext, Ma, K, C, M, matrices)
     return 0
 
 
@@ -574,6 +577,8 @@ def audit(m, t, q, v, energy, power):
             Fx, Fy, _, _ = _drag_force(cn, ct, l, cx / l, omega / l, Vx, Vy)
             hydro += Fx * Vx + Fy * Vy
     spring, body_kin, body_damp, applied, drag, torque = body_audit(m, t, q, v)
+    if m.motion.dofs.shape[0] > 0:  # the reactions that hold prescribed speeds
+        applied += motion_power(m.motion, v)
     kin += body_kin
     for k in range(m.n_body):
         grav -= m.f_grav[k] * q[k]
@@ -961,4 +966,5 @@ def record(m, t, q, v, a, row):
     row[p] = total
     row[p + 1] = mu * total
     drive.record(m.drive, t, row, p_full)  # after the full fields (p + 2 without them)
+    record_reactions(m.motion, row)
     return 0

@@ -269,8 +269,7 @@ class PlanarModel:
                 ),
             )
             self.kernels = (pf.evaluate, pf.audit, pf.after_step, pf.record)
-        self.layout = self._record_layout()
-        self.record_width = self.layout.width
+        self._set_layout()
         self.linear = False  # geometrically nonlinear: K, M change with the state
         self.initial = initial_of(cfg)  # "static" or "unloaded": what initial_state gives
         self._static = None
@@ -278,9 +277,24 @@ class PlanarModel:
             self.drive.set_mass(self.evaluate_all(0.0, *self.initial_state())[5])
 
     def refresh_inputs(self) -> None:
-        """Hand ``self.inputs`` (changed) to the kernels: new tables of loads (the
-        compiled loop is the same: the same types)."""
-        self.data = self.data._replace(history=self.inputs.loads())
+        """Hand ``self.inputs`` (changed) to the kernels: new tables, the record's
+        reaction channels. The compiled loop is the same (the same types)."""
+        old, motion = self.data.motion, self._motions()
+        if np.array_equal(old.dofs, motion.dofs):  # the last evaluation's, until the next
+            motion.reaction[:] = old.reaction
+        self.data = self.data._replace(history=self.inputs.loads(), motion=motion)
+        self._set_layout()
+
+    def _motions(self):
+        return self.inputs.motions(self.pattern, self.diag_pos, self.m_diag, self.cfg.solver.dt)
+
+    def _set_layout(self) -> None:
+        self.layout = self._record_layout()
+        self.record_width = self.layout.width
+        motion = self.data.motion
+        if len(motion.dofs):  # the reactions follow the drive's channels
+            first = next(f for f in self.layout.fields if "/reaction_" in f.key)
+            motion.row0[0] = first.offset
 
     # -- set-up --------------------------------------------------------------------------
     def _transverse(self, b: Body) -> str:
@@ -461,6 +475,7 @@ class PlanarModel:
             self.n_body,
             self.drive.data,
             self.inputs.loads(),
+            self._motions(),
         )
 
     def _elem_flow(self) -> np.ndarray:
@@ -551,7 +566,7 @@ class PlanarModel:
                     ),
                     Field(p + "S", "m", "node reference coordinates", N + 1, dim="node"),
                 ]
-        out += self.drive.fields()
+        out += self.drive.fields() + self.inputs.fields()
         for b in self.forced:  # written last, after the drive's (fem.planar_forcing.record)
             out.append(
                 Field(
@@ -610,13 +625,21 @@ class PlanarModel:
             q = np.zeros(self.ndof)
         else:
             if self._static is None:
-                self._static = static_equilibrium(self)
+                # the statics hold the prescribed bodies as they hold the others, not on
+                # their speed laws: solved on data without them
+                with_motions = self.data
+                self.data = self.data._replace(motion=Inputs.empty_motions())
+                try:
+                    self._static = static_equilibrium(self)
+                finally:
+                    self.data = with_motions
             q = self._static.q.copy()
         v = np.zeros(self.ndof)
         for b in self.bodies:
             bd = self.body_dof[b.name]
             if b.initial_velocity:
                 v[bd["theta" if b.kind == "pulley" else "x"]] = b.initial_velocity
+        self.inputs.initial_velocity(v)  # a prescribed speed starts on its law
         self.drive.reset(v)  # a run starts here: the controller's state at t = 0
         return q, v
 

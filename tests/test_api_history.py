@@ -268,6 +268,34 @@ def test_a_prescribed_wheel_speed_over_the_validation_run_with_its_remeshes():
     _passed(res)
 
 
+def test_a_prescribed_speed_on_the_planar_cable_is_followed_and_reacts_as_the_drive():
+    """The planar loop (its static start, gravity, drag in water) driven by the
+    feed-forward, then W1's recorded speed prescribed without a drive: followed to
+    round-off, the reaction the drive's torque to 4.5e-8 of its peak and the vehicle to
+    3e-12 m (measured; 1e-6 and 1e-9 allow Newton's tolerance as in the axial test). A
+    vehicle speed prescribed on it is followed too, and both audits close."""
+    base = ["cable.kinematics=planar", "mesh.elements_per_span=4", "solver.t_end=0.3"]
+    base += ["solver.alpha=0.0", "output.every=1"]
+    driven = run(config.load(PAPER, base))
+    t, w = driven.time, driven.data["W1/rate"]
+    sim = Simulation(config.load(PAPER, [*base, "load.torque=none"]))
+    sim.prescribe("W1", speed=(t, w))
+    res = sim.run_to_end().result()
+    np.testing.assert_allclose(res.data["W1/rate"], w, rtol=0, atol=1e-12 * np.abs(w).max())
+    tau = driven.data["W1/torque"]
+    err = np.abs(res.data["W1/reaction_torque"] - tau).max() / np.abs(tau).max()
+    assert err < 1e-6, err
+    np.testing.assert_allclose(
+        res.data["vehicle/position"], driven.data["vehicle/position"], rtol=0, atol=1e-9
+    )
+    _passed(res)
+    sim = Simulation(config.load(PAPER, [*base, "load.torque=none"]))
+    sim.prescribe("vehicle", speed=lambda t: 0.5 * t)
+    res = sim.run_to_end().result()
+    np.testing.assert_allclose(res.data["vehicle/velocity"], 0.5 * res.time, rtol=0, atol=1e-13)
+    _passed(res)
+
+
 def test_a_constant_or_callable_speed_is_followed_exactly(tmp_path):
     """W1 held at 2 rad/s from the start (a number), and on a sine (a callable, sampled
     at the steps), and from a CSV file in the config: the wheel's rate is the law at every
@@ -338,10 +366,8 @@ def test_prescribe_is_refused_after_the_start_and_on_bodies_that_cannot_move():
         tip.set_history("tip", "push", [0.0, 1.0], [0.0, 0.0])
 
 
-def test_a_prescribed_speed_on_the_planar_cable_or_with_a_controller_is_refused(tmp_path):
+def test_a_prescribed_speed_with_a_controller_is_refused(tmp_path):
     csv = _csv(tmp_path / "w.csv", "t,W1.speed", [(0.0, 0.0), (9.0, 0.0)])
-    with pytest.raises(ValueError, match="prescribed speeds need cable.kinematics = 'axial'"):
-        config.load(PAPER, ["cable.kinematics=planar", f'load.history="{csv}"'])
     with pytest.raises(ValueError, match="with a drive controller or shaper"):
         config.load(
             PAPER, ["drive.controller=pi", "drive.kp=500", "drive.ki=200", f'load.history="{csv}"']
