@@ -302,8 +302,14 @@ class Load:
     ramp_time: float = 2.0  # s, cosine ramp 0 -> V (and V -> 0 at the end)
     hold_time: float = 2.0  # s, cruise at V
     torque: Literal["feedforward", "none"] = "feedforward"
+    # a CSV file of tabulated forces, torques and prescribed speeds (fem.inputs): relative
+    # to the config file's folder in a file, else to the working folder; "": none
+    history: str = ""
 
     def __post_init__(self) -> None:
+        if self.history:
+            # absolute from here on: a worker in another folder reads the same file
+            object.__setattr__(self, "history", str(Path(self.history).expanduser().absolute()))
         _finite(self)
         _non_negative(self, "speed", "hold_time")
         _positive(self, "ramp_time")
@@ -1107,6 +1113,16 @@ def _across_rules(cfg: Config) -> None:
     )
     _check_used(cfg)
     _check_travel(cfg)
+    if cfg.load.history:
+        _check(
+            cfg.system.model == "fe",
+            "load.history",
+            cfg.load.history,
+            "'' with system.model = 'paper' (tabulated inputs need the continuum model)",
+        )
+        from fem.inputs import check_config
+
+        check_config(cfg, input_bodies(cfg))
 
 
 def validate(cfg: Config) -> None:
@@ -1139,6 +1155,19 @@ def validate(cfg: Config) -> None:
         except ValueError as exc:
             raise ValueError(f"{name}.{exc}") from None
     _across_rules(cfg)
+
+
+def input_bodies(cfg: Config) -> tuple[Body, ...]:
+    """The bodies that tabulated inputs may name, with the fields :mod:`fem.inputs` reads
+    (name, kind, mass, force_amplitude): a custom system's own; the towing loop's as
+    :func:`fem.topology.towing_loop` builds them (which imports this module, so it cannot
+    be called here)."""
+    if cfg.system.kind == "custom":
+        return cfg.bodies
+    return tuple(
+        Body(name=n, kind="pulley", radius=w.radius, inertia=w.inertia, mass=w.carriage_mass)
+        for n, w in (("W1", cfg.towing_wheel), ("W2", cfg.guide_wheel))
+    ) + (Body(name="vehicle", kind="mass", mass=cfg.vehicle.mass + cfg.vehicle.added_mass),)
 
 
 def initial_of(cfg: Config) -> str:
@@ -1819,6 +1848,10 @@ def read(path: str | Path) -> dict[str, Any]:
     file, text = configfile.read(path)
     data = _parse_toml(text, str(file))
     _check_depth(data, str(file))
+    load = data.get("load")
+    if isinstance(load, dict) and isinstance(load.get("history"), str) and load["history"]:
+        # a file the config names lives beside it, wherever the command runs
+        load["history"] = str(Path(file).parent / Path(load["history"]).expanduser())
     return data
 
 
