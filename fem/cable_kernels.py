@@ -527,7 +527,7 @@ def audit(m, t, q, v, energy, power):
 def after_step(m, t, q, v, a, events, n_ev, step, restart):
     """The drive's controller samples (fem.drive); then remesh the spans whose wheel-side
     element left the band (:func:`_remesh`)."""
-    drive.after_step(m.drive, t, v, a, step, restart)
+    drive.after_step(m.drive, t, q, v, a, step, restart)
     return _remesh(m, q, v, a, events, n_ev, step)
 
 

@@ -335,6 +335,70 @@ STEP_COUNT_RTOL = 1e-9
 
 
 @dataclass(frozen=True, kw_only=True)
+class Schedule:
+    """Gains of the PI/PID against the position of the measured body (``[drive.schedule]``,
+    docs/theory.md 6.5): linear between the positions, held at the end values beyond them.
+    ``position = []`` (the default): no schedule, the fixed ``drive.kp``, ``ki``, ``kd``.
+    """
+
+    position: tuple[float, ...] = ()  # m, the vehicle's position from W2 (custom: from start)
+    kp: tuple[float, ...] = ()  # N m per m/s, at each position
+    ki: tuple[float, ...] = ()  # N m per m, at each position
+    kd: tuple[float, ...] = ()  # N m per m/s^2, at each position ([]: 0, controller 'pi')
+
+    def __post_init__(self) -> None:
+        num = lambda x: isinstance(x, int | float) and not isinstance(x, bool)  # noqa: E731
+        for n in ("position", "kp", "ki", "kd"):
+            v = getattr(self, n)
+            _check(
+                len(v) <= MAX_SCHEDULE_POINTS,
+                n,
+                list(v),
+                f"an array of at most {MAX_SCHEDULE_POINTS} values "
+                "(fem.config.MAX_SCHEDULE_POINTS)",
+            )
+            what = "positions (m)" if n == "position" else "gains >= 0"
+            _check(
+                all(num(x) and math.isfinite(x) and (n == "position" or x >= 0.0) for x in v),
+                n,
+                list(v),
+                f"an array of finite {what}",
+            )
+            object.__setattr__(self, n, tuple(float(x) for x in v))
+        x = self.position
+        if not x:
+            for n in ("kp", "ki", "kd"):
+                v = list(getattr(self, n))
+                _check(not v, n, v, "[] when position = [] (no schedule)")
+            return
+        _check(len(x) >= 2, "position", list(x), "at least 2 positions (or [] for no schedule)")
+        _check(
+            all(b > a for a, b in zip(x[:-1], x[1:], strict=True)),
+            "position",
+            list(x),
+            "strictly increasing (sorted, no position twice)",
+        )
+        for n in ("kp", "ki"):
+            v = list(getattr(self, n))
+            _check(len(v) == len(x), n, v, f"{len(x)} gains, one per position")
+        _check(
+            len(self.kd) in (0, len(x)),
+            "kd",
+            list(self.kd),
+            f"[] or {len(x)} gains, one per position",
+        )
+
+    @property
+    def active(self) -> bool:
+        return bool(self.position)
+
+
+# Most points of a gain schedule: each is a row of the drive's compiled table, searched at
+# every sample; 1000 resolve any travel of this code's tanks to centimetres.
+MAX_SCHEDULE_POINTS = 1000
+
+
+@dataclass(frozen=True, kw_only=True)
 class Drive:
     """How the towing wheel is driven (docs/theory.md, section 6; docs/control.md).
 
@@ -367,6 +431,8 @@ class Drive:
     shaper_frequency: tuple[float, ...] = ()
     shaper_damping: tuple[float, ...] = ()  # damping ratio of each, in [0, 1)
     shaper_tolerance: float = 0.05  # EI: residual vibration allowed at the design frequency
+    # gains against the measured body's position (issue 24); empty: the fixed kp, ki, kd
+    schedule: Schedule = field(default_factory=Schedule)
 
     def __post_init__(self) -> None:
         # first, before anything walks the arrays: their length is the cost of the shaper
@@ -438,8 +504,16 @@ class Drive:
             "in (0, 0.5)",
         )
         if self.controller == "none":
-            # the gains, limits, sampling and sensor belong to a controller: refuse what
-            # would be ignored (measure, feedforward, anti_windup, ... ran without a word)
+            _check(
+                not self.schedule.active,
+                "schedule.position",
+                list(self.schedule.position),
+                "[] unless drive.controller is 'pi' or 'pid' (a schedule holds a "
+                "controller's gains)",
+            )
+            # the gains, sampling and sensor belong to a controller: refuse what would be
+            # ignored (measure, feedforward, anti_windup, ... ran without a word); the
+            # torque and rate limits apply to the feed-forward too (issue 24)
             for n, default in (
                 ("kp", 0.0),
                 ("ki", 0.0),
@@ -447,8 +521,6 @@ class Drive:
                 ("noise", 0.0),
                 ("seed", 0),
                 ("sample_period", 0.0),
-                ("torque_limit", 0.0),
-                ("torque_rate_limit", 0.0),
                 ("measure", "vehicle"),
                 ("feedforward", True),
                 ("derivative_filter", 0.01),
@@ -461,6 +533,29 @@ class Drive:
                     n,
                     getattr(self, n),
                     f"{shown} unless drive.controller is 'pi' or 'pid'",
+                )
+        if self.schedule.active:
+            for n in ("kp", "ki", "kd"):
+                _check(
+                    getattr(self, n) == 0.0,
+                    n,
+                    getattr(self, n),
+                    "0 with a drive.schedule (the schedule gives the gains)",
+                )
+            if self.controller == "pi":
+                _check(
+                    not any(self.schedule.kd),
+                    "schedule.kd",
+                    list(self.schedule.kd),
+                    "[] or zeros for controller 'pi' (use 'pid')",
+                )
+            if self.anti_windup == "back_calculation":
+                _check(
+                    self.tracking_time > 0.0,
+                    "tracking_time",
+                    self.tracking_time,
+                    "> 0 with a drive.schedule and anti_windup = 'back_calculation' (the "
+                    "default kp / ki is a fixed design's)",
                 )
         if self.controller == "pi":
             _check(self.kd == 0.0, "kd", self.kd, "0 for controller 'pi' (use 'pid')")
@@ -506,7 +601,11 @@ class Drive:
                 self.shaper_modes,
                 "1 with drive.shaper_frequency given (one shaper per frequency listed)",
             )
-        if self.anti_windup == "back_calculation" and self.tracking_time == 0.0:
+        if (
+            self.anti_windup == "back_calculation"
+            and self.tracking_time == 0.0
+            and not self.schedule.active
+        ):
             _check(
                 self.ki > 0.0,
                 "tracking_time",
@@ -515,9 +614,14 @@ class Drive:
             )
 
     @property
+    def limited(self) -> bool:
+        """A torque or torque-rate limit."""
+        return self.torque_limit > 0.0 or self.torque_rate_limit > 0.0
+
+    @property
     def active(self) -> bool:
-        """Anything other than the continuous, unshaped feed-forward of [load]."""
-        return self.controller != "none" or self.shaper != "none"
+        """Anything other than the continuous, unshaped, unlimited feed-forward of [load]."""
+        return self.controller != "none" or self.shaper != "none" or self.limited
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -1250,11 +1354,13 @@ def _check_drive(cfg: Config) -> None:
     )
     if not d.active:
         return
+    key, value = drive_key(d)
     _check(
         cfg.load.torque == "feedforward",
-        "drive.controller" if d.controller != "none" else "drive.shaper",
-        d.controller if d.controller != "none" else d.shaper,
-        "'none' when load.torque = 'none' (nothing drives the wheel)",
+        key,
+        value,
+        ("0" if key.endswith("limit") else "'none'")
+        + " when load.torque = 'none' (nothing drives the wheel)",
     )
     if d.sample_period > 0.0:
         ratio = d.sample_period / cfg.solver.dt
@@ -1271,6 +1377,15 @@ def _check_drive(cfg: Config) -> None:
         # with every gain 0 the feedback is 0: the run is the feed-forward held at the
         # samples (with feedforward = false the torque stays 0 and nothing moves)
         gains = ("kp", "ki") if d.controller == "pi" else ("kp", "ki", "kd")
+        if d.schedule.active:
+            _check(
+                any(any(getattr(d.schedule, g)) for g in gains),
+                "drive.schedule.kp",
+                list(d.schedule.kp),
+                "> 0 somewhere, or ki or kd > 0 (with every gain 0 the controller does nothing)",
+            )
+            _check_schedule_travel(cfg)
+            return
         _check(
             any(getattr(d, g) > 0.0 for g in gains),
             "drive." + gains[0],
@@ -1279,6 +1394,51 @@ def _check_drive(cfg: Config) -> None:
             f"{d.controller!r} (with every gain 0 the controller does nothing: "
             "controller = 'none' is the feed-forward alone)",
         )
+
+
+def drive_key(d: Drive) -> tuple[str, Any]:
+    """The [drive] key that makes the drive active, and its value (for messages)."""
+    if d.controller != "none":
+        return "drive.controller", d.controller
+    if d.shaper != "none":
+        return "drive.shaper", d.shaper
+    if d.torque_limit > 0.0:
+        return "drive.torque_limit", d.torque_limit
+    return "drive.torque_rate_limit", d.torque_rate_limit
+
+
+def cruise_travel(cfg: Config) -> tuple[float, float]:
+    """(first, last) position of the towing loop's vehicle (m from W2) over the cruise, by
+    the reference profile of ``[load]`` (as :func:`_check_travel` places it): from
+    ``load.ramp_time`` to the end of the hold, both cut at ``solver.t_end``."""
+    ld = cfg.load
+    t0 = min(ld.ramp_time, cfg.solver.t_end)
+    t1 = min(ld.ramp_time + ld.hold_time, cfg.solver.t_end)
+    x0 = cfg.tank.vehicle_start
+    return (
+        x0 + reference_travel(t0, ld.speed, ld.ramp_time, ld.hold_time),
+        x0 + reference_travel(t1, ld.speed, ld.ramp_time, ld.hold_time),
+    )
+
+
+def _check_schedule_travel(cfg: Config) -> None:
+    """A gain schedule must cover the vehicle's positions over the cruise (the towing
+    loop's; a custom system's measured body may move any way, and is not checked): held
+    at its end values beyond them, a schedule that stops short runs the rest of the
+    travel on gains that were never designed for it."""
+    if cfg.system.kind != "towing_loop":
+        return
+    x = cfg.drive.schedule.position
+    lo, hi = cruise_travel(cfg)
+    tol = 1e-9 * cfg.tank.length  # round-off of the lengths only
+    _check(
+        x[0] <= lo + tol and x[-1] >= hi - tol,
+        "drive.schedule.position",
+        list(x),
+        f"a range that covers the vehicle's cruise, {lo:.6g} to {hi:.6g} m from W2 "
+        f"(tank.vehicle_start = {cfg.tank.vehicle_start:g} m plus the [load] profile's travel "
+        "from load.ramp_time to the end of load.hold_time, cut at solver.t_end)",
+    )
 
 
 # Fewest controller samples over a speed ramp.  The held torque samples the ramp's
@@ -1651,8 +1811,13 @@ def to_toml(cfg: Config) -> str:
                 lines.append("")
             continue
         lines.append(f"[{section}]")
-        lines += [f"{k} = {_toml_value(v)}" for k, v in body.items()]
+        lines += [f"{k} = {_toml_value(v)}" for k, v in body.items() if not isinstance(v, dict)]
         lines.append("")
+        for k, v in body.items():  # a section's own tables ([drive.schedule])
+            if isinstance(v, dict):
+                lines.append(f"[{section}.{k}]")
+                lines += [f"{kk} = {_toml_value(vv)}" for kk, vv in v.items()]
+                lines.append("")
     return "\n".join(lines)
 
 

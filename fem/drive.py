@@ -39,7 +39,7 @@ import numpy as np
 from numba import njit
 
 import jitcache  # noqa: F401  (Numba's cache folder and fast load, before any kernel)
-from fem.config import MAX_SHAPER_MODES, MIN_RAMP_STEPS, Config
+from fem.config import MAX_SHAPER_MODES, MIN_RAMP_STEPS, Config, drive_key
 from fem.model import Field
 
 # compiled without Numba's runtime (_nrt=False) unless a function allocates: no reference
@@ -69,13 +69,20 @@ P_R, P_MEFF, P_CD, P_V, P_TR, P_TH = range(6)  # feed-forward law and base profi
 P_ON, P_SHAPED, P_SAMPLED, P_FF = range(6, 10)  # switches (1/0)
 P_KP, P_KI, P_KD, P_TF = range(10, 14)  # gains, derivative filter time constant
 P_TS, P_EVERY, P_TMAX, P_RATE, P_AW, P_TT, P_NOISE = range(14, 21)
-N_PAR = 21
+# gain schedule (switch, DOF of the measured body's displacement, its start position m) and
+# the limited feed-forward without a controller (switch): issue 24
+P_SCHED, P_POS_DOF, P_POS0, P_LIMITED = range(21, 25)
+N_PAR = 25
 AW_NONE, AW_CLAMP, AW_BACK = 0.0, 1.0, 2.0
 
 # controller state DriveData.state (changed at sample instants only)
 S_HELD, S_Z, S_W, S_E, S_SAT, S_DEMAND, S_Y, S_REF, S_K, S_FB = range(10)
-N_STATE = 10
+S_KP = 10  # the proportional gain of the last sample (the schedule's, or drive.kp)
+N_STATE = 11
 SAT_LIMIT, SAT_RATE = 1, 2  # bits of the saturation code
+# columns of DriveData.schedule and DriveData.limited
+SC_X, SC_KP, SC_KI, SC_KD = range(4)
+LM_T, LM_KIND, LM_Y, LM_SLOPE = range(4)  # segment start s, 0 track / 1 ramp, N m, N m/s
 
 
 # ------------------------------------------------------------------- speed profile
@@ -329,6 +336,8 @@ class DriveData(NamedTuple):
     meas_gain: np.ndarray  # (k,) m/s per DOF velocity unit
     noise: np.ndarray  # (n_samples,) m/s, the sensor noise of each sample; empty: none
     accel: np.ndarray  # (ndof,) M^-1 b: the acceleration jump of a unit torque step
+    schedule: np.ndarray  # (n, 4) position m, kp, ki, kd of drive.schedule; (1, 4) unused
+    limited: np.ndarray  # (m, 4) segments of the limited feed-forward (LM_*); (1, 4) unused
 
 
 @njit(cache=True, _nrt=False)
@@ -366,6 +375,8 @@ def torque(d, t):
         return 0.0
     if d.par[P_SAMPLED] != 0.0:
         return d.state[S_HELD]
+    if d.par[P_LIMITED] != 0.0:
+        return limited_feedforward(d, t)
     return feedforward(d, t)
 
 
@@ -376,8 +387,76 @@ def pulley_torque(d, p, t):
     the (shaped) reference, ``p = (r, M_eff, c_d, ...)`` the torque law's parameters."""
     if d.par[P_SAMPLED] != 0.0:
         return torque(d, t)
+    if d.par[P_LIMITED] != 0.0:
+        return limited_feedforward(d, t)
     _, vr, ar = reference(d, t)
     return p[0] * (p[1] * ar + p[2] * vr * abs(vr))
+
+
+@njit(cache=True, _nrt=False)
+def _segment(d, t):
+    """Index of the segment of ``d.limited`` that holds t (the last that starts at or
+    before t; bisection, as the loop's step halving evaluates earlier times again)."""
+    lo, hi = 0, d.limited.shape[0] - 1
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        if d.limited[mid, LM_T] <= t:
+            lo = mid
+        else:
+            hi = mid - 1
+    return lo
+
+
+@njit(cache=True, _nrt=False)
+def limited_feedforward(d, t):
+    """The feed-forward torque through the torque limit and the rate limit, without a
+    controller (docs/theory.md 6.5): on a tracking segment the feed-forward clamped to
+    ``+-P_TMAX``, on a ramp segment the straight line ``y0 + slope (t - t0)`` that
+    :meth:`Drive.limited_segments` found.  A function of t alone, like the feed-forward."""
+    i = _segment(d, t)
+    row = d.limited[i]
+    if row[LM_KIND] != 0.0:
+        return row[LM_Y] + row[LM_SLOPE] * (t - row[LM_T])
+    tmax = d.par[P_TMAX]
+    return min(max(feedforward(d, t), -tmax), tmax)
+
+
+@njit(cache=True, _nrt=False)
+def limited_saturation(d, t):
+    """The saturation code of the limited feed-forward at t: SAT_LIMIT where the torque
+    limit holds it, SAT_RATE on a ramp segment of the rate limit."""
+    row = d.limited[_segment(d, t)]
+    if row[LM_KIND] != 0.0:
+        return SAT_RATE
+    return SAT_LIMIT if abs(feedforward(d, t)) > d.par[P_TMAX] else 0
+
+
+@njit(cache=True, _nrt=False)
+def feedforward_array(d, ts, out):
+    """``out[i] = feedforward(d, ts[i])`` (the limiter's segments are found on a grid)."""
+    for i in range(ts.shape[0]):
+        out[i] = feedforward(d, ts[i])
+
+
+@njit(cache=True, _nrt=False)
+def scheduled_gains(d, x):
+    """(kp, ki, kd) of the gain schedule at position x (m): linear between the schedule's
+    positions, held at the end values beyond them (docs/theory.md 6.5)."""
+    g = d.schedule
+    n = g.shape[0]
+    if x <= g[0, SC_X]:
+        return g[0, SC_KP], g[0, SC_KI], g[0, SC_KD]
+    if x >= g[n - 1, SC_X]:
+        return g[n - 1, SC_KP], g[n - 1, SC_KI], g[n - 1, SC_KD]
+    j = 1
+    while g[j, SC_X] < x:
+        j += 1
+    w = (x - g[j - 1, SC_X]) / (g[j, SC_X] - g[j - 1, SC_X])
+    return (
+        g[j - 1, SC_KP] + w * (g[j, SC_KP] - g[j - 1, SC_KP]),
+        g[j - 1, SC_KI] + w * (g[j, SC_KI] - g[j - 1, SC_KI]),
+        g[j - 1, SC_KD] + w * (g[j, SC_KD] - g[j - 1, SC_KD]),
+    )
 
 
 @njit(cache=True, _nrt=False)
@@ -390,16 +469,22 @@ def measured_speed(d, v):
 
 
 @njit(cache=True, _nrt=False)
-def sample(d, t, v):
-    """One controller sample at t with velocities v; returns the change of the held torque.
+def sample(d, t, q, v):
+    """One controller sample at t with displacements q and velocities v; returns the change
+    of the held torque.
 
     Measure ``y`` (plus the sample's noise), error ``e = v_ref - y``, derivative of the
     measurement through a first-order filter (backward Euler), demand
     ``u = u_ff + kp e + ki z + kd d``, limited in magnitude then in rate; the integrator
     ``z`` then takes the step ``Ts e`` (forward Euler), frozen (clamping) or corrected
-    (back-calculation) while the output is limited (docs/theory.md, 6.2).
+    (back-calculation) while the output is limited (docs/theory.md, 6.2).  With a gain
+    schedule the gains are those at the measured body's position ``P_POS0 + q[P_POS_DOF]``
+    now (6.5).
     """
     p, s = d.par, d.state
+    kp, ki, kd = p[P_KP], p[P_KI], p[P_KD]
+    if p[P_SCHED] != 0.0:
+        kp, ki, kd = scheduled_gains(d, p[P_POS0] + q[int(p[P_POS_DOF])])
     k = int(s[S_K])
     Ts = p[P_TS]
     y = measured_speed(d, v)
@@ -413,7 +498,7 @@ def sample(d, t, v):
     ff = 0.0
     if p[P_FF] != 0.0:
         ff = p[P_R] * (p[P_MEFF] * ar + p[P_CD] * vr * abs(vr))
-    fb = p[P_KP] * e + p[P_KI] * s[S_Z] + p[P_KD] * deriv
+    fb = kp * e + ki * s[S_Z] + kd * deriv
     demand = ff + fb
     u = min(max(demand, -p[P_TMAX]), p[P_TMAX])
     sat = SAT_LIMIT if u != demand else 0
@@ -426,8 +511,8 @@ def sample(d, t, v):
     if p[P_AW] == AW_CLAMP:
         if not (sat != 0 and e * (demand - ur) > 0.0):
             s[S_Z] += Ts * e
-    elif p[P_AW] == AW_BACK and p[P_KI] > 0.0:
-        s[S_Z] += Ts * (e + (ur - demand) / (p[P_KI] * p[P_TT]))
+    elif p[P_AW] == AW_BACK and ki > 0.0:
+        s[S_Z] += Ts * (e + (ur - demand) / (ki * p[P_TT]))
     else:
         s[S_Z] += Ts * e
     s[S_HELD] = ur
@@ -438,11 +523,12 @@ def sample(d, t, v):
     s[S_REF] = vr
     s[S_FB] = fb
     s[S_K] = k + 1
+    s[S_KP] = kp
     return ur - prev
 
 
 @njit(cache=True, _nrt=False)
-def after_step(d, t, v, a, step, restart):
+def after_step(d, t, q, v, a, step, restart):
     """At a sample instant (every ``P_EVERY``-th accepted step) take a sample.  When the
     held torque changed by dT, the acceleration jumps by ``M^-1 b dT`` (q and v are
     continuous): it is added to ``a`` and the loop is asked to restart its step history,
@@ -454,7 +540,7 @@ def after_step(d, t, v, a, step, restart):
         return
     every = int(p[P_EVERY])
     if step % every == 0:
-        dT = sample(d, t, v)
+        dT = sample(d, t, q, v)
         if dT != 0.0:
             for i in range(a.shape[0]):
                 a[i] += d.accel[i] * dT
@@ -466,11 +552,16 @@ def record(d, t, row, k):
     """Write the drive's channels into ``row`` from index k (layout :meth:`Drive.fields`);
     return the next index.  Nothing for the default drive."""
     p, s = d.par, d.state
-    if p[P_SHAPED] == 0.0 and p[P_SAMPLED] == 0.0:
+    if p[P_SHAPED] == 0.0 and p[P_SAMPLED] == 0.0 and p[P_LIMITED] == 0.0:
         return k
     _, vr, _ = reference(d, t)
     row[k] = vr
     k += 1
+    if p[P_LIMITED] != 0.0:
+        row[k] = limited_feedforward(d, t)
+        row[k + 1] = feedforward(d, t)
+        row[k + 2] = limited_saturation(d, t)
+        k += 3
     if p[P_SAMPLED] != 0.0:
         row[k] = s[S_HELD]
         row[k + 1] = s[S_DEMAND]
@@ -480,10 +571,80 @@ def record(d, t, row, k):
         row[k + 5] = s[S_FB]
         row[k + 6] = s[S_SAT]
         k += 7
+        if p[P_SCHED] != 0.0:
+            row[k] = s[S_KP]
+            k += 1
     return k
 
 
 # ----------------------------------------------------------------------- Python side
+
+# Grid of the rate limiter's segment search, per time step: the feed-forward's rate is
+# compared with the limit over each grid interval, and a ramp starts at the grid point
+# before the first interval that is too steep.  The torque then never exceeds either
+# limit; the ramp starts up to dt / LIMIT_GRID before an ideal limiter's would.
+LIMIT_GRID = 8
+
+
+def limited_segments(d: DriveData, t_end: float, h: float) -> np.ndarray:
+    """The segments of the feed-forward through the torque limit ``P_TMAX`` and the rate
+    limit ``P_RATE`` over [0, t_end] (docs/theory.md 6.5), rows (start s, kind, y0 N m,
+    slope N m/s): kind 0 tracks ``clamp(u(t), +-P_TMAX)``, kind 1 is a ramp at the rate
+    limit from y0 until the clamped feed-forward meets it again (found by bisection to
+    round-off).  The feed-forward is a known function of time, so the limited torque is
+    one too: the limiter needs no state in the time loop.
+
+    Parameters
+    ----------
+    d : DriveData
+        The drive (its ``par``; ``limited`` is not read).
+    t_end : float
+        The run's end (s).
+    h : float
+        Grid spacing of the search (s).
+    """
+    tmax, rate = d.par[P_TMAX], d.par[P_RATE]
+    n = int(math.ceil(t_end / h)) + 2
+    ts = np.arange(n) * h
+    u = np.empty(n)
+    feedforward_array(d, ts, u)
+    u = np.clip(u, -tmax, tmax)
+
+    def uc(t: float) -> float:
+        return min(max(feedforward(d, t), -tmax), tmax)
+
+    rows = [(0.0, 0.0, 0.0, 0.0)]
+    if not math.isfinite(rate):
+        return np.array(rows)
+    step = rate * h * (1.0 + 1e-12)  # a rate at the limit to round-off is no ramp
+    i = 0
+    while i < n - 1:
+        du = u[i + 1] - u[i]
+        if abs(du) <= step:
+            i += 1
+            continue
+        # too steep: a ramp at the limit from the grid point i, towards the feed-forward
+        sgn = 1.0 if du > 0.0 else -1.0
+        t0, y0 = ts[i], u[i]
+        rows.append((t0, 1.0, y0, sgn * rate))
+
+        def ahead(t: float, t0: float = t0, y0: float = y0, sgn: float = sgn) -> float:
+            return sgn * (uc(t) - y0 - sgn * rate * (t - t0))
+
+        j = i + 1
+        while j < n and sgn * (u[j] - y0 - sgn * rate * (ts[j] - t0)) > 0.0:
+            j += 1
+        if j >= n:
+            break  # the ramp lasts to the end of the run
+        lo, hi = ts[j - 1], ts[j]  # the feed-forward meets the ramp in between
+        while True:
+            mid = 0.5 * (lo + hi)
+            if mid <= lo or mid >= hi:
+                break
+            lo, hi = (mid, hi) if ahead(mid) > 0.0 else (lo, mid)
+        rows.append((hi, 0.0, 0.0, 0.0))  # tracking again; the grid decides from ts[j]
+        i = j
+    return np.array(rows)
 
 
 def pulley_drive(cfg: Config, bodies, body_dof, laws, ndof: int, modes=None) -> Drive:
@@ -496,7 +657,7 @@ def pulley_drive(cfg: Config, bodies, body_dof, laws, ndof: int, modes=None) -> 
     driven = list(laws.items())
     if cfg.drive.active and len(driven) != 1:
         raise ValueError(
-            f"drive.{'controller' if cfg.drive.controller != 'none' else 'shaper'}: needs "
+            f"{drive_key(cfg.drive)[0]}: needs "
             f"exactly one pulley with torque = 'feedforward', the system has {len(driven)}"
         )
     veh = next((b for b in bodies if b.name == cfg.drive.vehicle and b.kind == "mass"), None)
@@ -621,6 +782,17 @@ class Drive:
         self.steps_per_sample = steps
         aw = {"none": AW_NONE, "clamping": AW_CLAMP, "back_calculation": AW_BACK}[dc.anti_windup]
         Tt = dc.tracking_time if dc.tracking_time > 0.0 else (dc.kp / dc.ki if dc.ki > 0 else 1.0)
+        # without a controller the limits act on the feed-forward itself (issue 24)
+        limited = on and not sampled and dc.limited
+        if on and dc.torque_limit > 0.0 and ld.speed > 0.0:
+            hold = radius * drag * ld.speed**2
+            if not dc.torque_limit >= hold:
+                raise ValueError(
+                    f"drive.torque_limit = {dc.torque_limit!r}: must be at least {hold:.6g} N m, "
+                    f"the torque that holds the cruise's drag at load.speed = {ld.speed:g} m/s "
+                    f"(radius {radius:g} m x drag {drag:.6g} N s^2/m^2 x V^2; the model has no "
+                    "static friction, so this is the least torque that can hold the cruise)"
+                )
         par = np.zeros(N_PAR)
         par[[P_R, P_MEFF, P_CD, P_V, P_TR, P_TH]] = (
             radius, effective_mass, drag, ld.speed, ld.ramp_time - dur, ld.hold_time + dur,
@@ -633,6 +805,21 @@ class Drive:
             Ts, steps, dc.torque_limit or math.inf, dc.torque_rate_limit or math.inf, aw, Tt,
             dc.noise,
         )  # fmt: skip
+        sched = np.zeros((1, 4))
+        if sampled and dc.schedule.active:
+            if vehicle is None:
+                raise ValueError(
+                    "drive.schedule: the gains follow the measured body's position, and the "
+                    f"system has no mass body named {dc.vehicle!r} (drive.vehicle)"
+                )
+            g = dc.schedule
+            sched = np.column_stack(
+                [g.position, g.kp, g.ki, g.kd if g.kd else np.zeros(len(g.position))]
+            )
+            # the towing loop's positions are from W2, the DOF's from the vehicle's start
+            x0 = cfg.tank.vehicle_start if cfg.system.kind == "towing_loop" else 0.0
+            par[[P_SCHED, P_POS_DOF, P_POS0]] = 1.0, float(vehicle[0]), x0
+        par[P_LIMITED] = float(limited)
         imp = (
             np.array([[0.0, 1.0]])
             if self.shaper is None
@@ -651,7 +838,12 @@ class Drive:
             self.meas_gain,
             noise,
             np.zeros(ndof),
+            np.ascontiguousarray(sched),
+            np.zeros((1, 4)),
         )
+        if limited:
+            seg = limited_segments(self.data, cfg.solver.t_end, cfg.solver.dt / LIMIT_GRID)
+            self.data = self.data._replace(limited=seg)
 
     # -- what the models need --------------------------------------------------------
     @property
@@ -661,7 +853,25 @@ class Drive:
     @property
     def recorded(self) -> bool:
         """Whether the drive adds channels to the records."""
-        return self.on and (self.sampled or self.shaper is not None)
+        return self.on and (self.sampled or self.shaper is not None or self.limited)
+
+    @property
+    def limited(self) -> bool:
+        """The feed-forward through the torque and rate limits, without a controller."""
+        return self.data.par[P_LIMITED] != 0.0
+
+    @property
+    def scheduled(self) -> bool:
+        return self.data.par[P_SCHED] != 0.0
+
+    def gains(self, position: float | None = None) -> tuple[float, float, float]:
+        """(kp, ki, kd) at the measured body's ``position`` (m; the schedule's, linear
+        between its points), or the fixed gains; None: at the body's start
+        (``tank.vehicle_start`` for the towing loop), where a model's initial state is."""
+        if not self.scheduled:
+            return self.spec.kp, self.spec.ki, self.spec.kd
+        x = self.data.par[P_POS0] if position is None else float(position)
+        return tuple(float(g) for g in scheduled_gains(self.data, x))
 
     def set_mass(self, M) -> None:
         """Store ``M^-1 b`` (the acceleration of a unit torque) from the model's mass
@@ -676,18 +886,29 @@ class Drive:
         x = spla.spsolve(sp.csc_matrix(M), b) if sp.issparse(M) else np.linalg.solve(M, b)
         self.data.accel[:] = x
 
-    def reset(self, v0: np.ndarray) -> None:
+    def reset(self, v0: np.ndarray, q0: np.ndarray | None = None) -> None:
         """Controller state at t = 0: zero integrator and torque, then the first sample
-        with the initial velocities v0 (its torque is held over the first period)."""
+        with the initial velocities v0 and displacements q0 (None: zero; its torque is
+        held over the first period)."""
         self.data.state[:] = 0.0
         if self.on and self.sampled:
-            sample(self.data, 0.0, np.ascontiguousarray(v0, dtype=float))
+            v0 = np.ascontiguousarray(v0, dtype=float)
+            q0 = np.zeros_like(v0) if q0 is None else np.ascontiguousarray(q0, dtype=float)
+            sample(self.data, 0.0, q0, v0)
 
     def fields(self) -> list[Field]:
         """The channels :func:`record` writes, in its order (none for the default drive)."""
         if not self.recorded:
             return []
         out = [Field("drive/reference_speed", "m/s", "reference speed (shaped, if a shaper)")]
+        if self.limited:
+            out += [
+                Field("drive/torque_command", "N m", "feed-forward torque after the limits"),
+                Field("drive/torque_demand", "N m", "feed-forward torque before the limits"),
+                Field(
+                    "drive/saturation", "1", "1: torque limit, 2: rate limit, 3: both", dtype="i1"
+                ),
+            ]
         if self.sampled:
             what = "vehicle speed" if self.spec.measure == "vehicle" else "wheel surface speed"
             out += [
@@ -701,6 +922,8 @@ class Drive:
                     "drive/saturation", "1", "1: torque limit, 2: rate limit, 3: both", dtype="i1"
                 ),
             ]
+            if self.scheduled:
+                out.append(Field("drive/kp", "N m s/m", "proportional gain of the schedule"))
         return out
 
     def reference(self, t: float) -> tuple[float, float, float]:
@@ -732,19 +955,20 @@ class Drive:
         dc = self.spec
         if not self.sampled:
             return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.zeros((1, 1))
+        kp, ki, kd = self.gains()  # a schedule's at the position the model is built at
         if dc.controller == "pi":
             return (
                 np.zeros((1, 1)),
                 np.array([[-1.0]]),
-                np.array([[dc.ki]]),
-                np.array([[-dc.kp]]),
+                np.array([[ki]]),
+                np.array([[-kp]]),
             )
         Tf = dc.derivative_filter
         return (
             np.array([[0.0, 0.0], [0.0, -1.0 / Tf]]),
             np.array([[-1.0], [1.0 / Tf]]),
-            np.array([[dc.ki, dc.kd / Tf]]),
-            np.array([[-dc.kp - dc.kd / Tf]]),
+            np.array([[ki, kd / Tf]]),
+            np.array([[-kp - kd / Tf]]),
         )
 
     def controller_state_names(self) -> list[str]:

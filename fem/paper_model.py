@@ -189,7 +189,7 @@ class PaperModel:
         """At rest in static equilibrium under the pretension: q = v = 0.  Also resets
         the drive's controller to its state at t = 0 (a run starts from here)."""
         q, v = np.zeros(8), np.zeros(8)
-        self.drive.reset(v)
+        self.drive.reset(v, q)
         return q, v
 
     def applied_torque(self, t: float) -> float:

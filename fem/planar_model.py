@@ -609,7 +609,7 @@ class PlanarModel:
             bd = self.body_dof[b.name]
             if b.initial_velocity:
                 v[bd["theta" if b.kind == "pulley" else "x"]] = b.initial_velocity
-        self.drive.reset(v)  # a run starts here: the controller's state at t = 0
+        self.drive.reset(v, q)  # a run starts here: the controller's state at t = 0
         return q, v
 
     # -- Python-side helpers (tests, analysis) -------------------------------------------

@@ -82,6 +82,14 @@ def summarize(time: np.ndarray, data: Mapping[str, np.ndarray], cfg: Config) -> 
             out[f"first_slack_time_{name}"] = float(time[first])
             if p + "slack" in data:
                 out[f"first_slack_element_{name}"] = int(np.argmax(data[p + "slack"][first]))
+    if "drive/saturation" in data:  # the drive's limits (issue 24): when they held it
+        sat = np.asarray(data["drive/saturation"]) != 0
+        dt = np.diff(time, prepend=time[0])
+        out["saturated_steps"] = int(np.count_nonzero(sat))
+        out["saturated_time"] = float(dt[sat].sum())
+        if sat.any():
+            out["first_saturation_time"] = float(time[int(np.argmax(sat))])
+            out["last_saturation_time"] = float(time[len(sat) - 1 - int(np.argmax(sat[::-1]))])
     if "vehicle/transverse_position" in data:  # a free vehicle (planar cable)
         w = np.asarray(data["vehicle/transverse_position"])
         out["vehicle_transverse_at_rest"] = float(w[0])

@@ -54,7 +54,8 @@ def test_default_drive_is_todays_feedforward():
         (['drive.controller="pi"', "drive.sample_period=0.0015"], "drive.sample_period"),
         (['drive.controller="pi"', "drive.kd=1.0"], "drive.kd"),
         (['drive.controller="pid"', "drive.derivative_filter=0.0"], "drive.derivative_filter"),
-        (["drive.torque_limit=100.0"], "drive.torque_limit"),  # no controller to limit
+        # issue 24: a limit applies to the feed-forward too, but needs something to limit
+        (["drive.torque_limit=100.0", 'load.torque="none"'], "drive.torque_limit"),
         (['drive.shaper="zv"', "drive.shaper_frequency=[1.0]"], "drive.shaper_damping"),
         (['drive.shaper="zv"', "drive.shaper_frequency=[-1.0]"], "drive.shaper_frequency"),
         (['drive.shaper="zvx"'], "drive.shaper"),
