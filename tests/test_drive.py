@@ -293,7 +293,7 @@ def test_controller_matrices_match_the_sampled_law():
     u_s = []
     for t in ts:
         v[2] = math.sin(t)
-        drv.sample(d.data, t, v)
+        drv.sample(d.data, t, np.zeros(8), v)  # q: no schedule reads it
         u_s.append(d.data.state[drv.S_HELD])
     # the continuous filter starts at w = y(0) = 0, the integrator at 0
     sol = solve_ivp(lambda t, x: Ac @ x + Bc[:, 0] * math.sin(t), (0, t_end), np.zeros(2),

@@ -203,7 +203,7 @@ class _Started:
         d = self._model.drive.data
         d.state[:] = 0.0
         d.state[drv.S_Z] = self._z0
-        drv.sample(d, 0.0, np.ascontiguousarray(self._v0))
+        drv.sample(d, 0.0, np.ascontiguousarray(self._q0), np.ascontiguousarray(self._v0))
         return self._q0.copy(), self._v0.copy()
 
 
