@@ -285,6 +285,8 @@ class ControlResult:
     cruise_position: float = float("nan")  # m from W2, where the modes are analysed
     travel: dict[str, TravelAnalysis] = field(default_factory=dict)  # model -> analysis
     design: tuple[float, float] = (float("nan"), float("nan"))  # (kp, ki), fixed PI
+    schedule: GainSchedule | None = None  # the scheduled PI design (issue 24)
+    recommendation: str = ""  # "fixed" or "schedule" (:func:`recommend`)
     checks: dict[tuple[str, float], dict] = field(default_factory=dict)  # (design, V)
     wall: float = 0.0
     warnings: list[str] = field(default_factory=list)  # the runs', one line each naming it
@@ -454,6 +456,68 @@ def fixed_design(analyses: Sequence[TravelAnalysis], margin: float) -> tuple[flo
     return kp, DESIGN_RATIO * kp
 
 
+@dataclass(frozen=True)
+class GainSchedule:
+    """A scheduled PI design: gains at positions along the travel (arrays, m from W2)."""
+
+    position: np.ndarray  # m
+    kp: np.ndarray  # N m s/m
+    ki: np.ndarray  # N m/m
+    margin: float  # the least gain margin over every analysed position of both models
+
+    def at(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """(kp, ki) at x, linear between the points, held beyond (as fem.drive does)."""
+        return np.interp(x, self.position, self.kp), np.interp(x, self.position, self.ki)
+
+    def overrides(self) -> list[str]:
+        """The ``--set`` overrides of ``[drive.schedule]``."""
+        return [
+            f"drive.schedule.position={_floats(self.position)}",
+            f"drive.schedule.kp={_floats(self.kp)}",
+            f"drive.schedule.ki={_floats(self.ki)}",
+        ]
+
+
+def schedule_design(analyses: Sequence[TravelAnalysis], margin: float) -> GainSchedule:
+    """The scheduled PI design: at each position of the first analysis (the 8-DOF model's
+    grid), the least critical kp of the models there (each model's curve interpolated
+    linearly between its own positions) over the gain margin, rounded down to 10 N m s/m,
+    ki = kp / 2.  Its achieved margin is the least ratio of a model's critical kp to the
+    schedule's kp (interpolated as the drive does) over every analysed position of every
+    model and each model's refined minimum: the curve between the points is checked, not
+    assumed; where it falls below the margin the whole schedule is scaled down to keep it."""
+    x = np.asarray(analyses[0].position, float)
+    kc = np.min([np.interp(x, a.position, a.critical_kp) for a in analyses], axis=0)
+
+    def least_ratio(kp: np.ndarray) -> float:
+        ratios = []
+        for a in analyses:
+            ratios += list(np.asarray(a.critical_kp) / np.interp(a.position, x, kp))
+            ratios.append(a.min_kp / float(np.interp(a.min_position, x, kp)))
+        return float(min(ratios))
+
+    kp = 10.0 * np.floor(kc / margin / 10.0)
+    r = least_ratio(kp)
+    if r < margin:  # a minimum between the points: the whole schedule scaled down to it
+        kp = 10.0 * np.floor(kp * (r / margin) / 10.0)
+        r = least_ratio(kp)
+    return GainSchedule(x, kp, DESIGN_RATIO * kp, r)
+
+
+def recommend(res: ControlResult) -> str:
+    """ "schedule" or "fixed": both keep the design margin over the whole travel, so the
+    time simulation decides: the design with the lower worst ripple over the quarters and
+    the checked speeds, if every one of its runs completed (the fixed design on a tie)."""
+
+    def worst(name: str) -> float:
+        ms = [res.checks.get((name, V)) for V in res.config.check_speeds]
+        if not all(_ok(m) for m in ms):
+            return math.inf
+        return float(max(np.nanmax(m["ripple"]) for m in ms))
+
+    return "schedule" if worst("schedule") < worst("fixed") else "fixed"
+
+
 def _weak_points(critical_kp: np.ndarray, worst: np.ndarray) -> np.ndarray:
     """Indices of the positions where the loop is weakest: each local minimum of the
     critical kp, and each position that is a coarse cell's worst."""
@@ -575,14 +639,16 @@ def longest_hold(cc: ControlConfig, speed: float, ramp: float = 2.0) -> float:
     return hold
 
 
-def check_sets(cc: ControlConfig, gains: tuple[float, float], speed: float) -> list[str]:
-    """The overrides of a long-cruise check of PI on the vehicle speed at ``gains``."""
-    c2 = dataclasses.replace(cc, pi_vehicle=gains)
-    return [
-        *_base_sets(cc),
-        *_profile_sets(speed, 2.0, longest_hold(cc, speed)),
-        *strategy_overrides("pi_vehicle", c2),
-    ]
+def check_sets(
+    cc: ControlConfig, gains: tuple[float, float] | GainSchedule, speed: float
+) -> list[str]:
+    """The overrides of a long-cruise check of PI on the vehicle speed at ``gains`` (fixed,
+    or a :class:`GainSchedule`)."""
+    if isinstance(gains, GainSchedule):
+        drive = [*strategy_overrides("pi_vehicle", cc)[:2], *gains.overrides()]
+    else:
+        drive = strategy_overrides("pi_vehicle", dataclasses.replace(cc, pi_vehicle=gains))
+    return [*_base_sets(cc), *_profile_sets(speed, 2.0, longest_hold(cc, speed)), *drive]
 
 
 def run(cc: ControlConfig) -> ControlResult:
@@ -670,7 +736,7 @@ def run(cc: ControlConfig) -> ControlResult:
         _run_cases(cc, res, jobs, tr_modes, base, lambda todo, desc: execute(pool, todo, desc))
         checks = {
             (name, V): check_sets(cc, gains, V)
-            for name, gains in (("recommended", res.design), ("today", cc.pi_vehicle))
+            for name, gains in designs(res)
             for V in cc.check_speeds
         }
         for sets in checks.values():
@@ -684,6 +750,7 @@ def run(cc: ControlConfig) -> ControlResult:
                 res.checks[futs[fut]] = fut.result()
             except Exception as exc:  # the worker itself failed
                 res.checks[futs[fut]] = {"status": f"failed: {type(exc).__name__}: {exc}"}
+        res.recommendation = recommend(res)
     study = res.travel[cc.model]
     G, W, crit, freq, fine = gain_stability_travel(
         cc, study.lins, study.position, study.critical_kp
@@ -711,9 +778,19 @@ def _travel(cc: ControlConfig, res: ControlResult) -> None:
         # on the 8-DOF model's, within 1 % of it
         res.travel[model] = travel_analysis(cc, model, travel_positions(cc, n), n >= 11)
     res.design = fixed_design(list(res.travel.values()), cc.design_margin)
+    res.schedule = schedule_design([res.travel["paper"], res.travel["fe"]], cc.design_margin)
     for ta in res.travel.values():
-        for name, (kp, ki) in (("today", cc.pi_vehicle), ("recommended", res.design)):
+        for name, (kp, ki) in (("today", cc.pi_vehicle), ("fixed", res.design)):
             ta.least_damping[name] = np.array([least_damping(lin, kp, ki) for lin in ta.lins])
+        kp, ki = res.schedule.at(ta.position)
+        ta.least_damping["schedule"] = np.array(
+            [least_damping(lin, a, b) for lin, a, b in zip(ta.lins, kp, ki, strict=True)]
+        )
+
+
+def designs(res: ControlResult) -> list[tuple[str, tuple[float, float] | GainSchedule]]:
+    """The designs checked over the longest cruise, in the file's order."""
+    return [("fixed", res.design), ("schedule", res.schedule), ("today", res.config.pi_vehicle)]
 
 
 def _run_cases(cc, res, jobs, tr_modes, base, execute) -> None:
@@ -1068,28 +1145,42 @@ def _write_travel(f, res: ControlResult) -> None:
         _ds(h, "critical_kp", ta.critical_kp, "N m s/m", what, pos)
         what = "undamped frequency of the mode that crosses"
         _ds(h, "critical_frequency", ta.critical_frequency, "Hz", what, pos)
-        for name, gains in (("today", cc.pi_vehicle), ("recommended", res.design)):
+        for name, gains in (("today", cc.pi_vehicle), ("fixed", res.design)):
             what = f"least damping ratio of the closed loop, kp = {gains[0]:g}, ki = {gains[1]:g}"
             _ds(h, f"least_damping_{name}", ta.least_damping[name], "1", what, pos)
+        what = "least damping ratio of the closed loop, the scheduled gains at each position"
+        _ds(h, "least_damping_schedule", ta.least_damping["schedule"], "1", what, pos)
         h.attrs["min_critical_kp"] = ta.min_kp
         h.attrs["min_critical_position"] = ta.min_position
 
     g = f.create_group("design")
     g.attrs["description"] = (
-        "fixed PI on the vehicle speed: the least critical kp over the travel and both "
-        "models over the gain margin, ki = kp / 2; checked over the longest cruise the tank "
-        "allows against today's gains"
+        "PI on the vehicle speed with the gain margin over the whole travel: fixed (the "
+        "least critical kp over the travel and both models over the margin, ki = kp / 2) and "
+        "scheduled (the critical kp at each position over the margin); checked over the "
+        "longest cruise the tank allows against today's gains; attr recommendation"
     )
     kp_min = min(ta.min_kp for ta in res.travel.values())
+    sch = res.schedule
     g.attrs.update(
         kp=res.design[0], ki=res.design[1], margin=cc.design_margin, min_critical_kp=kp_min,
         achieved_margin=kp_min / res.design[0], today_kp=cc.pi_vehicle[0],
-        today_ki=cc.pi_vehicle[1],
+        today_ki=cc.pi_vehicle[1], schedule_margin=sch.margin,
+        recommendation=res.recommendation,
     )  # fmt: skip
-    names, speeds = ["recommended", "today"], list(cc.check_speeds)
-    _ds(g, "design", names, "1", "PI gains: the recommended fixed design, today's", ("design",))
-    _ds(g, "kp", [res.design[0], cc.pi_vehicle[0]], "N m s/m", "proportional gain", ("design",))
-    _ds(g, "ki", [res.design[1], cc.pi_vehicle[1]], "N m/m", "integral gain", ("design",))
+    names, speeds = [n for n, _ in designs(res)], list(cc.check_speeds)
+    what = "PI gains: the fixed design, the schedule (schedule_*), today's"
+    _ds(g, "design", names, "1", what, ("design",))
+    nan = float("nan")
+    what = "proportional gain (NaN: the schedule's, schedule_kp)"
+    _ds(g, "kp", [res.design[0], nan, cc.pi_vehicle[0]], "N m s/m", what, ("design",))
+    what = "integral gain (NaN: the schedule's, schedule_ki)"
+    _ds(g, "ki", [res.design[1], nan, cc.pi_vehicle[1]], "N m/m", what, ("design",))
+    sp = ("schedule_point",)
+    _ds(g, "schedule_point", np.arange(len(sch.position)), "1", "point of the schedule", sp)
+    _ds(g, "schedule_position", sch.position, "m", "vehicle position from W2", sp)
+    _ds(g, "schedule_kp", sch.kp, "N m s/m", "scheduled proportional gain", sp)
+    _ds(g, "schedule_ki", sch.ki, "N m/m", "scheduled integral gain", sp)
     _ds(g, "speed", speeds, "m/s", "cruise speed", ("speed",))
     what = "cruise time of the longest run the tank allows"
     _ds(g, "hold_time", [longest_hold(cc, V) for V in speeds], "s", what, ("speed",))
@@ -1106,7 +1197,7 @@ def _write_travel(f, res: ControlResult) -> None:
         _ds(g, key, A, unit, what, dims)
     E = np.full((len(speeds), 5), np.nan)
     for j, V in enumerate(speeds):
-        E[j] = res.checks.get(("recommended", V), {}).get("edges", np.nan)
+        E[j] = res.checks.get(("fixed", V), {}).get("edges", np.nan)
     what = "edges of the quarters: vehicle position from W2"
     _ds(g, "quarter_edges", E, "m", what, ("speed", "edge"))
     ok = [[int(_ok(res.checks.get((n, V)))) for V in speeds] for n in names]
@@ -1268,32 +1359,51 @@ def _travel_tables(f) -> str:
     d = f["design"]
     kp_d, ki_d = float(d.attrs["kp"]), float(d.attrs["ki"])
     kp_t = float(d.attrs["today_kp"])
+    sx, skp = d["schedule_position"][()], d["schedule_kp"][()]
     for model in f["travel"]:
         h = f["travel"][model]
         out.append(
             f"\nThe linearised loop along the travel, {h.attrs['model']} (2 m/s, ki = kp / 2): "
             f"critical kp, the crossing mode, the least damping ratio at today's gains (kp = "
-            f"{kp_t:g}) and at the recommended (kp = {kp_d:g}):\n"
+            f"{kp_t:g}), at the fixed design (kp = {kp_d:g}) and at the schedule (its kp "
+            "there):\n"
         )
         out.append(
             "| position [m] | critical kp [N m s/m] | mode [Hz] | least damping, today | "
-            "least damping, recommended |\n|---:|---:|---:|---:|---:|"
+            "least damping, fixed | scheduled kp | least damping, schedule |\n"
+            "|---:|---:|---:|---:|---:|---:|---:|"
         )
         rows = zip(
             h["position"][()], h["critical_kp"][()], h["critical_frequency"][()],
-            h["least_damping_today"][()], h["least_damping_recommended"][()], strict=True,
+            h["least_damping_today"][()], h["least_damping_fixed"][()],
+            np.interp(h["position"][()], sx, skp), h["least_damping_schedule"][()], strict=True,
         )  # fmt: skip
-        for x, k, fr, zt, zd in rows:
-            out.append(f"| {x:.2f} | {k:.0f} | {fr:.2f} | {zt:+.4f} | {zd:+.4f} |")
+        for x, k, fr, zt, zd, ks, zs in rows:
+            out.append(
+                f"| {x:.2f} | {k:.0f} | {fr:.2f} | {zt:+.4f} | {zd:+.4f} | {ks:.0f} | {zs:+.4f} |"
+            )
         out.append(
             f"\nLeast critical kp: {h.attrs['min_critical_kp']:.0f} N m s/m at "
             f"{h.attrs['min_critical_position']:.2f} m"
         )
     out.append(
-        f"\nRecommended fixed PI: kp = {kp_d:g} N m s/m, ki = {ki_d:g} N m/m: the least "
+        f"\nFixed PI: kp = {kp_d:g} N m s/m, ki = {ki_d:g} N m/m: the least "
         f"critical kp over the travel and both models, {d.attrs['min_critical_kp']:.0f}, over "
         f"a gain margin of {d.attrs['margin']:g} (achieved: {d.attrs['achieved_margin']:.2f}); "
         f"today's kp = {kp_t:g} has a margin of {d.attrs['min_critical_kp'] / kp_t:.2f}"
+    )
+    out.append(
+        f"\nScheduled PI: kp from {skp.max():.0f} to {skp.min():.0f} N m s/m over "
+        f"{len(sx)} positions ({sx[0]:.2f} to {sx[-1]:.2f} m), ki = kp / 2: the least critical "
+        f"kp of the models at each over the margin of {d.attrs['margin']:g} (achieved over "
+        f"every analysed position and refined minimum: {d.attrs['schedule_margin']:.2f})"
+    )
+    rec = d.attrs["recommendation"]
+    rec = rec.decode() if isinstance(rec, bytes) else str(rec)
+    out.append(
+        f"\n**Recommended: the {'scheduled' if rec == 'schedule' else 'fixed'} PI** (both "
+        "keep the margin over the whole travel; the lower worst ripple over the quarters and "
+        "speeds of the longest cruises below decides)"
     )
     out.append(
         "\nThe longest cruise the tank allows: ripple [%] / peak tension [N] per quarter of "
@@ -1305,7 +1415,8 @@ def _travel_tables(f) -> str:
     names = [n.decode() for n in d["design"][()]]
     for i, n in enumerate(names):
         for j, V in enumerate(d["speed"][()]):
-            head = f"| {n} (kp = {d['kp'][i]:g}) | {V:g} | {d['hold_time'][j]:.2f} |"
+            gain = "scheduled" if n == "schedule" else f"kp = {d['kp'][i]:g}"
+            head = f"| {n} ({gain}) | {V:g} | {d['hold_time'][j]:.2f} |"
             if not d["ok"][i, j]:
                 out.append(head + " failed | | | |")
                 continue
@@ -1539,7 +1650,7 @@ def plot(path: str | Path, fig_dir: str | Path | None = None) -> list[Path]:
 
 def _plot_travel(f, fig_dir: Path, plt) -> Path:
     """Critical kp and least damping against the position, both models; ripple per
-    quarter of the longest cruise, the recommended design and today's."""
+    quarter of the longest cruise, the fixed and scheduled designs and today's."""
     d = f["design"]
     kp_d, kp_t = float(d.attrs["kp"]), float(d.attrs["today_kp"])
     fig, ax = plt.subplots(1, 3, figsize=(17, 4.8), constrained_layout=True)
@@ -1549,12 +1660,21 @@ def _plot_travel(f, fig_dir: Path, plt) -> Path:
         mk, c = styles.get(model, ("x-", "C2"))
         x = h["position"][()]
         ax[0].plot(x, h["critical_kp"][()], mk, color=c, ms=4, label=h.attrs["model"])
-        for name, ls in (("today", "-"), ("recommended", ":")):
+        for name, ls in (("today", "-"), ("fixed", ":"), ("schedule", "--")):
             z = h[f"least_damping_{name}"][()]
-            lab = f"{h.attrs['model']}, {name} (kp = {kp_t if name == 'today' else kp_d:g})"
+            gain = {"today": f"kp = {kp_t:g}", "fixed": f"kp = {kp_d:g}", "schedule": "scheduled"}
+            lab = f"{h.attrs['model']}, {name} ({gain[name]})"
             ax[1].plot(x, z, mk[0] + ls, color=c, ms=4, label=lab)
+    rec = d.attrs["recommendation"]
+    rec = rec.decode() if isinstance(rec, bytes) else str(rec)
+    star = {"fixed": " (recommended)" if rec == "fixed" else ""}
+    star["schedule"] = " (recommended)" if rec == "schedule" else ""
     ax[0].axhline(kp_t, color="k", ls="-", lw=0.8, label=f"today's kp = {kp_t:g}")
-    ax[0].axhline(kp_d, color="k", ls=":", label=f"recommended kp = {kp_d:g}")
+    ax[0].axhline(kp_d, color="k", ls=":", label=f"fixed kp = {kp_d:g}{star['fixed']}")
+    ax[0].plot(
+        d["schedule_position"][()], d["schedule_kp"][()], "k--", drawstyle="default",
+        label=f"scheduled kp{star['schedule']}",
+    )  # fmt: skip
     ax[0].set_xlabel("vehicle position from W2 [m]")
     ax[0].set_ylabel("critical kp [N m s/m] (ki = kp / 2)")
     ax[0].set_title("linearised loop, 2 m/s: where each gain loses stability", fontsize=10)
@@ -1573,15 +1693,18 @@ def _plot_travel(f, fig_dir: Path, plt) -> Path:
         for j, V in enumerate(speeds):
             r = 100 * d["ripple"][i, j]
             ax[2].bar(
-                np.arange(4) + k * w, r, w, label=f"{n} (kp = {d['kp'][i]:g}), {V:g} m/s",
-                color=f"C{j}", hatch="//" if n == "today" else "", edgecolor="k", lw=0.3,
+                np.arange(4) + k * w, r, w, label=f"{n}, {V:g} m/s",
+                color=f"C{j}", hatch={"today": "//", "schedule": ".."}.get(n, ""),
+                edgecolor="k", lw=0.3,
             )  # fmt: skip
             k += 1
     ax[2].set_yscale("log")
     ax[2].set_xticks(np.arange(4) + 0.4 - w / 2, ["Q1", "Q2", "Q3", "Q4"])
     ax[2].set_xlabel("quarter of the cruise's travel (Q1 nearest W2)")
     ax[2].set_ylabel("vehicle speed ripple in the quarter [%]")
-    ax[2].set_title("the longest cruise the tank allows (hatched: today's gains)", fontsize=10)
+    ax[2].set_title(
+        "the longest cruise the tank allows (//: today's gains, ..: the schedule)", fontsize=10
+    )
     ax[2].legend(fontsize=7, ncol=2)
     return save_figure(fig, fig_dir / "control_travel.png")
 

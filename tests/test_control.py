@@ -183,6 +183,13 @@ def test_control_study_writes_tables_and_figures(tmp_path):
     assert tree["gain_map"]["worst_position"].dims == ("kp", "ki")
     text = sc.tables(out)
     assert "Targets at 2 m/s" in text and "Gain map" in text
-    assert "along the travel, 8-DOF model" in text and "Recommended fixed PI" in text
+    assert "along the travel, 8-DOF model" in text and "Fixed PI: kp = " in text
+    # issue 24: the schedule beside the fixed design, one of them recommended
+    assert "Scheduled PI: kp from" in text and "**Recommended: the " in text
+    assert res.recommendation in ("fixed", "schedule")
+    assert res.schedule.margin >= cc.design_margin
+    assert np.all(res.schedule.kp >= res.design[0])  # nowhere weaker than the fixed design
+    assert tree["design"]["schedule_kp"].dims == ("schedule_point",)
+    assert list(tree["design"]["design"].values) == ["fixed", "schedule", "today"]
     figs = sc.plot(out)
     assert len(figs) == 5 and all(p.stat().st_size > 0 for p in figs)
