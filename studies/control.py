@@ -67,6 +67,8 @@ STRATEGIES = {
     "zvd": "ZVD shaper of the first mode",
     "ei": "EI shaper of the first mode (5 % tolerance)",
     "zv3": "ZV shapers of the three modes that matter, convolved",
+    # issue 24: the torque limit on a shaped feed-forward without a controller
+    "zv3_limited": "ZV shapers of the three modes, torque limited to the target (1231 N m)",
 }
 
 # at 2 m/s (issue 12)
@@ -75,6 +77,10 @@ TARGETS = {
     "peak_torque": 1.2 * 1026.0,  # N m, 1.2 x the paper's
     "ripple_robust": 0.006,  # with the tensioner stiffness +-20 %
 }
+
+
+# N m, the limited shaper's torque limit: the torque target, rounded down to 0.1 N m
+TORQUE_LIMIT = math.floor(10.0 * TARGETS["peak_torque"]) / 10.0
 
 
 def _carriages(key: str, value: float) -> tuple[str, str]:
@@ -202,6 +208,8 @@ def strategy_overrides(
             f"drive.kp={float(kp)!r}",
             f"drive.ki={float(ki)!r}",
         ]
+    if name == "zv3_limited":
+        return [*strategy_overrides("zv3", cc, modes), f"drive.torque_limit={TORQUE_LIMIT!r}"]
     kind = "zv" if name == "zv3" else name
     n = 3 if name == "zv3" else 1
     sets = [f'drive.shaper="{kind}"']
@@ -252,6 +260,7 @@ def case_metrics(base: str, sets: Sequence[str], name: str = "") -> dict:
         "peak_torque": float(np.abs(torque).max()),
         "energy": float(res.audit.work["torque"]) if res.audit else float("nan"),
         "energy_positive": float(np.trapezoid(np.maximum(power, 0.0), res.time)),
+        "saturated_time": float(s.get("saturated_time", 0.0)),
         "audit_relative": float(s.get("audit_relative", float("nan"))),
         "warnings": len(caught) + len(notes),
         "run_status": res.status,
@@ -954,6 +963,7 @@ METRICS = (
     ("peak_torque", "N m", "largest |torque| on W1"),
     ("energy", "J", "net work of the drive torque"),
     ("energy_positive", "J", "work delivered by the drive (positive power only)"),
+    ("saturated_time", "s", "time the drive's torque was held by a torque or rate limit"),
 )
 
 
@@ -963,7 +973,8 @@ def _metric_arrays(g, get, shape, dims: tuple[str, str]) -> None:
         for idx in np.ndindex(*shape):
             m = get(idx)
             if _ok(m):
-                A[idx] = m[key]
+                # NaN for a metric the case did not give (metrics built by hand, in tests)
+                A[idx] = m.get(key, np.nan)
         _ds(g, key, A, unit, what, dims)
     ok = np.zeros(shape, dtype=np.int8)
     checks = np.zeros(shape, dtype=np.int8)
@@ -1233,16 +1244,17 @@ def tables(path: str | Path) -> str:
         )
         out.append(
             "| strategy | V [m/s] | ripple [%] | peak tension [N] | peak torque [N m] | "
-            "energy [kJ] |\n|---|---:|---:|---:|---:|---:|"
+            "energy [kJ] | saturated [s] |\n|---|---:|---:|---:|---:|---:|---:|"
         )
         for i, n in enumerate(names):
             for j, v in enumerate(V):
                 if not g["ok"][i, j]:
-                    out.append(f"| {n} | {v:g} | failed | | | |")
+                    out.append(f"| {n} | {v:g} | failed | | | | |")
                     continue
                 out.append(
                     f"| {n} | {v:g} | {100 * g['ripple'][i, j]:.3f} | {g['peak_tension'][i, j]:.0f}"
                     f" | {g['peak_torque'][i, j]:.0f} | {g['energy_positive'][i, j] / 1e3:.3f} |"
+                    f" {g['saturated_time'][i, j]:.3g} |"
                 )
         g = f["targets"]
         tn = [n.decode() for n in g["strategy"][()]]

@@ -47,6 +47,7 @@ LABELS = {
     "zvd": "ZVD, 1 mode",
     "ei": "EI, 1 mode",
     "zv3": "ZV, 3 modes",
+    "zv3_limited": "ZV, 3 modes, torque-limited",
 }
 
 

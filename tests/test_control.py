@@ -140,7 +140,7 @@ def test_control_study_writes_tables_and_figures(tmp_path):
         progress=False,
         workers=1,
         speeds=(2.0,),
-        strategies=("feedforward", "pi_vehicle", "zv3"),
+        strategies=("feedforward", "pi_vehicle", "zv3", "zv3_limited"),
         tradeoff_strategies=("feedforward", "zv3"),
         ramp_times=(2.0, 2.8),
         robustness=("stiffness -20 %",),
@@ -158,12 +158,16 @@ def test_control_study_writes_tables_and_figures(tmp_path):
     assert sc._meets(res, res.tradeoff[("zv3", 2.8)])
     assert not sc._meets(res, res.tradeoff[("zv3", 2.0)])
     assert res.robust_ramp == 2.8 and ("zv3 @ 2.8 s", "stiffness -20 %") in res.robustness
+    # issue 24: the shaper's 1798 N m capped at the torque target, and the time it was held
+    lim = res.strategies[("zv3_limited", 2.0)]
+    assert lim["peak_torque"] <= sc.TORQUE_LIMIT < res.strategies[("zv3", 2.0)]["peak_torque"]
+    assert lim["saturated_time"] > 0.0 == res.strategies[("zv3", 2.0)]["saturated_time"]
     # the gain map: at the cruise position the linearised loop is unstable at kp = 4000
     # only (critical ~3600); over the travel (issue 24: least critical kp 1080) at both
     assert res.growth_cruise[0, 0] < 0.0 < res.growth_cruise[1, 0]
     assert np.all(res.gain_growth > 0.0)
     with h5py.File(out, "r") as f:
-        assert f["strategies/ripple"].shape == (3, 1)
+        assert f["strategies/ripple"].shape == (4, 1)
         assert f["tradeoff/peak_torque"].attrs["units"] == "N m"
         assert f["gain_map/growth_fine"].ndim == 2
         assert "zv3 @ 2.8 s" in [n.decode() for n in f["targets/strategy"][()]]
