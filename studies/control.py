@@ -489,14 +489,21 @@ class GainSchedule:
 
 def schedule_design(analyses: Sequence[TravelAnalysis], margin: float) -> GainSchedule:
     """The scheduled PI design: at each position of the first analysis (the 8-DOF model's
-    grid), the least critical kp of the models there (each model's curve interpolated
-    linearly between its own positions) over the gain margin, rounded down to 10 N m s/m,
+    grid), the least critical kp of the models there and at the two neighbouring positions
+    (each model's curve interpolated linearly between its own positions) over the gain
+    margin, rounded down to 10 N m s/m,
     ki = kp / 2.  Its achieved margin is the least ratio of a model's critical kp to the
     schedule's kp (interpolated as the drive does) over every analysed position of every
     model and each model's refined minimum: the curve between the points is checked, not
     assumed; where it falls below the margin the whole schedule is scaled down to keep it."""
     x = np.asarray(analyses[0].position, float)
     kc = np.min([np.interp(x, a.position, a.critical_kp) for a in analyses], axis=0)
+    # each point takes the least of its neighbours too: between two points the drive
+    # interpolates the gain linearly, and a critical kp that rises convexly between them
+    # (towards W1) lies below the chord (margin 1.88 instead of 2 at 38.1 m, found at 150
+    # positions); the least of the two ends bounds a monotone stretch from below, and a
+    # minimum between the points is the refined one, checked below
+    kc = np.minimum(kc, np.minimum(np.r_[kc[0], kc[:-1]], np.r_[kc[1:], kc[-1]]))
 
     def least_ratio(kp: np.ndarray) -> float:
         ratios = []

@@ -285,3 +285,52 @@ def test_the_schedule_round_trips_through_toml():
     cfg = paper_cfg(*PI, *schedule_sets([1, 40], [3000, 1000], [1500, 500]))
     back = config.loads(config.to_toml(cfg))
     assert back == cfg and back.drive.schedule.kp == (3000.0, 1000.0)
+
+
+# ------------------------------------------------------- the study's scheduled design
+
+
+@pytest.mark.slow  # 37 critical gains and 150 eigenvalue problems: 18 s on the shared machine
+def test_the_studys_schedule_keeps_its_margin_between_the_analysed_positions():
+    """studies.control's schedule (the 8-DOF model's 37 positions): at twice its gains the
+    linearised loop is still stable at 150 positions between the analysis's own, where the
+    gain is interpolated; it is nowhere below the fixed design and four times it near W2.
+    Before the neighbours' least was taken, the margin fell to 1.88 at 38.1 m."""
+    from studies import control as sc
+
+    cc = sc.ControlConfig.quick(progress=False, workers=1)
+    ta = sc.travel_analysis(cc, "paper", sc.travel_positions(cc))
+    sch = sc.schedule_design([ta], cc.design_margin)
+    kp_fixed, _ = sc.fixed_design([ta], cc.design_margin)
+    assert sch.margin >= cc.design_margin
+    assert np.all(sch.kp >= kp_fixed) and sch.kp[0] > 3.5 * kp_fixed
+    np.testing.assert_array_equal(sch.ki, sch.kp / 2.0)
+    lo, hi = sc.travel_span(cc)
+    for s in np.linspace(lo, hi, 150):
+        lin = sc.linearisation_at(cc, "paper", float(s))
+        kp, ki = sch.at(s)
+        # 0.999: the margin is 2 to the rounding of the gains down to 10 N m s/m
+        assert sc.growth_rate(lin, 2.0 * 0.999 * kp, 2.0 * 0.999 * ki) < 0.0, s
+
+
+def test_the_recommendation_is_the_design_with_the_lower_worst_ripple():
+    from studies import control as sc
+
+    cc = sc.ControlConfig.quick(check_speeds=(1.0, 2.0), progress=False, workers=1)
+    res = sc.ControlResult(config=cc)
+
+    def m(*rip):
+        return {"status": "ok", "ripple": np.array(rip)}
+
+    res.checks = {
+        ("fixed", 1.0): m(0.03, 1e-4, 1e-5, 1e-6),
+        ("fixed", 2.0): m(0.02, 1e-4, 1e-5, 1e-6),
+        ("schedule", 1.0): m(0.01, 1e-3, 1e-3, 1e-3),
+        ("schedule", 2.0): m(0.02, 1e-3, 1e-3, 1e-3),
+    }
+    assert sc.recommend(res) == "schedule"  # worst 0.02 against 0.03
+    res.checks[("schedule", 2.0)] = m(0.03, 0.0, 0.0, 0.0)
+    assert sc.recommend(res) == "fixed"  # a tie: the fixed design
+    res.checks[("schedule", 2.0)] = {"status": "failed: NewtonError"}
+    res.checks[("fixed", 1.0)] = m(0.5, 0.5, 0.5, 0.5)
+    assert sc.recommend(res) == "fixed"  # a schedule whose run failed is not recommended
