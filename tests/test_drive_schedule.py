@@ -334,3 +334,18 @@ def test_the_recommendation_is_the_design_with_the_lower_worst_ripple():
     res.checks[("schedule", 2.0)] = {"status": "failed: NewtonError"}
     res.checks[("fixed", 1.0)] = m(0.5, 0.5, 0.5, 0.5)
     assert sc.recommend(res) == "fixed"  # a schedule whose run failed is not recommended
+
+
+def test_a_custom_systems_schedule_follows_its_measured_body_from_its_start():
+    """The elevator example (a car on a drive sheave): the gains follow the car's
+    displacement from its start (drive.vehicle = "car"), as its position channel records."""
+    pos, kp = [0.0, 0.5, 2.0], [3000.0, 1000.0, 2000.0]
+    cfg = config.load(
+        ROOT / "data" / "examples" / "elevator.toml",
+        [*PI, 'drive.vehicle="car"', *schedule_sets(pos, kp, np.divide(kp, 2.0)),
+         "mesh.elements_per_span=4", "solver.t_end=2.5", "output.every=1"],
+    )  # fmt: skip
+    res = run(cfg)
+    x = res.data["car/position"]
+    assert x[-1] > 1.0  # it crosses the schedule's middle point
+    np.testing.assert_allclose(res.data["drive/kp"], np.interp(x, pos, kp), rtol=1e-12)
