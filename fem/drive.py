@@ -584,6 +584,7 @@ def record(d, t, row, k):
 # before the first interval that is too steep.  The torque then never exceeds either
 # limit; the ramp starts up to dt / LIMIT_GRID before an ideal limiter's would.
 LIMIT_GRID = 8
+LIMIT_BLOCK = 1 << 16  # grid points evaluated at a time: memory bounded for any run length
 
 
 def limited_segments(d: DriveData, t_end: float, h: float) -> np.ndarray:
@@ -604,45 +605,55 @@ def limited_segments(d: DriveData, t_end: float, h: float) -> np.ndarray:
         Grid spacing of the search (s).
     """
     tmax, rate = d.par[P_TMAX], d.par[P_RATE]
-    n = int(math.ceil(t_end / h)) + 2
-    ts = np.arange(n) * h
-    u = np.empty(n)
-    feedforward_array(d, ts, u)
-    u = np.clip(u, -tmax, tmax)
+    rows = [(0.0, 0.0, 0.0, 0.0)]
+    if not math.isfinite(rate):
+        return np.array(rows)
+    n = int(math.ceil(t_end / h)) + 2  # grid points; walked in blocks, never held whole
+
+    def block(i0: int) -> tuple[np.ndarray, np.ndarray]:
+        """Times and clamped feed-forward at the grid points i0 .. i0 + LIMIT_BLOCK."""
+        ts = np.arange(i0, min(i0 + LIMIT_BLOCK + 1, n)) * h
+        u = np.empty(len(ts))
+        feedforward_array(d, ts, u)
+        return ts, np.clip(u, -tmax, tmax)
 
     def uc(t: float) -> float:
         return min(max(feedforward(d, t), -tmax), tmax)
 
-    rows = [(0.0, 0.0, 0.0, 0.0)]
-    if not math.isfinite(rate):
-        return np.array(rows)
     step = rate * h * (1.0 + 1e-12)  # a rate at the limit to round-off is no ramp
     i = 0
     while i < n - 1:
-        du = u[i + 1] - u[i]
-        if abs(du) <= step:
-            i += 1
+        ts, u = block(i)  # tracking: the first grid interval that is too steep
+        steep = np.flatnonzero(np.abs(np.diff(u)) > step)
+        if not len(steep):
+            i += len(ts) - 1
             continue
-        # too steep: a ramp at the limit from the grid point i, towards the feed-forward
-        sgn = 1.0 if du > 0.0 else -1.0
-        t0, y0 = ts[i], u[i]
+        i += int(steep[0])
+        k = int(steep[0])
+        # a ramp at the limit from the grid point i, towards the feed-forward
+        sgn = 1.0 if u[k + 1] > u[k] else -1.0
+        t0, y0 = ts[k], u[k]
         rows.append((t0, 1.0, y0, sgn * rate))
 
-        def ahead(t: float, t0: float = t0, y0: float = y0, sgn: float = sgn) -> float:
-            return sgn * (uc(t) - y0 - sgn * rate * (t - t0))
-
-        j = i + 1
-        while j < n and sgn * (u[j] - y0 - sgn * rate * (ts[j] - t0)) > 0.0:
-            j += 1
-        if j >= n:
+        j = i + 1  # the first grid point where the feed-forward has met the ramp
+        met = False
+        while j < n:
+            ts, u = block(j)
+            behind = np.flatnonzero(sgn * (u - y0) - rate * (ts - t0) <= 0.0)
+            if len(behind):
+                j += int(behind[0])
+                met = True
+                break
+            j += len(ts)
+        if not met:
             break  # the ramp lasts to the end of the run
-        lo, hi = ts[j - 1], ts[j]  # the feed-forward meets the ramp in between
+        lo, hi = (j - 1) * h, j * h  # they meet in between: bisection to round-off
         while True:
             mid = 0.5 * (lo + hi)
             if mid <= lo or mid >= hi:
                 break
-            lo, hi = (mid, hi) if ahead(mid) > 0.0 else (lo, mid)
-        rows.append((hi, 0.0, 0.0, 0.0))  # tracking again; the grid decides from ts[j]
+            lo, hi = (mid, hi) if sgn * (uc(mid) - y0) - rate * (mid - t0) > 0.0 else (lo, mid)
+        rows.append((hi, 0.0, 0.0, 0.0))  # tracking again; the grid decides from point j
         i = j
     return np.array(rows)
 
