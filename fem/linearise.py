@@ -315,6 +315,16 @@ def cruise_config(cfg: Config) -> Config:
             )
         changes["tank.vehicle_start"] = s0
         changes["solver.t_end"] = t_end
+        sch = cfg.drive.schedule
+        if sch.active:
+            # linearised at s0: the schedule's gains there, fixed (a schedule would have to
+            # cover the cut run's travel from s0, which may lie past the cruise's end)
+            x = (sch.position, s0)
+            changes["drive.schedule"] = {"position": [], "kp": [], "ki": [], "kd": []}
+            changes["drive.kp"] = float(np.interp(x[1], x[0], sch.kp))
+            changes["drive.ki"] = float(np.interp(x[1], x[0], sch.ki))
+            if sch.kd:
+                changes["drive.kd"] = float(np.interp(x[1], x[0], sch.kd))
     return cfg.with_(changes)
 
 

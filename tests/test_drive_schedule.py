@@ -349,3 +349,21 @@ def test_a_custom_systems_schedule_follows_its_measured_body_from_its_start():
     x = res.data["car/position"]
     assert x[-1] > 1.0  # it crosses the schedule's middle point
     np.testing.assert_allclose(res.data["drive/kp"], np.interp(x, pos, kp), rtol=1e-12)
+
+
+def test_a_schedule_with_a_shaper_from_the_eigen_analysis_linearises_at_the_cruise_point():
+    """The shaper's modes come from the loop linearised halfway through the cruise
+    (fem.linearise.cruise_config), a run cut to one ramp from there: with a ramp longer than
+    the hold, that run's end lies past the cruise the schedule covers.  The derived config
+    takes the schedule's gains at that point, fixed, instead of refusing the schedule."""
+    from fem.linearise import cruise_config
+
+    sets = [*PI, *schedule_sets([3.0, 5.0], [2000.0, 1000.0], [1000.0, 500.0]),
+            "load.hold_time=1.0", "solver.t_end=5.0", 'drive.shaper="zv"']  # fmt: skip
+    cfg = paper_cfg(*sets)
+    c2 = cruise_config(cfg)
+    # halfway: 1 m + 2 m/s x (1 s + 0.5 s) = 4 m, halfway between the schedule's points
+    assert c2.tank.vehicle_start == pytest.approx(4.0)
+    assert not c2.drive.schedule.active
+    assert (c2.drive.kp, c2.drive.ki) == pytest.approx((1500.0, 750.0), rel=1e-12)
+    assert PaperModel(cfg).drive.shaper is not None  # built: its modes found
