@@ -407,7 +407,9 @@ class Drive:
     speed controller on the ``measure``-d speed (zero-order hold, torque and torque-rate
     limits, anti-windup, sensor noise); ``shaper`` convolves the speed profile with an
     input shaper (the feed-forward follows the shaped profile; the shaped ramp still
-    ends at ``load.ramp_time``).
+    ends at ``load.ramp_time``).  ``schedule`` gives the controller's gains against the
+    measured body's position; ``torque_limit`` and ``torque_rate_limit`` apply to the
+    feed-forward without a controller too (issue 24; docs/theory.md 6.5).
     """
 
     controller: Literal["none", "pi", "pid"] = "none"
