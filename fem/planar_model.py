@@ -640,7 +640,7 @@ class PlanarModel:
             if b.initial_velocity:
                 v[bd["theta" if b.kind == "pulley" else "x"]] = b.initial_velocity
         self.inputs.initial_velocity(v)  # a prescribed speed starts on its law
-        self.drive.reset(v)  # a run starts here: the controller's state at t = 0
+        self.drive.reset(v, q)  # a run starts here: the controller's state at t = 0
         return q, v
 
     # -- Python-side helpers (tests, analysis) -------------------------------------------

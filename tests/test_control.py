@@ -140,7 +140,7 @@ def test_control_study_writes_tables_and_figures(tmp_path):
         progress=False,
         workers=1,
         speeds=(2.0,),
-        strategies=("feedforward", "pi_vehicle", "zv3"),
+        strategies=("feedforward", "pi_vehicle", "zv3", "zv3_limited"),
         tradeoff_strategies=("feedforward", "zv3"),
         ramp_times=(2.0, 2.8),
         robustness=("stiffness -20 %",),
@@ -158,12 +158,16 @@ def test_control_study_writes_tables_and_figures(tmp_path):
     assert sc._meets(res, res.tradeoff[("zv3", 2.8)])
     assert not sc._meets(res, res.tradeoff[("zv3", 2.0)])
     assert res.robust_ramp == 2.8 and ("zv3 @ 2.8 s", "stiffness -20 %") in res.robustness
+    # issue 24: the shaper's 1798 N m capped at the torque target, and the time it was held
+    lim = res.strategies[("zv3_limited", 2.0)]
+    assert lim["peak_torque"] <= sc.TORQUE_LIMIT < res.strategies[("zv3", 2.0)]["peak_torque"]
+    assert lim["saturated_time"] > 0.0 == res.strategies[("zv3", 2.0)]["saturated_time"]
     # the gain map: at the cruise position the linearised loop is unstable at kp = 4000
     # only (critical ~3600); over the travel (issue 24: least critical kp 1080) at both
     assert res.growth_cruise[0, 0] < 0.0 < res.growth_cruise[1, 0]
     assert np.all(res.gain_growth > 0.0)
     with h5py.File(out, "r") as f:
-        assert f["strategies/ripple"].shape == (3, 1)
+        assert f["strategies/ripple"].shape == (4, 1)
         assert f["tradeoff/peak_torque"].attrs["units"] == "N m"
         assert f["gain_map/growth_fine"].ndim == 2
         assert "zv3 @ 2.8 s" in [n.decode() for n in f["targets/strategy"][()]]
@@ -183,6 +187,13 @@ def test_control_study_writes_tables_and_figures(tmp_path):
     assert tree["gain_map"]["worst_position"].dims == ("kp", "ki")
     text = sc.tables(out)
     assert "Targets at 2 m/s" in text and "Gain map" in text
-    assert "along the travel, 8-DOF model" in text and "Recommended fixed PI" in text
+    assert "along the travel, 8-DOF model" in text and "Fixed PI: kp = " in text
+    # issue 24: the schedule beside the fixed design, one of them recommended
+    assert "Scheduled PI: kp from" in text and "**Recommended: the " in text
+    assert res.recommendation in ("fixed", "schedule")
+    assert res.schedule.margin >= cc.design_margin
+    assert np.all(res.schedule.kp >= res.design[0])  # nowhere weaker than the fixed design
+    assert tree["design"]["schedule_kp"].dims == ("schedule_point",)
+    assert list(tree["design"]["design"].values) == ["fixed", "schedule", "today"]
     figs = sc.plot(out)
     assert len(figs) == 5 and all(p.stat().st_size > 0 for p in figs)
