@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 import jitcache  # noqa: F401  (Numba's cache folder and fast load, before any kernel)
-from fem import drive, kernels
+from fem import drive, kernels, traction
 from fem.drive import DriveData
 from fem.kernels import U
 
@@ -76,6 +76,7 @@ class Mesh(NamedTuple):
     body_torque: np.ndarray
     full: int  # 1: per-element fields in the records
     drive: DriveData  # the drive of the (first) driven pulley (fem.drive)
+    traction: traction.TractionData  # friction at the drive wheel (fem.traction; off: 0)
 
 
 # ----------------------------------------------------------------------- shared kernels
@@ -197,6 +198,21 @@ def audit_terms(m, t, q, v, energy, power):
     energy[0], energy[1], energy[2] = kin + body_kin, strain, spring
     power[0], power[1], power[2] = torque, applied, body_damp
     power[3], power[4], power[5] = drag, damp, flux
+    if power.shape[0] > 6:  # the friction at the drive wheel (fem.traction)
+        Na, Nb = _wheel_tensions(m, q, v)
+        power[6] = traction.power(m.traction, q, v, Na, Nb)
+
+
+@njit(cache=True, _nrt=False)
+def _wheel_tensions(m, q, v):
+    """Tensions (N) of the two elements at the friction wheel's tangent points
+    (fem.traction)."""
+    EA, etaA, T0, slack = m.par[0], m.par[1], m.par[2], m.par[4] > 0.0
+    _, _, _, _, eps, deps, _, _ = _element(m, m.traction.idx[traction.I_ELEM_A], q, v)
+    Na, _ = kernels.tension(eps, deps, EA, etaA, T0, slack)
+    _, _, _, _, eps, deps, _, _ = _element(m, m.traction.idx[traction.I_ELEM_B], q, v)
+    Nb, _ = kernels.tension(eps, deps, EA, etaA, T0, slack)
+    return Na, Nb
 
 
 @njit(cache=True, _nrt=False)
@@ -348,6 +364,10 @@ def _assemble(m, t, q, v, a, f_int, f_ext, Ma, K, C, M):
                 M[m.diag_pos[d0 + k]] += mu * L / (Ns - 1)
                 Ma[d0 + k] += mu * L / (Ns - 1) * a[d0 + k]
     _body_terms(m, t, q, v, f_int, f_ext)
+    if m.traction.on:
+        Na, Nb = _wheel_tensions(m, q, v)
+        if traction.forces(m.traction, q, v, Na, Nb, f_int):
+            traction.stiffness(m.traction, K)
     for i in range(m.n_body):
         p = m.diag_pos[i]
         K[p] += m.k_diag[i]
@@ -426,6 +446,9 @@ def _forces_light(m, t, q, v, a, f_int, f_ext, Ma):
             for k in range(Ns - 1):
                 Ma[d0 + k] += mu * L / (Ns - 1) * a[d0 + k]
     _body_terms(m, t, q, v, f_int, f_ext)
+    if m.traction.on:
+        Na, Nb = _wheel_tensions(m, q, v)
+        traction.forces(m.traction, q, v, Na, Nb, f_int)
     for i in range(m.n_body):
         Ma[i] += m.m_diag[i] * a[i]
     return hmin
@@ -528,6 +551,9 @@ def after_step(m, t, q, v, a, events, n_ev, step, restart):
     """The drive's controller samples (fem.drive); then remesh the spans whose wheel-side
     element left the band (:func:`_remesh`)."""
     drive.after_step(m.drive, t, v, a, step, restart)
+    if m.traction.on:  # before the remesh: the slip of the accepted step
+        Na, Nb = _wheel_tensions(m, q, v)
+        traction.commit(m.traction, q, v, Na, Nb)
     return _remesh(m, q, v, a, events, n_ev, step)
 
 
@@ -625,5 +651,9 @@ def record(m, t, q, v, a, row):
         L_total += L_span
     row[k] = L_total
     row[k + 1] = mu * L_total
-    drive.record(m.drive, t, row, k + 2)
+    k += 2
+    if m.traction.on:
+        Na, Nb = _wheel_tensions(m, q, v)
+        k = traction.record(m.traction, q, v, Na, Nb, row, k)
+    drive.record(m.drive, t, row, k)
     return 0

@@ -24,9 +24,9 @@ import numpy as np
 if TYPE_CHECKING:
     import scipy.sparse as sp
 
-from fem import cable_kernels, kernels
+from fem import cable_kernels, kernels, traction
 from fem import drive as drive_mod
-from fem.config import Config
+from fem.config import Config, friction_wheel
 from fem.loading import FeedForwardTorque, feedforward_laws
 from fem.model import (
     Channel,
@@ -50,6 +50,18 @@ __all__ = ["CableModel", "RemeshEvent", "MASS_WEIGHTS"]
 # the energy audit's columns (fem.cable_kernels.audit_terms fills them in this order)
 ENERGY_NAMES = ("kinetic", "strain", "spring")
 POWER_NAMES = ("torque", "applied_force", "body_damping", "drag", "cable_damping", "flux")
+
+# with drive.friction: the audit's friction power (fem.traction.power), after the others
+FRICTION_POWER = "friction"
+# The stick stiffness k_t of the friction contact when drive.stick_stiffness = 0: this
+# times the stiffness the arc's material has of its own in one step, A = EA / h_min +
+# mu h_min / (beta dt^2) (an end element and its mass; h_min the shortest element of the
+# initial mesh).  Newton's active set (stick or slide, from the trial force) cycles
+# between sliding one way and the other when k_t >> A: its slide tangent lacks k_t, and a
+# step from one side of the stick zone lands beyond the other (docs/theory.md, 3.7;
+# measured at 4 elements per span: k_t = 1.7 A converges through a slip reversal, 17 A
+# fails).  The results converge to the no-slip model at first order in 1 / k_t.
+STICK_STIFFNESS_FACTOR = 1.0
 
 # (diagonal, off-diagonal) weights of the element mass matrix mu h [[w, o], [o, w]]
 MASS_WEIGHTS = {
@@ -118,6 +130,14 @@ class CableModel:
                 names.append(f"{b.name}.theta")
             self.body_dof[b.name] = d
         by_name = {b.name: b for b in bodies}
+        # drive.friction: the material on the wheel's arc gets a DOF of its own (its
+        # displacement, m), which the two tangent points follow instead of r theta
+        self.friction_wheel = friction_wheel(cfg)
+        self.material_dof = -1
+        wheel_elems: list[int] = []
+        if self.friction_wheel is not None:
+            self.material_dof = len(names)
+            names.append(f"{self.friction_wheel[0]}.material")
 
         n_nodes = sum(elements_of(s, cfg) + 1 for s in spans)
         node_dof = -np.ones((n_nodes, 2), dtype=np.int64)
@@ -142,6 +162,10 @@ class CableModel:
             ):
                 b, bd = by_name[body_name], self.body_dof[body_name]
                 moving.append(span_end_axial(node_dof, node_u, node_s, node, b, bd, sign, wrap))
+                if self.friction_wheel is not None and body_name == self.friction_wheel[0]:
+                    node_dof[node, 1] = self.material_dof
+                    node_u[node, 1], node_s[node, 1] = float(wrap), -float(wrap)
+                    wheel_elems.append(len(elem) + (0 if node == nodes[0] else N - 1))
             first = len(elem)
             elem += [(nodes[k], nodes[k + 1]) for k in range(N)]
             self.spans.append(
@@ -153,6 +177,13 @@ class CableModel:
         self.node_dof, self.node_u, self.node_s, self.node_s0 = node_dof, node_u, node_s, node_s0
         self.elem = np.array(elem, dtype=np.int64)
         self.n_elem = len(self.elem)
+        if self.friction_wheel is not None and len(wheel_elems) != 2:
+            raise ValueError(
+                f"drive.friction: the cable meets the friction wheel "
+                f"{self.friction_wheel[0]!r} at {len(wheel_elems)} span ends; the wrap arc "
+                "needs two (one span onto the wheel, one off it)"
+            )
+        self.wheel_elems = wheel_elems
         self._build_pattern()
         self._body_arrays()
         self.torque = self._torque_law()
@@ -169,11 +200,14 @@ class CableModel:
         # K, C, M constant in time: no tangent point (no element changes its length, no
         # remesh), no slack, no drag, no paper lumping (its mass follows the span ends)
         self.linear = (
-            not np.any(self.node_s)
+            not self.traction_on
+            and not np.any(self.node_s)
             and not self.slack
             and not np.any(self.drag)
             and self.mass_scheme != "paper"
         )
+        self.energy_names = ENERGY_NAMES
+        self.power_names = POWER_NAMES + ((FRICTION_POWER,) if self.traction_on else ())
         self.layout = self._record_layout()
         self.record_width = self.layout.width
         if self.drive.on and self.drive.sampled:  # M^-1 b for the torque's jumps
@@ -191,7 +225,11 @@ class CableModel:
         valid = (rows >= 0) & (cols >= 0)
         keys = np.where(valid, cols * n + rows, -1)
         diag = np.arange(n) * (n + 1)
-        ukeys = np.unique(np.concatenate([keys[valid], diag]))
+        extra = np.zeros(0, dtype=np.int64)
+        if self.traction_on:  # the friction couples the arc's material to the wheel
+            p, th = self.material_dof, self.body_dof[self.friction_wheel[0]]["theta"]
+            extra = np.array([th * n + p, p * n + th], dtype=np.int64)
+        ukeys = np.unique(np.concatenate([keys[valid], diag, extra]))
         indices = (ukeys % n).astype(np.int32)
         counts = np.bincount(ukeys // n, minlength=n)
         indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
@@ -201,6 +239,45 @@ class CableModel:
         self.nnz = len(ukeys)
         self._indices, self._indptr = indices, indptr
         self.pattern = (self._indptr, self._indices)
+        # the friction's 2 x 2 block on (material, wheel angle): CSC positions
+        self.traction_pos = np.zeros(4, dtype=np.int64)
+        if self.traction_on:
+            p, th = self.material_dof, self.body_dof[self.friction_wheel[0]]["theta"]
+            for k, (i, j) in enumerate(((p, p), (th, p), (p, th), (th, th))):
+                self.traction_pos[k] = np.searchsorted(ukeys, j * n + i)
+
+    @property
+    def traction_on(self) -> bool:
+        """Whether the drive wheel has friction (drive.friction finite)."""
+        return self.friction_wheel is not None
+
+    def traction_data(self) -> traction.TractionData:
+        """The friction wheel for the kernels (fem.traction): off without drive.friction."""
+        idx = np.zeros(traction.N_IDX, dtype=np.int64)
+        par = np.zeros(traction.N_PAR)
+        if not self.traction_on:
+            return traction.TractionData(0, idx, par, np.zeros(traction.N_STATE))
+        name, theta_w = self.friction_wheel
+        body = next(b for b in self.bodies if b.name == name)
+        mu_f = self.cfg.drive.friction
+        kt = self.cfg.drive.stick_stiffness
+        if kt == 0.0:
+            h_min = min(s.length / elements_of(s, self.cfg) for s in self.span_cfgs)
+            sv = self.cfg.solver
+            beta = 0.25 * (1.0 - sv.alpha) ** 2
+            own = self.EA / h_min + self.mu * h_min / (beta * sv.dt**2)
+            kt = STICK_STIFFNESS_FACTOR * own
+        idx[traction.I_PHI] = self.material_dof
+        idx[traction.I_THETA] = self.body_dof[name]["theta"]
+        idx[traction.I_ELEM_A], idx[traction.I_ELEM_B] = self.wheel_elems
+        idx[traction.I_POS : traction.I_POS + 4] = self.traction_pos
+        par[traction.P_RADIUS] = body.radius
+        par[traction.P_COEF] = 2.0 * np.tanh(0.5 * mu_f * theta_w)
+        par[traction.P_STIFFNESS] = kt
+        par[traction.P_LINE_MASS] = self.mu
+        par[traction.P_FRICTION] = mu_f
+        par[traction.P_WRAP] = theta_w
+        return traction.TractionData(1, idx, par, np.zeros(traction.N_STATE))
 
     def _csc(self, data: np.ndarray) -> sp.csc_matrix:
         import scipy.sparse as sp
@@ -297,6 +374,7 @@ class CableModel:
             np.array(body_tq, dtype=i64),
             int(self.cfg.output.fields == "full"),
             self.drive.data,
+            self.traction_data(),
         )
 
     def _neighbour_positions(self) -> tuple[np.ndarray, np.ndarray]:
@@ -352,6 +430,16 @@ class CableModel:
             Field("conservation/cable_length", "m", "total reference cable length"),
             Field("conservation/cable_mass", "kg", "total cable mass"),
         ]
+        if self.traction_on:  # fem.traction.record's channels, in its order
+            w = self.friction_wheel[0]
+            fields += [
+                Field(f"{w}/traction/slip_velocity", "m/s", "material speed minus rim speed"),
+                Field(f"{w}/traction/contact_force", "N", "friction force on the arc's cable"),
+                Field(f"{w}/traction/friction_power", "W", "F times the slip velocity"),
+                Field(f"{w}/traction/sliding", "1", "1 if the last step slid (gross slip)"),
+                Field(f"{w}/traction/slip_arc", "rad", "wrap if sliding, else ln(T1'/T2')/mu"),
+                Field(f"{w}/traction/tension_ratio", "1", "(T1 - m v^2) / (T2 - m v^2)"),
+            ]
         return Layout(fields + self.drive.fields())
 
     # -- kinematics --------------------------------------------------------------------
@@ -402,6 +490,11 @@ class CableModel:
             bd = self.body_dof[b.name]
             if b.initial_velocity:
                 v[bd["theta" if b.kind == "pulley" else "x"]] = b.initial_velocity
+        if self.traction_on:  # the arc's material starts with the rim, unslipped
+            name = self.friction_wheel[0]
+            r = next(b.radius for b in self.bodies if b.name == name)
+            v[self.material_dof] = r * v[self.body_dof[name]["theta"]]
+            self._mesh.traction.state[:] = 0.0
         self.drive.reset(v)  # a run starts here: the controller's state at t = 0
         return np.zeros(self.ndof), v
 
@@ -480,10 +573,10 @@ class CableModel:
         ``flux`` is the energy carried by material that moves between spans over a
         pulley: strain energy and the change of the lumped masses (docs/theory.md, 3.6).
         """
-        e, p = np.empty(len(ENERGY_NAMES)), np.empty(len(POWER_NAMES))
+        e, p = np.empty(len(self.energy_names)), np.empty(len(self.power_names))
         cable_kernels.audit_terms(self._mesh, t, q, v, e, p)
-        return dict(zip(ENERGY_NAMES, e.tolist(), strict=True)), dict(
-            zip(POWER_NAMES, p.tolist(), strict=True)
+        return dict(zip(self.energy_names, e.tolist(), strict=True)), dict(
+            zip(self.power_names, p.tolist(), strict=True)
         )
 
     def energies(self, q: np.ndarray, v: np.ndarray) -> dict[str, float]:
@@ -507,8 +600,6 @@ class CableModel:
         cable_kernels.after_step,
         cable_kernels.record,
     )
-    energy_names = ENERGY_NAMES
-    power_names = POWER_NAMES
     event_width = cable_kernels.EVENT_WIDTH
 
     @property

@@ -135,12 +135,17 @@ def _non_negative(obj: Any, *names: str) -> None:
         _check(math.isfinite(v) and v >= 0, n, v, ">= 0")
 
 
-def _finite(obj: Any) -> None:
+def _finite(obj: Any, infinite: tuple[str, ...] = ()) -> None:
     """Every number of a section (arrays of numbers too) must be finite: TOML can spell
     ``nan`` and ``inf``, and a non-finite value only shows up later, as a singular
-    iteration matrix or a NaN state, far from the key that caused it."""
+    iteration matrix or a NaN state, far from the key that caused it.  The fields named in
+    ``infinite`` may be +-inf (a limit that means "none", as drive.friction), not nan."""
     for f in dataclasses.fields(obj):
         v = getattr(obj, f.name)
+        if f.name in infinite:
+            if isinstance(v, float) and math.isnan(v):
+                raise ValueError(f"{f.name} = {quoted(v)}: must be a number (not nan)")
+            continue
         items = v if isinstance(v, tuple) else (v,)
         for x in items:
             if isinstance(x, float) and not math.isfinite(x):
@@ -367,6 +372,11 @@ class Drive:
     shaper_frequency: tuple[float, ...] = ()
     shaper_damping: tuple[float, ...] = ()  # damping ratio of each, in [0, 1)
     shaper_tolerance: float = 0.05  # EI: residual vibration allowed at the design frequency
+    # Coulomb friction coefficient between the drive wheel and the cable (issue 25,
+    # docs/theory.md 3.7); inf: no slip (the cable's material moves with the wheel's rim)
+    friction: float = math.inf
+    # N/m, the contact's stick stiffness k_t; 0: STICK_STIFFNESS_FACTOR EA / h_min
+    stick_stiffness: float = 0.0
 
     def __post_init__(self) -> None:
         # first, before anything walks the arrays: their length is the cost of the shaper
@@ -379,6 +389,23 @@ class Drive:
                 f"an array of at most {MAX_SHAPER_MODES} values (one shaper per mode, "
                 "convolved; fem.config.MAX_SHAPER_MODES)",
             )
+        _finite(self, infinite=("friction",))
+        _check(
+            isinstance(self.friction, int | float)
+            and not isinstance(self.friction, bool)
+            and self.friction >= 0.0,
+            "friction",
+            self.friction,
+            ">= 0 (inf, the default: no slip)",
+        )
+        object.__setattr__(self, "friction", float(self.friction))
+        _non_negative(self, "stick_stiffness")
+        _check(
+            self.stick_stiffness == 0.0 or math.isfinite(self.friction),
+            "stick_stiffness",
+            self.stick_stiffness,
+            "0 unless drive.friction is finite (it is the friction contact's)",
+        )
         _check(
             self.controller in ("none", "pi", "pid"),
             "controller",
@@ -388,7 +415,6 @@ class Drive:
         _check(
             self.measure in ("vehicle", "wheel"), "measure", self.measure, "'vehicle' or 'wheel'"
         )
-        _finite(self)
         _non_negative(
             self, "kp", "ki", "kd", "noise", "tracking_time", "sample_period", "torque_limit",
             "torque_rate_limit",
@@ -625,9 +651,18 @@ class Mesh:
     # transverse momentum is exact (off: the cubic transfer keeps it to O(h^4) and the
     # uniform correction adds a damping error that does not converge, docs/verification.md)
     transverse_momentum: bool = False
+    # elements on the drive wheel's wrap arc with drive.friction (issue 25); 1: the lumped
+    # capstan element (the only one implemented)
+    elements_on_wheel: int = 1
 
     def __post_init__(self) -> None:
         _finite(self)
+        _check(
+            isinstance(self.elements_on_wheel, int) and self.elements_on_wheel >= 1,
+            "elements_on_wheel",
+            self.elements_on_wheel,
+            ">= 1",
+        )
         _check(
             self.transverse_transfer in ("cubic", "linear"),
             "transverse_transfer",
@@ -702,6 +737,8 @@ class Body:
     initial_velocity: float = 0.0  # m/s (mass) or rad/s (pulley) at t = 0
     transverse: Literal["guided", "free"] = "guided"  # mass, planar cable only
     volume: float = 0.0  # m^3, displaced volume of a free mass (buoyancy)
+    # rad, pulley only: the arc the cable wraps, for the friction of drive.friction
+    wrap_angle: float = 0.0
 
     def __post_init__(self) -> None:
         _finite(self)
@@ -731,7 +768,15 @@ class Body:
             self.kind,
             "'anchor', 'mass' or 'pulley'",
         )
-        _non_negative(self, "mass", "drag_coefficient", "stiffness", "damping", "force_frequency")
+        _non_negative(
+            self,
+            "mass",
+            "drag_coefficient",
+            "stiffness",
+            "damping",
+            "force_frequency",
+            "wrap_angle",
+        )
         _check(
             self.force_frequency == 0.0 or self.force_amplitude != 0.0,
             "force_frequency",
@@ -765,10 +810,11 @@ class Body:
                     "damping",
                     "radius",
                     "inertia",
+                    "wrap_angle",
                 ),
                 "an anchor does not move",
             ),
-            "mass": (("radius", "inertia"), "a point mass does not rotate"),
+            "mass": (("radius", "inertia", "wrap_angle"), "a point mass does not rotate"),
             "pulley": (
                 ("drag_coefficient", "force", "force_amplitude", "stiffness", "damping")
                 if self.mass == 0.0
@@ -895,6 +941,7 @@ class Config:
                 "'lumped', 'consistent' or 'average' with cable.kinematics = 'planar'",
             )
         _check_drive(self)
+        _check_traction(self)
         if self.system.kind == "custom":
             _check(
                 len(self.bodies) >= 1 and len(self.spans) >= 1,
@@ -1235,6 +1282,83 @@ def shared_overrides(model: str, models: typing.Sequence[str], overrides) -> lis
 
 # The shaper's keys: what turning it off resets (fem.linearise.cruise_config).
 SHAPER_KEYS = ("shaper", "shaper_modes", "shaper_frequency", "shaper_damping", "shaper_tolerance")
+
+
+def friction_wheel(cfg: Config) -> tuple[str, float] | None:
+    """(name, wrap angle in rad) of the wheel that drive.friction acts on, or None with
+    no slip (friction = inf): the towing loop's W1 (wrapped by half a turn), or a custom
+    system's driven pulley (its ``wrap_angle``).  Raises ValueError naming the key when
+    the config cannot have friction there."""
+    if math.isinf(cfg.drive.friction):
+        return None
+    if cfg.system.kind == "towing_loop":
+        return "W1", math.pi
+    driven = [i for i, b in enumerate(cfg.bodies) if b.torque == "feedforward"]
+    _check(
+        bool(driven),
+        "drive.friction",
+        cfg.drive.friction,
+        "inf (no slip) unless a pulley is driven (torque = 'feedforward'): the friction "
+        "acts at the drive wheel",
+    )
+    i = driven[0]
+    b = cfg.bodies[i]
+    ends = sum((s.start == b.name) + (s.end == b.name) for s in cfg.spans)
+    _check(
+        ends == 2,
+        "drive.friction",
+        cfg.drive.friction,
+        f"inf (no slip) unless the cable wraps the driven pulley {b.name!r} (one span onto "
+        f"it, one off it: the wrap arc's two tangent points); {ends} span ends meet it",
+    )
+    _check(
+        b.wrap_angle > 0.0,
+        f"bodies[{i}].wrap_angle",
+        b.wrap_angle,
+        "> 0 rad with drive.friction (the arc the cable wraps on the friction wheel)",
+    )
+    return b.name, b.wrap_angle
+
+
+def _check_traction(cfg: Config) -> None:
+    """What drive.friction needs of the other sections (issue 25)."""
+    d = cfg.drive
+    if math.isinf(d.friction):
+        _check(
+            cfg.mesh.elements_on_wheel == 1,
+            "mesh.elements_on_wheel",
+            cfg.mesh.elements_on_wheel,
+            "1 unless drive.friction is finite (the arc's mesh is the friction's)",
+        )
+        for i, b in enumerate(cfg.bodies):
+            _check(
+                b.wrap_angle == 0.0,
+                f"bodies[{i}].wrap_angle",
+                b.wrap_angle,
+                "0 unless drive.friction is finite (the wrap angle is the friction's)",
+            )
+        return
+    _check(
+        cfg.system.model == "fe" and cfg.cable.kinematics == "axial",
+        "drive.friction",
+        d.friction,
+        "inf (no slip) unless system.model = 'fe' and cable.kinematics = 'axial' (the "
+        "friction wheel is the axial continuum model's)",
+    )
+    _check(
+        cfg.mesh.elements_on_wheel == 1,
+        "mesh.elements_on_wheel",
+        cfg.mesh.elements_on_wheel,
+        "1 (the lumped capstan element; a distributed wrap arc is not implemented yet)",
+    )
+    name, _ = friction_wheel(cfg)
+    for i, b in enumerate(cfg.bodies):
+        _check(
+            b.wrap_angle == 0.0 or b.name == name,
+            f"bodies[{i}].wrap_angle",
+            b.wrap_angle,
+            f"0 unless the body is the friction wheel ({name!r}, the driven pulley)",
+        )
 
 
 def _check_drive(cfg: Config) -> None:

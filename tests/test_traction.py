@@ -1,0 +1,272 @@
+"""Traction at the drive wheel (issue 25): the lumped capstan element of fem/traction.py
+against the capstan law of studies/exact/capstan.py, the no-slip model it extends, and the
+energy audit (docs/theory.md, 3.7)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from fem import config
+from studies.exact import capstan
+from studies.run import run
+
+HERE = Path(__file__).resolve().parent
+
+# 4 elements per span: the capstan element lives at the wheel, the spans only carry the
+# tensions to it, and each run stays well under a second once compiled
+SMALL = ["mesh.elements_per_span=4", 'output.fields="spans"']
+
+# The force the contact transmits while sliding, from Newton's law for the arc's lumped
+# material (tight - slack + m a), over the capstan limit: what is left is the central
+# difference quotient of the recorded speed for a (O(dt^2) of the slip's jerk) and the
+# HHT (alpha = -0.05) weighting of the residual; measured 5e-4 (0.3 N of 578 N)
+SLIDING_BALANCE_RTOL = 2e-3
+# The tension ratio (T1 - m v^2) / (T2 - m v^2) while sliding against exp(mu theta): the
+# tensions also accelerate the arc's lumped material (2.2 kg at 4 elements per span, up
+# to 11 N here, of T2 = 3000 N); measured 3.1e-3
+SLIDING_RATIO_RTOL = 5e-3
+# The slip rate while sticking against (dF/dt) / k_t with dF/dt by central differences of
+# the recorded force (O(dt^2) of dF/dt's curvature, and the first record's one-sided
+# quotient), over the largest rate; measured TBD
+STICK_RATE_ATOL_FRACTION = 2e-2
+
+# Audit residual over the input work: the no-slip model's acceptance level
+# (tests/cable_tolerances.py AUDIT_FRACTION), which the issue asks the friction to keep
+AUDIT_FRACTION = 5e-3
+
+# Large friction never slides, and the stick spring k_t in series with the cable is the
+# only difference from the no-slip model: first order in 1 / k_t (two points, a slope
+# of 1 within 0.1; measured 1.00)
+KT_ORDER_TOL = 0.1
+# The vehicle's speed with the default stick stiffness (8e6 N/m at 4 elements per span,
+# the arc material's own stiffness in a step) against no slip: the stick spring's
+# compliance 1.2e-7 m/N beside the loop's 6e-5 m/N; measured TBD
+DEFAULT_KT_SPEED_RTOL = 1e-2
+
+
+def _run(*sets, t_end=0.5, every=10):
+    return run(
+        config.load(
+            "data/paper.toml", [*SMALL, f"solver.t_end={t_end}", f"output.every={every}", *sets]
+        )
+    )
+
+
+def _ratio_limit(mu):
+    return capstan.capstan_limit(mu, math.pi)
+
+
+# ------------------------------------------------------------------- the no-slip limit
+
+
+def test_no_friction_keeps_todays_bits():
+    """drive.friction absent or inf is today's model: the histories of the base commit
+    (85f5b4f, tests/data/traction_no_slip_reference.npz, same settings) to the bit."""
+    ref = np.load(HERE / "data" / "traction_no_slip_reference.npz")
+    for sets in ((), ("drive.friction=inf",)):
+        r = _run(*sets)
+        np.testing.assert_array_equal(r.time, ref["time"])
+        for key in ref.files:
+            if key != "time":
+                np.testing.assert_array_equal(r.data[key.replace("__", "/")], ref[key], key)
+        assert not any("traction" in k for k in r.data)
+
+
+def test_large_friction_converges_to_no_slip_at_first_order_in_stick_stiffness():
+    """mu so large that the arc never slides: the only difference is the stick spring,
+    which vanishes as 1 / k_t."""
+    ref = _run()
+    key = "vehicle/velocity"
+    errs = []
+    kts = (1e8, 1e9)  # N/m, EA / h = 1.2e5 N/m of the 4-element spans' elements
+    for kt in kts:
+        r = _run("drive.friction=1000.0", f"drive.stick_stiffness={kt}")
+        assert not r.data["W1/traction/sliding"].any()
+        errs.append(np.abs(r.data[key] - ref.data[key]).max())
+    slope = -np.polyfit(np.log(kts), np.log(errs), 1)[0]
+    assert abs(slope - 1.0) <= KT_ORDER_TOL, (errs, slope)
+    # the default k_t (fem.cable_model.STICK_STIFFNESS_FACTOR) on that line
+    r = _run("drive.friction=1000.0")
+    err = np.abs(r.data[key] - ref.data[key]).max()
+    assert err <= DEFAULT_KT_SPEED_RTOL * np.abs(ref.data[key]).max(), err
+
+
+# --------------------------------------------------------------------- gross slip
+
+
+def test_gross_slip_starts_at_the_capstan_limit_and_slides_at_it():
+    """The ramp raises the drive torque through the limit of mu = 0.05 (ratio 1.17): the arc
+    sticks below it, slides from there at the limit, and the wheel's and the material's
+    speeds part."""
+    mu = 0.05
+    cfg = config.load(
+        "data/paper.toml",
+        [*SMALL, 'output.fields="full"', "solver.t_end=0.4", "output.every=1"],
+    )
+    kt = 5e6  # N/m, given: the stick law is checked with it
+    r = run(cfg.with_({"drive.friction": mu, "drive.stick_stiffness": kt}))
+    d = r.data
+    sliding = d["W1/traction/sliding"] > 0.0
+    assert sliding.any() and not sliding[0]
+    onset = int(np.argmax(sliding))
+    tight, slack = d["spans/a/tension_end"], d["spans/upper/tension_start"]
+    rim = d["W1/rate"] * cfg.towing_wheel.radius
+    v_mat = rim + d["W1/traction/slip_velocity"]
+    m_v2 = cfg.cable.mu * v_mat**2
+    ratio = (tight - m_v2) / (slack - m_v2)
+    limit = capstan.capstan_limit(mu, math.pi)
+    # sticking: below the limit, and the material moves with the rim but for the stick
+    # spring, g - z = F / k_t: a slip rate of (dF/dt) / k_t
+    assert (ratio[:onset] < limit).all()
+    F = d["W1/traction/contact_force"]
+    stick_rate = np.gradient(F, r.time)[1 : onset - 1] / kt  # central quotients
+    np.testing.assert_allclose(
+        d["W1/traction/slip_velocity"][1 : onset - 1],
+        stick_rate,
+        atol=STICK_RATE_ATOL_FRACTION * np.abs(stick_rate).max(),
+    )
+    # sliding: the speeds part (the material slips back, against the drive, by more than
+    # a millimetre per second by the end)
+    assert d["W1/traction/slip_velocity"][-1] < -1e-3
+    # ... and the force the contact transmits, by Newton's law for the arc's lumped
+    # material (the halves of the two elements at the tangent points) from the recorded
+    # tensions and acceleration, is the capstan limit: 2 tanh(mu theta / 2) (T_mean - m v^2)
+    # is exp(mu theta) = T1'/T2' for a massless arc (studies.exact.capstan)
+    h = d["spans/a/element_length"][:, -1] + d["spans/upper/element_length"][:, 0]
+    m_arc = 0.5 * cfg.cable.mu * h
+    a_mat = np.gradient(v_mat, r.time)
+    inner = sliding.copy()
+    inner[onset] = False  # the difference quotient of a is one-sided across the onset
+    transmitted = np.abs(tight - slack + m_arc * a_mat)[inner]
+    t_mean = 0.5 * (tight + slack)[inner]
+    lo = capstan.transmissible_force  # with T2 = T_mean - F/2 the two forms are one law
+    limit_force = np.array(
+        [lo(tm - 0.5 * f, cfg.cable.mu, v, mu, math.pi) for tm, f, v in
+         zip(t_mean, transmitted, v_mat[inner], strict=True)]
+    )  # fmt: skip
+    np.testing.assert_allclose(transmitted, limit_force, rtol=SLIDING_BALANCE_RTOL)
+    # the tension ratio is at the limit but for the arc's inertia (m a, up to 11 N here)
+    np.testing.assert_allclose(ratio[sliding], limit, rtol=SLIDING_RATIO_RTOL)
+    # the onset is where the exact law puts it, within one step's change of the tension
+    t1 = capstan.slip_onset_tight(slack[onset], cfg.cable.mu, v_mat[onset], mu, math.pi)
+    assert abs(tight[onset] - t1) <= np.abs(np.diff(tight[onset - 2 : onset + 1])).max()
+    # the dissipation is positive while sliding
+    assert (d["W1/traction/friction_power"][inner] > 0.0).all()
+
+
+def test_energy_audit_closes_through_stick_slip_transitions():
+    """Ramp up and down in 1.2 s at mu = 0.1: the arc slides in both ramps (driving and
+    braking) and sticks in between; the audit, with the friction's work, closes."""
+    r = _run(
+        "drive.friction=0.1",
+        "load.ramp_time=0.5",
+        "load.hold_time=0.2",
+        t_end=1.3,
+        every=1,
+    )
+    s = r.data["W1/traction/sliding"] > 0.0
+    transitions = int(np.count_nonzero(np.diff(s.astype(int))))
+    assert transitions >= 3, transitions  # stick -> slide -> stick -> slide
+    assert r.summary["audit_passed"]
+    assert abs(r.summary["audit_relative"]) < AUDIT_FRACTION
+    assert r.audit.work["friction"] < 0.0  # friction only takes energy out
+
+
+# ---------------------------------------------------------------------------- output
+
+
+def test_traction_channels_in_the_results_file(tmp_path):
+    out = tmp_path / "t.h5"
+    cfg = config.load(
+        "data/paper.toml",
+        [*SMALL, "solver.t_end=0.1", "output.every=10", "drive.friction=0.6"],
+    )
+    run(cfg, out)
+    with h5py.File(out) as f:
+        g = next(iter(f.values()))
+        for name, unit in (
+            ("slip_velocity", "m/s"),
+            ("contact_force", "N"),
+            ("friction_power", "W"),
+            ("sliding", "1"),
+            ("slip_arc", "rad"),
+            ("tension_ratio", "1"),
+        ):
+            ds = g[f"W1/traction/{name}"]
+            assert ds.attrs["units"] == unit
+            assert np.isfinite(ds[()]).all()
+
+
+# ----------------------------------------------------------------------------- input
+
+
+@pytest.mark.parametrize(
+    ("sets", "key"),
+    [
+        (["drive.friction=-0.1"], "drive.friction"),
+        (["mesh.elements_on_wheel=0"], "mesh.elements_on_wheel"),
+        (["drive.friction=0.3", "mesh.elements_on_wheel=3"], "mesh.elements_on_wheel"),
+        (["drive.friction=0.3", 'system.model="paper"'], "drive.friction"),
+        (["drive.friction=0.3", 'cable.kinematics="planar"'], "drive.friction"),
+        (["drive.stick_stiffness=1e9"], "drive.stick_stiffness"),
+        (["drive.friction=nan"], "drive.friction"),
+    ],
+)
+def test_bad_friction_input_is_one_error_line(sets, key, capsys, tmp_path):
+    from studies import run as run_mod
+
+    out = tmp_path / "r.h5"
+    args = ["--config", "data/paper.toml", "--out", str(out)]
+    for s in sets:
+        args += ["--set", s]
+    code = run_mod.main(args)
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.startswith("error: ") and err.count("\n") == 1 and "Traceback" not in err
+    assert key in err
+    assert not out.exists()
+
+
+ELEVATOR = (HERE.parent / "data" / "examples" / "elevator.toml").read_text()
+SHEAVE = "inertia = 20.0              # kg m^2"
+
+
+def _sheave(extra: str) -> str:
+    assert SHEAVE in ELEVATOR
+    return ELEVATOR.replace(SHEAVE, f"inertia = 20.0\n{extra}")
+
+
+@pytest.mark.parametrize(
+    ("text", "sets", "key"),
+    [
+        # the drum is driven but not wrapped: one span ends on it
+        ((HERE.parent / "data" / "examples" / "drum_vehicle.toml").read_text(),
+         ["drive.friction=0.3"], "drive.friction"),
+        # the elevator's sheave is driven and wrapped, but no wrap angle is given
+        (ELEVATOR, ["drive.friction=0.3"], "bodies[0].wrap_angle = 0.0: must be > 0"),
+        (_sheave("wrap_angle = -1.0"), ["drive.friction=0.3"], "bodies[0].wrap_angle"),
+        # a wrap angle without friction would be ignored
+        (_sheave("wrap_angle = 3.0"), [], "bodies[0].wrap_angle"),
+    ],
+)  # fmt: skip
+def test_bad_friction_input_on_a_custom_system(text, sets, key):
+    with pytest.raises(ValueError) as exc:
+        config.loads(text, sets)
+    assert str(exc.value).startswith(key), exc.value
+
+
+def test_friction_on_a_custom_wrapped_sheave_runs():
+    """The elevator's sheave with friction: the car is lifted, the arc sticks (its rope
+    tensions differ by far less than the capstan limit of mu = 0.3 over half a turn)."""
+    cfg = config.loads(
+        _sheave(f"wrap_angle = {math.pi}"),
+        ["drive.friction=0.3", "solver.t_end=0.2", "mesh.elements_per_span=4"],
+    )
+    r = run(cfg)
+    assert r.summary["audit_passed"]
+    assert not r.data["sheave/traction/sliding"].any()
