@@ -150,6 +150,16 @@ def run_figure(run: RunData, title: str = "") -> tuple[Figure, list[str]]:
     panels.append(("span tensions", "tension [N]", [(s, f"span {s}") for s in spans]))
     elong = [(f"spans/{s}/elongation", f"span {s}") for s in spans]
     panels.append(("span elongations", "elongation [m]", [e for e in elong if e[0] in d]))
+    # the drive wheel's traction (drive.friction, issue 25): its slip and its tension ratio
+    wheels = [k.split("/")[0] for k in d if k.endswith("/traction/slip_velocity")]
+    for w in wheels:
+        panels.append(
+            (f"slip at {w}", "material - rim speed [m/s]", [(f"{w}/traction/slip_velocity", "")])
+        )
+        panels.append(
+            (f"tension ratio at {w}", "(T1 - m v^2) / (T2 - m v^2)",
+             [(f"{w}/traction/tension_ratio", "")])
+        )  # fmt: skip
     shaped = [s for s in spans if f"spans/{s}/x" in d and f"spans/{s}/y" in d] if len(t) else []
     if not len(t):
         notes.append("the run holds no records: its panels are empty")
@@ -179,6 +189,10 @@ def run_figure(run: RunData, title: str = "") -> tuple[Figure, list[str]]:
         if ptitle == "vehicle speed" and towing and "speed" in cfg.get("load", {}):
             V = float(cfg["load"]["speed"])
             ax.axhline(V, color="0.5", lw=0.8, ls=":", label=f"target V = {V:g} m/s")
+        if ptitle.startswith("tension ratio at") and towing:
+            mu = float(cfg.get("drive", {}).get("friction", float("inf")))
+            ax.axhline(np.exp(mu * np.pi), color="0.5", lw=0.8, ls=":", label="exp(mu theta)")
+            ax.legend(fontsize=8)
         if ptitle == "span tensions":
             ptitle += " (band: min to max over the elements)"
         ax.set_title(ptitle, fontsize=10)
