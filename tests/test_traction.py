@@ -13,6 +13,8 @@ import pytest
 
 from fem import config
 from studies.exact import capstan
+from studies.figures import run_figure
+from studies.results import read_run
 from studies.run import run
 
 HERE = Path(__file__).resolve().parent
@@ -32,8 +34,8 @@ SLIDING_BALANCE_RTOL = 2e-3
 SLIDING_RATIO_RTOL = 5e-3
 # The slip rate while sticking against (dF/dt) / k_t with dF/dt by central differences of
 # the recorded force (O(dt^2) of dF/dt's curvature, and the first record's one-sided
-# quotient), over the largest rate; measured TBD
-STICK_RATE_ATOL_FRACTION = 2e-2
+# quotient), over the largest rate; measured 1.7e-3
+STICK_RATE_ATOL_FRACTION = 5e-3
 
 # Audit residual over the input work: the no-slip model's acceptance level
 # (tests/cable_tolerances.py AUDIT_FRACTION), which the issue asks the friction to keep
@@ -45,8 +47,8 @@ AUDIT_FRACTION = 5e-3
 KT_ORDER_TOL = 0.1
 # The vehicle's speed with the default stick stiffness (8e6 N/m at 4 elements per span,
 # the arc material's own stiffness in a step) against no slip: the stick spring's
-# compliance 1.2e-7 m/N beside the loop's 6e-5 m/N; measured TBD
-DEFAULT_KT_SPEED_RTOL = 1e-2
+# compliance 1.2e-7 m/N beside the loop's 6e-5 m/N; measured 7.3e-4
+DEFAULT_KT_SPEED_RTOL = 2e-3
 
 
 def _run(*sets, t_end=0.5, every=10):
@@ -200,6 +202,11 @@ def test_traction_channels_in_the_results_file(tmp_path):
             ds = g[f"W1/traction/{name}"]
             assert ds.attrs["units"] == unit
             assert np.isfinite(ds[()]).all()
+        run_name = next(iter(f))
+    # the run's figure (studies.run --plot) shows the slip and the tension ratio
+    fig, _ = run_figure(read_run(out, run_name))
+    titles = [ax.get_title() for ax in fig.axes]
+    assert "slip at W1" in titles and "tension ratio at W1" in titles, titles
 
 
 # ----------------------------------------------------------------------------- input
@@ -208,13 +215,16 @@ def test_traction_channels_in_the_results_file(tmp_path):
 @pytest.mark.parametrize(
     ("sets", "key"),
     [
-        (["drive.friction=-0.1"], "drive.friction"),
-        (["mesh.elements_on_wheel=0"], "mesh.elements_on_wheel"),
-        (["drive.friction=0.3", "mesh.elements_on_wheel=3"], "mesh.elements_on_wheel"),
-        (["drive.friction=0.3", 'system.model="paper"'], "drive.friction"),
-        (["drive.friction=0.3", 'cable.kinematics="planar"'], "drive.friction"),
-        (["drive.stick_stiffness=1e9"], "drive.stick_stiffness"),
-        (["drive.friction=nan"], "drive.friction"),
+        (["drive.friction=-0.1"], "drive.friction = -0.1: must be >= 0"),
+        (["mesh.elements_on_wheel=0"], "mesh.elements_on_wheel = 0: must be >= 1"),
+        (
+            ["drive.friction=0.3", "mesh.elements_on_wheel=3"],
+            "mesh.elements_on_wheel = 3: must be 1",
+        ),
+        (["drive.friction=0.3", 'system.model="paper"'], "drive.friction = 0.3: must be inf"),
+        (["drive.friction=0.3", 'cable.kinematics="planar"'], "drive.friction = 0.3: must be inf"),
+        (["drive.stick_stiffness=1e9"], "must be 0 unless drive.friction is finite"),
+        (["drive.friction=nan"], "drive.friction = nan: must be a number"),
     ],
 )
 def test_bad_friction_input_is_one_error_line(sets, key, capsys, tmp_path):
@@ -246,12 +256,13 @@ def _sheave(extra: str) -> str:
     [
         # the drum is driven but not wrapped: one span ends on it
         ((HERE.parent / "data" / "examples" / "drum_vehicle.toml").read_text(),
-         ["drive.friction=0.3"], "drive.friction"),
+         ["drive.friction=0.3"], "drive.friction = 0.3: must be inf (no slip) unless the cable"),
         # the elevator's sheave is driven and wrapped, but no wrap angle is given
         (ELEVATOR, ["drive.friction=0.3"], "bodies[0].wrap_angle = 0.0: must be > 0"),
-        (_sheave("wrap_angle = -1.0"), ["drive.friction=0.3"], "bodies[0].wrap_angle"),
+        (_sheave("wrap_angle = -1.0"), ["drive.friction=0.3"],
+         "bodies[0].wrap_angle = -1.0: must be >= 0"),
         # a wrap angle without friction would be ignored
-        (_sheave("wrap_angle = 3.0"), [], "bodies[0].wrap_angle"),
+        (_sheave("wrap_angle = 3.0"), [], "bodies[0].wrap_angle = 3.0: must be 0 unless"),
     ],
 )  # fmt: skip
 def test_bad_friction_input_on_a_custom_system(text, sets, key):
