@@ -53,6 +53,9 @@ class EnvelopeConfig:
     wrap_angle: float = math.pi  # rad, wrap of the cable on the towing wheel
     elements_per_span: int = 16
     planar: bool = False  # the planar cable (cable.kinematics = "planar")
+    # the cases run with friction at W1 (drive.friction = friction, issue 25): the no-slip
+    # verdict is that the arc never slid, not the static capstan ratio
+    dynamic: bool = False
     overrides: tuple[str, ...] = ()
     workers: int = field(default_factory=default_workers)  # local processes: the CPUs
     scheduler: str | None = None  # Dask scheduler address; None: local processes
@@ -71,6 +74,16 @@ class EnvelopeConfig:
             raise ValueError(
                 f"wrap_angle = {self.wrap_angle!r}: must be in (0, 2 pi] rad (--wrap-angle)"
             )
+        if self.dynamic and self.planar:
+            raise ValueError(
+                "dynamic = True: must be False with planar (the friction wheel is the axial "
+                "model's; --dynamic with --planar)"
+            )
+        if self.dynamic and self.wrap_angle != math.pi:
+            raise ValueError(
+                f"wrap_angle = {self.wrap_angle!r}: must be pi with dynamic (the towing loop's "
+                "wrap at W1; --wrap-angle with --dynamic)"
+            )
         if isinstance(self.workers, bool) or self.workers < 1:
             raise ValueError(f"workers = {self.workers!r}: must be >= 1 (--workers)")
         if self.elements_per_span < 2:
@@ -88,11 +101,17 @@ class EnvelopeConfig:
 
     @property
     def kind(self) -> tuple[str, ...]:
-        return ('cable.kinematics="planar"',) if self.planar else ()
+        if self.planar:
+            return ('cable.kinematics="planar"',)
+        return (f"drive.friction={self.friction!r}",) if self.dynamic else ()
 
     @property
     def metrics(self) -> tuple[str, ...]:
-        return METRICS + (PLANAR_METRICS if self.planar else ())
+        return (
+            METRICS
+            + (PLANAR_METRICS if self.planar else ())
+            + (DYNAMIC_METRICS if self.dynamic else ())
+        )
 
 
 def _case_config(ec: EnvelopeConfig, extra: Sequence[str]) -> config_mod.Config:
@@ -145,9 +164,21 @@ def case_metrics(cfg: config_mod.Config, name: str | None = None) -> dict[str, A
         # the planar cable only (NaN for the axial)
         "sag_max_upper": float(s.get("sag_max_upper", float("nan"))),
         "touch_margin": _touch_margin(s, cfg),
+        **_slip_metrics(d, res.time),
         "status": res.status,
         "warnings": tuple(notes),
     }
+
+
+def _slip_metrics(d: dict, time: np.ndarray) -> dict[str, float]:
+    """With friction at W1 (--dynamic): the fraction of the records in which the arc slid
+    and the first time it did (NaN: never); NaN both without friction."""
+    key = "W1/traction/sliding"
+    if key not in d:
+        return {"slip_fraction": float("nan"), "first_slip_time": float("nan")}
+    sliding = np.asarray(d[key]) > 0.0
+    first = float(time[int(np.argmax(sliding))]) if sliding.any() else float("nan")
+    return {"slip_fraction": float(sliding.mean()), "first_slip_time": first}
 
 
 def _touch_margin(summary: dict, cfg: config_mod.Config) -> float:
@@ -248,6 +279,7 @@ METRICS = (
     "slack_steps",
 )
 PLANAR_METRICS = ("sag_max_upper", "touch_margin")
+DYNAMIC_METRICS = ("slip_fraction", "first_slip_time")
 
 
 def _jobs(ec: EnvelopeConfig) -> dict:
@@ -320,6 +352,8 @@ def _write(ec: EnvelopeConfig, grid: dict[str, np.ndarray]) -> None:
         "slack_steps": "1",
         "sag_max_upper": "m",
         "touch_margin": "m",
+        "slip_fraction": "1",
+        "first_slip_time": "s",
     }
     tmp = path.with_name(path.name + ".tmp")
     try:
@@ -352,6 +386,7 @@ def _write_file(path: Path, ec: EnvelopeConfig, grid: dict, units: dict) -> None
         g.attrs["failed_checks"] = int(grid["failed_checks"].sum())
         g.attrs["complete"] = not grid["failed"].any()
         g.attrs["kinematics"] = "planar" if ec.planar else "axial"
+        g.attrs["dynamic"] = int(ec.dynamic)  # the slip margin from runs with friction
         for m in ec.metrics:
             ds = write_array(
                 g, m, grid[m], units[m], f"{m} per case; NaN where the case failed (see 'failed')",
@@ -379,7 +414,10 @@ def least_pretension(ec: EnvelopeConfig, grid: dict[str, np.ndarray]) -> list[tu
     T = np.array(ec.pretensions)
     for i, V in enumerate(ec.speeds):
         no_slack = grid["min_tension"][i] > 0.0
-        no_slip = grid["capstan_ratio"][i] <= ec.capstan_limit
+        if ec.dynamic:  # the runs with friction: the arc never slid
+            no_slip = grid["slip_fraction"][i] == 0.0
+        else:
+            no_slip = grid["capstan_ratio"][i] <= ec.capstan_limit
         both = no_slack & no_slip
         first = [float(T[m][0]) if m.any() else float("nan") for m in (no_slack, no_slip, both)]
         rows.append((V, *first))
@@ -596,6 +634,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         "rope 0.1-0.2)",
     )
     p.add_argument("--wrap-angle", type=float, default=math.pi, help="rad")
+    p.add_argument(
+        "--dynamic",
+        action="store_true",
+        help="run the cases with friction at W1 (drive.friction = --friction): the slip margin "
+        "from the dynamics, not the static capstan ratio (issue 25)",
+    )
     p.add_argument("--elements", type=int, default=16, help="elements per span")
     p.add_argument(
         "--planar",
@@ -623,6 +667,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             wrap_angle=a.wrap_angle,
             elements_per_span=a.elements,
             planar=a.planar,
+            dynamic=a.dynamic,
             workers=a.workers,
             scheduler=a.scheduler,
             overrides=tuple(a.overrides),

@@ -281,3 +281,40 @@ def test_friction_on_a_custom_wrapped_sheave_runs():
     r = run(cfg)
     assert r.summary["audit_passed"]
     assert not r.data["sheave/traction/sliding"].any()
+
+
+# --------------------------------------------------------------------------- envelope
+
+
+def test_envelope_dynamic_option_judges_slip_from_runs_with_friction(tmp_path):
+    """studies.envelope --dynamic: the cases run with drive.friction, and the no-slip
+    verdict is that the arc never slid.  At 2 m/s and mu = 0.3 (limit 2.57) the paper's
+    3500 N sticks (static ratio 2.16) and 1500 N slides in the ramp."""
+    from studies import envelope
+
+    out = tmp_path / "env.h5"
+    ec = envelope.EnvelopeConfig(
+        speeds=(2.0,),
+        pretensions=(1500.0, 3500.0),
+        friction=0.3,
+        elements_per_span=4,
+        workers=1,
+        out=str(out),
+        progress=False,
+        dynamic=True,
+    )
+    g = envelope.run(ec)
+    assert g["slip_fraction"][0, 0] > 0.0 and 0.0 < g["first_slip_time"][0, 0] < 2.0
+    assert g["slip_fraction"][0, 1] == 0.0 and np.isnan(g["first_slip_time"][0, 1])
+    assert g["capstan_ratio"][0, 1] < capstan.capstan_limit(0.3, math.pi)
+    assert envelope.least_pretension(ec, g)[0][2] == 3500.0  # least with no slip
+    with h5py.File(out) as f:
+        assert f["envelope"].attrs["dynamic"] == 1
+        assert f["envelope/slip_fraction"].attrs["units"] == "1"
+
+
+def test_envelope_dynamic_option_is_refused_with_the_planar_cable():
+    from studies import envelope
+
+    with pytest.raises(ValueError, match="--dynamic with --planar"):
+        envelope.EnvelopeConfig(dynamic=True, planar=True)
