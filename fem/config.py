@@ -1351,6 +1351,14 @@ def _check_traction(cfg: Config) -> None:
         cfg.mesh.elements_on_wheel,
         "1 (the lumped capstan element; a distributed wrap arc is not implemented yet)",
     )
+    _check(
+        cfg.mesh.mass_matrix != "paper",
+        "mesh.mass_matrix",
+        "paper",
+        "'lumped', 'consistent' or 'average' with drive.friction (the paper's lumping puts "
+        "no mass at the span ends: the arc's material would have none, and sliding, the "
+        "mass matrix would be singular)",
+    )
     name, _ = friction_wheel(cfg)
     for i, b in enumerate(cfg.bodies):
         _check(

@@ -225,6 +225,7 @@ def test_traction_channels_in_the_results_file(tmp_path):
         (["drive.friction=0.3", 'cable.kinematics="planar"'], "drive.friction = 0.3: must be inf"),
         (["drive.stick_stiffness=1e9"], "must be 0 unless drive.friction is finite"),
         (["drive.friction=nan"], "drive.friction = nan: must be a number"),
+        (["drive.friction=0.3", 'mesh.mass_matrix="paper"'], "mesh.mass_matrix = 'paper': must"),
     ],
 )
 def test_bad_friction_input_is_one_error_line(sets, key, capsys, tmp_path):
@@ -318,3 +319,16 @@ def test_envelope_dynamic_option_is_refused_with_the_planar_cable():
 
     with pytest.raises(ValueError, match="--dynamic with --planar"):
         envelope.EnvelopeConfig(dynamic=True, planar=True)
+
+
+def test_compiled_friction_matches_the_interpreted_loop():
+    """The same steps through a slip onset, compiled (bordered-banded solver) and
+    interpreted (CHOLMOD): Newton's tolerance 1e-8 apart at most, as tests/test_cable_loop.py
+    (6 s here)."""
+    sets = ["drive.friction=0.05", "drive.stick_stiffness=5e6"]
+    cc = _run(*sets, t_end=0.25, every=5)
+    py = _run(*sets, 'solver.backend="python"', t_end=0.25, every=5)
+    assert cc.data["W1/traction/sliding"].any()
+    for key in ("vehicle/velocity", "W1/rate", "W1/traction/slip_velocity", "spans/a/tension_end"):
+        scale = np.abs(py.data[key]).max()
+        assert np.abs(cc.data[key] - py.data[key]).max() <= 1e-9 * scale, key
