@@ -194,13 +194,18 @@ def audit_terms(m, t, q, v, energy, power):
                 v2 += v[d0 + k] ** 2
             kin += 0.5 * mu * L / (Ns - 1) * v2
             flux += 0.5 * mu * dL / (Ns - 1) * v2
+    if m.traction.on == 2:  # the elements of the wheel's arc (fem.traction)
+        s_arc, k_arc, d_arc, f_arc = _arc_audit(m, q, v)
+        strain += s_arc
+        kin += k_arc
+        damp += d_arc
+        flux += f_arc
     spring, body_kin, body_damp, applied, drag, torque = kernels.body_audit(m, t, q, v)
     energy[0], energy[1], energy[2] = kin + body_kin, strain, spring
     power[0], power[1], power[2] = torque, applied, body_damp
     power[3], power[4], power[5] = drag, damp, flux
     if power.shape[0] > 6:  # the friction at the drive wheel (fem.traction)
-        Na, Nb = _wheel_tensions(m, q, v)
-        power[6] = traction.power(m.traction, q, v, Na, Nb)
+        power[6] = _traction_power(m, q, v)
 
 
 @njit(cache=True, _nrt=False)
@@ -213,6 +218,76 @@ def _wheel_tensions(m, q, v):
     _, _, _, _, eps, deps, _, _ = _element(m, m.traction.idx[traction.I_ELEM_B], q, v)
     Nb, _ = kernels.tension(eps, deps, EA, etaA, T0, slack)
     return Na, Nb
+
+
+@njit(cache=True, _nrt=False)
+def _arc_tensions(m, q, v):
+    """Fill the traction data's ``tens`` with the tension and strain of every element of the
+    wheel's arc (fem.traction, the distributed arc)."""
+    EA, etaA, T0, slack = m.par[0], m.par[1], m.par[2], m.par[4] > 0.0
+    d = m.traction
+    for e in range(d.arc_e[0], d.arc_e[1]):
+        _, _, _, _, eps, deps, _, _ = _element(m, e, q, v)
+        N, _ = kernels.tension(eps, deps, EA, etaA, T0, slack)
+        d.tens[e - d.arc_e[0], 0] = N
+        d.tens[e - d.arc_e[0], 1] = eps
+
+
+@njit(cache=True, _nrt=False)
+def _traction_forces(m, q, v, a, f_int, K, C, M, Ma, matrices):
+    """The friction wheel's forces (and, with ``matrices``, its stiffness), and the arc's
+    elements when it is distributed; returns their smallest h (inf: none)."""
+    d = m.traction
+    if d.on == 1:
+        Na, Nb = _wheel_tensions(m, q, v)
+        if traction.forces(d, q, v, Na, Nb, f_int) and matrices:
+            traction.stiffness(d, K)
+        return np.inf
+    hmin = np.inf
+    for e in range(d.arc_e[0], d.arc_e[1]):
+        if matrices:
+            h = _assemble_element(m, e, q, v, f_int, K, C, M)
+            _element_Ma(m, e, h, a, Ma)
+        else:
+            h = _forces_element(m, e, q, v, a, f_int, Ma)
+        hmin = min(hmin, h)
+    _arc_tensions(m, q, v)
+    traction.arc_forces(d, q, v, f_int)
+    if matrices:
+        traction.arc_stiffness(d, K)
+    return hmin
+
+
+@njit(cache=True, _nrt=False)
+def _traction_power(m, q, v):
+    """The friction's power into the system (W, fem.traction)."""
+    if m.traction.on == 1:
+        Na, Nb = _wheel_tensions(m, q, v)
+        return traction.power(m.traction, q, v, Na, Nb)
+    _arc_tensions(m, q, v)
+    return traction.arc_power(m.traction, q, v)
+
+
+@njit(cache=True, _nrt=False)
+def _arc_audit(m, q, v):
+    """(strain energy, kinetic energy, viscous power, flux power) of the wheel's arc
+    elements: the terms of :func:`audit_terms` for elements of any node kinds."""
+    EA, etaA, T0, mu = m.par[0], m.par[1], m.par[2], m.par[3]
+    slack, w, o = m.par[4] > 0.0, m.par[5], m.par[6]
+    strain = 0.0
+    kin = 0.0
+    damp = 0.0
+    flux = 0.0
+    for e in range(m.traction.arc_e[0], m.traction.arc_e[1]):
+        _, _, h, dh, eps, deps, vi, vj = _element(m, e, q, v)
+        N, N_el = kernels.tension(eps, deps, EA, etaA, T0, slack)
+        wd = _strain_density(eps, EA, T0, slack)
+        strain += h * wd
+        damp -= (N - N_el) * h * deps
+        form = 0.5 * mu * (w * (vi * vi + vj * vj) + 2.0 * o * vi * vj)
+        kin += h * form
+        flux += (wd - N * eps) * dh + dh * form
+    return strain, kin, damp, flux
 
 
 @njit(cache=True, _nrt=False)
@@ -365,9 +440,7 @@ def _assemble(m, t, q, v, a, f_int, f_ext, Ma, K, C, M):
                 Ma[d0 + k] += mu * L / (Ns - 1) * a[d0 + k]
     _body_terms(m, t, q, v, f_int, f_ext)
     if m.traction.on:
-        Na, Nb = _wheel_tensions(m, q, v)
-        if traction.forces(m.traction, q, v, Na, Nb, f_int):
-            traction.stiffness(m.traction, K)
+        hmin = min(hmin, _traction_forces(m, q, v, a, f_int, K, C, M, Ma, True))
     for i in range(m.n_body):
         p = m.diag_pos[i]
         K[p] += m.k_diag[i]
@@ -447,8 +520,7 @@ def _forces_light(m, t, q, v, a, f_int, f_ext, Ma):
                 Ma[d0 + k] += mu * L / (Ns - 1) * a[d0 + k]
     _body_terms(m, t, q, v, f_int, f_ext)
     if m.traction.on:
-        Na, Nb = _wheel_tensions(m, q, v)
-        traction.forces(m.traction, q, v, Na, Nb, f_int)
+        hmin = min(hmin, _traction_forces(m, q, v, a, f_int, f_int, f_int, f_int, Ma, False))
     for i in range(m.n_body):
         Ma[i] += m.m_diag[i] * a[i]
     return hmin
@@ -551,9 +623,12 @@ def after_step(m, t, q, v, a, events, n_ev, step, restart):
     """The drive's controller samples (fem.drive); then remesh the spans whose wheel-side
     element left the band (:func:`_remesh`)."""
     drive.after_step(m.drive, t, v, a, step, restart)
-    if m.traction.on:  # before the remesh: the slip of the accepted step
+    if m.traction.on == 1:  # before the remesh: the slip of the accepted step
         Na, Nb = _wheel_tensions(m, q, v)
         traction.commit(m.traction, q, v, Na, Nb)
+    elif m.traction.on == 2:
+        _arc_tensions(m, q, v)
+        traction.arc_commit(m.traction, q, v)
     return _remesh(m, q, v, a, events, n_ev, step)
 
 
@@ -652,8 +727,12 @@ def record(m, t, q, v, a, row):
     row[k] = L_total
     row[k + 1] = mu * L_total
     k += 2
-    if m.traction.on:
+    if m.traction.on == 1:
         Na, Nb = _wheel_tensions(m, q, v)
         k = traction.record(m.traction, q, v, Na, Nb, row, k)
+    elif m.traction.on == 2:
+        Na, Nb = _wheel_tensions(m, q, v)
+        _arc_tensions(m, q, v)
+        k = traction.arc_record(m.traction, q, v, Na, Nb, row, k)
     drive.record(m.drive, t, row, k)
     return 0

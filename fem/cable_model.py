@@ -135,11 +135,19 @@ class CableModel:
         self.friction_wheel = friction_wheel(cfg)
         self.material_dof = -1
         wheel_elems: list[int] = []
-        if self.friction_wheel is not None:
+        # mesh.elements_on_wheel > 1: the distributed arc, n elements between n + 1 nodes
+        # fixed on the wheel (Eulerian), each with the DOF of the material passing it
+        self.n_arc = cfg.mesh.elements_on_wheel if self.friction_wheel is not None else 0
+        self.arc_dofs: list[int] = []
+        if self.friction_wheel is not None and self.n_arc == 1:
             self.material_dof = len(names)
             names.append(f"{self.friction_wheel[0]}.material")
+        elif self.friction_wheel is not None:
+            self.arc_dofs = list(range(len(names), len(names) + self.n_arc + 1))
+            names += [f"{self.friction_wheel[0]}.arc.{j}" for j in range(self.n_arc + 1)]
 
         n_nodes = sum(elements_of(s, cfg) + 1 for s in spans)
+        n_nodes += self.n_arc + 1 if self.arc_dofs else 0
         node_dof = -np.ones((n_nodes, 2), dtype=np.int64)
         node_u = np.zeros((n_nodes, 2))
         node_s = np.zeros((n_nodes, 2))
@@ -163,7 +171,18 @@ class CableModel:
                 b, bd = by_name[body_name], self.body_dof[body_name]
                 moving.append(span_end_axial(node_dof, node_u, node_s, node, b, bd, sign, wrap))
                 if self.friction_wheel is not None and body_name == self.friction_wheel[0]:
-                    node_dof[node, 1] = self.material_dof
+                    # entry: the end that a positive rotation hauls onto the wheel
+                    entry = (node == nodes[-1]) == (wrap > 0)
+                    dof = self.material_dof
+                    if self.arc_dofs:
+                        dof = self.arc_dofs[0] if entry else self.arc_dofs[-1]
+                        if dof in node_dof[:, 1]:
+                            raise ValueError(
+                                f"drive.friction: both spans at {body_name!r} come onto the "
+                                "wheel (or both leave it) for a positive rotation: check their "
+                                "start_wrap/end_wrap"
+                            )
+                    node_dof[node, 1] = dof
                     node_u[node, 1], node_s[node, 1] = float(wrap), -float(wrap)
                     wheel_elems.append(len(elem) + (0 if node == nodes[0] else N - 1))
             first = len(elem)
@@ -172,6 +191,19 @@ class CableModel:
                 _SpanMesh(s.name, nodes, np.arange(first, first + N), dofs, moving[0], moving[1])
             )
             nid += N + 1
+        self.arc_elems = np.zeros(0, dtype=np.int64)
+        if self.arc_dofs:  # the arc: entry -> exit along the travel of a positive rotation
+            name, theta_w = self.friction_wheel
+            r = next(b.radius for b in bodies if b.name == name)
+            ell = r * theta_w / self.n_arc
+            nodes = np.arange(nid, nid + self.n_arc + 1)
+            node_s0[nodes] = ell * np.arange(self.n_arc + 1)
+            node_dof[nodes, 1] = self.arc_dofs
+            node_u[nodes, 1], node_s[nodes, 1] = 1.0, -1.0
+            first = len(elem)
+            elem += [(nodes[k], nodes[k + 1]) for k in range(self.n_arc)]
+            self.arc_elems = np.arange(first, first + self.n_arc)
+            self.arc_element_length = ell
         self.dof_names = tuple(names)
         self.ndof = len(names)
         self.node_dof, self.node_u, self.node_s, self.node_s0 = node_dof, node_u, node_s, node_s0
@@ -227,8 +259,11 @@ class CableModel:
         diag = np.arange(n) * (n + 1)
         extra = np.zeros(0, dtype=np.int64)
         if self.traction_on:  # the friction couples the arc's material to the wheel
-            p, th = self.material_dof, self.body_dof[self.friction_wheel[0]]["theta"]
-            extra = np.array([th * n + p, p * n + th], dtype=np.int64)
+            th = self.body_dof[self.friction_wheel[0]]["theta"]
+            extra = np.array(
+                [k for p in self._contact_dofs() for k in (th * n + p, p * n + th)],
+                dtype=np.int64,
+            )
         ukeys = np.unique(np.concatenate([keys[valid], diag, extra]))
         indices = (ukeys % n).astype(np.int32)
         counts = np.bincount(ukeys // n, minlength=n)
@@ -240,11 +275,19 @@ class CableModel:
         self._indices, self._indptr = indices, indptr
         self.pattern = (self._indptr, self._indices)
         # the friction's 2 x 2 block on (material, wheel angle): CSC positions
-        self.traction_pos = np.zeros(4, dtype=np.int64)
+        contacts = self._contact_dofs()
+        self.traction_pos = np.zeros((len(contacts), 4), dtype=np.int64)
         if self.traction_on:
-            p, th = self.material_dof, self.body_dof[self.friction_wheel[0]]["theta"]
-            for k, (i, j) in enumerate(((p, p), (th, p), (p, th), (th, th))):
-                self.traction_pos[k] = np.searchsorted(ukeys, j * n + i)
+            th = self.body_dof[self.friction_wheel[0]]["theta"]
+            for c, p in enumerate(contacts):
+                for k, (i, j) in enumerate(((p, p), (th, p), (p, th), (th, th))):
+                    self.traction_pos[c, k] = np.searchsorted(ukeys, j * n + i)
+
+    def _contact_dofs(self) -> list[int]:
+        """The DOFs of the material in contact with the friction wheel (none without)."""
+        if not self.traction_on:
+            return []
+        return self.arc_dofs or [self.material_dof]
 
     @property
     def traction_on(self) -> bool:
@@ -255,29 +298,62 @@ class CableModel:
         """The friction wheel for the kernels (fem.traction): off without drive.friction."""
         idx = np.zeros(traction.N_IDX, dtype=np.int64)
         par = np.zeros(traction.N_PAR)
+        nc = len(self.arc_dofs)
+        i64 = np.int64
+        arc = (
+            np.zeros((nc, traction.C_WIDTH), dtype=i64),
+            np.zeros(nc),
+            np.zeros(nc),
+            np.zeros((nc, traction.A_WIDTH)),
+            np.zeros(nc),
+            np.zeros(nc),
+            np.zeros((max(self.n_arc, 1) if nc else 0, 2)),
+            np.array([self.arc_elems[0], self.arc_elems[-1] + 1] if nc else [0, 0], dtype=i64),
+        )
         if not self.traction_on:
-            return traction.TractionData(0, idx, par, np.zeros(traction.N_STATE))
+            return traction.TractionData(0, idx, par, np.zeros(traction.N_STATE), *arc)
         name, theta_w = self.friction_wheel
         body = next(b for b in self.bodies if b.name == name)
         mu_f = self.cfg.drive.friction
         kt = self.cfg.drive.stick_stiffness
-        if kt == 0.0:
+        sv = self.cfg.solver
+        beta = 0.25 * (1.0 - sv.alpha) ** 2
+        if kt == 0.0 and not nc:
             h_min = min(s.length / elements_of(s, self.cfg) for s in self.span_cfgs)
-            sv = self.cfg.solver
-            beta = 0.25 * (1.0 - sv.alpha) ** 2
             own = self.EA / h_min + self.mu * h_min / (beta * sv.dt**2)
             kt = STICK_STIFFNESS_FACTOR * own
         idx[traction.I_PHI] = self.material_dof
         idx[traction.I_THETA] = self.body_dof[name]["theta"]
         idx[traction.I_ELEM_A], idx[traction.I_ELEM_B] = self.wheel_elems
-        idx[traction.I_POS : traction.I_POS + 4] = self.traction_pos
+        idx[traction.I_POS : traction.I_POS + 4] = self.traction_pos[0]
         par[traction.P_RADIUS] = body.radius
         par[traction.P_COEF] = 2.0 * np.tanh(0.5 * mu_f * theta_w)
         par[traction.P_STIFFNESS] = kt
         par[traction.P_LINE_MASS] = self.mu
         par[traction.P_FRICTION] = mu_f
         par[traction.P_WRAP] = theta_w
-        return traction.TractionData(1, idx, par, np.zeros(traction.N_STATE))
+        if not nc:
+            return traction.TractionData(1, idx, par, np.zeros(traction.N_STATE), *arc)
+        idx[traction.I_PHI] = -1  # no single material DOF: one per arc node
+        # the distributed arc: node j's share of the arc and its stick stiffness (given:
+        # the whole arc's, shared by length; default: STICK_STIFFNESS_FACTOR times the
+        # node's own stiffness in a step, an arc element's EA / l and its mass)
+        ell = self.arc_element_length
+        share = np.full(nc, ell)
+        share[0] = share[-1] = 0.5 * ell
+        nodes, node_len, node_kt = arc[0], arc[1], arc[2]
+        node_len[:] = share
+        if kt > 0.0:
+            node_kt[:] = kt * share / share.sum()
+        else:
+            own = self.EA / ell + self.mu * ell / (beta * sv.dt**2)
+            node_kt[:] = STICK_STIFFNESS_FACTOR * own * share / ell
+        for j, dof in enumerate(self.arc_dofs):
+            nodes[j, traction.C_DOF] = dof
+            nodes[j, traction.C_LEFT] = self.arc_elems[j - 1] if j > 0 else -1
+            nodes[j, traction.C_RIGHT] = self.arc_elems[j] if j < self.n_arc else -1
+            nodes[j, traction.C_POS : traction.C_POS + 4] = self.traction_pos[j]
+        return traction.TractionData(2, idx, par, np.zeros(traction.N_STATE), *arc)
 
     def _csc(self, data: np.ndarray) -> sp.csc_matrix:
         import scipy.sparse as sp
@@ -440,6 +516,12 @@ class CableModel:
                 Field(f"{w}/traction/slip_arc", "rad", "wrap if sliding, else ln(T1'/T2')/mu"),
                 Field(f"{w}/traction/tension_ratio", "1", "(T1 - m v^2) / (T2 - m v^2)"),
             ]
+            if self.arc_dofs:  # fem.traction.arc_record's per-element and per-node fields
+                n = self.n_arc
+                fields += [
+                    Field(f"{w}/traction/arc_tension", "N", "tension of each arc element", n),
+                    Field(f"{w}/traction/arc_sliding", "1", "1 where an arc node slid", n + 1),
+                ]
         return Layout(fields + self.drive.fields())
 
     # -- kinematics --------------------------------------------------------------------
@@ -458,7 +540,7 @@ class CableModel:
     def _check_lengths(self, h: np.ndarray) -> None:
         if h.min() <= 0.0:
             e = int(np.argmin(h))
-            span = next(s.name for s in self.spans if e in s.elems)
+            span = next((s.name for s in self.spans if e in s.elems), "the wheel's arc")
             raise ValueError(
                 f"span {span!r}: element {e} reached reference length "
                 f"{h[e]:.3g} m <= 0 (more cable hauled in than the span holds)"
@@ -493,8 +575,10 @@ class CableModel:
         if self.traction_on:  # the arc's material starts with the rim, unslipped
             name = self.friction_wheel[0]
             r = next(b.radius for b in self.bodies if b.name == name)
-            v[self.material_dof] = r * v[self.body_dof[name]["theta"]]
+            for dof in self._contact_dofs():
+                v[dof] = r * v[self.body_dof[name]["theta"]]
             self._mesh.traction.state[:] = 0.0
+            self._mesh.traction.node_state[:] = 0.0
         self.drive.reset(v)  # a run starts here: the controller's state at t = 0
         return np.zeros(self.ndof), v
 

@@ -652,7 +652,7 @@ class Mesh:
     # uniform correction adds a damping error that does not converge, docs/verification.md)
     transverse_momentum: bool = False
     # elements on the drive wheel's wrap arc with drive.friction (issue 25); 1: the lumped
-    # capstan element (the only one implemented)
+    # capstan element, more: the distributed arc (docs/theory.md 3.7)
     elements_on_wheel: int = 1
 
     def __post_init__(self) -> None:
@@ -1344,12 +1344,6 @@ def _check_traction(cfg: Config) -> None:
         d.friction,
         "inf (no slip) unless system.model = 'fe' and cable.kinematics = 'axial' (the "
         "friction wheel is the axial continuum model's)",
-    )
-    _check(
-        cfg.mesh.elements_on_wheel == 1,
-        "mesh.elements_on_wheel",
-        cfg.mesh.elements_on_wheel,
-        "1 (the lumped capstan element; a distributed wrap arc is not implemented yet)",
     )
     _check(
         cfg.mesh.mass_matrix != "paper",

@@ -44,6 +44,11 @@ __all__ = [
     "power",
     "commit",
     "record",
+    "arc_forces",
+    "arc_stiffness",
+    "arc_power",
+    "arc_commit",
+    "arc_record",
 ]
 
 # idx: the DOFs, the two elements at the wheel and the CSC positions of the 2 x 2 block
@@ -58,15 +63,32 @@ S_SLIP, S_SLIDING, S_FORCE = range(3)
 N_STATE = 3
 # record: slip velocity, contact force, friction power, sliding, slip arc, tension ratio
 N_RECORD = 6
+# the distributed arc: columns of nodes and node_state
+C_DOF, C_LEFT, C_RIGHT, C_POS = 0, 1, 2, 3  # C_POS: (phi, phi), (theta, phi), (phi, theta), (t, t)
+C_WIDTH = 7
+A_FORCE, A_PHI, A_THETA, A_SLIDING = range(4)
+A_WIDTH = 4
 
 
 class TractionData(NamedTuple):
-    """The friction wheel for the kernels (layouts: the I_*, P_* and S_* constants)."""
+    """The friction wheel for the kernels (layouts: the I_*, P_*, S_*, C_* and A_*
+    constants).  ``on``: 0 no friction DOF (today's no-slip model), 1 the lumped capstan
+    element (idx, par, state), 2 the distributed arc (the arrays after ``state``; idx
+    holds the wheel's theta DOF, par the radius, line mass, mu and wrap)."""
 
-    on: int  # 0: no friction DOF (today's no-slip model)
+    on: int
     idx: np.ndarray  # (N_IDX,) int64
     par: np.ndarray  # (N_PAR,) radius m, 2 tanh(mu theta/2), k_t N/m, kg/m, mu, theta rad
     state: np.ndarray  # (N_STATE,) changed by commit() after accepted steps
+    # the distributed arc: one contact per arc node (Eulerian, fixed on the wheel)
+    nodes: np.ndarray  # (n_c, C_WIDTH) int64: DOF, arc element before, after (-1), 4 positions
+    node_len: np.ndarray  # (n_c,) m, the node's share of the arc (spatial length)
+    node_kt: np.ndarray  # (n_c,) N/m, its stick stiffness
+    node_state: np.ndarray  # (n_c, A_WIDTH) committed force, phi, theta, sliding
+    node_force: np.ndarray  # (n_c,) N, scratch: the contact forces of the last evaluation
+    node_stick: np.ndarray  # (n_c,) scratch: 1.0 where the last evaluation stuck
+    tens: np.ndarray  # (n_arc, 2) scratch: each arc element's tension (N) and strain
+    arc_e: np.ndarray  # (2,) int64: the arc elements' range [e0, e1) in the mesh
 
 
 @njit(cache=True, _nrt=False)
@@ -172,3 +194,149 @@ def record(d, q, v, Na, Nb, row, k):
     row[k + 4] = arc
     row[k + 5] = ratio
     return k + N_RECORD
+
+
+# ------------------------------------------------------------------ the distributed arc
+
+
+@njit(cache=True, _nrt=False)
+def _node_tension(d, j):
+    """Tension (N) and strain at arc node j: the mean of its arc elements'."""
+    e0 = d.arc_e[0]
+    left, right = d.nodes[j, C_LEFT], d.nodes[j, C_RIGHT]
+    n = 0.0
+    tsum = 0.0
+    esum = 0.0
+    if left >= 0:
+        tsum += d.tens[left - e0, 0]
+        esum += d.tens[left - e0, 1]
+        n += 1.0
+    if right >= 0:
+        tsum += d.tens[right - e0, 0]
+        esum += d.tens[right - e0, 1]
+        n += 1.0
+    return tsum / n, esum / n
+
+
+@njit(cache=True, _nrt=False)
+def _arc_contact(d, j, q, v):
+    """(F, stick, slip rate) of arc node j: the rate form of the elastic-plastic law on the
+    material's spatial speed over the rim, ``dg/dt = (1 + eps) d phi/dt - r theta'``,
+    from the committed force; the limit mu (T - m v^2) l_j / r of the node's share l_j."""
+    p = d.par
+    r, ml, mu = p[P_RADIUS], p[P_LINE_MASS], p[P_FRICTION]
+    dof, th = d.nodes[j, C_DOF], d.idx[I_THETA]
+    T, eps = _node_tension(d, j)
+    vm = (1.0 + eps) * v[dof]
+    f_max = max(mu * (T - ml * vm * vm) * d.node_len[j] / r, 0.0)
+    st = d.node_state
+    dg = (1.0 + eps) * (q[dof] - st[j, A_PHI]) - r * (q[th] - st[j, A_THETA])
+    trial = st[j, A_FORCE] + d.node_kt[j] * dg
+    rate = vm - r * v[th]
+    if abs(trial) <= f_max:
+        return trial, True, rate, eps
+    return (f_max if trial > 0.0 else -f_max), False, rate, eps
+
+
+@njit(cache=True, _nrt=False)
+def arc_forces(d, q, v, f_int):
+    """Add every arc node's contact force to ``f_int`` (its material ``(1 + eps) F``, the
+    wheel ``-r F``: the virtual work of F on dg); keep the forces and the stick flags for
+    :func:`arc_stiffness` and the records.  ``tens`` must hold the arc's tensions."""
+    r = d.par[P_RADIUS]
+    th = d.idx[I_THETA]
+    for j in range(d.nodes.shape[0]):
+        F, stick, _, eps = _arc_contact(d, j, q, v)
+        d.node_force[j] = F
+        d.node_stick[j] = 1.0 if stick else 0.0
+        f_int[d.nodes[j, C_DOF]] += (1.0 + eps) * F
+        f_int[th] -= r * F
+
+
+@njit(cache=True, _nrt=False)
+def arc_stiffness(d, K):
+    """The stick stiffness of the nodes that stuck at the last :func:`arc_forces`: the
+    symmetric ``k_t [[1, -r], [-r, r^2]]`` (the (1 + eps) factor's O(eps) is left to Newton,
+    as in docs/theory.md 3.2)."""
+    r = d.par[P_RADIUS]
+    for j in range(d.nodes.shape[0]):
+        if d.node_stick[j] > 0.0:
+            kt = d.node_kt[j]
+            K[d.nodes[j, C_POS]] += kt
+            K[d.nodes[j, C_POS + 1]] -= r * kt
+            K[d.nodes[j, C_POS + 2]] -= r * kt
+            K[d.nodes[j, C_POS + 3]] += r * r * kt
+
+
+@njit(cache=True, _nrt=False)
+def arc_power(d, q, v):
+    """The contacts' power into the system, ``-sum F_j dg_j/dt`` (W)."""
+    P = 0.0
+    for j in range(d.nodes.shape[0]):
+        F, _, rate, _ = _arc_contact(d, j, q, v)
+        P -= F * rate
+    return P
+
+
+@njit(cache=True, _nrt=False)
+def arc_commit(d, q, v):
+    """After an accepted step: every node's force, phi and theta become the committed ones."""
+    th = d.idx[I_THETA]
+    for j in range(d.nodes.shape[0]):
+        F, stick, _, _ = _arc_contact(d, j, q, v)
+        st = d.node_state
+        st[j, A_FORCE] = F
+        st[j, A_PHI] = q[d.nodes[j, C_DOF]]
+        st[j, A_THETA] = q[th]
+        st[j, A_SLIDING] = 0.0 if stick else 1.0
+
+
+@njit(cache=True, _nrt=False)
+def arc_record(d, q, v, Na, Nb, row, k):
+    """The channels of :func:`record` for the arc (slip velocity: the largest in size over
+    the nodes; contact force and friction power: their sums; sliding: the sliding share of
+    the arc; slip arc: the angle of the sliding zone that ends at the exit, Euler-Eytelwein's
+    slip arc (a node sliding inside the stick zone, as the entry node's contact does while it
+    takes up the step from the span's tension, is not part of it); tension ratio: of the
+    tensions ``Na``, ``Nb`` at the two
+    tangent points, the spans' end elements), then the tension of every arc element and
+    whether each node slid; returns the next k."""
+    p = d.par
+    n = d.nodes.shape[0]
+    rate_x = 0.0
+    F_sum = 0.0
+    P_sum = 0.0
+    l_slide = 0.0
+    l_all = 0.0
+    for j in range(n):
+        F, _, rate, _ = _arc_contact(d, j, q, v)
+        if abs(rate) > abs(rate_x):
+            rate_x = rate
+        F_sum += F
+        P_sum += F * rate
+        l_all += d.node_len[j]
+        if d.node_state[j, A_SLIDING] > 0.0:
+            l_slide += d.node_len[j]
+    n_arc = d.tens.shape[0]
+    vm = v[d.nodes[0, C_DOF]]
+    ta = Na - p[P_LINE_MASS] * vm * vm
+    tb = Nb - p[P_LINE_MASS] * vm * vm
+    hi, lo = max(ta, tb), min(ta, tb)
+    row[k] = rate_x
+    row[k + 1] = F_sum
+    row[k + 2] = P_sum
+    l_exit = 0.0
+    for j in range(n - 1, -1, -1):
+        if d.node_state[j, A_SLIDING] == 0.0:
+            break
+        l_exit += d.node_len[j]
+    row[k + 3] = l_slide / l_all
+    row[k + 4] = p[P_WRAP] * l_exit / l_all
+    row[k + 5] = hi / lo if lo > 0.0 else np.inf
+    k += N_RECORD
+    for e in range(n_arc):
+        row[k + e] = d.tens[e, 0]
+    k += n_arc
+    for j in range(n):
+        row[k + j] = d.node_state[j, A_SLIDING]
+    return k + n

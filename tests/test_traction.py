@@ -37,6 +37,18 @@ SLIDING_RATIO_RTOL = 5e-3
 # quotient), over the largest rate; measured 1.7e-3
 STICK_RATE_ATOL_FRACTION = 5e-3
 
+# The distributed arc's steady slip arc against Euler-Eytelwein's, in arc elements: the
+# discrete slip zone ends at a node, so it is resolved to about an element (measured 0.32
+# at 16 elements, 0.03 at 32; 0.37 at 8 and 0.36 at 64: no smooth order, a quantisation)
+SLIP_ARC_ELEMENTS = 1.0
+# Its tension on the slip arc against T2' exp(mu phi) at the elements' midpoints (measured
+# 5.3e-4 at 16, 1.9e-4 at 32: the exponential's midpoint error, about order 1.5), and the
+# stick arc's mean against T1 (measured -7.4e-3 at 16, +2.2e-3 at 32): the stick zone
+# keeps an alternating pattern of locked-in contact forces from the ramp (+-2 % at 16
+# elements, +-0.2 % at 64), which the mean only partly averages out
+SLIP_TENSION_RTOL = 2e-3
+STICK_TENSION_RTOL = 1.5e-2
+
 # Audit residual over the input work: the no-slip model's acceptance level
 # (tests/cable_tolerances.py AUDIT_FRACTION), which the issue asks the friction to keep
 AUDIT_FRACTION = 5e-3
@@ -218,8 +230,8 @@ def test_traction_channels_in_the_results_file(tmp_path):
         (["drive.friction=-0.1"], "drive.friction = -0.1: must be >= 0"),
         (["mesh.elements_on_wheel=0"], "mesh.elements_on_wheel = 0: must be >= 1"),
         (
-            ["drive.friction=0.3", "mesh.elements_on_wheel=3"],
-            "mesh.elements_on_wheel = 3: must be 1",
+            ["mesh.elements_on_wheel=3"],
+            "mesh.elements_on_wheel = 3: must be 1 unless",
         ),
         (["drive.friction=0.3", 'system.model="paper"'], "drive.friction = 0.3: must be inf"),
         (["drive.friction=0.3", 'cable.kinematics="planar"'], "drive.friction = 0.3: must be inf"),
@@ -332,3 +344,66 @@ def test_compiled_friction_matches_the_interpreted_loop():
     for key in ("vehicle/velocity", "W1/rate", "W1/traction/slip_velocity", "spans/a/tension_end"):
         scale = np.abs(py.data[key]).max()
         assert np.abs(cc.data[key] - py.data[key]).max() <= 1e-9 * scale, key
+
+
+# ------------------------------------------------------------------- the distributed arc
+
+# The steady drive of Euler-Eytelwein's creep theory: the towing loop at 1 m/s held for
+# 11 s, the vehicle's drag raised to 1400 N s^2/m^2 for a steady load T1 - T2 = 1400 N,
+# mu = 0.3 (limit 2.57, never reached in the ramp); averages over the last 2 s
+CREEP = [
+    "mesh.elements_per_span=4",
+    'output.fields="spans"',
+    "output.every=10",
+    "load.speed=1.0",
+    "load.ramp_time=2.0",
+    "load.hold_time=12.0",
+    "solver.t_end=13.0",
+    "vehicle.drag_coefficient=1400.0",
+    "drive.friction=0.3",
+]
+
+
+@pytest.mark.parametrize("n", [16, 32])
+def test_distributed_arc_finds_euler_eytelweins_slip_arc(n):
+    """Below the limit the arc sticks at the entry and slides at the exit, over
+    theta_s = ln(T1'/T2')/mu, with T' = T2' exp(mu phi) on the slip arc and the tight
+    tension on the stick arc (studies.exact.capstan)."""
+    mu = 0.3
+    cfg = config.load("data/paper.toml", [*CREEP, f"mesh.elements_on_wheel={n}"])
+    r = run(cfg)
+    d, t = r.data, r.time
+    late = t > 11.0
+    T1 = d["spans/a/tension_end"][late].mean()
+    T2 = d["spans/upper/tension_start"][late].mean()
+    v1 = d["vehicle/velocity"][late].mean()
+    m = cfg.cable.mu
+    theta_s = capstan.slip_arc(T1, T2, m, v1, mu)
+    el = math.pi / n  # one arc element's angle: the slip arc's resolution
+    assert abs(d["W1/traction/slip_arc"][late].mean() - theta_s) <= SLIP_ARC_ELEMENTS * el
+    # the tension along the arc, at element midpoints, angle phi from the exit
+    phi = math.pi - (np.arange(n) + 0.5) * el
+    tension = d["W1/traction/arc_tension"][late].mean(axis=0)
+    slip = phi < theta_s - el  # whole elements inside the exact slip arc
+    exact = capstan.slip_arc_tension(phi[slip], T2, m, v1, mu)
+    np.testing.assert_allclose(tension[slip], exact, rtol=SLIP_TENSION_RTOL)
+    stick = phi > theta_s + el
+    assert abs(tension[stick].mean() - T1) <= STICK_TENSION_RTOL * T1
+    assert abs(r.summary["audit_relative"]) < AUDIT_FRACTION
+
+
+def test_distributed_arc_audit_closes_through_gross_slip():
+    """The ramp of test_energy_audit_closes_through_stick_slip_transitions on an arc of 8
+    elements: every node slides in both ramps and the audit closes."""
+    r = _run(
+        "drive.friction=0.1",
+        "mesh.elements_on_wheel=8",
+        "load.ramp_time=0.5",
+        "load.hold_time=0.2",
+        t_end=1.3,
+        every=1,
+    )
+    assert (r.data["W1/traction/sliding"] == 1.0).any()
+    assert r.summary["audit_passed"]
+    assert abs(r.summary["audit_relative"]) < AUDIT_FRACTION
+    assert r.audit.work["friction"] < 0.0
