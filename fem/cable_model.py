@@ -519,9 +519,15 @@ class CableModel:
             if self.arc_dofs:  # fem.traction.arc_record's per-element and per-node fields
                 n = self.n_arc
                 fields += [
-                    Field(f"{w}/traction/arc_tension", "N", "tension of each arc element", n),
-                    Field(f"{w}/traction/arc_sliding", "1", "1 where an arc node slid", n + 1),
-                ]
+                    Field(
+                        f"{w}/traction/arc_tension", "N", "tension of each arc element", n,
+                        dim="element",
+                    ),
+                    Field(
+                        f"{w}/traction/arc_sliding", "1", "1 where an arc node slid", n + 1,
+                        dim="node",
+                    ),
+                ]  # fmt: skip
         return Layout(fields + self.drive.fields())
 
     # -- kinematics --------------------------------------------------------------------

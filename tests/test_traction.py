@@ -407,3 +407,26 @@ def test_distributed_arc_audit_closes_through_gross_slip():
     assert r.summary["audit_passed"]
     assert abs(r.summary["audit_relative"]) < AUDIT_FRACTION
     assert r.audit.work["friction"] < 0.0
+
+
+def test_distributed_arc_channels_open_in_xarray_with_their_own_dimensions(tmp_path):
+    """arc_tension (per arc element) and arc_sliding (per arc node) have lengths n and
+    n + 1 in one group: each its own dimension (element, node), readable without warning."""
+    xr = pytest.importorskip("xarray")
+    out = tmp_path / "arc.h5"
+    cfg = config.load(
+        "data/paper.toml",
+        [*SMALL, "solver.t_end=0.05", "drive.friction=0.3", "mesh.elements_on_wheel=4"],
+    )
+    run(cfg, out)
+    r = read_run(out, "run")
+    assert r.data["W1/traction/arc_tension"].shape[1] == 4
+    assert r.data["W1/traction/arc_sliding"].shape[1] == 5
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ds = xr.open_dataset(out, group="run/W1/traction", engine="h5netcdf")
+        assert ds["arc_tension"].dims == ("time", "element")
+        assert ds["arc_sliding"].dims == ("time", "node")
+        ds.close()
