@@ -724,6 +724,9 @@ def record(m, t, q, v, a, row):
         row[k_tail + 1] = P
         k = k_len + (N if full else 0)
         L_total += L_span
+    if m.traction.on == 2:  # and the cable on the wheel's arc (fem.traction)
+        for e in range(m.traction.arc_e[0], m.traction.arc_e[1]):
+            L_total += _node_S(m, m.elem[e, 1], q) - _node_S(m, m.elem[e, 0], q)
     row[k] = L_total
     row[k + 1] = mu * L_total
     k += 2

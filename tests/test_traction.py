@@ -430,3 +430,15 @@ def test_distributed_arc_channels_open_in_xarray_with_their_own_dimensions(tmp_p
         assert ds["arc_tension"].dims == ("time", "element")
         assert ds["arc_sliding"].dims == ("time", "node")
         ds.close()
+
+
+def test_distributed_arc_keeps_the_cable_mass():
+    """The material flows between the spans and the arc: their total reference length (and
+    mass) is constant, through gross slip, to round-off of ~100 additions of O(10 m)."""
+    r = _run("drive.friction=0.1", "mesh.elements_on_wheel=8", t_end=0.6, every=5)
+    assert (r.data["W1/traction/sliding"] > 0.0).any()
+    mass = r.data["conservation/cable_mass"]
+    np.testing.assert_allclose(mass, mass[0], rtol=1e-12)
+    L = config.load("data/paper.toml").tank.length
+    # the loop's 2 L plus the arc's pi r of cable
+    assert mass[0] == pytest.approx(0.22019 * (2 * L + math.pi * 0.4), rel=1e-12)
