@@ -4,6 +4,7 @@
     python -m studies.envelope --quick         # a 4 x 4 grid
     python -m studies.envelope --sensitivity   # also the tornado chart of unknown parameters
     python -m studies.envelope --planar        # the planar cable: margins with sag included
+    python -m studies.envelope --dynamic       # slip judged from runs with friction at W1
 
 For each (V, T0) the continuum model with a tension-only cable runs the speed
 profile and reports
