@@ -697,6 +697,19 @@ class CableModel:
         return q, v
 
     def static_state(self) -> np.ndarray:
+        """The static equilibrium at t = 0 (:meth:`_static_solve`), solved without the
+        speed laws: a pulley on a speed or length law is held as a driven pulley is, so
+        that its holding torque is the same whether the law came with the config or from
+        :meth:`studies.simulation.Simulation.prescribe` (the planar model's statics do the
+        same)."""
+        with_motions = self.data
+        self._mesh = self.data = self.data._replace(motion=Inputs.empty_motions())
+        try:
+            return self._static_solve()
+        finally:
+            self._mesh = self.data = with_motions
+
+    def _static_solve(self) -> np.ndarray:
         """The static equilibrium at t = 0, cable at rest (issue 26), by Newton on K.
 
         The driven pulleys (``torque = "feedforward"``) are held, as a drive holds its load

@@ -6,7 +6,9 @@ An input is a column of values against times, for one body and one kind:
   coordinate, as ``force`` and :meth:`studies.simulation.Simulation.set_force` apply it;
 * ``torque`` (N m) on a wheel, in its positive sense;
 * ``speed``: the body's velocity prescribed, m/s for a mass, rad/s for a wheel (its
-  angular speed; a wheel's carriage stays free).
+  angular speed; a wheel's carriage stays free);
+* ``length``: a drum's free span length prescribed, m (issue 26): converted here into the
+  drum's speed law (:func:`length_to_speed`), which is then prescribed as ``speed`` is.
 
 In a config, ``load.history`` names a CSV file (relative to the config file, or to the
 working folder for a config built in code or a ``--set``): a header row ``t,<body>.<kind>,
@@ -30,9 +32,17 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["KINDS", "Column", "Inputs", "read_csv", "columns_of", "check_config"]
+__all__ = [
+    "KINDS",
+    "Column",
+    "Inputs",
+    "read_csv",
+    "columns_of",
+    "check_config",
+    "length_to_speed",
+]
 
-KINDS = ("force", "torque", "speed")
+KINDS = ("force", "torque", "speed", "length")
 KEY = "load.history"
 # the constraint's mass term relative to its damping term (fem.history.constrain): it
 # moves the law by this time times an acceleration, far below any solver tolerance
@@ -101,7 +111,7 @@ def parse_name(name: str, key: str) -> tuple[str, str]:
     if not dot or not body or kind not in KINDS:
         raise ValueError(
             f"{key}: column {name!r}: must be named <body>.<kind> with kind one of "
-            f"{', '.join(KINDS)} (e.g. vehicle.force, W1.torque, W1.speed)"
+            f"{', '.join(KINDS)} (e.g. vehicle.force, W1.torque, W1.speed, drum.length)"
         )
     return body, kind
 
@@ -175,6 +185,8 @@ def body_dofs(bodies) -> dict[str, dict[str, str]]:
         if b.kind == "pulley":
             d["torque"] = "theta"
             d["speed"] = "theta"
+            if getattr(b, "stored_length", 0.0) > 0.0:
+                d["length"] = "theta"
         elif b.kind == "mass":
             d["speed"] = "x"
         out[b.name] = d
@@ -191,6 +203,11 @@ def check_column(col: Column, bodies, key: str) -> str:
         )
     if col.kind not in kinds[col.body]:
         kind = next(b.kind for b in bodies if b.name == col.body)
+        if col.kind == "length":
+            raise ValueError(
+                f"{key}: column {col.name!r}: body {col.body!r} is no drum (a length law is "
+                "a drum's: a pulley with stored_length > 0 on one span)"
+            )
         why = {
             "anchor": "an anchor does not move",
             "mass": "a mass takes force and speed, not a torque",
@@ -213,10 +230,16 @@ def check_config(cfg, bodies) -> list[Column]:
     :func:`fem.config.input_bodies`) and the run time; returns its columns. ValueError
     naming ``load.history``."""
     cols = read_csv(cfg.load.history)
+    names = {c.name for c in cols}
     for col in cols:  # a body takes one speed: its columns are unique by name
         check_column(col, bodies, KEY)
         check_cover(col.times, 0.0, cfg.solver.t_end, f"{KEY} = {cfg.load.history!r}", col.name)
-        if col.kind == "speed":
+        if col.kind == "length" and f"{col.body}.speed" in names:
+            raise ValueError(
+                f"{KEY}: columns {col.name!r} and '{col.body}.speed': a drum takes a speed "
+                "law or a length law, not both"
+            )
+        if col.kind in ("speed", "length"):
             if cfg.drive.active:
                 raise ValueError(
                     f"{KEY}: column {col.name!r}: a prescribed speed with a drive controller "
@@ -229,7 +252,75 @@ def check_config(cfg, bodies) -> list[Column]:
                     f"{KEY}: column {col.name!r}: body {col.body!r} has a harmonic force "
                     "(force_amplitude): a prescribed speed would override it"
                 )
-    return cols
+    dt, t_end = cfg.solver.dt, cfg.solver.t_end
+    return [
+        length_to_speed(cfg, c, f"{KEY} = {cfg.load.history!r}", 0.0, t_end, dt)
+        if c.kind == "length"
+        else c
+        for c in cols
+    ]
+
+
+def length_to_speed(cfg, col: Column, key: str, t0: float, t_end: float, dt: float) -> Column:
+    """The drum speed law (rad/s) that winds ``col``'s free length law l(t) (m) of the
+    drum ``col.body`` (docs/theory.md 3.7; issue 26).
+
+    The law is sampled at the run's steps ``t_n = t0 + n dt`` (a table linear between its
+    times) and differentiated there, centred (one-sided at the two ends):
+    ``omega_n = -(dl/dt)_n / (s r)``, ``s = +1`` when a positive rotation winds the span on
+    (:func:`fem.config.drum_hauls_in`), else -1. The speed column is linear between the
+    steps, so with alpha = 0 (HHT's trapezoidal rule) the free length is the law at every
+    step of a table whose times lie on the steps, except at a knot's own step (off by dt/4
+    times the jump of dl/dt there), and within O(dt^2) of a smooth law.
+
+    ValueError naming ``key`` unless the law starts at the span's length at t = 0 and
+    stays in ``[min_length, length + stored_length]`` up to ``t_end``; the message names
+    the time it would leave.
+    """
+    from fem.config import _span_elements, drum_hauls_in
+
+    b = next(b for b in cfg.bodies if b.name == col.body)
+    sp = next(s for s in cfg.spans if b.name in (s.start, s.end))
+    L, stored = sp.length, b.stored_length
+    lmin = b.min_length if b.min_length > 0.0 else 2.0 * L / _span_elements(cfg, sp)
+    tol = 1e-9 * L  # the round-off of lengths written in decimal
+    l0 = float(np.interp(0.0, col.times, col.values))
+    if abs(l0 - L) > tol:
+        raise ValueError(
+            f"{key}: {col.name}: the length law starts at {l0:.9g} m at t = 0; it must start "
+            f"at the length of span {sp.name!r}, {L:.9g} m"
+        )
+    # the law's extremes lie on its knots (linear between them) or at the run's ends
+    inside = (col.times > t0) & (col.times < t_end)
+    ts = np.concatenate([[t0], col.times[inside], [t_end]])
+    ls = np.interp(ts, col.times, col.values)
+    for lo, hi, bound, what in (
+        (lmin, np.inf, lmin, f"winds span {sp.name!r} below its minimum length {lmin:.6g} m"),
+        (-np.inf, L + stored, L + stored, f"pays out more than its stored {stored:.6g} m"),
+    ):
+        out = np.flatnonzero((ls < lo - tol) | (ls > hi + tol))
+        if len(out):
+            i = int(out[0])
+            # the crossing, between the last sample inside and the first outside
+            pair = slice(max(i - 1, 0), i + 1)
+            tc = ts[0] if i == 0 else float(np.interp(bound, *_rising(ls[pair], ts[pair])))
+            raise ValueError(
+                f"{key}: {col.name}: drum {b.name!r} {what} at t = {tc:.6g} s (the law "
+                f"reaches {ls[i]:.6g} m at t = {ts[i]:.6g} s); the law must stay in "
+                f"[{lmin:.6g}, {L + stored:.6g}] m (the drum's min_length, the span's length "
+                "plus its stored_length)"
+            )
+    n = int(round((t_end - t0) / dt))
+    times = t0 + dt * np.arange(n + 1)
+    lengths = np.interp(times, col.times, col.values)
+    rate = np.gradient(lengths, dt) if n > 0 else np.zeros(1)
+    s = 1.0 if drum_hauls_in(sp, b.name) else -1.0
+    return Column(b.name, "speed", times, -rate / (s * b.radius))
+
+
+def _rising(ls: np.ndarray, ts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(ls, ts) ordered so that ls increases (np.interp's abscissa)."""
+    return (ls, ts) if ls[0] <= ls[1] else (ls[::-1], ts[::-1])
 
 
 def merged(cols: list[Column]) -> tuple[np.ndarray, np.ndarray]:

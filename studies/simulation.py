@@ -212,7 +212,8 @@ class Simulation:
     def set_history(self, body: str, kind: str, times, values) -> None:
         """Apply a tabulated input on ``body`` from now on: ``kind`` ``"force"`` (N) or
         ``"torque"`` (N m), added to the configuration's loads and to :meth:`set_force`'s,
-        or ``"speed"`` (the body's speed prescribed, as :meth:`prescribe`).
+        or ``"speed"`` (the body's speed prescribed, as :meth:`prescribe`), or ``"length"``
+        (a drum's free length, as :meth:`prescribe_length`).
 
         ``times`` (s, strictly increasing) and ``values`` (1-D, one per time) are
         interpolated linearly inside the compiled loop, and must cover the rest of the
@@ -224,10 +225,15 @@ class Simulation:
         if kind == "speed":
             self.prescribe(body, speed=(times, values))
             return
+        if kind == "length":
+            self.prescribe_length(body, (times, values))
+            return
         key = f"set_history({body!r}, {kind!r})"
         self._inputs_of(key)
         if kind not in ("force", "torque"):
-            raise ValueError(f"{key}: kind = {kind!r}: must be 'force', 'torque' or 'speed'")
+            raise ValueError(
+                f"{key}: kind = {kind!r}: must be 'force', 'torque', 'speed' or 'length'"
+            )
         t = np.array(times, dtype=float)
         v = np.array(values, dtype=float)
         name = f"{body}.{kind}"
@@ -249,9 +255,36 @@ class Simulation:
         on the law.
         """
         from fem.inputs import law_column
-        from solvers.loop import I_STARTED
 
         key = f"prescribe({body!r}, speed=...)"
+        self._before_start(key)
+        col = law_column(body, "speed", speed, self.settings.t0, self.t_end, self.dt, key)
+        self._prescribe(col, key)
+
+    def prescribe_length(self, drum: str, length) -> None:
+        """Wind ``drum``'s span on or off along a free length law l(t) (m; issue 26).
+
+        ``length`` is a callable of t (s) sampled at every step, or a pair (times,
+        lengths) covering the run, linear between its times. It must start at the span's
+        length and stay within [min_length, length + stored_length] (ValueError naming
+        the time it would leave). The law becomes the drum's speed law
+        ``omega = -(dl/dt) / (s r)`` (``s = +1`` when a positive rotation winds the span
+        on), prescribed as :meth:`prescribe` does (:func:`fem.inputs.length_to_speed`:
+        exact at the steps with alpha = 0, but at a table's knots); the record gains
+        ``<drum>/reaction_torque``. Only before the first step.
+        """
+        from fem.inputs import check_column, law_column, length_to_speed
+
+        key = f"prescribe_length({drum!r}, ...)"
+        self._before_start(key)
+        t0, t_end = self.settings.t0, self.t_end
+        col = law_column(drum, "length", length, t0, t_end, self.dt, key)
+        check_column(col, self.model.inputs.bodies, key)
+        self._prescribe(length_to_speed(self.cfg, col, key, t0, t_end, self.dt), key)
+
+    def _before_start(self, key: str) -> None:
+        from solvers.loop import I_STARTED
+
         self._inputs_of(key)
         if self._integ.ipar[I_STARTED] != 0:
             raise ValueError(
@@ -263,7 +296,8 @@ class Simulation:
                 f"{key}: a prescribed speed with a drive controller or shaper "
                 "(drive.controller, drive.shaper) is not supported"
             )
-        col = law_column(body, "speed", speed, self.settings.t0, self.t_end, self.dt, key)
+
+    def _prescribe(self, col, key: str) -> None:
         inputs = self.model.inputs
         inputs.put(col, key)
         self.model.refresh_inputs()

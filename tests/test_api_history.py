@@ -362,7 +362,9 @@ def test_prescribe_is_refused_after_the_start_and_on_bodies_that_cannot_move():
     tip = Simulation(_tip())
     with pytest.raises(ValueError, match="'ground' cannot take it \\(an anchor does not move"):
         tip.prescribe("ground", speed=0.0)
-    with pytest.raises(ValueError, match="kind = 'push': must be 'force', 'torque' or 'speed'"):
+    with pytest.raises(
+        ValueError, match="kind = 'push': must be 'force', 'torque', 'speed' or 'length'"
+    ):
         tip.set_history("tip", "push", [0.0, 1.0], [0.0, 0.0])
 
 
