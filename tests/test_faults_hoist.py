@@ -223,11 +223,20 @@ def test_the_skips_bounce_is_the_tip_mass_bars_at_each_length():
 # ------------------------------------------------------------ the string of varying length
 
 
+def _wound_law(wrap: int):
+    """The free length law of the wound string (m against s): [load]'s profile's travel
+    (20 m/s, ramps of 0.02 s, 0.06 s held: 1.6 m in all) wound on (wrap -1) or paid off."""
+    from fem.config import reference_travel
+
+    return lambda t: 10.0 + wrap * reference_travel(max(t, 0.0), 20.0, 0.02, 0.06)
+
+
 def _wound_string(n: int, wrap: int):
     """A 10 m string from a drum to an anchor, no weight, no damping, EA = 1e6 N, 1 kg/m
     (c = 1000 m/s: 10 transits in the run), wound on (wrap -1) or paid off (+1) at up to
-    20 m/s (V / c = 0.02); Courant number 1/2."""
-    from studies.run import run
+    20 m/s (V / c = 0.02) along the length law :func:`_wound_law`, prescribed exactly
+    (Simulation.prescribe_length); Courant number 1/2."""
+    from studies.simulation import Simulation
 
     L, c = 10.0, 1000.0
     dt = 0.5 * (L / n) / c
@@ -243,7 +252,7 @@ def _wound_string(n: int, wrap: int):
             "slack": False,
             "max_strain": 0.2,  # the test's waves reach 4 %: a linear string, on purpose
         },
-        "load": {"speed": 20.0, "ramp_time": 0.02, "hold_time": 0.06},
+        "load": {"speed": 0.0, "torque": "none"},
         "solver": {"dt": 0.1 / steps, "t_end": 0.1, "alpha": -0.05, "newton_tol": 1e-12},
         "mesh": {"elements_per_span": n},
         "output": {"every": 1, "fields": "full"},
@@ -253,14 +262,16 @@ def _wound_string(n: int, wrap: int):
                 "kind": "pulley",
                 "radius": 0.5,
                 "inertia": 1.0,
-                "torque": "feedforward",
+                "torque": "none",
                 "stored_length": 50.0,
             },
             {"name": "end", "kind": "anchor"},
         ],
         "spans": [{"name": "rope", "start": "drum", "end": "end", "length": L, "start_wrap": wrap}],
     }
-    return run(config.from_dict(d)), L, c
+    sim = Simulation(config.from_dict(d))
+    sim.prescribe_length("drum", _wound_law(wrap))
+    return sim.run_to_end().result(), L, c
 
 
 # 8 elements of an undamped string with sharp fronts: the audit's trapezoidal rule misses
@@ -270,29 +281,30 @@ def _wound_string(n: int, wrap: int):
 @pytest.mark.parametrize("wrap", [-1, 1], ids=["retraction", "extension"])
 def test_axial_waves_of_a_wound_rope_converge_to_the_exact_varying_length_string(wrap):
     """The code's displacement field against d'Alembert with the recursive mapping of the
-    moving boundary (studies.exact.axial.VaryingLengthString, docs/theory.md 3.8), driven by
-    the drum's recorded motion (its angle and rate, cubic Hermite between steps: O(dt^4)):
-    the end at the drum is the material coordinate X = b(t) = L + w r theta from the anchor,
-    its displacement g = w r theta. The error (largest over the nodes and 10 instants,
-    relative to the largest displacement) falls at the fitted order 1.23 in retraction and
-    1.61 in extension over 8..32 elements (1.32 and 1.41 over 8..64, 30 instants): between
-    the remesh transfer's first order for quantities integrated over a run and the
-    element's second (docs/theory.md, 3.5)."""
-    from scipy.interpolate import CubicHermiteSpline
-
+    moving boundary (studies.exact.axial.VaryingLengthString, docs/theory.md 3.8), on the
+    exactly prescribed length law l(t) (issue 26): the end at the drum is the material
+    coordinate X = b(t) = l(t) from the anchor, its displacement g = l(t) - L. The error
+    (largest over the nodes and 10 instants, relative to the largest displacement) falls
+    at the fitted order 1.95 in retraction and 1.74 in extension over 8..32 elements (1.88
+    and 1.55 over 8..64): near the element's second order; the drum's free length is on
+    the law to O(dt^2) (9.6e-6 m at 32 elements). On the drum's recorded motion under
+    [load]'s feed-forward (before the length law) the orders were 1.23 and 1.61, the error
+    at 32 elements 8 to 12 times larger (2.1e-3, 1.8e-3)."""
     from studies.exact.axial import VaryingLengthString
 
+    law = _wound_law(wrap)
     errs, hs = [], []
     for n in (8, 16, 32):
         res, L, c = _wound_string(n, wrap)
         D, t = res.data, res.time
-        theta = CubicHermiteSpline(t, D["drum/angle"], D["drum/rate"])
-        r = 0.5
 
-        def end(s, theta=theta, r=r):
-            return wrap * r * float(theta(max(s, 0.0)))
+        def end(s, L=L):
+            return law(s) - L
 
-        exact = VaryingLengthString(c=c, b=lambda s, end=end, L=L: L + end(s), g=end)
+        # the drum follows the law to the scheme's O(dt^2): measured 9.6e-6 m at 32
+        free = np.array([law(s) for s in t])
+        assert np.abs(D["drum/free_length"] - free).max() <= 2e-4 * (32 / n) ** 2
+        exact = VaryingLengthString(c=c, b=law, g=end)
         el, h = D["spans/rope/segment_elongation"], D["spans/rope/element_length"]
         err = umax = 0.0
         for k in range(0, len(t), len(t) // 10):
@@ -304,9 +316,10 @@ def test_axial_waves_of_a_wound_rope_converge_to_the_exact_varying_length_string
         errs.append(err / umax)
         hs.append(L / n)
     order = np.polyfit(np.log(hs), np.log(errs), 1)[0]
-    # at least the remeshing's first order, at most the element's second
-    assert 1.1 <= order <= 2.1, (order, errs)
-    assert errs[-1] <= 4e-3, errs  # 32 elements: measured 2.1e-3 and 1.8e-3
+    # at least 1.5 (the remesh transfer's first order no longer shows), at most the
+    # element's second
+    assert 1.5 <= order <= 2.1, (order, errs)
+    assert errs[-1] <= 4e-4, errs  # 32 elements: measured 1.7e-4 and 2.2e-4
 
 
 # ------------------------------------------------------------------------------ refusals
