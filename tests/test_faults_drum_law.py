@@ -193,7 +193,8 @@ def _csv(tmp_path, name, times, values):
 
 
 def test_a_length_column_of_load_history_is_prescribe_length(tmp_path):
-    """``top.length`` in ``load.history`` gives the same bits as ``prescribe_length``."""
+    """``top.length`` in ``load.history`` and ``set_history("top", "length", ...)`` give
+    the same bits as ``prescribe_length``."""
     from studies.run import run
 
     times, lengths = _kinked()
@@ -202,8 +203,12 @@ def test_a_length_column_of_load_history_is_prescribe_length(tmp_path):
     sim = Simulation(_cfg())
     sim.prescribe_length("top", (times, lengths))
     ref = sim.run_to_end().result()
+    hist = Simulation(_cfg())
+    hist.set_history("top", "length", times, lengths)
+    via = hist.run_to_end().result()
     for k in ("top/free_length", "top/rate", "top/reaction_torque", "skip/position"):
         np.testing.assert_array_equal(tab.data[k], ref.data[k])
+        np.testing.assert_array_equal(via.data[k], ref.data[k])
 
 
 # --------------------------------------------------------------------------------- refusals
