@@ -24,6 +24,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+from fem.drums import drum_hauls_in, span_elements
+
 __all__ = [
     "Body",
     "Cable",
@@ -1353,21 +1355,6 @@ def axial_weight(cfg: Config) -> bool:
     return any(abs(math.sin(s.angle)) > 1e-12 for s in cfg.spans)
 
 
-def _span_elements(cfg: Config, span: Span) -> int:
-    """fem.topology.elements_of, which imports this module."""
-    if span.elements:
-        return span.elements
-    if cfg.mesh.element_length > 0.0:
-        return max(2, int(round(span.length / cfg.mesh.element_length)))
-    return cfg.mesh.elements_per_span
-
-
-def drum_hauls_in(span: Span, drum: str) -> bool:
-    """Whether a positive rotation of ``drum`` winds ``span`` on (shortens it): the span's
-    end at the drum with ``end_wrap = 1``, or its start with ``start_wrap = -1``."""
-    return span.end_wrap == 1 if span.end == drum else span.start_wrap == -1
-
-
 def _check_drums(cfg: Config) -> None:
     """A drum (a pulley with ``stored_length``) is on one span, its minimum free length is at
     least two of the span's initial elements and below the span's length, and a drum
@@ -1392,7 +1379,7 @@ def _check_drums(cfg: Config) -> None:
             f"0 unless the pulley is on exactly one span (a drum): {b.name!r} is on {len(spans)}",
         )
         sp = spans[0]
-        n = _span_elements(cfg, sp)
+        n = span_elements(cfg, sp)
         two = 2.0 * sp.length / n
         lmin = b.min_length if b.min_length > 0.0 else two
         _check(

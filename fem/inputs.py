@@ -268,7 +268,7 @@ def length_to_speed(cfg, col: Column, key: str, t0: float, t_end: float, dt: flo
     The law is sampled at the run's steps ``t_n = t0 + n dt`` (a table linear between its
     times) and differentiated there, centred (one-sided at the two ends):
     ``omega_n = -(dl/dt)_n / (s r)``, ``s = +1`` when a positive rotation winds the span on
-    (:func:`fem.config.drum_hauls_in`), else -1. The speed column is linear between the
+    (:func:`fem.drums.drum_hauls_in`), else -1. The speed column is linear between the
     steps, so with alpha = 0 (HHT's trapezoidal rule) the free length is the law at every
     step of a table whose times lie on the steps, except at a knot's own step (off by dt/4
     times the jump of dl/dt there), and within O(dt^2) of a smooth law.
@@ -277,12 +277,12 @@ def length_to_speed(cfg, col: Column, key: str, t0: float, t_end: float, dt: flo
     stays in ``[min_length, length + stored_length]`` up to ``t_end``; the message names
     the time it would leave.
     """
-    from fem.config import _span_elements, drum_hauls_in
+    from fem.drums import drum_hauls_in, span_elements
 
     b = next(b for b in cfg.bodies if b.name == col.body)
     sp = next(s for s in cfg.spans if b.name in (s.start, s.end))
     L, stored = sp.length, b.stored_length
-    lmin = b.min_length if b.min_length > 0.0 else 2.0 * L / _span_elements(cfg, sp)
+    lmin = b.min_length if b.min_length > 0.0 else 2.0 * L / span_elements(cfg, sp)
     tol = 1e-9 * L  # the round-off of lengths written in decimal
     l0 = float(np.interp(0.0, col.times, col.values))
     if abs(l0 - L) > tol:

@@ -1,0 +1,25 @@
+"""What the configuration and the tabulated inputs both need to know of a drum's span
+(issue 26; docs/theory.md 3.7): how many elements it starts with and which way the drum
+winds it.  A module of its own, importing nothing of ``fem``, so that :mod:`fem.config` and
+:mod:`fem.inputs` share these without importing each other."""
+
+from __future__ import annotations
+
+__all__ = ["span_elements", "drum_hauls_in"]
+
+
+def span_elements(cfg, span) -> int:
+    """The elements of ``span`` at t = 0 (``fem.topology.elements_of``, which imports
+    :mod:`fem.config`): its own ``elements``, else ``mesh.element_length``'s count (at
+    least 2), else ``mesh.elements_per_span``."""
+    if span.elements:
+        return span.elements
+    if cfg.mesh.element_length > 0.0:
+        return max(2, int(round(span.length / cfg.mesh.element_length)))
+    return cfg.mesh.elements_per_span
+
+
+def drum_hauls_in(span, drum: str) -> bool:
+    """Whether a positive rotation of ``drum`` winds ``span`` on (shortens it): the span's
+    end at the drum with ``end_wrap = 1``, or its start with ``start_wrap = -1``."""
+    return span.end_wrap == 1 if span.end == drum else span.start_wrap == -1
