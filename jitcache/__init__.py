@@ -272,13 +272,12 @@ def install() -> bool:
 # ------------------------------------------------------------ the first run's compile notice
 
 #: the models' kernel modules: what the notice calls each, and its cold compile (s, an empty
-#: cache: the loop with its kernels and the banded solver) on a 2-core machine: issue 23's
-#: figures, quiet, except the 8-DOF model's (23 s there with the banded solver already in the
-#: cache; 60 s of CPU with an empty one, docs/performance.md, first run)
+#: cache: the loop with its kernels and the banded solver) on the project's 2-core machine,
+#: quiet, wall time of a short first run (docs/performance.md, "Against the targets")
 MODELS = {
-    "paper_kernels": ("the 8-DOF paper model", 60.0),
-    "cable_kernels": ("the axial cable model", 91.0),
-    "planar_kernels": ("the planar cable model", 160.0),
+    "paper_kernels": ("the 8-DOF paper model", 51.0),
+    "cable_kernels": ("the axial cable model", 131.0),
+    "planar_kernels": ("the planar cable model", 102.0),
 }
 
 _announced: dict[str, float] = {}  # kernel module -> when its notice was printed (perf_counter)

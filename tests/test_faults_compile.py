@@ -99,7 +99,8 @@ def test_the_notice_names_the_model_its_time_and_the_cache_once_per_process(priv
     lines = err.getvalue().splitlines()
     assert len(lines) == 2
     assert lines[0].startswith("compiling the planar cable model once")
-    assert "about 160 s" in lines[0]  # issue 23's measurement, with nothing measured here
+    # the quiet machine's cold compile (jitcache.MODELS), with nothing measured here
+    assert f"about {jitcache.MODELS['planar_kernels'][1]:.0f} s" in lines[0]
     assert str(private_cache) in lines[0]
     assert lines[1].startswith("compiling the 8-DOF paper model once")
 
