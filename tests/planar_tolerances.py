@@ -167,3 +167,33 @@ PARAMETRIC_MODULATION_RTOL = 2e-3
 # force's largest cumulative work, measured 6.4e-6 (the audit's trapezoidal rule, O(dt^2),
 # on the stiff cable's axial motion).
 FORCED_AUDIT_FRACTION = 1e-4
+
+# The exact translating string of varying length (studies.exact.planar.
+# VaryingLengthTransverse, docs/theory.md 5.13). Its wave-equation residual by central
+# differences of steps d (m) and d / c (s): truncation O(d^2) of derivatives of the 1e-4 m
+# bump, measured 1.7e-8 of |c^2 w_xx| at d = 1e-3 m, 4e-9..6.5e-8 over d = 1e-3, 2e-3;
+# dropping the V' w_x term raises it to O(V' |w_x| / |c^2 w_xx|) ~ 1e-3 (measured below).
+VARYING_RESIDUAL_RTOL = 1e-6
+# The standing wave at V = 0 and the boundary values: sums of a few O(1) terms, round-off
+# (measured <= 7e-14 of the amplitude after 60 wave transits, the argument c t's round-off).
+VARYING_ROUNDOFF = 1e-12
+
+# The planar spans of varying length against it (16..128 elements at Courant 1/2, lumped
+# mass, HHT alpha = 0): the fitted order of the largest nodal error in h is 1.95 .. 2.05 at
+# V/c = 0.02, 0.05, 0.1 (the lumped mass's and the trapezoidal rule's dispersion, both
+# O(h^2) at a fixed Courant number; the cubic transfer's error, O(h^4) per remesh at
+# O(1/h) remeshes, is below them). 0.15 around 2 covers that scatter.
+VARYING_ORDER_TOL = 0.15
+# the largest error at 128 elements, relative to the bump's amplitude: measured 2.3e-3 ..
+# 5.4e-3 (the slowest case, V/c = 0.02, runs longest: 5 transits)
+VARYING_ERROR_128 = 7e-3
+# the same run against the string of fixed length misses by 0.55 .. 0.78 at 128: the
+# moving end is what the comparison resolves
+VARYING_FIXED_LENGTH_MIN = 0.4
+# the linear transfer (mesh.transverse_transfer = "linear") at 128: 2.2 and 2.3 times the
+# cubic transfer's error (V/c = 0.05; order 1.66 and 1.54 over 16..128)
+VARYING_LINEAR_RATIO_MIN = 1.6
+# |N - T0| over the run against EA w_x^2 / 2 at the bump's steepest slope (1.1e-3 N, the
+# stretch of the transverse motion): measured up to 1.45 times it (the axial waves the
+# stretch excites)
+VARYING_TENSION_FACTOR = 2.0

@@ -172,3 +172,83 @@ def test_mathieu_tongue_against_floquet():
         assert ex.mathieu_growth_rate(w1, eps, Om) == 0.0
     for Om in (lo + 0.1 * (hi - lo), hi - 0.1 * (hi - lo)):
         assert ex.mathieu_multiplier(w1, eps, Om) > 1.0 + 1e-4
+
+
+# ------------------------------------------- translating string of varying length (5.13)
+
+
+def _bump(L, A=1e-4):
+    return lambda X: A * np.sin(np.pi * np.asarray(X) / L) ** 4
+
+
+def test_varying_length_transverse_is_the_standing_wave_at_fixed_length():
+    """V = 0: from a mode's displacement, w = sin(k X) cos(k c t); from its velocity,
+    w = sin(k X) sin(k c t) / (k c), over 60 transits (each a dozen mappings)."""
+    import planar_tolerances as tol
+
+    c, L = 126.0, 10.0
+    k = 3.0 * math.pi / L
+    X = np.linspace(0.0, L, 13)
+    disp = ex.VaryingLengthTransverse(c=c, b=lambda t: L, w0=lambda x: np.sin(k * x))
+    vel = ex.VaryingLengthTransverse(
+        c=c, b=lambda t: L, w0=lambda x: 0.0 * x, v0=lambda x: np.sin(k * x)
+    )
+    for t in (0.0, 0.0131, 0.21, 60 * L / c + 0.003):
+        assert np.abs(disp.w(X, t) - np.sin(k * X) * np.cos(k * c * t)).max() < tol.VARYING_ROUNDOFF
+        assert np.abs(
+            vel.w(X, t) - np.sin(k * X) * np.sin(k * c * t) / (k * c)
+        ).max() < tol.VARYING_ROUNDOFF / (k * c)
+
+
+def _residuals(ref, V, dV, c, t, d):
+    """|w_tt + 2 V w_xt + V^2 w_xx + V' w_x - c^2 w_xx| with and without the V' w_x term,
+    and the scale |c^2 w_xx|, at interior points, by central differences (steps d, d/c)."""
+    x = np.linspace(0.5, ref.b(t) - 0.5, 11)
+    ht = d / c
+    f = ref.w_fixed
+    wtt = (f(x, t + ht) - 2 * f(x, t) + f(x, t - ht)) / ht**2
+    wxx = (f(x + d, t) - 2 * f(x, t) + f(x - d, t)) / d**2
+    wx = (f(x + d, t) - f(x - d, t)) / (2 * d)
+    wxt = (f(x + d, t + ht) - f(x + d, t - ht) - f(x - d, t + ht) + f(x - d, t - ht)) / (4 * d * ht)
+    base = wtt + 2 * V * wxt + V * V * wxx - c * c * wxx
+    scale = np.abs(c * c * wxx).max()
+    return np.abs(base + dV * wx).max() / scale, np.abs(base).max() / scale
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0], ids=["extension", "retraction"])
+def test_varying_length_transverse_solves_the_translating_string(sign):
+    """In the frame of the tangent point (x from it, the material moving at V = b'(t)),
+    w_tt + 2 V w_xt + V^2 w_xx + V' w_x = c^2 w_xx, by finite differences of the reference,
+    on a length law whose speed changes (0.08 c to -0.016 c); without the V' w_x term the
+    residual is three orders larger. With the boundary values (zero at both ends) and the
+    initial ones (the bump, at rest) this is the whole initial-boundary value problem,
+    whose solution is unique."""
+    import planar_tolerances as tol
+
+    c, L, V0, T = 126.0, 10.0, 0.08 * 126.0, 0.3
+    acc = -1.2 * V0 / T
+
+    def b(t):
+        return L + sign * (V0 * t + 0.5 * acc * t * t)
+
+    ref = ex.VaryingLengthTransverse(c=c, b=b, w0=_bump(L))
+    for t in (0.05, 0.17, 0.29):  # 0.6 .. 3.7 transits
+        with_term, without = _residuals(ref, sign * (V0 + acc * t), sign * acc, c, t, 1e-3)
+        assert with_term < tol.VARYING_RESIDUAL_RTOL, (t, with_term)
+        assert without > 100 * tol.VARYING_RESIDUAL_RTOL, (t, without)
+        ends = ref.w_fixed(np.array([0.0, b(t)]), t)
+        assert np.abs(ends).max() < tol.VARYING_ROUNDOFF * 1e-4
+    X = np.linspace(0.0, L, 21)
+    assert np.abs(ref.w(X, 0.0) - _bump(L)(X)).max() < tol.VARYING_ROUNDOFF * 1e-4
+    # the material velocity at t = 0 (X fixed): zero; one-sided, second order: O(dt^2
+    # w_ttt) ~ 4e-10 m/s against the bump's velocity scale c (4 pi / L) A = 0.016 m/s
+    dt = 1e-6
+    rate = (-3 * ref.w(X, 0.0) + 4 * ref.w(X, dt) - ref.w(X, 2 * dt)) / (2 * dt)
+    assert np.abs(rate).max() < 1e-6 * c * 4 * math.pi / L * 1e-4
+
+
+def test_varying_length_transverse_refuses_bad_data():
+    with pytest.raises(ValueError, match=r"^c = -1\.0: must be a finite wave speed > 0"):
+        ex.VaryingLengthTransverse(c=-1.0, b=lambda t: 1.0, w0=_bump(1.0))
+    with pytest.raises(ValueError, match=r"^b\(0\) = 0\.0: the span's length at t = 0"):
+        ex.VaryingLengthTransverse(c=1.0, b=lambda t: 0.0 * t, w0=_bump(1.0))

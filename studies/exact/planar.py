@@ -21,12 +21,17 @@ Contents
 * :func:`irvine_lambda2`, :func:`irvine_symmetric_root`: Irvine & Caughey's symmetric
   in-plane modes of a shallow sagged cable;
 * :func:`mathieu_tongue`, :func:`mathieu_growth_rate`, :func:`mathieu_multiplier`: the
-  first instability tongue of a string whose tension is modulated at Omega near 2 omega_1.
+  first instability tongue of a string whose tension is modulated at Omega near 2 omega_1;
+* :class:`VaryingLengthTransverse`: the transverse waves of a translating string whose
+  length varies by a prescribed law, from a given initial displacement and velocity
+  (d'Alembert with the recursive mapping of the moving boundary, W.D. Zhu and N.A. Zheng
+  2008; docs/theory.md, 5.13).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,6 +52,7 @@ __all__ = [
     "mathieu_tongue",
     "mathieu_growth_rate",
     "mathieu_multiplier",
+    "VaryingLengthTransverse",
 ]
 
 
@@ -455,3 +461,96 @@ def mathieu_multiplier(omega1: float, eps: float, Omega: float) -> float:
     )
     Mono = sol.y[:, -1].reshape(2, 2).T
     return float(np.max(np.abs(np.linalg.eigvals(Mono))))
+
+
+# ------------------------------------------------------ translating string of varying length
+
+
+@dataclass(frozen=True, kw_only=True)
+class VaryingLengthTransverse:
+    """Transverse waves of a translating string of varying length, exactly (docs/theory.md,
+    5.13).
+
+    The span runs from a body, a material point of the cable (``X = 0``), to a tangent
+    point fixed in space (``X = b(t)``, the span's length), where material enters or
+    leaves; X is the material coordinate measured from the body, w the transverse
+    displacement of the material, zero at both ends. In the material frame the string is
+    ``w_tt = c^2 w_XX`` (constant tension); in the frame of the tangent point, with x from
+    it and the material moving at ``V = b'(t)`` away from it, ``X = b(t) - x`` gives
+    ``w_tt + 2 V w_xt + V^2 w_xx + V' w_x = c^2 w_xx`` (:meth:`w_fixed`). d'Alembert with
+    the body's end, ``w = phi(t - X/c) - phi(t + X/c)``; the initial displacement ``w0``
+    and material velocity ``v0`` give phi on ``[-b(0)/c, b(0)/c]``,
+
+        phi(+s) = -(w0(c s) + I(c s) / c) / 2,   phi(-s) = (w0(c s) - I(c s) / c) / 2,
+
+    ``I(X) = int_0^X v0``, ``0 <= s <= b(0)/c``; the moving end gives the recursive mapping
+    of W.D. Zhu and N.A. Zheng (J. Appl. Mech. 75, 2008),
+
+        phi(t + b(t)/c) = phi(t - b(t)/c),
+
+    each argument beyond ``b(0)/c`` stepping back by ``2 b / c`` (bisection for the one
+    ``t`` with ``t + b(t)/c = s``: ``|b'| < c``) until it falls in the initial interval.
+    The initial data should vanish at both ends with their first derivatives (and
+    ``v0 + b'(0) w0' = 0`` at ``X = b(0)``), or phi has a kink that travels.
+
+    Parameters
+    ----------
+    c : float
+        Transverse wave speed ``sqrt(T / mu)``, m/s.
+    b : callable
+        The span's length (m) as a function of t (s), ``b(0) > 0``, ``|b'| < c``.
+    w0, v0 : callable
+        Initial displacement (m) and material velocity (m/s) of X (m) on ``[0, b(0)]``,
+        vectorised over numpy arrays; ``v0 = None`` starts the string at rest.
+    """
+
+    c: float
+    b: Callable[[float], float]
+    w0: Callable[[np.ndarray], np.ndarray]
+    v0: Callable[[np.ndarray], np.ndarray] | None = None
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.c) and self.c > 0.0):
+            raise ValueError(f"c = {self.c!r}: must be a finite wave speed > 0 (m/s)")
+        if not self.b(0.0) > 0.0:
+            raise ValueError(f"b(0) = {self.b(0.0)!r}: the span's length at t = 0 must be > 0")
+
+    def _initial(self, s: float) -> float:
+        """phi on the initial interval ``|s| <= b(0)/c``, m."""
+        X = abs(s) * self.c
+        w = float(self.w0(np.array([X]))[0])
+        moved = 0.0
+        if self.v0 is not None and X > 0.0:
+            # composite 16-point Gauss-Legendre on panels of at most b(0)/32: round-off for
+            # initial data that vary on the scale of the span (quad's error estimate
+            # fails on integrals that cancel, as over a whole wavelength)
+            panels = max(1, math.ceil(32.0 * X / self.b(0.0)))
+            y, wq = np.polynomial.legendre.leggauss(16)
+            edges = np.linspace(0.0, X, panels + 1)
+            half = 0.5 * np.diff(edges)
+            nodes = (0.5 * (edges[:-1] + edges[1:]))[:, None] + half[:, None] * y
+            moved = float((half[:, None] * wq * self.v0(nodes)).sum()) / self.c
+        return -0.5 * (w + moved) if s >= 0.0 else 0.5 * (w - moved)
+
+    def phi(self, s: float) -> float:
+        """The wave function at argument s (s), m."""
+        from scipy.optimize import brentq
+
+        c, b0 = self.c, self.b(0.0)
+        while s > b0 / c:  # phi(s) = phi(t - b/c) with t + b(t)/c = s
+            t = brentq(lambda t, s=s: t + self.b(t) / c - s, 0.0, s, xtol=1e-15, rtol=1e-15)
+            s = t - self.b(t) / c
+        return self._initial(s)
+
+    def w(self, X: np.ndarray, t: float) -> np.ndarray:
+        """Transverse displacement (m) at material coordinates X (m, from the body) and
+        time t (s), ``0 <= X <= b(t)``."""
+        X = np.asarray(X, dtype=float)
+        c = self.c
+        out = [self.phi(t - x / c) - self.phi(t + x / c) for x in X.ravel()]
+        return np.array(out).reshape(X.shape)
+
+    def w_fixed(self, x: np.ndarray, t: float) -> np.ndarray:
+        """The same field (m) at x (m) from the tangent point, fixed in space: ``X = b(t) -
+        x``."""
+        return self.w(self.b(t) - np.asarray(x, dtype=float), t)
