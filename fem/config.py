@@ -855,7 +855,10 @@ class Span:
 
     ``start_sign``/``end_sign``: +1 if the body's positive displacement (a mass's
     coordinate, a carriage's outward motion) points along the span axis (start -> end),
-    -1 if against it. ``start_wrap``/``end_wrap`` (pulleys): +1 if a positive wheel
+    -1 if against it; on the axial cable any number in [-1, 1], the cosine of the angle
+    between the body's direction of motion and the span axis (a carriage that moves at an
+    angle to the span changes its length by that fraction of its travel, to first order:
+    docs/theory.md 3.7). ``start_wrap``/``end_wrap`` (pulleys): +1 if a positive wheel
     rotation moves the cable at that end along the span axis, -1 if against.
     """
 
@@ -864,8 +867,10 @@ class Span:
     end: str
     length: float  # m, length under pretension
     elements: int = 0  # 0: from the mesh section
-    start_sign: int = 1
-    end_sign: int = 1
+    # the cosine of the angle between the body's positive motion and the span axis, in
+    # [-1, 1] (+-1: along the axis; the planar cable takes +-1 only)
+    start_sign: float = 1.0
+    end_sign: float = 1.0
     start_wrap: int = 1
     end_wrap: int = 1
     angle: float = 0.0  # rad, planar cable: direction start -> end, counterclockwise from +x
@@ -887,7 +892,15 @@ class Span:
             self.elements,
             "0 (use mesh settings) or >= 2",
         )
-        for n in ("start_sign", "end_sign", "start_wrap", "end_wrap"):
+        for n in ("start_sign", "end_sign"):
+            _check(
+                -1.0 <= getattr(self, n) <= 1.0,
+                n,
+                getattr(self, n),
+                "in [-1, 1]: the cosine of the angle between the body's positive motion and "
+                "the span axis (+1 along it, -1 against it)",
+            )
+        for n in ("start_wrap", "end_wrap"):
             _check(getattr(self, n) in (-1, 1), n, getattr(self, n), "+1 or -1")
         _check_name(self)
         _check(
@@ -1206,6 +1219,17 @@ def _across_rules(cfg: Config) -> None:
                     getattr(s, end),
                     f"one of the body names {quoted(names)}",
                 )
+        if cfg.cable.kinematics == "planar":
+            for i, s in enumerate(cfg.spans):
+                for n in ("start_sign", "end_sign"):
+                    _check(
+                        getattr(s, n) in (-1.0, 1.0),
+                        f"spans[{i}].{n}",
+                        getattr(s, n),
+                        "+1 or -1 with cable.kinematics = 'planar' (its bodies move along "
+                        "their spans; a coefficient between is the axial cable's: the planar "
+                        "span end would also move across the span)",
+                    )
         for i, b in enumerate(cfg.bodies):
             _check(
                 b.force_amplitude == 0.0 or cfg.cable.kinematics == "planar",

@@ -7,6 +7,9 @@ An input is a column of values against times, for one body and one kind:
 * ``torque`` (N m) on a wheel, in its positive sense;
 * ``speed``: the body's velocity prescribed, m/s for a mass, rad/s for a wheel (its
   angular speed; a wheel's carriage stays free);
+* ``carriage_speed``: a wheel's carriage's velocity prescribed, m/s along its own
+  coordinate (a winch that moves the carriage: issue 26's depth-adjustment pulleys); the
+  wheel turns freely, and a wheel takes both laws;
 * ``length``: a drum's free span length prescribed, m (issue 26): converted here into the
   drum's speed law (:func:`length_to_speed`), which is then prescribed as ``speed`` is.
 
@@ -42,7 +45,9 @@ __all__ = [
     "length_to_speed",
 ]
 
-KINDS = ("force", "torque", "speed", "length")
+KINDS = ("force", "torque", "speed", "carriage_speed", "length")
+# the kinds whose column is a prescribed velocity (a DOF eliminated: fem.history.constrain)
+MOTION_KINDS = ("speed", "carriage_speed")
 KEY = "load.history"
 # the constraint's mass term relative to its damping term (fem.history.constrain): it
 # moves the law by this time times an acceleration, far below any solver tolerance
@@ -182,6 +187,8 @@ def body_dofs(bodies) -> dict[str, dict[str, str]]:
         d: dict[str, str] = {}
         if b.kind == "mass" or (b.kind == "pulley" and b.mass > 0.0):
             d["force"] = "x"
+        if b.kind == "pulley" and b.mass > 0.0:
+            d["carriage_speed"] = "x"
         if b.kind == "pulley":
             d["torque"] = "theta"
             d["speed"] = "theta"
@@ -207,6 +214,17 @@ def check_column(col: Column, bodies, key: str) -> str:
             raise ValueError(
                 f"{key}: column {col.name!r}: body {col.body!r} is no drum (a length law is "
                 "a drum's: a pulley with stored_length > 0 on one span)"
+            )
+        if col.kind == "carriage_speed":
+            why = {
+                "anchor": "an anchor does not move",
+                "mass": "a mass has no carriage: its own speed is the kind 'speed'",
+                "pulley": "a wheel on a fixed axle (mass = 0) has no carriage: give the "
+                "pulley a carriage mass > 0",
+            }[kind]
+            raise ValueError(
+                f"{key}: column {col.name!r}: body {col.body!r} cannot take a carriage "
+                f"speed ({why})"
             )
         why = {
             "anchor": "an anchor does not move",
@@ -239,7 +257,7 @@ def check_config(cfg, bodies) -> list[Column]:
                 f"{KEY}: columns {col.name!r} and '{col.body}.speed': a drum takes a speed "
                 "law or a length law, not both"
             )
-        if col.kind in ("speed", "length"):
+        if col.kind in ("speed", "carriage_speed", "length"):
             if cfg.drive.active:
                 raise ValueError(
                     f"{KEY}: column {col.name!r}: a prescribed speed with a drive controller "
@@ -364,7 +382,7 @@ class Inputs:
         self.dofs[col.name] = int(self.body_dof[col.body][dof])
 
     def _split(self, motion: bool) -> list[Column]:
-        return [c for c in self.columns.values() if (c.kind == "speed") == motion]
+        return [c for c in self.columns.values() if (c.kind in MOTION_KINDS) == motion]
 
     @property
     def motion_columns(self) -> list[Column]:
@@ -423,7 +441,7 @@ class Inputs:
 
         out = []
         for c in self.motion_columns:
-            wheel = body_dofs(self.bodies)[c.body]["speed"] == "theta"
+            wheel = body_dofs(self.bodies)[c.body][c.kind] == "theta"
             what, unit = ("torque", "N m") if wheel else ("force", "N")
             out.append(
                 Field(f"{c.body}/reaction_{what}", unit, f"{what} that holds the prescribed speed")

@@ -117,7 +117,8 @@ def run_figure(run: RunData, title: str = "") -> tuple[Figure, list[str]]:
     position and velocity (a custom system), else every pulley's rate; each span's tension
     (its mean over the elements, the band between its smallest and largest) and its
     elongation; a drum's free and stored lengths and the energy flux through its tangent
-    point (issue 26).  Below them, for the planar cable, the spans' shapes (node heights y
+    point (issue 26); every carriage's travel when one is on a prescribed speed (a winch,
+    issue 26).  Below them, for the planar cable, the spans' shapes (node heights y
     against x) at :data:`SHAPE_TIMES` times; they need the per-node records
     (``output.fields = "full"``, the default): without them the panel is left out and a
     note says so.
@@ -159,6 +160,11 @@ def run_figure(run: RunData, title: str = "") -> tuple[Figure, list[str]]:
         panels.append(("drum lengths", "length [m]", lengths))
         flux = [(f"{g}/energy_flux", g) for g in drums if f"{g}/energy_flux" in d]
         panels.append(("energy flux through the drum", "power [W]", flux))
+    # a carriage on a prescribed speed (a winch: <body>.carriage_speed, issue 26): every
+    # carriage's travel, the winch's and the tensioners' take-up of the length it moves
+    if _groups_with(d, "carriage", "reaction_force"):
+        carriages = [(f"{g}/carriage", g) for g in _groups_with(d, "carriage")]
+        panels.append(("carriages", "carriage travel [m]", carriages))
     # the drive wheel's traction (drive.friction, issue 25): its slip and its tension ratio
     wheels = [k.split("/")[0] for k in d if k.endswith("/traction/slip_velocity")]
     for w in wheels:

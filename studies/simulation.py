@@ -212,8 +212,10 @@ class Simulation:
     def set_history(self, body: str, kind: str, times, values) -> None:
         """Apply a tabulated input on ``body`` from now on: ``kind`` ``"force"`` (N) or
         ``"torque"`` (N m), added to the configuration's loads and to :meth:`set_force`'s,
-        or ``"speed"`` (the body's speed prescribed, as :meth:`prescribe`), or ``"length"``
-        (a drum's free length, as :meth:`prescribe_length`).
+        or ``"speed"`` (the body's speed prescribed, as :meth:`prescribe`), or
+        ``"carriage_speed"`` (a wheel's carriage's speed, as ``prescribe(body,
+        carriage_speed=...)``), or ``"length"`` (a drum's free length, as
+        :meth:`prescribe_length`).
 
         ``times`` (s, strictly increasing) and ``values`` (1-D, one per time) are
         interpolated linearly inside the compiled loop, and must cover the rest of the
@@ -225,6 +227,9 @@ class Simulation:
         if kind == "speed":
             self.prescribe(body, speed=(times, values))
             return
+        if kind == "carriage_speed":
+            self.prescribe(body, carriage_speed=(times, values))
+            return
         if kind == "length":
             self.prescribe_length(body, (times, values))
             return
@@ -232,7 +237,8 @@ class Simulation:
         self._inputs_of(key)
         if kind not in ("force", "torque"):
             raise ValueError(
-                f"{key}: kind = {kind!r}: must be 'force', 'torque', 'speed' or 'length'"
+                f"{key}: kind = {kind!r}: must be 'force', 'torque', 'speed', "
+                "'carriage_speed' or 'length'"
             )
         t = np.array(times, dtype=float)
         v = np.array(values, dtype=float)
@@ -242,23 +248,31 @@ class Simulation:
         self.model.inputs.put(Column(body, kind, t, v), key)
         self.model.refresh_inputs()
 
-    def prescribe(self, body: str, *, speed) -> None:
+    def prescribe(self, body: str, *, speed=None, carriage_speed=None) -> None:
         """Move ``body`` on a given speed law: a mass's velocity (m/s) or a wheel's angular
-        speed (rad/s), from the start of the run.
+        speed (rad/s) with ``speed``, a wheel's carriage's velocity along its coordinate
+        (m/s; a winch on the carriage, issue 26) with ``carriage_speed``, from the start of
+        the run. One of the two per call; a wheel may take both, in two calls.
 
-        ``speed`` is a number (held), a callable of t (s) sampled at every step (linear in
+        The law is a number (held), a callable of t (s) sampled at every step (linear in
         between), or a pair (times, values) covering the run. The body's DOF is
         eliminated from the Newton system, so the law holds to round-off at every step
         (docs/theory.md, section 4.4); the force or torque that holds it is the record
-        channel ``<body>/reaction_force`` or ``<body>/reaction_torque`` and its work is in
-        the energy audit's applied-force term. Only before the first step: the run starts
-        on the law.
+        channel ``<body>/reaction_force`` (a mass, a carriage) or
+        ``<body>/reaction_torque`` (a wheel's rotation) and its work is in the energy
+        audit's applied-force term. Only before the first step: the run starts on the law.
         """
         from fem.inputs import law_column
 
-        key = f"prescribe({body!r}, speed=...)"
+        if (speed is None) == (carriage_speed is None):
+            raise ValueError(
+                f"prescribe({body!r}, ...): give one of speed=... (the body's own speed) "
+                "and carriage_speed=... (a wheel's carriage's)"
+            )
+        kind, law = ("speed", speed) if speed is not None else ("carriage_speed", carriage_speed)
+        key = f"prescribe({body!r}, {kind}=...)"
         self._before_start(key)
-        col = law_column(body, "speed", speed, self.settings.t0, self.t_end, self.dt, key)
+        col = law_column(body, kind, law, self.settings.t0, self.t_end, self.dt, key)
         self._prescribe(col, key)
 
     def prescribe_length(self, drum: str, length) -> None:

@@ -362,9 +362,8 @@ def test_prescribe_is_refused_after_the_start_and_on_bodies_that_cannot_move():
     tip = Simulation(_tip())
     with pytest.raises(ValueError, match="'ground' cannot take it \\(an anchor does not move"):
         tip.prescribe("ground", speed=0.0)
-    with pytest.raises(
-        ValueError, match="kind = 'push': must be 'force', 'torque', 'speed' or 'length'"
-    ):
+    kinds = "'force', 'torque', 'speed', 'carriage_speed' or 'length'"
+    with pytest.raises(ValueError, match=f"kind = 'push': must be {kinds}"):
         tip.set_history("tip", "push", [0.0, 1.0], [0.0, 0.0])
 
 

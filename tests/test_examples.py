@@ -14,7 +14,11 @@ EXAMPLES = sorted(Path("data/examples").glob("*.toml"))
 
 # 20 steps of an example judge its audit on the start alone: the drum example (0.01 m/s,
 # no pretension) has 4e-7 J of energy then, and HHT's dissipation of the start transient is
-# 2.5e-3 of it (2e-6 over its full run); its own bound below is absolute
+# 2.5e-3 of it (2e-6 over its full run); its own bound below is absolute. The scale also
+# holds the strain energy the pretension stores, T0^2 L / (2 EA), as the run's own audit
+# judges it (studies.run._judge_audit): the audit's strain terms are differences of it. The
+# tank's loop (tank_depth, the paper's rope at 3500 N over 81 m) stores 366 J, and its first
+# 20 steps leave 3.1e-6 J (8.5e-9 of it; the paper's own towing loop leaves 3.1e-6 J too)
 @pytest.mark.filterwarnings("ignore::studies.run.AuditWarning")
 @pytest.mark.parametrize("path", EXAMPLES, ids=[p.stem for p in EXAMPLES])
 def test_example_runs(path):
@@ -24,7 +28,9 @@ def test_example_runs(path):
     # the energy audit closes on every example that keeps one (quadrature error only)
     if cfg.output.energy_audit:
         s = res.summary
-        assert abs(s["audit_residual"]) <= 1e-6 * max(1.0, s["audit_input_work"])
+        length = sum(sp.length for sp in cfg.spans)
+        stored = cfg.cable.pretension**2 * length / (2.0 * cfg.cable.EA)
+        assert abs(s["audit_residual"]) <= 1e-6 * max(1.0, s["audit_input_work"], stored)
 
 
 def test_elevator_follows_the_profile():
