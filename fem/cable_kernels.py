@@ -188,7 +188,7 @@ def audit_terms(m, t, q, v, energy, power):
             L = _node_S(m, n0 + Ns, q) - _node_S(m, n0, q)
             dL = 0.0
             for nd in (n0, n0 + Ns):
-                for k in range(2):
+                for k in range(m.node_dof.shape[1]):
                     dof = m.node_dof[nd, k]
                     if dof >= 0:
                         dL += (m.node_s[nd, k] * v[dof]) * (1.0 if nd != n0 else -1.0)
@@ -243,14 +243,10 @@ def _arc_tensions(m, q, v):
 
 @njit(cache=True, _nrt=False)
 def _traction_forces(m, q, v, a, f_int, K, C, M, Ma, matrices):
-    """The friction wheel's forces (and, with ``matrices``, its stiffness), and the arc's
-    elements when it is distributed; returns their smallest h (inf: none)."""
+    """The distributed arc's elements and contacts (with ``matrices``, their stiffness);
+    returns the elements' smallest h.  (The lumped element is settled in :func:`evaluate`,
+    once every other force is in.)"""
     d = m.traction
-    if d.on == 1:
-        Na, Nb = _wheel_tensions(m, q, v)
-        if traction.forces(d, q, v, Na, Nb, f_int) and matrices:
-            traction.stiffness(d, K)
-        return np.inf
     hmin = np.inf
     for e in range(d.arc_e[0], d.arc_e[1]):
         if matrices:
@@ -316,7 +312,7 @@ def _node_kin(m, n, q, v):
     du = 0.0
     S = m.node_s0[n]
     dS = 0.0
-    for k in range(2):
+    for k in range(m.node_dof.shape[1]):
         d = m.node_dof[n, k]
         if d >= 0:
             u += m.node_u[n, k] * q[d]
@@ -361,25 +357,31 @@ def _assemble_element(m, e, q, v, f_int, K, C, M):
         return h
     N, _ = kernels.tension(eps, deps, EA, etaA, T0, slack)
     taut = N > 0.0 or not slack
-    dofs = (m.node_dof[i, 0], m.node_dof[i, 1], m.node_dof[j, 0], m.node_dof[j, 1])
-    g = (m.node_u[i, 0], m.node_u[i, 1], m.node_u[j, 0], m.node_u[j, 1])
+    # the element's local slots: node i's columns of the maps, then node j's (two each; three
+    # at the lumped friction wheel's tangent points: carriage, angle, slip)
+    nc = m.node_dof.shape[1]
     ce = etaA / h
     ke = EA / h - ce * dh / h
     mh = mu * h
-    for a in range(4):
-        if dofs[a] < 0:
+    for a in range(2 * nc):
+        na, ka = (i, a) if a < nc else (j, a - nc)
+        da = m.node_dof[na, ka]
+        if da < 0:
             continue
-        ba = g[a] if a >= 2 else -g[a]
-        f_int[dofs[a]] += N * ba
-        for c in range(4):
-            p = m.scatter[e, 4 * a + c]
+        ga = m.node_u[na, ka]
+        ba = ga if a >= nc else -ga
+        f_int[da] += N * ba
+        for c in range(2 * nc):
+            p = m.scatter[e, 2 * nc * a + c]
             if p < 0:
                 continue
-            bc = g[c] if c >= 2 else -g[c]
+            nb, kb = (i, c) if c < nc else (j, c - nc)
+            gc = m.node_u[nb, kb]
+            bc = gc if c >= nc else -gc
             if taut:
                 K[p] += ke * ba * bc
                 C[p] += ce * ba * bc
-            M[p] += mh * (w if (a < 2) == (c < 2) else o) * g[a] * g[c]
+            M[p] += mh * (w if (a < nc) == (c < nc) else o) * ga * gc
     return h
 
 
@@ -448,7 +450,7 @@ def _assemble(m, t, q, v, a, f_int, f_ext, Ma, K, C, M):
                 M[m.diag_pos[d0 + k]] += mu * L / (Ns - 1)
                 Ma[d0 + k] += mu * L / (Ns - 1) * a[d0 + k]
     _body_terms(m, t, q, v, f_int, f_ext)
-    if m.traction.on:
+    if m.traction.on == 2:
         hmin = min(hmin, _traction_forces(m, q, v, a, f_int, K, C, M, Ma, True))
     for i in range(m.n_body):
         p = m.diag_pos[i]
@@ -469,7 +471,7 @@ def _element_Ma(m, e, h, a, Ma):
     aj, _, _, _ = _node_kin(m, j, a, a)
     mi = mu * h * (w * ai + o * aj)
     mj = mu * h * (o * ai + w * aj)
-    for k in range(2):
+    for k in range(m.node_dof.shape[1]):
         di, dj = m.node_dof[i, k], m.node_dof[j, k]
         if di >= 0:
             Ma[di] += m.node_u[i, k] * mi
@@ -484,7 +486,7 @@ def _forces_element(m, e, q, v, a, f_int, Ma):
     slack = m.par[4] > 0.0
     i, j, h, dh, eps, deps, _, _ = _element(m, e, q, v)
     N, _ = kernels.tension(eps, deps, EA, etaA, T0, slack)
-    for k in range(2):
+    for k in range(m.node_dof.shape[1]):
         di, dj = m.node_dof[i, k], m.node_dof[j, k]
         if di >= 0:
             f_int[di] -= N * m.node_u[i, k]
@@ -528,7 +530,7 @@ def _forces_light(m, t, q, v, a, f_int, f_ext, Ma):
             for k in range(Ns - 1):
                 Ma[d0 + k] += mu * L / (Ns - 1) * a[d0 + k]
     _body_terms(m, t, q, v, f_int, f_ext)
-    if m.traction.on:
+    if m.traction.on == 2:
         hmin = min(hmin, _traction_forces(m, q, v, a, f_int, f_int, f_int, f_int, Ma, False))
     for i in range(m.n_body):
         Ma[i] += m.m_diag[i] * a[i]
@@ -596,7 +598,7 @@ def _remesh_one(m, s, q, v, a, ev_rows, n_ev, step, h_first, h_last, h_nom):
 def _node_S(m, n, q):
     """Reference coordinate of node n."""
     S = m.node_s0[n]
-    for k in range(2):
+    for k in range(m.node_dof.shape[1]):
         d = m.node_dof[n, k]
         if d >= 0:
             S += m.node_s[n, k] * q[d]
@@ -607,6 +609,9 @@ def _node_S(m, n, q):
 
 EVENT_WIDTH = 9  # step, span, h_first, h_mid, h_last, h_new, P_before, P_after, dv
 DOMAIN = 2  # evaluate's status when an element reached zero reference length
+# evaluate's status when the lumped contact's active set changed in an evaluation without
+# matrices (the loop treats every nonzero status as a failed attempt: solvers.hht.advance)
+SET_CHANGED = 1
 
 
 @njit(cache=True, _nrt=False)
@@ -618,9 +623,17 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
     else:
         hmin = _forces_light(m, t, q, v, a, f_int, f_ext, Ma)
     hoist.add_loads(m, q, f_ext)
+    changed = 0
+    if m.traction.on == 1:  # the lumped contact: its reaction needs every force on g
+        Na, Nb = _wheel_tensions(m, q, v)
+        changed = traction.settle(m.traction, t, v, a, Na, Nb, f_int, f_ext, Ma, K, C, M, matrices)
     # last: the elimination of prescribed speeds takes the reaction from every force
     history.constrain(m.motion, t, v, a, f_int, f_ext, Ma, K, C, M, matrices)
-    return DOMAIN if hmin <= 0.0 or hoist.out_of_rope(m, q) else 0
+    if hmin <= 0.0 or hoist.out_of_rope(m, q):
+        return DOMAIN
+    # the contact's active set changed under a factorisation of the other one: the
+    # step is retried with full Newton (solvers.hht.advance), the new set kept
+    return SET_CHANGED if changed else 0
 
 
 @njit(cache=True, _nrt=False)
@@ -635,9 +648,8 @@ def after_step(m, t, q, v, a, events, n_ev, step, restart):
     """The drive's controller samples (fem.drive); then remesh the spans whose wheel-side
     element left the band (:func:`_remesh`)."""
     drive.after_step(m.drive, t, q, v, a, step, restart)
-    if m.traction.on == 1:  # before the remesh: the slip of the accepted step
-        Na, Nb = _wheel_tensions(m, q, v)
-        traction.commit(m.traction, q, v, Na, Nb)
+    if m.traction.on == 1:  # before the remesh: the active set of the accepted step
+        traction.commit(m.traction, v, a, restart)
     elif m.traction.on == 2:
         _arc_tensions(m, q, v)
         traction.arc_commit(m.traction, q, v)

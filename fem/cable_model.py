@@ -54,14 +54,14 @@ POWER_NAMES = ("torque", "applied_force", "body_damping", "drag", "cable_damping
 
 # with drive.friction: the audit's friction power (fem.traction.power), after the others
 FRICTION_POWER = "friction"
-# The stick stiffness k_t of the friction contact when drive.stick_stiffness = 0: this
-# times the stiffness the arc's material has of its own in one step, A = EA / h_min +
-# mu h_min / (beta dt^2) (an end element and its mass; h_min the shortest element of the
-# initial mesh).  Newton's active set (stick or slide, from the trial force) cycles
-# between sliding one way and the other when k_t >> A: its slide tangent lacks k_t, and a
-# step from one side of the stick zone lands beyond the other (docs/theory.md, 3.9;
-# measured at 4 elements per span: k_t = 1.7 A converges through a slip reversal, 17 A
-# fails).  The results converge to the no-slip model at first order in 1 / k_t.
+# The distributed arc's stick stiffness k_t per node when drive.stick_stiffness = 0: this
+# times the stiffness a node has of its own in one step, EA / l + mu l / (beta dt^2) (an
+# arc element of length l and its mass).  Newton's active set (stick or slide, from the
+# trial force) cycles between sliding one way and the other when k_t is far above it: the
+# slide tangent lacks k_t, and a step from one side of the stick zone lands beyond the
+# other (docs/theory.md, 3.9; measured on the lumped element before its stick became
+# exact, at 4 elements per span: 1.7 times converged through a slip reversal, 17 failed).
+# The lumped element (mesh.elements_on_wheel = 1) has no k_t: its stick is exact.
 STICK_STIFFNESS_FACTOR = 1.0
 
 # (diagonal, off-diagonal) weights of the element mass matrix mu h [[w, o], [o, w]]
@@ -134,27 +134,30 @@ class CableModel:
                 names.append(f"{b.name}.theta")
             self.body_dof[b.name] = d
         by_name = {b.name: b for b in bodies}
-        # drive.friction: the material on the wheel's arc gets a DOF of its own (its
-        # displacement, m), which the two tangent points follow instead of r theta
+        # drive.friction: the arc's material gets a DOF of its own, its slip g over the
+        # rim (m), which the two tangent points follow besides r theta (docs/theory.md 3.9)
         self.friction_wheel = friction_wheel(cfg)
-        self.material_dof = -1
+        self.slip_dof = -1
         wheel_elems: list[int] = []
         # mesh.elements_on_wheel > 1: the distributed arc, n elements between n + 1 nodes
         # fixed on the wheel (Eulerian), each with the DOF of the material passing it
         self.n_arc = cfg.mesh.elements_on_wheel if self.friction_wheel is not None else 0
         self.arc_dofs: list[int] = []
         if self.friction_wheel is not None and self.n_arc == 1:
-            self.material_dof = len(names)
-            names.append(f"{self.friction_wheel[0]}.material")
+            self.slip_dof = len(names)
+            names.append(f"{self.friction_wheel[0]}.slip")
         elif self.friction_wheel is not None:
             self.arc_dofs = list(range(len(names), len(names) + self.n_arc + 1))
             names += [f"{self.friction_wheel[0]}.arc.{j}" for j in range(self.n_arc + 1)]
 
         n_nodes = sum(elements_of(s, cfg) + 1 for s in spans)
         n_nodes += self.n_arc + 1 if self.arc_dofs else 0
-        node_dof = -np.ones((n_nodes, 2), dtype=np.int64)
-        node_u = np.zeros((n_nodes, 2))
-        node_s = np.zeros((n_nodes, 2))
+        # the nodes' maps name two DOFs, three at the lumped friction wheel's tangent
+        # points (carriage, angle, slip)
+        width = 3 if self.slip_dof >= 0 else 2
+        node_dof = -np.ones((n_nodes, width), dtype=np.int64)
+        node_u = np.zeros((n_nodes, width))
+        node_s = np.zeros((n_nodes, width))
         node_s0 = np.zeros(n_nodes)
         elem = []
         self.spans: list[_SpanMesh] = []
@@ -175,20 +178,22 @@ class CableModel:
                 b, bd = by_name[body_name], self.body_dof[body_name]
                 moving.append(span_end_axial(node_dof, node_u, node_s, node, b, bd, sign, wrap))
                 if self.friction_wheel is not None and body_name == self.friction_wheel[0]:
+                    wheel_elems.append(len(elem) + (0 if node == nodes[0] else N - 1))
+                    if not self.arc_dofs:  # u = s x_c + w (r theta + g), S = S0 - w (r theta + g)
+                        node_dof[node, 2] = self.slip_dof
+                        node_u[node, 2], node_s[node, 2] = float(wrap), -float(wrap)
+                        continue
                     # entry: the end that a positive rotation hauls onto the wheel
                     entry = (node == nodes[-1]) == (wrap > 0)
-                    dof = self.material_dof
-                    if self.arc_dofs:
-                        dof = self.arc_dofs[0] if entry else self.arc_dofs[-1]
-                        if dof in node_dof[:, 1]:
-                            raise ValueError(
-                                f"drive.friction: both spans at {body_name!r} come onto the "
-                                "wheel (or both leave it) for a positive rotation: check their "
-                                "start_wrap/end_wrap"
-                            )
+                    dof = self.arc_dofs[0] if entry else self.arc_dofs[-1]
+                    if dof in node_dof[:, 1]:
+                        raise ValueError(
+                            f"drive.friction: both spans at {body_name!r} come onto the "
+                            "wheel (or both leave it) for a positive rotation: check their "
+                            "start_wrap/end_wrap"
+                        )
                     node_dof[node, 1] = dof
                     node_u[node, 1], node_s[node, 1] = float(wrap), -float(wrap)
-                    wheel_elems.append(len(elem) + (0 if node == nodes[0] else N - 1))
             first = len(elem)
             elem += [(nodes[k], nodes[k + 1]) for k in range(N)]
             self.spans.append(
@@ -276,9 +281,9 @@ class CableModel:
         n = self.ndof
         d = np.concatenate(
             [self.node_dof[self.elem[:, 0]], self.node_dof[self.elem[:, 1]]], axis=1
-        )  # (n_elem, 4)
-        rows = np.repeat(d, 4, axis=1)
-        cols = np.tile(d, (1, 4))
+        )  # (n_elem, 2 n_c)
+        rows = np.repeat(d, d.shape[1], axis=1)
+        cols = np.tile(d, (1, d.shape[1]))
         valid = (rows >= 0) & (cols >= 0)
         keys = np.where(valid, cols * n + rows, -1)
         diag = np.arange(n) * (n + 1)
@@ -312,7 +317,7 @@ class CableModel:
         """The DOFs of the material in contact with the friction wheel (none without)."""
         if not self.traction_on:
             return []
-        return self.arc_dofs or [self.material_dof]
+        return self.arc_dofs or [self.slip_dof]
 
     @property
     def traction_on(self) -> bool:
@@ -335,31 +340,40 @@ class CableModel:
             np.zeros((max(self.n_arc, 1) if nc else 0, 2)),
             np.array([self.arc_elems[0], self.arc_elems[-1] + 1] if nc else [0, 0], dtype=i64),
         )
+        no_zero = np.zeros(0, dtype=i64)
         if not self.traction_on:
-            return traction.TractionData(0, idx, par, np.zeros(traction.N_STATE), *arc)
+            return traction.TractionData(0, idx, par, np.zeros(traction.N_STATE), no_zero, *arc)
         name, theta_w = self.friction_wheel
         body = next(b for b in self.bodies if b.name == name)
         mu_f = self.cfg.drive.friction
         kt = self.cfg.drive.stick_stiffness
         sv = self.cfg.solver
         beta = 0.25 * (1.0 - sv.alpha) ** 2
-        if kt == 0.0 and not nc:
-            h_min = min(s.length / elements_of(s, self.cfg) for s in self.span_cfgs)
-            own = self.EA / h_min + self.mu * h_min / (beta * sv.dt**2)
-            kt = STICK_STIFFNESS_FACTOR * own
-        idx[traction.I_PHI] = self.material_dof
+        idx[traction.I_SLIP] = self.slip_dof
         idx[traction.I_THETA] = self.body_dof[name]["theta"]
         idx[traction.I_ELEM_A], idx[traction.I_ELEM_B] = self.wheel_elems
-        idx[traction.I_POS : traction.I_POS + 4] = self.traction_pos[0]
         par[traction.P_RADIUS] = body.radius
         par[traction.P_COEF] = 2.0 * np.tanh(0.5 * mu_f * theta_w)
         par[traction.P_STIFFNESS] = kt
         par[traction.P_LINE_MASS] = self.mu
         par[traction.P_FRICTION] = mu_f
         par[traction.P_WRAP] = theta_w
-        if not nc:
-            return traction.TractionData(1, idx, par, np.zeros(traction.N_STATE), *arc)
-        idx[traction.I_PHI] = -1  # no single material DOF: one per arc node
+        if not nc:  # the lumped element: g held exactly while it sticks (no k_t)
+            g = self.slip_dof
+            idx[traction.I_DIAG] = self.diag_pos[g]
+            # the stick constraint's scale c, as fem.history's for a prescribed speed: the
+            # slip's own mass (the tangent nodes' halves of their elements), per step
+            ends = [
+                s.length / elements_of(s, self.cfg)
+                for s in self.span_cfgs
+                if name in (s.start, s.end)
+            ]
+            m_g = 0.5 * self.mu * sum(ends)
+            par[traction.P_HOLD] = max(m_g, 1.0) / sv.dt
+            return traction.TractionData(
+                1, idx, par, np.zeros(traction.N_STATE), self._slip_zero(), *arc
+            )
+        idx[traction.I_SLIP] = -1  # no single material DOF: one per arc node
         # the distributed arc: node j's share of the arc and its stick stiffness (given:
         # the whole arc's, shared by length; default: STICK_STIFFNESS_FACTOR times the
         # node's own stiffness in a step, an arc element's EA / l and its mass)
@@ -378,7 +392,15 @@ class CableModel:
             nodes[j, traction.C_LEFT] = self.arc_elems[j - 1] if j > 0 else -1
             nodes[j, traction.C_RIGHT] = self.arc_elems[j] if j < self.n_arc else -1
             nodes[j, traction.C_POS : traction.C_POS + 4] = self.traction_pos[j]
-        return traction.TractionData(2, idx, par, np.zeros(traction.N_STATE), *arc)
+        return traction.TractionData(2, idx, par, np.zeros(traction.N_STATE), no_zero, *arc)
+
+    def _slip_zero(self) -> np.ndarray:
+        """CSC positions of the slip DOF's row and column but its diagonal: what the stick
+        constraint zeroes (fem.traction.settle)."""
+        g, ptr, ind = self.slip_dof, self._indptr, self._indices
+        col = [p for p in range(ptr[g], ptr[g + 1]) if ind[p] != g]
+        row = [p for p in range(ptr[-1]) if ind[p] == g and not ptr[g] <= p < ptr[g + 1]]
+        return np.array(sorted(col + row), dtype=np.int64)
 
     def _csc(self, data: np.ndarray) -> sp.csc_matrix:
         import scipy.sparse as sp
@@ -686,10 +708,10 @@ class CableModel:
             if b.initial_velocity:
                 v[bd["theta" if b.kind == "pulley" else "x"]] = b.initial_velocity
         self.inputs.initial_velocity(v)  # a prescribed speed starts on its law
-        if self.traction_on:  # the arc's material starts with the rim, unslipped
+        if self.traction_on:  # the arc's material starts with the rim, unslipped (g' = 0)
             name = self.friction_wheel[0]
             r = next(b.radius for b in self.bodies if b.name == name)
-            for dof in self._contact_dofs():
+            for dof in self.arc_dofs:
                 v[dof] = r * v[self.body_dof[name]["theta"]]
             self._mesh.traction.state[:] = 0.0
             self._mesh.traction.node_state[:] = 0.0
@@ -729,7 +751,9 @@ class CableModel:
         import scipy.sparse.linalg as spla
 
         held = self._held()
-        free = np.setdiff1d(np.arange(self.ndof), held)
+        # the lumped friction wheel's slip is held too: the arc starts unslipped, sticking
+        slip = [self.slip_dof] if self.slip_dof >= 0 else []
+        free = np.setdiff1d(np.arange(self.ndof), held + slip)
         q, v = np.zeros(self.ndof), np.zeros(self.ndof)
         scale = max(self.T0, 1.0)
         for _ in range(20):

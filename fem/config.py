@@ -441,7 +441,8 @@ class Drive:
     # Coulomb friction coefficient between the drive wheel and the cable (issue 25,
     # docs/theory.md 3.9); inf: no slip (the cable's material moves with the wheel's rim)
     friction: float = math.inf
-    # N/m, the contact's stick stiffness k_t; 0: STICK_STIFFNESS_FACTOR EA / h_min
+    # N/m, the distributed arc's stick stiffness k_t (mesh.elements_on_wheel > 1; the lumped
+    # element sticks exactly); 0: STICK_STIFFNESS_FACTOR times a node's own in a step
     stick_stiffness: float = 0.0
 
     def __post_init__(self) -> None:
@@ -1692,6 +1693,13 @@ def _check_traction(cfg: Config) -> None:
         "'lumped', 'consistent' or 'average' with drive.friction (the paper's lumping puts "
         "no mass at the span ends: the arc's material would have none, and sliding, the "
         "mass matrix would be singular)",
+    )
+    _check(
+        d.stick_stiffness == 0.0 or cfg.mesh.elements_on_wheel > 1,
+        "drive.stick_stiffness",
+        d.stick_stiffness,
+        "0 with mesh.elements_on_wheel = 1 (the lumped capstan element sticks exactly, "
+        "without a stick spring; k_t is the distributed arc's)",
     )
     name, _ = friction_wheel(cfg)
     for i, b in enumerate(cfg.bodies):

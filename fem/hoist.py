@@ -53,7 +53,7 @@ def _node(m, n, q, v):
     u = 0.0
     S = m.node_s0[n]
     dS = 0.0
-    for k in range(2):
+    for k in range(m.node_dof.shape[1]):
         d = m.node_dof[n, k]
         if d >= 0:
             u += m.node_u[n, k] * q[d]
@@ -65,7 +65,7 @@ def _node(m, n, q, v):
 @njit(cache=True, _nrt=False)
 def _add_nodal(m, n, f, f_ext):
     """Add the axial nodal load f (N) of node n to the DOFs that move it."""
-    for k in range(2):
+    for k in range(m.node_dof.shape[1]):
         d = m.node_dof[n, k]
         if d >= 0:
             f_ext[d] += m.node_u[n, k] * f

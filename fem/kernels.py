@@ -2,19 +2,21 @@
 
 Data layout (flat arrays, built by :class:`fem.cable_model.CableModel`):
 
-``node_dof`` (n_nodes, 2) int64
-    Generalised coordinates that move a node, -1 for none.
-``node_u`` (n_nodes, 2) float64
+``node_dof`` (n_nodes, n_c) int64
+    Generalised coordinates that move a node, -1 for none: n_c = 2 (a carriage or mass,
+    and a pulley's angle), 3 with the lumped friction wheel (its tangent points also
+    follow the arc's slip, docs/theory.md 3.9).
+``node_u`` (n_nodes, n_c) float64
     Coefficients of the nodal displacement: ``u_n = sum_k node_u[n, k] q[node_dof[n, k]]``.
-``node_s`` (n_nodes, 2) float64 and ``node_s0`` (n_nodes,)
+``node_s`` (n_nodes, n_c) float64 and ``node_s0`` (n_nodes,)
     Reference (material) coordinate of a node: ``S_n = node_s0[n] + sum_k node_s[n, k]
     q[node_dof[n, k]]``; nonzero ``node_s`` only at a pulley's tangent point, where
     material flows on or off the wheel.
 ``elem`` (n_elem, 2) int64
     Node indices of each two-node element.
-``scatter`` (n_elem, 16) int64
-    Position in the CSC data array of entry (a, b) of the element's 4 x 4 matrix
-    (local DOF order: node i's two slots, then node j's), -1 where a slot is empty.
+``scatter`` (n_elem, (2 n_c)^2) int64
+    Position in the CSC data array of entry (a, b) of the element's 2 n_c x 2 n_c matrix
+    (local DOF order: node i's n_c slots, then node j's), -1 where a slot is empty.
 
 Element law: ``h = S_j - S_i``, ``delta = u_j - u_i``, ``eps = delta / h``, material
 strain rate ``deps = (d delta/dt - eps dh/dt) / h``, tension
@@ -44,7 +46,7 @@ def node_fields(node_dof, node_u, node_s, node_s0, q, v):
     S = node_s0.copy()
     dS = np.zeros(n)
     for i in range(n):
-        for k in range(2):
+        for k in range(node_dof.shape[1]):
             d = node_dof[i, k]
             if d >= 0:
                 u[i] += node_u[i, k] * q[d]

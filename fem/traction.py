@@ -1,18 +1,27 @@
 """Traction at the drive wheel: Coulomb friction between the wheel and the cable on its wrap
 arc, as a lumped capstan element (docs/theory.md, section 3.9; issue 25).
 
-The material on the wheel's arc has a DOF of its own, ``phi`` (m, along the cable in the
-direction a positive wheel rotation moves it), which the tangent points follow instead of
-``r theta``; the slip is ``g = phi - r theta``.  The contact force ``F`` on the material
-(on the wheel: ``-r F``) is an elastic-plastic Coulomb law with a return mapping: a trial
-``k_t (g - z)`` from the committed slip ``z``, limited to the force the arc can transmit,
+The arc's material has the **slip** ``g`` (m, material ahead of the rim) as its DOF: the two
+tangent points follow ``phi = r theta + g`` (their maps name the carriage, the wheel's angle
+and g).  The contact force ``F`` on the material acts on g alone (generalised force ``+F``
+on g: the virtual work ``F dg``).  Its limit is the capstan law written with the mean of
+the two tangent-point tensions,
 
     F_max = 2 tanh(mu theta_w / 2) (T_mean - m v^2),
 
-the capstan condition ``T_tight - m v^2 <= (T_slack - m v^2) exp(mu theta_w)`` written
-with the mean of the two tangent-point tensions.  ``z`` is committed after each accepted
-step (:func:`commit`), as in plasticity.  Nothing here knows the element law: the caller
-hands in the two tensions.
+and the law is exact Coulomb with an active set decided inside Newton (:func:`settle`):
+
+* stick: g is held (``dg/dt = 0``), eliminated as a prescribed speed is
+  (:func:`fem.history.constrain`): its residual row becomes ``eps a + c dg/dt`` and its
+  rows and columns of K, C, M the constraint's diagonal; the force the rest of the model
+  needs there, the reaction ``F = f_ext - f_int - M a`` of g's own row, is the contact
+  force, checked against ``F_max``;
+* slide in the direction ``s = +-1``: g is free and ``F = s F_max``.
+
+Stick -> slide when ``|F| > F_max`` (s = sign F); slide -> stick when the slip rate at the
+step's end has turned against s.  The working set lives in ``state`` between evaluations;
+:func:`commit` makes it the step's after each accepted step.  Nothing here knows the
+element law: the caller hands in the two tensions.
 """
 
 from __future__ import annotations
@@ -26,21 +35,22 @@ import jitcache  # noqa: F401  (Numba's cache folder and fast load, before any k
 
 __all__ = [
     "TractionData",
-    "I_PHI",
+    "I_SLIP",
     "I_THETA",
     "I_ELEM_A",
     "I_ELEM_B",
-    "I_POS",
+    "I_DIAG",
     "P_RADIUS",
     "P_COEF",
     "P_STIFFNESS",
     "P_LINE_MASS",
     "P_FRICTION",
     "P_WRAP",
+    "P_HOLD",
     "N_RECORD",
-    "contact_force",
-    "forces",
-    "stiffness",
+    "MAX_FLIPS",
+    "HOLD_EPS",
+    "settle",
     "power",
     "commit",
     "record",
@@ -51,18 +61,31 @@ __all__ = [
     "arc_record",
 ]
 
-# idx: the DOFs, the two elements at the wheel and the CSC positions of the 2 x 2 block
-I_PHI, I_THETA, I_ELEM_A, I_ELEM_B = 0, 1, 2, 3
-I_POS = 4  # (phi, phi), (theta, phi), (phi, theta), (theta, theta): idx[4:8]
-N_IDX = 8
-# par
-P_RADIUS, P_COEF, P_STIFFNESS, P_LINE_MASS, P_FRICTION, P_WRAP = range(6)
-N_PAR = 6
-# state: committed slip z (m), 1.0 if the last accepted step slid, its contact force (N)
-S_SLIP, S_SLIDING, S_FORCE = range(3)
-N_STATE = 3
+# idx: the slip DOF, the wheel's angle, the two elements at the wheel, the CSC position of
+# (g, g); the lumped element's other positions in g's row and column are ``zero``
+I_SLIP, I_THETA, I_ELEM_A, I_ELEM_B, I_DIAG = 0, 1, 2, 3, 4
+N_IDX = 5
+# par (P_STIFFNESS: the distributed arc's; P_HOLD: the lumped stick's constraint scale c)
+P_RADIUS, P_COEF, P_STIFFNESS, P_LINE_MASS, P_FRICTION, P_WRAP, P_HOLD = range(7)
+N_PAR = 7
+# state: committed set (0 stick, +-1 sliding that way) and force (N) of the last accepted
+# step; the working set and force of the last evaluation; the time of the step being
+# solved and how often its set changed there
+S_SET_C, S_FORCE_C, S_SET, S_FORCE, S_TIME, S_FLIPS = range(6)
+N_STATE = 6
 # record: slip velocity, contact force, friction power, sliding, slip arc, tension ratio
 N_RECORD = 6
+# The stick constraint's mass diagonal, as a time times c (fem.history's eps): it keeps
+# M regular at the start, where the bordered solver's Gauss-Jordan on the body block calls
+# a pivot below 1e-14 of the block's largest entry zero (1e-14 s c, fem.history's, was
+# below that beside the 1200 kg vehicle at 16 elements per span: m_g = 0.55 kg, c = 1e3
+# N s/m); while g is held its acceleration is zero and this changes nothing, at a slide ->
+# stick step it leaves a held rate of 1e-8 s times g's acceleration there (then reset)
+HOLD_EPS = 1e-8
+# The active set may change this often while one step (one time t) is solved; beyond, it
+# is kept, so that a set that flips between iterates cannot cycle (never reached in the
+# tests: a transition takes one or two changes)
+MAX_FLIPS = 8
 # the distributed arc: columns of nodes and node_state
 C_DOF, C_LEFT, C_RIGHT, C_POS = 0, 1, 2, 3  # C_POS: (phi, phi), (theta, phi), (phi, theta), (t, t)
 C_WIDTH = 7
@@ -73,13 +96,14 @@ A_WIDTH = 4
 class TractionData(NamedTuple):
     """The friction wheel for the kernels (layouts: the I_*, P_*, S_*, C_* and A_*
     constants).  ``on``: 0 no friction DOF (today's no-slip model), 1 the lumped capstan
-    element (idx, par, state), 2 the distributed arc (the arrays after ``state``; idx
+    element (idx, par, state, zero), 2 the distributed arc (the arrays after ``zero``; idx
     holds the wheel's theta DOF, par the radius, line mass, mu and wrap)."""
 
     on: int
     idx: np.ndarray  # (N_IDX,) int64
-    par: np.ndarray  # (N_PAR,) radius m, 2 tanh(mu theta/2), k_t N/m, kg/m, mu, theta rad
-    state: np.ndarray  # (N_STATE,) changed by commit() after accepted steps
+    par: np.ndarray  # (N_PAR,) radius m, 2 tanh(mu theta/2), k_t N/m, kg/m, mu, theta rad, c
+    state: np.ndarray  # (N_STATE,) the working set (settle) and the committed one (commit)
+    zero: np.ndarray  # (z,) int64: CSC positions off the diagonal in g's row and column
     # the distributed arc: one contact per arc node (Eulerian, fixed on the wheel)
     nodes: np.ndarray  # (n_c, C_WIDTH) int64: DOF, arc element before, after (-1), 4 positions
     node_len: np.ndarray  # (n_c,) m, the node's share of the arc (spatial length)
@@ -92,73 +116,108 @@ class TractionData(NamedTuple):
 
 
 @njit(cache=True, _nrt=False)
-def contact_force(d, q, v, Na, Nb):
-    """(F, F_max, sticking): the return-mapped contact force on the arc's material (N)
-    at (q, v) from the committed slip, with ``Na``, ``Nb`` the tensions at the two
-    tangent points."""
+def _material_speed(d, v):
+    """The arc's material speed over the wheel, ``r theta' + g'`` (m/s)."""
+    return d.par[P_RADIUS] * v[d.idx[I_THETA]] + v[d.idx[I_SLIP]]
+
+
+@njit(cache=True, _nrt=False)
+def f_max(d, v, Na, Nb):
+    """The force the arc transmits at most (N), from the tangent points' tensions ``Na``,
+    ``Nb``; none once they fall below the centrifugal term (no contact pressure)."""
     p = d.par
-    r, kt, ml = p[P_RADIUS], p[P_STIFFNESS], p[P_LINE_MASS]
-    vm = v[d.idx[I_PHI]]
-    # no contact pressure once the tensions fall below the centrifugal term: no friction
-    f_max = max(p[P_COEF] * (0.5 * (Na + Nb) - ml * vm * vm), 0.0)
-    g = q[d.idx[I_PHI]] - r * q[d.idx[I_THETA]]
-    trial = kt * (g - d.state[S_SLIP])
-    if abs(trial) <= f_max:
-        return trial, f_max, True
-    return (f_max if trial > 0.0 else -f_max), f_max, False
+    vm = _material_speed(d, v)
+    return max(p[P_COEF] * (0.5 * (Na + Nb) - p[P_LINE_MASS] * vm * vm), 0.0)
 
 
 @njit(cache=True, _nrt=False)
-def forces(d, q, v, Na, Nb, f_int):
-    """Add the contact force to ``f_int`` (material +F, wheel -r F); returns whether the
-    arc sticks (then :func:`stiffness` belongs in the iteration matrix)."""
-    F, _, stick = contact_force(d, q, v, Na, Nb)
-    r = d.par[P_RADIUS]
-    f_int[d.idx[I_PHI]] += F
-    f_int[d.idx[I_THETA]] -= r * F
-    return stick
+def settle(d, t, v, a, Na, Nb, f_int, f_ext, Ma, K, C, M, matrices):
+    """The contact at one evaluation: decide the active set at this iterate, then add the
+    slide's force to g's row or eliminate g (module docstring).  Call it last but for the
+    prescribed speeds, when every other force is in ``f_int``, ``f_ext`` and ``Ma``.
+
+    Returns 1 if the set changed in an evaluation without matrices (a modified Newton
+    step whose factorisation is of the other set: the step is then retried with full
+    Newton from its start, the new set kept), else 0."""
+    st = d.state
+    g = d.idx[I_SLIP]
+    if t != st[S_TIME]:  # a new step (or piece of one): count its changes afresh
+        st[S_TIME] = t
+        st[S_FLIPS] = 0.0
+    fm = f_max(d, v, Na, Nb)
+    s = st[S_SET]
+    reaction = f_ext[g] - f_int[g] - Ma[g]  # the contact force that would hold g
+    new = s
+    if s == 0.0:
+        if abs(reaction) > fm:
+            new = 1.0 if reaction > 0.0 else -1.0
+    elif s * v[g] < 0.0:  # the slip turned within the step: it stopped in it.  (The
+        # reaction at this sliding iterate is the slide's force, not the one that holds g:
+        # whether it then slides on the other way is decided at the next, held, iterate)
+        new = 0.0
+    changed = new != s and st[S_FLIPS] < MAX_FLIPS
+    if changed:
+        s = new
+        st[S_FLIPS] += 1.0
+    st[S_SET] = s
+    if s != 0.0:
+        F = s * fm
+        f_int[g] += F
+    else:
+        F = reaction
+        c = d.par[P_HOLD]
+        Ma[g] = HOLD_EPS * c * a[g]
+        f_int[g] = c * v[g]
+        f_ext[g] = 0.0
+        if matrices:
+            p = d.idx[I_DIAG]
+            K[p] = 0.0
+            C[p] = c
+            M[p] = HOLD_EPS * c
+            for i in range(d.zero.shape[0]):
+                K[d.zero[i]] = 0.0
+                C[d.zero[i]] = 0.0
+                M[d.zero[i]] = 0.0
+    st[S_FORCE] = F
+    return 1 if changed and not matrices else 0
 
 
 @njit(cache=True, _nrt=False)
-def stiffness(d, K):
-    """Add the stick stiffness ``k_t [[1, -r], [-r, r^2]]`` on (phi, theta) to K's data.
-
-    Sliding, nothing is added: the dependence of F_max on the tensions would make the
-    iteration matrix unsymmetric, and is left to Newton, which converges on the exact
-    residual (as for the O(eps) terms of docs/theory.md, 3.2)."""
-    r, kt = d.par[P_RADIUS], d.par[P_STIFFNESS]
-    K[d.idx[I_POS]] += kt
-    K[d.idx[I_POS + 1]] -= r * kt
-    K[d.idx[I_POS + 2]] -= r * kt
-    K[d.idx[I_POS + 3]] += r * r * kt
-
-
-@njit(cache=True, _nrt=False)
-def _slip_rate(d, v):
-    return v[d.idx[I_PHI]] - d.par[P_RADIUS] * v[d.idx[I_THETA]]
+def _contact(d, v, Na, Nb):
+    """The contact force (N) at (v, tensions) in the working set: sliding, its limit;
+    sticking, the last evaluation's reaction."""
+    s = d.state[S_SET]
+    if s != 0.0:
+        return s * f_max(d, v, Na, Nb)
+    return d.state[S_FORCE]
 
 
 @njit(cache=True, _nrt=False)
 def power(d, q, v, Na, Nb):
     """The contact force's power into the system, ``-F dg/dt`` (W): the friction's
-    dissipation while sliding, plus the rate of the stick spring's bounded energy."""
+    dissipation while sliding, zero while g is held (but for the round-off of the held
+    rate)."""
     if d.on == 0:
         return 0.0
-    F, _, _ = contact_force(d, q, v, Na, Nb)
-    return -F * _slip_rate(d, v)
+    return -_contact(d, v, Na, Nb) * v[d.idx[I_SLIP]]
 
 
 @njit(cache=True, _nrt=False)
-def commit(d, q, v, Na, Nb):
-    """After an accepted step: commit the slip (the return mapping's ``z``)."""
+def commit(d, v, a, restart):
+    """After an accepted step: its working set and force become the committed ones.  When
+    the arc has just stuck, the held slip's rate and acceleration are set to zero (the
+    transition step leaves them at ``alpha r_n / c`` and its Newmark value) and the loop
+    is asked to restart the step history, so that g then stays put to the bit."""
     if d.on == 0:
         return
-    F, _, stick = contact_force(d, q, v, Na, Nb)
-    d.state[S_SLIDING] = 0.0 if stick else 1.0
-    d.state[S_FORCE] = F
-    if not stick:
-        g = q[d.idx[I_PHI]] - d.par[P_RADIUS] * q[d.idx[I_THETA]]
-        d.state[S_SLIP] = g - F / d.par[P_STIFFNESS]
+    st = d.state
+    g = d.idx[I_SLIP]
+    if st[S_SET] == 0.0 and (st[S_SET_C] != 0.0 or a[g] != 0.0 or v[g] != 0.0):
+        v[g] = 0.0
+        a[g] = 0.0
+        restart[0] = 1
+    st[S_SET_C] = st[S_SET]
+    st[S_FORCE_C] = st[S_FORCE]
 
 
 @njit(cache=True, _nrt=False)
@@ -173,14 +232,14 @@ def record(d, q, v, Na, Nb, row, k):
     if d.on == 0:
         return k
     p = d.par
-    F, _, _ = contact_force(d, q, v, Na, Nb)
-    rate = _slip_rate(d, v)
-    vm = v[d.idx[I_PHI]]
+    F = _contact(d, v, Na, Nb)
+    rate = v[d.idx[I_SLIP]]
+    vm = _material_speed(d, v)
     ta = Na - p[P_LINE_MASS] * vm * vm
     tb = Nb - p[P_LINE_MASS] * vm * vm
     hi, lo = max(ta, tb), min(ta, tb)
     ratio = hi / lo if lo > 0.0 else np.inf
-    sliding = d.state[S_SLIDING]
+    sliding = abs(d.state[S_SET_C])
     if sliding > 0.0:
         arc = p[P_WRAP]
     elif p[P_FRICTION] > 0.0 and lo > 0.0:

@@ -32,10 +32,6 @@ SLIDING_BALANCE_RTOL = 2e-3
 # tensions also accelerate the arc's lumped material (2.2 kg at 4 elements per span, up
 # to 11 N here, of T2 = 3000 N); measured 3.1e-3
 SLIDING_RATIO_RTOL = 5e-3
-# The slip rate while sticking against (dF/dt) / k_t with dF/dt by central differences of
-# the recorded force (O(dt^2) of dF/dt's curvature, and the first record's one-sided
-# quotient), over the largest rate; measured 1.7e-3
-STICK_RATE_ATOL_FRACTION = 5e-3
 
 # The distributed arc's steady slip arc against Euler-Eytelwein's, in arc elements: the
 # discrete slip zone ends at a node, so it is resolved to about an element (measured 0.32
@@ -52,15 +48,6 @@ STICK_TENSION_RTOL = 1.5e-2
 # Audit residual over the input work: the no-slip model's acceptance level
 # (tests/cable_tolerances.py AUDIT_FRACTION), which the issue asks the friction to keep
 AUDIT_FRACTION = 5e-3
-
-# Large friction never slides, and the stick spring k_t in series with the cable is the
-# only difference from the no-slip model: first order in 1 / k_t (two points, a slope
-# of 1 within 0.1; measured 1.00)
-KT_ORDER_TOL = 0.1
-# The vehicle's speed with the default stick stiffness (8e6 N/m at 4 elements per span,
-# the arc material's own stiffness in a step) against no slip: the stick spring's
-# compliance 1.2e-7 m/N beside the loop's 6e-5 m/N; measured 7.3e-4
-DEFAULT_KT_SPEED_RTOL = 2e-3
 
 
 def _run(*sets, t_end=0.5, every=10):
@@ -91,25 +78,6 @@ def test_no_friction_keeps_todays_bits():
         assert not any("traction" in k for k in r.data)
 
 
-def test_large_friction_converges_to_no_slip_at_first_order_in_stick_stiffness():
-    """mu so large that the arc never slides: the only difference is the stick spring,
-    which vanishes as 1 / k_t."""
-    ref = _run()
-    key = "vehicle/velocity"
-    errs = []
-    kts = (1e8, 1e9)  # N/m, EA / h = 1.2e5 N/m of the 4-element spans' elements
-    for kt in kts:
-        r = _run("drive.friction=1000.0", f"drive.stick_stiffness={kt}")
-        assert not r.data["W1/traction/sliding"].any()
-        errs.append(np.abs(r.data[key] - ref.data[key]).max())
-    slope = -np.polyfit(np.log(kts), np.log(errs), 1)[0]
-    assert abs(slope - 1.0) <= KT_ORDER_TOL, (errs, slope)
-    # the default k_t (fem.cable_model.STICK_STIFFNESS_FACTOR) on that line
-    r = _run("drive.friction=1000.0")
-    err = np.abs(r.data[key] - ref.data[key]).max()
-    assert err <= DEFAULT_KT_SPEED_RTOL * np.abs(ref.data[key]).max(), err
-
-
 # --------------------------------------------------------------------- gross slip
 
 
@@ -122,8 +90,7 @@ def test_gross_slip_starts_at_the_capstan_limit_and_slides_at_it():
         "data/paper.toml",
         [*SMALL, 'output.fields="full"', "solver.t_end=0.4", "output.every=1"],
     )
-    kt = 5e6  # N/m, given: the stick law is checked with it
-    r = run(cfg.with_({"drive.friction": mu, "drive.stick_stiffness": kt}))
+    r = run(cfg.with_({"drive.friction": mu}))
     d = r.data
     sliding = d["W1/traction/sliding"] > 0.0
     assert sliding.any() and not sliding[0]
@@ -134,16 +101,10 @@ def test_gross_slip_starts_at_the_capstan_limit_and_slides_at_it():
     m_v2 = cfg.cable.mu * v_mat**2
     ratio = (tight - m_v2) / (slack - m_v2)
     limit = capstan.capstan_limit(mu, math.pi)
-    # sticking: below the limit, and the material moves with the rim but for the stick
-    # spring, g - z = F / k_t: a slip rate of (dF/dt) / k_t
+    # sticking: below the limit, and the material moves with the rim exactly (the slip is
+    # held: its rate is zero, not the round-off of a stick spring's)
     assert (ratio[:onset] < limit).all()
-    F = d["W1/traction/contact_force"]
-    stick_rate = np.gradient(F, r.time)[1 : onset - 1] / kt  # central quotients
-    np.testing.assert_allclose(
-        d["W1/traction/slip_velocity"][1 : onset - 1],
-        stick_rate,
-        atol=STICK_RATE_ATOL_FRACTION * np.abs(stick_rate).max(),
-    )
+    assert not d["W1/traction/slip_velocity"][:onset].any()
     # sliding: the speeds part (the material slips back, against the drive, by more than
     # a millimetre per second by the end)
     assert d["W1/traction/slip_velocity"][-1] < -1e-3
@@ -236,6 +197,10 @@ def test_traction_channels_in_the_results_file(tmp_path):
         (["drive.friction=0.3", 'system.model="paper"'], "drive.friction = 0.3: must be inf"),
         (["drive.friction=0.3", 'cable.kinematics="planar"'], "drive.friction = 0.3: must be inf"),
         (["drive.stick_stiffness=1e9"], "must be 0 unless drive.friction is finite"),
+        (
+            ["drive.friction=0.3", "drive.stick_stiffness=1e9"],
+            "drive.stick_stiffness = 1000000000.0: must be 0 with mesh.elements_on_wheel = 1",
+        ),
         (["drive.friction=nan"], "drive.friction = nan: must be a number"),
         (["drive.friction=0.3", 'mesh.mass_matrix="paper"'], "mesh.mass_matrix = 'paper': must"),
     ],
@@ -337,7 +302,7 @@ def test_compiled_friction_matches_the_interpreted_loop():
     """The same steps through a slip onset, compiled (bordered-banded solver) and
     interpreted (CHOLMOD): Newton's tolerance 1e-8 apart at most, as tests/test_cable_loop.py
     (6 s here)."""
-    sets = ["drive.friction=0.05", "drive.stick_stiffness=5e6"]
+    sets = ["drive.friction=0.05"]
     cc = _run(*sets, t_end=0.25, every=5)
     py = _run(*sets, 'solver.backend="python"', t_end=0.25, every=5)
     assert cc.data["W1/traction/sliding"].any()
