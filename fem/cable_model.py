@@ -320,6 +320,13 @@ class CableModel:
         return self.arc_dofs or [self.slip_dof]
 
     @property
+    def held_dofs(self) -> list[int]:
+        """DOFs eliminated while the model is at rest: the lumped friction wheel's slip,
+        held while its arc sticks (fem.traction.settle); their rows and columns of K are
+        zero, so a linearisation leaves them out of the loop's rigid motion."""
+        return [self.slip_dof] if self.slip_dof >= 0 else []
+
+    @property
     def traction_on(self) -> bool:
         """Whether the drive wheel has friction (drive.friction finite)."""
         return self.friction_wheel is not None

@@ -267,10 +267,17 @@ def rigid_velocity(model, speed: float, q: np.ndarray | None = None) -> np.ndarr
     n = model.ndof
     q = _rest(model) if q is None else q
     K = _matrices(model, 0.0, q, np.zeros(n))[0]
-    U, s, Vt = np.linalg.svd(K)
+    # a DOF the model eliminates at rest (the lumped friction wheel's held slip: its row and
+    # column of K are zero) is a null vector of K of its own, not a motion of the loop
+    held = list(getattr(model, "held_dofs", ()))
+    keep = np.setdiff1d(np.arange(n), held)
+    U, s, Vt = np.linalg.svd(K if not held else K[np.ix_(keep, keep)])
     if s[-1] > 1e-10 * s[0]:
         return np.zeros(n)
     phi = Vt[-1]
+    if held:
+        phi = np.zeros(n)
+        phi[keep] = Vt[-1]
     d = model.drive
     ref = d.vehicle if d.vehicle is not None else d.wheel
     g = ref[1] * phi[ref[0]]

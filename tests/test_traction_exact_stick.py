@@ -151,3 +151,23 @@ def test_coulombs_law_holds_at_every_step_through_transitions():
     np.testing.assert_allclose(np.abs(F[sliding]), fm[sliding], rtol=FMAX_RTOL)
     assert (F[sliding] * rate[sliding] > 0.0).all()
     assert r.summary["audit_passed"]
+
+
+# The shaper's modes of the loop linearised at the cruise (fem.linearise) with the slip held
+# against those without friction: the held slip is a DOF of its own, decoupled, so only the
+# eigen-solver's round-off differs (a state matrix one DOF larger); measured 6.2e-13 relative
+# (the penalty stick's spring moved them by 2.3 %)
+MODES_RTOL = 1e-11
+
+
+def test_shaper_modes_of_a_sticking_loop_are_the_no_slip_ones():
+    """drive.shaper's automatic modes come from the model's own eigen-analysis at the cruise
+    (docs/control.md): with mu = 0.6 the arc sticks there and the modes are the no-slip
+    loop's (the held slip is left out of the rigid motion, fem.linearise.rigid_velocity)."""
+    from fem.cable_model import CableModel
+    from fem.linearise import shaping_modes
+
+    base = [*SMALL, "load.ramp_time=2.8", "solver.t_end=7.6"]
+    ref = shaping_modes(config.load("data/paper.toml", base), CableModel, 3)
+    fr = shaping_modes(config.load("data/paper.toml", [*base, "drive.friction=0.6"]), CableModel, 3)
+    np.testing.assert_allclose(np.array(fr), np.array(ref), rtol=MODES_RTOL)
