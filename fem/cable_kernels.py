@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 import jitcache  # noqa: F401  (Numba's cache folder and fast load, before any kernel)
-from fem import drive, history, hoist, kernels, traction
+from fem import bearing, drive, history, hoist, kernels, traction
 from fem.drive import DriveData
 from fem.kernels import U
 
@@ -80,6 +80,7 @@ class Mesh(NamedTuple):
     history: history.Loads  # tabulated forces and torques (fem.history; empty: none)
     motion: history.Motions  # prescribed body speeds (fem.history; empty: none)
     traction: traction.TractionData  # friction at the drive wheel (fem.traction; off: 0)
+    bearing: bearing.BearingData  # the wheels' bearing friction (fem.bearing; none: 0 rows)
 
 
 # ----------------------------------------------------------------------- shared kernels
@@ -212,8 +213,10 @@ def audit_terms(m, t, q, v, energy, power):
     energy[0], energy[1], energy[2], energy[3] = kin + body_kin, strain, spring, grav
     power[0], power[1], power[2] = torque, applied, body_damp
     power[3], power[4], power[5] = drag, damp, flux
-    if power.shape[0] > 6:  # the friction at the drive wheel (fem.traction)
+    if m.traction.on != 0:  # the friction at the drive wheel (fem.traction)
         power[6] = _traction_power(m, q, v)
+    if m.bearing.slot >= 0:  # the wheels' bearings (fem.bearing)
+        power[m.bearing.slot] = bearing.power(m.bearing, v)
 
 
 @njit(cache=True, _nrt=False)
@@ -627,6 +630,8 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
     if m.traction.on == 1:  # the lumped contact: its reaction needs every force on g
         Na, Nb = _wheel_tensions(m, q, v)
         changed = traction.settle(m.traction, t, v, a, Na, Nb, f_int, f_ext, Ma, K, C, M, matrices)
+    if m.bearing.dof.shape[0] > 0:  # the bearings: their reactions need every torque too
+        changed += bearing.settle(m.bearing, t, v, a, f_int, f_ext, Ma, K, C, M, matrices)
     # last: the elimination of prescribed speeds takes the reaction from every force
     history.constrain(m.motion, t, v, a, f_int, f_ext, Ma, K, C, M, matrices)
     if hmin <= 0.0 or hoist.out_of_rope(m, q):
@@ -653,6 +658,7 @@ def after_step(m, t, q, v, a, events, n_ev, step, restart):
     elif m.traction.on == 2:
         _arc_tensions(m, q, v)
         traction.arc_commit(m.traction, q, v)
+    bearing.commit(m.bearing, v, a, restart)
     return _remesh(m, q, v, a, events, n_ev, step)
 
 
@@ -762,6 +768,7 @@ def record(m, t, q, v, a, row):
         Na, Nb = _wheel_tensions(m, q, v)
         _arc_tensions(m, q, v)
         k = traction.arc_record(m.traction, q, v, Na, Nb, row, k)
+    k = bearing.record(m.bearing, row, k)
     drive.record(m.drive, t, row, k)
     history.record(m.motion, row)
     return 0

@@ -24,7 +24,7 @@ import numpy as np
 if TYPE_CHECKING:
     import scipy.sparse as sp
 
-from fem import cable_kernels, hoist, kernels, traction
+from fem import bearing, cable_kernels, hoist, kernels, traction
 from fem import drive as drive_mod
 from fem.config import Config, friction_wheel, initial_of
 from fem.inputs import Inputs
@@ -54,6 +54,8 @@ POWER_NAMES = ("torque", "applied_force", "body_damping", "drag", "cable_damping
 
 # with drive.friction: the audit's friction power (fem.traction.power), after the others
 FRICTION_POWER = "friction"
+# with bearing friction on a wheel: the bearings' power (fem.bearing.power), last
+BEARING_POWER = "bearing"
 # The distributed arc's stick stiffness k_t per node when drive.stick_stiffness = 0: this
 # times the stiffness a node has of its own in one step, EA / l + mu l / (beta dt^2) (an
 # arc element of length l and its mass).  Newton's active set (stick or slide, from the
@@ -252,6 +254,8 @@ class CableModel:
         )
         self.energy_names = ENERGY_NAMES
         self.power_names = POWER_NAMES + ((FRICTION_POWER,) if self.traction_on else ())
+        if self.bearings:
+            self.power_names += (BEARING_POWER,)
         self._set_layout()
         if self.drive.on and self.drive.sampled:  # M^-1 b for the torque's jumps
             self.drive.set_mass(self.mass_matrix(self.initial_state()[0]))
@@ -267,6 +271,7 @@ class CableModel:
         """Hand ``self.inputs`` (changed) to the kernels: new tables, the record's
         reaction channels. The compiled loop is the same (the same types)."""
         old, motion = self.data.motion, self._motions()
+        self._check_bearing_motion(motion)
         if np.array_equal(old.dofs, motion.dofs):  # the last evaluation's, until the next
             motion.reaction[:] = old.reaction
         self._mesh = self.data = self.data._replace(history=self.inputs.loads(), motion=motion)
@@ -401,6 +406,57 @@ class CableModel:
             nodes[j, traction.C_POS : traction.C_POS + 4] = self.traction_pos[j]
         return traction.TractionData(2, idx, par, np.zeros(traction.N_STATE), no_zero, *arc)
 
+    @property
+    def bearings(self) -> list:
+        """The wheels with bearing friction (``bearing_friction > 0``; issue 25)."""
+        return [b for b in self.bodies if b.kind == "pulley" and b.bearing_friction > 0.0]
+
+    def bearing_data(self, empty: bool = False) -> bearing.BearingData:
+        """The wheels with bearing friction for the kernels (fem.bearing); ``empty``: none.
+
+        Each held angle's constraint scale is ``c = max(J, 1 kg m^2) / dt`` (J its inertia
+        on the diagonal of M), as fem.history's for a prescribed speed."""
+        wheels = [] if empty else self.bearings
+        dofs = [self.body_dof[b.name]["theta"] for b in wheels]
+        self._check_bearing_motion(self._motions() if wheels else None)
+        zeros = [self._dof_zero(d) for d in dofs]
+        width = max((len(z) for z in zeros), default=0)
+        zero = np.full((len(dofs), width), -1, dtype=np.int64)
+        for j, z in enumerate(zeros):
+            zero[j, : len(z)] = z
+        par = np.zeros((len(dofs), bearing.N_PAR))
+        for j, (b, d) in enumerate(zip(wheels, dofs, strict=True)):
+            par[j, bearing.B_TAU] = b.bearing_friction
+            par[j, bearing.B_HOLD] = max(self.m_diag[d], 1.0) / self.cfg.solver.dt
+        slot = len(POWER_NAMES) + int(self.traction_on) if dofs else -1
+        return bearing.BearingData(
+            np.array(dofs, dtype=np.int64),
+            np.array([self.diag_pos[d] for d in dofs], dtype=np.int64),
+            zero,
+            par,
+            np.zeros((len(dofs), bearing.N_STATE)),
+            slot,
+        )
+
+    def _check_bearing_motion(self, motion) -> None:
+        """Bearing friction on a wheel whose speed is prescribed is refused: the speed law
+        would hold it, not the bearing."""
+        if motion is None:
+            return
+        for b in self.bearings:
+            if self.body_dof[b.name]["theta"] in set(int(d) for d in motion.dofs):
+                raise ValueError(
+                    f"bearing_friction of {b.name!r} = {b.bearing_friction!r}: must be 0 on a "
+                    "wheel whose speed is prescribed (the speed law holds it, not the bearing)"
+                )
+
+    def _dof_zero(self, g: int) -> np.ndarray:
+        """CSC positions of DOF g's row and column but its diagonal."""
+        ptr, ind = self._indptr, self._indices
+        col = [p for p in range(ptr[g], ptr[g + 1]) if ind[p] != g]
+        row = [p for p in range(ptr[-1]) if ind[p] == g and not ptr[g] <= p < ptr[g + 1]]
+        return np.array(sorted(col + row), dtype=np.int64)
+
     def _slip_zero(self) -> np.ndarray:
         """CSC positions of the slip DOF's row and column but its diagonal: what the stick
         constraint zeroes (fem.traction.settle)."""
@@ -508,6 +564,7 @@ class CableModel:
             self.inputs.loads(),
             self._motions(),
             self.traction_data(),
+            self.bearing_data(),
         )
 
     def _hoist_data(self) -> hoist.HoistData:
@@ -647,6 +704,11 @@ class CableModel:
                         dim="node",
                     ),
                 ]  # fmt: skip
+        for b in self.bearings:  # fem.bearing.record's channels, in its order
+            fields += [
+                Field(f"{b.name}/bearing/torque", "N m", "resisting torque (+: against +rate)"),
+                Field(f"{b.name}/bearing/turning", "1", "1 if the wheel turned in the last step"),
+            ]
         return Layout(fields + self.drive.fields() + self.inputs.fields())
 
     # -- kinematics --------------------------------------------------------------------
@@ -722,6 +784,10 @@ class CableModel:
                 v[dof] = r * v[self.body_dof[name]["theta"]]
             self._mesh.traction.state[:] = 0.0
             self._mesh.traction.node_state[:] = 0.0
+        b = self._mesh.bearing  # a wheel started turning turns (held at rest)
+        b.state[:] = 0.0
+        for j in range(len(b.dof)):
+            b.state[j, bearing.S_SET] = b.state[j, bearing.S_SET_C] = np.sign(v[b.dof[j]])
         self.drive.reset(v)  # a run starts here: the controller's state at t = 0
         return q, v
 
@@ -732,7 +798,10 @@ class CableModel:
         :meth:`studies.simulation.Simulation.prescribe` (the planar model's statics do the
         same)."""
         with_motions = self.data
-        self._mesh = self.data = self.data._replace(motion=Inputs.empty_motions())
+        # and without the bearings: a held angle's row of K is zero (fem.bearing)
+        self._mesh = self.data = self.data._replace(
+            motion=Inputs.empty_motions(), bearing=self.bearing_data(empty=True)
+        )
         try:
             return self._static_solve()
         finally:

@@ -243,11 +243,13 @@ class Pulley:
     carriage_mass: float  # kg, equivalent mass of carriage and wheel
     carriage_stiffness: float = 1.0e4  # N/m, tensioner spring about equilibrium
     carriage_damping: float = 2.0e3  # N s/m, tensioner damper
+    # N m, the bearing's Coulomb torque on the wheel's rotation (issue 25); 0: frictionless
+    bearing_friction: float = 0.0
 
     def __post_init__(self) -> None:
         _finite(self)
         _positive(self, "radius", "inertia", "carriage_mass")
-        _non_negative(self, "carriage_stiffness", "carriage_damping")
+        _non_negative(self, "carriage_stiffness", "carriage_damping", "bearing_friction")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -436,6 +438,9 @@ class Drive:
     # (N s^2/m^2, the bodies' and the rope's; "model": the model's own)
     feedforward_mass: float | Literal["vehicle"] = "vehicle"
     feedforward_drag: float | Literal["model"] = "model"
+    # N m at the driven wheel, the bearings' torque the feed-forward assumes (issue 25;
+    # "model": the model's own, tau_b of the driven wheel plus each other's times r / r_i)
+    feedforward_bearing: float | Literal["model"] = "model"
     # gains against the measured body's position (issue 24); empty: the fixed kp, ki, kd
     schedule: Schedule = field(default_factory=Schedule)
     # Coulomb friction coefficient between the drive wheel and the cable (issue 25,
@@ -541,6 +546,14 @@ class Drive:
             "feedforward_drag",
             c,
             '>= 0 N s^2/m^2 (the drag coefficient the feed-forward assumes), or "model"',
+        )
+        fb = self.feedforward_bearing
+        _check(
+            fb == "model" or (isinstance(fb, int | float) and math.isfinite(fb) and fb >= 0.0),
+            "feedforward_bearing",
+            fb,
+            ">= 0 N m (the bearing torque at the driven wheel the feed-forward assumes), "
+            'or "model"',
         )
         # the rules between these keys (what one key's value makes of another's) are
         # validate()'s (_drive_rules): a derivation is checked once it is whole
@@ -738,6 +751,8 @@ class Body:
     min_length: float = 0.0  # m, drum: shortest free span (0: two elements of its mesh)
     # rad, pulley only: the arc the cable wraps, for the friction of drive.friction
     wrap_angle: float = 0.0
+    # N m, pulley only: the bearing's Coulomb torque on its rotation (issue 25); 0: none
+    bearing_friction: float = 0.0
 
     def __post_init__(self) -> None:
         _finite(self)
@@ -788,6 +803,7 @@ class Body:
             "damping",
             "force_frequency",
             "wrap_angle",
+            "bearing_friction",
         )
         _check(
             self.force_frequency == 0.0 or self.force_amplitude != 0.0,
@@ -823,10 +839,14 @@ class Body:
                     "radius",
                     "inertia",
                     "wrap_angle",
+                    "bearing_friction",
                 ),
                 "an anchor does not move",
             ),
-            "mass": (("radius", "inertia", "wrap_angle"), "a point mass does not rotate"),
+            "mass": (
+                ("radius", "inertia", "wrap_angle", "bearing_friction"),
+                "a point mass does not rotate",
+            ),
             "pulley": (
                 ("drag_coefficient", "force", "force_amplitude", "stiffness", "damping")
                 if self.mass == 0.0
@@ -1193,6 +1213,7 @@ def _across_rules(cfg: Config) -> None:
         )
     _check_drive(cfg)
     _check_traction(cfg)
+    _check_bearings(cfg)
     if cfg.system.kind == "custom":
         _check(
             len(cfg.bodies) >= 1 and len(cfg.spans) >= 1,
@@ -1735,6 +1756,42 @@ def _check_traction(cfg: Config) -> None:
         )
 
 
+def bearing_keys(cfg: Config) -> list[tuple[str, float]]:
+    """(config key, value) of every wheel with bearing friction (tau_b > 0; issue 25)."""
+    if cfg.system.kind == "custom":
+        return [
+            (f"bodies[{i}].bearing_friction", b.bearing_friction)
+            for i, b in enumerate(cfg.bodies)
+            if b.bearing_friction > 0.0
+        ]
+    return [
+        (f"{n}.bearing_friction", w.bearing_friction)
+        for n, w in (("towing_wheel", cfg.towing_wheel), ("guide_wheel", cfg.guide_wheel))
+        if w.bearing_friction > 0.0
+    ]
+
+
+def _check_bearings(cfg: Config) -> None:
+    """What bearing friction needs of the other sections (issue 25): the axial continuum
+    model (the 8-DOF model and the planar cable have no held wheel)."""
+    keys = bearing_keys(cfg)
+    for key, value in keys:
+        _check(
+            cfg.system.model == "fe" and cfg.cable.kinematics == "axial",
+            key,
+            value,
+            "0 unless system.model = 'fe' and cable.kinematics = 'axial' (the bearing's "
+            "exact stick is the axial continuum model's)",
+        )
+        _check(
+            cfg.drive.shaper == "none" or bool(cfg.drive.shaper_frequency),
+            key,
+            value,
+            "0 with drive.shaper_frequency = [] (the shaper's modes come from a linearisation, "
+            "which would see a held wheel locked): give drive.shaper_frequency",
+        )
+
+
 def _check_drive(cfg: Config) -> None:
     """What [drive] needs of the other sections."""
     d = cfg.drive
@@ -1795,7 +1852,11 @@ def _check_feedforward_model(cfg: Config) -> None:
     """drive.feedforward_mass and feedforward_drag need a feed-forward to change, and the
     mass a vehicle to be."""
     d = cfg.drive
-    for key, default in (("feedforward_mass", "vehicle"), ("feedforward_drag", "model")):
+    for key, default in (
+        ("feedforward_mass", "vehicle"),
+        ("feedforward_drag", "model"),
+        ("feedforward_bearing", "model"),
+    ):
         value = getattr(d, key)
         if value == default:
             continue

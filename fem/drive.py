@@ -72,7 +72,10 @@ P_TS, P_EVERY, P_TMAX, P_RATE, P_AW, P_TT, P_NOISE = range(14, 21)
 # gain schedule (switch, DOF of the measured body's displacement, its start position m) and
 # the limited feed-forward without a controller (switch): issue 24
 P_SCHED, P_POS_DOF, P_POS0, P_LIMITED = range(21, 25)
-N_PAR = 25
+# the bearings' Coulomb torques as one resistance on the cable line (N, sum tau_b / r):
+# the feed-forward adds r F_b sign(v_ref) while the reference turns (docs/theory.md 6.1)
+P_FB = 25
+N_PAR = 26
 AW_NONE, AW_CLAMP, AW_BACK = 0.0, 1.0, 2.0
 
 # controller state DriveData.state (changed at sample instants only)
@@ -361,10 +364,11 @@ def reference(d, t):
 
 @njit(cache=True, _nrt=False)
 def feedforward(d, t):
-    """Rigid-loop inverse dynamics of the reference: ``r (M_eff a_ref + c_d v_ref|v_ref|)``."""
+    """Rigid-loop inverse dynamics of the reference:
+    ``r (M_eff a_ref + c_d v_ref|v_ref| + F_b sign v_ref)``."""
     p = d.par
     _, vr, ar = reference(d, t)
-    return p[P_R] * (p[P_MEFF] * ar + p[P_CD] * vr * abs(vr))
+    return p[P_R] * (p[P_MEFF] * ar + p[P_CD] * vr * abs(vr) + p[P_FB] * np.sign(vr))
 
 
 @njit(cache=True, _nrt=False)
@@ -390,7 +394,7 @@ def pulley_torque(d, p, t):
     if d.par[P_LIMITED] != 0.0:
         return limited_feedforward(d, t)
     _, vr, ar = reference(d, t)
-    return p[0] * (p[1] * ar + p[2] * vr * abs(vr))
+    return p[0] * (p[1] * ar + p[2] * vr * abs(vr) + d.par[P_FB] * np.sign(vr))
 
 
 @njit(cache=True, _nrt=False)
@@ -497,7 +501,7 @@ def sample(d, t, q, v):
     s[S_W] = (p[P_TF] * w_prev + Ts * y) / (p[P_TF] + Ts)
     ff = 0.0
     if p[P_FF] != 0.0:
-        ff = p[P_R] * (p[P_MEFF] * ar + p[P_CD] * vr * abs(vr))
+        ff = p[P_R] * (p[P_MEFF] * ar + p[P_CD] * vr * abs(vr) + p[P_FB] * np.sign(vr))
     fb = kp * e + ki * s[S_Z] + kd * deriv
     demand = ff + fb
     u = min(max(demand, -p[P_TMAX]), p[P_TMAX])
@@ -686,6 +690,7 @@ def pulley_drive(cfg: Config, bodies, body_dof, laws, ndof: int, modes=None) -> 
         drag=law.drag_coefficient,
         ndof=ndof,
         input_dof=dof,
+        bearing=law.bearing,
         wheel=(dof, law.radius),
         vehicle=vehicle,
         modes=modes,
@@ -706,6 +711,9 @@ class Drive:
     radius, effective_mass, drag : float
         The feed-forward law ``T = radius (effective_mass a + drag v|v|)`` (m, kg,
         N s^2/m^2).
+    bearing : float
+        The bearings' Coulomb torques on the cable line, ``sum tau_b / r`` (N): the law
+        adds ``radius bearing sign(v)`` (docs/theory.md 6.1).
     ndof : int
         The model's DOF count.
     input_dof : int
@@ -728,6 +736,7 @@ class Drive:
         drag: float,
         ndof: int,
         input_dof: int,
+        bearing: float = 0.0,
         wheel: tuple[int, float],
         vehicle: tuple[int, float] | None,
         modes: Callable[[int], list[tuple[float, float]]] | None = None,
@@ -831,6 +840,7 @@ class Drive:
             x0 = cfg.tank.vehicle_start if cfg.system.kind == "towing_loop" else 0.0
             par[[P_SCHED, P_POS_DOF, P_POS0]] = 1.0, float(vehicle[0]), x0
         par[P_LIMITED] = float(limited)
+        par[P_FB] = bearing if on else 0.0
         imp = (
             np.array([[0.0, 1.0]])
             if self.shaper is None

@@ -56,11 +56,15 @@ class FeedForwardTorque:
     radius: float  # m, radius of the driven wheel
     effective_mass: float  # kg, all inertia reduced to the cable line
     drag_coefficient: float  # N s^2/m^2
+    # N, the bearings' Coulomb torques reduced to the cable line, sum tau_b / r (issue 25)
+    bearing: float = 0.0
 
     def __call__(self, t: float) -> float:
         """Torque (N m) at time ``t``."""
         _, v, a = self.profile(t)
-        return self.radius * (self.effective_mass * a + self.drag_coefficient * v * abs(v))
+        return self.radius * (
+            self.effective_mass * a + self.drag_coefficient * v * abs(v) + self.bearing * np.sign(v)
+        )
 
     def peak(self, n: int = 20001) -> float:
         """Largest torque over the profile (N m), sampled on ``n`` points."""
@@ -105,9 +109,17 @@ def feedforward_laws(
     drag = cfg.drive.feedforward_drag
     if drag == "model":
         drag = sum(b.drag_coefficient for b in bodies) + rope_drag
+    # the bearings: the rigid loop turning at cable speed v turns wheel i at v / r_i, so its
+    # Coulomb torque costs tau_i / r_i of line force (docs/theory.md 6.1)
+    fb = cfg.drive.feedforward_bearing
+    line = sum(getattr(b, "bearing_friction", 0.0) / b.radius for b in bodies if b.kind == "pulley")
     return {
         body_dof[b.name]["theta"]: FeedForwardTorque(
-            profile=profile, radius=b.radius, effective_mass=m_eff, drag_coefficient=drag
+            profile=profile,
+            radius=b.radius,
+            effective_mass=m_eff,
+            drag_coefficient=drag,
+            bearing=line if fb == "model" else fb / b.radius,
         )
         for b in driven
     }

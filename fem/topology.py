@@ -41,6 +41,7 @@ def towing_loop(cfg: Config) -> tuple[tuple[Body, ...], tuple[Span, ...]]:
             damping=tw.carriage_damping,
             force=2.0 * T0,
             torque="none" if cfg.load.torque == "none" else "feedforward",
+            bearing_friction=tw.bearing_friction,
         ),
         Body(
             name="W2",
@@ -51,6 +52,7 @@ def towing_loop(cfg: Config) -> tuple[tuple[Body, ...], tuple[Span, ...]]:
             stiffness=gw.carriage_stiffness,
             damping=gw.carriage_damping,
             force=2.0 * T0,
+            bearing_friction=gw.bearing_friction,
         ),
         Body(
             name="vehicle",
