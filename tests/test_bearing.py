@@ -244,12 +244,14 @@ def _custom(body_extra: str, kind: str = "pulley") -> str:
 @pytest.mark.parametrize(
     ("text", "sets", "key"),
     [
-        ("paper", ["guide_wheel.bearing_friction=-1.0"], "guide_wheel.bearing_friction = -1.0: must be >= 0"),
+        ("paper", ["guide_wheel.bearing_friction=-1.0"],
+         "guide_wheel.bearing_friction = -1.0: must be >= 0"),
         ("paper", ["towing_wheel.bearing_friction=1.0", "system.model=paper"],
          "towing_wheel.bearing_friction = 1.0: must be 0 unless system.model = 'fe'"),
         ("paper", ["guide_wheel.bearing_friction=1.0", 'cable.kinematics="planar"'],
          "guide_wheel.bearing_friction = 1.0: must be 0 unless"),
-        ("paper", ["drive.feedforward_bearing=-2.0"], "drive.feedforward_bearing = -2.0: must be >= 0"),
+        ("paper", ["drive.feedforward_bearing=-2.0"],
+         "drive.feedforward_bearing = -2.0: must be >= 0"),
         ("paper", ["drive.feedforward_bearing=2.0", 'load.torque="none"'],
          'drive.feedforward_bearing = 2.0: must be "model"'),
         ("paper", ["guide_wheel.bearing_friction=1.0", 'drive.shaper="zv"'],
