@@ -279,3 +279,13 @@ def test_bearing_on_a_point_mass_is_refused():
         ValueError, match=r"bodies\[2\]\.bearing_friction = 1.0: must be 0: a point"
     ):
         config.loads(text)
+
+
+def test_bearing_on_a_wheel_with_a_prescribed_speed_is_refused():
+    """The speed law would hold the wheel, not the bearing: refused, naming the key."""
+    from studies.simulation import Simulation
+
+    sim = Simulation(config.loads(OSCILLATOR))
+    with pytest.raises(ValueError) as exc:
+        sim.prescribe("wheel", speed=1.0)
+    assert str(exc.value).startswith("bearing_friction of 'wheel' = 20.0: must be 0"), exc.value
