@@ -89,7 +89,8 @@ def _turn_tol(n):
 
 # The period: the trapezoidal rule's frequency is low by (w dt)^2 / 12 (4.2e-5); the half
 # periods are fitted over the first 10 turning times (each from its half cycle's phase);
-# the waves move each time by their amplitude over w A, measured at most 4e-5 s there
+# the waves move each time by their amplitude over w A.  Measured: the fitted half period
+# is 2.6e-5 above pi/w; the bound is 4 times the scheme's (w dt)^2 / 12, 1.7e-4
 HALF_PERIOD_RTOL = 4.0 * (W * DT) ** 2 / 12.0
 
 
