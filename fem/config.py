@@ -1775,6 +1775,13 @@ def _check_bearings(cfg: Config) -> None:
     """What bearing friction needs of the other sections (issue 25): the axial continuum
     model (the 8-DOF model and the planar cable have no held wheel)."""
     keys = bearing_keys(cfg)
+    _check(
+        cfg.drive.feedforward_bearing == "model" or cfg.system.model == "fe",
+        "drive.feedforward_bearing",
+        cfg.drive.feedforward_bearing,
+        '"model" (its default) with system.model = "paper" (the 8-DOF model\'s feed-forward '
+        "has no bearing term)",
+    )
     for key, value in keys:
         _check(
             cfg.system.model == "fe" and cfg.cable.kinematics == "axial",

@@ -257,6 +257,8 @@ def _custom(body_extra: str, kind: str = "pulley") -> str:
          'drive.feedforward_bearing = 2.0: must be "model"'),
         ("paper", ["guide_wheel.bearing_friction=1.0", 'drive.shaper="zv"'],
          "guide_wheel.bearing_friction = 1.0: must be 0 with drive.shaper_frequency = []"),
+        ("paper", ["drive.feedforward_bearing=2.0", "system.model=paper"],
+         'drive.feedforward_bearing = 2.0: must be "model" (its default) with system.model'),
         (_custom("bearing_friction = 1.0"), [], "bodies[2].bearing_friction = 1.0: must be 0"),
         (OSCILLATOR.replace(f"bearing_friction = {TAU_B}", "bearing_friction = -3.0"), [],
          "bodies[1].bearing_friction = -3.0: must be >= 0"),
