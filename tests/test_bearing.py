@@ -292,3 +292,24 @@ def test_bearing_on_a_wheel_with_a_prescribed_speed_is_refused():
     with pytest.raises(ValueError) as exc:
         sim.prescribe("wheel", speed=1.0)
     assert str(exc.value).startswith("bearing_friction of 'wheel' = 20.0: must be 0"), exc.value
+
+
+def test_bearings_beside_the_drive_wheels_friction_keep_the_audit():
+    """Both wheels' bearings and the cable sliding on W1 (mu = 0.15): each term has its own
+    column, the audit closes, and the bearings' work is -sum tau_b times the angle each
+    wheel turned, sum |d theta| over the steps (W1 turns back while the cable slides in the
+    stop).  The audit's trapezoidal sum of the power against the integrator's angles differs
+    by O(dt^2) per step and at each reversal by the part of a step turned the other way:
+    measured 2.5e-9 of the work; bound 1e-7."""
+    r = _loop(
+        "output.every=1",
+        "drive.friction=0.15",
+        "guide_wheel.bearing_friction=20.0",
+        "towing_wheel.bearing_friction=5.0",
+    )
+    assert r.summary["audit_passed"]
+    assert r.data["W1/traction/sliding"].any()
+    path = sum(
+        tau * np.abs(np.diff(r.data[f"{w}/angle"])).sum() for w, tau in (("W1", 5.0), ("W2", 20.0))
+    )
+    assert r.data["audit/work/bearing"][-1] == pytest.approx(-path, rel=1e-7)
