@@ -231,7 +231,8 @@ def _wheel_tensions(m, q, v):
 @njit(cache=True, _nrt=False)
 def _arc_tensions(m, q, v):
     """Fill the traction data's ``tens`` with the tension and strain of every element of the
-    wheel's arc (fem.traction, the distributed arc)."""
+    wheel's arc, then of the entering and the leaving span's end elements (fem.traction,
+    the distributed arc)."""
     EA, etaA, T0, slack = m.par[0], m.par[1], m.par[2], m.par[4] > 0.0
     d = m.traction
     for e in range(d.arc_e[0], d.arc_e[1]):
@@ -239,6 +240,12 @@ def _arc_tensions(m, q, v):
         N, _ = kernels.tension(eps, deps, EA, etaA, T0, slack)
         d.tens[e - d.arc_e[0], 0] = N
         d.tens[e - d.arc_e[0], 1] = eps
+    n = d.arc_e[1] - d.arc_e[0]  # then the spans' end elements at the entry and the exit
+    for k in range(2):
+        _, _, _, _, eps, deps, _, _ = _element(m, d.idx[traction.I_ELEM_A + k], q, v)
+        N, _ = kernels.tension(eps, deps, EA, etaA, T0, slack)
+        d.tens[n + k, 0] = N
+        d.tens[n + k, 1] = eps
 
 
 @njit(cache=True, _nrt=False)

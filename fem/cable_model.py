@@ -139,6 +139,7 @@ class CableModel:
         self.friction_wheel = friction_wheel(cfg)
         self.slip_dof = -1
         wheel_elems: list[int] = []
+        self.wheel_entry = 0  # the distributed arc: which of wheel_elems enters the arc
         # mesh.elements_on_wheel > 1: the distributed arc, n elements between n + 1 nodes
         # fixed on the wheel (Eulerian), each with the DOF of the material passing it
         self.n_arc = cfg.mesh.elements_on_wheel if self.friction_wheel is not None else 0
@@ -186,6 +187,8 @@ class CableModel:
                     # entry: the end that a positive rotation hauls onto the wheel
                     entry = (node == nodes[-1]) == (wrap > 0)
                     dof = self.arc_dofs[0] if entry else self.arc_dofs[-1]
+                    if entry:  # which of wheel_elems is the entering span's end element
+                        self.wheel_entry = len(wheel_elems) - 1
                     if dof in node_dof[:, 1]:
                         raise ValueError(
                             f"drive.friction: both spans at {body_name!r} come onto the "
@@ -344,7 +347,7 @@ class CableModel:
             np.zeros((nc, traction.A_WIDTH)),
             np.zeros(nc),
             np.zeros(nc),
-            np.zeros((max(self.n_arc, 1) if nc else 0, 2)),
+            np.zeros((self.n_arc + 2 if nc else 0, 2)),
             np.array([self.arc_elems[0], self.arc_elems[-1] + 1] if nc else [0, 0], dtype=i64),
         )
         no_zero = np.zeros(0, dtype=i64)
@@ -394,11 +397,18 @@ class CableModel:
         else:
             own = self.EA / ell + self.mu * ell / (beta * sv.dt**2)
             node_kt[:] = STICK_STIFFNESS_FACTOR * own * share / ell
+        # the spans' end elements at the wheel: tens rows n and n + 1 (entry, exit), the
+        # upstream elements of the end nodes (fem.traction._node_upstream)
+        idx[traction.I_ELEM_A] = self.wheel_elems[self.wheel_entry]
+        idx[traction.I_ELEM_B] = self.wheel_elems[1 - self.wheel_entry]
+        n = self.n_arc
         for j, dof in enumerate(self.arc_dofs):
             nodes[j, traction.C_DOF] = dof
             nodes[j, traction.C_LEFT] = self.arc_elems[j - 1] if j > 0 else -1
-            nodes[j, traction.C_RIGHT] = self.arc_elems[j] if j < self.n_arc else -1
+            nodes[j, traction.C_RIGHT] = self.arc_elems[j] if j < n else -1
             nodes[j, traction.C_POS : traction.C_POS + 4] = self.traction_pos[j]
+            nodes[j, traction.C_UP] = j - 1 if j > 0 else n
+            nodes[j, traction.C_UP + 1] = j if j < n else n + 1
         return traction.TractionData(2, idx, par, np.zeros(traction.N_STATE), no_zero, *arc)
 
     def _slip_zero(self) -> np.ndarray:

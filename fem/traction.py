@@ -88,7 +88,11 @@ HOLD_EPS = 1e-8
 MAX_FLIPS = 8
 # the distributed arc: columns of nodes and node_state
 C_DOF, C_LEFT, C_RIGHT, C_POS = 0, 1, 2, 3  # C_POS: (phi, phi), (theta, phi), (phi, theta), (t, t)
-C_WIDTH = 7
+# C_UP, C_UP + 1: the rows of ``tens`` of the element upstream of the node for a flow toward
+# the exit (the element before it; at the entry the entering span's end element) and toward
+# the entry (the element after it; at the exit the leaving span's)
+C_UP = 7
+C_WIDTH = 9
 A_FORCE, A_PHI, A_THETA, A_SLIDING = range(4)
 A_WIDTH = 4
 
@@ -105,13 +109,15 @@ class TractionData(NamedTuple):
     state: np.ndarray  # (N_STATE,) the working set (settle) and the committed one (commit)
     zero: np.ndarray  # (z,) int64: CSC positions off the diagonal in g's row and column
     # the distributed arc: one contact per arc node (Eulerian, fixed on the wheel)
-    nodes: np.ndarray  # (n_c, C_WIDTH) int64: DOF, arc element before, after (-1), 4 positions
+    nodes: np.ndarray  # (n_c, C_WIDTH) int64: DOF, arc element before, after (-1), 4
+    # positions, the rows of tens upstream for either direction of the flow
     node_len: np.ndarray  # (n_c,) m, the node's share of the arc (spatial length)
     node_kt: np.ndarray  # (n_c,) N/m, its stick stiffness
     node_state: np.ndarray  # (n_c, A_WIDTH) committed force, phi, theta, sliding
     node_force: np.ndarray  # (n_c,) N, scratch: the contact forces of the last evaluation
     node_stick: np.ndarray  # (n_c,) scratch: 1.0 where the last evaluation stuck
-    tens: np.ndarray  # (n_arc, 2) scratch: each arc element's tension (N) and strain
+    tens: np.ndarray  # (n_arc + 2, 2) scratch: each arc element's tension (N) and strain,
+    # then the entering and the leaving span's end elements'
     arc_e: np.ndarray  # (2,) int64: the arc elements' range [e0, e1) in the mesh
 
 
@@ -278,14 +284,26 @@ def _node_tension(d, j):
 
 
 @njit(cache=True, _nrt=False)
+def _node_upstream(d, j, v):
+    """The strain of the material arriving at arc node j: that of the element upstream of
+    it for the sign of its flow ``d phi_j/dt`` (the entering span's end element at the
+    entry node while the flow is toward the exit)."""
+    up = d.nodes[j, C_UP] if v[d.nodes[j, C_DOF]] >= 0.0 else d.nodes[j, C_UP + 1]
+    return d.tens[up, 1]
+
+
+@njit(cache=True, _nrt=False)
 def _arc_contact(d, j, q, v):
     """(F, stick, slip rate) of arc node j: the rate form of the elastic-plastic law on the
-    material's spatial speed over the rim, ``dg/dt = (1 + eps) d phi/dt - r theta'``,
-    from the committed force; the limit mu (T - m v^2) l_j / r of the node's share l_j."""
+    spatial speed over the rim of the material arriving at the node, ``dg/dt = (1 + eps_u)
+    d phi/dt - r theta'`` with eps_u the upstream element's strain, from the committed
+    force; the limit mu (T - m v^2) l_j / r of the node's share l_j, T the mean tension of
+    its arc elements."""
     p = d.par
     r, ml, mu = p[P_RADIUS], p[P_LINE_MASS], p[P_FRICTION]
     dof, th = d.nodes[j, C_DOF], d.idx[I_THETA]
-    T, eps = _node_tension(d, j)
+    T, _ = _node_tension(d, j)
+    eps = _node_upstream(d, j, v)
     vm = (1.0 + eps) * v[dof]
     f_max = max(mu * (T - ml * vm * vm) * d.node_len[j] / r, 0.0)
     st = d.node_state
@@ -355,11 +373,9 @@ def arc_record(d, q, v, Na, Nb, row, k):
     """The channels of :func:`record` for the arc (slip velocity: the largest in size over
     the nodes; contact force and friction power: their sums; sliding: the sliding share of
     the arc; slip arc: the angle of the sliding zone that ends at the exit, Euler-Eytelwein's
-    slip arc (a node sliding inside the stick zone, as the entry node's contact does while it
-    takes up the step from the span's tension, is not part of it); tension ratio: of the
-    tensions ``Na``, ``Nb`` at the two
-    tangent points, the spans' end elements), then the tension of every arc element and
-    whether each node slid; returns the next k."""
+    slip arc (a node sliding inside the stick zone is not part of it); tension ratio: of the
+    tensions ``Na``, ``Nb`` at the two tangent points, the spans' end elements), then the
+    tension of every arc element and whether each node slid; returns the next k."""
     p = d.par
     n = d.nodes.shape[0]
     rate_x = 0.0
@@ -376,7 +392,7 @@ def arc_record(d, q, v, Na, Nb, row, k):
         l_all += d.node_len[j]
         if d.node_state[j, A_SLIDING] > 0.0:
             l_slide += d.node_len[j]
-    n_arc = d.tens.shape[0]
+    n_arc = d.tens.shape[0] - 2  # the arc's elements (then the spans' two end elements)
     vm = v[d.nodes[0, C_DOF]]
     ta = Na - p[P_LINE_MASS] * vm * vm
     tb = Nb - p[P_LINE_MASS] * vm * vm

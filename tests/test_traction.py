@@ -34,16 +34,28 @@ SLIDING_BALANCE_RTOL = 2e-3
 SLIDING_RATIO_RTOL = 5e-3
 
 # The distributed arc's steady slip arc against Euler-Eytelwein's, in arc elements: the
-# discrete slip zone ends at a node, so it is resolved to about an element (measured 0.32
-# at 16 elements, 0.03 at 32; 0.37 at 8 and 0.36 at 64: no smooth order, a quantisation)
+# discrete slip zone ends at a node, so it is resolved to about an element (measured -0.63,
+# -0.76 and -0.02 elements at 8, 16 and 32, -0.55 at 64: a quantisation, no smooth order)
 SLIP_ARC_ELEMENTS = 1.0
-# Its tension on the slip arc against T2' exp(mu phi) at the elements' midpoints (measured
-# 5.3e-4 at 16, 1.9e-4 at 32: the exponential's midpoint error, about order 1.5), and the
-# stick arc's mean against T1 (measured -7.4e-3 at 16, +2.2e-3 at 32): the stick zone
-# keeps an alternating pattern of locked-in contact forces from the ramp (+-2 % at 16
-# elements, +-0.2 % at 64), which the mean only partly averages out
-SLIP_TENSION_RTOL = 2e-3
-STICK_TENSION_RTOL = 1.5e-2
+# Its tension on the slip arc against T2' exp(mu phi) at the elements' midpoints, at 16 and
+# 32 elements (measured 5.5e-4 and 2.1e-4; 2.0e-3 at 8): the exponential's midpoint error
+SLIP_TENSION_RTOL = 1e-3
+# The slip arc's length read from the tension (the slip zone's fitted exponential extended
+# to T1'): its error converges, measured -7.4e-3, -2.0e-3, -6.4e-4 rad at 8, 16, 32
+# (fitted order 1.8); the bound on the order leaves room for the approach to the O(eps)
+# floor (-2.8e-4 at 64), the bound on the finest error twice its measured value
+SLIP_ARC_FIT_ORDER = 1.4
+SLIP_ARC_FIT_ERROR = 1.3e-3
+# Every stick-arc element's mean tension against T1: the stuck material keeps the strain it
+# entered with, and the tight tension rises by 1.2 N/s while it passes (measured -1e-4 to
+# -4.5e-4 at 8..64 elements); the central strain the contact used before left an
+# alternating pattern of +-2..6 % there (docs/traction.md)
+STICK_TENSION_RTOL = 1e-3
+# The rim's speed over the tight side's (relative to the wheel's axle, span a's strain rise
+# included), minus 1: creep theory's 0 (the whole creep is in the slip arc); measured
+# -1.8e-8 at 8..64 elements, where the central strain left 1e-5..1e-4 with the entry node
+# sliding; the bound is 1e-3 of the whole creep (T1 - T2)/(EA + T1 - T0) = 1.03e-3
+RIM_CREEP = 1e-6
 
 # Audit residual over the input work: the no-slip model's acceptance level
 # (tests/cable_tolerances.py AUDIT_FRACTION), which the issue asks the friction to keep
@@ -329,32 +341,62 @@ CREEP = [
 ]
 
 
-@pytest.mark.parametrize("n", [16, 32])
-def test_distributed_arc_finds_euler_eytelweins_slip_arc(n):
-    """Below the limit the arc sticks at the entry and slides at the exit, over
-    theta_s = ln(T1'/T2')/mu, with T' = T2' exp(mu phi) on the slip arc and the tight
-    tension on the stick arc (studies.exact.capstan)."""
+def _slope(t, y):
+    return np.polyfit(t, y, 1)[0]
+
+
+def test_distributed_arc_finds_euler_eytelweins_slip_arc_and_creep():
+    """Below the limit the arc sticks from the entry with the rim and slides at the exit,
+    over theta_s = ln(T1'/T2')/mu, with T' = T2' exp(mu phi) on the slip arc and the tight
+    tension on the stick arc, and the tight side moves at the rim's speed: the whole creep
+    is in the slip arc (studies.exact.capstan; arcs of 8, 16, 32 elements)."""
     mu = 0.3
-    cfg = config.load("data/paper.toml", [*CREEP, f"mesh.elements_on_wheel={n}"])
-    r = run(cfg)
-    d, t = r.data, r.time
-    late = t > 11.0
-    T1 = d["spans/a/tension_end"][late].mean()
-    T2 = d["spans/upper/tension_start"][late].mean()
-    v1 = d["vehicle/velocity"][late].mean()
-    m = cfg.cable.mu
-    theta_s = capstan.slip_arc(T1, T2, m, v1, mu)
-    el = math.pi / n  # one arc element's angle: the slip arc's resolution
-    assert abs(d["W1/traction/slip_arc"][late].mean() - theta_s) <= SLIP_ARC_ELEMENTS * el
-    # the tension along the arc, at element midpoints, angle phi from the exit
-    phi = math.pi - (np.arange(n) + 0.5) * el
-    tension = d["W1/traction/arc_tension"][late].mean(axis=0)
-    slip = phi < theta_s - el  # whole elements inside the exact slip arc
-    exact = capstan.slip_arc_tension(phi[slip], T2, m, v1, mu)
-    np.testing.assert_allclose(tension[slip], exact, rtol=SLIP_TENSION_RTOL)
-    stick = phi > theta_s + el
-    assert abs(tension[stick].mean() - T1) <= STICK_TENSION_RTOL * T1
-    assert abs(r.summary["audit_relative"]) < AUDIT_FRACTION
+    ns = (8, 16, 32)
+    fit_error = []
+    for n in ns:
+        cfg = config.load("data/paper.toml", [*CREEP, f"mesh.elements_on_wheel={n}"])
+        r = run(cfg)
+        d, t = r.data, r.time
+        late = t > 11.0
+        tl = t[late]
+        T1 = d["spans/a/tension_end"][late].mean()
+        T2 = d["spans/upper/tension_start"][late].mean()
+        v1 = d["vehicle/velocity"][late].mean()
+        m, EA = cfg.cable.mu, cfg.cable.EA
+        theta_s = capstan.slip_arc(T1, T2, m, v1, mu)
+        el = math.pi / n  # one arc element's angle: the slip arc's resolution
+        assert abs(d["W1/traction/slip_arc"][late].mean() - theta_s) <= SLIP_ARC_ELEMENTS * el
+        # the tension along the arc, at element midpoints, angle phi from the exit
+        phi = math.pi - (np.arange(n) + 0.5) * el
+        tension = d["W1/traction/arc_tension"][late]
+        slip = phi < theta_s - el  # whole elements inside the exact slip arc
+        if n > 8:
+            exact = capstan.slip_arc_tension(phi[slip], T2, m, v1, mu)
+            np.testing.assert_allclose(tension[:, slip].mean(axis=0), exact, rtol=SLIP_TENSION_RTOL)
+        stick = phi > theta_s + el
+        np.testing.assert_allclose(tension[:, stick].mean(axis=0), T1, rtol=STICK_TENSION_RTOL)
+        # the slip zone's exponential, fitted, reaches T1' at the slip arc's end
+        c = m * v1**2
+        sliding = d["W1/traction/arc_sliding"][late].min(axis=0) == 1.0
+        both = sliding[:-1] & sliding[1:]  # elements between two nodes that always slid
+        k, b = np.polyfit(phi[both], np.log(tension[:, both].mean(axis=0) - c), 1)
+        fit_error.append(abs((math.log(T1 - c) - b) / k - theta_s))
+        # the entry node sticks: no step between the span's tension and the arc's
+        assert not d["W1/traction/arc_sliding"][late][:, 0].any()
+        # the tight side's material speed relative to the wheel's axle, at the tangent
+        # point: the vehicle's, less the carriage's (it moves in, 2.4e-4 m/s: the tight span
+        # shortens, the slack one grows), plus span a's stretching as its tension rises
+        rim = _slope(tl, 0.4 * d["W1/angle"][late])  # r1 = 0.4 m
+        tight = (
+            _slope(tl, d["vehicle/position"][late])
+            - _slope(tl, d["W1/carriage"][late])
+            + d["spans/a/length"][late].mean() * _slope(tl, d["spans/a/tension_mean"][late]) / EA
+        )
+        assert abs(rim / tight - 1.0) < RIM_CREEP
+        assert abs(r.summary["audit_relative"]) < AUDIT_FRACTION
+    order = -np.polyfit(np.log(ns), np.log(fit_error), 1)[0]
+    assert order > SLIP_ARC_FIT_ORDER
+    assert fit_error[-1] < SLIP_ARC_FIT_ERROR
 
 
 def test_distributed_arc_audit_closes_through_gross_slip():
