@@ -23,22 +23,19 @@ import numpy as np
 from numba import njit
 
 import jitcache  # noqa: F401  (Numba's cache folder and fast load, before any kernel)
+from fem import stick
+from fem.stick import commit_set, decide, hold, hold_matrices
 
 __all__ = ["BearingData", "settle", "power", "commit", "record", "B_TAU", "B_HOLD"]
 
 # par columns: the Coulomb torque tau_b (N m), the hold constraint's scale c (N m s/rad)
 B_TAU, B_HOLD = 0, 1
 N_PAR = 2
-# state columns: committed set (0 held, +-1 turning that way) and torque (N m) of the last
-# accepted step; the working set and torque of the last evaluation; the time of the step
-# being solved and how often its set changed there
-S_SET_C, S_TAU_C, S_SET, S_TAU, S_TIME, S_FLIPS = range(6)
-N_STATE = 6
-# the held angle's mass diagonal as a time times c (fem.traction.HOLD_EPS, for the same
-# reason: M regular at the start, a pivot the bordered solver does not call zero)
-HOLD_EPS = 1e-8
-# the active set may change this often while one step is solved (fem.traction.MAX_FLIPS)
-MAX_FLIPS = 8
+# state columns: the shared stick's (fem.stick: committed set, 0 held, +-1 turning that
+# way, and torque of the last accepted step; the working set and torque of the last
+# evaluation; the time of the step being solved and how often its set changed there)
+S_SET_C, S_SET, N_STATE = stick.S_SET_C, stick.S_SET, stick.N_STATE
+S_TAU_C, S_TAU = stick.S_FORCE_C, stick.S_FORCE
 
 
 class BearingData(NamedTuple):
@@ -64,45 +61,20 @@ def settle(b, t, v, a, f_int, f_ext, Ma, K, C, M, matrices):
     for j in range(b.dof.shape[0]):
         st = b.state[j]
         d = b.dof[j]
-        if t != st[S_TIME]:
-            st[S_TIME] = t
-            st[S_FLIPS] = 0.0
         tau_b = b.par[j, B_TAU]
-        s = st[S_SET]
         reaction = f_ext[d] - f_int[d] - Ma[d]  # the bearing torque that would hold theta
-        new = s
-        if s == 0.0:
-            if abs(reaction) > tau_b:
-                new = 1.0 if reaction > 0.0 else -1.0
-        elif s * v[d] < 0.0:  # the wheel stopped within the step
-            new = 0.0
-        changed = new != s and st[S_FLIPS] < MAX_FLIPS
-        if changed:
-            s = new
-            st[S_FLIPS] += 1.0
-            if not matrices:
-                out = 1
-        st[S_SET] = s
+        if decide(st, t, reaction, tau_b, v[d]) and not matrices:
+            out = 1
+        s = st[S_SET]
         if s != 0.0:
             tau = s * tau_b
             f_int[d] += tau
         else:
             tau = reaction
             c = b.par[j, B_HOLD]
-            Ma[d] = HOLD_EPS * c * a[d]
-            f_int[d] = c * v[d]
-            f_ext[d] = 0.0
+            hold(d, c, v, a, f_int, f_ext, Ma)
             if matrices:
-                p = b.diag[j]
-                K[p] = 0.0
-                C[p] = c
-                M[p] = HOLD_EPS * c
-                for i in range(b.zero.shape[1]):
-                    z = b.zero[j, i]
-                    if z >= 0:
-                        K[z] = 0.0
-                        C[z] = 0.0
-                        M[z] = 0.0
+                hold_matrices(b.diag[j], b.zero[j], c, K, C, M)
         st[S_TAU] = tau
     return out
 
@@ -126,14 +98,7 @@ def commit(b, v, a, restart):
     has just stopped gets its rate and acceleration set to zero and the loop restarts the
     step history (fem.traction.commit, for the same reason)."""
     for j in range(b.dof.shape[0]):
-        st = b.state[j]
-        d = b.dof[j]
-        if st[S_SET] == 0.0 and (st[S_SET_C] != 0.0 or a[d] != 0.0 or v[d] != 0.0):
-            v[d] = 0.0
-            a[d] = 0.0
-            restart[0] = 1
-        st[S_SET_C] = st[S_SET]
-        st[S_TAU_C] = st[S_TAU]
+        commit_set(b.state[j], b.dof[j], v, a, restart)
 
 
 @njit(cache=True, _nrt=False)

@@ -32,6 +32,8 @@ import numpy as np
 from numba import njit
 
 import jitcache  # noqa: F401  (Numba's cache folder and fast load, before any kernel)
+from fem import stick
+from fem.stick import commit_set, decide, hold, hold_matrices
 
 __all__ = [
     "TractionData",
@@ -48,8 +50,6 @@ __all__ = [
     "P_WRAP",
     "P_HOLD",
     "N_RECORD",
-    "MAX_FLIPS",
-    "HOLD_EPS",
     "settle",
     "power",
     "commit",
@@ -68,24 +68,13 @@ N_IDX = 5
 # par (P_STIFFNESS: the distributed arc's; P_HOLD: the lumped stick's constraint scale c)
 P_RADIUS, P_COEF, P_STIFFNESS, P_LINE_MASS, P_FRICTION, P_WRAP, P_HOLD = range(7)
 N_PAR = 7
-# state: committed set (0 stick, +-1 sliding that way) and force (N) of the last accepted
-# step; the working set and force of the last evaluation; the time of the step being
-# solved and how often its set changed there
-S_SET_C, S_FORCE_C, S_SET, S_FORCE, S_TIME, S_FLIPS = range(6)
-N_STATE = 6
+# state: the shared stick's layout (fem.stick: committed set, 0 stick, +-1 sliding that
+# way, and force of the last accepted step; the working set and force of the last
+# evaluation; the time of the step being solved and how often its set changed there)
+N_STATE = stick.N_STATE
+S_SET_C, S_SET, S_FORCE = stick.S_SET_C, stick.S_SET, stick.S_FORCE
 # record: slip velocity, contact force, friction power, sliding, slip arc, tension ratio
 N_RECORD = 6
-# The stick constraint's mass diagonal, as a time times c (fem.history's eps): it keeps
-# M regular at the start, where the bordered solver's Gauss-Jordan on the body block calls
-# a pivot below 1e-14 of the block's largest entry zero (1e-14 s c, fem.history's, was
-# below that beside the 1200 kg vehicle at 16 elements per span: m_g = 0.55 kg, c = 1e3
-# N s/m); while g is held its acceleration is zero and this changes nothing, at a slide ->
-# stick step it leaves a held rate of 1e-8 s times g's acceleration there (then reset)
-HOLD_EPS = 1e-8
-# The active set may change this often while one step (one time t) is solved; beyond, it
-# is kept, so that a set that flips between iterates cannot cycle (never reached in the
-# tests: a transition takes one or two changes)
-MAX_FLIPS = 8
 # the distributed arc: columns of nodes and node_state
 C_DOF, C_LEFT, C_RIGHT, C_POS = 0, 1, 2, 3  # C_POS: (phi, phi), (theta, phi), (phi, theta), (t, t)
 # C_UP, C_UP + 1: the rows of ``tens`` of the element upstream of the node for a flow toward
@@ -147,43 +136,19 @@ def settle(d, t, v, a, Na, Nb, f_int, f_ext, Ma, K, C, M, matrices):
     Newton from its start, the new set kept), else 0."""
     st = d.state
     g = d.idx[I_SLIP]
-    if t != st[S_TIME]:  # a new step (or piece of one): count its changes afresh
-        st[S_TIME] = t
-        st[S_FLIPS] = 0.0
     fm = f_max(d, v, Na, Nb)
-    s = st[S_SET]
     reaction = f_ext[g] - f_int[g] - Ma[g]  # the contact force that would hold g
-    new = s
-    if s == 0.0:
-        if abs(reaction) > fm:
-            new = 1.0 if reaction > 0.0 else -1.0
-    elif s * v[g] < 0.0:  # the slip turned within the step: it stopped in it.  (The
-        # reaction at this sliding iterate is the slide's force, not the one that holds g:
-        # whether it then slides on the other way is decided at the next, held, iterate)
-        new = 0.0
-    changed = new != s and st[S_FLIPS] < MAX_FLIPS
-    if changed:
-        s = new
-        st[S_FLIPS] += 1.0
-    st[S_SET] = s
+    changed = decide(st, t, reaction, fm, v[g])
+    s = st[S_SET]
     if s != 0.0:
         F = s * fm
         f_int[g] += F
     else:
         F = reaction
         c = d.par[P_HOLD]
-        Ma[g] = HOLD_EPS * c * a[g]
-        f_int[g] = c * v[g]
-        f_ext[g] = 0.0
+        hold(g, c, v, a, f_int, f_ext, Ma)
         if matrices:
-            p = d.idx[I_DIAG]
-            K[p] = 0.0
-            C[p] = c
-            M[p] = HOLD_EPS * c
-            for i in range(d.zero.shape[0]):
-                K[d.zero[i]] = 0.0
-                C[d.zero[i]] = 0.0
-                M[d.zero[i]] = 0.0
+            hold_matrices(d.idx[I_DIAG], d.zero, c, K, C, M)
     st[S_FORCE] = F
     return 1 if changed and not matrices else 0
 
@@ -216,14 +181,7 @@ def commit(d, v, a, restart):
     is asked to restart the step history, so that g then stays put to the bit."""
     if d.on == 0:
         return
-    st = d.state
-    g = d.idx[I_SLIP]
-    if st[S_SET] == 0.0 and (st[S_SET_C] != 0.0 or a[g] != 0.0 or v[g] != 0.0):
-        v[g] = 0.0
-        a[g] = 0.0
-        restart[0] = 1
-    st[S_SET_C] = st[S_SET]
-    st[S_FORCE_C] = st[S_FORCE]
+    commit_set(d.state, d.idx[I_SLIP], v, a, restart)
 
 
 @njit(cache=True, _nrt=False)
