@@ -473,96 +473,103 @@ def run(
     initial = getattr(model, "initial", config_mod.initial_of(cfg))
     settings = Settings.from_config(cfg)
     integ = Integrator(model, settings)
-    writer = (
-        MemoryWriter()
-        if out is None
-        else RunWriter(
-            out,
-            name,
-            config_text=config_mod.to_toml(cfg),
-            overwrite=overwrite,
-            attrs={"model": cfg.system.model, "ndof": model.ndof, "initial_state": initial},
-            coords=coords,
+    # SIGINT and SIGTERM only set a flag from here on (the run stops after its next chunk),
+    # so that no signal can stop the writer's set-up and leave its run marked running
+    with _Signals() as signals:
+        writer = (
+            MemoryWriter()
+            if out is None
+            else RunWriter(
+                out,
+                name,
+                config_text=config_mod.to_toml(cfg),
+                overwrite=overwrite,
+                attrs={"model": cfg.system.model, "ndof": model.ndof, "initial_state": initial},
+                coords=coords,
+            )
         )
-    )
-    bar = None
-    t_end = f"{settings.t_end:.4g}"
-    # the loop's kernel module: after the first chunk, a compile announced at the model's
-    # construction (fem.model.announce_compile) is over and its time is kept
-    kernel_module = model.kernels[0].__module__.rsplit(".", 1)[-1]
-    first = True
-    wall0 = _time.perf_counter()
-    remesh: list[dict] = []  # kept here too: with a file writer there is no memory copy
-    in_memory = isinstance(writer, MemoryWriter)
-    do_audit = settings.audit
-    last = None
-    t_last = settings.t0  # the end of the last chunk handed to the writer
-    try:
-        # the next chunks are computed in a second thread while this one is written
-        # (solvers.loop.ChunksAhead): results, signals and errors stay in this thread
-        with _Signals() as signals, ChunksAhead(integ) as chunks:
-            for chunk in chunks:
-                t_last = settings.t0 + chunk.step * settings.dt
-                for row in chunk.events:
-                    step, ev = model.remesh_event(row)
-                    t_ev = settings.t0 + step * settings.dt
-                    writer.remesh_event(
-                        t_ev, ev.span, ev.before, ev.after, (ev.momentum_before, ev.momentum_after)
-                    )
-                    remesh.append(_event_record(t_ev, ev, in_memory))
-                if len(chunk.t):
-                    writer.append_block(chunk.t, _chunk_channels(model, integ, chunk, do_audit))
-                if len(chunk.t):  # the audit at the last record (the buffers are reused)
-                    last = chunk.work[-1].copy(), chunk.energy[-1].copy()
-                writer.flush()  # what a killed run keeps: every record up to this chunk
-                if first:
-                    first = False
-                    import jitcache
+        bar = None
+        t_end = f"{settings.t_end:.4g}"
+        # the loop's kernel module: after the first chunk, a compile announced at the model's
+        # construction (fem.model.announce_compile) is over and its time is kept
+        kernel_module = model.kernels[0].__module__.rsplit(".", 1)[-1]
+        first = True
+        wall0 = _time.perf_counter()
+        remesh: list[dict] = []  # kept here too: with a file writer there is no memory copy
+        in_memory = isinstance(writer, MemoryWriter)
+        do_audit = settings.audit
+        last = None
+        t_last = settings.t0  # the end of the last chunk handed to the writer
+        try:
+            # the next chunks are computed in a second thread while this one is written
+            # (solvers.loop.ChunksAhead): results, signals and errors stay in this thread
+            with ChunksAhead(integ) as chunks:
+                for chunk in chunks:
+                    t_last = settings.t0 + chunk.step * settings.dt
+                    for row in chunk.events:
+                        step, ev = model.remesh_event(row)
+                        t_ev = settings.t0 + step * settings.dt
+                        writer.remesh_event(
+                            t_ev,
+                            ev.span,
+                            ev.before,
+                            ev.after,
+                            (ev.momentum_before, ev.momentum_after),
+                        )
+                        remesh.append(_event_record(t_ev, ev, in_memory))
+                    if len(chunk.t):
+                        writer.append_block(chunk.t, _chunk_channels(model, integ, chunk, do_audit))
+                    if len(chunk.t):  # the audit at the last record (the buffers are reused)
+                        last = chunk.work[-1].copy(), chunk.energy[-1].copy()
+                    writer.flush()  # what a killed run keeps: every record up to this chunk
+                    if first:
+                        first = False
+                        import jitcache
 
-                    jitcache.compiled(kernel_module)
-                    if progress:
-                        # made after the first chunk, which holds the loop's compile (or its
-                        # load from the cache): the bar's clock, rate and ETA are the run's
-                        # alone.  On a terminal only: tqdm's disable=None is off when stderr
-                        # is not a TTY
-                        from tqdm import tqdm
+                        jitcache.compiled(kernel_module)
+                        if progress:
+                            # made after the first chunk, which holds the loop's compile (or its
+                            # load from the cache): the bar's clock, rate and ETA are the run's
+                            # alone.  On a terminal only: tqdm's disable=None is off when stderr
+                            # is not a TTY
+                            from tqdm import tqdm
 
-                        bar = tqdm(
-                            total=integ.n_steps, initial=chunk.step, desc=f"{name}",
-                            unit="step", leave=False, mininterval=0.5, disable=None,
-                        )  # fmt: skip
-                if bar is not None:  # simulated time beside tqdm's steps per second
-                    bar.n = chunk.step
-                    bar.set_postfix_str(f"t = {t_last:.4g} of {t_end} s", refresh=False)
-                    bar.refresh()
-                if chunk.status != OK:
-                    raise integ.error(chunk)
-                if signals.received is not None:  # the chunks under way are still written
-                    chunks.stop()
-            if signals.received is not None:
-                raise Interrupted(signals.received, t_last)
-    except Interrupted as exc:
-        writer.close(complete=False, status=f"interrupted at t = {exc.t:.6g} s")
-        raise
-    except BaseException as exc:
-        from studies.cli import Terminated
-
-        if isinstance(exc, KeyboardInterrupt | Terminated):
-            # a signal before the loop caught signals itself (a study's Ctrl-C while
-            # this run was being set up): stopped, not failed
-            writer.close(complete=False, status=f"interrupted at t = {t_last:.6g} s")
+                            bar = tqdm(
+                                total=integ.n_steps, initial=chunk.step, desc=f"{name}",
+                                unit="step", leave=False, mininterval=0.5, disable=None,
+                            )  # fmt: skip
+                    if bar is not None:  # simulated time beside tqdm's steps per second
+                        bar.n = chunk.step
+                        bar.set_postfix_str(f"t = {t_last:.4g} of {t_end} s", refresh=False)
+                        bar.refresh()
+                    if chunk.status != OK:
+                        raise integ.error(chunk)
+                    if signals.received is not None:  # the chunks under way are still written
+                        chunks.stop()
+                if signals.received is not None:
+                    raise Interrupted(signals.received, t_last)
+        except Interrupted as exc:
+            writer.close(complete=False, status=f"interrupted at t = {exc.t:.6g} s")
             raise
-        # the failure's own time where it has one (a step that did not converge), else
-        # the end of the last chunk handed to the writer
-        t_fail = getattr(exc, "t", t_last)
-        writer.close(
-            complete=False,
-            status=f"failed at t = {t_fail:.6g} s: {type(exc).__name__}: {exc}",
-        )
-        raise
-    finally:
-        if bar is not None:
-            bar.close()
+        except BaseException as exc:
+            from studies.cli import Terminated
+
+            if isinstance(exc, KeyboardInterrupt | Terminated):
+                # a signal before the loop caught signals itself (a study's Ctrl-C while
+                # this run was being set up): stopped, not failed
+                writer.close(complete=False, status=f"interrupted at t = {t_last:.6g} s")
+                raise
+            # the failure's own time where it has one (a step that did not converge), else
+            # the end of the last chunk handed to the writer
+            t_fail = getattr(exc, "t", t_last)
+            writer.close(
+                complete=False,
+                status=f"failed at t = {t_fail:.6g} s: {type(exc).__name__}: {exc}",
+            )
+            raise
+        finally:
+            if bar is not None:
+                bar.close()
     wall = _time.perf_counter() - wall0
     t, data = writer.histories()
     summary = summarize(t, data, cfg)
