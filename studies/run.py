@@ -570,23 +570,27 @@ def run(
         finally:
             if bar is not None:
                 bar.close()
-    wall = _time.perf_counter() - wall0
-    t, data = writer.histories()
-    summary = summarize(t, data, cfg)
-    _warn_compression(summary, data)
-    _warn_runs_touch(summary, cfg)
-    strain = _judge_strain(t, data, cfg, summary)
-    if not keep:
-        data = {}
-    audit, status = None, "complete"
-    if do_audit and last is not None:
-        audit = audit_of(model, last[0], last[1], float(integ.aud.energy0[0]))
-        status = _judge_audit(audit, data, cfg, summary)
-    if strain is not None:  # both verdicts in one status when both fail
-        status = f"{status}; {strain}" if status != "complete" else f"complete, {strain}"
-    summary["wall_time"] = wall
-    stats = integ.stats | {"wall_time": wall}
-    writer.close(complete=True, summary=summary, status=status)
+        wall = _time.perf_counter() - wall0
+        t, data = writer.histories()
+        summary = summarize(t, data, cfg)
+        _warn_compression(summary, data)
+        _warn_runs_touch(summary, cfg)
+        strain = _judge_strain(t, data, cfg, summary)
+        if not keep:
+            data = {}
+        audit, status = None, "complete"
+        if do_audit and last is not None:
+            audit = audit_of(model, last[0], last[1], float(integ.aud.energy0[0]))
+            status = _judge_audit(audit, data, cfg, summary)
+        if strain is not None:  # both verdicts in one status when both fail
+            status = f"{status}; {strain}" if status != "complete" else f"complete, {strain}"
+        summary["wall_time"] = wall
+        stats = integ.stats | {"wall_time": wall}
+        writer.close(complete=True, summary=summary, status=status)
+    if signals.received is not None:
+        # a signal after the loop's last check: the run is complete and marked so; the
+        # caller stops as for a signal during the run
+        raise Interrupted(signals.received, t_last)
     return RunResult(
         summary=summary,
         time=t,
