@@ -649,6 +649,48 @@ def gain_stability_travel(
     return G, W, crit, freq, (kpf, kif, Gf)
 
 
+def execute_cases(
+    pool,
+    cases: dict,
+    *,
+    fn=None,
+    desc: str = "",
+    progress: bool = False,
+    warnings: list | None = None,
+    drop: tuple[str, ...] = (),
+) -> dict:
+    """Run ``fn(base, sets, label)`` (default :func:`case_metrics`) for each case of
+    ``cases`` (key -> (base, sets, label)) on ``pool`` (a :func:`studies.sweep.
+    make_executor`): key -> its result.  A worker that itself failed gives ``{"status":
+    "failed: <type>: <message>"}``.  Each result's ``notes`` join ``warnings`` (if given)
+    and its keys in ``drop`` are removed as it arrives; a progress bar when ``progress``
+    and there are cases."""
+    fn = case_metrics if fn is None else fn
+    bar = None
+    if progress and cases:
+        from studies.cli import progress_bar
+
+        bar = progress_bar(total=len(cases), desc=desc, unit="run")
+    futs = {pool.submit(fn, b, list(s), lab): k for k, (b, s, lab) in cases.items()}
+    done: dict = {}
+    for fut in pool.as_completed(list(futs)):
+        k = futs[fut]
+        try:
+            m = fut.result()
+        except Exception as exc:  # the worker itself failed
+            m = {"status": f"failed: {type(exc).__name__}: {exc}"}
+        for key in drop:
+            m.pop(key, None)
+        if warnings is not None:
+            warnings.extend(m.get("notes", ()))
+        done[k] = m
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    return done
+
+
 def quarter_metrics(base: str, sets: Sequence[str], name: str = "") -> dict:
     """Run one long-cruise case and return, per quarter of the cruise's travel (from the
     end of the ramp up to the start of the ramp down, by the vehicle's position), the
@@ -781,27 +823,8 @@ def run(cc: ControlConfig) -> ControlResult:
         for key, sets in todo.items():
             config_mod.load(cc.base, sets)
             distinct.setdefault(tuple(sets), key)
-        bar = None
-        if cc.progress:
-            from studies.cli import progress_bar
-
-            bar = progress_bar(total=len(distinct), desc=desc, unit="run")
-        done: dict[tuple, dict] = {}
-        futs = {
-            pool.submit(case_metrics, cc.base, list(s), _case_label(cc, k)): s
-            for s, k in distinct.items()
-        }
-        for fut in pool.as_completed(list(futs)):
-            s = futs[fut]
-            try:
-                done[s] = fut.result()
-            except Exception as exc:  # the worker itself failed
-                done[s] = {"status": f"failed: {type(exc).__name__}: {exc}"}
-            res.warnings.extend(done[s].get("notes", ()))
-            if bar is not None:
-                bar.update(1)
-        if bar is not None:
-            bar.close()
+        cases = {s: (cc.base, s, _case_label(cc, k)) for s, k in distinct.items()}
+        done = execute_cases(pool, cases, desc=desc, progress=cc.progress, warnings=res.warnings)
         return {key: done[tuple(sets)] for key, sets in todo.items()}
 
     with make_executor(cc.workers, cc.scheduler) as pool:
@@ -815,15 +838,10 @@ def run(cc: ControlConfig) -> ControlResult:
         }
         for sets in checks.values():
             config_mod.load(cc.base, sets)  # every config valid before anything runs
-        futs = {
-            pool.submit(quarter_metrics, cc.base, sets, f"{k[0]} PI, V={k[1]:g} m/s, longest"): k
-            for k, sets in checks.items()
+        cases = {
+            k: (cc.base, sets, f"{k[0]} PI, V={k[1]:g} m/s, longest") for k, sets in checks.items()
         }
-        for fut in pool.as_completed(list(futs)):
-            try:
-                res.checks[futs[fut]] = fut.result()
-            except Exception as exc:  # the worker itself failed
-                res.checks[futs[fut]] = {"status": f"failed: {type(exc).__name__}: {exc}"}
+        res.checks.update(execute_cases(pool, cases, fn=quarter_metrics))
         res.recommendation = recommend(res)
     study = res.travel[cc.model]
     G, W, crit, freq, fine = gain_stability_travel(

@@ -482,27 +482,9 @@ class RobustResult:
 
 def _execute(pool, cases: dict, progress: bool, desc: str, res: RobustResult) -> dict:
     """Run ``cases`` (key -> (base, overrides, label)) through the pool: key -> metrics."""
-    from studies.control import case_metrics
+    from studies.control import execute_cases
 
-    bar = None
-    if progress and cases:
-        from studies.cli import progress_bar
-
-        bar = progress_bar(total=len(cases), desc=desc, unit="run")
-    futs = {pool.submit(case_metrics, b, list(s), lab): k for k, (b, s, lab) in cases.items()}
-    done = {}
-    for fut in pool.as_completed(list(futs)):
-        k = futs[fut]
-        try:
-            done[k] = fut.result()
-        except Exception as exc:  # the worker itself failed
-            done[k] = {"status": f"failed: {type(exc).__name__}: {exc}"}
-        res.warnings.extend(done[k].get("notes", ()))
-        if bar is not None:
-            bar.update(1)
-    if bar is not None:
-        bar.close()
-    return done
+    return execute_cases(pool, cases, desc=desc, progress=progress, warnings=res.warnings)
 
 
 def _case(rc: RobustConfig, d: Design, modes, signs, params=None, model="paper", ff_drag=None):
@@ -605,23 +587,15 @@ def _two_dof_meets(res: RobustResult, d: Design) -> bool:
 
 def confirm(rc: RobustConfig, pool, res: RobustResult, d: Design, signs) -> None:
     """The chosen design at its worst corner on the continuum models (time simulations)."""
-    from studies.control import case_metrics
+    from studies.control import execute_cases
 
     for model in rc.confirm:
         ff = nominal_drag(rc.base, model, rc.elements_per_span)
         base, sets, lab = _case(rc, d, res.modes[d], signs, model=model, ff_drag=ff)
         nb, nsets, nlab = _case(rc, d, res.modes[d], None, model=model)
-        futs = {
-            pool.submit(case_metrics, base, sets, lab): "worst",
-            pool.submit(case_metrics, nb, nsets, nlab): "nominal",
-        }
+        cases = {"worst": (base, sets, lab), "nominal": (nb, nsets, nlab)}
         out: dict = {"feedforward_drag": ff}
-        for fut in pool.as_completed(list(futs)):
-            try:
-                out[futs[fut]] = fut.result()
-            except Exception as exc:  # the worker itself failed
-                out[futs[fut]] = {"status": f"failed: {type(exc).__name__}: {exc}"}
-            res.warnings.extend(out[futs[fut]].get("notes", ()))
+        out.update(execute_cases(pool, cases, warnings=res.warnings))
         res.confirm[model] = out
 
 

@@ -183,7 +183,7 @@ def run(sc: SensitivityConfig) -> SensitivityResult:
 
     from studies import robust
     from studies.cli import check_new_output
-    from studies.control import case_metrics
+    from studies.control import execute_cases
     from studies.sweep import make_executor
 
     require_salib()
@@ -197,26 +197,12 @@ def run(sc: SensitivityConfig) -> SensitivityResult:
     ff = robust.nominal_drag(sc.base, "paper")
     cases = [robust._case(rc, sc.design, modes, tuple(p), ff_drag=ff) for p in points]
     res = SensitivityResult(config=sc, points=points, modes=modes)
-    res.metrics = [{}] * len(cases)
-    bar = None
-    if sc.progress:
-        from studies.cli import progress_bar
-
-        bar = progress_bar(total=len(cases), desc="Sobol' sample", unit="run")
     with make_executor(sc.workers, sc.scheduler) as pool:
-        futs = {pool.submit(case_metrics, b, s, lab): i for i, (b, s, lab) in enumerate(cases)}
-        for fut in pool.as_completed(list(futs)):
-            try:
-                m = fut.result()
-            except Exception as exc:  # the worker itself failed
-                m = {"status": f"failed: {type(exc).__name__}: {exc}"}
-            for key in ("time", "speed"):  # histories: not needed, 192 of them add up
-                m.pop(key, None)
-            res.metrics[futs[fut]] = m
-            if bar is not None:
-                bar.update(1)
-    if bar is not None:
-        bar.close()
+        done = execute_cases(
+            pool, dict(enumerate(cases)), desc="Sobol' sample", progress=sc.progress,
+            drop=("time", "speed"),  # histories: not needed, 192 of them add up
+        )  # fmt: skip
+    res.metrics = [done[i] for i in range(len(cases))]
     res.failed = sum(1 for m in res.metrics if m.get("status") != "ok")
     if not res.failed:
         for name in OUTPUTS:
