@@ -151,6 +151,19 @@ def _strain_density(eps, EA, T0, slack):
 
 
 @njit(cache=True, _nrt=False)
+def _element_audit(h, dh, eps, deps, vi, vj, EA, etaA, T0, slack, mu, w, o):
+    """One element's (strain energy, viscous power, kinetic energy, flux power) for
+    :func:`audit_terms` (docs/theory.md 3.6): the element mass form on the nodal velocities
+    times h is its kinetic energy, times dh/dt ``1/2 v^T (dM/dt) v`` (material flowing over
+    the wheels)."""
+    N, N_el = kernels.tension(eps, deps, EA, etaA, T0, slack)
+    wd = _strain_density(eps, EA, T0, slack)
+    form = 0.5 * mu * (w * (vi * vi + vj * vj) + 2.0 * o * vi * vj)
+    flux = (wd - N * eps) * dh + dh * form if dh != 0.0 else 0.0
+    return h * wd, -(N - N_el) * h * deps, h * form, flux
+
+
+@njit(cache=True, _nrt=False)
 def audit_terms(m, t, q, v, energy, power):
     """Fill energy (kinetic, strain, spring, gravity) in J and power (torque, applied_force,
     body_damping, drag, cable_damping, flux) in W at (t, q, v) (docs/theory.md, 3.6)."""
@@ -173,16 +186,11 @@ def audit_terms(m, t, q, v, energy, power):
                 dh = 0.0
             else:
                 _, _, h, dh, eps, deps, vi, vj = _element(m, e, q, v)
-            N, N_el = kernels.tension(eps, deps, EA, etaA, T0, slack)
-            wd = _strain_density(eps, EA, T0, slack)
-            strain += h * wd
-            damp -= (N - N_el) * h * deps
-            # the element mass form on the nodal velocities: times h, the kinetic energy;
-            # times dh/dt, 1/2 v^T (dM/dt) v (material flowing over the wheels)
-            form = 0.5 * mu * (w * (vi * vi + vj * vj) + 2.0 * o * vi * vj)
-            kin += h * form
-            if dh != 0.0:
-                flux += (wd - N * eps) * dh + dh * form
+            es, ed, ek, ef = _element_audit(h, dh, eps, deps, vi, vj, EA, etaA, T0, slack, mu, w, o)
+            strain += es
+            damp += ed
+            kin += ek
+            flux += ef
     if m.par[7] > 0.0:  # paper lumping: the span masses on the interior nodes
         for s in range(m.span_e0.shape[0]):
             n0, d0, Ns = m.span_n0[s], m.span_d0[s], m.span_N[s]
@@ -294,13 +302,11 @@ def _arc_audit(m, q, v):
     flux = 0.0
     for e in range(m.traction.arc_e[0], m.traction.arc_e[1]):
         _, _, h, dh, eps, deps, vi, vj = _element(m, e, q, v)
-        N, N_el = kernels.tension(eps, deps, EA, etaA, T0, slack)
-        wd = _strain_density(eps, EA, T0, slack)
-        strain += h * wd
-        damp -= (N - N_el) * h * deps
-        form = 0.5 * mu * (w * (vi * vi + vj * vj) + 2.0 * o * vi * vj)
-        kin += h * form
-        flux += (wd - N * eps) * dh + dh * form
+        es, ed, ek, ef = _element_audit(h, dh, eps, deps, vi, vj, EA, etaA, T0, slack, mu, w, o)
+        strain += es
+        damp += ed
+        kin += ek
+        flux += ef
     return strain, kin, damp, flux
 
 
@@ -316,28 +322,11 @@ def _torque(m, k, t):
 
 
 @njit(cache=True, _nrt=False)
-def _node_kin(m, n, q, v):
-    """Displacement, velocity, reference coordinate and its rate of node n."""
-    u = 0.0
-    du = 0.0
-    S = m.node_s0[n]
-    dS = 0.0
-    for k in range(m.node_dof.shape[1]):
-        d = m.node_dof[n, k]
-        if d >= 0:
-            u += m.node_u[n, k] * q[d]
-            du += m.node_u[n, k] * v[d]
-            S += m.node_s[n, k] * q[d]
-            dS += m.node_s[n, k] * v[d]
-    return u, du, S, dS
-
-
-@njit(cache=True, _nrt=False)
 def _element(m, e, q, v):
     """(i, j, h, dh, eps, deps, du_i, du_j) of element e: the element law's inputs."""
     i, j = m.elem[e, 0], m.elem[e, 1]
-    ui, dui, Si, dSi = _node_kin(m, i, q, v)
-    uj, duj, Sj, dSj = _node_kin(m, j, q, v)
+    ui, dui, Si, dSi = kernels.node_kin(m, i, q, v)
+    uj, duj, Sj, dSj = kernels.node_kin(m, j, q, v)
     h = Sj - Si
     dh = dSj - dSi
     eps = (uj - ui) / h
@@ -477,8 +466,8 @@ def _element_Ma(m, e, h, a, Ma):
     kinds; ``h`` is its reference length."""
     mu, w, o = m.par[3], m.par[5], m.par[6]
     i, j = m.elem[e, 0], m.elem[e, 1]
-    ai, _, _, _ = _node_kin(m, i, a, a)
-    aj, _, _, _ = _node_kin(m, j, a, a)
+    ai, _, _, _ = kernels.node_kin(m, i, a, a)
+    aj, _, _, _ = kernels.node_kin(m, j, a, a)
     mi = mu * h * (w * ai + o * aj)
     mj = mu * h * (o * ai + w * aj)
     for k in range(m.node_dof.shape[1]):
@@ -718,8 +707,8 @@ def record(m, t, q, v, a, row):
                 vi, vj = v[di], v[dj]
             else:
                 i_, j_ = m.elem[e, 0], m.elem[e, 1]
-                ui, vi, Si, dSi = _node_kin(m, i_, q, v)
-                uj, vj, Sj, dSj = _node_kin(m, j_, q, v)
+                ui, vi, Si, dSi = kernels.node_kin(m, i_, q, v)
+                uj, vj, Sj, dSj = kernels.node_kin(m, j_, q, v)
                 h = Sj - Si
                 d = uj - ui
                 eps = d / h
@@ -753,8 +742,8 @@ def record(m, t, q, v, a, row):
         row[k_stats + 6] = n_slack
         S_a = _node_S(m, n0, q)
         S_b = _node_S(m, n0 + N, q)
-        ua, _, _, _ = _node_kin(m, n0, q, v)
-        ub, _, _, _ = _node_kin(m, n0 + N, q, v)
+        ua, _, _, _ = kernels.node_kin(m, n0, q, v)
+        ub, _, _, _ = kernels.node_kin(m, n0 + N, q, v)
         row[k_tail] = S_b - S_a + ub - ua
         if paper:  # the span's mass in equal parts on its interior nodes
             P = mu * L_span / (N - 1) * v_interior

@@ -50,15 +50,7 @@ class HoistData(NamedTuple):
 @njit(cache=True, _nrt=False)
 def _node(m, n, q, v):
     """(u, S, dS) of node n: displacement, reference coordinate and its rate."""
-    u = 0.0
-    S = m.node_s0[n]
-    dS = 0.0
-    for k in range(m.node_dof.shape[1]):
-        d = m.node_dof[n, k]
-        if d >= 0:
-            u += m.node_u[n, k] * q[d]
-            S += m.node_s[n, k] * q[d]
-            dS += m.node_s[n, k] * v[d]
+    u, _, S, dS = kernels.node_kin(m, n, q, v)
     return u, S, dS
 
 

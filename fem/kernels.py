@@ -116,6 +116,24 @@ def tension(eps, deps, EA, etaA, T0, slack):
     return N, N_el
 
 
+@njit(cache=True, _nrt=False)
+def node_kin(m, n, q, v):
+    """Displacement, velocity, reference coordinate and its rate of node n of an axial model's
+    data ``m`` (its ``node_dof``, ``node_u``, ``node_s``, ``node_s0``; fem.cable_kernels)."""
+    u = 0.0
+    du = 0.0
+    S = m.node_s0[n]
+    dS = 0.0
+    for k in range(m.node_dof.shape[1]):
+        d = m.node_dof[n, k]
+        if d >= 0:
+            u += m.node_u[n, k] * q[d]
+            du += m.node_u[n, k] * v[d]
+            S += m.node_s[n, k] * q[d]
+            dS += m.node_s[n, k] * v[d]
+    return u, du, S, dS
+
+
 @njit(cache=True, _nrt=True)
 def element_state(elem, u, du, S, dS):
     """Reference length h, its rate, elongation delta beyond pretension and its rate."""
