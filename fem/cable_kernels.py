@@ -66,6 +66,14 @@ class Mesh(NamedTuple):
     span_d0: np.ndarray  # first interior DOF
     span_N: np.ndarray  # elements
     span_moving: np.ndarray  # (n_spans, 2) start/end is a tangent point
+    # (n_spans,) a drum span's target element length h_t (m), its initial one: the span
+    # gains or loses an element at the drum (SPLIT, MERGE; docs/theory.md 3.7); 0: the span
+    # keeps its element count
+    span_target: np.ndarray
+    span_drum: np.ndarray  # (n_spans,) where a span's drum is: 0 its start, 1 its end, -1 none
+    # (n_spans,) the per-element channels' width of each span: its count, or for a span
+    # that gains elements the most it can have (NaN, slack -1, past its count)
+    span_cap: np.ndarray
     par: np.ndarray  # EA, etaA, T0, mu, slack, w, o, paper, band lo, band hi
     n_body: int  # body DOFs come first; interior DOFs after
     # what record() writes: per body kind (0 anchor, 1 mass, 2 pulley), its x and theta
@@ -113,32 +121,46 @@ def span_momentum(h, du, e0, n0, N, mu, paper):
 
 @njit(cache=True, _nrt=True)
 def remesh_span(S, u, du, ua, h, e0, n0, N, mu, paper):
-    """Transfer one span to N equal elements between its end coordinates.
+    """Transfer one span to N equal elements between its end coordinates
+    (:func:`transfer_span`)."""
+    Sn = S[n0 : n0 + N + 1]
+    return transfer_span(S, u, du, ua, h, e0, n0, N, np.linspace(Sn[0], Sn[-1], N + 1), mu, paper)
+
+
+@njit(cache=True, _nrt=True)
+def transfer_span(S, u, du, ua, h, e0, n0, N, S_new, mu, paper):
+    """Transfer one span of N elements onto the nodes ``S_new`` (N_new + 1 reference
+    coordinates, the same ends): u, v and a interpolated linearly in S, then a uniform
+    velocity on the interior nodes that makes the momentum exact.  A remesh's nodes are
+    equally spaced; a drum's span that gains or loses an element keeps its nodes and adds
+    or drops one next to the drum (docs/theory.md, sections 3.5 and 3.7).
 
     Returns new interior (S, u, v, a), the momentum before and after, and the uniform
-    velocity correction that makes them equal (docs/theory.md, section 3.5).
+    velocity correction that makes them equal.
     """
+    N_new = S_new.shape[0] - 1
     Sn = S[n0 : n0 + N + 1]
-    S_new = np.linspace(Sn[0], Sn[-1], N + 1)
-    Si = S_new[1:-1]
-    u_new, v_new, a_new = np.empty(N - 1), np.empty(N - 1), np.empty(N - 1)
+    Si = S_new[1:-1].copy()
+    u_new, v_new, a_new = np.empty(N_new - 1), np.empty(N_new - 1), np.empty(N_new - 1)
     kernels.interp_sorted(Si, Sn, u[n0 : n0 + N + 1], u_new)
     kernels.interp_sorted(Si, Sn, du[n0 : n0 + N + 1], v_new)
     kernels.interp_sorted(Si, Sn, ua[n0 : n0 + N + 1], a_new)
     P_old, _ = span_momentum(h, du, e0, n0, N, mu, paper)
-    hh = h.copy()
-    vv = du.copy()
-    for k in range(N):
-        hh[e0 + k] = S_new[k + 1] - S_new[k]
-    vv[n0 + 1 : n0 + N] = v_new
-    P_new, wgt = span_momentum(hh, vv, e0, n0, N, mu, paper)
+    # the new span's own arrays: element lengths, nodal velocities (its ends kept)
+    hh = np.empty(N_new)
+    for k in range(N_new):
+        hh[k] = S_new[k + 1] - S_new[k]
+    vv = np.empty(N_new + 1)
+    vv[0], vv[N_new] = du[n0], du[n0 + N]
+    vv[1:N_new] = v_new
+    P_new, wgt = span_momentum(hh, vv, 0, 0, N_new, mu, paper)
     w_sum = 0.0
-    for k in range(N - 1):
+    for k in range(N_new - 1):
         w_sum += wgt[k]
     dv = (P_old - P_new) / w_sum
     v_new = v_new + dv
-    vv[n0 + 1 : n0 + N] = v_new
-    P_after, _ = span_momentum(hh, vv, e0, n0, N, mu, paper)
+    vv[1:N_new] = v_new
+    P_after, _ = span_momentum(hh, vv, 0, 0, N_new, mu, paper)
     return Si, u_new, v_new, a_new, P_old, P_after, dv
 
 
@@ -540,8 +562,12 @@ def _forces_light(m, t, q, v, a, f_int, f_ext, Ma):
 
 
 @njit(cache=True, _nrt=False)
-def _remesh(m, q, v, a, ev_rows, n_ev, step):
-    """Remesh every span out of band; append event rows; return the new event count."""
+def _remesh(m, q, v, a, ev_rows, n_ev, step, restart):
+    """Remesh every span out of band; append event rows; return the new event count.
+
+    A drum's span whose drum-side element grew past SPLIT h_t, or shrank below MERGE h_t,
+    asks the loop for a new element count instead (``restart[1] = span + 1``; the Python side,
+    :meth:`fem.cable_model.CableModel.recount`, builds the new mesh): one span per step."""
     lo, hi = m.par[8], m.par[9]
     for s in range(m.span_e0.shape[0]):
         n0, N = m.span_n0[s], m.span_N[s]
@@ -550,8 +576,22 @@ def _remesh(m, q, v, a, ev_rows, n_ev, step):
         S_y, S_z = _node_S(m, n0 + N - 1, q), _node_S(m, n0 + N, q)
         h_nom = (S_z - S_a) / N
         h_first, h_last = S_b - S_a, S_z - S_y
-        out = (m.span_moving[s, 0] != 0 and (h_first < lo * h_nom or h_first > hi * h_nom)) or (
-            m.span_moving[s, 1] != 0 and (h_last < lo * h_nom or h_last > hi * h_nom)
+        test_first, test_last = m.span_moving[s, 0] != 0, m.span_moving[s, 1] != 0
+        h_t = m.span_target[s]
+        if h_t > 0.0:  # a drum's span: its drum-side element splits or merges
+            at_end = m.span_drum[s] == 1
+            h_d = h_last if at_end else h_first
+            if restart.shape[0] > 1 and restart[1] == 0:
+                if h_d > SPLIT * h_t or (h_d < MERGE * h_t and N > 2):
+                    restart[1] = s + 1
+                    continue
+            if N > 2:  # the band then holds the span's other end only
+                if at_end:
+                    test_last = False
+                else:
+                    test_first = False
+        out = (test_first and (h_first < lo * h_nom or h_first > hi * h_nom)) or (
+            test_last and (h_last < lo * h_nom or h_last > hi * h_nom)
         )
         if out:
             n_ev = _remesh_one(m, s, q, v, a, ev_rows, n_ev, step, h_first, h_last, h_nom)
@@ -589,6 +629,8 @@ def _remesh_one(m, s, q, v, a, ev_rows, n_ev, step, h_first, h_last, h_nom):
         ev_rows[n_ev, 6] = P0
         ev_rows[n_ev, 7] = P1
         ev_rows[n_ev, 8] = dv
+        ev_rows[n_ev, 9] = N
+        ev_rows[n_ev, 10] = N
     n_ev += 1
     return n_ev
 
@@ -606,7 +648,12 @@ def _node_S(m, n, q):
 
 # ------------------------------------------------------------- the loop's protocol
 
-EVENT_WIDTH = 9  # step, span, h_first, h_mid, h_last, h_new, P_before, P_after, dv
+# step, span, h_first, h_mid, h_last, h_new, P_before, P_after, dv, N_before, N_after
+EVENT_WIDTH = 11
+# a drum's span (docs/theory.md 3.7): its drum-side element splits, into h_t and the rest,
+# when longer than SPLIT h_t, and merges with its neighbour when shorter than MERGE h_t
+SPLIT, MERGE = 1.5, 0.1
+
 DOMAIN = 2  # evaluate's status when an element reached zero reference length
 # evaluate's status when the lumped contact's active set changed in an evaluation without
 # matrices (the loop treats every nonzero status as a failed attempt: solvers.hht.advance)
@@ -655,7 +702,7 @@ def after_step(m, t, q, v, a, events, n_ev, step, restart):
         _arc_tensions(m, q, v)
         traction.arc_commit(m.traction, q, v)
     bearing.commit(m.bearing, v, a, restart)
-    return _remesh(m, q, v, a, events, n_ev, step)
+    return _remesh(m, q, v, a, events, n_ev, step, restart)
 
 
 @njit(cache=True, _nrt=False)
@@ -686,9 +733,10 @@ def record(m, t, q, v, a, row):
     for s in range(m.span_e0.shape[0]):
         e0, n0, d0, N = m.span_e0[s], m.span_n0[s], m.span_d0[s], m.span_N[s]
         full = m.full != 0
+        W = m.span_cap[s]  # the per-element channels' width (>= N)
         k_stats = k
         k_fields = k + 7
-        k_tail = k_fields + (3 * N if full else 0)
+        k_tail = k_fields + (3 * W if full else 0)
         k_len = k_tail + 2
         n_slack = 0
         elong = 0.0
@@ -730,9 +778,15 @@ def record(m, t, q, v, a, row):
             L_span += h
             if full:
                 row[k_fields + j] = Nt
-                row[k_fields + N + j] = d
-                row[k_fields + 2 * N + j] = 1.0 if is_slack else 0.0
+                row[k_fields + W + j] = d
+                row[k_fields + 2 * W + j] = 1.0 if is_slack else 0.0
                 row[k_len + j] = h
+        if full:  # past the span's count (a drum's span that gained or lost elements)
+            for j in range(N, W):
+                row[k_fields + j] = np.nan
+                row[k_fields + W + j] = np.nan
+                row[k_fields + 2 * W + j] = -1.0
+                row[k_len + j] = np.nan
         row[k_stats] = t_max
         row[k_stats + 1] = t_min
         row[k_stats + 2] = t_sum / N
@@ -748,7 +802,7 @@ def record(m, t, q, v, a, row):
         if paper:  # the span's mass in equal parts on its interior nodes
             P = mu * L_span / (N - 1) * v_interior
         row[k_tail + 1] = P
-        k = k_len + (N if full else 0)
+        k = k_len + (W if full else 0)
         L_total += L_span
     k = hoist.record(m, q, v, row, k)
     if m.traction.on == 2:  # and the cable on the wheel's arc (fem.traction)

@@ -135,13 +135,10 @@ class CableModel:
                 d["theta"] = len(names)
                 names.append(f"{b.name}.theta")
             self.body_dof[b.name] = d
-        by_name = {b.name: b for b in bodies}
         # drive.friction: the arc's material gets a DOF of its own, its slip g over the
         # rim (m), which the two tangent points follow besides r theta (docs/theory.md 3.9)
         self.friction_wheel = friction_wheel(cfg)
         self.slip_dof = -1
-        wheel_elems: list[int] = []
-        self.wheel_entry = 0  # the distributed arc: which of wheel_elems enters the arc
         # mesh.elements_on_wheel > 1: the distributed arc, n elements between n + 1 nodes
         # fixed on the wheel (Eulerian), each with the DOF of the material passing it
         self.n_arc = cfg.mesh.elements_on_wheel if self.friction_wheel is not None else 0
@@ -153,7 +150,44 @@ class CableModel:
             self.arc_dofs = list(range(len(names), len(names) + self.n_arc + 1))
             names += [f"{self.friction_wheel[0]}.arc.{j}" for j in range(self.n_arc + 1)]
 
-        n_nodes = sum(elements_of(s, cfg) + 1 for s in spans)
+        self._head_names = tuple(names)  # the DOFs before the spans' interior ones
+        self._recounted: dict = {}  # (step, span): element lengths before and after
+        self.counts0 = [elements_of(s, cfg) for s in spans]  # elements per span at t = 0
+        self._build_mesh(self.counts0)
+        self.torque = self._torque_law()
+        self.drive = self._drive()
+        self.inputs = Inputs.of(cfg, bodies, self.body_dof)
+        self._mesh = self.mesh_arrays()
+        self.data = self._mesh
+        if self.initial == "static":  # now: its holding torques are part of the model's loads
+            self._static = self.static_state()
+        # K, C, M constant in time: no tangent point (no element changes its length, no
+        # remesh), no slack, no drag, no paper lumping (its mass follows the span ends)
+        self.linear = (
+            not self.traction_on
+            and not np.any(self.node_s)
+            and not self.slack
+            and not np.any(self.drag)
+            and self.mass_scheme != "paper"
+        )
+        self.energy_names = ENERGY_NAMES
+        self.power_names = POWER_NAMES + ((FRICTION_POWER,) if self.traction_on else ())
+        if self.bearings:
+            self.power_names += (BEARING_POWER,)
+        self._set_layout()
+        if self.drive.on and self.drive.sampled:  # M^-1 b for the torque's jumps
+            self.drive.set_mass(self.mass_matrix(self.initial_state()[0]))
+
+    def _build_mesh(self, counts: list[int]) -> None:
+        """The nodes, elements and DOFs with ``counts[k]`` elements in span k, the pattern
+        and the body arrays: at construction, and again when a drum's span gains or loses
+        elements (:meth:`recount`)."""
+        spans = self.span_cfgs
+        by_name = {b.name: b for b in self.bodies}
+        names = list(self._head_names)
+        wheel_elems: list[int] = []
+        self.wheel_entry = 0  # the distributed arc: which of wheel_elems enters the arc
+        n_nodes = sum(n + 1 for n in counts)
         n_nodes += self.n_arc + 1 if self.arc_dofs else 0
         # the nodes' maps name two DOFs, three at the lumped friction wheel's tangent
         # points (carriage, angle, slip)
@@ -165,8 +199,7 @@ class CableModel:
         elem = []
         self.spans: list[_SpanMesh] = []
         nid = 0
-        for s in spans:
-            N = elements_of(s, cfg)
+        for s, N in zip(spans, counts, strict=True):
             nodes = np.arange(nid, nid + N + 1)
             node_s0[nodes] = np.linspace(0.0, s.length, N + 1)
             dofs = np.arange(len(names), len(names) + N - 1)
@@ -208,7 +241,7 @@ class CableModel:
         self.arc_elems = np.zeros(0, dtype=np.int64)
         if self.arc_dofs:  # the arc: entry -> exit along the travel of a positive rotation
             name, theta_w = self.friction_wheel
-            r = next(b.radius for b in bodies if b.name == name)
+            r = next(b.radius for b in self.bodies if b.name == name)
             ell = r * theta_w / self.n_arc
             nodes = np.arange(nid, nid + self.n_arc + 1)
             node_s0[nodes] = ell * np.arange(self.n_arc + 1)
@@ -232,8 +265,6 @@ class CableModel:
         self.wheel_elems = wheel_elems
         self._build_pattern()
         self._body_arrays()
-        self.torque = self._torque_law()
-        self.drive = self._drive()
         # the time loop's protocol (fem/model.py): body DOFs first, then one chain of
         # interior DOFs per span
         self.n_body = min((int(s.dofs[0]) for s in self.spans), default=self.ndof)
@@ -241,27 +272,6 @@ class CableModel:
             self.n_body, self.m_diag, self.k_diag, self.c_diag, self.f_const, self.drag
         )
         self.chains = [(int(s.dofs[0]), int(s.dofs[-1]) + 1) for s in self.spans]
-        self.inputs = Inputs.of(cfg, bodies, self.body_dof)
-        self._mesh = self.mesh_arrays()
-        self.data = self._mesh
-        if self.initial == "static":  # now: its holding torques are part of the model's loads
-            self._static = self.static_state()
-        # K, C, M constant in time: no tangent point (no element changes its length, no
-        # remesh), no slack, no drag, no paper lumping (its mass follows the span ends)
-        self.linear = (
-            not self.traction_on
-            and not np.any(self.node_s)
-            and not self.slack
-            and not np.any(self.drag)
-            and self.mass_scheme != "paper"
-        )
-        self.energy_names = ENERGY_NAMES
-        self.power_names = POWER_NAMES + ((FRICTION_POWER,) if self.traction_on else ())
-        if self.bearings:
-            self.power_names += (BEARING_POWER,)
-        self._set_layout()
-        if self.drive.on and self.drive.sampled:  # M^-1 b for the torque's jumps
-            self.drive.set_mass(self.mass_matrix(self.initial_state()[0]))
 
     def _set_layout(self) -> None:
         self.layout = self._record_layout()
@@ -562,6 +572,9 @@ class CableModel:
             np.array([s.dofs[0] for s in self.spans], dtype=i64),
             np.array([len(s.elems) for s in self.spans], dtype=i64),
             np.array([[s.moving_start, s.moving_end] for s in self.spans], dtype=i64),
+            self.span_target,
+            self._span_drum(),
+            np.array(self.span_capacity, dtype=i64),
             par,
             self.n_body,
             np.array([kind[b.kind] for b in self.bodies], dtype=i64),
@@ -576,6 +589,115 @@ class CableModel:
             self.traction_data(),
             self.bearing_data(),
         )
+
+    @property
+    def span_target(self) -> np.ndarray:
+        """Each span's target element length h_t (m) if it gains or loses elements (a
+        drum's span with ``mesh.drum_elements = "vary"``: its initial element length),
+        else 0 (docs/theory.md 3.7)."""
+        h_t = np.zeros(len(self.span_cfgs))
+        if self.cfg.mesh.drum_elements == "vary":
+            for _, k, _ in self.drums:
+                h_t[k] = self.span_cfgs[k].length / self.counts0[k]
+        return h_t
+
+    def _span_drum(self) -> np.ndarray:
+        """Where each span's drum is: 0 at its start, 1 at its end, -1 none."""
+        out = -np.ones(len(self.span_cfgs), dtype=np.int64)
+        for _, k, end in self.drums:
+            out[k] = end
+        return out
+
+    @property
+    def span_capacity(self) -> list[int]:
+        """The most elements each span can have in a run: its initial count, or for a
+        span that gains elements the count at its drum's whole stored length paid out
+        (the width of its remesh events' lengths, NaN past the count of the event)."""
+        cap = list(self.counts0)
+        h_t = self.span_target
+        for b, k, _ in self.drums:
+            if h_t[k] > 0.0:
+                L_max = self.span_cfgs[k].length + b.stored_length
+                # every element but the drum-side one is at least h_t long (splits cut h_t)
+                cap[k] = max(cap[k], int(L_max / h_t[k]) + 3)
+        return cap
+
+    def recount(self, k: int, q: np.ndarray, v: np.ndarray, a: np.ndarray, step: int):
+        """Give span ``k`` (a drum's) one element more or one less at its drum
+        (docs/theory.md 3.7): its drum-side element, longer than ``SPLIT h_t``, splits into
+        one of h_t and the rest; shorter than ``MERGE h_t``, it merges with its neighbour.
+        Every other node stays where it is, with its values; the new node's come from the
+        element's linear fields; a uniform velocity keeps the momentum exact
+        (``cable_kernels.transfer_span``). The nodes, DOFs, pattern and kernel arrays are
+        then rebuilt (:meth:`_build_mesh`), every other span's state and reference
+        coordinates kept. Called by the time loop (``Integrator._recount``).
+
+        Returns the new (q, v, a) and the event row (``cable_kernels.EVENT_WIDTH``).
+        """
+        span, old_mesh = self.spans[k], self._mesh
+        N = len(span.elems)
+        nodes = span.nodes
+        args = (self.node_dof[nodes], self.node_u[nodes], self.node_s[nodes], self.node_s0[nodes])
+        u, du, S, _ = kernels.node_fields(*args, q, v)
+        ua = kernels.node_fields(*args, a, a)[0]
+        h = S[1:] - S[:-1]
+        h_t = self.span_target[k]
+        at_end = self._span_drum()[k] == 1
+        # the drum-side element and its inner node, S_new in the span's own order
+        h_d = h[-1] if at_end else h[0]
+        if h_d > cable_kernels.SPLIT * h_t:  # split: the inner part h_t long
+            cut = S[-2] + h_t if at_end else S[1] - h_t
+            S_new = np.insert(S, N if at_end else 1, cut)
+        else:  # merge with the neighbour: drop the inner node
+            S_new = np.delete(S, N - 1 if at_end else 1)
+        N_new = len(S_new) - 1
+        if N_new > self.span_capacity[k]:
+            raise RuntimeError(
+                f"span {span.name!r} would have {N_new} elements, more than the "
+                f"{self.span_capacity[k]} its records hold: set mesh.drum_elements = 'fixed'"
+            )
+        mu, paper = self.mu, self.mass_scheme == "paper"
+        Si, un, vn, an, P0, P1, dv = cable_kernels.transfer_span(
+            S, u, du, ua, h, 0, 0, N, S_new, mu, paper
+        )
+        row = np.array([step, k, h[0], h[N // 2], h[-1], h_t, P0, P1, dv, N, N_new], dtype=float)
+        self._recounted[(int(step), int(k))] = (h.copy(), np.diff(S_new))
+        old_spans, old_s0, n_body = self.spans, self.node_s0, self.n_body
+        f_body = self.f_const[:n_body].copy()
+        counts = [len(s.elems) for s in old_spans]
+        counts[k] = N_new
+        self._build_mesh(counts)
+        # the holding torques of a static start are in the body forces: kept
+        self.f_const[:n_body] = f_body
+        q1, v1, a1 = np.zeros(self.ndof), np.zeros(self.ndof), np.zeros(self.ndof)
+        for x1, x in ((q1, q), (v1, v), (a1, a)):
+            x1[:n_body] = x[:n_body]
+        for j, (o, n) in enumerate(zip(old_spans, self.spans, strict=True)):
+            if j == k:
+                self.node_s0[n.nodes[1:-1]] = Si
+                q1[n.dofs], v1[n.dofs], a1[n.dofs] = un, vn, an
+            else:
+                self.node_s0[n.nodes[1:-1]] = old_s0[o.nodes[1:-1]]
+                q1[n.dofs], v1[n.dofs], a1[n.dofs] = q[o.dofs], v[o.dofs], a[o.dofs]
+        # the kernels' arrays: the new mesh's, with the old state of the drive, the
+        # hoist (holding gains), the tables and the bearings; the prescribed speeds on the
+        # new pattern, with their last reactions
+        motion = self._motions()
+        motion.reaction[:] = old_mesh.motion.reaction
+        motion.row0[:] = old_mesh.motion.row0
+        new = self.mesh_arrays()._replace(
+            drive=old_mesh.drive,
+            hoist=old_mesh.hoist,
+            history=old_mesh.history,
+            bearing=old_mesh.bearing,
+            motion=motion,
+        )
+        self._mesh = self.data = new
+        if self.drive.on and self.drive.sampled:  # M^-1 b on the new DOFs
+            self.drive.data = self.drive.data._replace(accel=np.zeros(self.ndof))
+            self._mesh = self.data = new._replace(drive=self.drive.data)
+            self.drive.set_mass(self.mass_matrix(q1))
+        return q1, v1, a1, row
 
     def _hoist_data(self) -> hoist.HoistData:
         """Weight along the spans (issue 26) and the drums, for :mod:`fem.hoist`.
@@ -663,8 +785,7 @@ class CableModel:
                         Field(f"{b.name}/carriage", "m", "carriage displacement, outward +")
                     )
         full = self.cfg.output.fields == "full"
-        for s in self.spans:
-            N = len(s.elems)
+        for s, N in zip(self.spans, self.span_capacity, strict=True):
             fields += span_fields(s.name, N, full)
             fields += [
                 Field(f"spans/{s.name}/length", "m", "span length in space"),
@@ -687,6 +808,7 @@ class CableModel:
                     "energy carried through the tangent point by the rope wound on or paid off",
                 ),
                 Field(f"{b.name}/paid_out", "m", "rope paid out since t = 0"),
+                Field(f"{b.name}/elements", "1", "elements of the drum's span", dtype="i8"),
             ]
         fields += [
             Field("conservation/cable_length", "m", "total reference cable length"),
@@ -934,7 +1056,7 @@ class CableModel:
         q, v, a = (np.array(x, dtype=float) for x in (state.q, state.v, state.a))
         rows = np.zeros((self.events_per_step, self.event_width))
         n_ev = cable_kernels.after_step(
-            self._mesh, float(state.t), q, v, a, rows, 0, int(state.step), np.zeros(1, np.int64)
+            self._mesh, float(state.t), q, v, a, rows, 0, int(state.step), np.zeros(2, np.int64)
         )
         if n_ev == 0:
             return None
@@ -945,14 +1067,22 @@ class CableModel:
 
         Between remeshes only a span's end elements change length (its interior nodes
         are material points), so the lengths before are the end elements' and, between
-        them, the uniform length of the last remesh.
+        them, the uniform length of the last remesh.  A drum's span that gains or loses
+        elements has :attr:`span_capacity` lengths per event, NaN past its count.
         """
-        step, si, h0, hm, h1, hn, P0, P1, dv = row
-        s = self.spans[int(si)]
-        N = len(s.elems)
-        before = np.full(N, hm)
-        before[0], before[-1] = h0, h1
-        return int(step), RemeshEvent(s.name, before, np.full(N, hn), dv, P0, P1)
+        step, si, h0, hm, h1, hn, P0, P1, dv, n_before, n_after = row
+        name = self.span_cfgs[int(si)].name  # not self.spans: a recount may be under way
+        N, N_new = int(n_before), int(n_after)
+        cap = self.span_capacity[int(si)]
+        before, after = np.full(cap, np.nan), np.full(cap, np.nan)
+        exact = self._recounted.pop((int(step), int(si)), None)
+        if exact is not None:  # a recount: its lengths, kept by recount()
+            before[:N], after[:N_new] = exact
+        else:
+            before[:N] = hm
+            before[0], before[N - 1] = h0, h1
+            after[:N_new] = hn
+        return int(step), RemeshEvent(name, before, after, dv, P0, P1)
 
     # -- energy audit and output ---------------------------------------------------------
     def audit(self, t: float, q: np.ndarray, v: np.ndarray) -> tuple[dict, dict]:

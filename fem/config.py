@@ -663,6 +663,10 @@ class Mesh:
     # elements on the drive wheel's wrap arc with drive.friction (issue 25); 1: the lumped
     # capstan element, more: the distributed arc (docs/theory.md 3.9)
     elements_on_wheel: int = 1
+    # a drum's span (issue 26, docs/theory.md 3.7): "vary", it gains or loses elements as
+    # it is paid out or hauled in, about its initial element length; "fixed", it keeps its
+    # count and its elements grow and shrink with it
+    drum_elements: Literal["vary", "fixed"] = "vary"
 
     def __post_init__(self) -> None:
         _finite(self)
@@ -1435,6 +1439,13 @@ def _check_drums(cfg: Config) -> None:
             f"0 or in [{two:.6g}, {sp.length:.6g}) m: at least two elements of span "
             f"{sp.name!r} ({n} elements of {sp.length / n:.6g} m at t = 0) and below its "
             "length",
+        )
+        _check(
+            cfg.mesh.drum_elements == "fixed" or math.isinf(cfg.drive.friction),
+            "drive.friction",
+            cfg.drive.friction,
+            "inf (no slip) with a drum whose span gains or loses elements "
+            "(mesh.drum_elements = 'vary'), or set mesh.drum_elements = 'fixed'",
         )
         ld = cfg.load
         if b.torque != "feedforward" or ld.speed <= 0.0:

@@ -28,7 +28,7 @@ from fem import kernels
 
 __all__ = ["HoistData", "add_loads", "audit_terms", "record", "out_of_rope", "DRUM_WIDTH"]
 
-DRUM_WIDTH = 5  # record channels per drum: stored, free length, tension, flux, paid out
+DRUM_WIDTH = 6  # record channels per drum: stored, free length, tension, flux, paid out, elements
 
 
 class HoistData(NamedTuple):
@@ -158,8 +158,8 @@ def record(m, q, v, row, k):
     """Write each drum's channels from ``row[k]`` on; returns the next free index.
 
     Per drum: the rope stored on it, the span's free reference length, the tension at
-    its tangent point, the energy flux through that point and the rope paid out since
-    t = 0 (m, m, N, W, m)."""
+    its tangent point, the energy flux through that point, the rope paid out since
+    t = 0 and the span's element count (m, m, N, W, m, 1)."""
     g = m.hoist
     for d in range(g.drum_span.shape[0]):
         s = g.drum_span[d]
@@ -174,6 +174,7 @@ def record(m, q, v, row, k):
         row[k + 2] = N
         row[k + 3] = flux
         row[k + 4] = paid
+        row[k + 5] = Ns
         k += DRUM_WIDTH
     return k
 

@@ -115,7 +115,9 @@ class Work(NamedTuple):
     M: np.ndarray
     comp: np.ndarray  # (ndof,) int64: the connected subsystem of each DOF
     norms: np.ndarray  # (n_comp, 6): squared norms per subsystem (5: its force floor)
-    restart: np.ndarray  # (1,) int64: set by a model's after_step to restart the history
+    # (2,) int64, set by a model's after_step: [0] to restart the history; [1] = s + 1 to
+    # give span s another element count (solvers.loop.Integrator._recount)
+    restart: np.ndarray
     # the factorisation held by the linear solver: (1 if valid, cc, ck) of S = M + cc C +
     # ck K; ``linear[0] = 1`` (the model's K, C, M are constant) lets a step reuse it
     fact: np.ndarray
@@ -143,7 +145,7 @@ def work_arrays(
         np.maximum.at(norms[:, 5], comp, np.asarray(floor, dtype=float) ** 2)
     return Work(
         *vec, np.zeros(nnz), np.zeros(nnz), np.zeros(nnz), comp, norms,
-        np.zeros(1, dtype=np.int64), np.zeros(3), np.full(1, int(linear), dtype=np.int64),
+        np.zeros(2, dtype=np.int64), np.zeros(3), np.full(1, int(linear), dtype=np.int64),
     )  # fmt: skip
 
 

@@ -65,8 +65,8 @@ __all__ = [
 
 # integer parameters and results of run_chunk (ipar); float ones (fpar)
 I_STEP, I_NSTEPS, I_NMAX, I_EVERY, I_MAXIT, I_MODIFIED, I_CUTBACKS, I_AUDIT = range(8)
-I_STARTED, I_NREC, I_NEV, I_STATUS, I_CORR, I_PIECES = range(8, 14)
-N_IPAR = 14
+I_STARTED, I_NREC, I_NEV, I_STATUS, I_CORR, I_PIECES, I_RESUME = range(8, 15)
+N_IPAR = 15
 F_DT, F_T0, F_ALPHA, F_TOL, F_RES, F_TFAIL = range(6)
 N_FPAR = 6
 # chunk buffer sets used in turn: one being written, one waiting, one being computed
@@ -124,8 +124,9 @@ def run_chunk(m, ls, w, fpar, ipar, aud, out):
     n_steps, every = ipar[I_NSTEPS], ipar[I_EVERY]
     max_it, modified, cutbacks = ipar[I_MAXIT], ipar[I_MODIFIED] != 0, ipar[I_CUTBACKS]
     do_audit = ipar[I_AUDIT] != 0
-    ipar[I_NREC] = 0
-    ipar[I_NEV] = 0
+    if ipar[I_RESUME] == 0:  # else the same chunk goes on after a recount (Integrator)
+        ipar[I_NREC] = 0
+        ipar[I_NEV] = 0
     ipar[I_STATUS] = OK
     if ipar[I_STARTED] == 0:
         status = start(m, ls, w, t_start)
@@ -141,7 +142,7 @@ def run_chunk(m, ls, w, fpar, ipar, aud, out):
             aud.energy0[0] = e_sum
         ipar[I_STARTED] = 1
         _record(m, w, aud, out, ipar, t_start, 0)
-    n_ev = 0
+    n_ev = ipar[I_NEV]
     for _ in range(ipar[I_NMAX]):
         n = ipar[I_STEP]
         if n >= n_steps:
@@ -184,6 +185,8 @@ def run_chunk(m, ls, w, fpar, ipar, aud, out):
                 aud.work[aud.work.shape[0] - 1] += after - before
         if n % every == 0 or n == n_steps:
             _record(m, w, aud, out, ipar, t1, corr)
+        if w.restart[1] != 0:
+            break  # the model asks for a mesh of another size: Integrator._recount
     ipar[I_NEV] = n_ev
 
 
@@ -376,17 +379,21 @@ class Integrator:
         # the next two are computed (studies.run writes one while the next ones run)
         self._outs: list[Buffers | None] = [None] * N_BUFFERS
         self._turn = 0
-        if s.backend == "compiled":
-            self.ls = banded.structure(
+        self.ls, self.lin = self._linear_solver()
+
+    def _linear_solver(self):
+        """The linear solver on the model's pattern and its two kernels (factor, solve)."""
+        model = self.model
+        indptr, indices = model.pattern
+        if self.settings.backend == "compiled":
+            ls = banded.structure(
                 np.asarray(indptr, np.int64),
                 np.asarray(indices, np.int64),
                 model.n_body,
                 model.chains,
             )
-            self.lin = (banded.factor, banded.solve)
-        else:
-            self.ls = _PatternCholmod(model.pattern)
-            self.lin = (_cholmod_factor, _cholmod_solve)
+            return ls, (banded.factor, banded.solve)
+        return _PatternCholmod(model.pattern), (_cholmod_factor, _cholmod_solve)
 
     # -- state ---------------------------------------------------------------------------
     @property
@@ -451,12 +458,26 @@ class Integrator:
         return o
 
     def advance(self, n_max: int) -> Chunk:
-        """Run at most ``n_max`` steps (the first call also records t0)."""
+        """Run at most ``n_max`` steps (the first call also records t0).
+
+        When the model asks for a mesh of another size (a drum's span gains or loses
+        elements: ``w.restart[1]``), the loop stops after that step, :meth:`_recount`
+        builds the new mesh and the same chunk goes on with it."""
         n_max = max(0, int(n_max))
         out = self._buffers(n_max)
-        self.ipar[I_NMAX] = n_max
         fns = bound_loop(self.model.kernels, self.lin, self.settings.backend == "compiled")
-        fns["run_chunk"](self.model.data, self.ls, self.w, self.fpar, self.ipar, self.aud, out)
+        step0 = self.step
+        self.ipar[I_RESUME] = 0
+        while True:
+            self.ipar[I_NMAX] = n_max - (self.step - step0)
+            fns["run_chunk"](self.model.data, self.ls, self.w, self.fpar, self.ipar, self.aud, out)
+            if self.w.restart[1] == 0 or self.ipar[I_STATUS] != OK:
+                break
+            self._recount(out)
+            self.ipar[I_RESUME] = 1
+            if self.step - step0 >= n_max or self.step >= self.n_steps:
+                break
+        self.ipar[I_RESUME] = 0
         k, ne = int(self.ipar[I_NREC]), int(self.ipar[I_NEV])
         if ne > out.events.shape[0]:
             raise RuntimeError(f"{ne} events in one chunk overflowed the buffer")
@@ -472,6 +493,38 @@ class Integrator:
             t_fail=float(self.fpar[F_TFAIL]),
             residual=float(self.fpar[F_RES]),
         )
+
+    def _recount(self, out: Buffers) -> None:
+        """Give the span that ``w.restart[1]`` names its new element count (the model's
+        ``recount``: the momentum-exact transfer to the new mesh), then the work arrays and
+        the linear solver of the new pattern, the step history restarted there (as after
+        a remesh) and the transfer's change of stored energy in the audit's remesh term.
+        The event row goes to the chunk's events."""
+        m, old = self.model, self.w
+        span = int(old.restart[1]) - 1
+        old.restart[1] = 0
+        t = self.t
+        q, v, a, row = m.recount(span, old.q, old.v, old.a, self.step)
+        _, indices = m.pattern
+        self.w = w = work_arrays(
+            m.ndof, len(indices), subsystems(m.pattern), getattr(m, "linear", False),
+            getattr(m, "force_floor", None),
+        )  # fmt: skip
+        w.q[:], w.v[:], w.a[:] = q, v, a
+        self.ls, self.lin = self._linear_solver()
+        f_int, f_ext, *_ = m._evaluate(t, q, v, a)
+        w.r[:] = f_int - f_ext
+        if self.settings.audit:
+            aud = self.aud
+            before = float(aud.energy.sum())
+            energy, power = m.audit(t, q, v)
+            aud.energy[:] = list(energy.values())
+            aud.power_prev[:] = list(power.values())
+            aud.work[-1] += float(aud.energy.sum()) - before
+        k = int(self.ipar[I_NEV])
+        if k < out.events.shape[0]:
+            out.events[k] = row
+        self.ipar[I_NEV] = k + 1
 
     def chunks(
         self, seconds: float = 0.2, first: int = 16, buffer_bytes: float = 8e6

@@ -160,6 +160,10 @@ def run_figure(run: RunData, title: str = "") -> tuple[Figure, list[str]]:
         panels.append(("drum lengths", "length [m]", lengths))
         flux = [(f"{g}/energy_flux", g) for g in drums if f"{g}/energy_flux" in d]
         panels.append(("energy flux through the drum", "power [W]", flux))
+        # a span that gains or loses elements at its drum (mesh.drum_elements = "vary")
+        counts = [(f"{g}/elements", g) for g in drums if f"{g}/elements" in d]
+        if counts:
+            panels.append(("elements of the drum's span", "elements", counts))
     # a carriage on a prescribed speed (a winch: <body>.carriage_speed, issue 26): every
     # carriage's travel, the winch's and the tensioners' take-up of the length it moves
     if _groups_with(d, "carriage", "reaction_force"):

@@ -178,11 +178,17 @@ def test_a_drum_winds_its_span_on_and_pays_it_out_and_the_audit_closes(wrap):
 
 
 def test_a_span_wound_down_to_two_elements_stays_stable():
-    """The mesh keeps its N elements as the span shrinks (docs/theory.md, 3.7): [load]
-    winds 35.8 m of a 40 m span on (the minimum, two of its 20 initial elements, is 4 m);
-    the open-loop feed-forward stops 0.38 m short, at 4.58 m, elements of 0.23 m. The span
-    remeshes all the way (85 times), nothing slackens or blows up, the audit closes."""
-    sets = {"load.ramp_time": 1.0, "load.hold_time": 7.95, "solver.t_end": 10.0}
+    """With ``mesh.drum_elements = "fixed"`` the mesh keeps its N elements as the span
+    shrinks (docs/theory.md, 3.7): [load] winds 35.8 m of a 40 m span on (the minimum, two
+    of its 20 initial elements, is 4 m); the open-loop feed-forward stops 0.38 m short, at
+    4.58 m, elements of 0.23 m. The span remeshes all the way (85 times), nothing slackens
+    or blows up, the audit closes."""
+    sets = {
+        "load.ramp_time": 1.0,
+        "load.hold_time": 7.95,
+        "solver.t_end": 10.0,
+        "mesh.drum_elements": "fixed",
+    }
     res = _run(hanging(40.0, 20, top="drum", wrap=-1, speed=4.0, sets=sets))
     D = res.data
     assert res.status == "complete"
@@ -192,8 +198,81 @@ def test_a_span_wound_down_to_two_elements_stays_stable():
     # the peak tension is the static one plus the ramps' inertia (3.1 m/s^2 on 1.4 t)
     assert D["spans/rope/tension_max"].max() < 2.0 * (1000.0 + MU * 40.0) * G
     assert len(res.remesh) > 20
+    assert (np.isfinite(D["spans/rope/element_length"]).sum(axis=1) == 20).all()
     s = res.summary
     assert abs(s["audit_residual"]) <= 1e-6 * s["audit_input_work"]  # measured 2.3e-9
+
+
+@pytest.mark.parametrize("wrap", [-1, 1], ids=["hoisting", "lowering"])
+def test_a_drums_span_loses_elements_as_it_is_wound_on_and_gains_them_as_it_is_paid_out(wrap):
+    """``mesh.drum_elements = "vary"`` (the default; docs/theory.md 3.7): the same 35.8 m
+    wound on (40 m down to 4.58 m) or paid out (40 m to 76.0 m) from 20 elements of
+    h_t = 2 m. The drum-side element splits into h_t and the rest past 1.5 h_t and merges
+    with its neighbour below 0.1 h_t, so every other element stays h_t long, to round-off,
+    and the span's length in elements stays within (N - 0.9, N + 0.5) of its count, give
+    or take one step's travel (measured -0.90..+0.50). Each change is one element, its
+    transfer keeps the momentum to round-off (measured 4e-16 relative), the counts end at
+    3 and 38 (17 and 18 changes), nothing slackens, and the audit closes (measured 4.0e-9
+    and 5.9e-8)."""
+    sets = {"load.ramp_time": 1.0, "load.hold_time": 7.95, "solver.t_end": 10.0}
+    res = _run(hanging(40.0, 20, top="drum", wrap=wrap, speed=4.0, sets=sets))
+    assert res.status == "complete"
+    D = res.data
+    h = D["spans/rope/element_length"]  # NaN past each record's count
+    n = np.isfinite(h).sum(axis=1)
+    L = D["top/free_length"]
+    h_t, step = 2.0, 4.0 * 2.0e-3  # the initial element length; the most a step moves
+    np.testing.assert_allclose(np.nansum(h, axis=1), L, rtol=1e-12)
+    x = L / h_t - n
+    assert x.min() >= -0.9 - step / h_t and x.max() <= 0.5 + step / h_t, (x.min(), x.max())
+    # the span starts at the drum (start_wrap): element 0 is the drum-side one
+    inner = np.concatenate([row[1:k] for row, k in zip(h, n, strict=True)])
+    np.testing.assert_allclose(inner, h_t, rtol=1e-12)
+    assert (n[0], n[-1]) == ((20, 3) if wrap == -1 else (20, 38))
+    recounts = [
+        e for e in res.remesh
+        if np.isfinite(e["lengths_after"]).sum() != np.isfinite(e["lengths_before"]).sum()
+    ]  # fmt: skip
+    assert len(recounts) == abs(n[-1] - n[0])
+    for e in recounts:
+        assert (
+            abs(np.isfinite(e["lengths_after"]).sum() - np.isfinite(e["lengths_before"]).sum()) == 1
+        )
+        assert e["momentum_after"] == pytest.approx(e["momentum_before"], rel=1e-12, abs=1e-9)
+    assert D["spans/rope/slack_count"].max() == 0
+    s = res.summary
+    assert abs(s["audit_residual"]) <= 1e-6 * s["audit_input_work"]
+
+
+def test_a_varying_count_is_refused_with_friction_at_the_drive_wheel():
+    """A driven sheave with friction, wrapped by the car's rope and a tail to a drum: the
+    drum's span may not change its count (the wrap arc's element indices are fixed)."""
+    d = hanging(top="drum")
+    down = -math.pi / 2
+    d["bodies"] = [
+        {"name": "car", "kind": "mass", "mass": 1000.0, "force": 1000.0 * G},
+        {
+            "name": "sheave", "kind": "pulley", "radius": 1.0, "inertia": 50.0,
+            "torque": "feedforward", "wrap_angle": math.pi,
+        },
+        {
+            "name": "top", "kind": "pulley", "radius": 1.0, "inertia": 50.0, "torque": "none",
+            "stored_length": 50.0,
+        },
+    ]  # fmt: skip
+    d["spans"] = [
+        {"name": "lift", "start": "sheave", "end": "car", "length": 20.0, "angle": down,
+         "start_wrap": -1},
+        {"name": "tail", "start": "sheave", "end": "top", "length": 10.0, "start_wrap": 1},
+    ]  # fmt: skip
+    d["drive"] = {"friction": 0.3}
+    with pytest.raises(ValueError, match=r"drive\.friction = 0\.3: must be inf .*drum_elements"):
+        config.from_dict(d)
+    d["mesh"]["drum_elements"] = "sometimes"
+    with pytest.raises(
+        ValueError, match=r"mesh\.drum_elements = 'sometimes': must be one of 'vary', 'fixed'"
+    ):
+        config.from_dict(d)
 
 
 # ------------------------------------------------------------------------- the skip's bounce
@@ -223,15 +302,16 @@ def test_the_skips_bounce_is_the_tip_mass_bars_at_each_length():
 # ------------------------------------------------------------ the string of varying length
 
 
-def _wound_law(wrap: int):
+def _wound_law(wrap: int, hold: float = 0.06):
     """The free length law of the wound string (m against s): [load]'s profile's travel
-    (20 m/s, ramps of 0.02 s, 0.06 s held: 1.6 m in all) wound on (wrap -1) or paid off."""
+    (20 m/s, ramps of 0.02 s, ``hold`` s held: 1.6 m in all for 0.06 s) wound on (wrap -1)
+    or paid off."""
     from fem.config import reference_travel
 
-    return lambda t: 10.0 + wrap * reference_travel(max(t, 0.0), 20.0, 0.02, 0.06)
+    return lambda t: 10.0 + wrap * reference_travel(max(t, 0.0), 20.0, 0.02, hold)
 
 
-def _wound_string(n: int, wrap: int):
+def _wound_string(n: int, wrap: int, hold: float = 0.06, t_end: float = 0.1):
     """A 10 m string from a drum to an anchor, no weight, no damping, EA = 1e6 N, 1 kg/m
     (c = 1000 m/s: 10 transits in the run), wound on (wrap -1) or paid off (+1) at up to
     20 m/s (V / c = 0.02) along the length law :func:`_wound_law`, prescribed exactly
@@ -240,7 +320,7 @@ def _wound_string(n: int, wrap: int):
 
     L, c = 10.0, 1000.0
     dt = 0.5 * (L / n) / c
-    steps = round(0.1 / dt)
+    steps = round(t_end / dt)
     d = {
         "system": {"kind": "custom", "model": "fe"},
         "cable": {
@@ -253,7 +333,7 @@ def _wound_string(n: int, wrap: int):
             "max_strain": 0.2,  # the test's waves reach 4 %: a linear string, on purpose
         },
         "load": {"speed": 0.0, "torque": "none"},
-        "solver": {"dt": 0.1 / steps, "t_end": 0.1, "alpha": -0.05, "newton_tol": 1e-12},
+        "solver": {"dt": t_end / steps, "t_end": t_end, "alpha": -0.05, "newton_tol": 1e-12},
         "mesh": {"elements_per_span": n},
         "output": {"every": 1, "fields": "full"},
         "bodies": [
@@ -270,8 +350,27 @@ def _wound_string(n: int, wrap: int):
         "spans": [{"name": "rope", "start": "drum", "end": "end", "length": L, "start_wrap": wrap}],
     }
     sim = Simulation(config.from_dict(d))
-    sim.prescribe_length("drum", _wound_law(wrap))
+    sim.prescribe_length("drum", _wound_law(wrap, hold))
     return sim.run_to_end().result(), L, c
+
+
+def _string_error(res, law, L, c, instants):
+    """The largest nodal error against the exact string over ``instants`` records, relative
+    to the largest displacement, and the element counts of the records."""
+    from studies.exact.axial import VaryingLengthString
+
+    D, t = res.data, res.time
+    exact = VaryingLengthString(c=c, b=law, g=lambda s: law(s) - L)
+    el, h = D["spans/rope/segment_elongation"], D["spans/rope/element_length"]
+    err = umax = 0.0
+    for k in range(0, len(t), len(t) // instants):
+        # nodes from the anchor (u = 0) back to the drum; NaN past the span's count
+        ek, hk = el[k][np.isfinite(el[k])], h[k][np.isfinite(h[k])]
+        u = np.concatenate([[0.0], -np.cumsum(ek[::-1])])
+        X = np.concatenate([[0.0], np.cumsum(hk[::-1])])
+        ue = exact.u(X, t[k])
+        err, umax = max(err, np.abs(u - ue).max()), max(umax, np.abs(ue).max())
+    return err / umax, np.isfinite(h).sum(axis=1)
 
 
 # 8 elements of an undamped string with sharp fronts: the audit's trapezoidal rule misses
@@ -308,9 +407,10 @@ def test_axial_waves_of_a_wound_rope_converge_to_the_exact_varying_length_string
         el, h = D["spans/rope/segment_elongation"], D["spans/rope/element_length"]
         err = umax = 0.0
         for k in range(0, len(t), len(t) // 10):
-            # nodes from the anchor (u = 0) back to the drum
-            u = np.concatenate([[0.0], -np.cumsum(el[k][::-1])])
-            X = np.concatenate([[0.0], np.cumsum(h[k][::-1])])
+            # nodes from the anchor (u = 0) back to the drum; NaN past the span's count
+            ek, hk = el[k][np.isfinite(el[k])], h[k][np.isfinite(h[k])]
+            u = np.concatenate([[0.0], -np.cumsum(ek[::-1])])
+            X = np.concatenate([[0.0], np.cumsum(hk[::-1])])
             ue = exact.u(X, t[k])
             err, umax = max(err, np.abs(u - ue).max()), max(umax, np.abs(ue).max())
         errs.append(err / umax)
@@ -320,6 +420,30 @@ def test_axial_waves_of_a_wound_rope_converge_to_the_exact_varying_length_string
     # element's second
     assert 1.5 <= order <= 2.1, (order, errs)
     assert errs[-1] <= 4e-4, errs  # 32 elements: measured 1.7e-4 and 2.2e-4
+
+
+@pytest.mark.filterwarnings("ignore::studies.run.CompressionWarning")
+@pytest.mark.parametrize("wrap", [-1, 1], ids=["retraction", "extension"])
+def test_a_span_that_gains_or_loses_elements_converges_to_the_exact_string(wrap):
+    """The same exact reference over a change of length that the count must follow
+    (issue 26): 6 m wound on (10 m to 4 m) or paid off (10 m to 16 m) at up to 20 m/s, with
+    ``mesh.drum_elements = "vary"``: 8, 16 or 32 elements at the start end with 4, 7, 13
+    (retraction) or 13, 26, 51 (extension). The error over 30 instants falls at the fitted
+    order 1.59 and 1.58 (8..32), as with the count held (1.59 and 1.56), and at 32 elements
+    it is 4.1e-4 and 1.4e-4 of the largest displacement: no larger than with the count held
+    (4.2e-4 and 2.3e-4), with 13 elements in place of 32 at the end of the retraction. A
+    merge below 0.4 h_t (instead of 0.1) measured order 0.99: the kink it drops is larger."""
+    errs, hs = [], []
+    for n in (8, 16, 32):
+        res, L, c = _wound_string(n, wrap, hold=0.28, t_end=0.35)
+        err, counts = _string_error(res, _wound_law(wrap, 0.28), L, c, 30)
+        assert counts[0] == n
+        assert counts[-1] == pytest.approx(n * (0.4 if wrap == -1 else 1.6), abs=1.0)
+        errs.append(err)
+        hs.append(L / n)
+    order = np.polyfit(np.log(hs), np.log(errs), 1)[0]
+    assert 1.45 <= order <= 2.1, (order, errs)  # the held count's 1.56..1.59, less 0.1
+    assert errs[-1] <= 6e-4, errs  # measured 4.1e-4 and 1.4e-4
 
 
 # ------------------------------------------------------------------------------ refusals
@@ -426,6 +550,43 @@ def test_a_drum_runs_figure_shows_its_lengths_and_flux(tmp_path):
     assert "drum lengths" in titles and "energy flux through the drum" in titles
     ax = fig.axes[titles.index("drum lengths")]
     assert [ln.get_label() for ln in ax.get_lines()] == ["top free length", "top stored length"]
+
+
+def test_a_span_that_gains_elements_is_written_and_drawn_with_its_count(tmp_path):
+    """A drum pays out 14 m of a 20 m span of 4 elements (h_t = 5 m) through studies.run to
+    HDF5: the per-element datasets are as wide as the most elements the span can have
+    (``span_capacity``: 120 m of rope at most, 27), NaN past each record's count, which
+    ``<drum>/elements`` records; the remesh events keep the exact lengths before and after
+    each change (one more element, NaN past the count); the figure has the count's panel."""
+    from studies.figures import run_figure
+    from studies.results import read_run
+    from studies.run import run
+
+    path = tmp_path / "d.h5"
+    sets = {"load.hold_time": 3.0, "solver.t_end": 4.5}
+    d = hanging(20.0, 4, top="drum", wrap=1, speed=4.0, sets=sets)
+    run(config.from_dict(d), str(path))
+    r = read_run(path, "run")
+    D = r.data
+    h, n = D["spans/rope/element_length"], D["top/elements"]
+    assert h.shape[1] == int((20.0 + 100.0) / 5.0) + 3
+    np.testing.assert_array_equal(np.isfinite(h).sum(axis=1), n)
+    np.testing.assert_allclose(np.nansum(h, axis=1), D["top/free_length"], rtol=1e-12)
+    assert np.isnan(D["spans/rope/tension"][:, n.max() :]).all()
+    assert (n[0], n[-1]) == (4, 7)  # 34.0 m: six of 5 m and the drum's 4.0 m
+    counts = [
+        (np.isfinite(e["lengths_before"]).sum(), np.isfinite(e["lengths_after"]).sum())
+        for e in r.remesh
+    ]
+    assert counts == [(4, 5), (5, 6), (6, 7)]
+    for e in r.remesh:  # a split: the drum's element (the span's first) into the rest and h_t
+        b, a = e["lengths_before"], e["lengths_after"]
+        k = np.isfinite(b).sum()
+        assert a[0] + a[1] == pytest.approx(b[0], rel=1e-12) and a[1] == pytest.approx(5.0)
+        np.testing.assert_allclose(a[2 : k + 1], b[1:k], rtol=1e-12)
+    fig, _ = run_figure(r)
+    titles = [ax.get_title() for ax in fig.axes]
+    assert "elements of the drum's span" in titles
 
 
 def test_a_drum_on_the_planar_cable_is_refused():
