@@ -27,6 +27,7 @@ if TYPE_CHECKING:
 from fem import bearing, cable_kernels, hoist, kernels, traction
 from fem import drive as drive_mod
 from fem.config import Config, friction_wheel, initial_of
+from fem.drums import span_capacity
 from fem.inputs import Inputs
 from fem.loading import FeedForwardTorque, feedforward_laws
 from fem.model import (
@@ -614,12 +615,8 @@ class CableModel:
         span that gains elements the count at its drum's whole stored length paid out
         (the width of its remesh events' lengths, NaN past the count of the event)."""
         cap = list(self.counts0)
-        h_t = self.span_target
         for b, k, _ in self.drums:
-            if h_t[k] > 0.0:
-                L_max = self.span_cfgs[k].length + b.stored_length
-                # every element but the drum-side one is at least h_t long (splits cut h_t)
-                cap[k] = max(cap[k], int(L_max / h_t[k]) + 3)
+            cap[k] = span_capacity(self.cfg, self.span_cfgs[k], b.stored_length)
         return cap
 
     def recount(self, k: int, q: np.ndarray, v: np.ndarray, a: np.ndarray, step: int):

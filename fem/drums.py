@@ -5,7 +5,7 @@ winds it.  A module of its own, importing nothing of ``fem``, so that :mod:`fem.
 
 from __future__ import annotations
 
-__all__ = ["span_elements", "drum_hauls_in"]
+__all__ = ["span_elements", "drum_hauls_in", "span_capacity"]
 
 
 def span_elements(cfg, span) -> int:
@@ -23,3 +23,15 @@ def drum_hauls_in(span, drum: str) -> bool:
     """Whether a positive rotation of ``drum`` winds ``span`` on (shortens it): the span's
     end at the drum with ``end_wrap = 1``, or its start with ``start_wrap = -1``."""
     return span.end_wrap == 1 if span.end == drum else span.start_wrap == -1
+
+
+def span_capacity(cfg, span, stored_length: float) -> int:
+    """The most elements a drum's ``span`` can have in a run (docs/theory.md 3.7): with
+    ``mesh.drum_elements = "vary"`` every element but the drum-side one is at least the
+    initial element length h_t long (splits cut h_t), so at the whole ``stored_length``
+    paid out ``(L_0 + stored) / h_t + 3`` is enough; else its count at t = 0."""
+    n = span_elements(cfg, span)
+    if cfg.mesh.drum_elements != "vary":
+        return n
+    h_t = span.length / n
+    return max(n, int((span.length + stored_length) / h_t) + 3)
