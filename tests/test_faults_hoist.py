@@ -688,3 +688,28 @@ def test_the_bounce_keeps_its_adiabatic_invariant_while_the_rope_is_wound_on():
     # the cycle-to-cycle scatter of the fitted energies is 2 % (the other modes, the
     # remeshes); over 40 cycles the slope's standard error is about 0.02
     assert slope == pytest.approx(1.0, abs=0.06)
+
+
+def test_a_run_stepped_in_pieces_across_the_count_changes_is_the_run_in_one():
+    """The loop stops after a step that changes a drum span's count and the same chunk goes
+    on (solvers.loop.Integrator._recount): a run stepped from Python a few steps at a time,
+    so that changes fall inside pieces, at their ends and between them, records the same
+    histories as the run in one, to the bit; the DOF vector grows with the count."""
+    from studies.simulation import Simulation
+
+    sets = {"load.hold_time": 3.0, "solver.t_end": 4.5}
+    d = hanging(20.0, 4, top="drum", wrap=1, speed=4.0, sets=sets)
+    d["output"]["every"] = 1
+    whole = Simulation(config.from_dict(d)).run_to_end().result()
+    sim = Simulation(config.from_dict(d))
+    n0 = len(sim.dof_names)
+    sizes = []
+    steps = round(4.5 / 2.0e-3)
+    for k in range(0, steps, 7):
+        sim.step(min(7, steps - k))
+        sizes.append(len(sim.dofs()[0]))
+    pieces = sim.result()
+    assert sizes[-1] == n0 + 3 and len(sim.dof_names) == sizes[-1]  # 4 -> 7 elements
+    for key in ("skip/position", "top/tension", "top/elements", "audit/residual"):
+        np.testing.assert_array_equal(pieces.data[key], whole.data[key], err_msg=key)
+    assert [e["time"] for e in pieces.remesh] == [e["time"] for e in whole.remesh]
