@@ -713,3 +713,34 @@ def test_a_run_stepped_in_pieces_across_the_count_changes_is_the_run_in_one():
     for key in ("skip/position", "top/tension", "top/elements", "audit/residual"):
         np.testing.assert_array_equal(pieces.data[key], whole.data[key], err_msg=key)
     assert [e["time"] for e in pieces.remesh] == [e["time"] for e in whole.remesh]
+
+
+@pytest.mark.parametrize("wrap", [1, -1], ids=["lowering", "hoisting"])
+def test_a_drum_at_the_spans_end_changes_its_count_as_one_at_its_start(wrap):
+    """The same hanging rope with its span turned round (from the skip up to the drum,
+    ``end_wrap``, the skip's force and coordinate turned with it): the drum-side element
+    is then the span's last, and the splits and merges at it give the same run to
+    round-off (measured 4e-14 m, 3e-7 N of 3e4), the counts 8 -> 11 paid out, 8 -> 7
+    wound on."""
+    sets = {"load.hold_time": 3.0, "solver.t_end": 4.5}
+    if wrap == -1:
+        sets = {"load.hold_time": 1.5, "solver.t_end": 3.0}
+    a = _run(hanging(40.0, 8, top="drum", wrap=wrap, speed=4.0, sets=sets))
+    d = hanging(40.0, 8, top="drum", wrap=wrap, speed=4.0, sets=sets)
+    d["spans"][0] = {
+        "name": "rope", "start": "skip", "end": "top", "length": 40.0, "angle": math.pi / 2,
+        "end_wrap": -wrap,
+    }  # fmt: skip
+    d["bodies"][1]["force"] *= -1.0
+    b = _run(d)
+    assert a.status == b.status == "complete"
+    A, B = a.data, b.data
+    assert (A["top/elements"][0], A["top/elements"][-1]) == ((8, 11) if wrap == 1 else (8, 7))
+    np.testing.assert_array_equal(A["top/elements"], B["top/elements"])
+    np.testing.assert_allclose(B["top/free_length"], A["top/free_length"], rtol=0, atol=1e-11)
+    np.testing.assert_allclose(-B["skip/position"], A["skip/position"], rtol=0, atol=1e-11)
+    np.testing.assert_allclose(B["top/tension"], A["top/tension"], rtol=1e-10)
+    h = B["spans/rope/element_length"]  # the drum's element is the last of each record
+    n = B["top/elements"]
+    inner = np.concatenate([row[: k - 1] for row, k in zip(h, n, strict=True)])
+    np.testing.assert_allclose(inner, 5.0, rtol=1e-12)
