@@ -27,7 +27,7 @@ if TYPE_CHECKING:
 from fem import bearing, cable_kernels, hoist, kernels, traction
 from fem import drive as drive_mod
 from fem.config import Config, friction_wheel, initial_of
-from fem.drums import span_capacity
+from fem.drums import MIN_LENGTH_SLACK, min_length, span_capacity
 from fem.inputs import Inputs
 from fem.loading import FeedForwardTorque, feedforward_laws
 from fem.model import (
@@ -732,9 +732,16 @@ class CableModel:
             np.array([d[2] for d in drums], dtype=i64),
             np.array([d[0].stored_length for d in drums]),
             np.array([self.span_cfgs[d[1]].length for d in drums]),
+            np.array([self._drum_min(b, k) for b, k, _ in drums]),
             np.array(held, dtype=i64),
             np.zeros(len(held)),  # set by static_state
         )
+
+    def _drum_min(self, b, k: int) -> float:
+        """Where the run stops winding drum ``b``'s span ``k`` in (fem.hoist.out_of_rope)."""
+        sp = self.span_cfgs[k]
+        h0 = sp.length / self.counts0[k]
+        return min_length(self.cfg, sp, b) - MIN_LENGTH_SLACK * h0
 
     @property
     def drums(self) -> list[tuple]:
@@ -873,6 +880,13 @@ class CableModel:
                 return (
                     f"drum {b.name!r} paid out more rope than it stores (stored_length = "
                     f"{b.stored_length:g} m at t = 0; span {span.name!r} is {free:.6g} m long)"
+                )
+            if free < self._drum_min(b, k):
+                lmin = min_length(self.cfg, self.span_cfgs[k], b)
+                return (
+                    f"drum {b.name!r} wound span {span.name!r} in to {free:.6g} m, below its "
+                    f"minimum length {lmin:.6g} m (bodies[].min_length; 0: two of its initial "
+                    "elements)"
                 )
         try:
             self._check_lengths(self.element_lengths(q))

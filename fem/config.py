@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from fem.drums import drum_hauls_in, span_elements
+from fem.drums import drum_hauls_in, min_length, span_elements
 
 __all__ = [
     "Body",
@@ -1431,7 +1431,7 @@ def _check_drums(cfg: Config) -> None:
         sp = spans[0]
         n = span_elements(cfg, sp)
         two = 2.0 * sp.length / n
-        lmin = b.min_length if b.min_length > 0.0 else two
+        lmin = min_length(cfg, sp, b)
         _check(
             b.min_length == 0.0 or two * (1.0 - 1e-9) <= b.min_length < sp.length,
             f"bodies[{i}].min_length",

@@ -5,7 +5,12 @@ winds it.  A module of its own, importing nothing of ``fem``, so that :mod:`fem.
 
 from __future__ import annotations
 
-__all__ = ["span_elements", "drum_hauls_in", "span_capacity"]
+__all__ = ["span_elements", "drum_hauls_in", "span_capacity", "min_length", "MIN_LENGTH_SLACK"]
+
+# how far below its min_length a drum's span may be wound before the run stops (a share of
+# the span's initial element length): a length law that ends on the minimum is followed to
+# O(dt^2) with alpha < 0 (4e-6 m at dt = 2 ms, docs/theory.md 3.7), well inside this
+MIN_LENGTH_SLACK = 1e-3
 
 
 def span_elements(cfg, span) -> int:
@@ -35,3 +40,11 @@ def span_capacity(cfg, span, stored_length: float) -> int:
         return n
     h_t = span.length / n
     return max(n, int((span.length + stored_length) / h_t) + 3)
+
+
+def min_length(cfg, span, body) -> float:
+    """The shortest free length of the drum ``body``'s ``span`` (m): its ``min_length``, or
+    two of the span's initial elements when that is 0."""
+    return (
+        body.min_length if body.min_length > 0.0 else 2.0 * span.length / span_elements(cfg, span)
+    )

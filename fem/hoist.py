@@ -41,6 +41,9 @@ class HoistData(NamedTuple):
     drum_end: np.ndarray  # (n_drums,) 0: the drum is at the span's start, 1: at its end
     drum_stored: np.ndarray  # (n_drums,) m, rope stored at t = 0
     drum_length: np.ndarray  # (n_drums,) m, the span's reference length at t = 0
+    # (n_drums,) m: the run stops when the span is wound in below this (its min_length
+    # less fem.drums.MIN_LENGTH_SLACK of an initial element)
+    drum_min: np.ndarray
     # the driven pulleys' holding torque that follows the weight of the rope they wind on
     # or pay off (static start only): torque gain * theta on each, N m
     hold_dof: np.ndarray  # (n_driven,) theta DOFs
@@ -181,14 +184,16 @@ def record(m, q, v, row, k):
 
 @njit(cache=True, _nrt=False)
 def out_of_rope(m, q):
-    """Whether some drum has paid out more rope than it stored (the run stops there: a drum
-    driven by [load] is refused before the run instead, fem.config)."""
+    """Whether some drum has paid out more rope than it stored, or wound its span in below
+    its minimum length (the run stops there: a drum driven by [load] or on a prescribed
+    law is refused before the run instead, fem.config, fem.inputs)."""
     g = m.hoist
     for d in range(g.drum_span.shape[0]):
         s = g.drum_span[d]
         n0, Ns = m.span_n0[s], m.span_N[s]
         _, Sa, _ = _node(m, n0, q, q)
         _, Sb, _ = _node(m, n0 + Ns, q, q)
-        if g.drum_stored[d] - ((Sb - Sa) - g.drum_length[d]) < 0.0:
+        free = Sb - Sa
+        if g.drum_stored[d] - (free - g.drum_length[d]) < 0.0 or free < g.drum_min[d]:
             return True
     return False

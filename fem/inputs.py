@@ -271,6 +271,9 @@ def check_config(cfg, bodies) -> list[Column]:
                     "(force_amplitude): a prescribed speed would override it"
                 )
     dt, t_end = cfg.solver.dt, cfg.solver.t_end
+    for col in cols:
+        if col.kind == "speed":
+            check_drum_speed(cfg, col, f"{KEY} = {cfg.load.history!r}", 0.0, t_end)
     return [
         length_to_speed(cfg, c, f"{KEY} = {cfg.load.history!r}", 0.0, t_end, dt)
         if c.kind == "length"
@@ -295,12 +298,12 @@ def length_to_speed(cfg, col: Column, key: str, t0: float, t_end: float, dt: flo
     stays in ``[min_length, length + stored_length]`` up to ``t_end``; the message names
     the time it would leave.
     """
-    from fem.drums import drum_hauls_in, span_elements
+    from fem.drums import drum_hauls_in, min_length
 
     b = next(b for b in cfg.bodies if b.name == col.body)
     sp = next(s for s in cfg.spans if b.name in (s.start, s.end))
     L, stored = sp.length, b.stored_length
-    lmin = b.min_length if b.min_length > 0.0 else 2.0 * L / span_elements(cfg, sp)
+    lmin = min_length(cfg, sp, b)
     tol = 1e-9 * L  # the round-off of lengths written in decimal
     l0 = float(np.interp(0.0, col.times, col.values))
     if abs(l0 - L) > tol:
@@ -334,6 +337,66 @@ def length_to_speed(cfg, col: Column, key: str, t0: float, t_end: float, dt: flo
     rate = np.gradient(lengths, dt) if n > 0 else np.zeros(1)
     s = 1.0 if drum_hauls_in(sp, b.name) else -1.0
     return Column(b.name, "speed", times, -rate / (s * b.radius))
+
+
+def check_drum_speed(cfg, col: Column, key: str, t0: float, t_end: float) -> None:
+    """A drum's speed law (rad/s, ``<drum>.speed``) must keep its span in ``[min_length,
+    length + stored_length]`` up to ``t_end`` (issue 26), as a length law must
+    (:func:`length_to_speed`): the free length ``l(t) = L - s r theta(t)``, ``theta`` the
+    law's exact integral from ``t0`` (the law is linear between its times, so ``theta`` is
+    quadratic there and ``l`` has its extremes at the knots, where the law changes sign, or
+    at the run's ends). ValueError naming ``key`` and the time the span would leave; nothing
+    for another body's speed."""
+    from fem.drums import drum_hauls_in, min_length
+
+    b = next((b for b in cfg.bodies if b.name == col.body), None)
+    if b is None or b.kind != "pulley" or b.stored_length <= 0.0:
+        return
+    sp = next(s for s in cfg.spans if b.name in (s.start, s.end))
+    L, stored, lmin = sp.length, b.stored_length, min_length(cfg, sp, b)
+    sr = (1.0 if drum_hauls_in(sp, b.name) else -1.0) * b.radius
+    inside = (col.times > t0) & (col.times < t_end)
+    ts = np.concatenate([[t0], col.times[inside], [t_end]])
+    ws = np.interp(ts, col.times, col.values)
+    dt = np.diff(ts)
+    theta = np.concatenate([[0.0], np.cumsum(0.5 * dt * (ws[:-1] + ws[1:]))])
+
+    def length(t: float) -> float:  # the exact l(t): theta quadratic between the knots
+        i = min(max(int(np.searchsorted(ts, t, side="right")) - 1, 0), len(dt) - 1)
+        tau = t - ts[i]
+        slope = (ws[i + 1] - ws[i]) / dt[i] if dt[i] > 0.0 else 0.0
+        return L - sr * (theta[i] + ws[i] * tau + 0.5 * slope * tau * tau)
+
+    # the candidates for an extreme: the knots and the sign changes of the speed
+    cand = list(ts)
+    for i in range(len(dt)):
+        if ws[i] * ws[i + 1] < 0.0:
+            cand.append(ts[i] + ws[i] / (ws[i] - ws[i + 1]) * dt[i])
+    cand = np.sort(np.array(cand))
+    tol = 1e-9 * L  # the round-off of lengths written in decimal
+    for k, t in enumerate(cand):
+        lt = length(float(t))
+        if lmin - tol <= lt <= L + stored + tol:
+            continue
+        bound = lmin if lt < lmin else L + stored
+        lo, hi = float(cand[max(k - 1, 0)]), float(t)
+        for _ in range(60):  # l is monotone between two candidates: bisection
+            mid = 0.5 * (lo + hi)
+            if (length(mid) - bound) * (lt - bound) > 0.0:
+                hi = mid
+            else:
+                lo = mid
+        what = (
+            f"winds span {sp.name!r} below its minimum length {lmin:.6g} m"
+            if lt < lmin
+            else f"pays out more than its stored {stored:.6g} m"
+        )
+        raise ValueError(
+            f"{key}: {col.name}: drum {b.name!r} {what} at t = {hi:.6g} s (the speed law "
+            f"takes the span to {lt:.6g} m at t = {t:.6g} s); it must stay in "
+            f"[{lmin:.6g}, {L + stored:.6g}] m (the drum's min_length, the span's length plus "
+            "its stored_length)"
+        )
 
 
 def _rising(ls: np.ndarray, ts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

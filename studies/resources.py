@@ -178,9 +178,8 @@ def _counts(cfg: Config) -> tuple[int, int, int, list[int]]:
     elements counts the most it can have (fem.drums.span_capacity)."""
     if cfg.system.model == "paper":
         return 8, 6, 0, []
-    from fem.topology import elements_of, system_of
-
     from fem.drums import span_capacity
+    from fem.topology import elements_of, system_of
 
     bodies, spans = system_of(cfg)
     per_span = [elements_of(s, cfg) for s in spans]

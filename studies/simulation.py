@@ -257,12 +257,14 @@ class Simulation:
         The law is a number (held), a callable of t (s) sampled at every step (linear in
         between), or a pair (times, values) covering the run. The body's DOF is
         eliminated from the Newton system, so the law holds to round-off at every step
-        (docs/theory.md, section 4.4); the force or torque that holds it is the record
+        (docs/theory.md, section 4.4); a drum's speed law must keep its span within
+        [min_length, length + stored_length] (ValueError naming the time it would leave);
+        the force or torque that holds it is the record
         channel ``<body>/reaction_force`` (a mass, a carriage) or
         ``<body>/reaction_torque`` (a wheel's rotation) and its work is in the energy
         audit's applied-force term. Only before the first step: the run starts on the law.
         """
-        from fem.inputs import law_column
+        from fem.inputs import check_drum_speed, law_column
 
         if (speed is None) == (carriage_speed is None):
             raise ValueError(
@@ -273,6 +275,8 @@ class Simulation:
         key = f"prescribe({body!r}, {kind}=...)"
         self._before_start(key)
         col = law_column(body, kind, law, self.settings.t0, self.t_end, self.dt, key)
+        if kind == "speed":  # a drum's: its span stays within its limits
+            check_drum_speed(self.cfg, col, key, self.settings.t0, self.t_end)
         self._prescribe(col, key)
 
     def prescribe_length(self, drum: str, length) -> None:

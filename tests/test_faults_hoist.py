@@ -744,3 +744,56 @@ def test_a_drum_at_the_spans_end_changes_its_count_as_one_at_its_start(wrap):
     n = B["top/elements"]
     inner = np.concatenate([row[: k - 1] for row, k in zip(h, n, strict=True)])
     np.testing.assert_allclose(inner, 5.0, rtol=1e-12)
+
+
+def _free_drum(sets: dict) -> dict:
+    """The hanging rope of 40 m in 8 elements (its minimum, two of them, is 10 m) from a
+    drum with no torque of its own (a positive rotation winds the rope on)."""
+    d = hanging(40.0, 8, top="drum", wrap=-1, sets=sets)
+    d["bodies"][0]["torque"] = "none"
+    return d
+
+
+def test_a_speed_law_that_winds_a_drum_past_its_limits_is_refused_with_the_time(tmp_path):
+    """A drum's speed law is checked before the run as a length law is (issue 26): 2 rad/s
+    on a 1 m drum winds 30 m in by t = 15 s, the minimum; paying out at 2 rad/s empties
+    its 100 m at t = 50 s. Refused by Simulation.prescribe and in load.history, naming the
+    time (exact: the law's integral is exact between its knots)."""
+    from studies.simulation import Simulation
+
+    sim = Simulation(
+        config.from_dict(_free_drum({"solver.t_end": 20.0, "solver.initial": "unloaded"}))
+    )
+    with pytest.raises(
+        ValueError,
+        match=r"^prescribe\('top', speed=\.\.\.\): top\.speed: drum 'top' winds span 'rope' "
+        r"below its minimum length 10 m at t = 15 s",
+    ):
+        sim.prescribe("top", speed=2.0)
+    # a law that turns back in time is not refused: 2 rad/s for 10 s, then back
+    sim.prescribe("top", speed=([0.0, 10.0, 20.0], [2.0, 2.0, -2.0]))
+    csv = tmp_path / "law.csv"
+    csv.write_text("t,top.speed\n0,-2\n60,-2\n")
+    d = _free_drum({"solver.t_end": 60.0, "solver.initial": "unloaded"})
+    d["load"]["history"] = str(csv)
+    with pytest.raises(
+        ValueError, match=r"top\.speed: drum 'top' pays out more than its stored 100 m at t = 50 s"
+    ):
+        config.from_dict(d)
+
+
+def test_a_free_drum_that_winds_its_span_below_its_minimum_stops_the_run_saying_so():
+    """A drum on no law (its own inertia, 2 rad/s at t = 0, nearly a flywheel) winds the
+    rope in at 2 m/s: the run stops when the span passes its 10 m minimum, at about t = 15 s
+    (measured 15.08: the skip's weight slows the flywheel by 1e-3 rad/s^2), with a status
+    that names the drum and the span, not a Newton failure."""
+    d = _free_drum({"solver.t_end": 20.0, "solver.initial": "unloaded"})
+    d["bodies"][0].update(inertia=1.0e7, initial_velocity=2.0)
+    d["output"]["every"] = 50
+    with pytest.raises(
+        ValueError,
+        match=r"drum 'top' wound span 'rope' in to 9\.99\d* m, below its minimum length 10 m",
+    ) as e:
+        _run(d)  # in memory, a failed run raises with its status
+    t_fail = float(str(e.value).split("t = ")[1].split()[0])
+    assert t_fail == pytest.approx(15.0, abs=0.2)
