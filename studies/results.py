@@ -598,7 +598,9 @@ class RunWriter:
         self._rbuf: dict[str, list] = {}
         self._remesh_dsets: dict[tuple[str, str], h5py.Dataset] = {}
         self._remesh_groups: dict[str, h5py.Group] = {}
-        self._remesh_elements: dict[str, int] = {}  # a span keeps its element count
+        # each span's width of the events' lengths: its element count, or for a drum's span
+        # that gains or loses elements the most it can have (NaN past each event's count)
+        self._remesh_elements: dict[str, int] = {}
         self.file.flush()
 
     def _scale(self, group: h5py.Group, dim: str, n: int) -> h5py.Dataset:
@@ -890,7 +892,8 @@ class RunWriter:
 
         Events go to ``remesh/<span>/{event_time, lengths_before, lengths_after,
         momentum_before, momentum_after}``, one row per event along the dimension
-        ``event`` (a span keeps its element count: the dimension ``element``), buffered
+        ``event`` (and ``element``: the span's element count, or the most that a drum's span
+        that gains or loses elements can have, NaN past each event's count), buffered
         like the records; the momenta are the span's axial momentum before and after the
         transfer (kg m/s).
         """
