@@ -238,6 +238,10 @@ def audit_terms(m, t, q, v, energy, power):
     grav, grav_flux, hold = hoist.audit_terms(m, q, v)
     flux += grav_flux
     torque += hold
+    if m.hoist.drum_span.shape[0] > 0:  # the rope stored on the drums turns with them
+        rope_kin, rope_flux = hoist.drum_energy(m, q, v)
+        kin += rope_kin
+        flux += rope_flux
     if m.motion.dofs.shape[0] > 0:  # the reactions that hold prescribed speeds
         applied += history.motion_power(m.motion, v)
     energy[0], energy[1], energy[2], energy[3] = kin + body_kin, strain, spring, grav
@@ -669,6 +673,8 @@ def evaluate(m, t, q, v, a, f_int, f_ext, Ma, K, C, M, matrices):
     else:
         hmin = _forces_light(m, t, q, v, a, f_int, f_ext, Ma)
     hoist.add_loads(m, q, f_ext)
+    if m.hoist.drum_span.shape[0] > 0:  # the rope stored on the drums turns with them
+        hoist.add_drum_inertia(m, q, a, Ma, K, M, matrices)
     changed = 0
     if m.traction.on == 1:  # the lumped contact: its reaction needs every force on g
         Na, Nb = _wheel_tensions(m, q, v)
@@ -695,7 +701,9 @@ def audit(m, t, q, v, energy, power):
 def after_step(m, t, q, v, a, events, n_ev, step, restart):
     """The drive's controller samples (fem.drive); then remesh the spans whose wheel-side
     element left the band (:func:`_remesh`)."""
-    drive.after_step(m.drive, t, q, v, a, step, restart)
+    # the rope on a driven drum changes its inertia: the drive's M^-1 b follows it
+    gain = hoist.drive_gain(m, q) if m.hoist.drum_span.shape[0] > 0 else 1.0
+    drive.after_step(m.drive, t, q, v, a, step, restart, gain)
     if m.traction.on == 1:  # before the remesh: the active set of the accepted step
         traction.commit(m.traction, v, a, restart)
     elif m.traction.on == 2:

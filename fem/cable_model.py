@@ -694,6 +694,12 @@ class CableModel:
             self.drive.data = self.drive.data._replace(accel=np.zeros(self.ndof))
             self._mesh = self.data = new._replace(drive=self.drive.data)
             self.drive.set_mass(self.mass_matrix(q1))
+            g = self._mesh.hoist  # M^-1 b is now the one of the rope stored at q1
+            h1 = self.element_lengths(q1)
+            for d, (b, j, _) in enumerate(self.drums):
+                free = float(h1[self.spans[j].elems].sum())
+                stored = b.stored_length - (free - self.span_cfgs[j].length)
+                g.drum_jref[d] = self.mu * b.radius**2 * stored
         return q1, v1, a1, row
 
     def _hoist_data(self) -> hoist.HoistData:
@@ -733,9 +739,23 @@ class CableModel:
             np.array([d[0].stored_length for d in drums]),
             np.array([self.span_cfgs[d[1]].length for d in drums]),
             np.array([self._drum_min(b, k) for b, k, _ in drums]),
+            np.array([self.body_dof[b.name]["theta"] for b, _, _ in drums], dtype=i64),
+            np.array([self.mu * b.radius**2 for b, _, _ in drums]),
+            np.array([self._drum_dfree(b, k, end) for b, k, end in drums]),
+            np.array(
+                [int(self.body_dof[b.name]["theta"] == self.drive.input_dof) for b, _, _ in drums],
+                dtype=i64,
+            ),
+            np.array([self.mu * b.radius**2 * b.stored_length for b, _, _ in drums]),
             np.array(held, dtype=i64),
             np.zeros(len(held)),  # set by static_state
         )
+
+    def _drum_dfree(self, b, k: int, end: int) -> float:
+        """d(free length)/d theta of drum ``b`` on span ``k`` (m/rad): its tangent point
+        moves the span's end by ``S_T = S_T0 - wrap r theta``."""
+        sp = self.span_cfgs[k]
+        return -sp.end_wrap * b.radius if end else sp.start_wrap * b.radius
 
     def _drum_min(self, b, k: int) -> float:
         """Where the run stops winding drum ``b``'s span ``k`` in (fem.hoist.out_of_rope)."""

@@ -532,9 +532,11 @@ def sample(d, t, q, v):
 
 
 @njit(cache=True, _nrt=False)
-def after_step(d, t, q, v, a, step, restart):
+def after_step(d, t, q, v, a, step, restart, gain):
     """At a sample instant (every ``P_EVERY``-th accepted step) take a sample.  When the
-    held torque changed by dT, the acceleration jumps by ``M^-1 b dT`` (q and v are
+    held torque changed by dT, the acceleration jumps by ``gain M^-1 b dT`` (``gain``: 1,
+    or the model's correction of ``M^-1 b`` for a mass that changed since it was taken,
+    fem.hoist.drive_gain; q and v are
     continuous): it is added to ``a`` and the loop is asked to restart its step history,
     so that the next step applies the new torque over the whole step, as a zero-order
     hold does (without the jump, HHT's update would blend the old torque into the new
@@ -547,7 +549,7 @@ def after_step(d, t, q, v, a, step, restart):
         dT = sample(d, t, q, v)
         if dT != 0.0:
             for i in range(a.shape[0]):
-                a[i] += d.accel[i] * dT
+                a[i] += d.accel[i] * dT * gain
             restart[0] = 1
 
 

@@ -44,6 +44,14 @@ class HoistData(NamedTuple):
     # (n_drums,) m: the run stops when the span is wound in below this (its min_length
     # less fem.drums.MIN_LENGTH_SLACK of an initial element)
     drum_min: np.ndarray
+    # the rope stored on a drum turns with it (docs/theory.md 3.7): J_rope = mu r^2 stored
+    drum_theta: np.ndarray  # (n_drums,) the drum's rotation DOF
+    drum_rope: np.ndarray  # (n_drums,) kg m, mu r^2
+    drum_dfree: np.ndarray  # (n_drums,) m/rad, d(free length)/d theta (-+ r)
+    # a sampled drive on a drum: its M^-1 b was taken with J_rope = drum_jref (set by the
+    # model with it); drive_gain scales it to the rope stored now
+    drum_driven: np.ndarray  # (n_drums,) 1 if the drum is the drive's input
+    drum_jref: np.ndarray  # (n_drums,) kg m^2
     # the driven pulleys' holding torque that follows the weight of the rope they wind on
     # or pay off (static start only): torque gain * theta on each, N m
     hold_dof: np.ndarray  # (n_driven,) theta DOFs
@@ -87,6 +95,66 @@ def add_loads(m, q, f_ext):
             half = 0.5 * w * (Sj - Si)
             _add_nodal(m, n0 + k, half, f_ext)
             _add_nodal(m, n0 + k + 1, half, f_ext)
+
+
+@njit(cache=True, _nrt=False)
+def _stored(m, d, q):
+    """The rope stored on drum d at q, m."""
+    g = m.hoist
+    s = g.drum_span[d]
+    n0, Ns = m.span_n0[s], m.span_N[s]
+    _, Sa, _ = _node(m, n0, q, q)
+    _, Sb, _ = _node(m, n0 + Ns, q, q)
+    return g.drum_stored[d] - ((Sb - Sa) - g.drum_length[d])
+
+
+@njit(cache=True, _nrt=False)
+def add_drum_inertia(m, q, a, Ma, K, M, matrices):
+    """The rope on each drum turns with it: ``J_rope = mu r^2 stored`` on the drum's
+    rotation, in ``M a`` and M, and its change with the angle (``dJ/dtheta = -mu r^2
+    dfree/dtheta``) times the acceleration in K (docs/theory.md 3.7). The rope arriving at
+    the rim moves with it, so the drum's balance is ``(J + J_rope) theta'' = torque``: the
+    angular momentum it brings is what ``J_rope``'s growth takes."""
+    g = m.hoist
+    for d in range(g.drum_span.shape[0]):
+        th = g.drum_theta[d]
+        J = g.drum_rope[d] * _stored(m, d, q)
+        Ma[th] += J * a[th]
+        if matrices:
+            p = m.diag_pos[th]
+            M[p] += J
+            K[p] -= g.drum_rope[d] * g.drum_dfree[d] * a[th]
+
+
+@njit(cache=True, _nrt=False)
+def drive_gain(m, q):
+    """The factor on a sampled drive's ``M^-1 b`` (its acceleration jump per unit torque,
+    fem.drive.after_step) for the rope stored on its drum now: ``M`` changed by ``dJ =
+    J_rope - J_ref`` at the input DOF alone, so ``M^-1 e = M_ref^-1 e / (1 + dJ x_in)`` with
+    ``x_in`` the reference's own entry (Sherman and Morrison); 1 without a driven drum."""
+    g = m.hoist
+    dJ = 0.0
+    x_in = 0.0
+    for d in range(g.drum_span.shape[0]):
+        if g.drum_driven[d] != 0:
+            dJ += g.drum_rope[d] * _stored(m, d, q) - g.drum_jref[d]
+            x_in = m.drive.accel[g.drum_theta[d]]
+    return 1.0 / (1.0 + dJ * x_in)
+
+
+@njit(cache=True, _nrt=False)
+def drum_energy(m, q, v):
+    """(kinetic energy, its flux) of the rope stored on the drums, J and W: ``1/2 J_rope
+    theta'^2`` and ``1/2 (dJ_rope/dt) theta'^2``, the kinetic energy the rope wound on
+    brings from the span (whose own flux takes it out) or the rope paid off takes back."""
+    g = m.hoist
+    kin = 0.0
+    flux = 0.0
+    for d in range(g.drum_span.shape[0]):
+        w = v[g.drum_theta[d]]
+        kin += 0.5 * g.drum_rope[d] * _stored(m, d, q) * w * w
+        flux -= 0.5 * g.drum_rope[d] * g.drum_dfree[d] * w * w * w
+    return kin, flux
 
 
 @njit(cache=True, _nrt=False)
@@ -172,6 +240,8 @@ def record(m, q, v, row, k):
         paid = (Sb - Sa) - g.drum_length[d]
         el = 0 if g.drum_end[d] == 0 else Ns - 1
         N, flux = _drum_flux(m, s, el, q, v)
+        w = v[g.drum_theta[d]]  # and the kinetic energy the stored rope takes on
+        flux -= 0.5 * g.drum_rope[d] * g.drum_dfree[d] * w * w * w
         row[k] = g.drum_stored[d] - paid
         row[k + 1] = Sb - Sa
         row[k + 2] = N

@@ -88,12 +88,13 @@ def feedforward_laws(
     rope_drag: float = 0.0,
 ) -> dict[int, FeedForwardTorque]:
     """The feed-forward torque law of each driven pulley of a continuum model, keyed by its
-    rotation DOF: the rigid loop's inverse dynamics (every mass, the cable mu sum L and
-    every wheel's J / r^2; the bodies' drag and ``rope_drag``, N s^2/m^2, the cable's:
-    :func:`rope_drag_coefficient` for the planar cable, 0 for the axial one, which has no
-    water).  ``extra_mass`` (kg): more inertia on the line, the planar cable's tangential
-    added mass (0 adds nothing, to the bit).  ``drive.feedforward_mass`` and
-    ``feedforward_drag`` replace the vehicle's mass and the whole drag coefficient in the law
+    rotation DOF: the rigid loop's inverse dynamics (every mass, the cable mu sum L, the
+    rope stored on the drums, mu sum stored_length, and every wheel's J / r^2; the bodies'
+    drag and ``rope_drag``, N s^2/m^2, the cable's: :func:`rope_drag_coefficient` for the
+    planar cable, 0 for the axial one, which has no water).  ``extra_mass`` (kg): more
+    inertia on the line, the planar cable's tangential added mass (0 adds nothing, to the
+    bit).  ``drive.feedforward_mass`` and ``feedforward_drag`` replace the vehicle's mass
+    and the whole drag coefficient in the law
     (not in the model): a feed-forward designed for a loop that is not the rig's."""
     driven = [b for b in bodies if b.kind == "pulley" and b.torque == "feedforward"]
     if not driven:
@@ -103,6 +104,8 @@ def feedforward_laws(
     m_eff = (
         sum(assumed_mass(cfg, b) for b in bodies if b.kind == "mass")
         + mu * sum(s.length for s in spans)
+        # the rope stored on the drums turns with them: the loop's rope is conserved
+        + mu * sum(getattr(b, "stored_length", 0.0) for b in bodies if b.kind == "pulley")
         + sum(b.inertia / b.radius**2 for b in bodies if b.kind == "pulley")
         + extra_mass
     )

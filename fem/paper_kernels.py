@@ -195,7 +195,7 @@ def audit(d, t, q, v, energy, power):
 @njit(cache=True, _nrt=False)
 def after_step(d, t, q, v, a, events, n_ev, step, restart):
     """No remeshing in the 8-DOF model; the drive's controller samples (fem.drive)."""
-    drive.after_step(d.drive, t, q, v, a, step, restart)
+    drive.after_step(d.drive, t, q, v, a, step, restart, 1.0)
     return n_ev
 
 

@@ -751,7 +751,7 @@ def after_step(m, t, q, v, a, events, n_ev, step, restart):
     Appends one row per remesh (columns: step, span, h_first, h_mid, h_last, h_new,
     Pu_before, Pu_after, Pw_before, Pw_after) if there is room; returns the new count.
     """
-    drive.after_step(m.drive, t, q, v, a, step, restart)  # a sample of the controller, if due
+    drive.after_step(m.drive, t, q, v, a, step, restart, 1.0)  # a sample of the controller, if due
     return remesh_spans(m, q, v, a, events, n_ev, step)
 
 

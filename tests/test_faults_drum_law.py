@@ -24,6 +24,7 @@ from test_faults_hoist import MU, G, hanging  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 L0, R, J, M = 50.0, 1.0, 500.0, 1000.0  # m, m, kg m^2, kg: hanging()'s drum and skip
+STORED = 100.0  # m, hanging()'s rope on the drum at t = 0
 DT = 2.0e-3  # s, hanging()'s step
 
 
@@ -54,8 +55,9 @@ def test_a_drum_on_a_prescribed_speed_winds_its_span_by_the_integral_of_r_omega(
     between the steps): its free length is L0 + w r times that law's exact integral (the
     cumulative trapezoid of the samples) to round-off with alpha = 0, HHT's trapezoidal
     rule; the reaction torque with the drum's holding torque is the rigid hoist's inverse
-    dynamics ``J omega' - w r (M + mu l) (g - w r omega')`` up to the skip's bounce; the audit,
-    with the reaction's work, closes."""
+    dynamics ``(J + mu r^2 s) omega' - w r (M + mu l) (g - w r omega')`` (s the rope stored on
+    the drum, which turns with it) up to the skip's bounce; the audit, with the reaction's
+    work, closes."""
     sim = Simulation(_cfg(wrap=wrap))
     sim.prescribe("top", speed=_omega)
     sim.run_to_end()
@@ -77,11 +79,12 @@ def test_a_drum_on_a_prescribed_speed_winds_its_span_by_the_integral_of_r_omega(
     total = D["top/reaction_torque"] + hold + gain * D["top/angle"]
     acc = np.gradient(D["top/rate"], t)
     l = D["top/free_length"]
-    rigid = J * acc - wrap * R * (M + MU * l) * (G - wrap * R * acc)
+    stored = STORED - (l - L0)
+    rigid = (J + MU * R**2 * stored) * acc - wrap * R * (M + MU * l) * (G - wrap * R * acc)
     # the skip's bounce (7 Hz) excited by the ramp's jerk: measured 8.7 % of the ramp's
     # peak inertia torque (J + r^2 (M + mu L)) max omega' in both directions; over the run
     # it averages out (measured 0.4 % of the mean torque)
-    inertia = (J + R**2 * (M + MU * L0)) * np.abs(acc).max()
+    inertia = (J + R**2 * (M + MU * (L0 + STORED))) * np.abs(acc).max()
     assert np.abs(total - rigid)[1:].max() <= 0.15 * inertia
     assert total.mean() == pytest.approx(rigid.mean(), rel=0.01)
 

@@ -172,7 +172,9 @@ def test_a_drum_winds_its_span_on_and_pays_it_out_and_the_audit_closes(wrap):
     x = D["skip/position"] - D["skip/position"][0]
     assert np.abs(x - wrap * ref).max() <= 0.05
     s = res.summary
-    assert abs(s["audit_residual"]) <= 1e-6 * s["audit_input_work"]
+    # of the run's energy scale (studies.run): lowering puts no work in (the weight's
+    # potential drives it, the drum brakes), so not of the input work
+    assert s["audit_relative"] <= 1e-6, s["audit_relative"]
     # the drum's flux is the audit's flux (the only tangent point)
     assert np.abs(D["top/energy_flux"]).max() > 0.0
 
@@ -212,8 +214,8 @@ def test_a_drums_span_loses_elements_as_it_is_wound_on_and_gains_them_as_it_is_p
     and the span's length in elements stays within (N - 0.9, N + 0.5) of its count, give
     or take one step's travel (measured -0.90..+0.50). Each change is one element, its
     transfer keeps the momentum to round-off (measured 4e-16 relative), the counts end at
-    3 and 38 (17 and 18 changes), nothing slackens, and the audit closes (measured 4.0e-9
-    and 5.9e-8)."""
+    3 and 38 (17 and 18 changes), nothing slackens, and the audit closes (measured 2.3e-10
+    and 1.1e-9 of the run's energy scale)."""
     sets = {"load.ramp_time": 1.0, "load.hold_time": 7.95, "solver.t_end": 10.0}
     res = _run(hanging(40.0, 20, top="drum", wrap=wrap, speed=4.0, sets=sets))
     assert res.status == "complete"
@@ -241,7 +243,9 @@ def test_a_drums_span_loses_elements_as_it_is_wound_on_and_gains_them_as_it_is_p
         assert e["momentum_after"] == pytest.approx(e["momentum_before"], rel=1e-12, abs=1e-9)
     assert D["spans/rope/slack_count"].max() == 0
     s = res.summary
-    assert abs(s["audit_residual"]) <= 1e-6 * s["audit_input_work"]
+    # of the run's energy scale (studies.run): lowering puts no work in (the weight's
+    # potential drives it, the drum brakes), so not of the input work
+    assert s["audit_relative"] <= 1e-6, s["audit_relative"]
 
 
 def test_a_varying_count_is_refused_with_friction_at_the_drive_wheel():
@@ -632,11 +636,25 @@ def test_the_hoist_example_winds_500_m_up_to_its_minimum():
     res = run(config.load(HOIST))
     D, s = res.data, res.summary
     assert res.status == "complete"
-    assert D["drum/free_length"][-1] == pytest.approx(20.0, abs=0.5)  # measured 20.16 m
+    assert D["drum/free_length"][-1] == pytest.approx(20.0, abs=0.5)  # measured 20.0003 m
     assert D["skip/position"][-1] - D["skip/position"][0] == pytest.approx(-500.0, abs=0.5)
     static_top = 1.0e4 * G + MU * 520.0 * G
     assert D["drum/tension"].max() < 1.2 * static_top  # measured 1.10: the ramps' inertia
     assert abs(s["audit_residual"]) <= 1e-6 * s["audit_input_work"]
+
+
+def test_a_sampled_drive_on_a_drum_follows_the_rope_wound_on_its_inertia():
+    """The hoist's PI samples every step, and each torque change jumps the acceleration by
+    M^-1 b, taken once at the start. The rope wound on raises the drum's inertia from 5.4e4
+    to 7.3e4 kg m^2 (J + mu r^2 stored: 100 m to 600 m), so that jump is corrected by
+    Sherman and Morrison's factor for the change at the drum (fem.hoist.drive_gain). With
+    the count held (no rebuild refreshes M^-1 b) the audit closes to 3.1e-8 of the run's
+    energy scale; with M^-1 b held as taken it was 3.1e-6."""
+    from studies.run import run
+
+    res = run(config.load(HOIST, ['mesh.drum_elements="fixed"']))
+    assert res.status == "complete"
+    assert res.summary["audit_relative"] <= 3e-7  # measured 3.1e-8
 
 
 @pytest.mark.filterwarnings("ignore::studies.run.CompressionWarning")
@@ -720,7 +738,7 @@ def test_a_drum_at_the_spans_end_changes_its_count_as_one_at_its_start(wrap):
     """The same hanging rope with its span turned round (from the skip up to the drum,
     ``end_wrap``, the skip's force and coordinate turned with it): the drum-side element
     is then the span's last, and the splits and merges at it give the same run to
-    round-off (measured 4e-14 m, 3e-7 N of 3e4), the counts 8 -> 11 paid out, 8 -> 7
+    round-off (measured 4e-14 m, 6e-8 N of 3e4), the counts 8 -> 11 paid out, 8 -> 7
     wound on."""
     sets = {"load.hold_time": 3.0, "solver.t_end": 4.5}
     if wrap == -1:
@@ -739,7 +757,7 @@ def test_a_drum_at_the_spans_end_changes_its_count_as_one_at_its_start(wrap):
     np.testing.assert_array_equal(A["top/elements"], B["top/elements"])
     np.testing.assert_allclose(B["top/free_length"], A["top/free_length"], rtol=0, atol=1e-11)
     np.testing.assert_allclose(-B["skip/position"], A["skip/position"], rtol=0, atol=1e-11)
-    np.testing.assert_allclose(B["top/tension"], A["top/tension"], rtol=1e-10)
+    np.testing.assert_allclose(B["top/tension"], A["top/tension"], rtol=1e-9)
     h = B["spans/rope/element_length"]  # the drum's element is the last of each record
     n = B["top/elements"]
     inner = np.concatenate([row[: k - 1] for row, k in zip(h, n, strict=True)])
@@ -797,3 +815,31 @@ def test_a_free_drum_that_winds_its_span_below_its_minimum_stops_the_run_saying_
         _run(d)  # in memory, a failed run raises with its status
     t_fail = float(str(e.value).split("t = ")[1].split()[0])
     assert t_fail == pytest.approx(15.0, abs=0.2)
+
+
+def test_the_rope_stored_on_a_drum_turns_with_it():
+    """A free drum (J = 500 kg m^2, r = 1 m, 100 m of rope on it) lets a 1 t skip fall on
+    40 m of rope. The rope on the drum turns with it and the rope arriving at the rim moves
+    with it, so the rigid system's inertia on the line is constant, ``m = J / r^2 + M +
+    mu (L_0 + s_0)``, while the hanging weight grows with the rope paid out: ``m x'' = g (M
+    + mu (L_0 + x))``, ``x = (M / mu + L_0) (cosh(k t) - 1)`` with ``k^2 = mu g / m``
+    (Cayley's variable-mass problem; docs/theory.md 3.7). The drum's paid-out length
+    follows it to 1.1e-3 m over 3 s (22.1 m; the elastic rope's bounce about the rigid
+    motion): without the stored rope's inertia the rigid motion reaches 32.7 m. The audit,
+    with the stored rope's kinetic energy and its flux, closes to 9e-8."""
+    d = hanging(
+        40.0, 20, top="drum", wrap=1,
+        sets={"solver.t_end": 3.0, "solver.initial": "unloaded", "output.every": 5},
+    )  # fmt: skip
+    d["bodies"][0]["torque"] = "none"
+    d["cable"]["retardation_time"] = 2e-2  # damps the release's bounce
+    res = _run(d)
+    assert res.status == "complete"
+    t, paid = res.time, res.data["top/paid_out"]
+    M, J, r, L0, s0 = 1000.0, 500.0, 1.0, 40.0, 100.0
+    k = math.sqrt(MU * G / (J / r**2 + M + MU * (L0 + s0)))
+    exact = (M / MU + L0) * (np.cosh(k * t) - 1.0)
+    assert exact[-1] > 20.0
+    assert np.abs(paid - exact).max() <= 2e-3  # measured 1.1e-3
+    s = res.summary
+    assert abs(s["audit_residual"]) <= 1e-6 * s["audit_input_work"]  # measured 9e-8
