@@ -182,8 +182,8 @@ def test_a_drum_winds_its_span_on_and_pays_it_out_and_the_audit_closes(wrap):
 def test_a_span_wound_down_to_two_elements_stays_stable():
     """With ``mesh.drum_elements = "fixed"`` the mesh keeps its N elements as the span
     shrinks (docs/theory.md, 3.7): [load] winds 35.8 m of a 40 m span on (the minimum, two
-    of its 20 initial elements, is 4 m); the open-loop feed-forward stops 0.38 m short, at
-    4.58 m, elements of 0.23 m. The span remeshes all the way (85 times), nothing slackens
+    of its 20 initial elements, is 4 m); the open-loop feed-forward, which counts the rope on
+    the drum, ends on the profile at 4.20 m, elements of 0.21 m. The span remeshes all the way (85 times), nothing slackens
     or blows up, the audit closes."""
     sets = {
         "load.ramp_time": 1.0,
@@ -208,7 +208,7 @@ def test_a_span_wound_down_to_two_elements_stays_stable():
 @pytest.mark.parametrize("wrap", [-1, 1], ids=["hoisting", "lowering"])
 def test_a_drums_span_loses_elements_as_it_is_wound_on_and_gains_them_as_it_is_paid_out(wrap):
     """``mesh.drum_elements = "vary"`` (the default; docs/theory.md 3.7): the same 35.8 m
-    wound on (40 m down to 4.58 m) or paid out (40 m to 76.0 m) from 20 elements of
+    wound on (40 m down to 4.20 m) or paid out (40 m to 75.8 m) from 20 elements of
     h_t = 2 m. The drum-side element splits into h_t and the rest past 1.5 h_t and merges
     with its neighbour below 0.1 h_t, so every other element stays h_t long, to round-off,
     and the span's length in elements stays within (N - 0.9, N + 0.5) of its count, give
