@@ -27,7 +27,7 @@ if TYPE_CHECKING:
 from fem import bearing, cable_kernels, hoist, kernels, traction
 from fem import drive as drive_mod
 from fem.config import Config, friction_wheel, initial_of
-from fem.drums import MIN_LENGTH_SLACK, min_length, span_capacity
+from fem.drums import MIN_LENGTH_SLACK, drum_span, min_length, span_capacity
 from fem.inputs import Inputs
 from fem.loading import FeedForwardTorque, feedforward_laws
 from fem.model import (
@@ -695,11 +695,8 @@ class CableModel:
             self._mesh = self.data = new._replace(drive=self.drive.data)
             self.drive.set_mass(self.mass_matrix(q1))
             g = self._mesh.hoist  # M^-1 b is now the one of the rope stored at q1
-            h1 = self.element_lengths(q1)
-            for d, (b, j, _) in enumerate(self.drums):
-                free = float(h1[self.spans[j].elems].sum())
-                stored = b.stored_length - (free - self.span_cfgs[j].length)
-                g.drum_jref[d] = self.mu * b.radius**2 * stored
+            for d in range(len(g.drum_jref)):
+                g.drum_jref[d] = g.drum_rope[d] * hoist._stored(self._mesh, d, q1)
         return q1, v1, a1, row
 
     def _hoist_data(self) -> hoist.HoistData:
@@ -769,7 +766,7 @@ class CableModel:
         out = []
         for b in self.bodies:
             if b.kind == "pulley" and b.stored_length > 0.0:
-                k = next(i for i, s in enumerate(self.span_cfgs) if b.name in (s.start, s.end))
+                k = drum_span(self.span_cfgs, b.name)
                 out.append((b, k, int(self.span_cfgs[k].end == b.name)))
         return out
 

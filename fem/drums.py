@@ -5,7 +5,14 @@ winds it.  A module of its own, importing nothing of ``fem``, so that :mod:`fem.
 
 from __future__ import annotations
 
-__all__ = ["span_elements", "drum_hauls_in", "span_capacity", "min_length", "MIN_LENGTH_SLACK"]
+__all__ = [
+    "span_elements",
+    "drum_hauls_in",
+    "span_capacity",
+    "min_length",
+    "drum_span",
+    "MIN_LENGTH_SLACK",
+]
 
 # how far below its min_length a drum's span may be wound before the run stops (a share of
 # the span's initial element length): a length law that ends on the minimum is followed to
@@ -48,3 +55,9 @@ def min_length(cfg, span, body) -> float:
     return (
         body.min_length if body.min_length > 0.0 else 2.0 * span.length / span_elements(cfg, span)
     )
+
+
+def drum_span(spans, drum: str) -> int:
+    """The index in ``spans`` of the span at ``drum`` (a drum is on exactly one:
+    ``fem.config._check_drums``)."""
+    return next(i for i, s in enumerate(spans) if drum in (s.start, s.end))

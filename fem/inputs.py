@@ -298,10 +298,10 @@ def length_to_speed(cfg, col: Column, key: str, t0: float, t_end: float, dt: flo
     stays in ``[min_length, length + stored_length]`` up to ``t_end``; the message names
     the time it would leave.
     """
-    from fem.drums import drum_hauls_in, min_length
+    from fem.drums import drum_hauls_in, drum_span, min_length
 
     b = next(b for b in cfg.bodies if b.name == col.body)
-    sp = next(s for s in cfg.spans if b.name in (s.start, s.end))
+    sp = cfg.spans[drum_span(cfg.spans, b.name)]
     L, stored = sp.length, b.stored_length
     lmin = min_length(cfg, sp, b)
     tol = 1e-9 * L  # the round-off of lengths written in decimal
@@ -347,12 +347,12 @@ def check_drum_speed(cfg, col: Column, key: str, t0: float, t_end: float) -> Non
     quadratic there and ``l`` has its extremes at the knots, where the law changes sign, or
     at the run's ends). ValueError naming ``key`` and the time the span would leave; nothing
     for another body's speed."""
-    from fem.drums import drum_hauls_in, min_length
+    from fem.drums import drum_hauls_in, drum_span, min_length
 
     b = next((b for b in cfg.bodies if b.name == col.body), None)
     if b is None or b.kind != "pulley" or b.stored_length <= 0.0:
         return
-    sp = next(s for s in cfg.spans if b.name in (s.start, s.end))
+    sp = cfg.spans[drum_span(cfg.spans, b.name)]
     L, stored, lmin = sp.length, b.stored_length, min_length(cfg, sp, b)
     sr = (1.0 if drum_hauls_in(sp, b.name) else -1.0) * b.radius
     inside = (col.times > t0) & (col.times < t_end)

@@ -178,16 +178,15 @@ def _counts(cfg: Config) -> tuple[int, int, int, list[int]]:
     elements counts the most it can have (fem.drums.span_capacity)."""
     if cfg.system.model == "paper":
         return 8, 6, 0, []
-    from fem.drums import span_capacity
+    from fem.drums import drum_span, span_capacity
     from fem.topology import elements_of, system_of
 
     bodies, spans = system_of(cfg)
     per_span = [elements_of(s, cfg) for s in spans]
     for b in bodies:  # a drum's span that gains elements: the most it can have
         if b.kind == "pulley" and b.stored_length > 0.0 and cfg.cable.kinematics == "axial":
-            k = next((i for i, s in enumerate(spans) if b.name in (s.start, s.end)), None)
-            if k is not None:
-                per_span[k] = span_capacity(cfg, spans[k], b.stored_length)
+            k = drum_span(spans, b.name)
+            per_span[k] = span_capacity(cfg, spans[k], b.stored_length)
     body_dofs = sum(
         (b.kind == "mass") + (b.kind == "pulley") * (1 + (b.mass > 0.0)) for b in bodies
     )
