@@ -497,7 +497,8 @@ def test_memory_estimate_counts_the_loop_s_chunk_buffers():
     assert defaults["seconds"].default == CHUNK_SECONDS
 
 
-def test_available_memory_reads_meminfo(tmp_path):
+def test_available_memory_reads_meminfo(tmp_path, monkeypatch):
+    from studies import resources
     from studies.resources import _meminfo_available, available_memory
 
     fake = tmp_path / "meminfo"
@@ -505,7 +506,12 @@ def test_available_memory_reads_meminfo(tmp_path):
     assert _meminfo_available(str(fake)) == 1234 * 1024
     assert _meminfo_available(str(tmp_path / "missing")) is None
     real = available_memory()
-    assert real is None or 0 < real <= (_meminfo_available() or real)
+    assert real is None or real > 0
+    # capped by MemAvailable: checked on a fixed value, since two reads of the real one
+    # differ while other processes run (a CI run saw 36 kB less on the second read)
+    monkeypatch.setattr(resources, "_meminfo_available", lambda path="/proc/meminfo": 2**30)
+    capped = available_memory()
+    assert 0 < capped <= 2**30
 
 
 @pytest.mark.parametrize(
